@@ -1,0 +1,211 @@
+//! Argument parsing and the `fk` and `ik` subcommands.
+
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use dragteach_core::ik::{IkMethod, IkOptions, IkSolution, IkStatus};
+use dragteach_core::{JointVector, Robot, Vec3, objective};
+use serde_json::json;
+
+/// Teach a redundant robot arm by dragging it.
+#[derive(Debug, Parser)]
+#[command(name = "dragteach", version, about)]
+pub struct Cli {
+    /// Robot description (JSON, modified D-H); the paper's arm when omitted.
+    #[arg(long, global = true, value_name = "FILE")]
+    robot: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// IK methods as named on the command line.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum MethodArg {
+    /// Augmented-Jacobian Newton with joint-limit avoidance.
+    Augmented,
+    /// Gradient projection.
+    Projection,
+    /// Damped least squares.
+    Dls,
+    /// The paper's geometric IK with ε sampled.
+    Sampling,
+}
+
+impl From<MethodArg> for IkMethod {
+    fn from(m: MethodArg) -> Self {
+        match m {
+            MethodArg::Augmented => IkMethod::Augmented,
+            MethodArg::Projection => IkMethod::Projection,
+            MethodArg::Dls => IkMethod::Dls,
+            MethodArg::Sampling => IkMethod::Sampling,
+        }
+    }
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Forward kinematics: prints {"position_m":[x,y,z],"w":W}.
+    #[command(allow_negative_numbers = true)]
+    Fk {
+        /// Joint angles in radians, base first.
+        #[arg(required = true, value_name = "Q")]
+        q: Vec<f64>,
+    },
+    /// Inverse kinematics of a point; exit 0 when converged, 1 when not, 2 on bad input.
+    #[command(allow_negative_numbers = true)]
+    Ik {
+        /// Target x, y, z in metres (omit with --batch).
+        #[arg(value_name = "XYZ", num_args = 3, required_unless_present = "batch")]
+        target: Vec<f64>,
+        /// Method.
+        #[arg(long, value_enum, default_value = "augmented")]
+        method: MethodArg,
+        /// Start from this configuration (comma-separated radians).
+        #[arg(long, value_name = "Q1,Q2,..", allow_hyphen_values = true)]
+        from: Option<String>,
+        /// Read `x,y,z` lines on stdin and write one JSON line per input line.
+        #[arg(long, conflicts_with = "target")]
+        batch: bool,
+    },
+    /// Closed-loop simulation at 1 kHz from the home pose under a force profile; CSV out.
+    Sim(crate::sim::SimArgs),
+    /// Measures every IK method and the controller tick; prints JSON.
+    Bench(crate::bench::BenchArgs),
+}
+
+/// Loads the robot named by `--robot`, or the paper's arm.
+pub fn load_robot(path: Option<&PathBuf>) -> Result<Robot> {
+    match path {
+        None => Ok(Robot::paper_arm()),
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            Robot::from_json(&text).with_context(|| format!("loading robot {}", path.display()))
+        }
+    }
+}
+
+/// Parses `a,b,c` into a joint vector of the robot's length.
+pub fn parse_joints(robot: &Robot, text: &str) -> Result<JointVector> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|s| {
+            s.trim()
+                .parse::<f64>()
+                .with_context(|| format!("{s:?} is not a number"))
+        })
+        .collect::<Result<_>>()?;
+    Ok(robot.joints_from_slice(&values)?)
+}
+
+fn parse_point(line: &str) -> Result<Vec3> {
+    let parts: Vec<&str> = line.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        bail!("expected x,y,z, got {} fields", parts.len());
+    }
+    let mut p = [0.0; 3];
+    for (v, s) in p.iter_mut().zip(&parts) {
+        *v = s
+            .parse::<f64>()
+            .with_context(|| format!("{s:?} is not a number"))?;
+        if !v.is_finite() {
+            bail!("{s:?} is not a finite number");
+        }
+    }
+    Ok(Vec3::new(p[0], p[1], p[2]))
+}
+
+fn solution_json(robot: &Robot, s: &IkSolution) -> serde_json::Value {
+    let mut v = json!({
+        "q_rad": robot.to_vec(&s.q),
+        "position_error_m": s.position_error_m,
+        "w": s.w,
+        "iterations": s.iterations,
+        "converged": s.converged,
+    });
+    if let IkStatus::Unreachable { closest_m } = s.status {
+        v["closest_m"] = json!(closest_m);
+    }
+    v
+}
+
+/// Parses the arguments and runs; the exit code follows the subcommand's contract.
+pub fn run() -> ExitCode {
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("dragteach: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<ExitCode> {
+    let robot = load_robot(cli.robot.as_ref())?;
+    let stdout = std::io::stdout();
+    match cli.command {
+        Command::Fk { q } => {
+            let q = robot.joints_from_slice(&q)?;
+            let p = robot.fk(&q);
+            let line = json!({"position_m": [p.x, p.y, p.z], "w": objective::w(&robot, &q)});
+            writeln!(stdout.lock(), "{line}")?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Ik {
+            target,
+            method,
+            from,
+            batch,
+        } => {
+            let mut options = IkOptions::new(method.into());
+            if let Some(from) = from {
+                let q = parse_joints(&robot, &from).context("--from")?;
+                robot.check_limits(&q).context("--from")?;
+                options = options.from_configuration(q);
+            }
+            if batch {
+                return run_batch(&robot, &options);
+            }
+            let p = Vec3::new(target[0], target[1], target[2]);
+            let solution = robot.solve_ik(&p, &options)?;
+            writeln!(stdout.lock(), "{}", solution_json(&robot, &solution))?;
+            Ok(if solution.converged {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
+        }
+        Command::Sim(args) => crate::sim::run(&robot, &args),
+        Command::Bench(args) => crate::bench::run(&robot, &args),
+    }
+}
+
+fn run_batch(robot: &Robot, options: &IkOptions) -> Result<ExitCode> {
+    let stdin = std::io::stdin();
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    let mut all_converged = true;
+    for line in stdin.lock().lines() {
+        let line = line.context("reading stdin")?;
+        let result = parse_point(&line).and_then(|p| Ok(robot.solve_ik(&p, options)?));
+        match result {
+            Ok(s) => {
+                all_converged &= s.converged;
+                writeln!(out, "{}", solution_json(robot, &s))?;
+            }
+            Err(e) => {
+                all_converged = false;
+                writeln!(out, "{}", json!({"error": format!("{e:#}")}))?;
+            }
+        }
+    }
+    out.flush()?;
+    Ok(if all_converged {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}

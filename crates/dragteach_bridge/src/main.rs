@@ -1,0 +1,14 @@
+//! `dragteach`: the command line of the dragteach project.
+//!
+//! Subcommands for scripting the core (`fk`, `ik`, `sim`, `bench`); every one takes
+//! `--robot FILE` to load another robot description.
+
+mod bench;
+mod cli;
+mod sim;
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    cli::run()
+}

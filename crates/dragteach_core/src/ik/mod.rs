@@ -1,0 +1,454 @@
+//! Inverse kinematics: from a target point to joint angles.
+//!
+//! Four methods, so they can be compared:
+//! - [`IkMethod::Augmented`]: Newton iterations on the augmented (extended) Jacobian
+//!   `J_a = [J; ∂(nᵀ∇W)/∂q]` (eq. 19-29), seeded by the geometric IK: converges to the target
+//!   *and* to a minimum of W along the self-motion.
+//! - [`IkMethod::Projection`]: classic gradient projection, `Δq = J⁺e − k(I − J⁺J)∇W`.
+//! - [`IkMethod::Dls`]: damped least squares, position only.
+//! - [`IkMethod::Sampling`]: the paper's geometric IK (eq. 4-18) with ε densely sampled.
+//!
+//! All start from the same seeds: the `from` configuration if given, then the geometric IK
+//! at a few ε on each branch (the q2, q3 limits split the joint space, so a single start
+//! fails on about a third of the targets), then generic seeds for robots without the
+//! paper's structure.
+
+pub mod geometric;
+pub mod linalg;
+pub mod step;
+
+use std::f64::consts::PI;
+
+use serde::Serialize;
+
+use crate::Vec3;
+use crate::error::IkError;
+use crate::objective;
+use crate::robot::{JointVector, MAX_JOINTS, Robot};
+use step::Linearization;
+
+/// Which IK method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IkMethod {
+    /// Augmented-Jacobian Newton with joint-limit avoidance (the paper's eq. 19-29).
+    Augmented,
+    /// Gradient projection of ∇W onto the null space.
+    Projection,
+    /// Damped least squares, no secondary objective.
+    Dls,
+    /// The paper's geometric IK with ε sampled.
+    Sampling,
+}
+
+impl IkMethod {
+    /// Every method, in the order they are reported.
+    pub const ALL: [IkMethod; 4] = [
+        IkMethod::Augmented,
+        IkMethod::Projection,
+        IkMethod::Dls,
+        IkMethod::Sampling,
+    ];
+
+    /// The method's name on the command line and in the protocol.
+    pub fn name(self) -> &'static str {
+        match self {
+            IkMethod::Augmented => "augmented",
+            IkMethod::Projection => "projection",
+            IkMethod::Dls => "dls",
+            IkMethod::Sampling => "sampling",
+        }
+    }
+
+    /// Parses a name as given by [`IkMethod::name`].
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == name)
+    }
+}
+
+impl std::fmt::Display for IkMethod {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Options of a full IK solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkOptions {
+    /// The method.
+    pub method: IkMethod,
+    /// A configuration to start from (tried first).
+    pub from: Option<JointVector>,
+    /// Position error below which a solve counts as converged, metres.
+    pub tolerance_m: f64,
+    /// Iteration cap per seed for the iterative methods.
+    pub max_iterations: usize,
+    /// Samples of ε per branch for the sampling method (dense: 0.5° by default).
+    pub samples_per_branch: usize,
+}
+
+impl IkOptions {
+    /// Defaults for a method.
+    pub fn new(method: IkMethod) -> Self {
+        Self {
+            method,
+            from: None,
+            tolerance_m: 1e-6,
+            max_iterations: 30,
+            samples_per_branch: 720,
+        }
+    }
+
+    /// Starts from a configuration.
+    pub fn from_configuration(mut self, q: JointVector) -> Self {
+        self.from = Some(q);
+        self
+    }
+}
+
+/// Why a solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum IkStatus {
+    /// Reached the target within tolerance and within limits.
+    Converged,
+    /// No configuration within limits reaches the target; `closest_m` is the nearest point
+    /// found that the arm can reach.
+    Unreachable {
+        /// The closest reachable point.
+        closest_m: [f64; 3],
+    },
+}
+
+/// The result of a full solve. When `converged` is false, `q` is the configuration of the
+/// closest point found (within limits).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkSolution {
+    /// Joint angles (within limits).
+    pub q: JointVector,
+    /// `|f(q) − target|`.
+    pub position_error_m: f64,
+    /// W(q).
+    pub w: f64,
+    /// Iterations (or geometric evaluations for sampling), all seeds together.
+    pub iterations: usize,
+    /// Reached within tolerance.
+    pub converged: bool,
+    /// Why it ended.
+    pub status: IkStatus,
+}
+
+/// Coarse ε samples per branch used to seed the iterative methods.
+pub const SEED_SAMPLES_PER_BRANCH: usize = 12;
+/// A second branch is also refined when its best seed's W is within this factor of the best.
+pub const SECOND_BRANCH_FACTOR: f64 = 1.3;
+
+/// Up to this many seeds per solve.
+const MAX_SEEDS: usize = 4 * SEED_SAMPLES_PER_BRANCH + 16;
+
+/// A small fixed list of seeds, ordered by preference.
+struct Seeds {
+    q: [JointVector; MAX_SEEDS],
+    w: [f64; MAX_SEEDS],
+    branch: [u8; MAX_SEEDS],
+    len: usize,
+}
+
+impl Seeds {
+    fn new() -> Self {
+        Self {
+            q: [JointVector::zeros(); MAX_SEEDS],
+            w: [0.0; MAX_SEEDS],
+            branch: [0; MAX_SEEDS],
+            len: 0,
+        }
+    }
+    fn push(&mut self, q: JointVector, w: f64, branch: u8) {
+        if self.len < MAX_SEEDS {
+            self.q[self.len] = q;
+            self.w[self.len] = w;
+            self.branch[self.len] = branch;
+            self.len += 1;
+        }
+    }
+}
+
+/// Generic seeds for robots without the planar structure: the home pose, the middle of the
+/// ranges, then a Halton sequence over the joint box.
+fn generic_seed(robot: &Robot, k: usize) -> JointVector {
+    match k {
+        0 => robot.home(),
+        1 => (robot.min() + robot.max()) * 0.5,
+        _ => {
+            const PRIMES: [usize; MAX_JOINTS] = [2, 3, 5, 7, 11, 13, 17, 19];
+            let mut q = JointVector::zeros();
+            for i in 0..robot.dof() {
+                let (mut f, mut r, mut idx) = (1.0, 0.0, k - 1);
+                while idx > 0 {
+                    f /= PRIMES[i] as f64;
+                    r += f * (idx % PRIMES[i]) as f64;
+                    idx /= PRIMES[i];
+                }
+                // Stay a little inside the limits.
+                let (lo, hi) = (robot.min()[i], robot.max()[i]);
+                q[i] = lo + (hi - lo) * (0.05 + 0.9 * r);
+            }
+            q
+        }
+    }
+}
+
+const GENERIC_SEEDS: usize = 12;
+
+impl Robot {
+    /// Solves the IK for a target point.
+    ///
+    /// Never returns a configuration outside the joint limits; an unreachable target gives
+    /// `converged == false` with the closest point found.
+    ///
+    /// # Examples
+    /// ```
+    /// use dragteach_core::{Robot, ik::{IkMethod, IkOptions, IkStatus}};
+    /// let robot = Robot::paper_arm();
+    /// let far = nalgebra::Vector3::new(2.0, 0.0, 0.3);
+    /// let s = robot.solve_ik(&far, &IkOptions::new(IkMethod::Augmented))?;
+    /// assert!(!s.converged);
+    /// assert!(matches!(s.status, IkStatus::Unreachable { .. }));
+    /// # Ok::<(), dragteach_core::IkError>(())
+    /// ```
+    pub fn solve_ik(&self, target: &Vec3, options: &IkOptions) -> Result<IkSolution, IkError> {
+        if !target.iter().all(|v| v.is_finite()) {
+            return Err(IkError::NonFiniteTarget {
+                x: target.x,
+                y: target.y,
+                z: target.z,
+            });
+        }
+        if let Some(from) = &options.from {
+            self.check_limits(from)?;
+        }
+        match options.method {
+            IkMethod::Sampling => self.solve_sampling(target, options),
+            method => Ok(self.solve_iterative(target, options, method)),
+        }
+    }
+
+    fn solve_sampling(&self, target: &Vec3, options: &IkOptions) -> Result<IkSolution, IkError> {
+        let Some(s) = self.planar_structure() else {
+            return Err(IkError::Unsupported {
+                method: "sampling",
+                reason: "the geometric IK needs the paper's structure (base yaw, then a planar three-link chain)",
+            });
+        };
+        let base = options.from.map_or(0.0, |q| q[0]);
+        let (best, evaluated) =
+            geometric::sample_best(self, s, target, options.samples_per_branch.max(1), base);
+        match best {
+            Some((q, w)) => {
+                let err = (self.fk(&q) - target).norm();
+                Ok(IkSolution {
+                    q,
+                    position_error_m: err,
+                    w,
+                    iterations: evaluated,
+                    converged: err < options.tolerance_m,
+                    status: IkStatus::Converged,
+                })
+            }
+            None => Ok(self.closest(target, options, evaluated)),
+        }
+    }
+
+    /// Seeds for the iterative methods.
+    fn seeds(&self, target: &Vec3, options: &IkOptions) -> Seeds {
+        let mut seeds = Seeds::new();
+        if let Some(from) = options.from {
+            seeds.push(from, objective::w(self, &from), u8::MAX);
+        }
+        if let Some(s) = self.planar_structure() {
+            let base = options.from.map_or(self.home()[0], |q| q[0]);
+            let step = 2.0 * PI / SEED_SAMPLES_PER_BRANCH as f64;
+            let first = seeds.len;
+            for (b, &(branch, elbow)) in geometric::BRANCHES.iter().enumerate() {
+                for k in 0..SEED_SAMPLES_PER_BRANCH {
+                    let eps = -PI + (k as f64 + 0.5) * step;
+                    if let Some(q) =
+                        geometric::solve_planar(self, s, target, branch, elbow, eps, base)
+                    {
+                        if self.within_limits(&q) {
+                            seeds.push(q, objective::w(self, &q), b as u8);
+                        }
+                    }
+                }
+            }
+            // Best first (insertion sort on a few dozen entries).
+            for i in first + 1..seeds.len {
+                let mut k = i;
+                while k > first && seeds.w[k] < seeds.w[k - 1] {
+                    seeds.q.swap(k, k - 1);
+                    seeds.w.swap(k, k - 1);
+                    seeds.branch.swap(k, k - 1);
+                    k -= 1;
+                }
+            }
+            if seeds.len > first {
+                return seeds;
+            }
+        }
+        for k in 0..GENERIC_SEEDS {
+            let q = generic_seed(self, k);
+            seeds.push(q, objective::w(self, &q), u8::MAX - 1);
+        }
+        seeds
+    }
+
+    fn solve_iterative(&self, target: &Vec3, options: &IkOptions, method: IkMethod) -> IkSolution {
+        let seeds = self.seeds(target, options);
+        let mut iterations = 0;
+        let mut best: Option<(JointVector, f64, f64)> = None; // q, w, err
+        let mut best_seed_w = f64::INFINITY;
+        let mut refined_branches = 0u32;
+        for s in 0..seeds.len {
+            let from_given = seeds.branch[s] == u8::MAX;
+            if let Some((_, bw, _)) = best {
+                if from_given {
+                    continue;
+                }
+                // For the methods that optimise W, look at the best seed of one more branch
+                // when it is nearly as good; otherwise the first converged seed is the answer.
+                let optimizes = method != IkMethod::Dls;
+                let branch_bit = 1u32 << (seeds.branch[s] as u32 % 32);
+                if !optimizes
+                    || refined_branches & branch_bit != 0
+                    || seeds.w[s] > best_seed_w * SECOND_BRANCH_FACTOR
+                    || seeds.w[s] > bw * SECOND_BRANCH_FACTOR
+                {
+                    continue;
+                }
+            }
+            let (q, its) = self.refine(target, seeds.q[s], options, method);
+            iterations += its;
+            let err = (self.fk(&q) - target).norm();
+            if err < options.tolerance_m && self.within_limits(&q) {
+                let w = objective::w(self, &q);
+                if !from_given {
+                    refined_branches |= 1u32 << (seeds.branch[s] as u32 % 32);
+                    best_seed_w = best_seed_w.min(seeds.w[s]);
+                }
+                if best.is_none_or(|(_, bw, _)| w < bw) {
+                    best = Some((q, w, err));
+                }
+                if from_given {
+                    // Staying near the given configuration is the point of `from`.
+                    break;
+                }
+            }
+        }
+        match best {
+            Some((q, w, err)) => IkSolution {
+                q,
+                position_error_m: err,
+                w,
+                iterations,
+                converged: true,
+                status: IkStatus::Converged,
+            },
+            None => self.closest(target, options, iterations),
+        }
+    }
+
+    /// Iterates one method from a seed. Returns the last configuration and the iteration count.
+    fn refine(
+        &self,
+        target: &Vec3,
+        seed: JointVector,
+        options: &IkOptions,
+        method: IkMethod,
+    ) -> (JointVector, usize) {
+        let mut q = seed;
+        let (null_gain, max_iterations) = match method {
+            // Full Newton on [f(q) − P; g(q)] = 0.
+            IkMethod::Augmented => (Some(1.0), options.max_iterations),
+            // Gradient descent on W in the null space needs many small steps.
+            IkMethod::Projection => (Some(0.1), options.max_iterations * 10),
+            _ => (None, options.max_iterations * 4),
+        };
+        let mut iterations = 0;
+        for _ in 0..max_iterations {
+            iterations += 1;
+            let lin = Linearization::new(self, &q);
+            let e = target - lin.chain.tool_position;
+            let st = step::step(self, method, &q, &lin, &e, null_gain);
+            let mut dq = st.dq;
+            // Newton steps far from the solution are limited to keep the linearization valid.
+            let largest = dq.amax();
+            if largest > 0.5 {
+                dq *= 0.5 / largest;
+            }
+            let st = step::enforce_joint_limits(
+                self,
+                &q,
+                &lin,
+                &e,
+                step::Step { dq, kind: st.kind },
+                0.0,
+            );
+            q += st.dq;
+            let moved = st.dq.amax();
+            let done = match method {
+                IkMethod::Augmented => e.norm() < 1e-12 && moved < 1e-9,
+                IkMethod::Projection => e.norm() < 1e-10 && moved < 1e-6,
+                _ => e.norm() < 1e-10,
+            };
+            if done || !moved.is_finite() {
+                break;
+            }
+        }
+        (q, iterations)
+    }
+
+    /// The closest point the arm reaches within limits, for an unreachable target.
+    fn closest(&self, target: &Vec3, options: &IkOptions, mut iterations: usize) -> IkSolution {
+        let mut best: Option<(JointVector, f64)> = None;
+        for k in 0..GENERIC_SEEDS.min(6) {
+            let seed = if k == 0 {
+                options.from.unwrap_or_else(|| self.home())
+            } else {
+                generic_seed(self, k)
+            };
+            let mut q = seed;
+            for _ in 0..200 {
+                iterations += 1;
+                let lin = Linearization::new(self, &q);
+                let e = target - lin.chain.tool_position;
+                let st = step::dls(&lin, &e);
+                let st = step::enforce_joint_limits(self, &q, &lin, &e, st, 0.0);
+                q += st.dq;
+                if st.dq.amax() < 1e-10 {
+                    break;
+                }
+            }
+            let err = (self.fk(&q) - target).norm();
+            if best.is_none_or(|(_, be)| err < be) {
+                best = Some((q, err));
+            }
+        }
+        let (q, err) = best.unwrap_or((self.home(), (self.fk(&self.home()) - target).norm()));
+        let p = self.fk(&q);
+        let converged = err < options.tolerance_m;
+        IkSolution {
+            q,
+            position_error_m: err,
+            w: objective::w(self, &q),
+            iterations,
+            converged,
+            status: if converged {
+                IkStatus::Converged
+            } else {
+                IkStatus::Unreachable {
+                    closest_m: [p.x, p.y, p.z],
+                }
+            },
+        }
+    }
+}

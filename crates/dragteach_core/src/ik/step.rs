@@ -1,0 +1,317 @@
+//! One differential IK step: the joint change Δq for a small Cartesian change ΔP, with or
+//! without the null-space (configuration optimization) term. These are the per-tick steps of
+//! the controller and the iterations of the full solvers.
+
+use std::f64::consts::PI;
+
+use crate::Vec3;
+use crate::ik::IkMethod;
+use crate::ik::geometric::{planar_parameters, solve_planar};
+use crate::ik::linalg::{damped_pseudo_inverse, null_space_constraint, project_null};
+use crate::kinematics::{Chain, Jacobian, jacobian_of};
+use crate::objective;
+use crate::robot::{JointVector, Robot};
+
+/// Along the self-motion, the augmented step divides by the curvature `h = J_N·n`. Where h
+/// is smaller than this (an algorithmic singularity of J_a, or W concave along the
+/// self-motion) it uses this value instead, which turns the Newton step into a bounded
+/// descent step.
+pub const MIN_SELF_MOTION_CURVATURE: f64 = 0.05;
+
+/// How a step was computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepKind {
+    /// The method's own formula, well conditioned.
+    Exact,
+    /// Near a kinematic or algorithmic singularity: damped least squares (and a bounded
+    /// null-space descent) took over.
+    Damped,
+    /// Joints at their limits were locked and the task re-solved with the others.
+    LimitClamped,
+}
+
+/// The result of one step.
+#[derive(Debug, Clone, Copy)]
+pub struct Step {
+    /// The joint change.
+    pub dq: JointVector,
+    /// How it was computed.
+    pub kind: StepKind,
+}
+
+/// Pieces of the current configuration every step needs.
+#[derive(Debug, Clone, Copy)]
+pub struct Linearization {
+    /// The walked chain.
+    pub chain: Chain,
+    /// Its Jacobian.
+    pub j: Jacobian,
+}
+
+impl Linearization {
+    /// Walks the chain at q.
+    pub fn new(robot: &Robot, q: &JointVector) -> Self {
+        let chain = robot.chain(q);
+        Self {
+            j: jacobian_of(&chain),
+            chain,
+        }
+    }
+}
+
+/// Augmented-Jacobian step: solves `J_a Δq = [ΔP; −λ g]` with `J_a = [J; J_N]`, written as
+/// `Δq = J⁺ΔP + α n`, `α = (−λ g − J_N J⁺ ΔP) / (J_N n)` (the same solution, and it makes the
+/// singular cases explicit). `null_gain = None` gives the minimum-norm step `J⁺ΔP`.
+pub fn augmented(
+    robot: &Robot,
+    q: &JointVector,
+    lin: &Linearization,
+    dp: &Vec3,
+    null_gain: Option<f64>,
+) -> Step {
+    let (pinv, damped) = damped_pseudo_inverse(&lin.j);
+    let dq_task = pinv * dp;
+    let Some(lambda) = null_gain else {
+        return Step {
+            dq: dq_task,
+            kind: if damped {
+                StepKind::Damped
+            } else {
+                StepKind::Exact
+            },
+        };
+    };
+    let (_, grad, hess) = objective::w_with_derivatives(robot, q);
+    if robot.dof() == 4 {
+        if let Some(c) = null_space_constraint(&lin.chain, &lin.j, &grad, &hess) {
+            let h = c.jn.dot(&c.n);
+            let weak = h < MIN_SELF_MOTION_CURVATURE;
+            let h_eff = if weak { MIN_SELF_MOTION_CURVATURE } else { h };
+            let alpha = (-lambda * c.g - c.jn.dot(&dq_task)) / h_eff;
+            let kind = if damped || weak {
+                StepKind::Damped
+            } else {
+                StepKind::Exact
+            };
+            return Step {
+                dq: dq_task + c.n * alpha,
+                kind,
+            };
+        }
+    }
+    // No usable constraint row (3 joints, more than 4, or singular): gradient projection.
+    let null = project_null(&lin.j, &pinv, &grad, robot.dof());
+    let kind = if damped || robot.dof() == 4 {
+        StepKind::Damped
+    } else {
+        StepKind::Exact
+    };
+    Step {
+        dq: dq_task - null * lambda,
+        kind,
+    }
+}
+
+/// Gradient-projection step (Liégeois): `Δq = J⁺ΔP − λ (I − J⁺J) ∇W`.
+pub fn projection(
+    robot: &Robot,
+    q: &JointVector,
+    lin: &Linearization,
+    dp: &Vec3,
+    null_gain: Option<f64>,
+) -> Step {
+    let (pinv, damped) = damped_pseudo_inverse(&lin.j);
+    let mut dq = pinv * dp;
+    if let Some(lambda) = null_gain {
+        let (_, grad, _) = objective::w_with_derivatives(robot, q);
+        dq -= project_null(&lin.j, &pinv, &grad, robot.dof()) * lambda;
+    }
+    Step {
+        dq,
+        kind: if damped {
+            StepKind::Damped
+        } else {
+            StepKind::Exact
+        },
+    }
+}
+
+/// Damping of the plain DLS step (metres).
+pub const DLS_DAMPING: f64 = 0.01;
+
+/// Damped least squares: `Δq = Jᵀ (J Jᵀ + μ² I)⁻¹ ΔP`, no null-space term.
+pub fn dls(lin: &Linearization, dp: &Vec3) -> Step {
+    let jjt = lin.j * lin.j.transpose();
+    let (pinv, _) =
+        crate::ik::linalg::fixed_damping_pseudo_inverse(&lin.j, &jjt, DLS_DAMPING * DLS_DAMPING);
+    Step {
+        dq: pinv * dp,
+        kind: StepKind::Exact,
+    }
+}
+
+/// Window (radians of ε) the per-tick sampling step searches around the current ε.
+pub const SAMPLING_WINDOW_RAD: f64 = 0.02;
+/// Samples in that window.
+pub const SAMPLING_WINDOW_COUNT: usize = 9;
+
+/// The paper's geometric method as a step: solve the geometric IK at `P + ΔP`, on the
+/// current branch and elbow, for ε sampled in a small window around the current ε, keeping
+/// the lowest W (or the current ε when `null_gain` is `None`). Falls back to DLS where the
+/// robot lacks the planar structure or no sample is valid.
+pub fn sampling(
+    robot: &Robot,
+    q: &JointVector,
+    lin: &Linearization,
+    dp: &Vec3,
+    null_gain: Option<f64>,
+) -> Step {
+    let Some(s) = robot.planar_structure() else {
+        return Step {
+            kind: StepKind::Damped,
+            ..dls(lin, dp)
+        };
+    };
+    let target = lin.chain.tool_position + dp;
+    let (branch, elbow, eps0) = planar_parameters(s, q, &lin.chain.tool_position);
+    let mut best: Option<(JointVector, f64)> = None;
+    let count = if null_gain.is_some() {
+        SAMPLING_WINDOW_COUNT
+    } else {
+        1
+    };
+    for k in 0..count {
+        let offset = if count == 1 {
+            0.0
+        } else {
+            SAMPLING_WINDOW_RAD * (2.0 * k as f64 / (count - 1) as f64 - 1.0)
+        };
+        let Some(mut cand) = solve_planar(robot, s, &target, branch, elbow, eps0 + offset, q[0])
+        else {
+            continue;
+        };
+        // Keep each joint on the turn nearest the current value.
+        for i in 0..4 {
+            let d = (cand[i] - q[i] + PI).rem_euclid(2.0 * PI) - PI;
+            cand[i] = q[i] + d;
+        }
+        if !robot.within_limits(&cand) {
+            continue;
+        }
+        let w = objective::w(robot, &cand);
+        if best.as_ref().is_none_or(|(_, bw)| w < *bw) {
+            best = Some((cand, w));
+        }
+    }
+    match best {
+        Some((cand, _)) => Step {
+            dq: cand - q,
+            kind: StepKind::Exact,
+        },
+        None => Step {
+            kind: StepKind::Damped,
+            ..dls(lin, dp)
+        },
+    }
+}
+
+/// Dispatches to the step of a method.
+pub fn step(
+    robot: &Robot,
+    method: IkMethod,
+    q: &JointVector,
+    lin: &Linearization,
+    dp: &Vec3,
+    null_gain: Option<f64>,
+) -> Step {
+    match method {
+        IkMethod::Augmented => augmented(robot, q, lin, dp, null_gain),
+        IkMethod::Projection => projection(robot, q, lin, dp, null_gain),
+        IkMethod::Dls => dls(lin, dp),
+        IkMethod::Sampling => sampling(robot, q, lin, dp, null_gain),
+    }
+}
+
+/// Makes a step safe to take: no joint passes `[min + margin, max − margin]`. Joints a step
+/// would push past a limit are stopped at it and locked, and the Cartesian step is re-solved
+/// with the remaining joints (damped least squares), up to once per joint.
+pub fn enforce_joint_limits(
+    robot: &Robot,
+    q: &JointVector,
+    lin: &Linearization,
+    dp: &Vec3,
+    step: Step,
+    margin_rad: f64,
+) -> Step {
+    let n = robot.dof();
+    let mut dq = step.dq;
+    let mut locked = [false; crate::MAX_JOINTS];
+    let mut kind = step.kind;
+    for _ in 0..n {
+        let mut violated = false;
+        for i in 0..n {
+            let lo = robot.min()[i] + margin_rad;
+            let hi = robot.max()[i] - margin_rad;
+            let next = q[i] + dq[i];
+            if !locked[i] && (next > hi || next < lo) {
+                locked[i] = true;
+                violated = true;
+            }
+        }
+        if !violated {
+            break;
+        }
+        kind = StepKind::LimitClamped;
+        // Locked joints move only as far as their limit; the rest take up the task.
+        let mut j_free = lin.j;
+        let mut dq_locked = JointVector::zeros();
+        for i in 0..n {
+            if locked[i] {
+                let lo = robot.min()[i] + margin_rad;
+                let hi = robot.max()[i] - margin_rad;
+                dq_locked[i] = (q[i] + dq[i]).clamp(lo.min(hi), hi.max(lo)) - q[i];
+                j_free.column_mut(i).fill(0.0);
+            }
+        }
+        let residual = dp - lin.j * dq_locked;
+        let free = dls(
+            &Linearization {
+                chain: lin.chain,
+                j: j_free,
+            },
+            &residual,
+        );
+        dq = dq_locked;
+        for i in 0..n {
+            if !locked[i] {
+                dq[i] += free.dq[i];
+            }
+        }
+    }
+    // Final guarantee, whatever the re-solve did.
+    for i in 0..n {
+        let lo = robot.min()[i] + margin_rad;
+        let hi = robot.max()[i] - margin_rad;
+        dq[i] = (q[i] + dq[i]).clamp(lo.min(hi), hi.max(lo)) - q[i];
+        if !dq[i].is_finite() {
+            dq[i] = 0.0;
+        }
+    }
+    Step { dq, kind }
+}
+
+/// Scales a step uniformly so that no joint exceeds `max_delta[i]`; returns the factor.
+pub fn scale_to_joint_speed(robot: &Robot, dq: &mut JointVector, max_delta: &JointVector) -> f64 {
+    let mut factor: f64 = 1.0;
+    for i in 0..robot.dof() {
+        let d = dq[i].abs();
+        if d > max_delta[i] {
+            factor = factor.min(max_delta[i] / d);
+        }
+    }
+    if factor < 1.0 {
+        *dq *= factor;
+    }
+    factor
+}

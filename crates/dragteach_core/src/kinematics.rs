@@ -1,0 +1,138 @@
+//! Forward kinematics (eq. 1-3) and the analytic position Jacobian, for any serial revolute
+//! chain in modified D-H form.
+
+use nalgebra::{Isometry3, Matrix3, SMatrix, Translation3, UnitQuaternion, Vector3};
+
+use crate::Vec3;
+use crate::robot::{DhRow, JointVector, MAX_JOINTS, Robot};
+
+/// The position Jacobian ∂p/∂q, padded with zero columns past the robot's joint count.
+pub type Jacobian = SMatrix<f64, 3, MAX_JOINTS>;
+
+/// The chain at one configuration: every joint's axis and a point on it, and the tool point.
+/// All in the base frame. Computed once per configuration, then shared by the Jacobian and
+/// its derivatives.
+#[derive(Debug, Clone, Copy)]
+pub struct Chain {
+    /// Number of joints.
+    pub dof: usize,
+    /// Unit z axis of each joint frame.
+    pub axes: [Vec3; MAX_JOINTS],
+    /// Origin of each joint frame.
+    pub origins: [Vec3; MAX_JOINTS],
+    /// Rotation of each joint frame.
+    pub rotations: [Matrix3<f64>; MAX_JOINTS],
+    /// Tool point.
+    pub tool_position: Vec3,
+    /// Tool frame rotation.
+    pub tool_rotation: Matrix3<f64>,
+}
+
+/// `Rot_x(alpha) · Rot_z(theta)`, the rotation part of eq. (1).
+#[inline]
+fn row_rotation(row: &DhRow, theta: f64) -> Matrix3<f64> {
+    let (s, c) = theta.sin_cos();
+    let (ca, sa) = (row.cos_alpha, row.sin_alpha);
+    Matrix3::new(c, -s, 0.0, s * ca, c * ca, -sa, s * sa, c * sa, ca)
+}
+
+impl Robot {
+    /// Walks the chain at `q`. Allocation-free.
+    pub fn chain(&self, q: &JointVector) -> Chain {
+        let mut chain = Chain {
+            dof: self.dof(),
+            axes: [Vec3::zeros(); MAX_JOINTS],
+            origins: [Vec3::zeros(); MAX_JOINTS],
+            rotations: [Matrix3::identity(); MAX_JOINTS],
+            tool_position: Vec3::zeros(),
+            tool_rotation: Matrix3::identity(),
+        };
+        let mut r = Matrix3::identity();
+        let mut p = Vec3::zeros();
+        for (i, row) in self.rows().iter().enumerate() {
+            // p_i = p_{i-1} + R_{i-1} (a, 0, 0) + R_i (0, 0, d)
+            p += r.column(0) * row.a;
+            r *= row_rotation(row, q[i] + row.theta_offset);
+            p += r.column(2) * row.d;
+            chain.axes[i] = r.column(2).into_owned();
+            chain.origins[i] = p;
+            chain.rotations[i] = r;
+        }
+        let (tool, tool_theta) = self.tool_row();
+        p += r.column(0) * tool.a;
+        r *= row_rotation(tool, tool_theta);
+        p += r.column(2) * tool.d;
+        chain.tool_position = p;
+        chain.tool_rotation = r;
+        chain
+    }
+
+    /// Forward kinematics: the tool point in the base frame (eq. 3 for the paper's arm).
+    ///
+    /// # Examples
+    /// ```
+    /// let robot = dragteach_core::Robot::paper_arm();
+    /// let mut q = robot.home();
+    /// q.fill(0.0);
+    /// // Stretched horizontally: l2 + l3 + l4 along x, at the shoulder height l1.
+    /// let p = robot.fk(&q);
+    /// assert!((p - nalgebra::Vector3::new(0.8, 0.0, 0.3)).norm() < 1e-12);
+    /// ```
+    pub fn fk(&self, q: &JointVector) -> Vec3 {
+        self.chain(q).tool_position
+    }
+
+    /// The analytic position Jacobian: column i is `z_i × (p_tool − o_i)`.
+    pub fn jacobian(&self, q: &JointVector) -> Jacobian {
+        jacobian_of(&self.chain(q))
+    }
+
+    /// The pose of every joint frame and of the tool, base first (for drawing the arm).
+    pub fn frames(&self, q: &JointVector) -> Vec<Isometry3<f64>> {
+        let chain = self.chain(q);
+        let iso = |r: &Matrix3<f64>, p: &Vec3| {
+            let rot = nalgebra::Rotation3::from_matrix_unchecked(*r);
+            Isometry3::from_parts(
+                Translation3::from(*p),
+                UnitQuaternion::from_rotation_matrix(&rot),
+            )
+        };
+        let mut frames: Vec<Isometry3<f64>> = (0..chain.dof)
+            .map(|i| iso(&chain.rotations[i], &chain.origins[i]))
+            .collect();
+        frames.push(iso(&chain.tool_rotation, &chain.tool_position));
+        frames
+    }
+}
+
+/// The position Jacobian of a walked chain.
+pub fn jacobian_of(chain: &Chain) -> Jacobian {
+    let mut j = Jacobian::zeros();
+    for i in 0..chain.dof {
+        let col = chain.axes[i].cross(&(chain.tool_position - chain.origins[i]));
+        j.set_column(i, &col);
+    }
+    j
+}
+
+/// The derivative of the Jacobian along joint k: `∂J_i/∂q_k = z_k × J_i` for k ≤ i and
+/// `z_i × J_k` for k > i.
+pub fn jacobian_derivative(chain: &Chain, j: &Jacobian, k: usize) -> Jacobian {
+    let mut dj = Jacobian::zeros();
+    let jk: Vector3<f64> = j.column(k).into_owned();
+    for i in 0..chain.dof {
+        let ji: Vector3<f64> = j.column(i).into_owned();
+        let col = if k <= i {
+            chain.axes[k].cross(&ji)
+        } else {
+            chain.axes[i].cross(&jk)
+        };
+        dj.set_column(i, &col);
+    }
+    dj
+}
+
+/// Manipulability `sqrt(det(J Jᵀ))`: zero at a kinematic singularity.
+pub fn manipulability(j: &Jacobian) -> f64 {
+    (j * j.transpose()).determinant().max(0.0).sqrt()
+}
