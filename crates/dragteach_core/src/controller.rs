@@ -466,7 +466,8 @@ impl Controller {
         // IK step at the commanded configuration.
         let lin = Linearization::new(robot, &self.q_cmd);
         let method = self.params.ik_method;
-        let weight = a.optimize_weight;
+        // At rest (a fault) the configuration is left alone too: nothing moves.
+        let weight = if mode == ControlMode::Holding { 0.0 } else { a.optimize_weight };
         let gain = a.null_gain * dt;
         let mut st = if weight > 1e-3 {
             let opt = step::step(robot, method, &self.q_cmd, &lin, &dp, Some(gain));

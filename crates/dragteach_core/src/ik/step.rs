@@ -88,7 +88,9 @@ pub fn augmented(
             let h = c.jn.dot(&c.n);
             let weak = h < MIN_SELF_MOTION_CURVATURE;
             let h_eff = if weak { MIN_SELF_MOTION_CURVATURE } else { h };
-            let alpha = (-lambda * c.g - c.jn.dot(&dq_task)) / h_eff;
+            // The descent part has a trust region: at most λ radians along n per step.
+            let alpha_descent = (-lambda * c.g / h_eff).clamp(-lambda, lambda);
+            let alpha = alpha_descent - c.jn.dot(&dq_task) / h_eff;
             let kind = if damped || weak {
                 StepKind::Damped
             } else {
@@ -113,7 +115,8 @@ pub fn augmented(
     }
 }
 
-/// Gradient-projection step (Liégeois): `Δq = J⁺ΔP − λ (I − J⁺J) ∇W`.
+/// Gradient-projection step (Liégeois): `Δq = J⁺ΔP − λ (I − J⁺J) ∇W`, the null-space part
+/// limited to λ radians per step.
 pub fn projection(
     robot: &Robot,
     q: &JointVector,
@@ -125,7 +128,9 @@ pub fn projection(
     let mut dq = pinv * dp;
     if let Some(lambda) = null_gain {
         let (_, grad, _) = objective::w_with_derivatives(robot, q);
-        dq -= project_null(&lin.j, &pinv, &grad, robot.dof()) * lambda;
+        let null = project_null(&lin.j, &pinv, &grad, robot.dof());
+        // Same trust region as the augmented step: at most λ radians per step.
+        dq -= null * (lambda / null.norm().max(1.0));
     }
     Step {
         dq,

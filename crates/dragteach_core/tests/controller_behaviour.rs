@@ -1,0 +1,180 @@
+//! The controller's feel and its safety limits, in the closed loop with the simulated arm.
+
+#[cfg(target_family = "wasm")]
+use wasm_bindgen_test::wasm_bindgen_test as test;
+#[cfg(target_family = "wasm")]
+wasm_bindgen_test::wasm_bindgen_test_configure!(run_in_browser);
+
+use dragteach_core::ik::IkMethod;
+use dragteach_core::{AdmittanceParams, ControlMode, Controller, Preset, Robot, SimArm, Vec3};
+
+const DT: f64 = 1e-3;
+
+struct Rig {
+    c: Controller,
+    arm: SimArm,
+    t: f64,
+}
+
+impl Rig {
+    fn new(params: AdmittanceParams) -> Self {
+        let robot = Robot::paper_arm();
+        let arm = SimArm::new(&robot, robot.home());
+        Self { c: Controller::new(robot, params).expect("valid params"), arm, t: 0.0 }
+    }
+
+    /// Runs `ms` ticks under a constant force; returns the end-effector path.
+    fn push(&mut self, force: [f64; 3], ms: usize) -> Vec<Vec3> {
+        let mut path = Vec::with_capacity(ms);
+        for _ in 0..ms {
+            self.c.set_force(force, self.t).expect("finite");
+            let q = self.c.tick(self.t, self.arm.q()).q_command;
+            self.arm.step(&q, DT);
+            self.t += DT;
+            path.push(self.c.output().position_m);
+        }
+        path
+    }
+
+    fn speed_over_last(path: &[Vec3], ms: usize) -> Vec3 {
+        (path[path.len() - 1] - path[path.len() - 1 - ms]) / (ms as f64 * DT)
+    }
+}
+
+#[test]
+fn ten_newtons_give_about_a_tenth_of_a_metre_per_second() {
+    let mut rig = Rig::new(AdmittanceParams { deadband_n: 0.0, ..Default::default() });
+    let path = rig.push([10.0, 0.0, 0.0], 600);
+    let v = Rig::speed_over_last(&path, 200);
+    assert!((v.x - 0.1).abs() < 0.01, "steady speed {v:?}");
+    assert!(v.y.abs() < 0.005 && v.z.abs() < 0.005, "moves along the force only: {v:?}");
+}
+
+#[test]
+fn the_deadband_is_soft_and_small_forces_do_nothing() {
+    let mut rig = Rig::new(AdmittanceParams::default());
+    let path = rig.push([0.0, 1.5, 0.0], 500);
+    assert!((path[path.len() - 1] - path[0]).norm() < 1e-4, "1.5 N is inside the 2 N deadband");
+    let path = rig.push([0.0, 6.0, 0.0], 600);
+    let v = Rig::speed_over_last(&path, 200);
+    // (6 − 2) N × 0.01 m/(N·s)
+    assert!((v.y - 0.04).abs() < 0.006, "{v:?}");
+}
+
+#[test]
+fn the_speed_cap_holds_under_a_hard_shove() {
+    let mut rig = Rig::new(AdmittanceParams::default());
+    let path = rig.push([0.0, 0.0, -200.0], 400);
+    for w in path.windows(2) {
+        let v = (w[1] - w[0]).norm() / DT;
+        assert!(v < 0.25 * 1.05, "speed {v} m/s");
+    }
+    let v = Rig::speed_over_last(&path, 100);
+    assert!(v.z < -0.2, "reaches the cap: {v:?}");
+}
+
+#[test]
+fn a_stale_force_brings_the_arm_to_rest() {
+    let mut rig = Rig::new(AdmittanceParams::default());
+    rig.push([10.0, 0.0, 0.0], 300);
+    // The sensor goes silent: ticks continue, no new samples.
+    let mut last = rig.c.output().position_m;
+    let mut speeds = Vec::new();
+    for _ in 0..800 {
+        let q = rig.c.tick(rig.t, rig.arm.q()).q_command;
+        rig.arm.step(&q, DT);
+        rig.t += DT;
+        let p = rig.c.output().position_m;
+        speeds.push((p - last).norm() / DT);
+        last = p;
+    }
+    assert_eq!(rig.c.output().mode, ControlMode::Holding);
+    assert!(rig.c.output().faults.stale_force);
+    assert!(speeds[speeds.len() - 1] < 1e-4, "at rest: {}", speeds[speeds.len() - 1]);
+    // Fresh data: guiding again.
+    rig.push([10.0, 0.0, 0.0], 10);
+    assert_eq!(rig.c.output().mode, ControlMode::Guiding);
+}
+
+#[test]
+fn a_nan_force_is_dropped_and_faults_until_good_data() {
+    let mut rig = Rig::new(AdmittanceParams::default());
+    rig.push([0.0; 3], 50);
+    let before = rig.c.output().q_command;
+    assert!(rig.c.set_force([f64::NAN, 0.0, 0.0], rig.t).is_err());
+    for _ in 0..100 {
+        let q = rig.c.tick(rig.t, rig.arm.q()).q_command;
+        rig.arm.step(&q, DT);
+        rig.t += DT;
+    }
+    assert!(rig.c.output().faults.non_finite_force);
+    assert!((rig.c.output().q_command - before).amax() < 1e-3, "no motion from a NaN");
+    rig.push([0.0; 3], 5);
+    assert!(!rig.c.output().faults.any());
+}
+
+#[test]
+fn estop_latches_until_reset() {
+    let mut rig = Rig::new(AdmittanceParams::default());
+    rig.push([10.0, 0.0, 0.0], 200);
+    rig.c.estop();
+    let frozen = rig.c.output().q_command;
+    rig.push([30.0, 0.0, 0.0], 300);
+    assert_eq!(rig.c.output().mode, ControlMode::EStopped);
+    assert_eq!(rig.c.output().q_command, frozen, "no command change while stopped");
+    rig.c.reset();
+    let path = rig.push([10.0, 0.0, 0.0], 400);
+    assert_eq!(rig.c.output().mode, ControlMode::Guiding);
+    assert!(path[path.len() - 1].x > path[0].x + 0.01);
+}
+
+#[test]
+fn masked_axes_do_not_move() {
+    let mut rig = Rig::new(AdmittanceParams { axis_mask: [true, true, false], ..Default::default() });
+    let path = rig.push([0.0, 0.0, 20.0], 500);
+    assert!((path[path.len() - 1].z - path[0].z).abs() < 1e-3);
+    let path = rig.push([10.0, 0.0, 20.0], 500);
+    assert!(path[path.len() - 1].x > path[0].x + 0.02);
+    assert!((path[path.len() - 1].z - path[0].z).abs() < 2e-3);
+}
+
+#[test]
+fn parameter_changes_do_not_jump() {
+    let mut rig = Rig::new(AdmittanceParams::default());
+    rig.push([10.0, 5.0, 0.0], 300);
+    let mut p = Preset::Paper.params();
+    p.ik_method = IkMethod::Projection;
+    p.optimize = false;
+    rig.c.set_params(p).expect("valid");
+    let path = rig.push([10.0, 5.0, 0.0], 300);
+    for w in path.windows(2) {
+        assert!((w[1] - w[0]).norm() < 0.25 * DT * 1.05, "no position jump");
+    }
+    // The commanded velocity changes by bounded amounts per tick.
+    rig.c.set_params(AdmittanceParams { admittance_m_per_n_s: 0.02, ..Default::default() }).expect("valid");
+    let mut prev_v = rig.c.output().velocity_m_per_s;
+    for _ in 0..200 {
+        rig.push([10.0, 5.0, 0.0], 1);
+        let v = rig.c.output().velocity_m_per_s;
+        assert!((v - prev_v).norm() < 0.01, "velocity step {}", (v - prev_v).norm());
+        prev_v = v;
+    }
+    assert!(rig.c.set_params(AdmittanceParams { kd: -1.0, ..Default::default() }).is_err());
+    assert_eq!(rig.c.params().admittance_m_per_n_s, 0.02, "a rejected set changes nothing");
+}
+
+#[test]
+fn configuration_optimization_keeps_w_lower() {
+    let drag = |optimize: bool| {
+        let mut rig = Rig::new(AdmittanceParams { optimize, ..Default::default() });
+        let mut w_sum = 0.0;
+        for (f, ms) in [([0.0, 15.0, 0.0], 1500), ([-12.0, 0.0, -8.0], 1500), ([0.0, -15.0, 5.0], 1500)] {
+            rig.push(f, ms);
+            w_sum += rig.c.output().w;
+        }
+        w_sum
+    };
+    let (on, off) = (drag(true), drag(false));
+    assert!(on < off - 0.1, "W with optimization {on} vs without {off}");
+}
+

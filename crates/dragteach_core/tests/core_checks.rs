@@ -1,0 +1,111 @@
+//! Deterministic sweeps of the core's properties. They run natively and in a browser
+//! (`wasm-pack test --headless --chrome crates/dragteach_core`).
+
+#[cfg(target_family = "wasm")]
+use wasm_bindgen_test::wasm_bindgen_test as test;
+#[cfg(target_family = "wasm")]
+wasm_bindgen_test::wasm_bindgen_test_configure!(run_in_browser);
+
+mod common;
+
+use common::{Rng, singular_poses};
+use dragteach_core::ik::step::{self, Linearization};
+use dragteach_core::ik::{IkMethod, IkOptions};
+use dragteach_core::{AdmittanceParams, Controller, Robot, SimArm, Vec3, objective};
+
+/// Eq. (3) of the paper, written out.
+fn eq3(q: &[f64; 4]) -> Vec3 {
+    let (l1, l2, l3, l4) = (0.3, 0.3, 0.3, 0.2);
+    let r = l2 * q[1].cos() + l3 * (q[1] + q[2]).cos() + l4 * (q[1] + q[2] + q[3]).cos();
+    Vec3::new(
+        r * q[0].cos(),
+        r * q[0].sin(),
+        l1 + l2 * q[1].sin() + l3 * (q[1] + q[2]).sin() + l4 * (q[1] + q[2] + q[3]).sin(),
+    )
+}
+
+#[test]
+fn fk_matches_the_papers_position_equation() {
+    let robot = Robot::paper_arm();
+    let mut rng = Rng(7);
+    for _ in 0..500 {
+        let q = rng.configuration(&robot);
+        let p = robot.fk(&q);
+        let expected = eq3(&[q[0], q[1], q[2], q[3]]);
+        assert!((p - expected).norm() < 1e-12, "q = {q:?}: {p:?} vs {expected:?}");
+    }
+}
+
+#[test]
+fn augmented_ik_round_trips_within_limits() {
+    let robot = Robot::paper_arm();
+    let mut rng = Rng(11);
+    let options = IkOptions::new(IkMethod::Augmented);
+    for _ in 0..300 {
+        let target = robot.fk(&rng.configuration(&robot));
+        let s = robot.solve_ik(&target, &options).expect("finite target");
+        assert!(s.converged, "target {target:?} not reached: {s:?}");
+        assert!((robot.fk(&s.q) - target).norm() < 1e-6);
+        assert!(robot.within_limits(&s.q));
+    }
+}
+
+#[test]
+fn steps_stay_finite_at_singular_poses() {
+    let robot = Robot::paper_arm();
+    let mut rng = Rng(3);
+    for q in singular_poses(&robot) {
+        let lin = Linearization::new(&robot, &q);
+        for _ in 0..20 {
+            let dp = Vec3::new(rng.range(-1e-3, 1e-3), rng.range(-1e-3, 1e-3), rng.range(-1e-3, 1e-3));
+            for method in IkMethod::ALL {
+                for gain in [None, Some(0.003), Some(1.0)] {
+                    let st = step::step(&robot, method, &q, &lin, &dp, gain);
+                    assert!(st.dq.iter().all(|v| v.is_finite()), "{method} at {q:?}: {:?}", st.dq);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn controller_keeps_joints_within_limits_under_random_forces() {
+    let robot = Robot::paper_arm();
+    let mut rng = Rng(5);
+    for trial in 0..4 {
+        let params = AdmittanceParams { ik_method: IkMethod::ALL[trial % 4], ..Default::default() };
+        let mut c = Controller::new(robot.clone(), params).expect("valid");
+        let mut arm = SimArm::new(&robot, robot.home());
+        let mut f = [0.0; 3];
+        for k in 0..6000 {
+            if k % 300 == 0 {
+                f = [rng.range(-60.0, 60.0), rng.range(-60.0, 60.0), rng.range(-60.0, 60.0)];
+            }
+            let t = k as f64 * 1e-3;
+            c.set_force(f, t).expect("finite");
+            let out = *c.tick(t, arm.q());
+            assert!(robot.within_limits(&out.q_command), "tick {k}: {:?}", out.q_command);
+            assert!(out.q_command.iter().all(|v| v.is_finite()));
+            arm.step(&out.q_command, 1e-3);
+        }
+    }
+}
+
+#[test]
+fn w_does_not_rise_when_the_task_is_still() {
+    let robot = Robot::paper_arm();
+    let mut c = Controller::new(robot.clone(), AdmittanceParams::default()).expect("valid");
+    let mut arm = SimArm::new(&robot, robot.home());
+    let mut last_w = objective::w(&robot, &robot.home());
+    let p0 = robot.fk(&robot.home());
+    for k in 0..3000 {
+        let t = k as f64 * 1e-3;
+        c.set_force([0.0; 3], t).expect("finite");
+        let out = *c.tick(t, arm.q());
+        assert!(out.w <= last_w + 1e-9, "tick {k}: W rose from {last_w} to {}", out.w);
+        last_w = out.w;
+        arm.step(&out.q_command, 1e-3);
+    }
+    assert!(last_w < objective::w(&robot, &robot.home()) - 0.01, "the null-space term lowered W");
+    assert!((robot.fk(arm.q()) - p0).norm() < 2e-3, "the end effector stayed put");
+}
