@@ -1,0 +1,181 @@
+//! Client → server messages.
+
+use std::borrow::Cow;
+
+use dragteach_core::AdmittanceParams;
+use serde::{Deserialize, Serialize};
+
+use crate::error::ProtocolError;
+use crate::{MAX_CLIENT_MESSAGE_BYTES, MAX_VIRTUAL_FORCE_N, PROTOCOL_VERSION};
+
+/// A message from the web page (or any client) to the bridge.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+// Variants without fields are written `Name {}` so that `deny_unknown_fields` applies to
+// them too (serde ignores extra fields on unit variants of an internally tagged enum).
+#[non_exhaustive]
+pub enum ClientMessage {
+    /// The mouse's (or any virtual) force on the end effector, newtons, base frame. It is a
+    /// deadman: it must be refreshed (within the `deadman_s` given in `hello`) or it drops
+    /// to zero and the arm comes to rest. Send `[0, 0, 0]` on release.
+    VirtualForce {
+        /// Force x, y, z in newtons.
+        force_n: [f64; 3],
+    },
+    /// Replaces the controller's parameters as a whole; fields left out take their defaults.
+    /// Rejected as a whole when any is invalid; otherwise blended in without a jump.
+    SetParams {
+        /// The full parameter set.
+        params: AdmittanceParams,
+    },
+    /// Emergency stop: latched until `reset`.
+    Estop {},
+    /// Clears the e-stop and faults; the controller re-synchronizes to the arm.
+    Reset {},
+    /// Zeroes the force sensor on its next samples.
+    Tare {},
+    /// Teach: record, stop, replay.
+    Teach {
+        /// What to do.
+        action: TeachAction,
+        /// Replay speed factor (0.25 to 2), replay only; 1 when left out.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        speed: Option<f64>,
+        /// Replay in a loop until `stop`; replay only.
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        repeat: bool,
+    },
+    /// Asks to become the controlling client (refused while another controls).
+    RequestControl {},
+    /// Gives control up; the client goes on observing.
+    ReleaseControl {},
+    /// Asks for a `pong` with the same `id` (round-trip time).
+    Ping {
+        /// Echoed back.
+        id: u64,
+    },
+}
+
+/// Teach commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum TeachAction {
+    /// Start recording the arm's motion (replaces the previous recording).
+    Record,
+    /// Stop recording or replaying.
+    Stop,
+    /// Replay the recording through the controller (tracking mode).
+    Replay,
+}
+
+/// The type names this version knows, for telling an unknown type from a malformed one.
+const CLIENT_TYPES: &[&str] = &[
+    "virtual_force",
+    "set_params",
+    "estop",
+    "reset",
+    "tare",
+    "teach",
+    "request_control",
+    "release_control",
+    "ping",
+];
+
+#[derive(Deserialize)]
+struct TypeTag<'a> {
+    #[serde(rename = "type", borrow)]
+    type_name: Cow<'a, str>,
+}
+
+impl ClientMessage {
+    /// The `"type"` of this message.
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            ClientMessage::VirtualForce { .. } => "virtual_force",
+            ClientMessage::SetParams { .. } => "set_params",
+            ClientMessage::Estop {} => "estop",
+            ClientMessage::Reset {} => "reset",
+            ClientMessage::Tare {} => "tare",
+            ClientMessage::Teach { .. } => "teach",
+            ClientMessage::RequestControl {} => "request_control",
+            ClientMessage::ReleaseControl {} => "release_control",
+            ClientMessage::Ping { .. } => "ping",
+        }
+    }
+
+    /// Parses and checks one text frame. Oversized text is refused before parsing; an
+    /// unknown `"type"` is told apart from malformed JSON; numbers are checked for range.
+    pub fn parse(text: &str) -> Result<Self, ProtocolError> {
+        if text.len() > MAX_CLIENT_MESSAGE_BYTES {
+            return Err(ProtocolError::Oversized {
+                len_bytes: text.len(),
+                max_bytes: MAX_CLIENT_MESSAGE_BYTES,
+            });
+        }
+        let tag: TypeTag<'_> =
+            serde_json::from_str(text).map_err(|e| ProtocolError::Malformed {
+                reason: e.to_string(),
+            })?;
+        if !CLIENT_TYPES.contains(&tag.type_name.as_ref()) {
+            return Err(ProtocolError::UnknownType {
+                type_name: tag.type_name.into_owned(),
+                version: PROTOCOL_VERSION,
+            });
+        }
+        let message: ClientMessage =
+            serde_json::from_str(text).map_err(|e| ProtocolError::Invalid {
+                type_name: tag.type_name.to_string(),
+                reason: e.to_string(),
+            })?;
+        message.validate()?;
+        Ok(message)
+    }
+
+    /// Checks the values (finite, in range). [`ClientMessage::parse`] calls it.
+    pub fn validate(&self) -> Result<(), ProtocolError> {
+        match self {
+            ClientMessage::VirtualForce { force_n } => {
+                for &v in force_n {
+                    if !(v.is_finite() && v.abs() <= MAX_VIRTUAL_FORCE_N) {
+                        return Err(ProtocolError::OutOfRange {
+                            type_name: "virtual_force",
+                            field: "force_n",
+                            value: v,
+                            min: -MAX_VIRTUAL_FORCE_N,
+                            max: MAX_VIRTUAL_FORCE_N,
+                        });
+                    }
+                }
+                Ok(())
+            }
+            ClientMessage::SetParams { params } => {
+                params.validate().map_err(|e| ProtocolError::Invalid {
+                    type_name: "set_params".to_string(),
+                    reason: e.to_string(),
+                })
+            }
+            ClientMessage::Teach {
+                speed: Some(speed), ..
+            } => {
+                if !(speed.is_finite() && (0.25..=2.0).contains(speed)) {
+                    return Err(ProtocolError::OutOfRange {
+                        type_name: "teach",
+                        field: "speed",
+                        value: *speed,
+                        min: 0.25,
+                        max: 2.0,
+                    });
+                }
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// The JSON text of this message.
+    pub fn to_json(&self) -> String {
+        // Serializing these plain types cannot fail (string keys, no maps with other keys).
+        serde_json::to_string(self).unwrap_or_default()
+    }
+}

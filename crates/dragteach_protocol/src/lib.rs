@@ -1,0 +1,51 @@
+//! The messages between `dragteach serve` (the bridge) and the web page.
+//!
+//! Every message is one JSON text frame, an object tagged by `"type"`. The server sends
+//! [`ServerMessage`]s (`hello`, `state`, `control`, `error`, `pong`), the client sends
+//! [`ClientMessage`]s (`virtual_force`, `set_params`, `estop`, `reset`, `tare`, `teach`,
+//! `request_control`, `release_control`, `ping`). The full description, with examples, is in
+//! `docs/protocol.md`.
+//!
+//! The protocol is versioned by [`PROTOCOL_VERSION`], sent in `hello`; a client that does not
+//! know the version should not send commands.
+//!
+//! This crate is plain data and serde: no I/O, no async runtime. It builds for the browser
+//! (`wasm32-unknown-unknown`) as well as natively.
+//!
+//! # Examples
+//! ```
+//! use dragteach_protocol::{ClientMessage, ProtocolError};
+//!
+//! let m = ClientMessage::parse(r#"{"type":"virtual_force","force_n":[5.0,0.0,0.0]}"#)?;
+//! assert_eq!(m, ClientMessage::VirtualForce { force_n: [5.0, 0.0, 0.0] });
+//!
+//! let e = ClientMessage::parse(r#"{"type":"fly"}"#).unwrap_err();
+//! assert!(matches!(e, ProtocolError::UnknownType { .. }));
+//! # Ok::<(), ProtocolError>(())
+//! ```
+
+mod client;
+mod error;
+mod server;
+
+pub use client::{ClientMessage, TeachAction};
+pub use error::{ErrorCode, ProtocolError};
+pub use server::{
+    ClientId, ControlInfo, Hello, Limits, LoopStats, Mode, SensorStatus, ServerMessage, State,
+    StateFaults, TeachState, TeachStatus,
+};
+
+/// The version of this protocol. Raised on any change a peer of the old version would
+/// misread.
+pub const PROTOCOL_VERSION: u32 = 1;
+
+/// The largest client message the server accepts, in bytes of JSON text. Larger ones get an
+/// `error` with [`ErrorCode::Oversized`] and are not parsed.
+pub const MAX_CLIENT_MESSAGE_BYTES: usize = 16 * 1024;
+
+/// The largest force magnitude a `virtual_force` may carry, newtons. The controller saturates
+/// forces further (`saturation_n`); this only rejects values that cannot be meant.
+pub const MAX_VIRTUAL_FORCE_N: f64 = 1000.0;
+
+/// Re-exported so a client can build `set_params` without depending on the core crate.
+pub use dragteach_core::{AdmittanceParams, IkMethod, Preset, RobotDescription};

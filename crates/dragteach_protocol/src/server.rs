@@ -1,0 +1,255 @@
+//! Server → client messages.
+
+use dragteach_core::{AdmittanceParams, RobotDescription};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ErrorCode, ProtocolError};
+
+/// The number the server gives each connection, counting from 1.
+pub type ClientId = u64;
+
+/// A message from the bridge to a client.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum ServerMessage {
+    /// The first message on every connection.
+    Hello(Box<Hello>),
+    /// The arm, the force, the controller and the loop, sent at `state_rate_hz`.
+    State(Box<State>),
+    /// Who controls changed (also sent in `hello`).
+    Control(ControlInfo),
+    /// A message was refused or a command failed; nothing of it was applied.
+    Error {
+        /// For people.
+        message: String,
+        /// For programs.
+        code: ErrorCode,
+        /// The `"type"` of the message that was refused, when it had a known one.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        request: Option<String>,
+    },
+    /// Answer to `ping`.
+    Pong {
+        /// The ping's id.
+        id: u64,
+        /// Server time, seconds since the server started.
+        t_s: f64,
+    },
+}
+
+impl ServerMessage {
+    /// An `error` for a refused message.
+    pub fn from_error(error: &ProtocolError) -> Self {
+        let request = match error {
+            ProtocolError::Invalid { type_name, .. } => Some(type_name.clone()),
+            ProtocolError::OutOfRange { type_name, .. } => Some((*type_name).to_string()),
+            _ => None,
+        };
+        ServerMessage::Error {
+            message: error.to_string(),
+            code: error.code(),
+            request,
+        }
+    }
+
+    /// The JSON text of this message.
+    pub fn to_json(&self) -> String {
+        // Plain data with string keys: serializing cannot fail; non-finite floats become null.
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    /// Parses a server message (for clients).
+    pub fn parse(text: &str) -> Result<Self, ProtocolError> {
+        serde_json::from_str(text).map_err(|e| ProtocolError::Malformed {
+            reason: e.to_string(),
+        })
+    }
+}
+
+/// The first message: what this server is and what this connection may do.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Hello {
+    /// [`crate::PROTOCOL_VERSION`] of the server.
+    pub protocol_version: u32,
+    /// Server name and version, e.g. `dragteach 0.1.0`.
+    pub server: String,
+    /// This connection's id.
+    pub client_id: ClientId,
+    /// The robot.
+    pub robot: RobotDescription,
+    /// Joint limits, as the controller uses them.
+    pub limits: Limits,
+    /// The controller's parameters now.
+    pub params: AdmittanceParams,
+    /// Control period, seconds (1 ms).
+    pub period_s: f64,
+    /// Rate at which `state` is sent.
+    pub state_rate_hz: f64,
+    /// A `virtual_force` older than this is dropped (deadman), seconds.
+    pub deadman_s: f64,
+    /// Which sensor and arm drivers run (`sim`, `ascii:…`).
+    pub sensor: String,
+    /// The arm driver.
+    pub arm: String,
+    /// Who controls.
+    pub control: ControlInfo,
+}
+
+/// Joint limits, one entry per joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Limits {
+    /// Lower limits, radians.
+    pub min_rad: Vec<f64>,
+    /// Upper limits, radians.
+    pub max_rad: Vec<f64>,
+    /// Velocity limits, rad/s.
+    pub max_velocity_rad_per_s: Vec<f64>,
+}
+
+/// Who controls the arm, as seen by one connection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ControlInfo {
+    /// True when this connection controls.
+    pub you_control: bool,
+    /// True when this connection gave a valid token (it may ask for control).
+    pub can_control: bool,
+    /// The controlling connection, if any.
+    pub controller: Option<ClientId>,
+}
+
+/// The controller's mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum Mode {
+    /// Following the force.
+    Guiding,
+    /// Following a replayed path.
+    Tracking,
+    /// At rest because of a fault.
+    Holding,
+    /// Emergency stop, latched until `reset`.
+    EStopped,
+    /// The arm is disabled (starting, or shutting down).
+    Disabled,
+}
+
+/// Active faults. Any of them brings the arm to rest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct StateFaults {
+    /// No force sample within the controller's timeout.
+    pub stale_force: bool,
+    /// A non-finite force sample was dropped (also set while the sensor reports a fault).
+    pub non_finite_force: bool,
+    /// The arm's measured joints were not finite or too far from the command.
+    pub bad_joint_measurement: bool,
+    /// The sensor driver reports a fault (see [`SensorStatus::fault`]).
+    pub sensor: bool,
+    /// The controlling client's virtual force expired (deadman).
+    pub watchdog: bool,
+    /// The arm driver reports a fault.
+    pub arm: bool,
+}
+
+/// The force sensor's status.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensorStatus {
+    /// Good samples per second, measured over the last second.
+    pub rate_hz: f64,
+    /// Good samples since start.
+    pub samples: u64,
+    /// Frames refused since start (garbage, partial, out of range).
+    pub errors: u64,
+    /// Why the sensor is faulted, if it is (`silent`, `garbage`, `partial_frame`,
+    /// `out_of_range`, `not_finite`, `io`, `taring`).
+    pub fault: Option<String>,
+    /// The last good sample after calibration, newtons (tool frame = base frame).
+    pub force_n: [f64; 3],
+}
+
+/// Timing of the control loop, over the last second (and since start for the maxima).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct LoopStats {
+    /// Ticks since start.
+    pub cycles: u64,
+    /// Median |actual period − nominal period|, microseconds, last second.
+    pub jitter_p50_us: f64,
+    /// 99th percentile of the same.
+    pub jitter_p99_us: f64,
+    /// Largest of the same, last second.
+    pub jitter_max_us: f64,
+    /// Largest since start.
+    pub jitter_max_total_us: f64,
+    /// Deadlines skipped because a tick came more than a period late, since start.
+    pub missed_cycles: u64,
+    /// Ticks that started more than 2 ms after their deadline, since start.
+    pub overruns_2ms: u64,
+    /// Median time the tick itself took (sensor, controller, arm), microseconds.
+    pub tick_cost_p50_us: f64,
+    /// 99th percentile of the same.
+    pub tick_cost_p99_us: f64,
+    /// Largest of the same, last second.
+    pub tick_cost_max_us: f64,
+}
+
+/// The teach recorder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum TeachState {
+    /// Nothing running.
+    Idle,
+    /// Recording.
+    Recording,
+    /// Replaying.
+    Replaying,
+}
+
+/// The teach recorder's status.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TeachStatus {
+    /// What it does.
+    pub state: TeachState,
+    /// Samples in the recording.
+    pub samples: usize,
+    /// Length of the recording, seconds.
+    pub duration_s: f64,
+}
+
+/// The arm and everything around it, at one tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    /// Server time, seconds since start.
+    pub t_s: f64,
+    /// The controller tick.
+    pub tick: u64,
+    /// Measured joints, radians.
+    pub q_rad: Vec<f64>,
+    /// Commanded joints, radians.
+    pub q_command_rad: Vec<f64>,
+    /// Measured end-effector position, metres, base frame.
+    pub position_m: [f64; 3],
+    /// Admittance reference position, metres.
+    pub reference_m: [f64; 3],
+    /// The force the admittance acts on (filtered, deadband, axis mask), newtons.
+    pub force_n: [f64; 3],
+    /// The force given to the controller (sensor + virtual), newtons, before filtering.
+    pub force_raw_n: [f64; 3],
+    /// The virtual force in effect (zero when none or expired), newtons.
+    pub virtual_force_n: [f64; 3],
+    /// W(q) at the commanded configuration.
+    pub w: f64,
+    /// Mode.
+    pub mode: Mode,
+    /// Faults.
+    pub faults: StateFaults,
+    /// The sensor.
+    pub sensor: SensorStatus,
+    /// Loop timing.
+    pub loop_stats: LoopStats,
+    /// The teach recorder.
+    pub teach: TeachStatus,
+    /// The controlling connection, if any.
+    pub controller: Option<ClientId>,
+}

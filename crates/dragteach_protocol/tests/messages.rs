@@ -1,0 +1,181 @@
+//! Round trips and refusals of the protocol messages.
+
+// A test fails loudly on a surprise: unwrap is the point here.
+#![allow(clippy::unwrap_used)]
+
+use dragteach_protocol::{
+    AdmittanceParams, ClientMessage, ControlInfo, ErrorCode, MAX_CLIENT_MESSAGE_BYTES,
+    PROTOCOL_VERSION, ProtocolError, ServerMessage, TeachAction,
+};
+
+#[test]
+fn every_client_message_round_trips() {
+    let messages = vec![
+        ClientMessage::VirtualForce {
+            force_n: [1.5, -2.0, 0.0],
+        },
+        ClientMessage::SetParams {
+            params: AdmittanceParams::default(),
+        },
+        ClientMessage::Estop {},
+        ClientMessage::Reset {},
+        ClientMessage::Tare {},
+        ClientMessage::Teach {
+            action: TeachAction::Replay,
+            speed: Some(0.5),
+            repeat: true,
+        },
+        ClientMessage::Teach {
+            action: TeachAction::Record,
+            speed: None,
+            repeat: false,
+        },
+        ClientMessage::RequestControl {},
+        ClientMessage::ReleaseControl {},
+        ClientMessage::Ping { id: 7 },
+    ];
+    for m in messages {
+        let text = m.to_json();
+        assert!(
+            text.contains(&format!("\"type\":\"{}\"", m.type_name())),
+            "{text}"
+        );
+        assert_eq!(ClientMessage::parse(&text).unwrap(), m, "{text}");
+    }
+}
+
+#[test]
+fn unit_messages_parse_from_the_bare_tag() {
+    assert_eq!(
+        ClientMessage::parse(r#"{"type":"estop"}"#).unwrap(),
+        ClientMessage::Estop {}
+    );
+    assert_eq!(
+        ClientMessage::parse(r#"{"type":"teach","action":"stop"}"#).unwrap(),
+        ClientMessage::Teach {
+            action: TeachAction::Stop,
+            speed: None,
+            repeat: false
+        }
+    );
+}
+
+#[test]
+fn partial_params_take_the_defaults_and_unknown_params_are_refused() {
+    let m = ClientMessage::parse(r#"{"type":"set_params","params":{"kd":0.5}}"#).unwrap();
+    let ClientMessage::SetParams { params } = m else {
+        panic!("not set_params: {m:?}");
+    };
+    assert_eq!(params.kd, 0.5);
+    assert_eq!(
+        params.admittance_m_per_n_s,
+        AdmittanceParams::default().admittance_m_per_n_s
+    );
+
+    let e = ClientMessage::parse(r#"{"type":"set_params","params":{"kdd":0.5}}"#).unwrap_err();
+    assert_eq!(e.code(), ErrorCode::Invalid);
+    assert!(e.to_string().contains("kdd"), "{e}");
+
+    let e = ClientMessage::parse(r#"{"type":"set_params","params":{"kd":-1}}"#).unwrap_err();
+    assert_eq!(e.code(), ErrorCode::Invalid);
+    assert!(e.to_string().contains("kd"), "{e}");
+}
+
+#[test]
+fn malformed_text_is_malformed() {
+    for text in [
+        "",
+        "{",
+        "null",
+        "[1,2]",
+        r#"{"force_n":[1,2,3]}"#,
+        r#"{"type":5}"#,
+    ] {
+        let e = ClientMessage::parse(text).unwrap_err();
+        assert_eq!(e.code(), ErrorCode::Malformed, "{text:?}: {e}");
+    }
+}
+
+#[test]
+fn unknown_type_is_named_in_the_error() {
+    let e = ClientMessage::parse(r#"{"type":"launch_missiles"}"#).unwrap_err();
+    assert_eq!(
+        e,
+        ProtocolError::UnknownType {
+            type_name: "launch_missiles".into(),
+            version: PROTOCOL_VERSION
+        }
+    );
+    assert!(e.to_string().contains("launch_missiles"));
+}
+
+#[test]
+fn wrong_fields_are_invalid() {
+    for text in [
+        r#"{"type":"virtual_force"}"#,
+        r#"{"type":"virtual_force","force_n":[1,2]}"#,
+        r#"{"type":"virtual_force","force_n":"big"}"#,
+        r#"{"type":"virtual_force","force_n":[1,2,3],"extra":1}"#,
+        r#"{"type":"estop","now":true}"#,
+        r#"{"type":"teach","action":"dance"}"#,
+        r#"{"type":"ping"}"#,
+    ] {
+        let e = ClientMessage::parse(text).unwrap_err();
+        assert_eq!(e.code(), ErrorCode::Invalid, "{text:?}: {e}");
+    }
+}
+
+#[test]
+fn out_of_range_numbers_are_refused() {
+    for text in [
+        r#"{"type":"virtual_force","force_n":[1e9,0,0]}"#,
+        r#"{"type":"virtual_force","force_n":[1e999,0,0]}"#,
+        r#"{"type":"teach","action":"replay","speed":5}"#,
+    ] {
+        assert!(ClientMessage::parse(text).is_err(), "{text}");
+    }
+    // NaN is not JSON.
+    assert!(ClientMessage::parse(r#"{"type":"virtual_force","force_n":[NaN,0,0]}"#).is_err());
+    // Constructed directly, validate catches it.
+    let m = ClientMessage::VirtualForce {
+        force_n: [f64::NAN, 0.0, 0.0],
+    };
+    assert_eq!(m.validate().unwrap_err().code(), ErrorCode::Invalid);
+}
+
+#[test]
+fn oversized_is_refused_before_parsing() {
+    let pad = "x".repeat(MAX_CLIENT_MESSAGE_BYTES);
+    let text = format!(r#"{{"type":"ping","id":1,"pad":"{pad}"}}"#);
+    let e = ClientMessage::parse(&text).unwrap_err();
+    assert_eq!(e.code(), ErrorCode::Oversized);
+    assert!(
+        e.to_string()
+            .contains(&MAX_CLIENT_MESSAGE_BYTES.to_string())
+    );
+}
+
+#[test]
+fn server_error_carries_code_and_request() {
+    let e = ClientMessage::parse(r#"{"type":"virtual_force"}"#).unwrap_err();
+    let m = ServerMessage::from_error(&e);
+    let text = m.to_json();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["type"], "error");
+    assert_eq!(v["code"], "invalid");
+    assert_eq!(v["request"], "virtual_force");
+    assert!(v["message"].as_str().unwrap().contains("force_n"));
+    assert_eq!(ServerMessage::parse(&text).unwrap(), m);
+}
+
+#[test]
+fn control_message_round_trips() {
+    let m = ServerMessage::Control(ControlInfo {
+        you_control: false,
+        can_control: true,
+        controller: Some(3),
+    });
+    let text = m.to_json();
+    assert!(text.starts_with(r#"{"type":"control""#), "{text}");
+    assert_eq!(ServerMessage::parse(&text).unwrap(), m);
+}
