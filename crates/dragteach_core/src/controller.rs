@@ -467,7 +467,11 @@ impl Controller {
         let lin = Linearization::new(robot, &self.q_cmd);
         let method = self.params.ik_method;
         // At rest (a fault) the configuration is left alone too: nothing moves.
-        let weight = if mode == ControlMode::Holding { 0.0 } else { a.optimize_weight };
+        let weight = if mode == ControlMode::Holding {
+            0.0
+        } else {
+            a.optimize_weight
+        };
         let gain = a.null_gain * dt;
         let mut st = if weight > 1e-3 {
             let opt = step::step(robot, method, &self.q_cmd, &lin, &dp, Some(gain));

@@ -20,7 +20,11 @@ impl Rig {
     fn new(params: AdmittanceParams) -> Self {
         let robot = Robot::paper_arm();
         let arm = SimArm::new(&robot, robot.home());
-        Self { c: Controller::new(robot, params).expect("valid params"), arm, t: 0.0 }
+        Self {
+            c: Controller::new(robot, params).expect("valid params"),
+            arm,
+            t: 0.0,
+        }
     }
 
     /// Runs `ms` ticks under a constant force; returns the end-effector path.
@@ -43,18 +47,27 @@ impl Rig {
 
 #[test]
 fn ten_newtons_give_about_a_tenth_of_a_metre_per_second() {
-    let mut rig = Rig::new(AdmittanceParams { deadband_n: 0.0, ..Default::default() });
+    let mut rig = Rig::new(AdmittanceParams {
+        deadband_n: 0.0,
+        ..Default::default()
+    });
     let path = rig.push([10.0, 0.0, 0.0], 600);
     let v = Rig::speed_over_last(&path, 200);
     assert!((v.x - 0.1).abs() < 0.01, "steady speed {v:?}");
-    assert!(v.y.abs() < 0.005 && v.z.abs() < 0.005, "moves along the force only: {v:?}");
+    assert!(
+        v.y.abs() < 0.005 && v.z.abs() < 0.005,
+        "moves along the force only: {v:?}"
+    );
 }
 
 #[test]
 fn the_deadband_is_soft_and_small_forces_do_nothing() {
     let mut rig = Rig::new(AdmittanceParams::default());
     let path = rig.push([0.0, 1.5, 0.0], 500);
-    assert!((path[path.len() - 1] - path[0]).norm() < 1e-4, "1.5 N is inside the 2 N deadband");
+    assert!(
+        (path[path.len() - 1] - path[0]).norm() < 1e-4,
+        "1.5 N is inside the 2 N deadband"
+    );
     let path = rig.push([0.0, 6.0, 0.0], 600);
     let v = Rig::speed_over_last(&path, 200);
     // (6 − 2) N × 0.01 m/(N·s)
@@ -90,7 +103,11 @@ fn a_stale_force_brings_the_arm_to_rest() {
     }
     assert_eq!(rig.c.output().mode, ControlMode::Holding);
     assert!(rig.c.output().faults.stale_force);
-    assert!(speeds[speeds.len() - 1] < 1e-4, "at rest: {}", speeds[speeds.len() - 1]);
+    assert!(
+        speeds[speeds.len() - 1] < 1e-4,
+        "at rest: {}",
+        speeds[speeds.len() - 1]
+    );
     // Fresh data: guiding again.
     rig.push([10.0, 0.0, 0.0], 10);
     assert_eq!(rig.c.output().mode, ControlMode::Guiding);
@@ -108,7 +125,10 @@ fn a_nan_force_is_dropped_and_faults_until_good_data() {
         rig.t += DT;
     }
     assert!(rig.c.output().faults.non_finite_force);
-    assert!((rig.c.output().q_command - before).amax() < 1e-3, "no motion from a NaN");
+    assert!(
+        (rig.c.output().q_command - before).amax() < 1e-3,
+        "no motion from a NaN"
+    );
     rig.push([0.0; 3], 5);
     assert!(!rig.c.output().faults.any());
 }
@@ -121,7 +141,11 @@ fn estop_latches_until_reset() {
     let frozen = rig.c.output().q_command;
     rig.push([30.0, 0.0, 0.0], 300);
     assert_eq!(rig.c.output().mode, ControlMode::EStopped);
-    assert_eq!(rig.c.output().q_command, frozen, "no command change while stopped");
+    assert_eq!(
+        rig.c.output().q_command,
+        frozen,
+        "no command change while stopped"
+    );
     rig.c.reset();
     let path = rig.push([10.0, 0.0, 0.0], 400);
     assert_eq!(rig.c.output().mode, ControlMode::Guiding);
@@ -130,7 +154,10 @@ fn estop_latches_until_reset() {
 
 #[test]
 fn masked_axes_do_not_move() {
-    let mut rig = Rig::new(AdmittanceParams { axis_mask: [true, true, false], ..Default::default() });
+    let mut rig = Rig::new(AdmittanceParams {
+        axis_mask: [true, true, false],
+        ..Default::default()
+    });
     let path = rig.push([0.0, 0.0, 20.0], 500);
     assert!((path[path.len() - 1].z - path[0].z).abs() < 1e-3);
     let path = rig.push([10.0, 0.0, 20.0], 500);
@@ -151,24 +178,51 @@ fn parameter_changes_do_not_jump() {
         assert!((w[1] - w[0]).norm() < 0.25 * DT * 1.05, "no position jump");
     }
     // The commanded velocity changes by bounded amounts per tick.
-    rig.c.set_params(AdmittanceParams { admittance_m_per_n_s: 0.02, ..Default::default() }).expect("valid");
+    rig.c
+        .set_params(AdmittanceParams {
+            admittance_m_per_n_s: 0.02,
+            ..Default::default()
+        })
+        .expect("valid");
     let mut prev_v = rig.c.output().velocity_m_per_s;
     for _ in 0..200 {
         rig.push([10.0, 5.0, 0.0], 1);
         let v = rig.c.output().velocity_m_per_s;
-        assert!((v - prev_v).norm() < 0.01, "velocity step {}", (v - prev_v).norm());
+        assert!(
+            (v - prev_v).norm() < 0.01,
+            "velocity step {}",
+            (v - prev_v).norm()
+        );
         prev_v = v;
     }
-    assert!(rig.c.set_params(AdmittanceParams { kd: -1.0, ..Default::default() }).is_err());
-    assert_eq!(rig.c.params().admittance_m_per_n_s, 0.02, "a rejected set changes nothing");
+    assert!(
+        rig.c
+            .set_params(AdmittanceParams {
+                kd: -1.0,
+                ..Default::default()
+            })
+            .is_err()
+    );
+    assert_eq!(
+        rig.c.params().admittance_m_per_n_s,
+        0.02,
+        "a rejected set changes nothing"
+    );
 }
 
 #[test]
 fn configuration_optimization_keeps_w_lower() {
     let drag = |optimize: bool| {
-        let mut rig = Rig::new(AdmittanceParams { optimize, ..Default::default() });
+        let mut rig = Rig::new(AdmittanceParams {
+            optimize,
+            ..Default::default()
+        });
         let mut w_sum = 0.0;
-        for (f, ms) in [([0.0, 15.0, 0.0], 1500), ([-12.0, 0.0, -8.0], 1500), ([0.0, -15.0, 5.0], 1500)] {
+        for (f, ms) in [
+            ([0.0, 15.0, 0.0], 1500),
+            ([-12.0, 0.0, -8.0], 1500),
+            ([0.0, -15.0, 5.0], 1500),
+        ] {
             rig.push(f, ms);
             w_sum += rig.c.output().w;
         }
@@ -177,4 +231,3 @@ fn configuration_optimization_keeps_w_lower() {
     let (on, off) = (drag(true), drag(false));
     assert!(on < off - 0.1, "W with optimization {on} vs without {off}");
 }
-

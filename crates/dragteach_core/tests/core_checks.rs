@@ -32,7 +32,10 @@ fn fk_matches_the_papers_position_equation() {
         let q = rng.configuration(&robot);
         let p = robot.fk(&q);
         let expected = eq3(&[q[0], q[1], q[2], q[3]]);
-        assert!((p - expected).norm() < 1e-12, "q = {q:?}: {p:?} vs {expected:?}");
+        assert!(
+            (p - expected).norm() < 1e-12,
+            "q = {q:?}: {p:?} vs {expected:?}"
+        );
     }
 }
 
@@ -57,11 +60,19 @@ fn steps_stay_finite_at_singular_poses() {
     for q in singular_poses(&robot) {
         let lin = Linearization::new(&robot, &q);
         for _ in 0..20 {
-            let dp = Vec3::new(rng.range(-1e-3, 1e-3), rng.range(-1e-3, 1e-3), rng.range(-1e-3, 1e-3));
+            let dp = Vec3::new(
+                rng.range(-1e-3, 1e-3),
+                rng.range(-1e-3, 1e-3),
+                rng.range(-1e-3, 1e-3),
+            );
             for method in IkMethod::ALL {
                 for gain in [None, Some(0.003), Some(1.0)] {
                     let st = step::step(&robot, method, &q, &lin, &dp, gain);
-                    assert!(st.dq.iter().all(|v| v.is_finite()), "{method} at {q:?}: {:?}", st.dq);
+                    assert!(
+                        st.dq.iter().all(|v| v.is_finite()),
+                        "{method} at {q:?}: {:?}",
+                        st.dq
+                    );
                 }
             }
         }
@@ -73,18 +84,29 @@ fn controller_keeps_joints_within_limits_under_random_forces() {
     let robot = Robot::paper_arm();
     let mut rng = Rng(5);
     for trial in 0..4 {
-        let params = AdmittanceParams { ik_method: IkMethod::ALL[trial % 4], ..Default::default() };
+        let params = AdmittanceParams {
+            ik_method: IkMethod::ALL[trial % 4],
+            ..Default::default()
+        };
         let mut c = Controller::new(robot.clone(), params).expect("valid");
         let mut arm = SimArm::new(&robot, robot.home());
         let mut f = [0.0; 3];
         for k in 0..6000 {
             if k % 300 == 0 {
-                f = [rng.range(-60.0, 60.0), rng.range(-60.0, 60.0), rng.range(-60.0, 60.0)];
+                f = [
+                    rng.range(-60.0, 60.0),
+                    rng.range(-60.0, 60.0),
+                    rng.range(-60.0, 60.0),
+                ];
             }
             let t = k as f64 * 1e-3;
             c.set_force(f, t).expect("finite");
             let out = *c.tick(t, arm.q());
-            assert!(robot.within_limits(&out.q_command), "tick {k}: {:?}", out.q_command);
+            assert!(
+                robot.within_limits(&out.q_command),
+                "tick {k}: {:?}",
+                out.q_command
+            );
             assert!(out.q_command.iter().all(|v| v.is_finite()));
             arm.step(&out.q_command, 1e-3);
         }
@@ -102,10 +124,20 @@ fn w_does_not_rise_when_the_task_is_still() {
         let t = k as f64 * 1e-3;
         c.set_force([0.0; 3], t).expect("finite");
         let out = *c.tick(t, arm.q());
-        assert!(out.w <= last_w + 1e-9, "tick {k}: W rose from {last_w} to {}", out.w);
+        assert!(
+            out.w <= last_w + 1e-9,
+            "tick {k}: W rose from {last_w} to {}",
+            out.w
+        );
         last_w = out.w;
         arm.step(&out.q_command, 1e-3);
     }
-    assert!(last_w < objective::w(&robot, &robot.home()) - 0.01, "the null-space term lowered W");
-    assert!((robot.fk(arm.q()) - p0).norm() < 2e-3, "the end effector stayed put");
+    assert!(
+        last_w < objective::w(&robot, &robot.home()) - 0.01,
+        "the null-space term lowered W"
+    );
+    assert!(
+        (robot.fk(arm.q()) - p0).norm() < 2e-3,
+        "the end effector stayed put"
+    );
 }

@@ -1,5 +1,6 @@
 //! Property tests (native): kinematics against independent formulas, IK round trips,
 //! null-space behaviour, robustness at singularities and with any finite input.
+#![cfg(not(target_family = "wasm"))]
 
 use approx::assert_relative_eq;
 use dragteach_core::ik::linalg::null_space_constraint;
@@ -32,10 +33,22 @@ fn dh_product(robot: &Robot, q: &JointVector) -> Vector3<f64> {
         let (st, ct) = theta.sin_cos();
         let (sa, ca) = alpha.sin_cos();
         Matrix4::new(
-            ct, -st, 0.0, a, //
-            st * ca, ct * ca, -sa, -dd * sa, //
-            st * sa, ct * sa, ca, dd * ca, //
-            0.0, 0.0, 0.0, 1.0,
+            ct,
+            -st,
+            0.0,
+            a, //
+            st * ca,
+            ct * ca,
+            -sa,
+            -dd * sa, //
+            st * sa,
+            ct * sa,
+            ca,
+            dd * ca, //
+            0.0,
+            0.0,
+            0.0,
+            1.0,
         )
     };
     let mut t = Matrix4::identity();
