@@ -1,0 +1,267 @@
+//! A scene turned into instances by shape (opaque and translucent) and a line list.
+//! Rebuilt every frame into the same vectors, so a steady scene allocates nothing.
+
+use glam::Vec3;
+
+use crate::arm_geometry::{ArmPaint, push_arm};
+use crate::instance::{Instance, LineVertex, along, ball};
+use crate::mesh::Shape;
+use crate::palette::{self, Rgba};
+use crate::scene::{ForceArrow, Grid, HandleState, Scene};
+
+/// Radius of the trail tube.
+const TRAIL_RADIUS_M: f32 = 0.006;
+/// Radius of the recorded path tube.
+const PATH_RADIUS_M: f32 = 0.005;
+/// Radius of a waypoint ball.
+const WAYPOINT_RADIUS_M: f32 = 0.016;
+/// Radius of the target ball, and half the size of its cross.
+const TARGET_RADIUS_M: f32 = 0.014;
+/// Half the size of the target cross.
+const TARGET_CROSS_M: f32 = 0.05;
+/// Radius of a world axis.
+const AXIS_RADIUS_M: f32 = 0.006;
+/// Radius of the force arrow's shaft; its head is three times as wide.
+const FORCE_SHAFT_RADIUS_M: f32 = 0.007;
+
+/// Instances by shape index, then lines.
+#[derive(Debug, Default)]
+pub(crate) struct DrawList {
+    /// Opaque solids, by [`Shape::index`].
+    pub opaque: [Vec<Instance>; 4],
+    /// Translucent solids (the ghost), drawn after the opaque ones without depth writes.
+    pub translucent: [Vec<Instance>; 4],
+    /// Line list: pairs of vertices.
+    pub lines: Vec<LineVertex>,
+}
+
+impl DrawList {
+    /// Empties every list, keeping the allocations.
+    fn clear(&mut self) {
+        self.opaque.iter_mut().for_each(Vec::clear);
+        self.translucent.iter_mut().for_each(Vec::clear);
+        self.lines.clear();
+    }
+
+    fn solid(&mut self, shape: Shape, m: Option<glam::Mat4>, colour: Rgba) {
+        if let Some(inst) = m.and_then(|m| Instance::new(m, colour)) {
+            self.opaque[shape.index()].push(inst);
+        }
+    }
+
+    fn line(&mut self, a: Vec3, b: Vec3, colour: Rgba) {
+        self.lines.push(LineVertex {
+            position: a.to_array(),
+            colour,
+        });
+        self.lines.push(LineVertex {
+            position: b.to_array(),
+            colour,
+        });
+    }
+
+    /// Fills the lists from `scene`.
+    pub fn build(&mut self, scene: &Scene) {
+        self.clear();
+        if let Some(arm) = &scene.arm {
+            push_arm(arm, ArmPaint::Solid, &mut self.opaque);
+        }
+        if let Some(ghost) = &scene.ghost {
+            let mut c = palette::GHOST;
+            c[3] = ghost.opacity.clamp(0.0, 1.0);
+            push_arm(&ghost.arm, ArmPaint::Ghost(c), &mut self.translucent);
+        }
+        if let Some(handle) = &scene.handle {
+            let c = match handle.state {
+                HandleState::Idle => palette::HANDLE_IDLE,
+                HandleState::Hover => palette::HANDLE_HOVER,
+                HandleState::Grabbed => palette::HANDLE_GRABBED,
+            };
+            self.solid(
+                Shape::Sphere,
+                Some(ball(handle.position_m, handle.radius_m)),
+                c,
+            );
+        }
+        if let Some(force) = &scene.force {
+            self.force_arrow(force);
+        }
+        if let Some(target) = scene.target_m {
+            self.solid(
+                Shape::Sphere,
+                Some(ball(target, TARGET_RADIUS_M)),
+                palette::TARGET,
+            );
+            for axis in [Vec3::X, Vec3::Y, Vec3::Z] {
+                let d = axis * TARGET_CROSS_M;
+                self.line(target - d, target + d, palette::TARGET);
+            }
+        }
+        self.polyline_trail(&scene.trail_m);
+        for pair in scene.path_m.windows(2) {
+            self.solid(
+                Shape::Cylinder,
+                along(pair[0], pair[1], PATH_RADIUS_M),
+                palette::PATH,
+            );
+            self.line(pair[0], pair[1], palette::PATH);
+        }
+        for &w in &scene.waypoints_m {
+            self.solid(
+                Shape::Sphere,
+                Some(ball(w, WAYPOINT_RADIUS_M)),
+                palette::WAYPOINT,
+            );
+        }
+        if let Some(grid) = &scene.grid {
+            self.grid(grid);
+        }
+        if let Some(length) = scene.axes_length_m {
+            for (axis, c) in [
+                (Vec3::X, palette::AXIS_X),
+                (Vec3::Y, palette::AXIS_Y),
+                (Vec3::Z, palette::AXIS_Z),
+            ] {
+                self.solid(
+                    Shape::Cylinder,
+                    along(Vec3::ZERO, axis * length, AXIS_RADIUS_M),
+                    c,
+                );
+            }
+        }
+    }
+
+    fn force_arrow(&mut self, force: &ForceArrow) {
+        let magnitude = force.force_n.length();
+        let length = magnitude * force.metres_per_newton;
+        if !(length.is_finite() && length > 1e-4) {
+            return;
+        }
+        let dir = force.force_n / magnitude;
+        let head_length = (0.35 * length).min(6.0 * FORCE_SHAFT_RADIUS_M);
+        let neck = force.origin_m + dir * (length - head_length);
+        let tip = force.origin_m + dir * length;
+        let c = palette::force_colour(magnitude, force.full_scale_n);
+        self.solid(
+            Shape::Cylinder,
+            along(force.origin_m, neck, FORCE_SHAFT_RADIUS_M),
+            c,
+        );
+        self.solid(Shape::Cone, along(neck, tip, 3.0 * FORCE_SHAFT_RADIUS_M), c);
+    }
+
+    /// The trail as a tube whose colour fades from old to new. A line runs along the tube's
+    /// axis: hidden inside it up close, it keeps the trail unbroken where the tube is
+    /// thinner than a pixel.
+    fn polyline_trail(&mut self, points: &[Vec3]) {
+        let segments = points.len().saturating_sub(1);
+        for (i, pair) in points.windows(2).enumerate() {
+            let age = (i + 1) as f32 / segments as f32;
+            let c = palette::mix(palette::TRAIL_OLD, palette::TRAIL_NEW, age);
+            self.solid(Shape::Cylinder, along(pair[0], pair[1], TRAIL_RADIUS_M), c);
+            self.line(pair[0], pair[1], c);
+        }
+    }
+
+    fn grid(&mut self, grid: &Grid) {
+        if !(grid.spacing_m > 0.0 && grid.half_extent_m > 0.0) {
+            return;
+        }
+        // At most a few hundred lines a side, whatever the numbers.
+        let n = ((grid.half_extent_m / grid.spacing_m).round() as i32).clamp(1, 500);
+        let extent = n as f32 * grid.spacing_m;
+        for i in -n..=n {
+            let c = if i % 5 == 0 {
+                palette::GRID_MAJOR
+            } else {
+                palette::GRID_MINOR
+            };
+            let t = i as f32 * grid.spacing_m;
+            self.line(Vec3::new(t, -extent, 0.0), Vec3::new(t, extent, 0.0), c);
+            self.line(Vec3::new(-extent, t, 0.0), Vec3::new(extent, t, 0.0), c);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{ArmPose, ArmStyle, Ghost, JointPose};
+    use glam::Mat4;
+
+    fn count(list: &[Vec<Instance>; 4]) -> usize {
+        list.iter().map(Vec::len).sum()
+    }
+
+    #[test]
+    fn empty_scene_draws_grid_and_axes_only() {
+        let mut dl = DrawList::default();
+        dl.build(&Scene::default());
+        assert_eq!(count(&dl.opaque), 3);
+        assert_eq!(count(&dl.translucent), 0);
+        // 21 lines each way for a 1 m half extent at 0.1 m, two vertices each.
+        assert_eq!(dl.lines.len(), 2 * 2 * 21);
+    }
+
+    #[test]
+    fn every_scene_element_adds_its_instances() {
+        let arm = ArmPose {
+            world_from_base: Mat4::IDENTITY,
+            joints: vec![JointPose {
+                world_from_joint: Mat4::from_translation(Vec3::new(0.0, 0.0, 0.3)),
+                limit_proximity: 0.5,
+            }],
+            world_from_tool: Mat4::from_translation(Vec3::new(0.3, 0.0, 0.3)),
+            style: ArmStyle::default(),
+        };
+        let scene = Scene {
+            arm: Some(arm.clone()),
+            ghost: Some(Ghost { arm, opacity: 0.4 }),
+            force: Some(ForceArrow {
+                origin_m: Vec3::ZERO,
+                force_n: Vec3::new(10.0, 0.0, 0.0),
+                metres_per_newton: 0.01,
+                full_scale_n: 20.0,
+            }),
+            target_m: Some(Vec3::ONE),
+            trail_m: vec![Vec3::ZERO, Vec3::X, Vec3::Y],
+            waypoints_m: vec![Vec3::ZERO, Vec3::X],
+            path_m: vec![Vec3::ZERO, Vec3::X],
+            grid: None,
+            axes_length_m: None,
+            ..Scene::default()
+        };
+        let mut dl = DrawList::default();
+        dl.build(&scene);
+        assert!(count(&dl.translucent) > 0);
+        assert_eq!(
+            count(&dl.translucent),
+            count(&dl.opaque) - 2 - 1 - 2 - 1 - 2
+        );
+        assert_eq!(dl.opaque[Shape::Cone.index()].len(), 1);
+        // The target cross, then the trail and path axes.
+        assert_eq!(dl.lines.len(), 6 + 2 * 2 + 2);
+        // Rebuilding an empty scene clears everything.
+        dl.build(&Scene {
+            grid: None,
+            axes_length_m: None,
+            ..Scene::default()
+        });
+        assert_eq!(count(&dl.opaque) + dl.lines.len(), 0);
+    }
+
+    #[test]
+    fn a_zero_or_non_finite_force_draws_no_arrow() {
+        let mut dl = DrawList::default();
+        for f in [Vec3::ZERO, Vec3::splat(f32::NAN)] {
+            dl.clear();
+            dl.force_arrow(&ForceArrow {
+                origin_m: Vec3::ZERO,
+                force_n: f,
+                metres_per_newton: 0.01,
+                full_scale_n: 20.0,
+            });
+            assert_eq!(count(&dl.opaque), 0);
+        }
+    }
+}

@@ -1,0 +1,53 @@
+//! The dragteach renderer: draws the arm scene with wgpu into any `&wgpu::TextureView`, so
+//! the web page, a native window and the off-screen golden tests share one code path.
+//!
+//! - [`Scene`] is plain data: the arm's joint frames with their limit tints, the grab
+//!   handle, the hand force, the target, the trail, recorded waypoints and path, the ground
+//!   grid and world axes, and an optional translucent ghost arm. [`scene_for_robot`] makes
+//!   one from the core robot model.
+//! - [`Camera`] orbits, pans and zooms as data; [`Camera::pixel_to_ray`] and
+//!   [`Camera::world_to_pixel`] serve picking ([`ray_sphere_hit`] tests the handle).
+//! - [`Renderer`] owns the pipelines and draws a scene, lit, with a depth buffer and 4×
+//!   MSAA where the adapter allows. It asks nothing beyond WebGL2 downlevel limits.
+//! - [`render_to_image`] and [`OffscreenRenderer`] render into an [`image::RgbaImage`].
+//!
+//! # Examples
+//! ```no_run
+//! use dragteach_core::Robot;
+//! use dragteach_render::{camera_for_robot, render_to_image, scene_for_robot};
+//!
+//! let robot = Robot::paper_arm();
+//! let scene = scene_for_robot(&robot, &robot.home(), None);
+//! let image = render_to_image(&scene, &camera_for_robot(&robot), 640, 480)?;
+//! image.save("arm.png").ok();
+//! # Ok::<(), dragteach_render::RenderError>(())
+//! ```
+
+mod arm_geometry;
+mod camera;
+mod draw_list;
+mod error;
+pub mod image_compare;
+mod instance;
+mod mesh;
+mod offscreen;
+pub mod palette;
+mod renderer;
+mod robot_scene;
+mod scene;
+pub mod shaders;
+
+pub use camera::{Camera, ray_sphere_hit};
+pub use error::RenderError;
+pub use offscreen::{IMAGE_FORMAT, OffscreenRenderer, render_to_image};
+pub use renderer::{DEPTH_FORMAT, Renderer, best_sample_count};
+pub use robot_scene::{
+    FORCE_FULL_SCALE_N, FORCE_METRES_PER_NEWTON, arm_pose, camera_for_robot, mat4_from_isometry,
+    scene_for_robot, vec3_from,
+};
+pub use scene::{
+    ArmPose, ArmStyle, ForceArrow, Ghost, GrabHandle, Grid, HandleState, JointPose, Scene,
+};
+
+pub use image;
+pub use wgpu;

@@ -1,0 +1,150 @@
+//! Scenes from the core robot model: the arm at a configuration, with its limit tints.
+
+use dragteach_core::{JointVector, Robot, objective};
+use glam::{Mat4, Vec3};
+use nalgebra::Isometry3;
+
+use crate::camera::Camera;
+use crate::scene::{ArmPose, ArmStyle, ForceArrow, GrabHandle, HandleState, JointPose, Scene};
+
+/// Arrow length per newton of a hand force drawn by [`scene_for_robot`].
+pub const FORCE_METRES_PER_NEWTON: f32 = 0.01;
+/// The hand force drawn fully red by [`scene_for_robot`].
+pub const FORCE_FULL_SCALE_N: f32 = 30.0;
+
+/// A rigid transform from the core's `f64` type to a `glam` matrix.
+pub fn mat4_from_isometry(iso: &Isometry3<f64>) -> Mat4 {
+    let m = iso.to_homogeneous();
+    // nalgebra stores matrices column-major, as glam does.
+    let mut cols = [0f32; 16];
+    for (dst, src) in cols.iter_mut().zip(m.as_slice()) {
+        *dst = *src as f32;
+    }
+    Mat4::from_cols_array(&cols)
+}
+
+/// A point from the core's `f64` type.
+pub fn vec3_from(v: &nalgebra::Vector3<f64>) -> Vec3 {
+    Vec3::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+/// The arm at `q`: every joint frame with its limit proximity, the tool frame, and sizes in
+/// proportion to the robot's reach. The base sits at the world origin.
+pub fn arm_pose(robot: &Robot, q: &JointVector) -> ArmPose {
+    let frames = robot.frames(q);
+    let dof = robot.dof();
+    let joints = frames
+        .iter()
+        .take(dof)
+        .enumerate()
+        .map(|(i, frame)| JointPose {
+            world_from_joint: mat4_from_isometry(frame),
+            limit_proximity: objective::limit_proximity(robot, q, i) as f32,
+        })
+        .collect();
+    let world_from_tool = frames.get(dof).map_or(Mat4::IDENTITY, mat4_from_isometry);
+    ArmPose {
+        world_from_base: Mat4::IDENTITY,
+        joints,
+        world_from_tool,
+        style: ArmStyle::for_reach(robot.reach_m() as f32),
+    }
+}
+
+/// The default scene for a robot at `q`: ground grid, world axes, the arm, the grab handle
+/// at the tool point and, when given, the hand force (newtons, base frame) as an arrow from
+/// the tool point.
+///
+/// # Examples
+/// ```
+/// use dragteach_core::Robot;
+/// let robot = Robot::paper_arm();
+/// let scene = dragteach_render::scene_for_robot(&robot, &robot.home(), None);
+/// assert_eq!(scene.arm.as_ref().map(|a| a.joints.len()), Some(4));
+/// ```
+pub fn scene_for_robot(robot: &Robot, q: &JointVector, force_n: Option<Vec3>) -> Scene {
+    let arm = arm_pose(robot, q);
+    let tool = vec3_from(&robot.fk(q));
+    let handle = GrabHandle {
+        position_m: tool,
+        radius_m: arm.style.housing_radius_m * 0.75,
+        state: HandleState::Idle,
+    };
+    let force = force_n.map(|f| ForceArrow {
+        origin_m: tool,
+        force_n: f,
+        metres_per_newton: FORCE_METRES_PER_NEWTON,
+        full_scale_n: FORCE_FULL_SCALE_N,
+    });
+    Scene {
+        arm: Some(arm),
+        handle: Some(handle),
+        force,
+        ..Scene::default()
+    }
+}
+
+/// A camera framing the whole reach of the robot from a three-quarter view.
+pub fn camera_for_robot(robot: &Robot) -> Camera {
+    let reach = robot.reach_m() as f32;
+    let reach = if reach.is_finite() && reach > 0.0 {
+        reach
+    } else {
+        1.0
+    };
+    Camera::framing(Vec3::new(0.18 * reach, 0.0, 0.4 * reach), 2.1 * reach)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_paper_arm_stretched_reaches_0_8_m_along_x_at_shoulder_height() {
+        let robot = Robot::paper_arm();
+        let q = JointVector::zeros();
+        let arm = arm_pose(&robot, &q);
+        assert_eq!(arm.joints.len(), 4);
+        let tool = arm.world_from_tool.w_axis.truncate();
+        assert!((tool - Vec3::new(0.8, 0.0, 0.3)).length() < 1e-6, "{tool}");
+        // Joint 2's frame origin is joint 1's top, at the shoulder height l1.
+        let j1 = arm.joints[0].world_from_joint.w_axis.truncate();
+        let j2 = arm.joints[1].world_from_joint.w_axis.truncate();
+        assert!((j1 - Vec3::new(0.0, 0.0, 0.3)).length() < 1e-6);
+        assert!((j2 - j1).length() < 1e-6);
+        // Every joint is mid-range: no tint.
+        assert!(arm.joints.iter().all(|j| j.limit_proximity.abs() < 1e-6));
+    }
+
+    #[test]
+    fn a_joint_near_its_limit_is_tinted() {
+        let robot = Robot::paper_arm();
+        let q = robot
+            .joints_from_slice(&[0.0, 1.5, -0.5, 0.0])
+            .expect("four joints");
+        let arm = arm_pose(&robot, &q);
+        assert!(arm.joints[1].limit_proximity > 0.8);
+        assert!(arm.joints[0].limit_proximity < 0.01);
+    }
+
+    #[test]
+    fn isometry_conversion_keeps_rotation_and_translation() {
+        let iso = Isometry3::new(
+            nalgebra::Vector3::new(0.1, 0.2, 0.3),
+            nalgebra::Vector3::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        );
+        let m = mat4_from_isometry(&iso);
+        let p = m.transform_point3(Vec3::X);
+        assert!((p - Vec3::new(0.1, 1.2, 0.3)).length() < 1e-6, "{p}");
+    }
+
+    #[test]
+    fn the_force_arrow_starts_at_the_tool() {
+        let robot = Robot::paper_arm();
+        let q = robot.home();
+        let scene = scene_for_robot(&robot, &q, Some(Vec3::new(0.0, 0.0, -10.0)));
+        let force = scene.force.expect("a force was given");
+        assert!((force.origin_m - vec3_from(&robot.fk(&q))).length() < 1e-6);
+        assert!(camera_for_robot(&robot).distance_m > 1.0);
+    }
+}

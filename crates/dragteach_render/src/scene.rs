@@ -1,0 +1,184 @@
+//! What to draw, as plain data: the renderer turns a [`Scene`] into pixels and knows nothing
+//! else of the application. All positions are in the world frame, which is the robot's base
+//! frame: z up, metres.
+
+use glam::{Mat4, Vec3};
+
+use crate::palette::{self, Rgba};
+
+/// One joint of a drawn arm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointPose {
+    /// The joint frame in the world; the joint turns about this frame's z axis.
+    pub world_from_joint: Mat4,
+    /// How close the joint is to a limit, in [0, 1]: 0 mid-range, 1 at a limit. Tints the
+    /// joint housing from neutral to red.
+    pub limit_proximity: f32,
+}
+
+/// Sizes of the drawn arm, in metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmStyle {
+    /// Radius of the links between joints.
+    pub link_radius_m: f32,
+    /// Radius of a joint housing.
+    pub housing_radius_m: f32,
+    /// Length of a joint housing along its axis.
+    pub housing_length_m: f32,
+    /// Radius of the base plinth.
+    pub base_radius_m: f32,
+    /// Height of the base plinth.
+    pub base_height_m: f32,
+    /// Radius of the tool flange.
+    pub tool_radius_m: f32,
+}
+
+impl ArmStyle {
+    /// Sizes in proportion to an arm of the given reach (the paper's arm reaches 1.1 m).
+    pub fn for_reach(reach_m: f32) -> Self {
+        let k = if reach_m.is_finite() && reach_m > 0.0 {
+            reach_m / 1.1
+        } else {
+            1.0
+        };
+        Self {
+            link_radius_m: 0.028 * k,
+            housing_radius_m: 0.045 * k,
+            housing_length_m: 0.1 * k,
+            base_radius_m: 0.09 * k,
+            base_height_m: 0.04 * k,
+            tool_radius_m: 0.03 * k,
+        }
+    }
+}
+
+impl Default for ArmStyle {
+    fn default() -> Self {
+        Self::for_reach(1.1)
+    }
+}
+
+/// An arm at one configuration: its base, every joint frame and the tool frame.
+///
+/// Links are drawn between successive distinct frame origins, starting at the base origin;
+/// frames that coincide (as the first two of a modified D-H chain may) share one point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmPose {
+    /// The base frame in the world.
+    pub world_from_base: Mat4,
+    /// The joints, base first.
+    pub joints: Vec<JointPose>,
+    /// The tool frame in the world (the end effector).
+    pub world_from_tool: Mat4,
+    /// Sizes.
+    pub style: ArmStyle,
+}
+
+/// How the grab handle is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HandleState {
+    /// Nothing happening.
+    #[default]
+    Idle,
+    /// The pointer is over it.
+    Hover,
+    /// It is being dragged.
+    Grabbed,
+}
+
+/// The sphere the user grabs to drag the end effector.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GrabHandle {
+    /// Centre, world frame.
+    pub position_m: Vec3,
+    /// Radius.
+    pub radius_m: f32,
+    /// Idle, hovered or grabbed.
+    pub state: HandleState,
+}
+
+/// A force drawn as an arrow from a point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceArrow {
+    /// Where the force acts (the arrow's tail), world frame.
+    pub origin_m: Vec3,
+    /// The force, newtons, world frame.
+    pub force_n: Vec3,
+    /// Arrow length per newton.
+    pub metres_per_newton: f32,
+    /// The magnitude drawn fully red (yellow at half of it, green at zero).
+    pub full_scale_n: f32,
+}
+
+/// The ground grid in the z = 0 plane, centred on the origin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grid {
+    /// Half the side of the square grid.
+    pub half_extent_m: f32,
+    /// Distance between lines; every fifth line is drawn darker.
+    pub spacing_m: f32,
+}
+
+impl Default for Grid {
+    fn default() -> Self {
+        Self {
+            half_extent_m: 1.0,
+            spacing_m: 0.1,
+        }
+    }
+}
+
+/// A translucent second arm, for comparing two configurations.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ghost {
+    /// The arm.
+    pub arm: ArmPose,
+    /// Opacity in [0, 1].
+    pub opacity: f32,
+}
+
+/// Everything the renderer draws in one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    /// The arm.
+    pub arm: Option<ArmPose>,
+    /// A translucent second configuration.
+    pub ghost: Option<Ghost>,
+    /// The grab handle at the end effector.
+    pub handle: Option<GrabHandle>,
+    /// The force applied by the hand.
+    pub force: Option<ForceArrow>,
+    /// The target (commanded) point.
+    pub target_m: Option<Vec3>,
+    /// Recent end-effector positions, oldest first; drawn fading with age.
+    pub trail_m: Vec<Vec3>,
+    /// Recorded teach waypoints.
+    pub waypoints_m: Vec<Vec3>,
+    /// The recorded path, as a polyline.
+    pub path_m: Vec<Vec3>,
+    /// The ground grid.
+    pub grid: Option<Grid>,
+    /// Length of the drawn world axes (x red, y green, z blue); none when `None`.
+    pub axes_length_m: Option<f32>,
+    /// The background colour as displayed (sRGB-encoded, like a colour picker's).
+    pub background: Rgba,
+}
+
+impl Default for Scene {
+    /// An empty scene with the ground grid and world axes.
+    fn default() -> Self {
+        Self {
+            arm: None,
+            ghost: None,
+            handle: None,
+            force: None,
+            target_m: None,
+            trail_m: Vec::new(),
+            waypoints_m: Vec::new(),
+            path_m: Vec::new(),
+            grid: Some(Grid::default()),
+            axes_length_m: Some(0.15),
+            background: palette::BACKGROUND_DISPLAY,
+        }
+    }
+}

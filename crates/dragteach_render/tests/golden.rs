@@ -1,0 +1,223 @@
+//! Golden-image tests: fixed scenes rendered off-screen and compared with the reference PNGs
+//! in `tests/golden/` at the workspace root, under the tolerance of
+//! `dragteach_render::image_compare`.
+//!
+//! - A failing test writes `<name>-actual.png` and `<name>-difference.png` next to the
+//!   reference (both gitignored).
+//! - `UPDATE_GOLDEN=1 cargo test -p dragteach_render --test golden` rewrites the references.
+//! - Without a graphics adapter these tests fail, naming the package to install: they never
+//!   skip. CI uses the CPU Vulkan driver (`mesa-vulkan-drivers`, `WGPU_BACKEND=vulkan`).
+
+use std::path::PathBuf;
+use std::sync::{Mutex, OnceLock};
+
+use dragteach_core::{JointVector, Robot};
+use dragteach_render::image_compare::{compare, difference_image};
+use dragteach_render::{
+    Camera, Ghost, OffscreenRenderer, Scene, arm_pose, camera_for_robot, scene_for_robot, vec3_from,
+};
+use glam::Vec3;
+use image::RgbaImage;
+
+/// Image size: a width that is a multiple of 64 (no row padding to get wrong silently),
+/// small enough to keep the references a few tens of kilobytes each.
+const WIDTH: u32 = 320;
+const HEIGHT: u32 = 256;
+
+fn golden_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/golden")
+}
+
+/// One renderer for the whole test binary: the tests share a device (and its set-up cost).
+fn renderer() -> &'static Mutex<OffscreenRenderer> {
+    static RENDERER: OnceLock<Result<Mutex<OffscreenRenderer>, String>> = OnceLock::new();
+    let result = RENDERER.get_or_init(|| {
+        OffscreenRenderer::new()
+            .map(Mutex::new)
+            .map_err(|e| e.to_string())
+    });
+    match result {
+        Ok(r) => r,
+        Err(e) => panic!(
+            "golden tests need a graphics adapter and found none: {e}\n\
+             (CI installs the CPU Vulkan driver: apt-get install -y mesa-vulkan-drivers \
+             libvulkan1, and sets WGPU_BACKEND=vulkan)"
+        ),
+    }
+}
+
+fn render(scene: &Scene, camera: &Camera) -> RgbaImage {
+    let mut r = renderer().lock().unwrap_or_else(|e| e.into_inner());
+    r.render(scene, camera, WIDTH, HEIGHT)
+        .unwrap_or_else(|e| panic!("rendering failed: {e}"))
+}
+
+fn paper_arm_at(q: &[f64]) -> (Robot, JointVector) {
+    let robot = Robot::paper_arm();
+    let q = robot.joints_from_slice(q).expect("four joint values");
+    (robot, q)
+}
+
+fn robot_scene(q: &[f64], force_n: Option<Vec3>) -> (Scene, Camera) {
+    let (robot, q) = paper_arm_at(q);
+    (
+        scene_for_robot(&robot, &q, force_n),
+        camera_for_robot(&robot),
+    )
+}
+
+/// Compares with `tests/golden/<name>.png`, or rewrites it under `UPDATE_GOLDEN=1`.
+fn check_golden(name: &str, actual: &RgbaImage) {
+    let dir = golden_dir();
+    let reference_path = dir.join(format!("{name}.png"));
+    let actual_path = dir.join(format!("{name}-actual.png"));
+    let difference_path = dir.join(format!("{name}-difference.png"));
+    if std::env::var_os("UPDATE_GOLDEN").is_some_and(|v| v != "0") {
+        std::fs::create_dir_all(&dir).expect("create tests/golden");
+        save_small_png(actual, &reference_path);
+        let _ = std::fs::remove_file(&actual_path);
+        let _ = std::fs::remove_file(&difference_path);
+        return;
+    }
+    let reference = match image::open(&reference_path) {
+        Ok(img) => img.to_rgba8(),
+        Err(e) => {
+            actual.save(&actual_path).expect("write the actual image");
+            panic!(
+                "no reference {} ({e}); wrote {}. Run with UPDATE_GOLDEN=1 to accept it.",
+                reference_path.display(),
+                actual_path.display()
+            );
+        }
+    };
+    let comparison = compare(actual, &reference);
+    if comparison.passes() {
+        let _ = std::fs::remove_file(&actual_path);
+        let _ = std::fs::remove_file(&difference_path);
+        return;
+    }
+    actual.save(&actual_path).expect("write the actual image");
+    difference_image(actual, &reference)
+        .save(&difference_path)
+        .expect("write the difference image");
+    panic!(
+        "{name}: {comparison}; see {} and {}",
+        actual_path.display(),
+        difference_path.display()
+    );
+}
+
+/// Writes a PNG at the best compression, to keep the references small in the repository.
+fn save_small_png(image: &RgbaImage, path: &std::path::Path) {
+    use image::ImageEncoder;
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    let file = std::fs::File::create(path).expect("create the reference");
+    PngEncoder::new_with_quality(
+        std::io::BufWriter::new(file),
+        CompressionType::Best,
+        FilterType::Adaptive,
+    )
+    .write_image(
+        image.as_raw(),
+        image.width(),
+        image.height(),
+        image::ExtendedColorType::Rgba8,
+    )
+    .expect("write the reference");
+}
+
+#[test]
+fn home_pose() {
+    let (robot, q) = paper_arm_at(&[0.0, 0.8, -0.5, -1.2]);
+    assert_eq!(q, robot.home(), "the reference is of the shipped home pose");
+    let (scene, camera) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
+    check_golden("home", &render(&scene, &camera));
+}
+
+#[test]
+fn pose_near_joint_limits_is_tinted() {
+    // Joints 2 and 3 close to their limits (±π/2), joint 4 fairly close to −π.
+    let (scene, camera) = robot_scene(&[0.6, 1.5, -1.5, -2.6], None);
+    let arm = scene.arm.as_ref().expect("an arm");
+    assert!(arm.joints[1].limit_proximity > 0.8 && arm.joints[2].limit_proximity > 0.8);
+    check_golden("near_limit", &render(&scene, &camera));
+}
+
+#[test]
+fn stretched_pose() {
+    let (scene, camera) = robot_scene(&[0.0, 0.0, 0.0, 0.0], None);
+    check_golden("stretched", &render(&scene, &camera));
+}
+
+#[test]
+fn force_arrow() {
+    let (scene, camera) = robot_scene(&[0.0, 0.8, -0.5, -1.2], Some(Vec3::new(6.0, 12.0, -20.0)));
+    check_golden("force_arrow", &render(&scene, &camera));
+}
+
+#[test]
+fn trail() {
+    let (mut scene, camera) = robot_scene(&[0.3, 0.7, -0.6, -1.0], None);
+    let (robot, q) = paper_arm_at(&[0.3, 0.7, -0.6, -1.0]);
+    let tool = vec3_from(&robot.fk(&q));
+    // The last seconds of a drag: a wave ending at the tool.
+    scene.trail_m = (0..=120)
+        .map(|i| {
+            let s = 1.0 - i as f32 / 120.0;
+            tool + Vec3::new(-0.4 * s, 0.05 * s, 0.08 * (9.0 * s).sin())
+        })
+        .collect();
+    check_golden("trail", &render(&scene, &camera));
+}
+
+#[test]
+fn teach_scene_with_ghost_waypoints_and_target() {
+    let (mut scene, camera) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
+    let (robot, ghost_q) = paper_arm_at(&[0.0, 0.2, 0.9, -1.1]);
+    scene.ghost = Some(Ghost {
+        arm: arm_pose(&robot, &ghost_q),
+        opacity: 0.35,
+    });
+    scene.target_m = Some(Vec3::new(0.45, -0.25, 0.2));
+    scene.waypoints_m = vec![
+        Vec3::new(0.55, 0.3, 0.25),
+        Vec3::new(0.5, 0.0, 0.45),
+        Vec3::new(0.45, -0.25, 0.2),
+    ];
+    scene.path_m = scene.waypoints_m.clone();
+    check_golden("teach", &render(&scene, &camera));
+}
+
+/// The comparison can fail: a different pose does not pass against the home pose, neither
+/// against a fresh render of it nor against the committed reference.
+#[test]
+fn a_different_pose_does_not_match_the_home_reference() {
+    let (home_scene, camera) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
+    let mut references = vec![("a fresh render", render(&home_scene, &camera))];
+    if std::env::var_os("UPDATE_GOLDEN").is_none() {
+        let committed = image::open(golden_dir().join("home.png"))
+            .expect("tests/golden/home.png (written by home_pose under UPDATE_GOLDEN=1)")
+            .to_rgba8();
+        references.push(("home.png", committed));
+    }
+    for q in [[0.0, 0.0, 0.0, 0.0], [0.0, 0.9, -0.5, -1.2]] {
+        let (scene, camera) = robot_scene(&q, None);
+        let image = render(&scene, &camera);
+        for (what, reference) in &references {
+            let c = compare(&image, reference);
+            assert!(!c.passes(), "q = {q:?} passed against {what}: {c}");
+        }
+    }
+}
+
+/// The same scene renders the same image twice (the renderer keeps no state that leaks
+/// from one frame into the next), and a moved camera changes it.
+#[test]
+fn rendering_is_repeatable_and_follows_the_camera() {
+    let (scene, mut camera) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
+    let a = render(&scene, &camera);
+    let b = render(&scene, &camera);
+    assert_eq!(compare(&a, &b).max_channel_difference, 0);
+    camera.orbit(0.5, 0.0);
+    assert!(!compare(&render(&scene, &camera), &a).passes());
+}
