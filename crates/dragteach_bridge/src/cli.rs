@@ -74,6 +74,8 @@ enum Command {
     Sim(crate::sim::SimArgs),
     /// Measures every IK method and the controller tick; prints JSON.
     Bench(crate::bench::BenchArgs),
+    /// Renders the arm at a configuration into a PNG, off-screen; prints JSON.
+    Render(crate::render::RenderArgs),
 }
 
 /// Loads the robot named by `--robot`, or the paper's arm.
@@ -181,6 +183,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         }
         Command::Sim(args) => crate::sim::run(&robot, &args),
         Command::Bench(args) => crate::bench::run(&robot, &args),
+        Command::Render(args) => crate::render::run(&robot, &args),
     }
 }
 

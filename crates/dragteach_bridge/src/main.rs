@@ -5,6 +5,7 @@
 
 mod bench;
 mod cli;
+mod render;
 mod sim;
 
 use std::process::ExitCode;

@@ -49,5 +49,6 @@ pub use scene::{
     ArmPose, ArmStyle, ForceArrow, Ghost, GrabHandle, Grid, HandleState, JointPose, Scene,
 };
 
+pub use glam;
 pub use image;
 pub use wgpu;
