@@ -9,7 +9,9 @@
 //!   [`Camera::world_to_pixel`] serve picking ([`ray_sphere_hit`] tests the handle).
 //! - [`Renderer`] owns the pipelines and draws a scene, lit, with a depth buffer and 4×
 //!   MSAA where the adapter allows. It asks nothing beyond WebGL2 downlevel limits.
-//! - [`render_to_image`] and [`OffscreenRenderer`] render into an [`image::RgbaImage`].
+//! - [`render_to_image`] and [`OffscreenRenderer`] render into an [`image::RgbaImage`]
+//!   (native only: they block on the GPU). [`image_compare`] holds the golden-image
+//!   tolerance.
 //!
 //! # Examples
 //! ```no_run
@@ -30,6 +32,7 @@ mod error;
 pub mod image_compare;
 mod instance;
 mod mesh;
+#[cfg(not(target_family = "wasm"))]
 mod offscreen;
 pub mod palette;
 mod renderer;
@@ -39,6 +42,7 @@ pub mod shaders;
 
 pub use camera::{Camera, ray_sphere_hit};
 pub use error::RenderError;
+#[cfg(not(target_family = "wasm"))]
 pub use offscreen::{IMAGE_FORMAT, OffscreenRenderer, render_to_image};
 pub use renderer::{DEPTH_FORMAT, Renderer, best_sample_count};
 pub use robot_scene::{

@@ -13,12 +13,12 @@ pub const HOUSING_AT_LIMIT: Rgba = [0.85, 0.06, 0.03, 1.0];
 pub const BASE: Rgba = [0.12, 0.12, 0.13, 1.0];
 /// Tool flange colour.
 pub const TOOL: Rgba = [0.35, 0.36, 0.38, 1.0];
-/// Grab handle, idle.
-pub const HANDLE_IDLE: Rgba = [0.95, 0.62, 0.08, 1.0];
+/// Grab handle, idle (magenta: apart from the green-to-red force arrow that starts on it).
+pub const HANDLE_IDLE: Rgba = [0.75, 0.04, 0.4, 1.0];
 /// Grab handle under the pointer.
-pub const HANDLE_HOVER: Rgba = [1.0, 0.82, 0.25, 1.0];
+pub const HANDLE_HOVER: Rgba = [1.0, 0.25, 0.62, 1.0];
 /// Grab handle while dragged.
-pub const HANDLE_GRABBED: Rgba = [1.0, 0.95, 0.55, 1.0];
+pub const HANDLE_GRABBED: Rgba = [1.0, 0.55, 0.8, 1.0];
 /// Force arrow at zero force.
 pub const FORCE_LOW: Rgba = [0.1, 0.75, 0.2, 1.0];
 /// Force arrow at half the full scale.

@@ -164,6 +164,16 @@ pub struct Scene {
     pub background: Rgba,
 }
 
+impl Scene {
+    /// Distance along a world ray (origin, unit direction) to the grab handle, or `None`
+    /// when the ray misses it or there is no handle. With [`crate::Camera::pixel_to_ray`]
+    /// this tells whether the pointer is on the end effector.
+    pub fn handle_hit(&self, origin: Vec3, dir: Vec3) -> Option<f32> {
+        let handle = self.handle.as_ref()?;
+        crate::camera::ray_sphere_hit(origin, dir, handle.position_m, handle.radius_m)
+    }
+}
+
 impl Default for Scene {
     /// An empty scene with the ground grid and world axes.
     fn default() -> Self {
@@ -180,5 +190,24 @@ impl Default for Scene {
             axes_length_m: Some(0.15),
             background: palette::BACKGROUND_DISPLAY,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_ray_through_the_handle_hits_it_and_one_beside_it_misses() {
+        let mut scene = Scene::default();
+        assert_eq!(scene.handle_hit(Vec3::ZERO, Vec3::X), None);
+        scene.handle = Some(GrabHandle {
+            position_m: Vec3::new(1.0, 0.0, 0.5),
+            radius_m: 0.05,
+            state: HandleState::Idle,
+        });
+        let hit = scene.handle_hit(Vec3::new(0.0, 0.0, 0.5), Vec3::X);
+        assert!(hit.is_some_and(|t| (t - 0.95).abs() < 1e-6), "{hit:?}");
+        assert_eq!(scene.handle_hit(Vec3::new(0.0, 0.0, 0.6), Vec3::X), None);
     }
 }

@@ -210,6 +210,30 @@ fn a_different_pose_does_not_match_the_home_reference() {
     }
 }
 
+/// Picking agrees with the GPU: the pixel the camera maps the handle's centre to shows the
+/// handle's colour, and the ray back through that pixel hits the handle.
+#[test]
+fn the_handle_is_drawn_where_picking_finds_it() {
+    let (scene, camera) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
+    let handle = scene.handle.expect("a handle");
+    let image = render(&scene, &camera);
+    let (w, h) = (WIDTH as f32, HEIGHT as f32);
+    let px = camera
+        .world_to_pixel(handle.position_m, w, h)
+        .expect("the handle is in front of the camera");
+    let pixel = image.get_pixel(px.x as u32, px.y as u32).0;
+    let [r, g, b, _] = pixel.map(i32::from);
+    // Magenta: red and blue well above green (the grid, links and background are grey).
+    assert!(
+        r > g + 60 && b > g + 30,
+        "pixel {pixel:?} at {px} is not the handle"
+    );
+    let (origin, dir) = camera.pixel_to_ray(px.x, px.y, w, h);
+    assert!(scene.handle_hit(origin, dir).is_some());
+    let (origin, dir) = camera.pixel_to_ray(px.x + 20.0, px.y, w, h);
+    assert!(scene.handle_hit(origin, dir).is_none());
+}
+
 /// The same scene renders the same image twice (the renderer keeps no state that leaks
 /// from one frame into the next), and a moved camera changes it.
 #[test]
