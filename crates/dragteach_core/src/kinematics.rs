@@ -20,12 +20,8 @@ pub struct Chain {
     pub axes: [Vec3; MAX_JOINTS],
     /// Origin of each joint frame.
     pub origins: [Vec3; MAX_JOINTS],
-    /// Rotation of each joint frame.
-    pub rotations: [Matrix3<f64>; MAX_JOINTS],
     /// Tool point.
     pub tool_position: Vec3,
-    /// Tool frame rotation.
-    pub tool_rotation: Matrix3<f64>,
 }
 
 /// `Rot_x(alpha) · Rot_z(theta)`, the rotation part of eq. (1).
@@ -37,16 +33,10 @@ fn row_rotation(row: &DhRow, theta: f64) -> Matrix3<f64> {
 }
 
 impl Robot {
-    /// Walks the chain at `q`. Allocation-free.
-    pub fn chain(&self, q: &JointVector) -> Chain {
-        let mut chain = Chain {
-            dof: self.dof(),
-            axes: [Vec3::zeros(); MAX_JOINTS],
-            origins: [Vec3::zeros(); MAX_JOINTS],
-            rotations: [Matrix3::identity(); MAX_JOINTS],
-            tool_position: Vec3::zeros(),
-            tool_rotation: Matrix3::identity(),
-        };
+    /// Walks the chain, calling `visit(i, rotation, origin)` for each joint frame and once
+    /// more (with `i == dof`) for the tool frame.
+    #[inline]
+    fn walk(&self, q: &JointVector, mut visit: impl FnMut(usize, &Matrix3<f64>, &Vec3)) {
         let mut r = Matrix3::identity();
         let mut p = Vec3::zeros();
         for (i, row) in self.rows().iter().enumerate() {
@@ -54,16 +44,32 @@ impl Robot {
             p += r.column(0) * row.a;
             r *= row_rotation(row, q[i] + row.theta_offset);
             p += r.column(2) * row.d;
-            chain.axes[i] = r.column(2).into_owned();
-            chain.origins[i] = p;
-            chain.rotations[i] = r;
+            visit(i, &r, &p);
         }
-        let (tool, tool_theta) = self.tool_row();
+        let (tool, tool_rotation) = self.tool_row();
         p += r.column(0) * tool.a;
-        r *= row_rotation(tool, tool_theta);
+        r *= tool_rotation;
         p += r.column(2) * tool.d;
-        chain.tool_position = p;
-        chain.tool_rotation = r;
+        visit(self.dof(), &r, &p);
+    }
+
+    /// Walks the chain at `q`. Allocation-free.
+    pub fn chain(&self, q: &JointVector) -> Chain {
+        let mut chain = Chain {
+            dof: self.dof(),
+            axes: [Vec3::zeros(); MAX_JOINTS],
+            origins: [Vec3::zeros(); MAX_JOINTS],
+            tool_position: Vec3::zeros(),
+        };
+        let dof = self.dof();
+        self.walk(q, |i, r, p| {
+            if i < dof {
+                chain.axes[i] = r.column(2).into_owned();
+                chain.origins[i] = *p;
+            } else {
+                chain.tool_position = *p;
+            }
+        });
         chain
     }
 
@@ -79,7 +85,14 @@ impl Robot {
     /// assert!((p - nalgebra::Vector3::new(0.8, 0.0, 0.3)).norm() < 1e-12);
     /// ```
     pub fn fk(&self, q: &JointVector) -> Vec3 {
-        self.chain(q).tool_position
+        let mut tool = Vec3::zeros();
+        let dof = self.dof();
+        self.walk(q, |i, _, p| {
+            if i == dof {
+                tool = *p;
+            }
+        });
+        tool
     }
 
     /// The analytic position Jacobian: column i is `z_i × (p_tool − o_i)`.
@@ -89,18 +102,14 @@ impl Robot {
 
     /// The pose of every joint frame and of the tool, base first (for drawing the arm).
     pub fn frames(&self, q: &JointVector) -> Vec<Isometry3<f64>> {
-        let chain = self.chain(q);
-        let iso = |r: &Matrix3<f64>, p: &Vec3| {
+        let mut frames = Vec::with_capacity(self.dof() + 1);
+        self.walk(q, |_, r, p| {
             let rot = nalgebra::Rotation3::from_matrix_unchecked(*r);
-            Isometry3::from_parts(
+            frames.push(Isometry3::from_parts(
                 Translation3::from(*p),
                 UnitQuaternion::from_rotation_matrix(&rot),
-            )
-        };
-        let mut frames: Vec<Isometry3<f64>> = (0..chain.dof)
-            .map(|i| iso(&chain.rotations[i], &chain.origins[i]))
-            .collect();
-        frames.push(iso(&chain.tool_rotation, &chain.tool_position));
+            ));
+        });
         frames
     }
 }
@@ -128,6 +137,21 @@ pub fn jacobian_derivative(chain: &Chain, j: &Jacobian, k: usize) -> Jacobian {
             chain.axes[i].cross(&jk)
         };
         dj.set_column(i, &col);
+    }
+    dj
+}
+
+/// The derivative of the Jacobian along a joint-space direction v, `Σ_k v_k ∂J/∂q_k`:
+/// column i is `(Σ_{k≤i} v_k z_k) × J_i + z_i × (Σ_{k>i} v_k J_k)`. O(n) cross products.
+pub fn jacobian_directional_derivative(chain: &Chain, j: &Jacobian, v: &JointVector) -> Jacobian {
+    let mut dj = Jacobian::zeros();
+    let mut prefix = Vec3::zeros();
+    let mut suffix: Vec3 = j * v;
+    for i in 0..chain.dof {
+        let ji: Vec3 = j.column(i).into_owned();
+        prefix += chain.axes[i] * v[i];
+        suffix -= ji * v[i];
+        dj.set_column(i, &(prefix.cross(&ji) + chain.axes[i].cross(&suffix)));
     }
     dj
 }

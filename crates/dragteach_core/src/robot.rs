@@ -127,7 +127,8 @@ pub struct Robot {
     description: RobotDescription,
     rows: Vec<DhRow>,
     tool: DhRow,
-    tool_theta: f64,
+    /// `Rot_x(alpha) · Rot_z(theta)` of the fixed tool row, worked out at load.
+    tool_rotation: nalgebra::Matrix3<f64>,
     min: JointVector,
     max: JointVector,
     max_velocity: JointVector,
@@ -229,7 +230,11 @@ impl Robot {
         let mut robot = Self {
             rows,
             tool,
-            tool_theta: t.theta_rad,
+            tool_rotation: {
+                let (st, ct) = t.theta_rad.sin_cos();
+                let (sa, ca) = t.alpha_rad.sin_cos();
+                nalgebra::Matrix3::new(ct, -st, 0.0, st * ca, ct * ca, -sa, st * sa, ct * sa, ca)
+            },
             min,
             max,
             max_velocity,
@@ -340,8 +345,8 @@ impl Robot {
         &self.rows
     }
 
-    pub(crate) fn tool_row(&self) -> (&DhRow, f64) {
-        (&self.tool, self.tool_theta)
+    pub(crate) fn tool_row(&self) -> (&DhRow, &nalgebra::Matrix3<f64>) {
+        (&self.tool, &self.tool_rotation)
     }
 
     /// Builds a joint vector from a slice, checking length and finiteness (not limits).

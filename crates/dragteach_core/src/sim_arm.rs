@@ -53,7 +53,7 @@ impl SimArm {
 
     /// Advances by `dt_s` toward the command. A non-finite command is ignored.
     pub fn step(&mut self, q_command: &JointVector, dt_s: f64) -> &JointVector {
-        if !q_command.iter().all(|v| v.is_finite()) || !(dt_s > 0.0) {
+        if !q_command.iter().all(|v| v.is_finite()) || dt_s.is_nan() || dt_s <= 0.0 {
             return &self.q;
         }
         let k = if self.time_constant_s > 0.0 {

@@ -2,7 +2,7 @@
 //! planar three-link chain solved for a chosen angle ε of the last link; ε is the
 //! redundancy parameter and is sampled.
 
-use std::f64::consts::{PI, TAU};
+use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use crate::Vec3;
 use crate::objective;
@@ -134,4 +134,267 @@ pub fn sample_best(
         }
     }
     (best, evaluated)
+}
+
+/// The best coarse seed of one branch: its configuration and W.
+#[derive(Debug, Clone, Copy)]
+pub struct BranchSeed {
+    /// Joint angles (within limits).
+    pub q: JointVector,
+    /// W(q).
+    pub w: f64,
+    /// True when the seed sits at the vertex of a parabola through valid neighbours, so W is
+    /// close to the branch's minimum; false at the edge of a valid interval.
+    pub near_minimum: bool,
+}
+
+/// Most coarse samples per branch [`branch_seeds`] takes.
+pub const MAX_COARSE_SAMPLES: usize = 32;
+
+#[inline]
+fn wrap_into(angle: f64, min: f64) -> f64 {
+    // One or two turns at most here: cheaper than rem_euclid.
+    let mut a = angle;
+    while a < min {
+        a += TAU;
+    }
+    while a >= min + TAU {
+        a -= TAU;
+    }
+    a
+}
+
+/// atan2 to within 2e-5 rad: a polynomial for atan on [0, 1] (Abramowitz & Stegun 4.4.49,
+/// error below 1e-5) and octant reduction.
+/// Seeds need a good guess rather than the last digit, and this is several times cheaper than
+/// the library's; the refinement that follows is exact.
+#[inline]
+pub fn fast_atan2(y: f64, x: f64) -> f64 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    if hi == 0.0 {
+        return 0.0;
+    }
+    let a = lo / hi;
+    let s = a * a;
+    let mut r = a
+        * (0.999_866_0
+            + s * (-0.330_299_5 + s * (0.180_141_0 + s * (-0.085_133_0 + s * 0.020_835_1))));
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 { -r } else { r }
+}
+
+/// Vertex of the parabola through three points (x ascending or descending), when the values
+/// are finite and the parabola convex; kept within the outer two points.
+fn parabola_vertex(x: [f64; 3], w: [f64; 3]) -> Option<f64> {
+    if !(w[0].is_finite() && w[2].is_finite()) {
+        return None;
+    }
+    let (d0, d2) = (x[0] - x[1], x[2] - x[1]);
+    let (f0, f2) = (w[0] - w[1], w[2] - w[1]);
+    // w − w1 = a t² + b t with t = x − x1.
+    let den = d0 * d2 * (d0 - d2);
+    if den == 0.0 {
+        return None;
+    }
+    let a = (f0 * d2 - f2 * d0) / den;
+    let b = (f2 * d0 * d0 - f0 * d2 * d2) / den;
+    if a.is_nan() || a <= 0.0 {
+        return None;
+    }
+    let (lo, hi) = if x[0] < x[2] {
+        (x[0], x[2])
+    } else {
+        (x[2], x[0])
+    };
+    Some((x[1] - 0.5 * b / a).clamp(lo, hi))
+}
+
+/// One branch's planar problem, set up once per target.
+struct PlanarBranch<'a> {
+    robot: &'a Robot,
+    s: &'a PlanarStructure,
+    q1: f64,
+    x2: f64,
+    y2: f64,
+}
+
+impl PlanarBranch<'_> {
+    /// Both elbows at one ε (given with its sine and cosine), with approximate angles; each
+    /// within limits with its W.
+    #[inline]
+    fn eval(&self, eps: f64, se: f64, ce: f64) -> [Option<(JointVector, f64)>; 2] {
+        let s = self.s;
+        let (min, max) = (self.robot.min(), self.robot.max());
+        let x1 = self.x2 - s.l4 * ce;
+        let y1 = self.y2 - s.l4 * se;
+        let s2 = x1 * x1 + y1 * y1;
+        let c3 = (s2 - s.l2 * s.l2 - s.l3 * s.l3) / (2.0 * s.l2 * s.l3);
+        if !(-1.0..=1.0).contains(&c3) {
+            return [None, None];
+        }
+        let s3 = (1.0 - c3 * c3).max(0.0).sqrt();
+        let t3 = fast_atan2(s3, c3);
+        let phi1 = fast_atan2(y1, x1);
+        let beta = fast_atan2(s.l3 * s3, s.l2 + s.l3 * c3);
+        let mut out = [None, None];
+        for (e, sign) in [(0usize, 1.0), (1, -1.0)] {
+            let theta3 = sign * t3;
+            let theta2 = phi1 - sign * beta;
+            let mut q = JointVector::zeros();
+            q[0] = self.q1;
+            q[1] = wrap_into(theta2 - s.offsets[1], min[1]);
+            q[2] = wrap_into(theta3 - s.offsets[2], min[2]);
+            q[3] = wrap_into(eps - theta2 - theta3 - s.offsets[3], min[3]);
+            if q[1] <= max[1] && q[2] <= max[2] && q[3] <= max[3] {
+                out[e] = Some((q, objective::w(self.robot, &q)));
+            }
+        }
+        out
+    }
+}
+
+/// Seeds for the iterative solvers: on each of the four branches, `samples` values of ε
+/// spread over the range where the wrist point is within the planar chain's reach (found in
+/// closed form), the best within limits by W, then moved to the vertex of the parabola
+/// through it and its neighbours. Trigonometry is shared between the two elbows, the ε
+/// samples are stepped by rotation, and the angles are approximate (see [`fast_atan2`]).
+pub fn branch_seeds(
+    robot: &Robot,
+    s: &PlanarStructure,
+    target: &Vec3,
+    samples: usize,
+    base_angle_on_axis: f64,
+) -> [Option<BranchSeed>; 4] {
+    let samples = samples.clamp(3, MAX_COARSE_SAMPLES);
+    let rho = target.x.hypot(target.y);
+    let azimuth = if rho < 1e-12 {
+        base_angle_on_axis
+    } else {
+        target.y.atan2(target.x)
+    };
+    let y2 = s.plane_sign * (target.z - s.l1);
+    let r_out = s.l2 + s.l3;
+    // cos(π (k + ½) / samples), stepped by rotation: shared by both base branches.
+    let mut chebyshev = [0.0; MAX_COARSE_SAMPLES];
+    let (sd, cd) = (PI / samples as f64).sin_cos();
+    let (mut sk, mut ck) = (0.5 * PI / samples as f64).sin_cos();
+    for node in chebyshev.iter_mut().take(samples) {
+        *node = ck;
+        (sk, ck) = (sk * cd + ck * sd, ck * cd - sk * sd);
+    }
+    let mut out = [None; 4];
+    for (b, x2, theta1) in [(0usize, rho, azimuth), (1, -rho, azimuth + PI)] {
+        let q1 = wrap_into(theta1 - s.offsets[0], robot.min()[0]);
+        if q1 > robot.max()[0] {
+            continue;
+        }
+        let branch = PlanarBranch {
+            robot,
+            s,
+            q1,
+            x2,
+            y2,
+        };
+        // |P'' − l4 e(ε)|² = D² + l4² − 2 D l4 cos(ε − φ) must not exceed (l2 + l3)².
+        let d = x2.hypot(y2);
+        let (center, half) = if d * s.l4 < 1e-12 {
+            (0.0, PI)
+        } else {
+            let c_out = (d * d + s.l4 * s.l4 - r_out * r_out) / (2.0 * d * s.l4);
+            if c_out > 1.0 {
+                continue;
+            }
+            (y2.atan2(x2), c_out.max(-1.0).acos())
+        };
+        let full = half >= PI - 1e-9;
+        // Around the whole circle: even spacing. On an interval: Chebyshev spacing, dense
+        // toward the ends, where the arm is nearly stretched and W is often lowest.
+        let eps_at = |k: usize| {
+            if full {
+                center - PI + TAU * (k as f64 + 0.5) / samples as f64
+            } else {
+                center - half * chebyshev[k]
+            }
+        };
+        let mut eps_k = [0.0; MAX_COARSE_SAMPLES];
+        let mut w_elbow = [[f64::INFINITY; MAX_COARSE_SAMPLES]; 2];
+        let mut best: [Option<(usize, JointVector, f64)>; 2] = [None, None];
+        for k in 0..samples {
+            let eps = eps_at(k);
+            eps_k[k] = eps;
+            let (se, ce) = eps.sin_cos();
+            for (e, found) in branch.eval(eps, se, ce).into_iter().enumerate() {
+                if let Some((q, w)) = found {
+                    w_elbow[e][k] = w;
+                    if best[e].is_none_or(|(_, _, bw)| w < bw) {
+                        best[e] = Some((k, q, w));
+                    }
+                }
+            }
+        }
+        for e in 0..2 {
+            let Some((k, q, w)) = best[e] else { continue };
+            let mut seed = BranchSeed {
+                q,
+                w,
+                near_minimum: false,
+            };
+            let at = |eps: f64| {
+                let (sv, cv) = eps.sin_cos();
+                branch.eval(eps, sv, cv)[e]
+            };
+            // Parabola through the neighbours, when both are valid and it is convex; then once
+            // more on a finer grid around its vertex.
+            if k > 0 && k + 1 < samples {
+                let xs = [eps_k[k - 1], eps_k[k], eps_k[k + 1]];
+                let ws = [w_elbow[e][k - 1], w, w_elbow[e][k + 1]];
+                if let Some(mut eps) = parabola_vertex(xs, ws) {
+                    let fine = 0.25 * (xs[2] - xs[0]).abs() / 2.0;
+                    if let (Some(c), Some(m), Some(p)) = (at(eps), at(eps - fine), at(eps + fine))
+                        && let Some(v) =
+                            parabola_vertex([eps - fine, eps, eps + fine], [m.1, c.1, p.1])
+                    {
+                        eps = v;
+                    }
+                    if let Some((qv, wv)) = at(eps)
+                        && wv < w
+                    {
+                        seed = BranchSeed {
+                            q: qv,
+                            w: wv,
+                            near_minimum: true,
+                        };
+                    }
+                }
+            }
+            out[2 * b + e] = Some(seed);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_atan2_is_within_2e_5_rad() {
+        let mut worst: f64 = 0.0;
+        for i in 0..2000 {
+            let a = -PI + TAU * i as f64 / 2000.0;
+            for r in [1e-3, 1.0, 250.0] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                let d = (fast_atan2(y, x) - y.atan2(x) + PI).rem_euclid(TAU) - PI;
+                worst = worst.max(d.abs());
+            }
+        }
+        assert!(worst < 2e-5, "worst error {worst}");
+        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
+    }
 }

@@ -4,7 +4,7 @@
 use nalgebra::{Matrix3, SMatrix};
 
 use crate::Vec3;
-use crate::kinematics::{Chain, Jacobian, jacobian_derivative};
+use crate::kinematics::{Chain, Jacobian, jacobian_derivative, jacobian_directional_derivative};
 use crate::robot::{JointVector, MAX_JOINTS};
 
 /// Pseudo-inverse of a padded Jacobian.
@@ -143,4 +143,74 @@ pub fn project_null(
         out[i] = 0.0;
     }
     out
+}
+
+/// The null-space constraint of a 4-joint arm without its full gradient row: enough to take
+/// augmented steps, which need `J_N` only along two directions ([`NullSpaceProbe::jn_dot`]).
+#[derive(Debug, Clone, Copy)]
+pub struct NullSpaceProbe {
+    /// Unit null vector of J.
+    pub n: JointVector,
+    /// `g = nᵀ ∇W`.
+    pub g: f64,
+    cols: [Vec3; 4],
+    nt: [f64; 4],
+    norm: f64,
+    raw_g: f64,
+}
+
+impl NullSpaceProbe {
+    /// Sets up the probe; `None` at a kinematic singularity or for another joint count.
+    pub fn new(chain: &Chain, j: &Jacobian, grad: &JointVector) -> Option<Self> {
+        if chain.dof != 4 {
+            return None;
+        }
+        let cols = columns4(j);
+        let nt = cofactor_null_vector(&cols);
+        let norm = nt.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if norm < MIN_COFACTOR_NORM {
+            return None;
+        }
+        let raw_g: f64 = (0..4).map(|i| nt[i] * grad[i]).sum();
+        let mut n = JointVector::zeros();
+        for i in 0..4 {
+            n[i] = nt[i] / norm;
+        }
+        Some(Self {
+            n,
+            g: raw_g / norm,
+            cols,
+            nt,
+            norm,
+            raw_g,
+        })
+    }
+
+    /// `J_N · v`, the derivative of g along v.
+    pub fn jn_dot(
+        &self,
+        chain: &Chain,
+        j: &Jacobian,
+        grad: &JointVector,
+        hess_diag: &JointVector,
+        v: &JointVector,
+    ) -> f64 {
+        let dj = jacobian_directional_derivative(chain, j, v);
+        let dc = columns4(&dj);
+        let c = &self.cols;
+        let d = |a: usize, b: usize, e: usize| {
+            det3(&dc[a], &c[b], &c[e]) + det3(&c[a], &dc[b], &c[e]) + det3(&c[a], &c[b], &dc[e])
+        };
+        let dnt = [d(1, 2, 3), -d(0, 2, 3), d(0, 1, 3), -d(0, 1, 2)];
+        let mut dnt_grad = 0.0;
+        let mut nt_dnt = 0.0;
+        let mut hess_term = 0.0;
+        for i in 0..4 {
+            dnt_grad += dnt[i] * grad[i];
+            nt_dnt += self.nt[i] * dnt[i];
+            hess_term += self.nt[i] * hess_diag[i] * v[i];
+        }
+        (dnt_grad + hess_term) / self.norm
+            - self.raw_g * nt_dnt / (self.norm * self.norm * self.norm)
+    }
 }

@@ -17,8 +17,6 @@ pub mod geometric;
 pub mod linalg;
 pub mod step;
 
-use std::f64::consts::PI;
-
 use serde::Serialize;
 
 use crate::Vec3;
@@ -140,17 +138,22 @@ pub struct IkSolution {
 
 /// Coarse ε samples per branch used to seed the iterative methods.
 pub const SEED_SAMPLES_PER_BRANCH: usize = 12;
-/// A second branch is also refined when its best seed's W is within this factor of the best.
-pub const SECOND_BRANCH_FACTOR: f64 = 1.3;
+/// Another branch is also refined when its seed's W is below this factor times the W of the
+/// best solution so far (its seed sits near its minimum)...
+pub const SECOND_BRANCH_FACTOR: f64 = 1.001;
+/// ... or below this factor when its seed is at the edge of a valid interval, where its W
+/// says less about the branch's minimum.
+pub const EDGE_SEED_FACTOR: f64 = 1.05;
 
 /// Up to this many seeds per solve.
-const MAX_SEEDS: usize = 4 * SEED_SAMPLES_PER_BRANCH + 16;
+const MAX_SEEDS: usize = 16;
 
 /// A small fixed list of seeds, ordered by preference.
 struct Seeds {
     q: [JointVector; MAX_SEEDS],
     w: [f64; MAX_SEEDS],
     branch: [u8; MAX_SEEDS],
+    near_minimum: [bool; MAX_SEEDS],
     len: usize,
 }
 
@@ -160,14 +163,16 @@ impl Seeds {
             q: [JointVector::zeros(); MAX_SEEDS],
             w: [0.0; MAX_SEEDS],
             branch: [0; MAX_SEEDS],
+            near_minimum: [false; MAX_SEEDS],
             len: 0,
         }
     }
-    fn push(&mut self, q: JointVector, w: f64, branch: u8) {
+    fn push(&mut self, q: JointVector, w: f64, branch: u8, near_minimum: bool) {
         if self.len < MAX_SEEDS {
             self.q[self.len] = q;
             self.w[self.len] = w;
             self.branch[self.len] = branch;
+            self.near_minimum[self.len] = near_minimum;
             self.len += 1;
         }
     }
@@ -263,32 +268,22 @@ impl Robot {
     fn seeds(&self, target: &Vec3, options: &IkOptions) -> Seeds {
         let mut seeds = Seeds::new();
         if let Some(from) = options.from {
-            seeds.push(from, objective::w(self, &from), u8::MAX);
+            seeds.push(from, objective::w(self, &from), u8::MAX, false);
         }
         if let Some(s) = self.planar_structure() {
             let base = options.from.map_or(self.home()[0], |q| q[0]);
-            let step = 2.0 * PI / SEED_SAMPLES_PER_BRANCH as f64;
+            let mut branch_seeds =
+                geometric::branch_seeds(self, s, target, SEED_SAMPLES_PER_BRANCH, base);
+            // Best branch first.
+            branch_seeds.sort_by(|a, b| {
+                let wa = a.map_or(f64::INFINITY, |x| x.w);
+                let wb = b.map_or(f64::INFINITY, |x| x.w);
+                wa.total_cmp(&wb)
+            });
             let first = seeds.len;
-            for (b, &(branch, elbow)) in geometric::BRANCHES.iter().enumerate() {
-                for k in 0..SEED_SAMPLES_PER_BRANCH {
-                    let eps = -PI + (k as f64 + 0.5) * step;
-                    if let Some(q) =
-                        geometric::solve_planar(self, s, target, branch, elbow, eps, base)
-                    {
-                        if self.within_limits(&q) {
-                            seeds.push(q, objective::w(self, &q), b as u8);
-                        }
-                    }
-                }
-            }
-            // Best first (insertion sort on a few dozen entries).
-            for i in first + 1..seeds.len {
-                let mut k = i;
-                while k > first && seeds.w[k] < seeds.w[k - 1] {
-                    seeds.q.swap(k, k - 1);
-                    seeds.w.swap(k, k - 1);
-                    seeds.branch.swap(k, k - 1);
-                    k -= 1;
+            for (b, seed) in branch_seeds.iter().enumerate() {
+                if let Some(seed) = seed {
+                    seeds.push(seed.q, seed.w, b as u8, seed.near_minimum);
                 }
             }
             if seeds.len > first {
@@ -297,7 +292,7 @@ impl Robot {
         }
         for k in 0..GENERIC_SEEDS {
             let q = generic_seed(self, k);
-            seeds.push(q, objective::w(self, &q), u8::MAX - 1);
+            seeds.push(q, objective::w(self, &q), u8::MAX - 1, false);
         }
         seeds
     }
@@ -306,23 +301,19 @@ impl Robot {
         let seeds = self.seeds(target, options);
         let mut iterations = 0;
         let mut best: Option<(JointVector, f64, f64)> = None; // q, w, err
-        let mut best_seed_w = f64::INFINITY;
-        let mut refined_branches = 0u32;
         for s in 0..seeds.len {
             let from_given = seeds.branch[s] == u8::MAX;
             if let Some((_, bw, _)) = best {
-                if from_given {
-                    continue;
-                }
-                // For the methods that optimise W, look at the best seed of one more branch
-                // when it is nearly as good; otherwise the first converged seed is the answer.
-                let optimizes = method != IkMethod::Dls;
-                let branch_bit = 1u32 << (seeds.branch[s] as u32 % 32);
-                if !optimizes
-                    || refined_branches & branch_bit != 0
-                    || seeds.w[s] > best_seed_w * SECOND_BRANCH_FACTOR
-                    || seeds.w[s] > bw * SECOND_BRANCH_FACTOR
-                {
+                // The seeds of the planar branches sit near the minimum of W on their branch
+                // (parabolic vertex), so a branch whose seed is already clearly worse than the
+                // solution found cannot win: only near-ties are refined, and only by the
+                // methods that optimise W.
+                let factor = if seeds.near_minimum[s] {
+                    SECOND_BRANCH_FACTOR
+                } else {
+                    EDGE_SEED_FACTOR
+                };
+                if from_given || method == IkMethod::Dls || seeds.w[s] >= bw * factor {
                     continue;
                 }
             }
@@ -331,10 +322,6 @@ impl Robot {
             let err = (self.fk(&q) - target).norm();
             if err < options.tolerance_m && self.within_limits(&q) {
                 let w = objective::w(self, &q);
-                if !from_given {
-                    refined_branches |= 1u32 << (seeds.branch[s] as u32 % 32);
-                    best_seed_w = best_seed_w.min(seeds.w[s]);
-                }
                 if best.is_none_or(|(_, bw, _)| w < bw) {
                     best = Some((q, w, err));
                 }
@@ -396,11 +383,14 @@ impl Robot {
             q += st.dq;
             let moved = st.dq.amax();
             let done = match method {
-                IkMethod::Augmented => e.norm() < 1e-12 && moved < 1e-9,
+                IkMethod::Augmented => e.norm() < 1e-10 && moved < 1e-7,
                 IkMethod::Projection => e.norm() < 1e-10 && moved < 1e-6,
                 _ => e.norm() < 1e-10,
             };
-            if done || !moved.is_finite() {
+            // A seed that has not closed in on the target after a few Newton steps is in a
+            // bad region (a limit, a singularity, W concave): leave it to the other seeds.
+            let stalled = method == IkMethod::Augmented && iterations >= 8 && e.norm() > 1e-6;
+            if done || stalled || !moved.is_finite() {
                 break;
             }
         }

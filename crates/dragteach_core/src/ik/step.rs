@@ -7,7 +7,7 @@ use std::f64::consts::PI;
 use crate::Vec3;
 use crate::ik::IkMethod;
 use crate::ik::geometric::{planar_parameters, solve_planar};
-use crate::ik::linalg::{damped_pseudo_inverse, null_space_constraint, project_null};
+use crate::ik::linalg::{NullSpaceProbe, damped_pseudo_inverse, project_null};
 use crate::kinematics::{Chain, Jacobian, jacobian_of};
 use crate::objective;
 use crate::robot::{JointVector, Robot};
@@ -83,24 +83,27 @@ pub fn augmented(
         };
     };
     let (_, grad, hess) = objective::w_with_derivatives(robot, q);
-    if robot.dof() == 4 {
-        if let Some(c) = null_space_constraint(&lin.chain, &lin.j, &grad, &hess) {
-            let h = c.jn.dot(&c.n);
-            let weak = h < MIN_SELF_MOTION_CURVATURE;
-            let h_eff = if weak { MIN_SELF_MOTION_CURVATURE } else { h };
-            // The descent part has a trust region: at most λ radians along n per step.
-            let alpha_descent = (-lambda * c.g / h_eff).clamp(-lambda, lambda);
-            let alpha = alpha_descent - c.jn.dot(&dq_task) / h_eff;
-            let kind = if damped || weak {
-                StepKind::Damped
-            } else {
-                StepKind::Exact
-            };
-            return Step {
-                dq: dq_task + c.n * alpha,
-                kind,
-            };
-        }
+    if let Some(probe) = NullSpaceProbe::new(&lin.chain, &lin.j, &grad) {
+        let h = probe.jn_dot(&lin.chain, &lin.j, &grad, &hess, &probe.n);
+        let weak = h < MIN_SELF_MOTION_CURVATURE;
+        let h_eff = if weak { MIN_SELF_MOTION_CURVATURE } else { h };
+        // The descent part has a trust region: at most λ radians along n per step.
+        let alpha_descent = (-lambda * probe.g / h_eff).clamp(-lambda, lambda);
+        let coupling = if dq_task.amax() > 0.0 {
+            probe.jn_dot(&lin.chain, &lin.j, &grad, &hess, &dq_task)
+        } else {
+            0.0
+        };
+        let alpha = alpha_descent - coupling / h_eff;
+        let kind = if damped || weak {
+            StepKind::Damped
+        } else {
+            StepKind::Exact
+        };
+        return Step {
+            dq: dq_task + probe.n * alpha,
+            kind,
+        };
     }
     // No usable constraint row (3 joints, more than 4, or singular): gradient projection.
     let null = project_null(&lin.j, &pinv, &grad, robot.dof());
