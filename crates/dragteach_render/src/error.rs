@@ -32,6 +32,12 @@ pub enum RenderError {
         /// The device's largest texture side.
         max: u32,
     },
+    /// The off-screen renderer does not draw into this texture format.
+    #[error("off-screen images cannot be rendered in {format:?}")]
+    UnsupportedFormat {
+        /// The format asked for.
+        format: wgpu::TextureFormat,
+    },
     /// wgpu reported a validation or out-of-memory error while drawing.
     #[error("the GPU rejected the frame: {message}")]
     Gpu {

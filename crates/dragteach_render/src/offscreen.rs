@@ -10,8 +10,17 @@ use crate::error::RenderError;
 use crate::renderer::{Renderer, best_sample_count};
 use crate::scene::Scene;
 
-/// The format of off-screen images: 8-bit RGBA, the renderer encoding sRGB itself.
+/// The default format of off-screen images: 8-bit RGBA, the renderer encoding sRGB itself.
 pub const IMAGE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+
+/// The target formats [`OffscreenRenderer::with_format`] accepts: the 8-bit formats a
+/// browser canvas or a window surface may have. Images come back as RGBA either way.
+pub const SUPPORTED_FORMATS: [wgpu::TextureFormat; 4] = [
+    wgpu::TextureFormat::Rgba8Unorm,
+    wgpu::TextureFormat::Rgba8UnormSrgb,
+    wgpu::TextureFormat::Bgra8Unorm,
+    wgpu::TextureFormat::Bgra8UnormSrgb,
+];
 
 /// Rows of a texture-to-buffer copy must be a multiple of this many bytes.
 const ROW_ALIGNMENT: u32 = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
@@ -28,12 +37,22 @@ pub struct OffscreenRenderer {
 
 impl OffscreenRenderer {
     /// Finds an adapter (honouring wgpu's environment variables), opens a device with
-    /// WebGL2 downlevel limits and builds the renderer, with 4× MSAA where supported.
+    /// WebGL2 downlevel limits and builds the renderer, with 4× MSAA where supported,
+    /// drawing into [`IMAGE_FORMAT`] textures.
     pub fn new() -> Result<Self, RenderError> {
-        pollster::block_on(Self::new_async())
+        Self::with_format(IMAGE_FORMAT)
     }
 
-    async fn new_async() -> Result<Self, RenderError> {
+    /// As [`OffscreenRenderer::new`], drawing into textures of `format`, one of
+    /// [`SUPPORTED_FORMATS`] (to check that a canvas's format renders the same image).
+    pub fn with_format(format: wgpu::TextureFormat) -> Result<Self, RenderError> {
+        if !SUPPORTED_FORMATS.contains(&format) {
+            return Err(RenderError::UnsupportedFormat { format });
+        }
+        pollster::block_on(Self::new_async(format))
+    }
+
+    async fn new_async(format: wgpu::TextureFormat) -> Result<Self, RenderError> {
         let instance =
             wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = wgpu::util::initialize_adapter_from_env_or_default(&instance, None)
@@ -55,8 +74,8 @@ impl OffscreenRenderer {
                 adapter: adapter_info.name.clone(),
                 source,
             })?;
-        let sample_count = best_sample_count(&adapter, IMAGE_FORMAT);
-        let renderer = Renderer::new(&device, IMAGE_FORMAT, sample_count);
+        let sample_count = best_sample_count(&adapter, format);
+        let renderer = Renderer::new(&device, format, sample_count);
         Ok(Self {
             device,
             queue,
@@ -98,7 +117,7 @@ impl OffscreenRenderer {
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
-            format: IMAGE_FORMAT,
+            format: self.renderer.format(),
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
             view_formats: &[],
         });
@@ -111,7 +130,15 @@ impl OffscreenRenderer {
                 message: error.to_string(),
             });
         }
-        let pixels = pixels?;
+        let mut pixels = pixels?;
+        if matches!(
+            self.renderer.format(),
+            wgpu::TextureFormat::Bgra8Unorm | wgpu::TextureFormat::Bgra8UnormSrgb
+        ) {
+            for bgra in pixels.chunks_exact_mut(4) {
+                bgra.swap(0, 2);
+            }
+        }
         image::RgbaImage::from_raw(width, height, pixels).ok_or_else(|| RenderError::Readback {
             reason: "pixel count does not match the image size".to_owned(),
         })

@@ -234,6 +234,30 @@ fn the_handle_is_drawn_where_picking_finds_it() {
     assert!(scene.handle_hit(origin, dir).is_none());
 }
 
+/// A browser canvas is often sRGB or BGRA: the renderer encodes sRGB itself for linear
+/// targets and leaves it to sRGB ones, so every supported format gives the reference image.
+/// Linear formats match it exactly (which also proves the BGRA read-back swaps channels);
+/// sRGB formats resolve MSAA in linear light, which shifts silhouette edges only (seen on
+/// lavapipe: 0.35 % of pixels), inside the golden tolerance.
+#[test]
+fn every_canvas_format_renders_the_same_image() {
+    let (scene, camera) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
+    let reference = render(&scene, &camera);
+    for format in dragteach_render::SUPPORTED_FORMATS {
+        let mut r =
+            OffscreenRenderer::with_format(format).unwrap_or_else(|e| panic!("{format:?}: {e}"));
+        let image = r
+            .render(&scene, &camera, WIDTH, HEIGHT)
+            .unwrap_or_else(|e| panic!("{format:?}: {e}"));
+        let c = compare(&image, &reference);
+        assert!(c.passes(), "{format:?}: {c}");
+        if !format.is_srgb() {
+            assert_eq!(c.max_channel_difference, 0, "{format:?}: {c}");
+        }
+    }
+    assert!(OffscreenRenderer::with_format(wgpu::TextureFormat::Rgba16Float).is_err());
+}
+
 /// The same scene renders the same image twice (the renderer keeps no state that leaks
 /// from one frame into the next), and a moved camera changes it.
 #[test]
