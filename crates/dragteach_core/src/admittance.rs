@@ -7,8 +7,9 @@
 //! arm's measured position.
 //!
 //! # Units
-//! `Ka` is in m/(N·s): the steady end-effector speed per newton. The default 0.01 gives
-//! 0.1 m/s under a 10 N push. The paper states `Ka = 0.8`, `Kp = 1`, `Ki = 0`, `Kd = 1.5`
+//! `Ka` is in m/(N·s): the steady end-effector speed per newton past the deadband. The
+//! default 0.0125 with the default 2 N soft deadband gives (10 − 2) × 0.0125 = 0.1 m/s under
+//! a 10 N push. The paper states `Ka = 0.8`, `Kp = 1`, `Ki = 0`, `Kd = 1.5`
 //! without units; its [`Preset::Paper`] reads them as `Ka = 0.8 cm/(N·s)` (0.008 m/(N·s),
 //! the only reading under which a hand's push gives a hand-guiding speed, 0.08 m/s at 10 N),
 //! `Kp = 1 s⁻¹` on the position error, `Ki = 0 s⁻²` and `Kd = 1.5` (dimensionless, on the rate
@@ -76,7 +77,7 @@ impl Default for AdmittanceParams {
     fn default() -> Self {
         Self {
             period_s: 0.001,
-            admittance_m_per_n_s: 0.01,
+            admittance_m_per_n_s: 0.0125,
             kp_per_s: 20.0,
             ki_per_s2: 0.0,
             kd: 0.2,

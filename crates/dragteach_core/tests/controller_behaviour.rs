@@ -47,10 +47,8 @@ impl Rig {
 
 #[test]
 fn ten_newtons_give_about_a_tenth_of_a_metre_per_second() {
-    let mut rig = Rig::new(AdmittanceParams {
-        deadband_n: 0.0,
-        ..Default::default()
-    });
+    // With the defaults: Ka = 0.0125 m/(N·s) past the soft 2 N deadband.
+    let mut rig = Rig::new(AdmittanceParams::default());
     let path = rig.push([10.0, 0.0, 0.0], 600);
     let v = Rig::speed_over_last(&path, 200);
     assert!((v.x - 0.1).abs() < 0.01, "steady speed {v:?}");
@@ -70,8 +68,8 @@ fn the_deadband_is_soft_and_small_forces_do_nothing() {
     );
     let path = rig.push([0.0, 6.0, 0.0], 600);
     let v = Rig::speed_over_last(&path, 200);
-    // (6 − 2) N × 0.01 m/(N·s)
-    assert!((v.y - 0.04).abs() < 0.006, "{v:?}");
+    // (6 − 2) N × 0.0125 m/(N·s)
+    assert!((v.y - 0.05).abs() < 0.006, "{v:?}");
 }
 
 #[test]
