@@ -74,6 +74,8 @@ enum Command {
     Sim(crate::sim::SimArgs),
     /// Measures every IK method and the controller tick; prints JSON.
     Bench(crate::bench::BenchArgs),
+    /// Serves the web page and a WebSocket, reads the force sensor and drives the arm at 1 kHz.
+    Serve(crate::serve::ServeArgs),
     /// Renders the arm at a configuration into a PNG, off-screen; prints JSON.
     Render(crate::render::RenderArgs),
 }
@@ -183,6 +185,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         }
         Command::Sim(args) => crate::sim::run(&robot, &args),
         Command::Bench(args) => crate::bench::run(&robot, &args),
+        Command::Serve(args) => crate::serve::run(&robot, &args),
         Command::Render(args) => crate::render::run(&robot, &args),
     }
 }

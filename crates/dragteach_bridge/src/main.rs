@@ -3,10 +3,14 @@
 //! Subcommands for scripting the core (`fk`, `ik`, `sim`, `bench`); every one takes
 //! `--robot FILE` to load another robot description.
 
+mod arm;
 mod bench;
 mod cli;
 mod render;
+mod sensor;
+mod serve;
 mod sim;
+mod spec;
 
 use std::process::ExitCode;
 

@@ -232,6 +232,8 @@ pub struct State {
     pub position_m: [f64; 3],
     /// Admittance reference position, metres.
     pub reference_m: [f64; 3],
+    /// Commanded end-effector velocity, m/s.
+    pub velocity_m_per_s: [f64; 3],
     /// The force the admittance acts on (filtered, deadband, axis mask), newtons.
     pub force_n: [f64; 3],
     /// The force given to the controller (sensor + virtual), newtons, before filtering.

@@ -1,0 +1,451 @@
+//! Force sensors: the drivers behind [`ForceSensor`], the calibration in front of the
+//! controller (tare, bias and scale per axis, axis remapping) and the thread that reads a
+//! sensor and hands good samples to the control loop.
+//!
+//! A sensor at 9600 baud gives tens of samples a second while the loop ticks at 1 kHz: the
+//! loop holds the latest sample (the controller filters it and faults it when it is stale).
+//! A sensor that goes silent, sends garbage, partial frames, non-finite or out-of-range values
+//! is reported as faulted; it recovers after a few good frames in a row.
+
+pub mod ascii;
+pub mod modbus;
+pub mod sim;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+
+use crate::spec::{self, DeviceSpec};
+
+/// Why a frame was refused, or why none came.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum FrameError {
+    /// No complete frame within the read timeout (not a fault by itself).
+    #[error("no frame within the read timeout")]
+    Timeout,
+    /// Bytes that are not a frame of the configured format.
+    #[error("garbage frame: {reason}")]
+    Garbage {
+        /// What was wrong.
+        reason: String,
+    },
+    /// A frame cut short (too few fields, or bytes followed by silence).
+    #[error("partial frame: {reason}")]
+    Partial {
+        /// What was missing.
+        reason: String,
+    },
+    /// A field was NaN or infinite.
+    #[error("non-finite value {text:?} in field {field}")]
+    NotFinite {
+        /// The field's index.
+        field: usize,
+        /// Its text.
+        text: String,
+    },
+    /// The port failed.
+    #[error("I/O error: {message}")]
+    Io {
+        /// The OS's words.
+        message: String,
+    },
+}
+
+/// The kinds of sensor fault, as shown to the page.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SensorFault {
+    /// No good frame for longer than the silence timeout.
+    Silent,
+    /// Frames that are not of the configured format.
+    Garbage,
+    /// Frames cut short.
+    PartialFrame,
+    /// A value beyond the sensor's range.
+    OutOfRange,
+    /// A NaN or infinite value.
+    NotFinite,
+    /// The port failed.
+    Io,
+    /// Taring: averaging the zero.
+    Taring,
+}
+
+impl SensorFault {
+    /// The name used in the protocol.
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorFault::Silent => "silent",
+            SensorFault::Garbage => "garbage",
+            SensorFault::PartialFrame => "partial_frame",
+            SensorFault::OutOfRange => "out_of_range",
+            SensorFault::NotFinite => "not_finite",
+            SensorFault::Io => "io",
+            SensorFault::Taring => "taring",
+        }
+    }
+
+    fn of(error: &FrameError) -> Option<Self> {
+        match error {
+            FrameError::Timeout => None,
+            FrameError::Garbage { .. } => Some(SensorFault::Garbage),
+            FrameError::Partial { .. } => Some(SensorFault::PartialFrame),
+            FrameError::NotFinite { .. } => Some(SensorFault::NotFinite),
+            FrameError::Io { .. } => Some(SensorFault::Io),
+        }
+    }
+}
+
+/// A force sensor driver: yields raw frames, three values in the sensor's frame and units.
+pub trait ForceSensor: Send {
+    /// Waits up to `timeout` for the next frame.
+    fn read_frame(&mut self, timeout: Duration) -> Result<[f64; 3], FrameError>;
+}
+
+/// What the sensor thread tells the control loop. Plain data: the loop allocates nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SensorEvent {
+    /// A good, calibrated sample in the tool frame (newtons) taken at `t_s`.
+    Sample {
+        /// Force x, y, z.
+        force_n: [f64; 3],
+        /// When, seconds on the bridge's clock.
+        t_s: f64,
+    },
+    /// The sensor is faulted; the arm must hold until samples return.
+    Fault(SensorFault),
+    /// Counters, every quarter of a second.
+    Stats {
+        /// Good samples per second over the last second.
+        rate_hz: f64,
+        /// Good samples since start.
+        samples: u64,
+        /// Refused frames since start.
+        errors: u64,
+    },
+}
+
+/// Commands to the sensor thread.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SensorCommand {
+    /// Zero the sensor on its next samples.
+    Tare,
+}
+
+/// From raw sensor values to newtons in the tool frame: `tool[i] = sign[i]·(scale[src]·raw[src]
+/// − bias[src]) − tare[i]` with `src = map[i]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Calibration {
+    /// Newtons per raw unit, per sensor axis.
+    pub scale: [f64; 3],
+    /// Subtracted after scaling, newtons, per sensor axis.
+    pub bias_n: [f64; 3],
+    /// Tool axis `i` is sensor axis `map[i]`…
+    pub map: [usize; 3],
+    /// …times `sign[i]`.
+    pub sign: [f64; 3],
+    /// A sample with any tool-frame component beyond this is out of range, newtons.
+    pub range_n: f64,
+    /// The zero found by taring, newtons, tool frame.
+    pub tare_n: [f64; 3],
+}
+
+impl Default for Calibration {
+    fn default() -> Self {
+        Self {
+            scale: [1.0; 3],
+            bias_n: [0.0; 3],
+            map: [0, 1, 2],
+            sign: [1.0; 3],
+            range_n: 500.0,
+            tare_n: [0.0; 3],
+        }
+    }
+}
+
+impl Calibration {
+    /// Calibrated force before taring.
+    pub fn untared(&self, raw: &[f64; 3]) -> [f64; 3] {
+        let mut out = [0.0; 3];
+        for (i, o) in out.iter_mut().enumerate() {
+            let s = self.map[i];
+            *o = self.sign[i] * (self.scale[s] * raw[s] - self.bias_n[s]);
+        }
+        out
+    }
+
+    /// Calibrated, tared force; `None` when out of range.
+    pub fn apply(&self, raw: &[f64; 3]) -> Option<[f64; 3]> {
+        let f = self.untared(raw);
+        if !f.iter().all(|v| v.abs() <= self.range_n) {
+            return None;
+        }
+        Some([
+            f[0] - self.tare_n[0],
+            f[1] - self.tare_n[1],
+            f[2] - self.tare_n[2],
+        ])
+    }
+}
+
+/// How the sensor thread judges the stream.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Supervision {
+    /// No good frame for this long is the `silent` fault.
+    pub silence: Duration,
+    /// Good frames in a row needed to clear a fault.
+    pub recover_frames: u32,
+    /// Frames averaged for a tare.
+    pub tare_frames: u32,
+    /// Tare at start.
+    pub tare_at_start: bool,
+}
+
+impl Default for Supervision {
+    fn default() -> Self {
+        Self {
+            silence: Duration::from_millis(250),
+            recover_frames: 3,
+            tare_frames: 10,
+            tare_at_start: true,
+        }
+    }
+}
+
+/// A sensor opened from a spec, with its calibration, ready to run.
+pub struct OpenedSensor {
+    /// The driver.
+    pub driver: Box<dyn ForceSensor>,
+    /// Calibration.
+    pub calibration: Calibration,
+    /// Supervision.
+    pub supervision: Supervision,
+}
+
+/// Opens the sensor a spec names.
+pub fn open(spec: &DeviceSpec) -> Result<OpenedSensor> {
+    let driver: Box<dyn ForceSensor> = match spec.kind.as_str() {
+        "sim" => Box::new(sim::SimSensor::from_spec(spec)?),
+        "ascii" => Box::new(ascii::AsciiSensor::open(spec)?),
+        "modbus" => Box::new(modbus::ModbusSensor::open(spec)?),
+        other => bail!("unknown sensor kind {other:?} (sim, ascii:PATH, modbus:PATH)"),
+    };
+    let mut calibration = Calibration::default();
+    if let Some(v) = spec.get("scale") {
+        calibration.scale = spec::parse_one_or_three(v).context("sensor scale")?;
+    }
+    if let Some(v) = spec.get("bias") {
+        calibration.bias_n = spec::parse_one_or_three(v).context("sensor bias")?;
+    }
+    if let Some(v) = spec.get("map") {
+        (calibration.map, calibration.sign) = spec::parse_axis_map(v).context("sensor map")?;
+    }
+    if let Some(v) = spec.get_f64("range")? {
+        if v <= 0.0 {
+            bail!("sensor range must be positive, got {v}");
+        }
+        calibration.range_n = v;
+    }
+    let mut supervision = Supervision::default();
+    if let Some(v) = spec.get_f64("silence_ms")? {
+        if !(v > 0.0 && v < 60_000.0) {
+            bail!("sensor silence_ms must be in (0, 60000), got {v}");
+        }
+        supervision.silence = Duration::from_secs_f64(v / 1000.0);
+    }
+    if let Some(v) = spec.get_f64("recover")? {
+        supervision.recover_frames = (v.clamp(1.0, 1000.0)) as u32;
+    }
+    if let Some(v) = spec.get("tare") {
+        supervision.tare_at_start = spec::parse_bool(v).context("sensor tare")?;
+    }
+    spec.check_all_used()?;
+    Ok(OpenedSensor {
+        driver,
+        calibration,
+        supervision,
+    })
+}
+
+/// Runs the sensor until `stop`: reads frames, calibrates and supervises them, and sends
+/// events to the control loop (never blocking on it: when its queue is full an event is
+/// dropped, and the next sample supersedes it).
+pub fn run(
+    mut sensor: OpenedSensor,
+    clock_start: Instant,
+    events: SyncSender<SensorEvent>,
+    commands: Receiver<SensorCommand>,
+    stop: Arc<AtomicBool>,
+) {
+    let sup = sensor.supervision.clone();
+    let mut state = Supervisor::new(&sup);
+    let mut last_stats = Instant::now();
+    let mut last_activity = Instant::now();
+    let mut window: std::collections::VecDeque<Instant> = std::collections::VecDeque::new();
+    let send = |e: SensorEvent| {
+        // A full queue means the loop has not drained it yet: the newest sample wins later.
+        let _ = events.try_send(e);
+    };
+    if sup.tare_at_start {
+        state.start_tare();
+        send(SensorEvent::Fault(SensorFault::Taring));
+    }
+    while !stop.load(Ordering::Relaxed) {
+        match commands.try_recv() {
+            Ok(SensorCommand::Tare) => {
+                state.start_tare();
+                send(SensorEvent::Fault(SensorFault::Taring));
+            }
+            Err(TryRecvError::Empty) | Err(TryRecvError::Disconnected) => {}
+        }
+        let result = sensor.driver.read_frame(Duration::from_millis(20));
+        let now = Instant::now();
+        let t_s = now.duration_since(clock_start).as_secs_f64();
+        if result != Err(FrameError::Timeout) {
+            last_activity = now;
+        }
+        match result {
+            Ok(raw) => {
+                if let Some(event) = state.good_frame(&raw, &mut sensor.calibration, t_s) {
+                    if matches!(event, SensorEvent::Sample { .. }) {
+                        window.push_back(now);
+                    }
+                    send(event);
+                }
+            }
+            Err(e) => {
+                if let Some(fault) = SensorFault::of(&e) {
+                    state.errors += 1;
+                    if state.fault(fault) {
+                        eprintln!("dragteach: sensor fault: {e}");
+                        send(SensorEvent::Fault(fault));
+                    }
+                    if fault == SensorFault::Io {
+                        // A failed port: do not spin on it.
+                        std::thread::sleep(Duration::from_millis(100));
+                    }
+                }
+            }
+        }
+        // Silent: no frame at all, good or bad (a stream of garbage is garbage, not silence).
+        if now.duration_since(last_activity) > sup.silence && state.fault(SensorFault::Silent) {
+            eprintln!("dragteach: sensor fault: silent");
+            send(SensorEvent::Fault(SensorFault::Silent));
+        }
+        while window
+            .front()
+            .is_some_and(|t| now.duration_since(*t) > Duration::from_secs(1))
+        {
+            window.pop_front();
+        }
+        if now.duration_since(last_stats) >= Duration::from_millis(250) {
+            last_stats = now;
+            send(SensorEvent::Stats {
+                rate_hz: window.len() as f64,
+                samples: state.samples,
+                errors: state.errors,
+            });
+        }
+    }
+}
+
+/// The fault and tare bookkeeping of the sensor thread.
+struct Supervisor {
+    fault: Option<SensorFault>,
+    good_in_row: u32,
+    recover_frames: u32,
+    tare_frames: u32,
+    tare_sum: [f64; 3],
+    tare_count: u32,
+    taring: bool,
+    samples: u64,
+    errors: u64,
+}
+
+impl Supervisor {
+    fn new(sup: &Supervision) -> Self {
+        Self {
+            fault: None,
+            good_in_row: 0,
+            recover_frames: sup.recover_frames,
+            tare_frames: sup.tare_frames.max(1),
+            tare_sum: [0.0; 3],
+            tare_count: 0,
+            taring: false,
+            samples: 0,
+            errors: 0,
+        }
+    }
+
+    fn start_tare(&mut self) {
+        self.taring = true;
+        self.tare_sum = [0.0; 3];
+        self.tare_count = 0;
+        self.fault = Some(SensorFault::Taring);
+    }
+
+    /// Records a fault; true when it is news (a different fault than the current one).
+    fn fault(&mut self, fault: SensorFault) -> bool {
+        self.good_in_row = 0;
+        if self.taring {
+            // While taring the page is told "taring", unless the sensor falls silent; a bad
+            // frame spoils the average, so the tare starts over.
+            if fault != SensorFault::Silent {
+                self.tare_sum = [0.0; 3];
+                self.tare_count = 0;
+                return false;
+            }
+        }
+        if self.fault == Some(fault) {
+            return false;
+        }
+        self.fault = Some(fault);
+        true
+    }
+
+    fn good_frame(
+        &mut self,
+        raw: &[f64; 3],
+        calibration: &mut Calibration,
+        t_s: f64,
+    ) -> Option<SensorEvent> {
+        let Some(force_n) = calibration.apply(raw) else {
+            self.errors += 1;
+            return self
+                .fault(SensorFault::OutOfRange)
+                .then_some(SensorEvent::Fault(SensorFault::OutOfRange));
+        };
+        if self.taring {
+            let f = calibration.untared(raw);
+            for (s, v) in self.tare_sum.iter_mut().zip(f) {
+                *s += v;
+            }
+            self.tare_count += 1;
+            if self.tare_count >= self.tare_frames {
+                let n = f64::from(self.tare_count);
+                calibration.tare_n = self.tare_sum.map(|s| s / n);
+                self.taring = false;
+                self.fault = None;
+                self.good_in_row = self.recover_frames;
+                eprintln!(
+                    "dragteach: sensor tared, zero = [{:.3}, {:.3}, {:.3}] N",
+                    calibration.tare_n[0], calibration.tare_n[1], calibration.tare_n[2]
+                );
+            }
+            return None;
+        }
+        self.good_in_row = self.good_in_row.saturating_add(1);
+        if self.fault.is_some() {
+            if self.good_in_row < self.recover_frames {
+                return None;
+            }
+            eprintln!("dragteach: sensor recovered");
+            self.fault = None;
+        }
+        self.samples += 1;
+        Some(SensorEvent::Sample { force_n, t_s })
+    }
+}

@@ -1,0 +1,53 @@
+//! The simulated sensor: a constant force (zero by default) at a fixed rate, so that the
+//! only force on the arm is the page's virtual force.
+//!
+//! Spec: `sim?rate=100&force=0,0,0`.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Result, bail};
+
+use super::{ForceSensor, FrameError};
+use crate::spec::{self, DeviceSpec};
+
+/// A sensor that reads a constant force.
+#[derive(Debug)]
+pub struct SimSensor {
+    period: Duration,
+    force_n: [f64; 3],
+    next: Instant,
+}
+
+impl SimSensor {
+    /// From `sim?rate=HZ&force=X,Y,Z`.
+    pub fn from_spec(spec: &DeviceSpec) -> Result<Self> {
+        let rate_hz = spec.get_f64("rate")?.unwrap_or(100.0);
+        if !(1.0..=1000.0).contains(&rate_hz) {
+            bail!("sim sensor rate {rate_hz} Hz must be in [1, 1000]");
+        }
+        let force_n = match spec.get("force") {
+            Some(v) => spec::parse_one_or_three(v)?,
+            None => [0.0; 3],
+        };
+        Ok(Self {
+            period: Duration::from_secs_f64(1.0 / rate_hz),
+            force_n,
+            next: Instant::now(),
+        })
+    }
+}
+
+impl ForceSensor for SimSensor {
+    fn read_frame(&mut self, timeout: Duration) -> Result<[f64; 3], FrameError> {
+        let now = Instant::now();
+        if self.next > now + timeout {
+            std::thread::sleep(timeout);
+            return Err(FrameError::Timeout);
+        }
+        if self.next > now {
+            std::thread::sleep(self.next - now);
+        }
+        self.next = (self.next + self.period).max(Instant::now());
+        Ok(self.force_n)
+    }
+}

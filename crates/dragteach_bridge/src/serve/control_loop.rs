@@ -1,0 +1,395 @@
+//! The 1 kHz control thread.
+//!
+//! Each tick: drain the commands and sensor events (bounded channels, `try_recv`), read the
+//! arm's actual joints, give the controller the held force sample (plus the virtual force
+//! while its deadman holds), tick it, write the target to the arm, and every few ticks hand
+//! a copy of the state out (`try_send`: a full queue drops the copy, the loop never waits).
+//! Nothing here allocates, locks or does blocking I/O once the loop runs.
+//!
+//! The loop sleeps until shortly before its deadline (`spin`), then yields until it; a tick
+//! more than a period late skips the deadlines it missed instead of bursting to catch up.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender};
+use std::time::{Duration, Instant};
+
+use dragteach_core::{AdmittanceParams, ControlMode, Controller, JointVector, MAX_JOINTS};
+use dragteach_protocol::{LoopStats, Mode, StateFaults};
+
+use super::stats::LoopTimer;
+use crate::arm::ArmDriver;
+use crate::sensor::{SensorEvent, SensorFault};
+
+/// Commands from the async side to the loop. Plain data, no heap.
+#[derive(Debug, Clone)]
+pub enum LoopCommand {
+    /// The controlling client's virtual force, stamped on arrival.
+    VirtualForce {
+        /// Force, N.
+        force_n: [f64; 3],
+        /// Arrival, seconds on the bridge clock.
+        t_s: f64,
+    },
+    /// The controlling client left: drop its virtual force now.
+    ClearVirtual,
+    /// New parameters (already validated).
+    SetParams(AdmittanceParams),
+    /// Emergency stop (latched).
+    Estop,
+    /// Clear e-stop and faults.
+    Reset,
+    /// Replay target, or `None` to go back to guiding.
+    Track(Option<[f64; 3]>),
+}
+
+/// How the loop runs.
+#[derive(Debug, Clone)]
+pub struct LoopConfig {
+    /// Tick period.
+    pub period: Duration,
+    /// Sleep until this long before the deadline, then yield until it.
+    pub spin: Duration,
+    /// A state copy goes out every this many ticks.
+    pub publish_every: u32,
+    /// A virtual force older than this is dropped, seconds.
+    pub deadman_s: f64,
+}
+
+/// A copy of the loop's state. `Copy`: handing it out allocates nothing.
+#[derive(Debug, Clone, Copy)]
+pub struct Snapshot {
+    /// Bridge time, s.
+    pub t_s: f64,
+    /// Controller tick.
+    pub tick: u64,
+    /// Joints in use.
+    pub dof: usize,
+    /// Measured joints.
+    pub q_rad: [f64; MAX_JOINTS],
+    /// Commanded joints.
+    pub q_command_rad: [f64; MAX_JOINTS],
+    /// End-effector position.
+    pub position_m: [f64; 3],
+    /// Reference position.
+    pub reference_m: [f64; 3],
+    /// Commanded Cartesian velocity.
+    pub velocity_m_per_s: [f64; 3],
+    /// Force acted on.
+    pub force_n: [f64; 3],
+    /// Force given to the controller.
+    pub force_raw_n: [f64; 3],
+    /// Virtual force in effect.
+    pub virtual_force_n: [f64; 3],
+    /// W(q).
+    pub w: f64,
+    /// Mode.
+    pub mode: Mode,
+    /// Faults.
+    pub faults: StateFaults,
+    /// Sensor fault.
+    pub sensor_fault: Option<SensorFault>,
+    /// Sensor rate.
+    pub sensor_rate_hz: f64,
+    /// Sensor good samples.
+    pub sensor_samples: u64,
+    /// Sensor refused frames.
+    pub sensor_errors: u64,
+    /// Last good sensor sample.
+    pub sensor_force_n: [f64; 3],
+    /// Loop timing.
+    pub loop_stats: LoopStats,
+}
+
+/// What the loop reports when it ends.
+#[derive(Debug, Clone, Copy)]
+pub struct LoopSummary {
+    /// Timing since start.
+    pub stats: LoopStats,
+    /// Largest lateness of a tick start, µs.
+    pub max_lateness_us: f64,
+    /// Seconds run.
+    pub duration_s: f64,
+    /// The arm came to rest before it was disabled.
+    pub rested: bool,
+    /// The arm was disabled.
+    pub disabled: bool,
+}
+
+fn v3(v: &dragteach_core::Vec3) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+fn mode_of(mode: ControlMode) -> Mode {
+    match mode {
+        ControlMode::Guiding => Mode::Guiding,
+        ControlMode::Tracking => Mode::Tracking,
+        ControlMode::Holding => Mode::Holding,
+        ControlMode::EStopped => Mode::EStopped,
+    }
+}
+
+/// The loop's inputs and outputs.
+pub struct LoopIo {
+    /// Commands in.
+    pub commands: Receiver<LoopCommand>,
+    /// Sensor events in.
+    pub sensor: Receiver<SensorEvent>,
+    /// State copies out.
+    pub snapshots: SyncSender<Snapshot>,
+    /// Set to end the loop (it brings the arm to rest and disables it first).
+    pub stop: Arc<AtomicBool>,
+}
+
+/// Runs the loop until `io.stop`; then brings the arm to rest and disables it.
+pub fn run(
+    mut controller: Controller,
+    mut arm: Box<dyn ArmDriver>,
+    config: &LoopConfig,
+    clock_start: Instant,
+    io: &LoopIo,
+) -> LoopSummary {
+    let dof = controller.robot().dof();
+    let period_s = config.period.as_secs_f64();
+    let mut timer = LoopTimer::new();
+    if let Err(e) = arm.enable() {
+        eprintln!("dragteach: arm did not enable: {e}");
+    }
+    let mut q = arm.actual().unwrap_or(controller.robot().home());
+    controller.sync_to(&q);
+
+    let mut sample: Option<([f64; 3], f64)> = None;
+    let mut sensor_fault: Option<SensorFault> = None;
+    let (mut sensor_rate_hz, mut sensor_samples, mut sensor_errors) = (0.0, 0u64, 0u64);
+    let mut virtual_force = [0.0; 3];
+    let mut virtual_t_s = f64::NEG_INFINITY;
+    let mut watchdog = false;
+    let mut arm_fault = false;
+
+    let start = Instant::now();
+    let mut deadline = start + config.period;
+    let mut last_wake: Option<Instant> = None;
+    let mut ticks_in_window = 0u32;
+    let mut publish_count = 0u32;
+    let nan = JointVector::from_element(f64::NAN);
+
+    while !io.stop.load(Ordering::Relaxed) {
+        // Sleep, then yield to the deadline.
+        let now = Instant::now();
+        if deadline > now + config.spin {
+            std::thread::sleep(deadline - now - config.spin);
+        }
+        while Instant::now() < deadline {
+            std::thread::yield_now();
+        }
+        let wake = Instant::now();
+        let lateness_ns = wake.duration_since(deadline).as_nanos() as u64;
+        let jitter_ns = last_wake.map(|l| {
+            let p = wake.duration_since(l).as_nanos() as i128;
+            (p - config.period.as_nanos() as i128).unsigned_abs() as u64
+        });
+        let dt_s = last_wake.map_or(period_s, |l| {
+            wake.duration_since(l)
+                .as_secs_f64()
+                .clamp(0.0, 10.0 * period_s)
+        });
+        last_wake = Some(wake);
+        let t_s = wake.duration_since(clock_start).as_secs_f64();
+
+        // Inputs.
+        for _ in 0..64 {
+            let Ok(cmd) = io.commands.try_recv() else {
+                break;
+            };
+            match cmd {
+                LoopCommand::VirtualForce { force_n, t_s } => {
+                    virtual_force = force_n;
+                    virtual_t_s = t_s;
+                    watchdog = false;
+                }
+                LoopCommand::ClearVirtual => {
+                    if virtual_force != [0.0; 3] && t_s - virtual_t_s <= config.deadman_s {
+                        watchdog = true;
+                    }
+                    virtual_force = [0.0; 3];
+                    virtual_t_s = f64::NEG_INFINITY;
+                }
+                LoopCommand::SetParams(p) => {
+                    // Validated by the async side against a copy of this controller.
+                    // Cannot fail: checked by the async side against a copy of this
+                    // controller; a refusal would leave the old set in force.
+                    let _ = controller.set_params(p);
+                }
+                LoopCommand::Estop => {
+                    controller.estop();
+                    // The drives stop too; `reset` enables them again.
+                    let _ = arm.quick_stop();
+                }
+                LoopCommand::Reset => {
+                    controller.reset();
+                    watchdog = false;
+                    if (arm.status().faulted || !arm.status().enabled) && arm.enable().is_err() {
+                        arm_fault = true;
+                    }
+                }
+                LoopCommand::Track(target) => controller.set_tracking_target(target),
+            }
+        }
+        for _ in 0..64 {
+            let Ok(ev) = io.sensor.try_recv() else {
+                break;
+            };
+            match ev {
+                SensorEvent::Sample { force_n, t_s } => {
+                    sample = Some((force_n, t_s));
+                    sensor_fault = None;
+                }
+                SensorEvent::Fault(f) => sensor_fault = Some(f),
+                SensorEvent::Stats {
+                    rate_hz,
+                    samples,
+                    errors,
+                } => {
+                    sensor_rate_hz = rate_hz;
+                    sensor_samples = samples;
+                    sensor_errors = errors;
+                }
+            }
+        }
+
+        // The virtual force holds while its deadman does.
+        let virtual_fresh = t_s - virtual_t_s <= config.deadman_s;
+        if !virtual_fresh && virtual_force != [0.0; 3] {
+            watchdog = true;
+            virtual_force = [0.0; 3];
+        }
+        let vf = if virtual_fresh {
+            virtual_force
+        } else {
+            [0.0; 3]
+        };
+
+        // The arm.
+        let measured = match arm.actual() {
+            Ok(a) => {
+                q = a;
+                &q
+            }
+            Err(_) => {
+                arm_fault = true;
+                &nan
+            }
+        };
+
+        // The force. A faulted sensor is given to the controller as a non-finite sample: the
+        // controller drops it and holds until a good sample comes.
+        if sensor_fault.is_some() {
+            let _ = controller.set_force([f64::NAN; 3], t_s);
+        } else if let Some((f, ft)) = sample {
+            let _ = controller.set_force([f[0] + vf[0], f[1] + vf[1], f[2] + vf[2]], ft);
+        }
+
+        let out = *controller.tick(t_s, measured);
+        let status = arm.status();
+        if status.enabled {
+            match arm.cycle(&out.q_command, dt_s) {
+                Ok(()) => arm_fault = status.faulted,
+                Err(_) => arm_fault = true,
+            }
+        }
+
+        let cost_ns = wake.elapsed().as_nanos() as u64;
+        timer.record(jitter_ns, lateness_ns, cost_ns);
+        ticks_in_window += 1;
+        if ticks_in_window >= 1000 {
+            ticks_in_window = 0;
+            timer.roll();
+        }
+
+        publish_count += 1;
+        if publish_count >= config.publish_every {
+            publish_count = 0;
+            let mut q_rad = [0.0; MAX_JOINTS];
+            let mut q_command_rad = [0.0; MAX_JOINTS];
+            for i in 0..dof {
+                q_rad[i] = measured[i];
+                q_command_rad[i] = out.q_command[i];
+            }
+            let snap = Snapshot {
+                t_s,
+                tick: out.tick,
+                dof,
+                q_rad,
+                q_command_rad,
+                position_m: v3(&out.position_m),
+                reference_m: v3(&out.reference_m),
+                velocity_m_per_s: v3(&out.velocity_m_per_s),
+                force_n: v3(&out.force_n),
+                force_raw_n: v3(&out.force_raw_n),
+                virtual_force_n: vf,
+                w: out.w,
+                mode: if status.enabled || out.mode == ControlMode::EStopped {
+                    mode_of(out.mode)
+                } else {
+                    Mode::Disabled
+                },
+                faults: StateFaults {
+                    stale_force: out.faults.stale_force,
+                    non_finite_force: out.faults.non_finite_force,
+                    bad_joint_measurement: out.faults.bad_joint_measurement,
+                    sensor: sensor_fault.is_some(),
+                    watchdog,
+                    arm: arm_fault,
+                },
+                sensor_fault,
+                sensor_rate_hz,
+                sensor_samples,
+                sensor_errors,
+                sensor_force_n: sample.map_or([0.0; 3], |s| s.0),
+                loop_stats: timer.published(),
+            };
+            // A full queue: the reader is behind; this copy is dropped, the next one goes.
+            let _ = io.snapshots.try_send(snap);
+        }
+
+        // Next deadline; skip the ones already missed.
+        deadline += config.period;
+        let now = Instant::now();
+        if now > deadline + config.period {
+            let behind = now.duration_since(deadline).as_nanos() / config.period.as_nanos();
+            timer.missed_cycles += behind as u64;
+            deadline += config.period * behind as u32;
+        }
+    }
+
+    // Shutdown: stop the motion, let the arm settle on the held command, then disable it.
+    controller.estop();
+    let mut rested = false;
+    let mut still = 0;
+    let mut last = q;
+    for _ in 0..500 {
+        std::thread::sleep(config.period);
+        let t_s = clock_start.elapsed().as_secs_f64();
+        let Ok(a) = arm.actual() else { break };
+        let out = *controller.tick(t_s, &a);
+        if arm.status().enabled && arm.cycle(&out.q_command, period_s).is_err() {
+            break;
+        }
+        let moved = (0..dof).map(|i| (a[i] - last[i]).abs()).fold(0.0, f64::max);
+        last = a;
+        still = if moved < 1e-7 { still + 1 } else { 0 };
+        if still >= 20 {
+            rested = true;
+            break;
+        }
+    }
+    let _ = arm.quick_stop();
+    let disabled = arm.disable().is_ok() && !arm.status().enabled;
+    LoopSummary {
+        stats: timer.total(),
+        max_lateness_us: timer.max_lateness_ns as f64 / 1000.0,
+        duration_s: start.elapsed().as_secs_f64(),
+        rested,
+        disabled,
+    }
+}

@@ -1,0 +1,299 @@
+//! One WebSocket connection: `hello`, then `state` at the state rate, `control` on every
+//! change of controller, and an answer to each refused message.
+
+use std::sync::Arc;
+use std::sync::mpsc::TrySendError;
+
+use axum::extract::ws::{Message, WebSocket};
+use dragteach_protocol::{
+    ClientId, ClientMessage, ControlInfo, ErrorCode, Hello, PROTOCOL_VERSION, ProtocolError,
+    SensorStatus, ServerMessage, State,
+};
+
+use super::App;
+use super::control_loop::{LoopCommand, Snapshot};
+use crate::sensor::SensorCommand;
+
+fn error(code: ErrorCode, message: impl Into<String>, request: &str) -> ServerMessage {
+    ServerMessage::Error {
+        message: message.into(),
+        code,
+        request: Some(request.to_string()),
+    }
+}
+
+fn control_info(app: &App, id: ClientId, authorized: bool) -> ControlInfo {
+    let controller = *app.controller_id.borrow();
+    ControlInfo {
+        you_control: controller == Some(id),
+        can_control: authorized,
+        controller,
+    }
+}
+
+/// Takes control when nobody has it; true when `id` controls afterwards.
+fn take_control(app: &App, id: ClientId) -> bool {
+    app.controller_id.send_if_modified(|c| {
+        if c.is_none() {
+            *c = Some(id);
+            true
+        } else {
+            false
+        }
+    });
+    *app.controller_id.borrow() == Some(id)
+}
+
+/// Gives control up if `id` has it; true when it had.
+fn release_control(app: &App, id: ClientId) -> bool {
+    app.controller_id.send_if_modified(|c| {
+        if *c == Some(id) {
+            *c = None;
+            true
+        } else {
+            false
+        }
+    })
+}
+
+pub(crate) fn state_message(app: &App, s: &Snapshot) -> ServerMessage {
+    ServerMessage::State(Box::new(State {
+        t_s: s.t_s,
+        tick: s.tick,
+        q_rad: s.q_rad[..s.dof].to_vec(),
+        q_command_rad: s.q_command_rad[..s.dof].to_vec(),
+        position_m: s.position_m,
+        reference_m: s.reference_m,
+        velocity_m_per_s: s.velocity_m_per_s,
+        force_n: s.force_n,
+        force_raw_n: s.force_raw_n,
+        virtual_force_n: s.virtual_force_n,
+        w: s.w,
+        mode: s.mode,
+        faults: s.faults,
+        sensor: SensorStatus {
+            rate_hz: s.sensor_rate_hz,
+            samples: s.sensor_samples,
+            errors: s.sensor_errors,
+            fault: s.sensor_fault.map(|f| f.name().to_string()),
+            force_n: s.sensor_force_n,
+        },
+        loop_stats: s.loop_stats,
+        teach: app.teach.status(),
+        controller: *app.controller_id.borrow(),
+    }))
+}
+
+fn send_to_loop(app: &App, command: LoopCommand, request: &str) -> Option<ServerMessage> {
+    match app.commands.try_send(command) {
+        Ok(()) => None,
+        Err(TrySendError::Full(_)) => Some(error(
+            ErrorCode::Unavailable,
+            "the control loop's command queue is full; try again",
+            request,
+        )),
+        Err(TrySendError::Disconnected(_)) => Some(error(
+            ErrorCode::Unavailable,
+            "the control loop has stopped",
+            request,
+        )),
+    }
+}
+
+/// Carries out one parsed message; the answer to send, if any.
+fn handle(
+    app: &Arc<App>,
+    id: ClientId,
+    authorized: bool,
+    message: ClientMessage,
+) -> Option<ServerMessage> {
+    let request = message.type_name();
+    if let ClientMessage::Ping { id: ping } = message {
+        return Some(ServerMessage::Pong {
+            id: ping,
+            t_s: app.now_s(),
+        });
+    }
+    if !authorized {
+        return Some(error(
+            ErrorCode::Unauthorized,
+            "this connection has no valid token and may only observe",
+            request,
+        ));
+    }
+    let controller = *app.controller_id.borrow();
+    match &message {
+        ClientMessage::Estop {} => return send_to_loop(app, LoopCommand::Estop, request),
+        ClientMessage::RequestControl {} => {
+            return if take_control(app, id) {
+                None
+            } else {
+                Some(error(
+                    ErrorCode::NotController,
+                    format!(
+                        "client {} controls the arm",
+                        controller.map_or("?".to_string(), |c| c.to_string())
+                    ),
+                    request,
+                ))
+            };
+        }
+        ClientMessage::ReleaseControl {} => {
+            if release_control(app, id) {
+                let _ = send_to_loop(app, LoopCommand::ClearVirtual, request);
+            }
+            return None;
+        }
+        _ => {}
+    }
+    if controller != Some(id) {
+        return Some(error(
+            ErrorCode::NotController,
+            match controller {
+                Some(c) => format!("client {c} controls the arm; this one observes"),
+                None => "nobody controls the arm; send request_control first".to_string(),
+            },
+            request,
+        ));
+    }
+    match message {
+        ClientMessage::VirtualForce { force_n } => send_to_loop(
+            app,
+            LoopCommand::VirtualForce {
+                force_n,
+                t_s: app.now_s(),
+            },
+            request,
+        ),
+        ClientMessage::SetParams { params } => {
+            if params.period_s != app.period_s {
+                return Some(error(
+                    ErrorCode::RejectedParams,
+                    format!(
+                        "period_s is fixed by the bridge's loop at {} s",
+                        app.period_s
+                    ),
+                    request,
+                ));
+            }
+            let checked = match app.validator.lock() {
+                Ok(mut v) => v.set_params(params.clone()),
+                Err(_) => {
+                    return Some(error(ErrorCode::Unavailable, "validator poisoned", request));
+                }
+            };
+            match checked {
+                Err(e) => Some(error(ErrorCode::RejectedParams, e.to_string(), request)),
+                Ok(()) => send_to_loop(app, LoopCommand::SetParams(params), request),
+            }
+        }
+        ClientMessage::Reset {} => {
+            app.teach.stop(app);
+            send_to_loop(app, LoopCommand::Reset, request)
+        }
+        ClientMessage::Tare {} => match app.sensor_commands.try_send(SensorCommand::Tare) {
+            Ok(()) => None,
+            Err(_) => Some(error(
+                ErrorCode::Unavailable,
+                "the sensor is busy or stopped",
+                request,
+            )),
+        },
+        ClientMessage::Teach {
+            action,
+            speed,
+            repeat,
+        } => app
+            .teach
+            .command(app, action, speed.unwrap_or(1.0), repeat)
+            .err()
+            .map(|why| error(ErrorCode::Invalid, why, request)),
+        _ => None,
+    }
+}
+
+async fn send(socket: &mut WebSocket, message: &ServerMessage) -> bool {
+    socket
+        .send(Message::Text(message.to_json().into()))
+        .await
+        .is_ok()
+}
+
+/// Serves one connection until it closes.
+pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, authorized: bool) {
+    let mut control_rx = app.controller_id.subscribe();
+    let mut state_rx = app.state.clone();
+    if authorized {
+        take_control(&app, id);
+    }
+    control_rx.borrow_and_update();
+    let params = match app.validator.lock() {
+        Ok(v) => v.params().clone(),
+        Err(_) => return,
+    };
+    let hello = ServerMessage::Hello(Box::new(Hello {
+        protocol_version: PROTOCOL_VERSION,
+        server: format!("dragteach {}", env!("CARGO_PKG_VERSION")),
+        client_id: id,
+        robot: app.robot.description().clone(),
+        limits: app.limits.clone(),
+        params,
+        period_s: app.period_s,
+        state_rate_hz: app.state_rate_hz,
+        deadman_s: app.deadman_s,
+        sensor: app.sensor_name.clone(),
+        arm: app.arm_name.clone(),
+        control: control_info(&app, id, authorized),
+    }));
+    if send(&mut socket, &hello).await {
+        loop {
+            tokio::select! {
+                incoming = socket.recv() => {
+                    let reply = match incoming {
+                        None | Some(Err(_)) | Some(Ok(Message::Close(_))) => break,
+                        Some(Ok(Message::Text(text))) => match ClientMessage::parse(text.as_str()) {
+                            Ok(m) => handle(&app, id, authorized, m),
+                            Err(e) => Some(ServerMessage::from_error(&e)),
+                        },
+                        Some(Ok(Message::Binary(_))) => {
+                            Some(ServerMessage::from_error(&ProtocolError::Binary))
+                        }
+                        Some(Ok(_)) => None, // ping and pong frames
+                    };
+                    if let Some(reply) = reply
+                        && !send(&mut socket, &reply).await
+                    {
+                        break;
+                    }
+                }
+                changed = state_rx.changed() => {
+                    if changed.is_err() {
+                        break;
+                    }
+                    let snap = *state_rx.borrow_and_update();
+                    if let Some(s) = snap
+                        && !send(&mut socket, &state_message(&app, &s)).await
+                    {
+                        break;
+                    }
+                }
+                changed = control_rx.changed() => {
+                    if changed.is_err() {
+                        break;
+                    }
+                    control_rx.borrow_and_update();
+                    let info = ServerMessage::Control(control_info(&app, id, authorized));
+                    if !send(&mut socket, &info).await {
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    if release_control(&app, id) {
+        // The controller is gone mid-drag or not: its virtual force goes with it.
+        let _ = app.commands.try_send(LoopCommand::ClearVirtual);
+        app.teach.stop(&app);
+    }
+    eprintln!("dragteach: client {id} disconnected");
+}

@@ -1,0 +1,142 @@
+//! Teach: record the end-effector path from the state stream, replay it through the
+//! controller as a tracking target. Runs on the async side; the loop only sees targets.
+
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+
+use dragteach_protocol::{TeachAction, TeachState, TeachStatus};
+
+use super::App;
+use super::control_loop::LoopCommand;
+
+/// At most this many samples are kept (10 minutes at 200 Hz).
+const MAX_SAMPLES: usize = 120_000;
+
+#[derive(Debug)]
+struct Inner {
+    state: TeachState,
+    samples: Vec<(f64, [f64; 3])>,
+    replay: Option<tokio::task::JoinHandle<()>>,
+}
+
+/// The recorder and player.
+#[derive(Debug)]
+pub(crate) struct Teach {
+    inner: Mutex<Inner>,
+}
+
+impl Default for Teach {
+    fn default() -> Self {
+        Self {
+            inner: Mutex::new(Inner {
+                state: TeachState::Idle,
+                samples: Vec::new(),
+                replay: None,
+            }),
+        }
+    }
+}
+
+impl Teach {
+    fn lock(&self) -> MutexGuard<'_, Inner> {
+        // A panic while holding the lock leaves plain data; go on with it.
+        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// The status for `state` messages.
+    pub fn status(&self) -> TeachStatus {
+        let inner = self.lock();
+        TeachStatus {
+            state: inner.state,
+            samples: inner.samples.len(),
+            duration_s: match (inner.samples.first(), inner.samples.last()) {
+                (Some(a), Some(b)) => b.0 - a.0,
+                _ => 0.0,
+            },
+        }
+    }
+
+    /// Stops recording or replaying.
+    pub fn stop(&self, app: &App) {
+        let mut inner = self.lock();
+        if let Some(h) = inner.replay.take() {
+            h.abort();
+            let _ = app.commands.try_send(LoopCommand::Track(None));
+        }
+        inner.state = TeachState::Idle;
+    }
+
+    /// Carries out a teach command.
+    pub fn command(
+        &self,
+        app: &Arc<App>,
+        action: TeachAction,
+        speed: f64,
+        repeat: bool,
+    ) -> Result<(), String> {
+        match action {
+            TeachAction::Stop => {
+                self.stop(app);
+                Ok(())
+            }
+            TeachAction::Record => {
+                self.stop(app);
+                let mut inner = self.lock();
+                inner.samples.clear();
+                inner.state = TeachState::Recording;
+                Ok(())
+            }
+            TeachAction::Replay => {
+                self.stop(app);
+                let mut inner = self.lock();
+                if inner.samples.len() < 2 {
+                    return Err("nothing recorded to replay".to_string());
+                }
+                let path = inner.samples.clone();
+                inner.state = TeachState::Replaying;
+                inner.replay = Some(tokio::spawn(replay(app.clone(), path, speed, repeat)));
+                Ok(())
+            }
+            _ => Err(format!("teach action {action:?} is not supported")),
+        }
+    }
+}
+
+async fn replay(app: Arc<App>, path: Vec<(f64, [f64; 3])>, speed: f64, repeat: bool) {
+    let t0 = path.first().map_or(0.0, |p| p.0);
+    loop {
+        let start = tokio::time::Instant::now();
+        for (t, p) in &path {
+            let at = start + Duration::from_secs_f64(((t - t0) / speed).max(0.0));
+            tokio::time::sleep_until(at).await;
+            // A full queue drops this target; the next one supersedes it.
+            let _ = app.commands.try_send(LoopCommand::Track(Some(*p)));
+        }
+        if !repeat {
+            break;
+        }
+    }
+    // Let the arm settle on the last point, then hand back to guiding.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let _ = app.commands.try_send(LoopCommand::Track(None));
+    let mut inner = app.teach.lock();
+    inner.state = TeachState::Idle;
+    inner.replay = None;
+}
+
+/// Appends the measured end-effector position of every state while recording.
+pub(crate) async fn record_task(app: Arc<App>) {
+    let mut state = app.state.clone();
+    while state.changed().await.is_ok() {
+        let snap = *state.borrow_and_update();
+        let Some(s) = snap else { continue };
+        let mut inner = app.teach.lock();
+        if inner.state == TeachState::Recording {
+            if inner.samples.len() >= MAX_SAMPLES {
+                inner.state = TeachState::Idle;
+            } else {
+                inner.samples.push((s.t_s, s.position_m));
+            }
+        }
+    }
+}

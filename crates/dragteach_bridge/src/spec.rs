@@ -1,0 +1,220 @@
+//! Device specs: `KIND[:PATH][?KEY=VALUE&…]`, e.g. `ascii:/dev/ttyUSB0?baud=9600&sep=%2C`.
+//! Values may be percent-encoded (`%20` a space, `%2C` a comma, `%3B` a semicolon).
+
+use std::cell::RefCell;
+use std::collections::BTreeSet;
+
+use anyhow::{Context, Result, bail};
+
+/// A parsed device spec. Every key must be used by the driver it names: an unknown key is
+/// an error, so a typo does not pass silently.
+#[derive(Debug, Clone)]
+pub struct DeviceSpec {
+    /// The text as given.
+    pub text: String,
+    /// `sim`, `ascii`, `modbus`, …
+    pub kind: String,
+    /// The device path, empty when none.
+    pub path: String,
+    options: Vec<(String, String)>,
+    used: RefCell<BTreeSet<String>>,
+}
+
+impl DeviceSpec {
+    /// Parses a spec.
+    pub fn parse(text: &str) -> Result<Self> {
+        let (head, query) = match text.split_once('?') {
+            Some((h, q)) => (h, Some(q)),
+            None => (text, None),
+        };
+        let (kind, path) = match head.split_once(':') {
+            Some((k, p)) => (k, p),
+            None => (head, ""),
+        };
+        if kind.is_empty() {
+            bail!("device spec {text:?} has no kind");
+        }
+        let mut options = Vec::new();
+        for pair in query.unwrap_or("").split('&').filter(|p| !p.is_empty()) {
+            let (k, v) = pair.split_once('=').unwrap_or((pair, ""));
+            let v = percent_decode(v).with_context(|| format!("option {k} of {text:?}"))?;
+            if options.iter().any(|(ok, _): &(String, String)| ok == k) {
+                bail!("option {k} given twice in {text:?}");
+            }
+            options.push((k.to_string(), v));
+        }
+        Ok(Self {
+            text: text.to_string(),
+            kind: kind.to_string(),
+            path: path.to_string(),
+            options,
+            used: RefCell::new(BTreeSet::new()),
+        })
+    }
+
+    /// The value of an option, marking it used.
+    pub fn get(&self, key: &str) -> Option<&str> {
+        self.used.borrow_mut().insert(key.to_string());
+        self.options
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    }
+
+    /// A finite number option.
+    pub fn get_f64(&self, key: &str) -> Result<Option<f64>> {
+        match self.get(key) {
+            None => Ok(None),
+            Some(v) => {
+                let x: f64 = v
+                    .trim()
+                    .parse()
+                    .with_context(|| format!("option {key}={v:?} is not a number"))?;
+                if !x.is_finite() {
+                    bail!("option {key}={v:?} is not finite");
+                }
+                Ok(Some(x))
+            }
+        }
+    }
+
+    /// Fails on options no driver asked for.
+    pub fn check_all_used(&self) -> Result<()> {
+        let used = self.used.borrow();
+        let unknown: Vec<&str> = self
+            .options
+            .iter()
+            .map(|(k, _)| k.as_str())
+            .filter(|k| !used.contains(*k))
+            .collect();
+        if !unknown.is_empty() {
+            bail!(
+                "unknown option(s) {} in {:?}",
+                unknown.join(", "),
+                self.text
+            );
+        }
+        Ok(())
+    }
+}
+
+fn percent_decode(text: &str) -> Result<String> {
+    let bytes = text.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'%' {
+            let hex = text
+                .get(i + 1..i + 3)
+                .context("a % must be followed by two hex digits")?;
+            out.push(u8::from_str_radix(hex, 16).with_context(|| format!("bad escape %{hex}"))?);
+            i += 3;
+        } else {
+            out.push(bytes[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).context("not UTF-8 after decoding")
+}
+
+/// `2.5` (all three) or `1,2,3`.
+pub fn parse_one_or_three(text: &str) -> Result<[f64; 3]> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|s| {
+            let v: f64 = s
+                .trim()
+                .parse()
+                .with_context(|| format!("{s:?} is not a number"))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                bail!("{s:?} is not finite")
+            }
+        })
+        .collect::<Result<_>>()?;
+    match values.as_slice() {
+        [v] => Ok([*v; 3]),
+        [a, b, c] => Ok([*a, *b, *c]),
+        _ => bail!("expected one or three numbers, got {}", values.len()),
+    }
+}
+
+/// `x,y,z` with optional signs, e.g. `-y,x,z`: tool axis i is the named sensor axis.
+pub fn parse_axis_map(text: &str) -> Result<([usize; 3], [f64; 3])> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        bail!("expected three axes like x,y,z or -y,x,z, got {text:?}");
+    }
+    let mut map = [0; 3];
+    let mut sign = [1.0; 3];
+    for (i, p) in parts.iter().enumerate() {
+        let (s, axis) = match p.strip_prefix('-') {
+            Some(rest) => (-1.0, rest),
+            None => (1.0, p.strip_prefix('+').unwrap_or(p)),
+        };
+        map[i] = match axis {
+            "x" => 0,
+            "y" => 1,
+            "z" => 2,
+            _ => bail!("axis {p:?} is not x, y or z"),
+        };
+        sign[i] = s;
+    }
+    let mut seen = map;
+    seen.sort_unstable();
+    if seen != [0, 1, 2] {
+        bail!("axis map {text:?} must use each of x, y, z once");
+    }
+    Ok((map, sign))
+}
+
+/// `1/0/true/false/yes/no/on/off`.
+pub fn parse_bool(text: &str) -> Result<bool> {
+    match text {
+        "1" | "true" | "yes" | "on" => Ok(true),
+        "0" | "false" | "no" | "off" => Ok(false),
+        _ => bail!("{text:?} is not a boolean (1/0, true/false)"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn spec_parts_and_options() {
+        let s = DeviceSpec::parse("ascii:/dev/ttyUSB0?baud=9600&sep=%2C%20&prefix=F:").unwrap();
+        assert_eq!(s.kind, "ascii");
+        assert_eq!(s.path, "/dev/ttyUSB0");
+        assert_eq!(s.get("sep"), Some(", "));
+        assert_eq!(s.get("prefix"), Some("F:"));
+        assert_eq!(s.get_f64("baud").unwrap(), Some(9600.0));
+        s.check_all_used().unwrap();
+        let s = DeviceSpec::parse("sim").unwrap();
+        assert_eq!((s.kind.as_str(), s.path.as_str()), ("sim", ""));
+    }
+
+    #[test]
+    fn unknown_and_repeated_options_are_errors() {
+        let s = DeviceSpec::parse("sim?rat=5").unwrap();
+        let e = s.check_all_used().unwrap_err();
+        assert!(e.to_string().contains("rat"), "{e}");
+        assert!(DeviceSpec::parse("sim?rate=1&rate=2").is_err());
+        assert!(DeviceSpec::parse("sim?sep=%G1").is_err());
+    }
+
+    #[test]
+    fn axis_maps() {
+        assert_eq!(
+            parse_axis_map("-y,x,z").unwrap(),
+            ([1, 0, 2], [-1.0, 1.0, 1.0])
+        );
+        assert!(parse_axis_map("x,x,z").is_err());
+        assert!(parse_axis_map("x,y").is_err());
+        assert_eq!(parse_one_or_three("2").unwrap(), [2.0; 3]);
+        assert!(parse_one_or_three("1,2").is_err());
+        assert!(parse_one_or_three("nan").is_err());
+    }
+}

@@ -1,0 +1,352 @@
+//! End-to-end tests of `dragteach serve` over its WebSocket, with the simulated sensor and
+//! arm: who may command, refused messages, the deadman watchdog, latency, Ctrl-C.
+
+#![allow(clippy::unwrap_used)] // a test fails loudly on a surprise
+
+mod support;
+
+use std::time::{Duration, Instant};
+
+use dragteach_protocol::{ClientMessage, ErrorCode, Mode, ServerMessage};
+use support::{Client, Server, TOKEN, norm, sub};
+
+/// Test servers leave the CPU to each other: no spinning before deadlines.
+const QUIET: &[&str] = &["--spin-us", "0"];
+
+fn push(f: [f64; 3]) -> ClientMessage {
+    ClientMessage::VirtualForce { force_n: f }
+}
+
+fn error_code(m: &ServerMessage) -> ErrorCode {
+    match m {
+        ServerMessage::Error { code, .. } => *code,
+        other => panic!("expected an error, got {other:?}"),
+    }
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn virtual_force_moves_the_arm_that_way_and_release_brings_it_to_rest() {
+    let server = Server::start(QUIET);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    assert!(c.hello.control.you_control);
+    assert_eq!(
+        c.hello.protocol_version,
+        dragteach_protocol::PROTOCOL_VERSION
+    );
+    let start = c
+        .wait_state("guiding", None, |s| s.mode == Mode::Guiding)
+        .await;
+    let f = push([0.0, 15.0, 0.0]);
+    let moved = c
+        .wait_state("3 cm along +y", Some(&f), |s| {
+            s.position_m[1] - start.position_m[1] > 0.03
+        })
+        .await;
+    let d = sub(moved.position_m, start.position_m);
+    assert!(d[1] > 2.0 * d[0].abs() && d[1] > 2.0 * d[2].abs(), "{d:?}");
+    // Release: zero force, the arm comes to rest.
+    let zero = push([0.0; 3]);
+    let rest = c
+        .wait_state("rest", Some(&zero), |s| norm(s.velocity_m_per_s) < 1e-3)
+        .await;
+    assert_eq!(rest.mode, Mode::Guiding);
+    assert!(!rest.faults.watchdog);
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn malformed_messages_get_an_error_and_change_nothing() {
+    let server = Server::start(QUIET);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let before = c
+        .wait_state("guiding", None, |s| s.mode == Mode::Guiding)
+        .await;
+    let oversized = format!(
+        r#"{{"type":"virtual_force","force_n":[50,0,0],"pad":"{}"}}"#,
+        "x".repeat(20_000)
+    );
+    let cases: Vec<(String, ErrorCode)> = vec![
+        ("not json".into(), ErrorCode::Malformed),
+        ("{".into(), ErrorCode::Malformed),
+        (r#"{"force_n":[50,0,0]}"#.into(), ErrorCode::Malformed),
+        (
+            r#"{"type":"fly","force_n":[50,0,0]}"#.into(),
+            ErrorCode::UnknownType,
+        ),
+        (
+            r#"{"type":"virtual_force","force_n":[50,0]}"#.into(),
+            ErrorCode::Invalid,
+        ),
+        (
+            r#"{"type":"virtual_force","force_n":[1e400,0,0]}"#.into(),
+            ErrorCode::Invalid,
+        ),
+        (
+            r#"{"type":"virtual_force","force_n":[5e3,0,0]}"#.into(),
+            ErrorCode::Invalid,
+        ),
+        (
+            r#"{"type":"set_params","params":{"kd":-4}}"#.into(),
+            ErrorCode::Invalid,
+        ),
+        (
+            r#"{"type":"set_params","params":{"period_s":0.002}}"#.into(),
+            ErrorCode::RejectedParams,
+        ),
+        (
+            r#"{"type":"set_params","params":{"ik_method":"sampling","optimize":7}}"#.into(),
+            ErrorCode::Invalid,
+        ),
+        (oversized, ErrorCode::Oversized),
+    ];
+    for (text, code) in &cases {
+        c.send_text(text).await;
+        let reply = c.next_reply().await;
+        assert_eq!(error_code(&reply), *code, "{text:.80}: {reply:?}");
+    }
+    c.ws.send(tokio_tungstenite::tungstenite::Message::binary(vec![
+        1u8, 2, 3,
+    ]))
+    .await
+    .unwrap();
+    assert_eq!(error_code(&c.next_reply().await), ErrorCode::Malformed);
+    // Still connected and answering.
+    c.send(&ClientMessage::Ping { id: 42 }).await;
+    assert!(matches!(
+        c.next_reply().await,
+        ServerMessage::Pong { id: 42, .. }
+    ));
+    // Nothing moved, nothing changed.
+    let after = c.state().await;
+    assert!(norm(sub(after.position_m, before.position_m)) < 1e-6);
+    assert_eq!(after.mode, Mode::Guiding);
+    assert_eq!(after.virtual_force_n, [0.0; 3]);
+    assert!(!after.faults.watchdog && !after.faults.non_finite_force);
+}
+
+use futures_util::SinkExt;
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_client_without_the_token_only_observes() {
+    let server = Server::start(QUIET);
+    let mut o = Client::connect(&server.ws_url(None)).await;
+    assert!(!o.hello.control.can_control && !o.hello.control.you_control);
+    let before = o
+        .wait_state("guiding", None, |s| s.mode == Mode::Guiding)
+        .await;
+    for m in [
+        push([0.0, 40.0, 0.0]),
+        ClientMessage::RequestControl {},
+        ClientMessage::Estop {},
+        ClientMessage::Teach {
+            action: dragteach_protocol::TeachAction::Record,
+            speed: None,
+            repeat: false,
+        },
+    ] {
+        o.send(&m).await;
+        assert_eq!(error_code(&o.next_reply().await), ErrorCode::Unauthorized);
+    }
+    let wrong = Client::connect(&server.ws_url(Some("wrong-token"))).await;
+    assert!(!wrong.hello.control.can_control);
+    // Pushing for half a second moves nothing.
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_millis(500) {
+        o.send(&push([0.0, 40.0, 0.0])).await;
+        let _ = o.next().await;
+    }
+    let after = o.state().await;
+    // The null-space term may still turn the joints; the end effector stays put.
+    assert!(norm(sub(after.position_m, before.position_m)) < 5e-4);
+    assert_eq!(after.virtual_force_n, [0.0; 3]);
+    assert_eq!(after.controller, None);
+    // A page from another origin is refused; the bridge's own origin is let in.
+    let evil = Client::connect_with(
+        &server.ws_url(Some(TOKEN)),
+        &[("origin", "http://evil.example")],
+    )
+    .await;
+    assert!(evil.is_err(), "a foreign origin was let in");
+    let own = format!("http://{}", server.addr);
+    let same = Client::connect_with(&server.ws_url(Some(TOKEN)), &[("origin", own.as_str())])
+        .await
+        .unwrap();
+    assert!(same.hello.control.you_control);
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_second_controller_is_refused_until_the_first_leaves() {
+    let server = Server::start(QUIET);
+    let mut a = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let mut b = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    assert!(a.hello.control.you_control);
+    assert!(b.hello.control.can_control && !b.hello.control.you_control);
+    assert_eq!(b.hello.control.controller, Some(a.hello.client_id));
+    b.send(&push([0.0, 30.0, 0.0])).await;
+    assert_eq!(error_code(&b.next_reply().await), ErrorCode::NotController);
+    b.send(&ClientMessage::RequestControl {}).await;
+    match b.next_reply().await {
+        ServerMessage::Error { code, message, .. } => {
+            assert_eq!(code, ErrorCode::NotController);
+            assert!(
+                message.contains(&a.hello.client_id.to_string()),
+                "{message}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    let s = b.state().await;
+    assert_eq!(s.controller, Some(a.hello.client_id));
+    assert_eq!(s.virtual_force_n, [0.0; 3]);
+    // A leaves: B is told, asks, and controls.
+    a.ws.close(None).await.unwrap();
+    drop(a);
+    loop {
+        if let ServerMessage::Control(info) = b.next_reply().await {
+            assert_eq!(info.controller, None);
+            break;
+        }
+    }
+    b.send(&ClientMessage::RequestControl {}).await;
+    match b.next_reply().await {
+        ServerMessage::Control(info) => assert!(info.you_control),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn the_watchdog_stops_motion_when_the_controller_stops_refreshing_or_vanishes() {
+    let server = Server::start(QUIET);
+    let mut a = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let mut o = Client::connect(&server.ws_url(None)).await;
+    let f = push([0.0, 20.0, 0.0]);
+    a.wait_state("moving", Some(&f), |s| s.velocity_m_per_s[1] > 0.05)
+        .await;
+    // 1. A stops refreshing but stays connected: the deadman drops the force.
+    let stopped_at = Instant::now();
+    let s = o
+        .wait_state("watchdog rest", None, |s| {
+            s.faults.watchdog && norm(s.velocity_m_per_s) < 1e-3
+        })
+        .await;
+    assert_eq!(s.virtual_force_n, [0.0; 3]);
+    assert!(stopped_at.elapsed() < Duration::from_secs(3));
+    let p = s.position_m;
+    let later = o
+        .wait_state("0.3 s later", None, |x| x.t_s > s.t_s + 0.3)
+        .await;
+    assert!(
+        norm(sub(later.position_m, p)) < 2e-3,
+        "{:?}",
+        later.position_m
+    );
+
+    // 2. A drags again, then vanishes without a close frame.
+    a.wait_state("moving again", Some(&f), |s| {
+        !s.faults.watchdog && s.velocity_m_per_s[1] > 0.05
+    })
+    .await;
+    let vanished_at = Instant::now();
+    drop(a);
+    let s = o
+        .wait_state("rest after drop", None, |s| {
+            s.controller.is_none()
+                && s.virtual_force_n == [0.0; 3]
+                && norm(s.velocity_m_per_s) < 1e-3
+        })
+        .await;
+    assert!(s.faults.watchdog);
+    assert!(vanished_at.elapsed() < Duration::from_secs(3));
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn estop_latches_until_reset() {
+    let server = Server::start(QUIET);
+    let mut a = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let mut b = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let f = push([0.0, 20.0, 0.0]);
+    a.wait_state("moving", Some(&f), |s| s.velocity_m_per_s[1] > 0.05)
+        .await;
+    // Any token holder may stop the arm, controller or not.
+    b.send(&ClientMessage::Estop {}).await;
+    let s = a
+        .wait_state("e-stopped", Some(&f), |s| s.mode == Mode::EStopped)
+        .await;
+    let later = a
+        .wait_state("0.3 s later", Some(&f), |x| x.t_s > s.t_s + 0.3)
+        .await;
+    assert_eq!(later.mode, Mode::EStopped);
+    assert!(norm(sub(later.position_m, s.position_m)) < 2e-3);
+    a.send(&ClientMessage::Reset {}).await;
+    a.wait_state("guiding again", Some(&f), |s| {
+        s.mode == Mode::Guiding && s.velocity_m_per_s[1] > 0.05
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn virtual_force_to_state_latency() {
+    let server = Server::start(QUIET);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    c.wait_state("guiding", None, |s| s.mode == Mode::Guiding)
+        .await;
+    let mut latencies_ms = Vec::new();
+    for i in 0..60u32 {
+        // Small forces under the deadband: nothing moves, the value is still reported.
+        let fx = 0.01 * f64::from(i % 7 + 1) + 0.001 * f64::from(i);
+        let m = push([fx, 0.0, 0.0]);
+        // Send at varying phases of the state period, not right after a state.
+        tokio::time::sleep(Duration::from_micros(u64::from(i) * 1_370 % 6_000)).await;
+        let sent = Instant::now();
+        c.send(&m).await;
+        loop {
+            let m = c.next().await;
+            let ServerMessage::State(s) = m else {
+                panic!("unexpected reply {m:?}");
+            };
+            if s.virtual_force_n[0] == fx {
+                latencies_ms.push(sent.elapsed().as_secs_f64() * 1e3);
+                break;
+            }
+            assert!(
+                sent.elapsed() < support::WAIT,
+                "the force {fx} never showed up: {:?} {:?}",
+                s.virtual_force_n,
+                s.mode
+            );
+        }
+    }
+    latencies_ms.sort_by(f64::total_cmp);
+    let q = |p: f64| latencies_ms[((latencies_ms.len() - 1) as f64 * p).round() as usize];
+    eprintln!(
+        "virtual_force -> state latency over {} samples: p50 {:.2} ms, p90 {:.2} ms, max {:.2} ms (state every {:.1} ms)",
+        latencies_ms.len(),
+        q(0.5),
+        q(0.9),
+        q(1.0),
+        1e3 / c.hello.state_rate_hz
+    );
+    assert!(q(0.5) < 50.0, "median latency {:.1} ms", q(0.5));
+}
+
+#[test]
+fn ctrl_c_brings_the_arm_to_rest_and_disables_it() {
+    let mut server = Server::start(QUIET);
+    std::thread::sleep(Duration::from_millis(300));
+    support::interrupt(&server.child);
+    let deadline = Instant::now() + support::WAIT;
+    let mut said = Vec::new();
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match server.stdout.recv_timeout(left) {
+            Ok(line) => said.push(line),
+            Err(_) => break,
+        }
+    }
+    let status = server.child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    assert!(
+        said.iter()
+            .any(|l| l.contains("came to rest and was disabled")),
+        "{said:?}"
+    );
+}

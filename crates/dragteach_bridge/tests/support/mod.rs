@@ -1,0 +1,329 @@
+//! Helpers for the end-to-end tests: the `dragteach serve` process, a paced serial sensor
+//! emulator on a pseudo-terminal, and a WebSocket client.
+
+#![allow(dead_code, clippy::unwrap_used)] // each test file uses part of this; tests may panic
+
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::{Duration, Instant};
+
+use dragteach_protocol::{ClientMessage, Hello, ServerMessage, State};
+use futures_util::{SinkExt, StreamExt};
+use serialport::{SerialPort, TTYPort};
+use tokio::net::TcpStream;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use tokio_tungstenite::tungstenite::{self, Message};
+use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
+
+/// The token every test server uses.
+pub const TOKEN: &str = "test-token-5f1c";
+
+/// Generous: the machine running the tests may be loaded.
+pub const WAIT: Duration = Duration::from_secs(10);
+
+/// A running `dragteach serve`, killed on drop.
+pub struct Server {
+    pub child: Child,
+    pub addr: String,
+    pub stdout: mpsc::Receiver<String>,
+}
+
+impl Server {
+    /// Starts the server on an ephemeral loopback port with `extra` arguments.
+    pub fn start(extra: &[&str]) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_dragteach"))
+            .args(["serve", "--listen", "127.0.0.1:0", "--token", TOKEN])
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        let out = child.stdout.take().unwrap();
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(out).lines() {
+                let Ok(line) = line else { break };
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let deadline = Instant::now() + WAIT;
+        let addr = loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let line = rx
+                .recv_timeout(left)
+                .expect("the server did not say where it listens");
+            if let Some(rest) = line.strip_prefix("dragteach serve: listening on http://") {
+                break rest.trim_end_matches('/').to_string();
+            }
+        };
+        Self {
+            child,
+            addr,
+            stdout: rx,
+        }
+    }
+
+    pub fn ws_url(&self, token: Option<&str>) -> String {
+        match token {
+            Some(t) => format!("ws://{}/ws?token={t}", self.addr),
+            None => format!("ws://{}/ws", self.addr),
+        }
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// What the emulated sensor sends.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Emit {
+    /// Well-formed lines with this force.
+    Force([f64; 3]),
+    /// Lines of noise.
+    Garbage,
+    /// Lines cut short, followed by a pause.
+    Partial,
+    /// Lines with a NaN.
+    NaN,
+    /// Lines far beyond the sensor's range.
+    OutOfRange,
+    /// Nothing.
+    Silence,
+}
+
+/// An ASCII force sensor on the far end of a pseudo-terminal, pacing its bytes as a 9600
+/// baud 8N1 line would (10 bits a byte, 1.042 ms).
+pub struct SensorEmulator {
+    pub path: String,
+    pub emit: Arc<Mutex<Emit>>,
+    pub bytes_sent: Arc<Mutex<u64>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    _slave: TTYPort,
+}
+
+/// A good line: 27 bytes with the newline.
+pub fn line_of(f: [f64; 3]) -> String {
+    format!("{:8.3},{:8.3},{:8.3}\n", f[0], f[1], f[2])
+}
+
+impl SensorEmulator {
+    pub fn start(baud: u32, initial: Emit) -> Self {
+        let (mut master, slave) = TTYPort::pair().unwrap();
+        let path = slave.name().unwrap();
+        let emit = Arc::new(Mutex::new(initial));
+        let bytes_sent = Arc::new(Mutex::new(0u64));
+        let stop = Arc::new(AtomicBool::new(false));
+        let byte_time = Duration::from_secs_f64(10.0 / f64::from(baud));
+        let thread = {
+            let (emit, bytes_sent, stop) = (emit.clone(), bytes_sent.clone(), stop.clone());
+            std::thread::spawn(move || {
+                let mut next = Instant::now();
+                let mut counter = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    counter += 1;
+                    let mode = emit.lock().unwrap().clone();
+                    let (bytes, pause) = match mode {
+                        Emit::Force(f) => (line_of(f).into_bytes(), Duration::ZERO),
+                        Emit::Garbage => (
+                            format!("#?!garbage {counter} ~~\n").into_bytes(),
+                            Duration::ZERO,
+                        ),
+                        Emit::Partial => (b"  1.000,  2.0".to_vec(), Duration::from_millis(80)),
+                        Emit::NaN => (b"   1.000,     NaN,   0.000\n".to_vec(), Duration::ZERO),
+                        Emit::OutOfRange => {
+                            (line_of([1.0e6, 0.0, 0.0]).into_bytes(), Duration::ZERO)
+                        }
+                        Emit::Silence => (Vec::new(), Duration::from_millis(10)),
+                    };
+                    for b in bytes {
+                        next += byte_time;
+                        let now = Instant::now();
+                        if next > now {
+                            std::thread::sleep(next - now);
+                        } else if now - next > Duration::from_millis(50) {
+                            // Far behind (a loaded machine): do not burst.
+                            next = now;
+                        }
+                        if master.write_all(&[b]).is_err() {
+                            return;
+                        }
+                        *bytes_sent.lock().unwrap() += 1;
+                    }
+                    if !pause.is_zero() {
+                        std::thread::sleep(pause);
+                        next = Instant::now();
+                    }
+                }
+                let _ = master.flush();
+            })
+        };
+        Self {
+            path,
+            emit,
+            bytes_sent,
+            stop,
+            thread: Some(thread),
+            _slave: slave,
+        }
+    }
+
+    pub fn set(&self, e: Emit) {
+        *self.emit.lock().unwrap() = e;
+    }
+}
+
+impl Drop for SensorEmulator {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// A WebSocket client that speaks the protocol.
+pub struct Client {
+    pub ws: WebSocketStream<MaybeTlsStream<TcpStream>>,
+    pub hello: Hello,
+    pub last_state: Option<State>,
+}
+
+impl Client {
+    pub async fn connect(url: &str) -> Self {
+        Self::connect_with(url, &[]).await.unwrap()
+    }
+
+    /// Connects with extra headers; the error of a refused upgrade.
+    pub async fn connect_with(
+        url: &str,
+        headers: &[(&'static str, &str)],
+    ) -> Result<Self, tungstenite::Error> {
+        let mut request = url.into_client_request()?;
+        for (k, v) in headers {
+            request.headers_mut().insert(*k, v.parse().unwrap());
+        }
+        let (ws, _) = tokio::time::timeout(
+            WAIT,
+            tokio_tungstenite::connect_async_with_config(request, None, true),
+        )
+        .await
+        .expect("connect timed out")?;
+        let mut ws = ws;
+        let hello = match read_message(&mut ws).await {
+            ServerMessage::Hello(h) => *h,
+            other => panic!("first message is not hello: {other:?}"),
+        };
+        Ok(Self {
+            ws,
+            hello,
+            last_state: None,
+        })
+    }
+
+    pub async fn send(&mut self, m: &ClientMessage) {
+        self.send_text(&m.to_json()).await;
+    }
+
+    pub async fn send_text(&mut self, text: &str) {
+        self.ws.send(Message::text(text)).await.unwrap();
+    }
+
+    /// The next protocol message.
+    pub async fn next(&mut self) -> ServerMessage {
+        let m = read_message(&mut self.ws).await;
+        if let ServerMessage::State(s) = &m {
+            self.last_state = Some((**s).clone());
+        }
+        m
+    }
+
+    /// The next message that is not a `state`.
+    pub async fn next_reply(&mut self) -> ServerMessage {
+        loop {
+            let m = self.next().await;
+            if !matches!(m, ServerMessage::State(_)) {
+                return m;
+            }
+        }
+    }
+
+    /// The next `state`.
+    pub async fn state(&mut self) -> State {
+        loop {
+            if let ServerMessage::State(s) = self.next().await {
+                return *s;
+            }
+        }
+    }
+
+    /// Reads states until `pred` holds, resending `keep` every 50 ms (a deadman refresh).
+    pub async fn wait_state(
+        &mut self,
+        what: &str,
+        keep: Option<&ClientMessage>,
+        pred: impl Fn(&State) -> bool,
+    ) -> State {
+        let deadline = Instant::now() + WAIT;
+        let mut last_keep = Instant::now() - Duration::from_secs(1);
+        loop {
+            if let Some(k) = keep
+                && last_keep.elapsed() >= Duration::from_millis(50)
+            {
+                self.send(k).await;
+                last_keep = Instant::now();
+            }
+            let s = self.state().await;
+            if pred(&s) {
+                return s;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "timed out waiting for {what}; last state: {s:?}"
+            );
+        }
+    }
+}
+
+/// The next protocol message on a socket.
+async fn read_message(ws: &mut WebSocketStream<MaybeTlsStream<TcpStream>>) -> ServerMessage {
+    loop {
+        let m = tokio::time::timeout(WAIT, ws.next())
+            .await
+            .expect("no message within the timeout")
+            .expect("connection closed")
+            .expect("WebSocket error");
+        match m {
+            Message::Text(t) => return ServerMessage::parse(t.as_str()).unwrap(),
+            Message::Close(_) => panic!("server closed the connection"),
+            _ => {}
+        }
+    }
+}
+
+/// Magnitude of a vector.
+pub fn norm(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+/// `a - b`.
+pub fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// Sends SIGINT (as Ctrl-C does) through the `kill` command.
+pub fn interrupt(child: &Child) {
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
