@@ -32,6 +32,11 @@ fn term(q: f64, min: f64, max: f64) -> (f64, f64, f64) {
     (w, dw, ddw)
 }
 
+/// One joint's term of W: 1 at the middle of its range, growing toward the limits.
+pub fn w_joint(robot: &Robot, joint: usize, q: f64) -> f64 {
+    term(q, robot.min()[joint], robot.max()[joint]).0
+}
+
 /// W(q) (eq. 27).
 pub fn w(robot: &Robot, q: &JointVector) -> f64 {
     (0..robot.dof())

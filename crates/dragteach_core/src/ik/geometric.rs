@@ -289,9 +289,24 @@ pub fn branch_seeds(
         (sk, ck) = (sk * cd + ck * sd, ck * cd - sk * sd);
     }
     let mut out = [None; 4];
-    for (b, x2, theta1) in [(0usize, rho, azimuth), (1, -rho, azimuth + PI)] {
+    // The base angle is fixed on each base branch, so its term of W plus one per other
+    // joint (each term is at least 1) bounds the branch's W from below: the branch with the
+    // lower bound goes first, and the other is skipped when it cannot do better.
+    let mut branches = [(0usize, rho, azimuth), (1, -rho, azimuth + PI)].map(|(b, x2, theta1)| {
         let q1 = wrap_into(theta1 - s.offsets[0], robot.min()[0]);
-        if q1 > robot.max()[0] {
+        let bound = if q1 > robot.max()[0] {
+            f64::INFINITY
+        } else {
+            objective::w_joint(robot, 0, q1) + (robot.dof() - 1) as f64
+        };
+        (b, x2, q1, bound)
+    });
+    if branches[1].3 < branches[0].3 {
+        branches.swap(0, 1);
+    }
+    let mut best_so_far = f64::INFINITY;
+    for (b, x2, q1, bound) in branches {
+        if !bound.is_finite() || bound >= best_so_far {
             continue;
         }
         let branch = PlanarBranch {
@@ -373,6 +388,7 @@ pub fn branch_seeds(
                     }
                 }
             }
+            best_so_far = best_so_far.min(seed.w);
             out[2 * b + e] = Some(seed);
         }
     }
