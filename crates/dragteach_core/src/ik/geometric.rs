@@ -149,7 +149,7 @@ pub struct BranchSeed {
 }
 
 /// Most coarse samples per branch [`branch_seeds`] takes.
-pub const MAX_COARSE_SAMPLES: usize = 32;
+pub const MAX_COARSE_SAMPLES: usize = 128;
 
 #[inline]
 fn wrap_into(angle: f64, min: f64) -> f64 {
@@ -215,6 +215,9 @@ fn parabola_vertex(x: [f64; 3], w: [f64; 3]) -> Option<f64> {
     Some((x[1] - 0.5 * b / a).clamp(lo, hi))
 }
 
+/// How far outside a limit an approximate seed angle may fall and still be kept (clamped).
+const SEED_LIMIT_SLACK_RAD: f64 = 1e-4;
+
 /// One branch's planar problem, set up once per target.
 struct PlanarBranch<'a> {
     robot: &'a Robot,
@@ -248,10 +251,16 @@ impl PlanarBranch<'_> {
             let theta2 = phi1 - sign * beta;
             let mut q = JointVector::zeros();
             q[0] = self.q1;
-            q[1] = wrap_into(theta2 - s.offsets[1], min[1]);
-            q[2] = wrap_into(theta3 - s.offsets[2], min[2]);
-            q[3] = wrap_into(eps - theta2 - theta3 - s.offsets[3], min[3]);
-            if q[1] <= max[1] && q[2] <= max[2] && q[3] <= max[3] {
+            let thetas = [theta2, theta3, eps - theta2 - theta3];
+            let mut inside = true;
+            for i in 1..4 {
+                // The angles are approximate: a target that needs a joint right at its limit
+                // must still get a seed, clamped onto the limit.
+                let v = wrap_into(thetas[i - 1] - s.offsets[i], min[i] - SEED_LIMIT_SLACK_RAD);
+                inside &= v <= max[i] + SEED_LIMIT_SLACK_RAD;
+                q[i] = v.clamp(min[i], max[i]);
+            }
+            if inside {
                 out[e] = Some((q, objective::w(self.robot, &q)));
             }
         }

@@ -274,6 +274,12 @@ impl Robot {
             let base = options.from.map_or(self.home()[0], |q| q[0]);
             let mut branch_seeds =
                 geometric::branch_seeds(self, s, target, SEED_SAMPLES_PER_BRANCH, base);
+            if branch_seeds.iter().all(Option::is_none) {
+                // The valid range of ε can be a sliver (a joint right at its limit): look
+                // again, densely, before calling the target unreachable.
+                branch_seeds =
+                    geometric::branch_seeds(self, s, target, geometric::MAX_COARSE_SAMPLES, base);
+            }
             // Best branch first.
             branch_seeds.sort_by(|a, b| {
                 let wa = a.map_or(f64::INFINITY, |x| x.w);
