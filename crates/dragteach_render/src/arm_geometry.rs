@@ -3,7 +3,7 @@
 use glam::{Mat4, Vec3};
 
 use crate::instance::{Instance, along, ball};
-use crate::mesh::Shape;
+use crate::mesh::{SHAPE_COUNT, Shape};
 use crate::palette::{self, Rgba};
 use crate::scene::ArmPose;
 
@@ -68,7 +68,7 @@ fn housing_centre(arm: &ArmPose, i: usize) -> Vec3 {
 }
 
 /// Appends the arm's solids, by shape, to `out`.
-pub(crate) fn push_arm(arm: &ArmPose, paint: ArmPaint, out: &mut [Vec<Instance>; 4]) {
+pub(crate) fn push_arm(arm: &ArmPose, paint: ArmPaint, out: &mut [Vec<Instance>; SHAPE_COUNT]) {
     let style = &arm.style;
     let colour = |own: Rgba| match paint {
         ArmPaint::Solid => own,
@@ -186,12 +186,12 @@ mod tests {
 
     #[test]
     fn an_arm_gives_base_links_housings_and_tool() {
-        let mut out: [Vec<Instance>; 4] = Default::default();
+        let mut out: [Vec<Instance>; SHAPE_COUNT] = Default::default();
         push_arm(&shoulder_arm(), ArmPaint::Solid, &mut out);
         // Base + 3 links + 3 housings + tool flange.
         assert_eq!(out[Shape::Cylinder.index()].len(), 8);
         assert_eq!(out[Shape::Sphere.index()].len(), 3);
-        let mut ghost: [Vec<Instance>; 4] = Default::default();
+        let mut ghost: [Vec<Instance>; SHAPE_COUNT] = Default::default();
         push_arm(
             &shoulder_arm(),
             ArmPaint::Ghost([0.0, 0.0, 1.0, 0.3]),

@@ -5,7 +5,7 @@ use glam::Vec3;
 
 use crate::arm_geometry::{ArmPaint, push_arm};
 use crate::instance::{Instance, LineVertex, along, ball};
-use crate::mesh::Shape;
+use crate::mesh::{SHAPE_COUNT, Shape};
 use crate::palette::{self, Rgba};
 use crate::scene::{ForceArrow, Grid, HandleState, Scene};
 
@@ -28,9 +28,9 @@ const FORCE_SHAFT_RADIUS_M: f32 = 0.007;
 #[derive(Debug, Default)]
 pub(crate) struct DrawList {
     /// Opaque solids, by [`Shape::index`].
-    pub opaque: [Vec<Instance>; 4],
+    pub opaque: [Vec<Instance>; SHAPE_COUNT],
     /// Translucent solids (the ghost), drawn after the opaque ones without depth writes.
-    pub translucent: [Vec<Instance>; 4],
+    pub translucent: [Vec<Instance>; SHAPE_COUNT],
     /// Line list: pairs of vertices.
     pub lines: Vec<LineVertex>,
 }
@@ -100,7 +100,7 @@ impl DrawList {
         self.polyline_trail(&scene.trail_m);
         for pair in scene.path_m.windows(2) {
             self.solid(
-                Shape::Cylinder,
+                Shape::Tube,
                 along(pair[0], pair[1], PATH_RADIUS_M),
                 palette::PATH,
             );
@@ -158,7 +158,7 @@ impl DrawList {
         for (i, pair) in points.windows(2).enumerate() {
             let age = (i + 1) as f32 / segments as f32;
             let c = palette::mix(palette::TRAIL_OLD, palette::TRAIL_NEW, age);
-            self.solid(Shape::Cylinder, along(pair[0], pair[1], TRAIL_RADIUS_M), c);
+            self.solid(Shape::Tube, along(pair[0], pair[1], TRAIL_RADIUS_M), c);
             self.line(pair[0], pair[1], c);
         }
     }
@@ -189,7 +189,7 @@ mod tests {
     use crate::scene::{ArmPose, ArmStyle, Ghost, JointPose};
     use glam::Mat4;
 
-    fn count(list: &[Vec<Instance>; 4]) -> usize {
+    fn count(list: &[Vec<Instance>; SHAPE_COUNT]) -> usize {
         list.iter().map(Vec::len).sum()
     }
 

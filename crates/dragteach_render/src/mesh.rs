@@ -32,11 +32,23 @@ pub enum Shape {
     Sphere,
     /// Side 1 centred on the origin.
     Cube,
+    /// A coarse open cylinder like [`Shape::Cylinder`] (8 sides, no caps): cheap thin
+    /// tubes for the trail and the path, which may have thousands of segments.
+    Tube,
 }
+
+/// How many shapes there are.
+pub const SHAPE_COUNT: usize = 5;
 
 impl Shape {
     /// Every shape, in mesh order.
-    pub const ALL: [Shape; 4] = [Shape::Cylinder, Shape::Cone, Shape::Sphere, Shape::Cube];
+    pub const ALL: [Shape; SHAPE_COUNT] = [
+        Shape::Cylinder,
+        Shape::Cone,
+        Shape::Sphere,
+        Shape::Cube,
+        Shape::Tube,
+    ];
 
     /// Position in [`Shape::ALL`].
     pub fn index(self) -> usize {
@@ -45,13 +57,15 @@ impl Shape {
             Shape::Cone => 1,
             Shape::Sphere => 2,
             Shape::Cube => 3,
+            Shape::Tube => 4,
         }
     }
 
     /// The shape's mesh.
     pub fn mesh(self) -> MeshData {
         match self {
-            Shape::Cylinder => cylinder(32),
+            Shape::Cylinder => cylinder(32, true),
+            Shape::Tube => cylinder(8, false),
             Shape::Cone => cone(32),
             Shape::Sphere => sphere(24, 16),
             Shape::Cube => cube(),
@@ -88,7 +102,7 @@ impl MeshData {
     }
 }
 
-fn cylinder(segments: u16) -> MeshData {
+fn cylinder(segments: u16, capped: bool) -> MeshData {
     let mut m = MeshData::default();
     for i in 0..=segments {
         let a = TAU * f32::from(i) / f32::from(segments);
@@ -101,8 +115,10 @@ fn cylinder(segments: u16) -> MeshData {
         let (t0, b1, t1) = (b0 + 1, b0 + 2, b0 + 3);
         m.indices.extend([b0, b1, t1, b0, t1, t0]);
     }
-    m.disc(segments, 0.0, false);
-    m.disc(segments, 1.0, true);
+    if capped {
+        m.disc(segments, 0.0, false);
+        m.disc(segments, 1.0, true);
+    }
     m
 }
 
@@ -220,8 +236,11 @@ mod tests {
             (lo, hi)
         };
         let close = |a: Vec3, b: Vec3| (a - b).length() < 1e-5;
-        let (lo, hi) = extent(Shape::Cylinder);
-        assert!(close(lo, Vec3::new(-1.0, -1.0, 0.0)) && close(hi, Vec3::new(1.0, 1.0, 1.0)));
+        for shape in [Shape::Cylinder, Shape::Tube] {
+            let (lo, hi) = extent(shape);
+            assert!(close(lo, Vec3::new(-1.0, -1.0, 0.0)) && close(hi, Vec3::new(1.0, 1.0, 1.0)));
+        }
+        assert!(Shape::Tube.mesh().indices.len() * 4 < Shape::Cylinder.mesh().indices.len());
         let (lo, hi) = extent(Shape::Cube);
         assert!(close(lo, Vec3::splat(-0.5)) && close(hi, Vec3::splat(0.5)));
         let (lo, hi) = extent(Shape::Sphere);

@@ -33,6 +33,7 @@ pub struct OffscreenRenderer {
     queue: wgpu::Queue,
     adapter_info: wgpu::AdapterInfo,
     renderer: Renderer,
+    last_submit_s: f64,
 }
 
 impl OffscreenRenderer {
@@ -81,12 +82,20 @@ impl OffscreenRenderer {
             queue,
             adapter_info,
             renderer,
+            last_submit_s: 0.0,
         })
     }
 
     /// The adapter in use (name, backend, driver).
     pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
         &self.adapter_info
+    }
+
+    /// CPU time of the last frame's [`Renderer::render`]: building the draw list,
+    /// uploading buffers, encoding and submitting, without waiting for the GPU. This is
+    /// the per-frame CPU cost a browser page pays.
+    pub fn last_submit_ms(&self) -> f64 {
+        self.last_submit_s * 1e3
     }
 
     /// The MSAA sample count in use.
@@ -122,8 +131,10 @@ impl OffscreenRenderer {
             view_formats: &[],
         });
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        let start = std::time::Instant::now();
         self.renderer
             .render(&self.device, &self.queue, &view, scene, camera);
+        self.last_submit_s = start.elapsed().as_secs_f64();
         let pixels = self.read_back(&texture, width, height);
         if let Some(error) = pollster::block_on(scope.pop()) {
             return Err(RenderError::Gpu {

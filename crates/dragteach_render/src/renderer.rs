@@ -6,7 +6,7 @@ use wgpu::util::DeviceExt;
 use crate::camera::Camera;
 use crate::draw_list::DrawList;
 use crate::instance::{Instance, LineVertex};
-use crate::mesh::{MeshVertex, Shape};
+use crate::mesh::{MeshVertex, SHAPE_COUNT, Shape};
 use crate::palette;
 use crate::scene::Scene;
 use crate::shaders;
@@ -257,7 +257,7 @@ impl Renderer {
             pass.set_bind_group(0, &self.bind_group, &[]);
 
             pass.set_pipeline(&self.solid_opaque);
-            self.draw_batches(&mut pass, &batches[..4]);
+            self.draw_batches(&mut pass, &batches[..SHAPE_COUNT]);
 
             let line_count = self.draw_list.lines.len() as u32;
             if line_count > 0 {
@@ -267,7 +267,7 @@ impl Renderer {
             }
 
             pass.set_pipeline(&self.solid_translucent);
-            self.draw_batches(&mut pass, &batches[4..]);
+            self.draw_batches(&mut pass, &batches[SHAPE_COUNT..]);
         }
         queue.submit([encoder.finish()]);
     }
@@ -365,8 +365,12 @@ impl Renderer {
 
     /// Packs the draw list into the instance and line buffers; returns the batches, opaque
     /// shapes first, then translucent.
-    fn upload_instances(&mut self, device: &wgpu::Device, queue: &wgpu::Queue) -> [Batch; 8] {
-        let mut batches = [Batch::default(); 8];
+    fn upload_instances(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+    ) -> [Batch; 2 * SHAPE_COUNT] {
+        let mut batches = [Batch::default(); 2 * SHAPE_COUNT];
         self.staging.clear();
         let groups = self
             .draw_list
