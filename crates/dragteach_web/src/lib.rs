@@ -1,0 +1,27 @@
+//! The dragteach web page's wasm module.
+//!
+//! The browser part is one type, [`WebHandle`] (wasm only): it owns a [`session::Session`]
+//! (the core controller and the simulated arm, ticking at 1 kHz), a [`view::View`] (camera
+//! and pointer gestures) and the renderer drawing into the page's canvas. Everything else is
+//! plain Rust that builds and is tested natively and in the browser:
+//!
+//! - [`drag`]: the mouse as a force sensor, a capped spring on a camera-facing plane;
+//! - [`schedule`]: how many 1 ms ticks an animation frame runs;
+//! - [`teach`]: recording, trimming, JSON and CSV, replay as a moving target;
+//! - [`session`]: the loop tying them to the controller;
+//! - [`view`]: orbit, pan, zoom and grab from pointer events;
+//! - [`state`]: the snapshot the page's scripts read.
+//! - [`bench`]: the controller's cost per tick, natively and in the browser.
+
+pub mod bench;
+pub mod drag;
+pub mod schedule;
+pub mod session;
+pub mod state;
+pub mod teach;
+pub mod view;
+
+#[cfg(target_family = "wasm")]
+mod web_handle;
+#[cfg(target_family = "wasm")]
+pub use web_handle::WebHandle;

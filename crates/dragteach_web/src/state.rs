@@ -1,0 +1,141 @@
+//! The snapshot the page's scripts read every frame (readouts, plots, tests).
+
+use dragteach_core::{ControlMode, Faults, objective};
+use serde::Serialize;
+
+use crate::session::Session;
+use crate::teach::ReplayPhase;
+use crate::view::View;
+
+/// The replay in progress.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReplayState {
+    /// Approaching the start, playing, or done.
+    pub phase: ReplayPhase,
+    /// Time in the recording, seconds.
+    pub time_s: f64,
+    /// The recording's duration, seconds.
+    pub duration_s: f64,
+}
+
+/// Everything the page shows, at one instant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct State {
+    /// Simulated time, seconds.
+    pub t_s: f64,
+    /// Measured joints, radians.
+    pub q_rad: Vec<f64>,
+    /// Lower joint limits, radians.
+    pub q_min_rad: Vec<f64>,
+    /// Upper joint limits, radians.
+    pub q_max_rad: Vec<f64>,
+    /// The end effector, base frame, metres.
+    pub position_m: [f64; 3],
+    /// The controller's reference point, metres.
+    pub reference_m: [f64; 3],
+    /// The hand force as measured (the spring), newtons.
+    pub force_raw_n: [f64; 3],
+    /// The force after conditioning (saturation, filter, deadband, axes), newtons.
+    pub force_n: [f64; 3],
+    /// The end effector's speed, m/s.
+    pub speed_m_per_s: f64,
+    /// W(q) at the measured joints.
+    pub w: f64,
+    /// The controller's mode.
+    pub mode: ControlMode,
+    /// Active faults.
+    pub faults: Faults,
+    /// True while the e-stop is latched.
+    pub estopped: bool,
+    /// True while the end effector is dragged.
+    pub dragging: bool,
+    /// True while the pointer hovers over the end effector.
+    pub hover: bool,
+    /// The end effector on the canvas, CSS pixels from its top-left corner.
+    pub ee_screen_px: Option<[f32; 2]>,
+    /// CSS pixels per metre along the camera's right, at the end effector.
+    pub px_per_m: Option<f32>,
+    /// The camera's right in the world (a screen motion to the right moves along it).
+    pub camera_right: [f32; 3],
+    /// True while recording.
+    pub recording: bool,
+    /// Samples recorded so far.
+    pub recorded_samples: usize,
+    /// Samples in the current (finished or loaded) recording.
+    pub recording_samples: usize,
+    /// The replay in progress.
+    pub replay: Option<ReplayState>,
+    /// Ticks run in the last frame.
+    pub ticks_last_frame: u32,
+    /// Wall time dropped because frames came too late, seconds.
+    pub dropped_s: f64,
+}
+
+impl State {
+    /// The snapshot of a session seen through a view.
+    pub fn of(session: &Session, view: &View) -> Self {
+        let robot = session.robot();
+        let dof = robot.dof();
+        let out = session.output();
+        let q = session.q();
+        let v3 = |v: &dragteach_core::Vec3| [v.x, v.y, v.z];
+        let ee = session.ee_m();
+        let p = robot.fk(q);
+        Self {
+            t_s: session.time_s(),
+            q_rad: q.as_slice()[..dof].to_vec(),
+            q_min_rad: robot.min().as_slice()[..dof].to_vec(),
+            q_max_rad: robot.max().as_slice()[..dof].to_vec(),
+            position_m: v3(&p),
+            reference_m: v3(&out.reference_m),
+            force_raw_n: v3(&out.force_raw_n),
+            force_n: v3(&out.force_n),
+            speed_m_per_s: out.velocity_m_per_s.norm(),
+            w: objective::w(robot, q),
+            mode: out.mode,
+            faults: out.faults,
+            estopped: session.controller().is_estopped(),
+            dragging: session.grab().is_some(),
+            hover: view.hover(),
+            ee_screen_px: view.to_px(ee).map(|v| v.to_array()),
+            px_per_m: view.px_per_m_at(ee),
+            camera_right: view.right().to_array(),
+            recording: session.is_recording(),
+            recorded_samples: session.recording_len(),
+            recording_samples: session.recording().map_or(0, |r| r.samples.len()),
+            replay: session.replay().map(|(phase, time_s)| ReplayState {
+                phase,
+                time_s,
+                duration_s: session.recording().map_or(0.0, |r| r.duration_s()),
+            }),
+            ticks_last_frame: session.ticks_last_frame(),
+            dropped_s: session.schedule().dropped_s(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[cfg(target_family = "wasm")]
+    use wasm_bindgen_test::wasm_bindgen_test as test;
+
+    use super::*;
+    use dragteach_core::{AdmittanceParams, Robot};
+
+    #[test]
+    fn the_snapshot_has_every_joint_and_the_end_effector_on_screen() {
+        let robot = Robot::paper_arm();
+        let camera = dragteach_render::camera_for_robot(&robot);
+        let s = Session::new(robot, AdmittanceParams::default()).expect("defaults");
+        let view = View::new(camera, 800.0, 600.0);
+        let st = State::of(&s, &view);
+        assert_eq!(st.q_rad.len(), 4);
+        assert!(st.q_rad.iter().zip(&st.q_min_rad).all(|(q, lo)| q >= lo));
+        let px = st.ee_screen_px.expect("the end effector is in view");
+        assert!((0.0..800.0).contains(&px[0]) && (0.0..600.0).contains(&px[1]));
+        assert!(st.px_per_m.is_some_and(|v| v > 10.0));
+        assert!(st.w.is_finite());
+        let json = serde_json::to_string(&st).expect("serializable");
+        assert!(json.contains("\"mode\":\"guiding\""));
+    }
+}

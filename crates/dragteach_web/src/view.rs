@@ -1,0 +1,283 @@
+//! The 3D view's pointer handling: a press on the end effector drags it (through the
+//! [`Session`]'s spring), a press elsewhere orbits (left button) or pans (right or middle
+//! button, or Shift); the wheel zooms, or moves a drag in depth. Pixels are CSS pixels from
+//! the canvas's top-left corner.
+
+use dragteach_render::Camera;
+use glam::{Vec2, Vec3};
+
+use crate::session::Session;
+
+/// Orbit per pixel of pointer motion, radians.
+const ORBIT_RAD_PER_PX: f32 = 0.008;
+/// Zoom per wheel pixel (a notch is about 100 px): 1.1 per notch.
+const ZOOM_PER_WHEEL_PX: f32 = 0.000_95;
+
+/// What a pointer press is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Gesture {
+    /// Nothing pressed.
+    Idle,
+    /// Dragging the end effector.
+    Grab,
+    /// Turning the camera.
+    Orbit,
+    /// Moving the camera's target.
+    Pan,
+}
+
+/// The camera, the canvas size and the gesture in progress.
+#[derive(Debug, Clone, PartialEq)]
+pub struct View {
+    /// The camera.
+    pub camera: Camera,
+    width_px: f32,
+    height_px: f32,
+    gesture: Gesture,
+    last_px: Vec2,
+    hover: bool,
+}
+
+impl View {
+    /// A view with `camera` on a canvas of the given CSS size.
+    pub fn new(camera: Camera, width_px: f32, height_px: f32) -> Self {
+        let mut view = Self {
+            camera,
+            width_px: 1.0,
+            height_px: 1.0,
+            gesture: Gesture::Idle,
+            last_px: Vec2::ZERO,
+            hover: false,
+        };
+        view.set_size(width_px, height_px);
+        view
+    }
+
+    /// The canvas's CSS size changed. Sizes that are not positive are ignored.
+    pub fn set_size(&mut self, width_px: f32, height_px: f32) {
+        if width_px.is_finite() && height_px.is_finite() && width_px >= 1.0 && height_px >= 1.0 {
+            self.width_px = width_px;
+            self.height_px = height_px;
+        }
+    }
+
+    /// The canvas's CSS size.
+    pub fn size_px(&self) -> (f32, f32) {
+        (self.width_px, self.height_px)
+    }
+
+    /// The gesture in progress.
+    pub fn gesture(&self) -> Gesture {
+        self.gesture
+    }
+
+    /// True while the pointer hovers over the end effector.
+    pub fn hover(&self) -> bool {
+        self.hover
+    }
+
+    /// The world ray under a CSS pixel.
+    pub fn ray(&self, x_px: f32, y_px: f32) -> (Vec3, Vec3) {
+        self.camera
+            .pixel_to_ray(x_px, y_px, self.width_px, self.height_px)
+    }
+
+    /// The camera's viewing direction.
+    pub fn view_dir(&self) -> Vec3 {
+        (self.camera.target_m - self.camera.eye_m()).normalize_or_zero()
+    }
+
+    /// The camera's right, in the world.
+    pub fn right(&self) -> Vec3 {
+        self.view_dir().cross(Vec3::Z).normalize_or_zero()
+    }
+
+    /// Where a world point is on the canvas, CSS pixels.
+    pub fn to_px(&self, point_m: Vec3) -> Option<Vec2> {
+        self.camera
+            .world_to_pixel(point_m, self.width_px, self.height_px)
+    }
+
+    /// CSS pixels per metre for a motion along the camera's right at `point_m`.
+    pub fn px_per_m_at(&self, point_m: Vec3) -> Option<f32> {
+        let a = self.to_px(point_m)?;
+        let b = self.to_px(point_m + 0.1 * self.right())?;
+        Some((b - a).length() / 0.1)
+    }
+
+    /// A press. Button 0 on the end effector grabs it; button 0 elsewhere orbits (with
+    /// `shift`, pans); other buttons pan. Returns true when it grabbed.
+    pub fn pointer_down(
+        &mut self,
+        session: &mut Session,
+        x_px: f32,
+        y_px: f32,
+        button: i16,
+        shift: bool,
+    ) -> bool {
+        if !(x_px.is_finite() && y_px.is_finite()) {
+            return false;
+        }
+        self.last_px = Vec2::new(x_px, y_px);
+        if button == 0 {
+            let (origin, dir) = self.ray(x_px, y_px);
+            if session.grab_start(origin, dir, self.view_dir()) {
+                self.gesture = Gesture::Grab;
+                return true;
+            }
+        }
+        self.gesture = if button == 0 && !shift {
+            Gesture::Orbit
+        } else {
+            Gesture::Pan
+        };
+        false
+    }
+
+    /// The pointer moved (pressed or not). With `shift` during a drag, vertical motion moves
+    /// the drag plane in depth instead (up: away from the camera).
+    pub fn pointer_move(&mut self, session: &mut Session, x_px: f32, y_px: f32, shift: bool) {
+        if !(x_px.is_finite() && y_px.is_finite()) {
+            return;
+        }
+        let p = Vec2::new(x_px, y_px);
+        let d = p - self.last_px;
+        self.last_px = p;
+        match self.gesture {
+            Gesture::Grab if shift => {
+                let ee = session.ee_m();
+                if let Some(px_per_m) = self.px_per_m_at(ee).filter(|v| *v > 0.0) {
+                    let step_m = session.spring().depth_step_m as f32;
+                    if step_m > 0.0 {
+                        session.grab_depth(-d.y / px_per_m / step_m);
+                    }
+                }
+            }
+            Gesture::Grab => {
+                let (origin, dir) = self.ray(x_px, y_px);
+                session.grab_move(origin, dir);
+            }
+            Gesture::Orbit => self
+                .camera
+                .orbit(-d.x * ORBIT_RAD_PER_PX, d.y * ORBIT_RAD_PER_PX),
+            Gesture::Pan => self.camera.pan(d.x, d.y, self.height_px),
+            Gesture::Idle => {
+                let (origin, dir) = self.ray(x_px, y_px);
+                let radius = session.handle_radius_m() * crate::session::PICK_RADIUS_SCALE;
+                self.hover =
+                    dragteach_render::ray_sphere_hit(origin, dir, session.ee_m(), radius).is_some();
+            }
+        }
+    }
+
+    /// The press ended (or was cancelled).
+    pub fn pointer_up(&mut self, session: &mut Session) {
+        if self.gesture == Gesture::Grab {
+            session.grab_end();
+        }
+        self.gesture = Gesture::Idle;
+    }
+
+    /// A wheel turn of `delta_px` (positive: toward the user). Zooms, or during a drag moves
+    /// the drag plane one step per notch (positive: closer to the camera).
+    pub fn wheel(&mut self, session: &mut Session, delta_px: f32) {
+        if !delta_px.is_finite() {
+            return;
+        }
+        if self.gesture == Gesture::Grab {
+            session.grab_depth(-delta_px.signum());
+        } else {
+            self.camera.zoom((delta_px * ZOOM_PER_WHEEL_PX).exp());
+        }
+    }
+
+    /// A pinch: `factor` above 1 spreads the fingers (zoom in).
+    pub fn pinch(&mut self, factor: f32) {
+        if factor.is_finite() && factor > 0.0 {
+            self.camera.zoom(1.0 / factor);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[cfg(target_family = "wasm")]
+    use wasm_bindgen_test::wasm_bindgen_test as test;
+
+    use super::*;
+    use dragteach_core::{AdmittanceParams, Robot};
+
+    fn setup() -> (View, Session) {
+        let robot = Robot::paper_arm();
+        let camera = dragteach_render::camera_for_robot(&robot);
+        let session = Session::new(robot, AdmittanceParams::default()).expect("default parameters");
+        (View::new(camera, 800.0, 600.0), session)
+    }
+
+    #[test]
+    fn pressing_on_the_end_effector_grabs_it_and_moving_right_pulls_right() {
+        let (mut view, mut s) = setup();
+        let ee = s.ee_m();
+        let px = view.to_px(ee).expect("in view");
+        assert!(view.pointer_down(&mut s, px.x, px.y, 0, false));
+        assert_eq!(view.gesture(), Gesture::Grab);
+        let ppm = view.px_per_m_at(ee).expect("in view");
+        view.pointer_move(&mut s, px.x + 0.1 * ppm, px.y, false);
+        s.advance(0.02);
+        let f = s.hand_force_n();
+        let along = f.as_vec3().dot(view.right());
+        assert!(
+            along > 15.0,
+            "force along the camera's right: {along} ({f})"
+        );
+        view.pointer_up(&mut s);
+        assert!(s.grab().is_none());
+        assert_eq!(view.gesture(), Gesture::Idle);
+    }
+
+    #[test]
+    fn pressing_elsewhere_orbits_and_does_not_move_the_arm() {
+        let (mut view, mut s) = setup();
+        let before = view.camera;
+        assert!(!view.pointer_down(&mut s, 20.0, 20.0, 0, false));
+        assert_eq!(view.gesture(), Gesture::Orbit);
+        view.pointer_move(&mut s, 80.0, 20.0, false);
+        assert!(view.camera.yaw_rad != before.yaw_rad);
+        view.pointer_up(&mut s);
+        assert!(!view.pointer_down(&mut s, 20.0, 20.0, 2, false));
+        assert_eq!(view.gesture(), Gesture::Pan);
+        view.pointer_move(&mut s, 40.0, 40.0, false);
+        assert!(view.camera.target_m != before.target_m);
+        view.pointer_up(&mut s);
+        s.advance(0.1);
+        assert_eq!(s.hand_force_n(), glam::DVec3::ZERO);
+    }
+
+    #[test]
+    fn the_wheel_zooms_or_moves_a_drag_in_depth() {
+        let (mut view, mut s) = setup();
+        let d = view.camera.distance_m;
+        view.wheel(&mut s, 100.0);
+        assert!(view.camera.distance_m > d);
+        view.wheel(&mut s, f32::NAN);
+        assert!(view.camera.distance_m.is_finite());
+        let px = view.to_px(s.ee_m()).expect("in view");
+        assert!(view.pointer_down(&mut s, px.x, px.y, 0, false));
+        for _ in 0..5 {
+            view.wheel(&mut s, -100.0);
+        }
+        s.advance(0.01);
+        let f = s.hand_force_n().as_vec3();
+        // Five steps of 1 cm away from the camera at 200 N/m: 10 N along the view.
+        assert!((f.dot(view.view_dir()) - 10.0).abs() < 0.5, "{f}");
+    }
+
+    #[test]
+    fn non_finite_pointer_positions_do_nothing() {
+        let (mut view, mut s) = setup();
+        assert!(!view.pointer_down(&mut s, f32::NAN, 0.0, 0, false));
+        assert_eq!(view.gesture(), Gesture::Idle);
+        view.set_size(0.0, f32::NAN);
+        assert_eq!(view.size_px(), (800.0, 600.0));
+    }
+}
