@@ -43,7 +43,9 @@ pub mod shaders;
 pub use camera::{Camera, ray_sphere_hit};
 pub use error::RenderError;
 #[cfg(not(target_family = "wasm"))]
-pub use offscreen::{IMAGE_FORMAT, OffscreenRenderer, SUPPORTED_FORMATS, render_to_image};
+pub use offscreen::{
+    AdapterChoice, IMAGE_FORMAT, OffscreenRenderer, SUPPORTED_FORMATS, render_to_image,
+};
 pub use renderer::{DEPTH_FORMAT, Renderer, best_sample_count};
 pub use robot_scene::{
     FORCE_FULL_SCALE_N, FORCE_METRES_PER_NEWTON, arm_pose, camera_for_robot, mat4_from_isometry,

@@ -25,6 +25,20 @@ pub const SUPPORTED_FORMATS: [wgpu::TextureFormat; 4] = [
 /// Rows of a texture-to-buffer copy must be a multiple of this many bytes.
 const ROW_ALIGNMENT: u32 = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
 
+/// Which adapter an [`OffscreenRenderer`] draws with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum AdapterChoice {
+    /// The adapter wgpu's environment variables name (`WGPU_ADAPTER_NAME`, `WGPU_BACKEND`,
+    /// `WGPU_POWER_PREF`), else the default one: a GPU where there is one.
+    #[default]
+    FromEnv,
+    /// A CPU (software) adapter only, such as lavapipe or llvmpipe, still restricted by
+    /// `WGPU_BACKEND`: the same pixels on every machine, with or without a GPU. The golden
+    /// tests use it.
+    Software,
+}
+
 /// A device, a queue and a renderer for drawing scenes into images. Creating one costs tens
 /// of milliseconds on a CPU driver; keep it to render many images.
 #[derive(Debug)]
@@ -47,20 +61,43 @@ impl OffscreenRenderer {
     /// As [`OffscreenRenderer::new`], drawing into textures of `format`, one of
     /// [`SUPPORTED_FORMATS`] (to check that a canvas's format renders the same image).
     pub fn with_format(format: wgpu::TextureFormat) -> Result<Self, RenderError> {
+        Self::with_options(AdapterChoice::FromEnv, format)
+    }
+
+    /// A renderer on the chosen adapter, drawing into textures of `format`, one of
+    /// [`SUPPORTED_FORMATS`].
+    pub fn with_options(
+        adapter: AdapterChoice,
+        format: wgpu::TextureFormat,
+    ) -> Result<Self, RenderError> {
         if !SUPPORTED_FORMATS.contains(&format) {
             return Err(RenderError::UnsupportedFormat { format });
         }
-        pollster::block_on(Self::new_async(format))
+        pollster::block_on(Self::new_async(adapter, format))
     }
 
-    async fn new_async(format: wgpu::TextureFormat) -> Result<Self, RenderError> {
+    async fn new_async(
+        choice: AdapterChoice,
+        format: wgpu::TextureFormat,
+    ) -> Result<Self, RenderError> {
         let instance =
             wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapter = wgpu::util::initialize_adapter_from_env_or_default(&instance, None)
-            .await
-            .map_err(|e| RenderError::NoAdapter {
-                reason: e.to_string(),
-            })?;
+        let adapter = match choice {
+            AdapterChoice::FromEnv => {
+                wgpu::util::initialize_adapter_from_env_or_default(&instance, None).await
+            }
+            AdapterChoice::Software => {
+                instance
+                    .request_adapter(&wgpu::RequestAdapterOptions {
+                        force_fallback_adapter: true,
+                        ..Default::default()
+                    })
+                    .await
+            }
+        }
+        .map_err(|e| RenderError::NoAdapter {
+            reason: e.to_string(),
+        })?;
         let adapter_info = adapter.get_info();
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {

@@ -5,8 +5,9 @@
 //! - A failing test writes `<name>-actual.png` and `<name>-difference.png` next to the
 //!   reference (both gitignored).
 //! - `UPDATE_GOLDEN=1 cargo test -p dragteach_render --test golden` rewrites the references.
-//! - Without a graphics adapter these tests fail, naming the package to install: they never
-//!   skip. CI uses the CPU Vulkan driver (`mesa-vulkan-drivers`, `WGPU_BACKEND=vulkan`).
+//! - They render on a CPU adapter (lavapipe or llvmpipe) even where a GPU is present, so
+//!   the pixels do not depend on the machine. Without one they fail, naming the package to
+//!   install: they never skip. CI installs the CPU Vulkan driver (`mesa-vulkan-drivers`).
 
 use std::path::PathBuf;
 use std::sync::{Mutex, OnceLock};
@@ -14,7 +15,8 @@ use std::sync::{Mutex, OnceLock};
 use dragteach_core::{JointVector, Robot};
 use dragteach_render::image_compare::{compare, difference_image};
 use dragteach_render::{
-    Camera, Ghost, OffscreenRenderer, Scene, arm_pose, camera_for_robot, scene_for_robot, vec3_from,
+    AdapterChoice, Camera, Ghost, OffscreenRenderer, Scene, arm_pose, camera_for_robot,
+    scene_for_robot, vec3_from,
 };
 use glam::Vec3;
 use image::RgbaImage;
@@ -32,17 +34,14 @@ fn golden_dir() -> PathBuf {
 fn renderer() -> &'static Mutex<OffscreenRenderer> {
     static RENDERER: OnceLock<Result<Mutex<OffscreenRenderer>, String>> = OnceLock::new();
     let result = RENDERER.get_or_init(|| {
-        OffscreenRenderer::new()
+        OffscreenRenderer::with_options(AdapterChoice::Software, dragteach_render::IMAGE_FORMAT)
             .map(Mutex::new)
             .map_err(|e| e.to_string())
     });
     match result {
         Ok(r) => r,
-        Err(e) => panic!(
-            "golden tests need a graphics adapter and found none: {e}\n\
-             (CI installs the CPU Vulkan driver: apt-get install -y mesa-vulkan-drivers \
-             libvulkan1, and sets WGPU_BACKEND=vulkan)"
-        ),
+        // The error names the package to install.
+        Err(e) => panic!("golden tests need a CPU graphics adapter (lavapipe or llvmpipe): {e}"),
     }
 }
 
@@ -244,8 +243,8 @@ fn every_canvas_format_renders_the_same_image() {
     let (scene, camera) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
     let reference = render(&scene, &camera);
     for format in dragteach_render::SUPPORTED_FORMATS {
-        let mut r =
-            OffscreenRenderer::with_format(format).unwrap_or_else(|e| panic!("{format:?}: {e}"));
+        let mut r = OffscreenRenderer::with_options(AdapterChoice::Software, format)
+            .unwrap_or_else(|e| panic!("{format:?}: {e}"));
         let image = r
             .render(&scene, &camera, WIDTH, HEIGHT)
             .unwrap_or_else(|e| panic!("{format:?}: {e}"));
