@@ -10,7 +10,7 @@ use support::{Client, Emit, SensorEmulator, Server, TOKEN, line_of, norm, sub};
 
 fn start(emulator: &SensorEmulator) -> Server {
     let spec = format!("ascii:{}?baud=9600", emulator.path);
-    Server::start(&["--sensor", &spec, "--spin-us", "0"])
+    Server::start(&["--sensor", &spec, "--spin-us", "0", "--rt-priority", "0"])
 }
 
 #[tokio::test(flavor = "current_thread")]

@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 use dragteach_protocol::{ClientMessage, ErrorCode, Mode, ServerMessage};
 use support::{Client, Server, TOKEN, norm, sub};
 
-/// Test servers leave the CPU to each other: no spinning before deadlines.
-const QUIET: &[&str] = &["--spin-us", "0"];
+/// Test servers leave the CPU to each other: no spinning before deadlines, normal priority.
+const QUIET: &[&str] = &["--spin-us", "0", "--rt-priority", "0"];
 
 fn push(f: [f64; 3]) -> ClientMessage {
     ClientMessage::VirtualForce { force_n: f }
@@ -326,6 +326,63 @@ async fn virtual_force_to_state_latency() {
         1e3 / c.hello.state_rate_hz
     );
     assert!(q(0.5) < 50.0, "median latency {:.1} ms", q(0.5));
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn teach_records_a_drag_and_replays_it_through_the_controller() {
+    use dragteach_protocol::{TeachAction, TeachState};
+    let teach = |action| ClientMessage::Teach {
+        action,
+        speed: Some(2.0),
+        repeat: false,
+    };
+    let server = Server::start(QUIET);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let start = c
+        .wait_state("guiding", None, |s| s.mode == Mode::Guiding)
+        .await;
+    c.send(&teach(TeachAction::Replay)).await;
+    assert_eq!(error_code(&c.next_reply().await), ErrorCode::Invalid);
+    c.send(&teach(TeachAction::Record)).await;
+    let f = push([0.0, 20.0, 0.0]);
+    let end = c
+        .wait_state("dragged 4 cm", Some(&f), |s| {
+            s.teach.state == TeachState::Recording && s.position_m[1] - start.position_m[1] > 0.04
+        })
+        .await;
+    c.send(&push([0.0; 3])).await;
+    c.send(&teach(TeachAction::Stop)).await;
+    let rest = c
+        .wait_state("stopped at rest", None, |s| {
+            s.teach.state == TeachState::Idle && norm(s.velocity_m_per_s) < 1e-3
+        })
+        .await;
+    assert!(rest.teach.samples > 20, "{:?}", rest.teach);
+    // Pull the arm back toward the start, then replay: it goes along the recording again.
+    let back = push([0.0, -20.0, 0.0]);
+    c.wait_state("back near the start", Some(&back), |s| {
+        s.position_m[1] < start.position_m[1] + 0.01
+    })
+    .await;
+    c.send(&push([0.0; 3])).await;
+    c.send(&teach(TeachAction::Replay)).await;
+    c.wait_state("tracking", None, |s| s.mode == Mode::Tracking)
+        .await;
+    c.wait_state("passing the recorded point", None, |s| {
+        s.mode == Mode::Tracking && norm(sub(s.position_m, end.position_m)) < 0.005
+    })
+    .await;
+    let done = c
+        .wait_state("replayed to the end", None, |s| {
+            s.teach.state == TeachState::Idle && s.mode == Mode::Guiding
+        })
+        .await;
+    assert!(
+        done.position_m[1] > end.position_m[1] - 0.005,
+        "replay ended at {:?}, short of {:?}",
+        done.position_m,
+        end.position_m
+    );
 }
 
 #[test]

@@ -2,7 +2,8 @@
 //! 16-bit holding registers (x, y, z) from `register`, each times `scale` newtons (the
 //! calibration's per-axis scale, default 1).
 //!
-//! Spec: `modbus:PATH?baud=9600&unit=1&register=0&scale=0.01`.
+//! Spec: `modbus:PATH?baud=9600&unit=1&register=0&scale=0.01&gap_ms=20`. A response is
+//! complete at its expected length; silence of `gap_ms` inside one makes it a partial frame.
 //!
 //! The master is written here on the blocking serial port rather than on an async Modbus
 //! library: the sensor runs on its own thread and one request/response at a time is all it
@@ -81,7 +82,7 @@ pub struct ModbusSensor<P> {
     port: P,
     unit: u8,
     register: u16,
-    /// Silence after which the response is taken as complete (3.5 character times, ≥ 2 ms).
+    /// Silence within a response after which it is taken as cut short.
     frame_gap: Duration,
     /// How long to wait for a response.
     response_timeout: Duration,
@@ -110,11 +111,17 @@ impl ModbusSensor<Box<dyn serialport::SerialPort>> {
             .open()
             .with_context(|| format!("opening sensor port {}", spec.path))?;
         let char_time_s = 11.0 / baud;
+        let frame_gap = match spec.get_f64("gap_ms")? {
+            Some(ms) if ms > 0.0 && ms < 10_000.0 => Duration::from_secs_f64(ms / 1000.0),
+            Some(ms) => bail!("gap_ms {ms} must be in (0, 10000)"),
+            // 3.5 characters is the standard's gap; USB adapters need more.
+            None => Duration::from_secs_f64((3.5 * char_time_s).max(0.02)),
+        };
         Ok(Self {
             port,
             unit: unit as u8,
             register: register as u16,
-            frame_gap: Duration::from_secs_f64((3.5 * char_time_s).max(0.002)),
+            frame_gap,
             response_timeout: Duration::from_millis(100),
         })
     }
@@ -150,6 +157,16 @@ impl<P: Read + Write + Send> ForceSensor for ModbusSensor<P> {
                             | std::io::ErrorKind::Interrupted
                     ) => {}
                 Err(e) => return Err(io(e)),
+            }
+            // Complete when the expected length is in (USB adapters deliver bytes in bursts,
+            // so the 3.5-character gap alone is not a reliable end of frame).
+            let expected = if n >= 2 && frame[1] & 0x80 != 0 {
+                5
+            } else {
+                11
+            };
+            if n >= expected {
+                break;
             }
             let now = Instant::now();
             if n > 0 && now.duration_since(last_byte) > self.frame_gap {

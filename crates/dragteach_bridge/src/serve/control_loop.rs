@@ -129,6 +129,20 @@ fn mode_of(mode: ControlMode) -> Mode {
     }
 }
 
+/// Puts the calling thread under SCHED_FIFO at `priority` (1-99).
+pub fn raise_priority(priority: u8) -> Result<(), String> {
+    use thread_priority::{
+        RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
+    };
+    let value = ThreadPriorityValue::try_from(priority).map_err(|e| e.to_string())?;
+    thread_priority::set_thread_priority_and_policy(
+        thread_priority::thread_native_id(),
+        ThreadPriority::Crossplatform(value),
+        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+    )
+    .map_err(|e| format!("{e:?}"))
+}
+
 /// The loop's inputs and outputs.
 pub struct LoopIo {
     /// Commands in.
@@ -391,5 +405,114 @@ pub fn run(
         duration_s: start.elapsed().as_secs_f64(),
         rested,
         disabled,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+    use std::sync::mpsc;
+
+    use dragteach_core::{Preset, Robot};
+
+    use super::*;
+    use crate::spec::DeviceSpec;
+
+    struct Counting;
+
+    thread_local! {
+        static COUNT_HERE: Cell<bool> = const { Cell::new(false) };
+        static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+    }
+
+    #[allow(
+        unsafe_code,
+        reason = "a global allocator is unsafe by nature; this one only forwards and counts"
+    )]
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            if COUNT_HERE.with(Cell::get) {
+                ALLOCATIONS.with(|a| a.set(a.get() + 1));
+            }
+            // SAFETY: forwarded unchanged to the system allocator.
+            unsafe { System.alloc(layout) }
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            // SAFETY: forwarded unchanged to the system allocator.
+            unsafe { System.dealloc(ptr, layout) }
+        }
+    }
+
+    #[global_allocator]
+    static ALLOCATOR: Counting = Counting;
+
+    /// Runs the loop for `duration` with commands and samples coming in; the allocations the
+    /// loop thread made.
+    fn allocations_over(duration: Duration) -> (u64, LoopSummary) {
+        let robot = Robot::paper_arm();
+        let controller = Controller::new(robot.clone(), Preset::Default.params()).unwrap();
+        let arm = crate::arm::open(&DeviceSpec::parse("sim").unwrap(), &robot).unwrap();
+        let (cmd_tx, cmd_rx) = mpsc::sync_channel(64);
+        let (sensor_tx, sensor_rx) = mpsc::sync_channel(64);
+        let (snap_tx, snap_rx) = mpsc::sync_channel(16);
+        let stop = Arc::new(AtomicBool::new(false));
+        let io = LoopIo {
+            commands: cmd_rx,
+            sensor: sensor_rx,
+            snapshots: snap_tx,
+            stop: stop.clone(),
+        };
+        let config = LoopConfig {
+            period: Duration::from_millis(1),
+            spin: Duration::from_micros(100),
+            publish_every: 5,
+            deadman_s: 0.25,
+        };
+        let clock = Instant::now();
+        let looped = std::thread::spawn(move || {
+            COUNT_HERE.with(|c| c.set(true));
+            let summary = run(controller, arm, &config, clock, &io);
+            (ALLOCATIONS.with(Cell::get), summary)
+        });
+        let drain = std::thread::spawn(move || snap_rx.iter().count());
+        let t0 = Instant::now();
+        let mut i = 0u32;
+        while t0.elapsed() < duration {
+            let t_s = clock.elapsed().as_secs_f64();
+            let _ = sensor_tx.try_send(SensorEvent::Sample {
+                force_n: [0.0, 8.0 * (f64::from(i) * 0.05).sin(), 0.0],
+                t_s,
+            });
+            let _ = cmd_tx.try_send(LoopCommand::VirtualForce {
+                force_n: [1.0, 0.0, 0.0],
+                t_s,
+            });
+            if i.is_multiple_of(20) {
+                let _ = cmd_tx.try_send(LoopCommand::SetParams(Preset::Paper.params()));
+            }
+            i += 1;
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        stop.store(true, Ordering::Relaxed);
+        let result = looped.join().unwrap();
+        assert!(drain.join().unwrap() > 0);
+        result
+    }
+
+    #[test]
+    fn the_loop_allocates_nothing_per_tick() {
+        let (short, s1) = allocations_over(Duration::from_millis(300));
+        let (long, s2) = allocations_over(Duration::from_millis(1200));
+        assert!(s2.stats.cycles > s1.stats.cycles + 500, "{s1:?} {s2:?}");
+        // The counter works: setting up (histograms) allocates.
+        assert!(short > 0);
+        assert_eq!(
+            short, long,
+            "allocations grew with the number of ticks ({} vs {} ticks)",
+            s1.stats.cycles, s2.stats.cycles
+        );
+        assert!(s2.rested && s2.disabled);
     }
 }

@@ -92,6 +92,26 @@ fn check_origin(app: &App, headers: &HeaderMap) -> Result<(), (StatusCode, Strin
     }
 }
 
+/// What a connection may do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Access {
+    /// Refused (HTTP 401).
+    Refused,
+    /// Receives state; every command gets `unauthorized`.
+    Observe,
+    /// May command (and take control).
+    Command,
+}
+
+/// On loopback a connection without the token observes; elsewhere it is refused.
+fn access(loopback: bool, token_ok: bool) -> Access {
+    match (token_ok, loopback) {
+        (true, _) => Access::Command,
+        (false, true) => Access::Observe,
+        (false, false) => Access::Refused,
+    }
+}
+
 async fn ws_upgrade(
     State(app): State<Arc<App>>,
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
@@ -103,8 +123,10 @@ async fn ws_upgrade(
         eprintln!("dragteach: refused WebSocket from {peer}: {why}");
         return (status, why).into_response();
     }
-    let authorized = given_token(&query, &headers).is_some_and(|t| token_matches(t, &app.token));
-    if !authorized && !app.loopback {
+    let token_ok = given_token(&query, &headers).is_some_and(|t| token_matches(t, &app.token));
+    let granted = access(app.loopback, token_ok);
+    let authorized = granted == Access::Command;
+    if granted == Access::Refused {
         return (
             StatusCode::UNAUTHORIZED,
             "a token is required (?token=… or Authorization: Bearer …)",
@@ -213,6 +235,14 @@ mod tests {
         assert!(!token_matches("ab", "abc"));
         assert!(!token_matches("abcd", "abc"));
         assert!(!token_matches("", "abc"));
+    }
+
+    #[test]
+    fn only_loopback_lets_observers_in_without_the_token() {
+        assert_eq!(access(true, true), Access::Command);
+        assert_eq!(access(false, true), Access::Command);
+        assert_eq!(access(true, false), Access::Observe);
+        assert_eq!(access(false, false), Access::Refused);
     }
 
     #[test]

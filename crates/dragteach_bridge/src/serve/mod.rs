@@ -62,6 +62,10 @@ pub struct ServeArgs {
     /// The loop sleeps until this long before each deadline, then yields until it, µs.
     #[arg(long, default_value_t = 200, value_name = "US")]
     spin_us: u64,
+    /// Run the control thread under SCHED_FIFO at this priority (1-99; needs root or
+    /// CAP_SYS_NICE, else a warning and normal priority). 0: normal scheduling.
+    #[arg(long, default_value_t = 80, value_name = "P")]
+    rt_priority: u8,
     /// Rate of `state` messages, Hz.
     #[arg(long, default_value_t = 200.0, value_name = "HZ")]
     state_rate_hz: f64,
@@ -114,6 +118,9 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
     }
     if !(args.deadman_s > 0.0 && args.deadman_s <= 5.0) {
         bail!("--deadman-s must be in (0, 5]");
+    }
+    if args.rt_priority > 99 {
+        bail!("--rt-priority must be in [0, 99]");
     }
     if args.spin_us > 900 {
         bail!("--spin-us must be at most 900");
@@ -171,9 +178,22 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
             stop: stop.clone(),
         };
         let config = config.clone();
+        let rt_priority = args.rt_priority;
         std::thread::Builder::new()
             .name("control".into())
-            .spawn(move || control_loop::run(controller, arm, &config, clock_start, &io))
+            .spawn(move || {
+                if rt_priority > 0 {
+                    match control_loop::raise_priority(rt_priority) {
+                        Ok(()) => println!(
+                            "dragteach serve: control thread runs under SCHED_FIFO {rt_priority}"
+                        ),
+                        Err(e) => {
+                            eprintln!("dragteach: control thread stays at normal priority ({e})")
+                        }
+                    }
+                }
+                control_loop::run(controller, arm, &config, clock_start, &io)
+            })
             .context("starting the control thread")?
     };
     // The forwarder ends when the loop drops its sender.

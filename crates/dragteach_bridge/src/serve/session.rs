@@ -176,16 +176,20 @@ fn handle(
                     request,
                 ));
             }
-            let checked = match app.validator.lock() {
-                Ok(mut v) => v.set_params(params.clone()),
-                Err(_) => {
-                    return Some(error(ErrorCode::Unavailable, "validator poisoned", request));
-                }
+            let Ok(mut validator) = app.validator.lock() else {
+                return Some(error(ErrorCode::Unavailable, "validator poisoned", request));
             };
-            match checked {
-                Err(e) => Some(error(ErrorCode::RejectedParams, e.to_string(), request)),
-                Ok(()) => send_to_loop(app, LoopCommand::SetParams(params), request),
+            // Check on a copy; the validator takes the set only once the loop has it.
+            if let Err(e) = validator.clone().set_params(params.clone()) {
+                return Some(error(ErrorCode::RejectedParams, e.to_string(), request));
             }
+            if let Some(refused) =
+                send_to_loop(app, LoopCommand::SetParams(params.clone()), request)
+            {
+                return Some(refused);
+            }
+            let _ = validator.set_params(params);
+            None
         }
         ClientMessage::Reset {} => {
             app.teach.stop(app);

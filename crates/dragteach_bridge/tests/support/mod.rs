@@ -327,3 +327,116 @@ pub fn interrupt(child: &Child) {
         .unwrap();
     assert!(status.success());
 }
+
+/// Modbus CRC-16, as the bridge computes it (written again here so the test checks it).
+pub fn modbus_crc(bytes: &[u8]) -> u16 {
+    let mut crc: u16 = 0xFFFF;
+    for &b in bytes {
+        crc ^= u16::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0xA001
+            } else {
+                crc >> 1
+            };
+        }
+    }
+    crc
+}
+
+/// How the emulated Modbus slave answers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Slave {
+    /// Three registers.
+    Registers([i16; 3]),
+    /// A response with a broken CRC.
+    BadCrc,
+    /// No answer.
+    Mute,
+}
+
+/// A Modbus RTU slave (unit 1, holding registers from 0) on a pseudo-terminal, pacing both
+/// the request it receives and its response at 9600 baud 8N1.
+pub struct ModbusEmulator {
+    pub path: String,
+    pub mode: Arc<Mutex<Slave>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    _slave: TTYPort,
+}
+
+impl ModbusEmulator {
+    pub fn start(initial: Slave) -> Self {
+        let (mut master, slave) = TTYPort::pair().unwrap();
+        master.set_timeout(Duration::from_millis(5)).unwrap();
+        let path = slave.name().unwrap();
+        let mode = Arc::new(Mutex::new(initial));
+        let stop = Arc::new(AtomicBool::new(false));
+        let byte_time = Duration::from_secs_f64(10.0 / 9600.0);
+        let thread = {
+            let (mode, stop) = (mode.clone(), stop.clone());
+            std::thread::spawn(move || {
+                let mut req = Vec::new();
+                let mut buf = [0u8; 64];
+                while !stop.load(Ordering::Relaxed) {
+                    match std::io::Read::read(&mut master, &mut buf) {
+                        Ok(n) => req.extend_from_slice(&buf[..n]),
+                        Err(_) => continue,
+                    }
+                    if req.len() < 8 {
+                        continue;
+                    }
+                    let frame: Vec<u8> = req.drain(..8).collect();
+                    // The request took this long on the wire.
+                    std::thread::sleep(byte_time * 8);
+                    let crc = u16::from_le_bytes([frame[6], frame[7]]);
+                    if frame[..2] != [1, 3] || modbus_crc(&frame[..6]) != crc {
+                        continue;
+                    }
+                    let m = *mode.lock().unwrap();
+                    let mut resp = vec![1u8, 3, 6];
+                    let registers = match m {
+                        Slave::Mute => continue,
+                        Slave::Registers(r) => r,
+                        Slave::BadCrc => [7, 7, 7],
+                    };
+                    for v in registers {
+                        resp.extend(v.to_be_bytes());
+                    }
+                    let mut crc = modbus_crc(&resp);
+                    if m == Slave::BadCrc {
+                        crc ^= 0x5555;
+                    }
+                    resp.extend(crc.to_le_bytes());
+                    std::thread::sleep(byte_time * 4); // turnaround, 3.5 characters
+                    for b in resp {
+                        std::thread::sleep(byte_time);
+                        if master.write_all(&[b]).is_err() {
+                            return;
+                        }
+                    }
+                }
+            })
+        };
+        Self {
+            path,
+            mode,
+            stop,
+            thread: Some(thread),
+            _slave: slave,
+        }
+    }
+
+    pub fn set(&self, m: Slave) {
+        *self.mode.lock().unwrap() = m;
+    }
+}
+
+impl Drop for ModbusEmulator {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
