@@ -48,8 +48,8 @@ pub use offscreen::{
 };
 pub use renderer::{DEPTH_FORMAT, Renderer, best_sample_count};
 pub use robot_scene::{
-    FORCE_FULL_SCALE_N, FORCE_METRES_PER_NEWTON, arm_pose, camera_for_robot, mat4_from_isometry,
-    scene_for_robot, vec3_from,
+    FORCE_FULL_SCALE_N, FORCE_METRES_PER_NEWTON, arm_pose, camera_for_robot, chain_length_m,
+    mat4_from_isometry, scene_for_robot, vec3_from,
 };
 pub use scene::{
     ArmPose, ArmStyle, ForceArrow, Ghost, GrabHandle, Grid, HandleState, JointPose, Scene,

@@ -29,7 +29,7 @@ pub fn vec3_from(v: &nalgebra::Vector3<f64>) -> Vec3 {
 }
 
 /// The arm at `q`: every joint frame with its limit proximity, the tool frame, and sizes in
-/// proportion to the robot's reach. The base sits at the world origin.
+/// proportion to the robot's [`chain_length_m`]. The base sits at the world origin.
 pub fn arm_pose(robot: &Robot, q: &JointVector) -> ArmPose {
     let frames = robot.frames(q);
     let dof = robot.dof();
@@ -47,7 +47,7 @@ pub fn arm_pose(robot: &Robot, q: &JointVector) -> ArmPose {
         world_from_base: Mat4::IDENTITY,
         joints,
         world_from_tool,
-        style: ArmStyle::for_reach(robot.reach_m() as f32),
+        style: ArmStyle::for_chain_length(chain_length_m(robot) as f32),
     }
 }
 
@@ -84,15 +84,30 @@ pub fn scene_for_robot(robot: &Robot, q: &JointVector, force_n: Option<Vec3>) ->
     }
 }
 
-/// A camera framing the whole reach of the robot from a three-quarter view.
+/// The length of the arm's chain from the base origin through every joint frame origin to
+/// the tool point (the paper's arm: 1.1 m). For revolute joints it is the same at every
+/// configuration; it sets the drawn sizes and the camera distance.
+pub fn chain_length_m(robot: &Robot) -> f64 {
+    let frames = robot.frames(&robot.home());
+    let mut previous = nalgebra::Vector3::zeros();
+    let mut length = 0.0;
+    for frame in &frames {
+        let origin = frame.translation.vector;
+        length += (origin - previous).norm();
+        previous = origin;
+    }
+    length
+}
+
+/// A camera framing the whole arm from a three-quarter view.
 pub fn camera_for_robot(robot: &Robot) -> Camera {
-    let reach = robot.reach_m() as f32;
-    let reach = if reach.is_finite() && reach > 0.0 {
-        reach
+    let length = chain_length_m(robot) as f32;
+    let length = if length.is_finite() && length > 0.0 {
+        length
     } else {
         1.0
     };
-    Camera::framing(Vec3::new(0.18 * reach, 0.0, 0.4 * reach), 2.1 * reach)
+    Camera::framing(Vec3::new(0.13 * length, 0.0, 0.29 * length), 1.53 * length)
 }
 
 #[cfg(test)]
@@ -112,6 +127,7 @@ mod tests {
         let j2 = arm.joints[1].world_from_joint.w_axis.truncate();
         assert!((j1 - Vec3::new(0.0, 0.0, 0.3)).length() < 1e-6);
         assert!((j2 - j1).length() < 1e-6);
+        assert!((chain_length_m(&robot) - 1.1).abs() < 1e-12);
         // Every joint is mid-range: no tint.
         assert!(arm.joints.iter().all(|j| j.limit_proximity.abs() < 1e-6));
     }
@@ -136,6 +152,39 @@ mod tests {
         let m = mat4_from_isometry(&iso);
         let p = m.transform_point3(Vec3::X);
         assert!((p - Vec3::new(0.1, 1.2, 0.3)).length() < 1e-6, "{p}");
+    }
+
+    #[test]
+    fn a_robot_loaded_at_run_time_is_drawn_to_its_own_scale() {
+        // A six-joint arm twice the paper arm's size, with a wrist offset along z.
+        let joint = |a: f64, alpha: f64, d: f64| {
+            format!(
+                r#"{{"a_m": {a}, "alpha_rad": {alpha}, "d_m": {d}, "min_rad": -3.0, "max_rad": 3.0}}"#
+            )
+        };
+        let h = std::f64::consts::FRAC_PI_2;
+        let joints = [
+            joint(0.0, 0.0, 0.6),
+            joint(0.0, h, 0.0),
+            joint(0.6, 0.0, 0.0),
+            joint(0.6, 0.0, 0.1),
+            joint(0.0, h, 0.2),
+            joint(0.0, -h, 0.0),
+        ]
+        .join(",");
+        let json = format!(
+            r#"{{"name": "big", "convention": "modified_dh", "joints": [{joints}],
+                "tool": {{"a_m": 0.0, "d_m": 0.1}}}}"#
+        );
+        let robot = Robot::from_json(&json).expect("a valid robot");
+        let q = robot.home();
+        let arm = arm_pose(&robot, &q);
+        assert_eq!(arm.joints.len(), 6);
+        let tool = arm.world_from_tool.w_axis.truncate();
+        assert!((tool - vec3_from(&robot.fk(&q))).length() < 1e-5);
+        assert!(arm.style.link_radius_m > 1.5 * ArmStyle::default().link_radius_m);
+        let camera = camera_for_robot(&robot);
+        assert!(camera.distance_m > 2.0 * camera_for_robot(&Robot::paper_arm()).distance_m * 0.9);
     }
 
     #[test]

@@ -34,27 +34,28 @@ pub struct ArmStyle {
 }
 
 impl ArmStyle {
-    /// Sizes in proportion to an arm of the given reach (the paper's arm reaches 1.1 m).
-    pub fn for_reach(reach_m: f32) -> Self {
-        let k = if reach_m.is_finite() && reach_m > 0.0 {
-            reach_m / 1.1
+    /// Sizes in proportion to an arm whose chain, base to tool, is `chain_length_m` long
+    /// (the paper's arm: l1 + l2 + l3 + l4 = 1.1 m).
+    pub fn for_chain_length(chain_length_m: f32) -> Self {
+        let k = if chain_length_m.is_finite() && chain_length_m > 0.0 {
+            chain_length_m / 1.1
         } else {
             1.0
         };
         Self {
-            link_radius_m: 0.028 * k,
-            housing_radius_m: 0.045 * k,
-            housing_length_m: 0.1 * k,
-            base_radius_m: 0.09 * k,
-            base_height_m: 0.04 * k,
-            tool_radius_m: 0.03 * k,
+            link_radius_m: 0.02 * k,
+            housing_radius_m: 0.033 * k,
+            housing_length_m: 0.073 * k,
+            base_radius_m: 0.065 * k,
+            base_height_m: 0.03 * k,
+            tool_radius_m: 0.022 * k,
         }
     }
 }
 
 impl Default for ArmStyle {
     fn default() -> Self {
-        Self::for_reach(1.1)
+        Self::for_chain_length(1.1)
     }
 }
 
