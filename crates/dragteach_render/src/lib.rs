@@ -35,6 +35,7 @@ mod mesh;
 #[cfg(not(target_family = "wasm"))]
 mod offscreen;
 pub mod palette;
+mod pipeline;
 mod renderer;
 mod robot_scene;
 mod scene;

@@ -6,8 +6,9 @@ use wgpu::util::DeviceExt;
 use crate::camera::Camera;
 use crate::draw_list::DrawList;
 use crate::instance::{Instance, LineVertex};
-use crate::mesh::{MeshVertex, SHAPE_COUNT, Shape};
+use crate::mesh::{SHAPE_COUNT, Shape};
 use crate::palette;
+use crate::pipeline::PipelineFactory;
 use crate::scene::Scene;
 use crate::shaders;
 
@@ -393,116 +394,34 @@ impl Renderer {
     }
 }
 
-/// Makes the three pipelines, which differ only in shader, blending and depth writes.
-struct PipelineFactory<'a> {
-    device: &'a wgpu::Device,
-    layout: &'a wgpu::PipelineLayout,
-    format: wgpu::TextureFormat,
-    sample_count: u32,
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-impl PipelineFactory<'_> {
-    fn pipeline(
-        &self,
-        label: &str,
-        module: &wgpu::ShaderModule,
-        buffers: &[Option<wgpu::VertexBufferLayout<'_>>],
-        topology: wgpu::PrimitiveTopology,
-        translucent: bool,
-    ) -> wgpu::RenderPipeline {
-        let blend = if translucent {
-            wgpu::BlendState::ALPHA_BLENDING
-        } else {
-            wgpu::BlendState::REPLACE
-        };
-        let cull_mode =
-            (topology == wgpu::PrimitiveTopology::TriangleList).then_some(wgpu::Face::Back);
-        self.device
-            .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(label),
-                layout: Some(self.layout),
-                vertex: wgpu::VertexState {
-                    module,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers,
-                },
-                primitive: wgpu::PrimitiveState {
-                    topology,
-                    cull_mode,
-                    ..Default::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(!translucent),
-                    depth_compare: Some(wgpu::CompareFunction::LessEqual),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: wgpu::MultisampleState {
-                    count: self.sample_count,
-                    ..Default::default()
-                },
-                fragment: Some(wgpu::FragmentState {
-                    module,
-                    entry_point: Some("fs_main"),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: self.format,
-                        blend: Some(blend),
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
+    /// The Rust uniform block has the size naga lays the WGSL `Globals` out with, in both
+    /// shaders.
+    #[test]
+    fn globals_match_the_wgsl_layout() {
+        for source in [shaders::MESH_WGSL, shaders::LINE_WGSL] {
+            let module = naga::front::wgsl::parse_str(source).expect("valid WGSL");
+            let mut layouter = naga::proc::Layouter::default();
+            layouter.update(module.to_ctx()).expect("layout");
+            let (globals, _) = module
+                .types
+                .iter()
+                .find(|(_, ty)| ty.name.as_deref() == Some("Globals"))
+                .expect("a Globals struct");
+            assert_eq!(
+                layouter[globals].size as usize,
+                std::mem::size_of::<Globals>()
+            );
+        }
     }
 
-    fn solid(&self, module: &wgpu::ShaderModule, translucent: bool) -> wgpu::RenderPipeline {
-        let vertex_attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
-        let instance_attributes = wgpu::vertex_attr_array![
-            2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4,
-            6 => Float32x4, 7 => Float32x4, 8 => Float32x4, 9 => Float32x4
-        ];
-        let buffers = [
-            Some(wgpu::VertexBufferLayout {
-                array_stride: std::mem::size_of::<MeshVertex>() as u64,
-                step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &vertex_attributes,
-            }),
-            Some(wgpu::VertexBufferLayout {
-                array_stride: std::mem::size_of::<Instance>() as u64,
-                step_mode: wgpu::VertexStepMode::Instance,
-                attributes: &instance_attributes,
-            }),
-        ];
-        let label = if translucent {
-            "dragteach translucent solids"
-        } else {
-            "dragteach solids"
-        };
-        self.pipeline(
-            label,
-            module,
-            &buffers,
-            wgpu::PrimitiveTopology::TriangleList,
-            translucent,
-        )
-    }
-
-    fn lines(&self, module: &wgpu::ShaderModule) -> wgpu::RenderPipeline {
-        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4];
-        let buffers = [Some(wgpu::VertexBufferLayout {
-            array_stride: std::mem::size_of::<LineVertex>() as u64,
-            step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &attributes,
-        })];
-        self.pipeline(
-            "dragteach lines",
-            module,
-            &buffers,
-            wgpu::PrimitiveTopology::LineList,
-            false,
-        )
+    #[test]
+    fn vertex_strides_are_what_the_layouts_say() {
+        assert_eq!(std::mem::size_of::<Instance>(), 8 * 16);
+        assert_eq!(std::mem::size_of::<LineVertex>(), 28);
+        assert_eq!(std::mem::size_of::<crate::mesh::MeshVertex>(), 24);
     }
 }
