@@ -77,8 +77,22 @@ fn general_arm() -> Robot {
     Robot::from_json(json).expect("valid test robot")
 }
 
+/// 256 cases per property, from a fixed seed so that CI is reproducible; set
+/// `PROPTEST_RNG_SEED` (any u64) to explore other inputs.
+fn config() -> ProptestConfig {
+    let mut c = ProptestConfig {
+        cases: 256,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    };
+    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
+        c.rng_seed = proptest::test_runner::RngSeed::Fixed(20_261_214);
+    }
+    c
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, failure_persistence: None, ..ProptestConfig::default() })]
+    #![proptest_config(config())]
 
     #[test]
     fn fk_equals_the_product_of_dh_matrices(q in q_within(&Robot::paper_arm()), qg in q_within(&general_arm())) {

@@ -113,8 +113,23 @@ pub fn augmented(
         StepKind::Exact
     };
     Step {
-        dq: dq_task - null * lambda,
+        dq: dq_task - null * descent_step_length(&null, &hess, lambda),
         kind,
+    }
+}
+
+/// Length t of a descent step `−t v` along the projected gradient v: at most λ radians
+/// (the same trust region as the augmented step), and never past the minimum of W along the
+/// line, `t* = |v|² / (vᵀ H v)` (exact to second order: W is separable, H its diagonal
+/// Hessian), so a null-space step does not raise W.
+fn descent_step_length(v: &JointVector, hess_diag: &JointVector, lambda: f64) -> f64 {
+    let vv = v.norm_squared();
+    let trust = lambda / vv.sqrt().max(1.0);
+    let vhv: f64 = v.iter().zip(hess_diag.iter()).map(|(a, h)| a * a * h).sum();
+    if vhv > 0.0 {
+        trust.min(vv / vhv)
+    } else {
+        trust
     }
 }
 
@@ -130,10 +145,9 @@ pub fn projection(
     let (pinv, damped) = damped_pseudo_inverse(&lin.j);
     let mut dq = pinv * dp;
     if let Some(lambda) = null_gain {
-        let (_, grad, _) = objective::w_with_derivatives(robot, q);
+        let (_, grad, hess) = objective::w_with_derivatives(robot, q);
         let null = project_null(&lin.j, &pinv, &grad, robot.dof());
-        // Same trust region as the augmented step: at most λ radians per step.
-        dq -= null * (lambda / null.norm().max(1.0));
+        dq -= null * descent_step_length(&null, &hess, lambda);
     }
     Step {
         dq,
