@@ -117,6 +117,17 @@ async fn garbage_partial_frames_nan_out_of_range_and_silence_fault_then_recover(
     }
     let s = c.state().await;
     assert!(s.sensor.errors >= 4, "{:?}", s.sensor);
+    // Tare on command: a steady offset becomes the new zero.
+    emu.set(Emit::Force([4.0, 0.0, -3.0]));
+    c.wait_state("offset seen", None, |s| {
+        norm(sub(s.sensor.force_n, [4.0, 0.0, -3.0])) < 1e-6
+    })
+    .await;
+    c.send(&dragteach_protocol::ClientMessage::Tare {}).await;
+    c.wait_state("tared", None, |s| {
+        s.sensor.fault.is_none() && s.sensor.samples > 0 && norm(s.sensor.force_n) < 1e-6
+    })
+    .await;
     // Still the same connection, still answering.
     c.send(&dragteach_protocol::ClientMessage::Ping { id: 1 })
         .await;
