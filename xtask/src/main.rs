@@ -6,14 +6,17 @@ use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
+mod web;
+
 const USAGE: &str = "usage: cargo xtask <setup | test | run>
 
   setup   install what the tests need and is missing (wasm32 target, wasm-bindgen-cli at
           the version in Cargo.lock, wasm-pack, Chromium and ChromeDriver, the software
           Vulkan driver)
   test    setup, then every test: native (unit, property, golden images, end-to-end) and
-          in headless Chromium (wasm-pack test)
-  run     run the app";
+          in headless Chromium (wasm-pack test); `test web` only the web page's tests
+  run     build the web page and serve it on http://127.0.0.1:8080 (simulated arm);
+          `run sim [args]` runs the command-line closed-loop simulation instead";
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -23,7 +26,10 @@ fn main() -> Result<()> {
         Some("setup") => setup(),
         Some("test") => {
             setup()?;
-            test()
+            match args.get(1).map(String::as_str) {
+                Some("web") => web::test(),
+                _ => test(),
+            }
         }
         Some("run") => run(&args[1..]),
         _ => {
@@ -130,13 +136,18 @@ fn test() -> Result<()> {
             "crates/dragteach_core",
         ],
     )?;
+    web::test()?;
     eprintln!("xtask: every test passed");
     Ok(())
 }
 
 fn run(extra: &[String]) -> Result<()> {
-    // Until the web page exists the app is the closed-loop simulation: the simulated arm
-    // pushed by a force profile, its path printed as CSV.
+    if extra.first().map(String::as_str) != Some("sim") {
+        return web::run();
+    }
+    let extra = &extra[1..];
+    // `run sim`: the closed-loop simulation on the command line, the simulated arm pushed
+    // by a force profile, its path printed as CSV.
     sh(
         "cargo",
         &["build", "--release", "--package", "dragteach_bridge"],

@@ -63,8 +63,10 @@ impl Session {
         let home = robot.home();
         let arm = SimArm::new(&robot, home);
         let period_s = params.period_s;
-        let handle_radius_m =
-            dragteach_render::ArmStyle::for_reach(robot.reach_m() as f32).housing_radius_m * 0.75;
+        // The renderer decides how big it draws the handle; pick with the same size.
+        let handle_radius_m = dragteach_render::scene_for_robot(&robot, &home, None)
+            .handle
+            .map_or(0.03, |h| h.radius_m);
         let mut controller = Controller::new(robot, params)?;
         controller.sync_to(&home);
         Ok(Self {

@@ -1,0 +1,210 @@
+// The page: starts the wasm module, runs the animation loop, routes pointer and key events,
+// and exposes `window.dragteach` for tests and scripting.
+import init, { WebHandle } from './pkg/dragteach_web.js';
+import { setupControls } from './controls.js';
+import { setupReadouts } from './readouts.js';
+import { Plots } from './plots.js';
+import { setupTeach } from './teach.js';
+
+const $ = (id) => document.getElementById(id);
+
+// Frame statistics over the last ~2 s, for the page and for tests.
+const FRAME_WINDOW = 120;
+const frameStats = { intervalsMs: [], workMs: [], ticks: [] };
+function pushStat(list, v) {
+  list.push(v);
+  if (list.length > FRAME_WINDOW) list.shift();
+}
+const mean = (xs) => (xs.length ? xs.reduce((a, b) => a + b, 0) / xs.length : 0);
+
+const api = {
+  ready: false,
+  error: null,
+  handle: null,
+  backend: null,
+  lastState: null,
+  /** Joint angles, end effector, force, W and the end effector's screen position. */
+  state() {
+    const st = api.lastState;
+    if (!st) return null;
+    const rect = $('canvas').getBoundingClientRect();
+    const px = st.ee_screen_px;
+    return {
+      ...st,
+      ready: api.ready,
+      ee_client_px: px ? [rect.left + px[0], rect.top + px[1]] : null,
+    };
+  },
+  /** Mean frame interval, work per frame and ticks per frame over the last ~2 s. */
+  frameStats() {
+    return {
+      frame_interval_ms: mean(frameStats.intervalsMs),
+      frame_work_ms: mean(frameStats.workMs),
+      ticks_per_frame: mean(frameStats.ticks),
+      tick_us: api.handle ? api.handle.tick_us() : null,
+      frames: frameStats.ticks.length,
+    };
+  },
+  /** Median microseconds per controller tick over about n ticks, in this browser. */
+  benchController(n = 2000) {
+    return WebHandle.bench_controller(n);
+  },
+};
+window.dragteach = api;
+
+function showError(message) {
+  api.error = String(message);
+  const box = $('error');
+  box.textContent = api.error;
+  box.hidden = false;
+  $('loading').hidden = true;
+  $('status').textContent = 'error';
+}
+window.addEventListener('error', (e) => showError(e.message || e.error));
+window.addEventListener('unhandledrejection', (e) => showError(e.reason?.message ?? e.reason));
+
+// Runs `fn`; an exception becomes a message on the page instead of a silent console line.
+function guarded(fn) {
+  return (...args) => {
+    try {
+      return fn(...args);
+    } catch (e) {
+      showError(e?.message ?? e);
+      return undefined;
+    }
+  };
+}
+
+function fitCanvas(canvas, handle) {
+  const dpr = window.devicePixelRatio || 1;
+  const w = Math.max(1, Math.round(canvas.clientWidth * dpr));
+  const h = Math.max(1, Math.round(canvas.clientHeight * dpr));
+  if (canvas.width !== w || canvas.height !== h) {
+    canvas.width = w;
+    canvas.height = h;
+  }
+  handle?.resize(canvas.clientWidth, canvas.clientHeight);
+}
+
+function wirePointer(canvas, handle) {
+  const touches = new Map();
+  let pinchDistance = null;
+  const local = (e) => {
+    const r = canvas.getBoundingClientRect();
+    return [e.clientX - r.left, e.clientY - r.top];
+  };
+  const spread = () => {
+    const [a, b] = [...touches.values()];
+    return Math.hypot(a[0] - b[0], a[1] - b[1]);
+  };
+  canvas.addEventListener('pointerdown', guarded((e) => {
+    if (e.pointerType === 'touch') {
+      touches.set(e.pointerId, [e.clientX, e.clientY]);
+      if (touches.size === 2) {
+        // A second finger: the gesture becomes a pinch.
+        handle.pointer_up();
+        pinchDistance = spread();
+        return;
+      }
+      if (touches.size > 2) return;
+    }
+    const [x, y] = local(e);
+    handle.pointer_down(x, y, e.button, e.shiftKey);
+    canvas.setPointerCapture(e.pointerId);
+    e.preventDefault();
+  }));
+  canvas.addEventListener('pointermove', guarded((e) => {
+    if (e.pointerType === 'touch' && touches.has(e.pointerId)) {
+      touches.set(e.pointerId, [e.clientX, e.clientY]);
+      if (touches.size === 2 && pinchDistance) {
+        const d = spread();
+        handle.pinch(d / pinchDistance);
+        pinchDistance = d;
+        return;
+      }
+    }
+    const [x, y] = local(e);
+    handle.pointer_move(x, y, e.shiftKey);
+  }));
+  const end = guarded((e) => {
+    touches.delete(e.pointerId);
+    if (touches.size < 2) pinchDistance = null;
+    handle.pointer_up();
+  });
+  canvas.addEventListener('pointerup', end);
+  canvas.addEventListener('pointercancel', end);
+  canvas.addEventListener('lostpointercapture', end);
+  canvas.addEventListener('wheel', guarded((e) => {
+    e.preventDefault();
+    const scale = e.deltaMode === 1 ? 33 : e.deltaMode === 2 ? 400 : 1;
+    handle.wheel(e.deltaY * scale);
+  }), { passive: false });
+  canvas.addEventListener('contextmenu', (e) => e.preventDefault());
+}
+
+async function main() {
+  await init();
+  const canvas = $('canvas');
+  fitCanvas(canvas, null);
+  let handle;
+  try {
+    handle = await WebHandle.start(canvas);
+  } catch (e) {
+    showError(`The 3D view could not start: ${e?.message ?? e}`);
+    return;
+  }
+  api.handle = handle;
+  api.backend = handle.backend();
+  $('backend').textContent = api.backend;
+  new ResizeObserver(() => fitCanvas(canvas, handle)).observe(canvas);
+  fitCanvas(canvas, handle);
+  wirePointer(canvas, handle);
+
+  const estop = guarded(() => handle.estop());
+  $('estop').addEventListener('click', estop);
+  window.addEventListener('keydown', (e) => {
+    if (e.key === 'Escape') {
+      estop();
+      e.preventDefault();
+    }
+  });
+  $('home').addEventListener('click', guarded(() => handle.home()));
+  $('reset').addEventListener('click', guarded(() => handle.reset()));
+
+  const controls = setupControls(handle, WebHandle);
+  const readouts = setupReadouts();
+  const plots = new Plots($('plots'));
+  const teach = setupTeach(handle);
+  api.controls = controls;
+  api.teach = teach;
+
+  let lastNow = null;
+  const frame = guarded((now) => {
+    const t0 = performance.now();
+    const ticks = handle.frame(now);
+    const st = handle.state();
+    api.lastState = st;
+    readouts.update(st);
+    plots.push(st);
+    teach.update(st);
+    canvas.classList.toggle('hover', st.hover);
+    canvas.classList.toggle('dragging', st.dragging);
+    $('estop').classList.toggle('latched', st.estopped);
+    $('status').textContent = st.estopped ? 'E-STOP (Reset to resume)' : st.mode;
+    if (lastNow !== null) pushStat(frameStats.intervalsMs, now - lastNow);
+    lastNow = now;
+    pushStat(frameStats.ticks, ticks);
+    pushStat(frameStats.workMs, performance.now() - t0);
+    if (!api.error) requestAnimationFrame(frame);
+  });
+  requestAnimationFrame((now) => {
+    frame(now);
+    // Ready once a frame has been drawn and presented (the second one).
+    requestAnimationFrame(() => {
+      $('loading').hidden = true;
+      api.ready = true;
+    });
+  });
+}
+
+main().catch((e) => showError(`Starting failed: ${e?.message ?? e}`));

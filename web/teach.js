@@ -1,0 +1,136 @@
+// Teach: record, replay, trim, and the list of recordings kept in localStorage.
+const $ = (id) => document.getElementById(id);
+const STORE_KEY = 'dragteach.recordings.v1';
+
+function loadStore() {
+  try {
+    const list = JSON.parse(localStorage.getItem(STORE_KEY) ?? '[]');
+    return Array.isArray(list) ? list.filter((r) => typeof r?.name === 'string' && typeof r?.json === 'string') : [];
+  } catch {
+    return [];
+  }
+}
+
+function download(name, text, type) {
+  const url = URL.createObjectURL(new Blob([text], { type }));
+  const a = document.createElement('a');
+  a.href = url;
+  a.download = name;
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(url), 1000);
+}
+
+export function setupTeach(handle) {
+  let list = loadStore();
+  let current = null; // index in list
+  const err = $('teach-error');
+  const fail = (e) => { err.textContent = e?.message ?? String(e); err.hidden = false; };
+  const guard = (fn) => (...a) => { try { err.hidden = true; return fn(...a); } catch (e) { fail(e); return undefined; } };
+  const save = () => {
+    try {
+      localStorage.setItem(STORE_KEY, JSON.stringify(list));
+    } catch (e) {
+      fail(`Could not keep the recordings in this browser (${e.message}); save them as JSON.`);
+    }
+  };
+  const speed = () => Number($('replay-speed').value);
+  const looping = () => $('replay-loop').checked;
+
+  function render() {
+    const ul = $('recordings');
+    ul.replaceChildren(...list.map((r, i) => {
+      const li = document.createElement('li');
+      li.className = i === current ? 'current' : '';
+      const name = document.createElement('span');
+      name.textContent = r.name;
+      name.title = 'use this recording';
+      name.addEventListener('click', guard(() => select(i)));
+      const del = document.createElement('button');
+      del.textContent = '✕';
+      del.title = 'delete';
+      del.addEventListener('click', () => {
+        list.splice(i, 1);
+        if (current === i) current = null;
+        else if (current !== null && current > i) current -= 1;
+        save();
+        render();
+      });
+      li.append(name, del);
+      return li;
+    }));
+  }
+  function select(i) {
+    handle.load_recording(list[i].json);
+    current = i;
+    render();
+  }
+  function add(name, json) {
+    list.push({ name, json });
+    current = list.length - 1;
+    save();
+    render();
+  }
+
+  const api = {
+    recordStart: guard(() => handle.record_start()),
+    recordStop: guard(() => {
+      const name = `take ${new Date().toLocaleTimeString()}`;
+      add(name, handle.record_stop(name));
+    }),
+    replayStart: guard((s = speed(), l = looping()) => handle.replay_start(s, l)),
+    replayStop: guard(() => handle.replay_stop()),
+    trim: guard(() => {
+      const json = handle.trim_recording();
+      if (current !== null) {
+        list[current].json = json;
+        save();
+      }
+    }),
+    load: guard((text, name = 'loaded') => {
+      handle.load_recording(text);
+      add(name, text);
+    }),
+    recordings: () => list.map((r) => r.name),
+    update(st) {
+      $('record').textContent = st.recording ? '■ Stop recording' : '● Record';
+      $('record').classList.toggle('active', st.recording);
+      $('replay').textContent = st.replay ? '■ Stop replay' : '▶ Replay';
+      $('replay').classList.toggle('active', !!st.replay);
+      let text = '';
+      if (st.recording) text = `recording: ${st.recorded_samples} samples`;
+      else if (st.replay) text = `replay ${st.replay.phase}: ${st.replay.time_s.toFixed(1)} / ${st.replay.duration_s.toFixed(1)} s`;
+      else if (st.recording_samples) text = `current recording: ${st.recording_samples} samples`;
+      else text = 'press Record, then drag the arm';
+      $('teach-status').textContent = text;
+      this.lastState = st;
+    },
+    lastState: null,
+  };
+
+  $('record').addEventListener('click', () => (api.lastState?.recording ? api.recordStop() : api.recordStart()));
+  $('replay').addEventListener('click', () => (api.lastState?.replay ? api.replayStop() : api.replayStart()));
+  $('trim').addEventListener('click', () => api.trim());
+  const speedChanged = guard(() => {
+    $('replay-speed-out').textContent = `${speed()}×`;
+    if (api.lastState?.replay) handle.replay_adjust(speed(), looping());
+  });
+  $('replay-speed').addEventListener('input', speedChanged);
+  $('replay-loop').addEventListener('change', speedChanged);
+  $('save-json').addEventListener('click', guard(() => {
+    const json = handle.recording_json();
+    if (!json) throw new Error('nothing recorded yet');
+    download('dragteach-recording.json', json, 'application/json');
+  }));
+  $('export-csv').addEventListener('click', guard(() => {
+    const csv = handle.recording_csv();
+    if (!csv) throw new Error('nothing recorded yet');
+    download('dragteach-recording.csv', csv, 'text/csv');
+  }));
+  $('load-json').addEventListener('change', async (e) => {
+    const file = e.target.files?.[0];
+    if (file) api.load(await file.text(), file.name.replace(/\.json$/, ''));
+    e.target.value = '';
+  });
+  render();
+  return api;
+}

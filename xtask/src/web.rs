@@ -1,0 +1,316 @@
+//! The web page: build the bundle into `web/dist/`, serve it, and run its browser tests.
+
+use std::path::{Component, Path, PathBuf};
+use std::process::Command;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+use anyhow::{Context, Result, bail};
+
+/// Where `cargo xtask run` serves the page.
+pub const ADDRESS: &str = "127.0.0.1:8080";
+/// The bundle, rebuilt by every run.
+const DIST: &str = "web/dist";
+/// The page's own files, copied as they are.
+const STATIC_EXTENSIONS: &[&str] = &["html", "css", "js"];
+/// Files vendored from `web/node_modules` into `web/dist/vendor/`.
+const VENDORED: &[&str] = &["uplot/dist/uPlot.esm.js", "uplot/dist/uPlot.min.css"];
+
+fn sh_in(dir: &str, program: &str, args: &[&str]) -> Result<()> {
+    eprintln!("+ (cd {dir}) {program} {}", args.join(" "));
+    let status = Command::new(program)
+        .args(args)
+        .current_dir(dir)
+        .status()
+        .with_context(|| format!("starting {program}"))?;
+    if !status.success() {
+        bail!("{program} {} failed: {status}", args.join(" "));
+    }
+    Ok(())
+}
+
+/// The cargo target directory: `CARGO_TARGET_DIR` when set, else `target`.
+fn target_dir() -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("target"))
+}
+
+/// `npm ci` in `dir` when its `node_modules` lacks `probe` (a path inside it).
+fn npm_install(dir: &str, probe: &str) -> Result<()> {
+    if Path::new(dir).join("node_modules").join(probe).exists() {
+        return Ok(());
+    }
+    let args: &[&str] = if Path::new(dir).join("package-lock.json").exists() {
+        &["ci", "--no-audit", "--no-fund"]
+    } else {
+        &["install", "--no-audit", "--no-fund"]
+    };
+    sh_in(dir, "npm", args)
+}
+
+fn gzip_len(path: &Path) -> Result<u64> {
+    let out = Command::new("gzip")
+        .args(["-9", "-c"])
+        .arg(path)
+        .output()
+        .context("starting gzip")?;
+    if !out.status.success() {
+        bail!("gzip {} failed", path.display());
+    }
+    Ok(out.stdout.len() as u64)
+}
+
+/// Builds the bundle into `web/dist/`: the wasm in the "web" profile, wasm-bindgen's
+/// module, wasm-opt from the npm package binaryen when it works, the page's files and the
+/// vendored uPlot. Prints the wasm's size, raw and gzipped.
+pub fn build_bundle() -> Result<PathBuf> {
+    crate::sh(
+        "cargo",
+        &[
+            "build",
+            "--profile",
+            "web",
+            "--target",
+            "wasm32-unknown-unknown",
+            "--package",
+            "dragteach_web",
+        ],
+    )?;
+    let wasm = target_dir().join("wasm32-unknown-unknown/web/dragteach_web.wasm");
+    let dist = PathBuf::from(DIST);
+    if dist.exists() {
+        std::fs::remove_dir_all(&dist).context("clearing web/dist")?;
+    }
+    let pkg = dist.join("pkg");
+    std::fs::create_dir_all(&pkg)?;
+    let wasm_arg = wasm.to_string_lossy().into_owned();
+    let pkg_arg = pkg.to_string_lossy().into_owned();
+    crate::sh(
+        "wasm-bindgen",
+        &[
+            "--target",
+            "web",
+            "--no-typescript",
+            "--out-dir",
+            &pkg_arg,
+            &wasm_arg,
+        ],
+    )?;
+    let bg = pkg.join("dragteach_web_bg.wasm");
+    let raw_before = std::fs::metadata(&bg)?.len();
+
+    npm_install("web", "uplot/dist/uPlot.esm.js")?;
+    optimize(&bg)?;
+
+    for entry in std::fs::read_dir("web")? {
+        let path = entry?.path();
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+        if path.is_file() && STATIC_EXTENSIONS.contains(&ext) {
+            let name = path.file_name().context("a file name")?;
+            std::fs::copy(&path, dist.join(name))?;
+        }
+    }
+    let vendor = dist.join("vendor");
+    std::fs::create_dir_all(&vendor)?;
+    for file in VENDORED {
+        let from = Path::new("web/node_modules").join(file);
+        let name = from.file_name().context("a file name")?;
+        std::fs::copy(&from, vendor.join(name))
+            .with_context(|| format!("vendoring {}", from.display()))?;
+    }
+
+    let raw = std::fs::metadata(&bg)?.len();
+    let gz = gzip_len(&bg)?;
+    let js = pkg.join("dragteach_web.js");
+    eprintln!(
+        "xtask: wasm {raw} bytes raw, {gz} bytes gzip (before wasm-opt {raw_before}); \
+         glue js {} bytes",
+        std::fs::metadata(&js)?.len()
+    );
+    Ok(dist)
+}
+
+/// Runs wasm-opt from the npm package binaryen (never Debian's 108, which breaks the
+/// module) when it is installed under `web/node_modules`; otherwise leaves the module as
+/// wasm-bindgen wrote it.
+fn optimize(wasm: &Path) -> Result<()> {
+    let wasm_opt = Path::new("web/node_modules/.bin/wasm-opt");
+    if !wasm_opt.exists() {
+        eprintln!("xtask: npm binaryen not installed, wasm-opt skipped");
+        return Ok(());
+    }
+    let out = wasm.with_extension("opt.wasm");
+    let status = Command::new(wasm_opt)
+        .args([
+            "-Os",
+            "--enable-bulk-memory",
+            "--enable-nontrapping-float-to-int",
+        ])
+        .args([
+            "--enable-sign-ext",
+            "--enable-mutable-globals",
+            "--enable-reference-types",
+        ])
+        .arg(wasm)
+        .arg("-o")
+        .arg(&out)
+        .status()
+        .context("starting wasm-opt")?;
+    if status.success() {
+        std::fs::rename(&out, wasm)?;
+    } else {
+        eprintln!("xtask: wasm-opt failed ({status}); the module is used unoptimized");
+        std::fs::remove_file(&out).ok();
+    }
+    Ok(())
+}
+
+fn content_type(path: &Path) -> &'static str {
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("html") => "text/html; charset=utf-8",
+        Some("css") => "text/css; charset=utf-8",
+        Some("js" | "mjs") => "text/javascript; charset=utf-8",
+        Some("wasm") => "application/wasm",
+        Some("json") => "application/json",
+        Some("png") => "image/png",
+        _ => "application/octet-stream",
+    }
+}
+
+/// The file under `root` that a request path names, or `None` for paths that leave it.
+fn resolve(root: &Path, url: &str) -> Option<PathBuf> {
+    let path = url.split(['?', '#']).next().unwrap_or("/");
+    let mut out = root.to_path_buf();
+    for part in Path::new(path.trim_start_matches('/')).components() {
+        match part {
+            Component::Normal(p) => out.push(p),
+            Component::CurDir => {}
+            _ => return None,
+        }
+    }
+    if out.is_dir() {
+        out.push("index.html");
+    }
+    Some(out)
+}
+
+fn add_header<R: std::io::Read>(response: &mut tiny_http::Response<R>, name: &str, value: &str) {
+    if let Ok(h) = tiny_http::Header::from_bytes(name, value) {
+        response.add_header(h);
+    }
+}
+
+/// A static file server on a thread; stopped when dropped.
+pub struct Served {
+    server: Arc<tiny_http::Server>,
+    thread: Option<JoinHandle<()>>,
+    /// The address it listens on.
+    pub addr: std::net::SocketAddr,
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        self.server.unblock();
+        if let Some(t) = self.thread.take() {
+            t.join().ok();
+        }
+    }
+}
+
+/// Serves `root` on `addr` (port 0: any free port) until the returned value is dropped.
+pub fn serve(root: PathBuf, addr: &str) -> Result<Served> {
+    let server = Arc::new(
+        tiny_http::Server::http(addr).map_err(|e| anyhow::anyhow!("listening on {addr}: {e}"))?,
+    );
+    let addr = server
+        .server_addr()
+        .to_ip()
+        .context("the server listens on an IP address")?;
+    let worker = Arc::clone(&server);
+    let thread = std::thread::spawn(move || {
+        for request in worker.incoming_requests() {
+            let mut response = match resolve(&root, request.url()) {
+                Some(path) if path.is_file() => match std::fs::read(&path) {
+                    Ok(bytes) => {
+                        let mut r = tiny_http::Response::from_data(bytes);
+                        add_header(&mut r, "Content-Type", content_type(&path));
+                        r
+                    }
+                    Err(_) => tiny_http::Response::from_string("read error").with_status_code(500),
+                },
+                _ => tiny_http::Response::from_string("not found").with_status_code(404),
+            };
+            add_header(&mut response, "Cache-Control", "no-store");
+            request.respond(response).ok();
+        }
+    });
+    Ok(Served {
+        server,
+        thread: Some(thread),
+        addr,
+    })
+}
+
+/// `cargo xtask run`: builds the bundle and serves it on [`ADDRESS`] until interrupted.
+pub fn run() -> Result<()> {
+    let dist = build_bundle()?;
+    let served = serve(dist, ADDRESS)?;
+    eprintln!(
+        "xtask: the page (simulated arm) is on http://{}/ — Ctrl-C to stop",
+        served.addr
+    );
+    if let Some(t) = served.thread.as_ref() {
+        while !t.is_finished() {
+            std::thread::sleep(std::time::Duration::from_millis(500));
+        }
+    }
+    Ok(())
+}
+
+/// The web crate's tests in headless Chromium, then the page's end-to-end test: build the
+/// bundle, serve it on a free port, drive it with playwright-core and stop the server.
+pub fn test() -> Result<()> {
+    crate::sh(
+        "wasm-pack",
+        &[
+            "test",
+            "--headless",
+            "--chrome",
+            "--chromedriver",
+            "/usr/bin/chromedriver",
+            "crates/dragteach_web",
+        ],
+    )?;
+    let dist = build_bundle()?;
+    npm_install("tests/e2e", "playwright-core/package.json")?;
+    let served = serve(dist, "127.0.0.1:0")?;
+    let url = format!("http://{}/", served.addr);
+    eprintln!("+ node tests/e2e/drag_teach.mjs {url}");
+    let status = Command::new("node")
+        .arg("tests/e2e/drag_teach.mjs")
+        .arg(&url)
+        .status()
+        .context("starting node")?;
+    drop(served);
+    if !status.success() {
+        bail!("the end-to-end test failed: {status}");
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths_that_leave_the_root_are_refused() {
+        let root = Path::new("/srv/site");
+        assert_eq!(resolve(root, "/../etc/passwd"), None);
+        assert_eq!(
+            resolve(root, "/pkg/a.js?v=1"),
+            Some(PathBuf::from("/srv/site/pkg/a.js"))
+        );
+        assert_eq!(content_type(Path::new("x.wasm")), "application/wasm");
+    }
+}
