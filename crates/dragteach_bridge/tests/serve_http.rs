@@ -1,0 +1,80 @@
+//! End-to-end tests of the HTTP side of `dragteach serve`: the web directory, the built-in
+//! status page, paths that try to leave the directory.
+
+#![allow(clippy::unwrap_used)] // a test fails loudly on a surprise
+
+mod support;
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+
+use support::Server;
+
+/// A plain HTTP/1.1 GET; the status code and the whole response.
+fn get(addr: &str, path: &str) -> (u16, String) {
+    let mut s = TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(support::WAIT)).unwrap();
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut out = Vec::new();
+    s.read_to_end(&mut out).unwrap();
+    let text = String::from_utf8_lossy(&out).into_owned();
+    let code = text
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0);
+    (code, text)
+}
+
+#[test]
+fn serves_the_web_directory_and_nothing_outside_it() {
+    let root = std::env::temp_dir().join(format!("dragteach-web-{}", std::process::id()));
+    let dist = root.join("dist");
+    std::fs::create_dir_all(dist.join("pkg")).unwrap();
+    std::fs::write(dist.join("index.html"), "<p>the page</p>").unwrap();
+    std::fs::write(dist.join("pkg/app.wasm"), b"\0asm\x01\0\0\0").unwrap();
+    std::fs::write(root.join("secret.txt"), "do not serve").unwrap();
+    let dir = dist.to_str().unwrap().to_string();
+    let server = Server::start(&["--web-dir", &dir, "--rt-priority", "0"]);
+
+    let (code, page) = get(&server.addr, "/");
+    assert_eq!(code, 200, "{page}");
+    assert!(page.contains("the page"));
+    let (code, wasm) = get(&server.addr, "/pkg/app.wasm");
+    assert_eq!(code, 200);
+    assert!(
+        wasm.to_ascii_lowercase()
+            .contains("content-type: application/wasm"),
+        "{wasm}"
+    );
+    for path in [
+        "/../secret.txt",
+        "/pkg/../../secret.txt",
+        "/%2e%2e/secret.txt",
+        "/missing.js",
+    ] {
+        let (code, text) = get(&server.addr, path);
+        assert!(code == 400 || code == 404, "{path}: {text}");
+        assert!(!text.contains("do not serve"), "{path} leaked a file");
+    }
+    drop(server);
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn without_a_web_page_it_serves_a_status_page() {
+    let server = Server::start(&["--rt-priority", "0"]);
+    let (code, page) = get(&server.addr, "/");
+    assert_eq!(code, 200);
+    assert!(
+        page.contains("dragteach bridge") && page.contains("/ws"),
+        "{page}"
+    );
+    // A plain GET of /ws is not an upgrade.
+    let (code, _) = get(&server.addr, "/ws");
+    assert!((400..500).contains(&code), "{code}");
+}
