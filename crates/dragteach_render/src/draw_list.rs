@@ -194,6 +194,31 @@ mod tests {
     }
 
     #[test]
+    fn the_handle_colour_follows_its_state() {
+        let mut dl = DrawList::default();
+        for (state, colour) in [
+            (HandleState::Idle, palette::HANDLE_IDLE),
+            (HandleState::Hover, palette::HANDLE_HOVER),
+            (HandleState::Grabbed, palette::HANDLE_GRABBED),
+        ] {
+            dl.build(&Scene {
+                handle: Some(crate::scene::GrabHandle {
+                    position_m: Vec3::ONE,
+                    radius_m: 0.03,
+                    state,
+                }),
+                grid: None,
+                axes_length_m: None,
+                ..Scene::default()
+            });
+            let balls = &dl.opaque[Shape::Sphere.index()];
+            assert_eq!(balls.len(), 1);
+            assert_eq!(balls[0].colour, colour, "{state:?}");
+        }
+        assert_ne!(palette::HANDLE_IDLE, palette::HANDLE_GRABBED);
+    }
+
+    #[test]
     fn empty_scene_draws_grid_and_axes_only() {
         let mut dl = DrawList::default();
         dl.build(&Scene::default());

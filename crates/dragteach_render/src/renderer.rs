@@ -79,6 +79,28 @@ struct Batch {
 
 /// Draws [`Scene`]s. Owns its pipelines and GPU buffers; create one per device and target
 /// format, then call [`Renderer::render`] every frame.
+///
+/// Linear targets (`Bgra8Unorm`, `Rgba8Unorm`) give exactly the golden images: the shaders
+/// encode sRGB themselves. sRGB targets look the same but resolve MSAA in linear light, so
+/// silhouette edges differ slightly; prefer a linear canvas format where there is a choice.
+///
+/// # Examples
+/// Drawing a frame into a window's or canvas's surface texture:
+/// ```no_run
+/// use dragteach_render::{Camera, Renderer, Scene, best_sample_count, wgpu};
+///
+/// fn frame(
+///     adapter: &wgpu::Adapter,
+///     device: &wgpu::Device,
+///     queue: &wgpu::Queue,
+///     surface_view: &wgpu::TextureView,
+/// ) {
+///     let format = wgpu::TextureFormat::Bgra8Unorm;
+///     // Made once, kept between frames.
+///     let mut renderer = Renderer::new(device, format, best_sample_count(adapter, format));
+///     renderer.render(device, queue, surface_view, &Scene::default(), &Camera::default());
+/// }
+/// ```
 #[derive(Debug)]
 pub struct Renderer {
     format: wgpu::TextureFormat,
