@@ -1,0 +1,17 @@
+//! CANopen for the dragteach arm: classical CAN frames, the SLCAN (Lawicel) ASCII codec of
+//! serial-line CAN adapters, the CiA 301 messages (NMT, SYNC, SDO, PDO, EMCY, heartbeat)
+//! and the CiA 402 drive profile, a master that starts and cycles N position drives behind a
+//! [`CanTransport`], and (feature `emulator`) an emulated CiA 402 drive for tests.
+//!
+//! Pure Rust, no threads and no I/O of its own: the transport is the caller's, and the
+//! master is driven by calls that never block.
+
+mod error;
+pub mod frame;
+
+pub mod cia301;
+pub mod cia402;
+pub mod slcan;
+
+pub use error::Error;
+pub use frame::CanFrame;
