@@ -136,12 +136,14 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
         }
     }
 
+    let dense = versus_dense_sampling(robot, &targets[..targets.len().min(DENSE_TARGETS)]);
     let tick = bench_tick(robot, args.ticks)?;
     let report = json!({
         "robot": robot.name(),
         "targets": targets.len(),
         "methods": methods,
         "versus_sampling": comparison,
+        "versus_dense_sampling": dense,
         "controller_tick": tick,
     });
     writeln!(
@@ -150,6 +152,52 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
         serde_json::to_string_pretty(&report)?
     )?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// Targets compared with the densest sampling (it takes about a millisecond per target).
+const DENSE_TARGETS: usize = 2000;
+/// ε samples per branch of the dense reference: 0.1°.
+const DENSE_SAMPLES_PER_BRANCH: usize = 3600;
+
+/// The augmented-Jacobian IK against the paper's sampling at 0.1° of ε: W ratio and speed.
+fn versus_dense_sampling(robot: &Robot, targets: &[Vec3]) -> serde_json::Value {
+    if robot.planar_structure().is_none() || targets.is_empty() {
+        return json!({"available": false});
+    }
+    let augmented = IkOptions::new(IkMethod::Augmented);
+    let dense = IkOptions {
+        samples_per_branch: DENSE_SAMPLES_PER_BRANCH,
+        ..IkOptions::new(IkMethod::Sampling)
+    };
+    let (mut t_aug, mut t_dense, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    for target in targets {
+        let start = Instant::now();
+        let a = robot.solve_ik(black_box(target), &augmented);
+        t_aug.push(start.elapsed().as_secs_f64() * 1e6);
+        let start = Instant::now();
+        let d = robot.solve_ik(black_box(target), &dense);
+        t_dense.push(start.elapsed().as_secs_f64() * 1e6);
+        if let (Ok(a), Ok(d)) = (a, d) {
+            if a.converged && d.converged {
+                ratios.push(a.w / d.w);
+            }
+        }
+    }
+    t_aug.sort_by(f64::total_cmp);
+    t_dense.sort_by(f64::total_cmp);
+    ratios.sort_by(f64::total_cmp);
+    let within = ratios.iter().filter(|r| **r <= 1.02).count() as f64 / ratios.len().max(1) as f64;
+    json!({
+        "targets": targets.len(),
+        "samples_per_branch": DENSE_SAMPLES_PER_BRANCH,
+        "dense_median_us": percentile(&t_dense, 0.5),
+        "augmented_median_us": percentile(&t_aug, 0.5),
+        "speedup_median": percentile(&t_dense, 0.5) / percentile(&t_aug, 0.5),
+        "w_ratio_median": percentile(&ratios, 0.5),
+        "w_ratio_p99": percentile(&ratios, 0.99),
+        "w_ratio_max": ratios.last().copied().unwrap_or(f64::NAN),
+        "share_within_2_percent": within,
+    })
 }
 
 /// Times `Controller::tick` in the closed loop with a drag that changes direction.
