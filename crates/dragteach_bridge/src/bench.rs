@@ -177,10 +177,11 @@ fn versus_dense_sampling(robot: &Robot, targets: &[Vec3]) -> serde_json::Value {
         let start = Instant::now();
         let d = robot.solve_ik(black_box(target), &dense);
         t_dense.push(start.elapsed().as_secs_f64() * 1e6);
-        if let (Ok(a), Ok(d)) = (a, d) {
-            if a.converged && d.converged {
-                ratios.push(a.w / d.w);
-            }
+        if let (Ok(a), Ok(d)) = (a, d)
+            && a.converged
+            && d.converged
+        {
+            ratios.push(a.w / d.w);
         }
     }
     t_aug.sort_by(f64::total_cmp);
