@@ -15,3 +15,14 @@ pub mod slcan;
 
 pub use error::Error;
 pub use frame::CanFrame;
+pub mod master;
+pub mod transport;
+
+pub use master::{Master, MasterConfig, Phase, Want};
+pub use transport::{CanTransport, SlcanTransport};
+
+#[cfg(any(test, feature = "emulator"))]
+pub mod emulator;
+
+#[cfg(test)]
+mod master_tests;
