@@ -38,11 +38,10 @@ pub fn controller_tick_median_us(
     Ok(per_tick_us[per_tick_us.len() / 2])
 }
 
-#[cfg(test)]
+#[cfg(all(test, not(target_family = "wasm")))]
 mod tests {
     use super::*;
 
-    #[cfg(not(target_family = "wasm"))]
     #[test]
     fn the_benchmark_reports_a_plausible_time_per_tick() {
         let start = std::time::Instant::now();

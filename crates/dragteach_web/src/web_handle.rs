@@ -52,6 +52,27 @@ fn to_js<T: serde::Serialize>(value: &T) -> Result<JsValue, JsError> {
         .map_err(js_err)
 }
 
+/// Reads a parameter object from the page, refusing fields `T` does not have by name
+/// (serde-wasm-bindgen reads only the fields it knows and would ignore a misspelt one).
+fn from_js<T>(value: JsValue) -> Result<T, JsError>
+where
+    T: serde::de::DeserializeOwned + serde::Serialize + Default,
+{
+    let known = serde_json::to_value(T::default()).map_err(js_err)?;
+    if let Some(known) = known.as_object() {
+        let object: &js_sys::Object = value
+            .dyn_ref()
+            .ok_or_else(|| JsError::new("parameters must be an object"))?;
+        for key in js_sys::Object::keys(object).iter() {
+            let key = key.as_string().unwrap_or_default();
+            if !known.contains_key(&key) {
+                return Err(JsError::new(&format!("unknown parameter {key:?}")));
+            }
+        }
+    }
+    serde_wasm_bindgen::from_value(value).map_err(js_err)
+}
+
 fn now_ms() -> f64 {
     web_sys::window()
         .and_then(|w| w.performance())
@@ -167,7 +188,7 @@ impl WebHandle {
     /// Replaces the controller parameters (missing fields take their defaults; unknown
     /// ones are refused). The controller blends them in; refused as a whole when invalid.
     pub fn set_params(&mut self, params: JsValue) -> Result<(), JsError> {
-        let params: AdmittanceParams = serde_wasm_bindgen::from_value(params).map_err(js_err)?;
+        let params: AdmittanceParams = from_js(params)?;
         self.session.set_params(params).map_err(js_err)
     }
 
@@ -178,7 +199,7 @@ impl WebHandle {
 
     /// Replaces the drag spring's parameters.
     pub fn set_spring(&mut self, spring: JsValue) -> Result<(), JsError> {
-        let spring: SpringParams = serde_wasm_bindgen::from_value(spring).map_err(js_err)?;
+        let spring: SpringParams = from_js(spring)?;
         self.session.set_spring(spring).map_err(js_err)
     }
 

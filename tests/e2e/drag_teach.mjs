@@ -1,0 +1,238 @@
+// End-to-end test of the page in headless Chromium: drag the end effector, compare W(q)
+// with configuration optimization on and off, record and replay, e-stop, bad input, and the
+// loop's timing. Usage: node drag_teach.mjs http://127.0.0.1:PORT/
+// Set DRAGTEACH_E2E_WEBGPU=1 to run on WebGPU (SwiftShader Vulkan) instead of WebGL2.
+import { chromium } from 'playwright-core';
+import { mkdirSync } from 'node:fs';
+import { dirname, join } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const url = process.argv[2] ?? 'http://127.0.0.1:8080/';
+const here = dirname(fileURLToPath(import.meta.url));
+const artifacts = join(here, '..', 'artifacts');
+mkdirSync(artifacts, { recursive: true });
+
+const args = [
+  '--no-sandbox', '--disable-dev-shm-usage', '--disable-background-networking',
+  '--disable-component-update', '--disable-sync', '--no-first-run',
+  '--enable-unsafe-swiftshader',
+];
+if (process.env.DRAGTEACH_E2E_WEBGPU === '1') {
+  args.push('--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader', '--use-angle=swiftshader');
+}
+
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+const sub = (a, b) => a.map((v, i) => v - b[i]);
+const dot = (a, b) => a.reduce((s, v, i) => s + v * b[i], 0);
+const norm = (a) => Math.hypot(...a);
+function assert(cond, message) {
+  if (!cond) throw new Error(message);
+}
+
+const browser = await chromium.launch({ executablePath: '/usr/bin/chromium', args });
+const viewport = { width: Number(process.env.DRAGTEACH_E2E_WIDTH ?? 1280), height: Number(process.env.DRAGTEACH_E2E_HEIGHT ?? 800) };
+const page = await browser.newPage({ viewport });
+const consoleErrors = [];
+page.on('console', (m) => { if (m.type() === 'error') consoleErrors.push(m.text()); });
+page.on('pageerror', (e) => consoleErrors.push(String(e)));
+
+const state = () => page.evaluate(() => window.dragteach.state());
+const figures = {};
+
+// Drags from the end effector by (dxM, dyM) metres of screen at the end effector (right,
+// up), over `moveMs`, then holds for `holdMs` while sampling; returns the samples.
+async function drag(segments, { moveMs = 800, holdMs = 2000, onHold } = {}) {
+  const st = await state();
+  assert(st.ee_client_px && st.px_per_m, 'the end effector is on screen');
+  const [x0, y0] = st.ee_client_px;
+  const samples = [st];
+  await page.mouse.move(x0, y0);
+  await page.mouse.down();
+  let [x, y] = [x0, y0];
+  for (const [dxM, dyM] of segments) {
+    const [tx, ty] = [x + dxM * st.px_per_m, y - dyM * st.px_per_m];
+    const steps = 20;
+    for (let i = 1; i <= steps; i++) {
+      await page.mouse.move(x + ((tx - x) * i) / steps, y + ((ty - y) * i) / steps);
+      await sleep(moveMs / steps);
+      samples.push(await state());
+    }
+    [x, y] = [tx, ty];
+  }
+  const end = Date.now() + holdMs;
+  let held = false;
+  while (Date.now() < end) {
+    await sleep(100);
+    samples.push(await state());
+    if (onHold && !held && Date.now() > end - holdMs / 2) {
+      held = true;
+      await onHold();
+    }
+  }
+  await page.mouse.up();
+  return samples;
+}
+
+async function home() {
+  await page.click('#home');
+  await sleep(300);
+}
+
+const withinLimits = (s) => s.q_rad.every((q, i) => q >= s.q_min_rad[i] - 1e-9 && q <= s.q_max_rad[i] + 1e-9);
+const meanW = (samples) => samples.reduce((a, s) => a + s.w, 0) / samples.length;
+
+const tests = [
+  ['the page starts and reports a backend', async () => {
+    await page.goto(url);
+    await page.waitForFunction(() => window.dragteach && (window.dragteach.ready || window.dragteach.error), null, { timeout: 90_000 });
+    const error = await page.evaluate(() => window.dragteach.error);
+    assert(!error, `the page shows an error: ${error}`);
+    const backend = await page.evaluate(() => window.dragteach.backend);
+    figures.backend = backend;
+    assert(/WebGL2|WebGPU/.test(backend), `backend ${backend}`);
+    const st = await state();
+    assert(st.ready && st.q_rad.length === 4, 'state has four joints');
+    assert(await page.isHidden('#loading'), 'the loading message is gone');
+  }],
+
+  ['dragging 10 cm to the right moves the end effector right, within the limits', async () => {
+    const before = await state();
+    const samples = await drag([[0.1, 0]], {
+      onHold: () => page.screenshot({ path: join(artifacts, 'e2e-drag.png') }),
+    });
+    await sleep(500);
+    const after = await state();
+    const moved = sub(after.position_m, before.position_m);
+    const along = dot(moved, before.camera_right);
+    figures.drag_along_m = along;
+    assert(along > 0.06, `moved ${(along * 100).toFixed(1)} cm along the screen's right (want > 6)`);
+    const across = norm(moved.map((v, i) => v - along * before.camera_right[i]));
+    assert(across < 0.03, `moved ${(across * 100).toFixed(1)} cm off the drag direction`);
+    assert(samples.every(withinLimits), 'a joint left its limits');
+    // The spring pulled along the drag, harder than the controller's 2 N deadband.
+    const peak = Math.max(...samples.map((s) => dot(s.force_raw_n, before.camera_right)));
+    assert(peak > 2, `the drag pulled with at most ${peak.toFixed(1)} N along it`);
+    assert(norm(after.force_raw_n) === 0 && !after.dragging, 'released: no force');
+  }],
+
+  ['W(q) stays lower with configuration optimization on than off over the same drag', async () => {
+    const run = async (optimize) => {
+      await home();
+      await page.evaluate((o) => window.dragteach.controls.apply({ optimize: o }), optimize);
+      await sleep(300);
+      const samples = await drag([[0.1, 0]], { holdMs: 2500 });
+      assert(samples.every(withinLimits), 'a joint left its limits');
+      return meanW(samples);
+    };
+    const on = await run(true);
+    const off = await run(false);
+    await page.evaluate(() => window.dragteach.controls.apply({ optimize: true }));
+    figures.w_mean_on = on;
+    figures.w_mean_off = off;
+    assert(on < off, `mean W with optimization ${on.toFixed(4)} vs without ${off.toFixed(4)}`);
+  }],
+
+  ['a recording replays near the recorded points', async () => {
+    await home();
+    await page.click('#record');
+    await drag([[0.1, 0], [0, 0.06]], { holdMs: 1500 });
+    await sleep(300);
+    await page.click('#record');
+    const rec = JSON.parse(await page.evaluate(() => window.dragteach.handle.recording_json()));
+    assert(rec.samples.length > 100, `${rec.samples.length} samples recorded`);
+    const stored = await page.evaluate(() => JSON.parse(localStorage.getItem('dragteach.recordings.v1')).length);
+    assert(stored >= 1, 'the recording is kept in localStorage');
+    await page.click('#trim');
+    await home();
+    await page.click('#replay');
+    const visited = [];
+    const deadline = Date.now() + 30_000;
+    await sleep(100);
+    for (;;) {
+      const st = await state();
+      visited.push(st.position_m);
+      assert(withinLimits(st), 'a joint left its limits during the replay');
+      if (!st.replay) break;
+      assert(Date.now() < deadline, `the replay did not end: ${JSON.stringify(st.replay)} at ${st.position_m}`);
+      await sleep(30);
+    }
+    let worst = 0;
+    for (const s of rec.samples.filter((_, i) => i % 10 === 0)) {
+      const nearest = Math.min(...visited.map((v) => norm(sub(v, s.position_m))));
+      worst = Math.max(worst, nearest);
+    }
+    figures.replay_worst_miss_m = worst;
+    assert(worst < 0.015, `the replay missed a recorded point by ${(worst * 100).toFixed(1)} cm`);
+    const csv = await page.evaluate(() => window.dragteach.handle.recording_csv());
+    assert(csv.startsWith('t_s,x_m,y_m,z_m'), 'CSV export has its header');
+  }],
+
+  ['Esc stops the arm and Reset resumes', async () => {
+    await home();
+    await page.keyboard.press('Escape');
+    await sleep(100);
+    const stopped = await state();
+    assert(stopped.estopped && stopped.mode === 'e_stopped', `mode ${stopped.mode}`);
+    await drag([[0.1, 0]], { holdMs: 800 });
+    const after = await state();
+    assert(norm(sub(after.position_m, stopped.position_m)) < 0.002, 'the arm moved under e-stop');
+    await page.click('#reset');
+    await sleep(200);
+    assert(!(await state()).estopped, 'reset clears the e-stop');
+  }],
+
+  ['bad parameters are refused with a reason and nothing moves', async () => {
+    const before = await state();
+    const replies = await page.evaluate(() => {
+      const h = window.dragteach.handle;
+      const attempt = (p) => { try { h.set_params(p); return 'accepted'; } catch (e) { return e.message; } };
+      return [
+        attempt({ ...h.params(), kp_per_s: NaN }),
+        attempt({ ...h.params(), bogus: 1 }),
+        (() => { try { h.load_recording('{"broken'); return 'accepted'; } catch (e) { return e.message; } })(),
+      ];
+    });
+    assert(/kp_per_s/.test(replies[0]), `NaN gain: ${replies[0]}`);
+    assert(/bogus/.test(replies[1]), `unknown field: ${replies[1]}`);
+    assert(/not a recording/.test(replies[2]), `broken JSON: ${replies[2]}`);
+    await sleep(300);
+    const after = await state();
+    assert(norm(sub(after.position_m, before.position_m)) < 1e-3, 'the arm moved');
+  }],
+
+  ['each frame runs the ticks its wall time requires (1 kHz), at most 100', async () => {
+    await sleep(2500);
+    const stats = await page.evaluate(() => window.dragteach.frameStats());
+    Object.assign(figures, stats);
+    assert(stats.frames >= 60, `only ${stats.frames} frames measured`);
+    // 1 ms ticks: as many per frame as its milliseconds, unless the frame is longer than
+    // the 100-tick cap (then the simulation runs slower than the wall clock).
+    const expected = Math.min(100, stats.frame_interval_ms);
+    const ratio = stats.ticks_per_frame / expected;
+    assert(ratio > 0.9 && ratio < 1.1, `ticks per frame ${stats.ticks_per_frame.toFixed(1)} for ${stats.frame_interval_ms.toFixed(1)} ms frames (want ${expected.toFixed(1)})`);
+    figures.wasm_controller_tick_median_us = await page.evaluate(() => window.dragteach.benchController(5000));
+    await page.screenshot({ path: join(artifacts, 'e2e-page.png') });
+  }],
+
+  ['no errors in the console', async () => {
+    assert(consoleErrors.length === 0, consoleErrors.join('\n'));
+  }],
+];
+
+let passed = 0;
+let failed = 0;
+for (const [name, fn] of tests) {
+  try {
+    await fn();
+    passed += 1;
+    console.log(`ok   ${name}`);
+  } catch (e) {
+    failed += 1;
+    console.log(`FAIL ${name}\n     ${e.message}`);
+  }
+}
+await page.screenshot({ path: join(artifacts, 'e2e-final.png') }).catch(() => {});
+await browser.close();
+console.log(`figures ${JSON.stringify(figures)}`);
+console.log(`${passed} passed, ${failed} failed`);
+process.exit(failed === 0 ? 0 : 1);
