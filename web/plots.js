@@ -20,7 +20,7 @@ export class Plots {
       const opts = {
         title: spec.title,
         width: Math.max(100, div.clientWidth),
-        height: Math.max(80, div.clientHeight - 30),
+        height: Math.max(80, div.clientHeight - 50),
         legend: { show: true, live: false },
         cursor: { show: false },
         scales: { x: { time: false } },
@@ -33,7 +33,7 @@ export class Plots {
       const plot = new uPlot(opts, data, div);
       new ResizeObserver(() => plot.setSize({
         width: Math.max(100, div.clientWidth),
-        height: Math.max(80, div.clientHeight - 30),
+        height: Math.max(80, div.clientHeight - 50),
       })).observe(div);
       return { spec, data, plot };
     });

@@ -386,7 +386,18 @@ impl Gpu {
             color_space: Default::default(),
         };
         surface.configure(&device, &config);
-        let renderer = Renderer::new(&device, format, best_sample_count(&adapter, format));
+        // A software rasterizer (SwiftShader, llvmpipe) spends most of a frame on 4× MSAA:
+        // draw single-sampled there, so the view keeps its frame rate.
+        let software = info.device_type == wgpu::DeviceType::Cpu
+            || ["SwiftShader", "llvmpipe"]
+                .iter()
+                .any(|name| info.name.contains(name));
+        let sample_count = if software {
+            1
+        } else {
+            best_sample_count(&adapter, format)
+        };
+        let renderer = Renderer::new(&device, format, sample_count);
         Ok(Self {
             canvas,
             surface,
@@ -394,7 +405,7 @@ impl Gpu {
             queue,
             config,
             renderer,
-            backend: format!("{backend} ({})", info.name),
+            backend: format!("{backend} ({}), {sample_count}× MSAA", info.name),
         })
     }
 
