@@ -252,6 +252,37 @@ impl<R: Read + Send> ForceSensor for AsciiSensor<R> {
                     Err(e) => return Err(e),
                 }
             }
+            // Read before judging silence: a thread that was not scheduled for a while finds
+            // the bytes that came meanwhile waiting for it.
+            let got = match self.port.read(&mut buf) {
+                Ok(0) => {
+                    std::thread::sleep(Duration::from_millis(2));
+                    0
+                }
+                Ok(n) => {
+                    self.last_byte = Instant::now();
+                    self.inbox.extend(&buf[..n]);
+                    n
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::TimedOut
+                            | std::io::ErrorKind::WouldBlock
+                            | std::io::ErrorKind::Interrupted
+                    ) =>
+                {
+                    0
+                }
+                Err(e) => {
+                    return Err(FrameError::Io {
+                        message: e.to_string(),
+                    });
+                }
+            };
+            if got > 0 {
+                continue;
+            }
             let now = Instant::now();
             if !self.line.is_empty() && now.duration_since(self.last_byte) > self.gap {
                 let text = String::from_utf8_lossy(&self.line).into_owned();
@@ -263,25 +294,6 @@ impl<R: Read + Send> ForceSensor for AsciiSensor<R> {
             }
             if now >= deadline {
                 return Err(FrameError::Timeout);
-            }
-            match self.port.read(&mut buf) {
-                Ok(0) => std::thread::sleep(Duration::from_millis(2)),
-                Ok(n) => {
-                    self.last_byte = Instant::now();
-                    self.inbox.extend(&buf[..n]);
-                }
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::TimedOut
-                            | std::io::ErrorKind::WouldBlock
-                            | std::io::ErrorKind::Interrupted
-                    ) => {}
-                Err(e) => {
-                    return Err(FrameError::Io {
-                        message: e.to_string(),
-                    });
-                }
             }
         }
     }

@@ -448,9 +448,9 @@ mod tests {
     #[global_allocator]
     static ALLOCATOR: Counting = Counting;
 
-    /// Runs the loop for `duration` with commands and samples coming in; the allocations the
-    /// loop thread made.
-    fn allocations_over(duration: Duration) -> (u64, LoopSummary) {
+    /// Runs the loop for `ticks` ticks with commands and samples coming in; the allocations
+    /// the loop thread made.
+    fn allocations_over(ticks: u64) -> (u64, LoopSummary) {
         let robot = Robot::paper_arm();
         let controller = Controller::new(robot.clone(), Preset::Default.params()).unwrap();
         let arm = crate::arm::open(&DeviceSpec::parse("sim").unwrap(), &robot).unwrap();
@@ -476,10 +476,23 @@ mod tests {
             let summary = run(controller, arm, &config, clock, &io);
             (ALLOCATIONS.with(Cell::get), summary)
         });
-        let drain = std::thread::spawn(move || snap_rx.iter().count());
-        let t0 = Instant::now();
+        let drain = {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let mut seen = 0;
+                for snap in snap_rx {
+                    seen += 1;
+                    if snap.tick >= ticks {
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                }
+                seen
+            })
+        };
         let mut i = 0u32;
-        while t0.elapsed() < duration {
+        // Ticks, not time: a loaded machine gives the loop fewer of them.
+        let give_up = Instant::now() + Duration::from_secs(60);
+        while !stop.load(Ordering::Relaxed) && Instant::now() < give_up {
             let t_s = clock.elapsed().as_secs_f64();
             let _ = sensor_tx.try_send(SensorEvent::Sample {
                 force_n: [0.0, 8.0 * (f64::from(i) * 0.05).sin(), 0.0],
@@ -497,15 +510,15 @@ mod tests {
         }
         stop.store(true, Ordering::Relaxed);
         let result = looped.join().unwrap();
+        assert!(result.1.stats.cycles >= ticks, "{:?}", result.1);
         assert!(drain.join().unwrap() > 0);
         result
     }
 
     #[test]
     fn the_loop_allocates_nothing_per_tick() {
-        let (short, s1) = allocations_over(Duration::from_millis(300));
-        let (long, s2) = allocations_over(Duration::from_millis(1200));
-        assert!(s2.stats.cycles > s1.stats.cycles + 500, "{s1:?} {s2:?}");
+        let (short, s1) = allocations_over(300);
+        let (long, s2) = allocations_over(1500);
         // The counter works: setting up (histograms) allocates.
         assert!(short > 0);
         assert_eq!(

@@ -21,7 +21,7 @@ use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 pub const TOKEN: &str = "test-token-5f1c";
 
 /// Generous: the machine running the tests may be loaded.
-pub const WAIT: Duration = Duration::from_secs(10);
+pub const WAIT: Duration = Duration::from_secs(20);
 
 /// A running `dragteach serve`, killed on drop.
 pub struct Server {
@@ -137,7 +137,7 @@ impl SensorEmulator {
                             format!("#?!garbage {counter} ~~\n").into_bytes(),
                             Duration::ZERO,
                         ),
-                        Emit::Partial => (b"  1.000,  2.0".to_vec(), Duration::from_millis(80)),
+                        Emit::Partial => (b"  1.000,  2.0".to_vec(), Duration::from_millis(400)),
                         Emit::NaN => (b"   1.000,     NaN,   0.000\n".to_vec(), Duration::ZERO),
                         Emit::OutOfRange => {
                             (line_of([1.0e6, 0.0, 0.0]).into_bytes(), Duration::ZERO)
@@ -149,8 +149,9 @@ impl SensorEmulator {
                         let now = Instant::now();
                         if next > now {
                             std::thread::sleep(next - now);
-                        } else if now - next > Duration::from_millis(50) {
-                            // Far behind (a loaded machine): do not burst.
+                        } else if now - next > Duration::from_millis(2) {
+                            // Far behind (a loaded machine): start the schedule again rather
+                            // than burst faster than the wire.
                             next = now;
                         }
                         if master.write_all(&[b]).is_err() {
