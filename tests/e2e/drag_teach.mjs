@@ -117,9 +117,10 @@ const tests = [
 
   ['W(q) stays lower with configuration optimization on than off over the same drag', async () => {
     const run = async (optimize) => {
-      await home();
+      // Switch first, then home: the switch is blended in, and each run starts alike.
       await page.evaluate((o) => window.dragteach.controls.apply({ optimize: o }), optimize);
-      await sleep(300);
+      await sleep(500);
+      await home();
       const samples = await drag([[0.1, 0]], { holdMs: 2500 });
       assert(samples.every(withinLimits), 'a joint left its limits');
       return meanW(samples);
@@ -129,7 +130,8 @@ const tests = [
     await page.evaluate(() => window.dragteach.controls.apply({ optimize: true }));
     figures.w_mean_on = on;
     figures.w_mean_off = off;
-    assert(on < off, `mean W with optimization ${on.toFixed(4)} vs without ${off.toFixed(4)}`);
+    // Lower by a clear margin (seen here: 4.31 against 4.43), not by rounding.
+    assert(on < off - 0.02, `mean W with optimization ${on.toFixed(4)} vs without ${off.toFixed(4)}`);
   }],
 
   ['a recording replays near the recorded points', async () => {
