@@ -8,6 +8,7 @@
 //! take a lock that another thread may hold long. A bus driver does its frame I/O with
 //! non-blocking sockets and reports a missing response as a fault, not by waiting.
 
+pub mod canopen;
 pub mod sim;
 
 use anyhow::{Result, bail};
@@ -73,7 +74,8 @@ pub trait ArmDriver: Send {
 pub fn open(spec: &DeviceSpec, robot: &Robot) -> Result<Box<dyn ArmDriver>> {
     let arm: Box<dyn ArmDriver> = match spec.kind.as_str() {
         "sim" => Box::new(sim::SimArmDriver::from_spec(spec, robot)?),
-        other => bail!("unknown arm kind {other:?} (sim; a CANopen driver is planned)"),
+        "slcan" | "canopen" => Box::new(canopen::open(spec, robot)?),
+        other => bail!("unknown arm kind {other:?} (sim, slcan, canopen)"),
     };
     spec.check_all_used()?;
     Ok(arm)

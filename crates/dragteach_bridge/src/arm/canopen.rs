@@ -1,0 +1,431 @@
+//! The SCHUNK modular arm's CiA 402 drives over CANopen, behind [`ArmDriver`].
+//!
+//! Specs:
+//! - `slcan:/dev/ttyACM0?bitrate=500000&nodes=3,4,5,6&locked=7:0,8:0` — a serial-line CAN
+//!   adapter speaking SLCAN (Lawicel);
+//! - `canopen:can0?nodes=3,4,5,6&locked=7:0,8:0` — SocketCAN (Linux).
+//!
+//! `nodes`: the node ids of the model's joints, base first (as many as the robot has
+//! joints). `locked=NODE:DEG,…`: modules that are held at a fixed position (the paper's
+//! joints 4 and 6 of the six). Options: `mode=csp|ip` (cyclic synchronous or interpolated
+//! position, default csp), `following_deg=5` (following error limit), `max_speed_deg_s=100`
+//! (the targets' rate limit), `missed=3` (SYNC cycles without a TPDO before a fault),
+//! `heartbeat_ms=100`, `heartbeat_timeout_ms=350`, `sdo_timeout_ms=100`, `period_ms=1`
+//! (the control period: for the rate limit and the drives' interpolation period),
+//! `sync_window_ms=20`, `enable_on_start=0`, and for slcan `serial_baud=115200`.
+//!
+//! Start-up (SDO configuration, NMT start, the first positions) happens in [`open`], before
+//! the control loop runs; the loop's calls only poll and send. The drives are enabled only
+//! by an explicit command: `serve` calls `enable` once as its loop starts, which this
+//! driver ignores unless `enable_on_start=1`; the controlling client's `reset` enables. A
+//! latched fault (EMCY, lost heartbeat, drive fault, following error, missed TPDOs or SYNC)
+//! has already sent quick stop to every module; `enable` clears it. Dropping the driver
+//! disables the drives and puts them in NMT pre-operational.
+//!
+//! Joint angles map to drive counts one to one (0.001° a count, no offset): the robot
+//! description's zero must be the modules' zero.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use dragteach_canopen::cia402::{ModeOfOperation, counts_from_rad, rad_from_counts};
+use dragteach_canopen::slcan::Bitrate;
+use dragteach_canopen::{CanTransport, Error, Master, MasterConfig, Phase, SlcanTransport};
+use dragteach_core::{JointVector, MAX_JOINTS, Robot};
+
+use super::{ArmDriver, ArmError, ArmStatus};
+use crate::spec::DeviceSpec;
+
+/// A CAN transport that may move to the control thread.
+pub type BoxedTransport = Box<dyn CanTransport + Send>;
+
+/// How long [`open`] waits for the drives to be configured and report their positions.
+const STARTUP_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// The CANopen arm.
+pub struct CanopenArmDriver {
+    master: Master<BoxedTransport>,
+    epoch: Instant,
+    dof: usize,
+    enable_on_start: bool,
+    enable_calls: u64,
+    cycled: bool,
+    targets: [i32; MAX_JOINTS],
+    /// Errors the master reported (all of them, faults included).
+    pub events_seen: u64,
+    /// The last one.
+    pub last_event: Option<Error>,
+}
+
+impl std::fmt::Debug for CanopenArmDriver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CanopenArmDriver")
+            .field("phase", &self.master.phase())
+            .field("fault", &self.master.fault())
+            .field("dof", &self.dof)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Opens a `slcan:` or `canopen:` arm and runs its start-up.
+pub fn open(spec: &DeviceSpec, robot: &Robot) -> Result<CanopenArmDriver> {
+    let config = master_config(spec, robot)?;
+    let enable_on_start = match spec.get("enable_on_start") {
+        Some(v) => crate::spec::parse_bool(v).context("enable_on_start")?,
+        None => false,
+    };
+    let transport: BoxedTransport = match spec.kind.as_str() {
+        "slcan" => Box::new(open_slcan(spec)?),
+        "canopen" => open_socketcan(spec)?,
+        other => bail!("{other:?} is not a CANopen arm kind"),
+    };
+    CanopenArmDriver::start(transport, config, robot.dof(), enable_on_start)
+}
+
+fn open_slcan(spec: &DeviceSpec) -> Result<SlcanTransport<serialport::TTYPort>> {
+    if spec.path.is_empty() {
+        bail!("slcan arm needs a port: slcan:/dev/ttyACM0?bitrate=500000&nodes=3,4,5,6");
+    }
+    let bitrate = spec.get_f64("bitrate")?.unwrap_or(500_000.0);
+    let bitrate = Bitrate::from_bit_per_s(bitrate as u32)?;
+    let baud = spec.get_f64("serial_baud")?.unwrap_or(115_200.0);
+    // Zero timeout: a read returns at once with what there is.
+    let port = serialport::new(&spec.path, baud as u32)
+        .timeout(Duration::ZERO)
+        .open_native()
+        .with_context(|| format!("opening SLCAN port {}", spec.path))?;
+    let mut t = SlcanTransport::new(port);
+    t.open_channel(bitrate)?;
+    Ok(t)
+}
+
+#[cfg(target_os = "linux")]
+fn open_socketcan(spec: &DeviceSpec) -> Result<BoxedTransport> {
+    Ok(Box::new(socketcan_transport::SocketCanTransport::open(
+        &spec.path,
+    )?))
+}
+
+#[cfg(not(target_os = "linux"))]
+fn open_socketcan(_spec: &DeviceSpec) -> Result<BoxedTransport> {
+    bail!("SocketCAN is only on Linux; use slcan:")
+}
+
+#[cfg(target_os = "linux")]
+mod socketcan_transport {
+    use anyhow::{Context, Result};
+    use dragteach_canopen::{CanFrame, CanTransport, Error};
+    use socketcan::{CanSocket, EmbeddedFrame, Frame, Socket, StandardId};
+
+    /// A SocketCAN raw socket in non-blocking mode.
+    pub struct SocketCanTransport {
+        socket: CanSocket,
+    }
+
+    impl SocketCanTransport {
+        pub fn open(interface: &str) -> Result<Self> {
+            let socket = CanSocket::open(interface)
+                .with_context(|| format!("opening CAN interface {interface:?}"))?;
+            socket
+                .set_nonblocking(true)
+                .context("setting the CAN socket non-blocking")?;
+            Ok(Self { socket })
+        }
+    }
+
+    fn would_block(kind: std::io::ErrorKind) -> bool {
+        matches!(
+            kind,
+            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted
+        )
+    }
+
+    impl CanTransport for SocketCanTransport {
+        fn send(&mut self, frame: &CanFrame) -> Result<(), Error> {
+            let id = StandardId::new(frame.id()).ok_or(Error::BadId { id: frame.id() })?;
+            let f = socketcan::CanFrame::new(id, frame.data())
+                .ok_or(Error::TooLong { len: frame.len() })?;
+            match self.socket.write_frame(&f) {
+                Ok(()) => Ok(()),
+                Err(e) if would_block(e.kind()) => Err(Error::SendBufferFull { capacity: 0 }),
+                Err(e) => Err(Error::Io { kind: e.kind() }),
+            }
+        }
+
+        fn try_recv(&mut self) -> Result<Option<CanFrame>, Error> {
+            loop {
+                match self.socket.read_frame() {
+                    Ok(f) => {
+                        // Extended, remote and error frames are not CANopen's: skip them.
+                        if f.is_extended() || f.is_remote_frame() || f.is_error_frame() {
+                            continue;
+                        }
+                        return CanFrame::new(f.raw_id() as u16, f.data()).map(Some);
+                    }
+                    Err(e) if would_block(e.kind()) => return Ok(None),
+                    Err(e) => return Err(Error::Io { kind: e.kind() }),
+                }
+            }
+        }
+    }
+}
+
+fn master_config(spec: &DeviceSpec, robot: &Robot) -> Result<MasterConfig> {
+    let nodes: Vec<u8> = spec
+        .get("nodes")
+        .context("a CANopen arm needs nodes=ID,ID,… (one a joint, base first)")?
+        .split(',')
+        .map(|s| {
+            s.trim()
+                .parse::<u8>()
+                .with_context(|| format!("node id {s:?}"))
+        })
+        .collect::<Result<_>>()?;
+    if nodes.len() != robot.dof() {
+        bail!(
+            "{} node ids for a robot of {} joints",
+            nodes.len(),
+            robot.dof()
+        );
+    }
+    let mut locked = Vec::new();
+    if let Some(text) = spec.get("locked").filter(|t| !t.is_empty()) {
+        for part in text.split(',') {
+            let (node, deg) = part
+                .split_once(':')
+                .with_context(|| format!("locked {part:?}: expected NODE:DEGREES"))?;
+            let node: u8 = node
+                .trim()
+                .parse()
+                .with_context(|| format!("locked node {node:?}"))?;
+            let deg: f64 = deg
+                .trim()
+                .parse()
+                .with_context(|| format!("locked position {deg:?}"))?;
+            if !deg.is_finite() || deg.abs() > 360.0 {
+                bail!("locked position {deg}° of node {node} must be within ±360°");
+            }
+            locked.push((node, counts_from_rad(deg.to_radians())));
+        }
+    }
+    let mut c = MasterConfig::new(nodes, locked);
+    c.mode = match spec.get("mode").unwrap_or("csp") {
+        "csp" => ModeOfOperation::CyclicSynchronousPosition,
+        "ip" => ModeOfOperation::InterpolatedPosition,
+        m => bail!("mode {m:?} is not csp or ip"),
+    };
+    let positive = |key: &str, default: f64, max: f64| -> Result<f64> {
+        let v = spec.get_f64(key)?.unwrap_or(default);
+        if !(v > 0.0 && v <= max) {
+            bail!("{key}={v} must be in (0, {max}]");
+        }
+        Ok(v)
+    };
+    let period_ms = positive("period_ms", 1.0, 100.0)?;
+    c.period = Duration::from_secs_f64(period_ms / 1000.0);
+    let following_deg = positive("following_deg", 5.0, 90.0)?;
+    c.following_error_limit_counts = i64::from(counts_from_rad(following_deg.to_radians()));
+    let speed = positive("max_speed_deg_s", 100.0, 720.0)?;
+    c.max_step_counts = counts_from_rad((speed * period_ms / 1000.0).to_radians()).max(1);
+    c.max_missed_tpdo = positive("missed", 3.0, 1000.0)? as u32;
+    c.heartbeat_ms = spec
+        .get_f64("heartbeat_ms")?
+        .unwrap_or(100.0)
+        .clamp(0.0, 10_000.0) as u16;
+    c.heartbeat_timeout =
+        Duration::from_secs_f64(positive("heartbeat_timeout_ms", 350.0, 60_000.0)? / 1000.0);
+    c.sdo_timeout = Duration::from_secs_f64(positive("sdo_timeout_ms", 100.0, 10_000.0)? / 1000.0);
+    c.sync_window = Duration::from_secs_f64(positive("sync_window_ms", 20.0, 10_000.0)? / 1000.0);
+    Ok(c)
+}
+
+impl CanopenArmDriver {
+    /// Runs the start-up on a transport: configuration by SDO, NMT start, then hold cycles
+    /// until every module has reported its position. Blocks (up to 5 s); call before the
+    /// control loop.
+    pub fn start(
+        transport: BoxedTransport,
+        config: MasterConfig,
+        dof: usize,
+        enable_on_start: bool,
+    ) -> Result<Self> {
+        let period = config.period;
+        let mut master = Master::new(transport, config)?;
+        let epoch = Instant::now();
+        master.start(epoch.elapsed());
+        let deadline = epoch + STARTUP_TIMEOUT;
+        loop {
+            std::thread::sleep(period);
+            let now = epoch.elapsed();
+            master.poll(now);
+            while let Some(e) = master.take_event() {
+                eprintln!("dragteach: CANopen: {e}");
+            }
+            match master.phase() {
+                Phase::Running => {
+                    if master.all_positions_known() {
+                        break;
+                    }
+                    master.cycle(now, None)?;
+                }
+                Phase::Failed => {
+                    let e = master.fault();
+                    master.shutdown();
+                    bail!(
+                        "CANopen start-up failed: {}",
+                        e.map_or("unknown".to_string(), |e| e.to_string())
+                    );
+                }
+                _ => {}
+            }
+            if Instant::now() > deadline {
+                let phase = master.phase();
+                master.shutdown();
+                bail!("CANopen start-up did not finish within 5 s ({phase:?})");
+            }
+        }
+        let mut targets = [0; MAX_JOINTS];
+        for (i, t) in targets.iter_mut().enumerate().take(dof) {
+            *t = master.actual_counts(i).unwrap_or(0);
+        }
+        Ok(Self {
+            master,
+            epoch,
+            dof,
+            enable_on_start,
+            enable_calls: 0,
+            cycled: true,
+            targets,
+            events_seen: 0,
+            last_event: None,
+        })
+    }
+
+    fn now(&self) -> Duration {
+        self.epoch.elapsed()
+    }
+
+    fn arm_error(&self, e: Error) -> ArmError {
+        let joint_of = |node: u8| {
+            let c = self.master.config();
+            c.nodes
+                .iter()
+                .position(|n| *n == node)
+                .or_else(|| {
+                    c.locked
+                        .iter()
+                        .position(|(n, _)| *n == node)
+                        .map(|i| c.nodes.len() + i)
+                })
+                .unwrap_or(0)
+        };
+        match e {
+            Error::Emergency { node, code, .. } => ArmError::DriveFault {
+                joint: joint_of(node),
+                code,
+            },
+            Error::DriveFault {
+                node, statusword, ..
+            } => ArmError::DriveFault {
+                joint: joint_of(node),
+                code: statusword,
+            },
+            Error::FollowingError { node, .. } => ArmError::DriveFault {
+                joint: joint_of(node),
+                code: 0x8611,
+            },
+            Error::MissedTpdo { node, .. }
+            | Error::HeartbeatLost { node, .. }
+            | Error::NodeRebooted { node } => ArmError::NoResponse {
+                joint: joint_of(node),
+            },
+            _ => ArmError::NoResponse { joint: 0 },
+        }
+    }
+
+    fn drain_events(&mut self) {
+        while let Some(e) = self.master.take_event() {
+            self.events_seen += 1;
+            self.last_event = Some(e);
+        }
+    }
+}
+
+impl ArmDriver for CanopenArmDriver {
+    fn enable(&mut self) -> Result<(), ArmError> {
+        self.enable_calls += 1;
+        if self.enable_calls == 1 && !self.enable_on_start {
+            // The loop's own enable at start: the drives wait for the client's command.
+            return Ok(());
+        }
+        for (i, t) in self.targets.iter_mut().enumerate().take(self.dof) {
+            if let Some(a) = self.master.actual_counts(i) {
+                *t = a;
+            }
+        }
+        self.master.enable().map_err(|e| self.arm_error(e))
+    }
+
+    fn disable(&mut self) -> Result<(), ArmError> {
+        self.master.disable();
+        let now = self.now();
+        // Send the disable now: the loop may not cycle a disabled arm again.
+        let _ = self.master.cycle(now, None);
+        Ok(())
+    }
+
+    fn quick_stop(&mut self) -> Result<(), ArmError> {
+        self.master.quick_stop();
+        Ok(())
+    }
+
+    fn actual(&mut self) -> Result<JointVector, ArmError> {
+        let now = self.now();
+        self.master.poll(now);
+        if !self.cycled && self.master.is_running() {
+            // No target last tick (disabled or stopped): keep SYNC and the TPDOs going.
+            let _ = self.master.cycle(now, None);
+        }
+        self.cycled = false;
+        self.drain_events();
+        let mut q = JointVector::zeros();
+        for i in 0..self.dof {
+            match self.master.actual_counts(i) {
+                Some(c) => q[i] = rad_from_counts(c),
+                None => return Err(ArmError::NoResponse { joint: i }),
+            }
+        }
+        Ok(q)
+    }
+
+    fn cycle(&mut self, target: &JointVector, _dt_s: f64) -> Result<(), ArmError> {
+        let now = self.now();
+        self.cycled = true;
+        if !target.iter().take(self.dof).all(|v| v.is_finite()) {
+            let _ = self.master.cycle(now, None);
+            return Err(ArmError::BadTarget);
+        }
+        if !self.master.is_enabled() {
+            let _ = self.master.cycle(now, None);
+            return Err(ArmError::NotEnabled);
+        }
+        for i in 0..self.dof {
+            self.targets[i] = counts_from_rad(target[i]);
+        }
+        let r = self.master.cycle(now, Some(&self.targets[..self.dof]));
+        r.map_err(|e| self.arm_error(e))
+    }
+
+    fn status(&self) -> ArmStatus {
+        ArmStatus {
+            enabled: self.master.is_enabled(),
+            faulted: self.master.fault().is_some() || self.master.any_drive_fault(),
+        }
+    }
+}
+
+impl Drop for CanopenArmDriver {
+    fn drop(&mut self) {
+        self.master.shutdown();
+    }
+}
