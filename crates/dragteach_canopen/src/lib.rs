@@ -6,6 +6,7 @@
 //! Pure Rust, no threads and no I/O of its own: the transport is the caller's, and the
 //! master is driven by calls that never block.
 
+pub mod bus_load;
 mod error;
 pub mod frame;
 

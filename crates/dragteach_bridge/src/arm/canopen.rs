@@ -429,3 +429,181 @@ impl Drop for CanopenArmDriver {
         self.master.shutdown();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::{Arc, Mutex};
+
+    use dragteach_canopen::cia402::DriveState;
+    use dragteach_canopen::emulator::{EmulatedBus, EmulatedDrive, MemoryTransport, memory_pair};
+
+    use super::*;
+
+    fn config_of(text: &str) -> Result<MasterConfig> {
+        master_config(&DeviceSpec::parse(text).unwrap(), &Robot::paper_arm())
+    }
+
+    #[test]
+    fn specs() {
+        let c =
+            config_of("slcan:/dev/x?nodes=3,4,5,6&locked=7:0,8:-12.5&mode=ip&period_ms=2").unwrap();
+        assert_eq!(c.nodes, [3, 4, 5, 6]);
+        assert_eq!(c.locked, [(7, 0), (8, -12_500)]);
+        assert_eq!(c.mode, ModeOfOperation::InterpolatedPosition);
+        // 100°/s for 2 ms: 0.2° = 200 counts a cycle.
+        assert_eq!(c.max_step_counts, 200);
+        assert_eq!(c.following_error_limit_counts, 5_000);
+        for bad in [
+            "slcan:/dev/x",
+            "slcan:/dev/x?nodes=3,4,5",
+            "slcan:/dev/x?nodes=3,4,5,x",
+            "slcan:/dev/x?nodes=3,4,5,6&locked=7",
+            "slcan:/dev/x?nodes=3,4,5,6&locked=7:nan",
+            "slcan:/dev/x?nodes=3,4,5,6&mode=pp",
+            "slcan:/dev/x?nodes=3,4,5,6&following_deg=0",
+        ] {
+            assert!(config_of(bad).is_err(), "{bad}");
+        }
+        let e = crate::arm::open(
+            &DeviceSpec::parse("slcan:?nodes=3,4,5,6").unwrap(),
+            &Robot::paper_arm(),
+        )
+        .err()
+        .unwrap();
+        assert!(e.to_string().contains("needs a port"), "{e}");
+        let e = crate::arm::open(
+            &DeviceSpec::parse("slcan:/dev/x?nodes=3,4,5,6&bitrate=400000").unwrap(),
+            &Robot::paper_arm(),
+        )
+        .err()
+        .unwrap();
+        assert!(e.to_string().contains("400000"), "{e}");
+    }
+
+    /// Emulated drives stepped by a thread, as a bus would run beside the control loop.
+    struct Drives {
+        bus: Arc<Mutex<EmulatedBus<MemoryTransport>>>,
+        stop: Arc<AtomicBool>,
+        thread: Option<std::thread::JoinHandle<()>>,
+    }
+
+    impl Drives {
+        fn start(drives: Vec<EmulatedDrive>, end: MemoryTransport) -> Self {
+            let bus = Arc::new(Mutex::new(EmulatedBus::new(end, drives)));
+            let stop = Arc::new(AtomicBool::new(false));
+            let thread = {
+                let (bus, stop) = (bus.clone(), stop.clone());
+                std::thread::spawn(move || {
+                    let epoch = Instant::now();
+                    while !stop.load(Ordering::Relaxed) {
+                        bus.lock().unwrap().step(epoch.elapsed());
+                        std::thread::sleep(Duration::from_micros(200));
+                    }
+                })
+            };
+            Self {
+                bus,
+                stop,
+                thread: Some(thread),
+            }
+        }
+
+        fn state(&self, node: u8) -> DriveState {
+            self.bus.lock().unwrap().drive(node).unwrap().state()
+        }
+    }
+
+    impl Drop for Drives {
+        fn drop(&mut self) {
+            self.stop.store(true, Ordering::Relaxed);
+            if let Some(t) = self.thread.take() {
+                let _ = t.join();
+            }
+        }
+    }
+
+    fn ticks(arm: &mut CanopenArmDriver, n: usize, target: Option<&JointVector>) {
+        for _ in 0..n {
+            std::thread::sleep(Duration::from_millis(1));
+            let q = arm.actual().unwrap();
+            if arm.status().enabled {
+                let _ = arm.cycle(target.unwrap_or(&q), 1e-3);
+            }
+        }
+    }
+
+    #[test]
+    fn the_driver_enables_on_the_second_call_follows_and_stops_on_a_fault() {
+        let (a, b) = memory_pair();
+        let start = [10_000, -20_000, 30_000, 0];
+        let drives = Drives::start(
+            (3..=6)
+                .zip(start)
+                .map(|(n, p)| EmulatedDrive::new(n, p))
+                .collect(),
+            b,
+        );
+        let mut config = MasterConfig::new(vec![3, 4, 5, 6], vec![]);
+        // Loose windows: the test shares the machine with other builds.
+        config.max_missed_tpdo = 200;
+        config.sync_window = Duration::from_millis(500);
+        config.heartbeat_timeout = Duration::from_secs(2);
+        let mut arm = CanopenArmDriver::start(Box::new(a), config, 4, false).unwrap();
+        let q0 = arm.actual().unwrap();
+        assert!((q0[1] - rad_from_counts(-20_000)).abs() < 1e-9);
+
+        // The loop's enable at start is ignored; the next one enables.
+        arm.enable().unwrap();
+        ticks(&mut arm, 20, None);
+        assert!(!arm.status().enabled);
+        assert_eq!(drives.state(3), DriveState::SwitchOnDisabled);
+        let mut target = q0;
+        target[0] += 2f64.to_radians();
+        assert_eq!(arm.cycle(&target, 1e-3), Err(ArmError::NotEnabled));
+        arm.enable().unwrap();
+        ticks(&mut arm, 20, None);
+        assert!(arm.status().enabled);
+        assert_eq!(drives.state(6), DriveState::OperationEnabled);
+
+        ticks(&mut arm, 200, Some(&target));
+        let q = arm.actual().unwrap();
+        assert!((q[0] - target[0]).abs() < 0.05f64.to_radians(), "{}", q[0]);
+
+        let mut nan = target;
+        nan[2] = f64::NAN;
+        assert_eq!(arm.cycle(&nan, 1e-3), Err(ArmError::BadTarget));
+
+        drives
+            .bus
+            .lock()
+            .unwrap()
+            .inject_fault(4, dragteach_canopen::emulator::EMCY_FOLLOWING_ERROR);
+        ticks(&mut arm, 10, Some(&target));
+        let s = arm.status();
+        assert!(s.faulted && !s.enabled, "{s:?}");
+        assert_eq!(drives.state(3), DriveState::QuickStopActive);
+        assert_eq!(drives.state(4), DriveState::Fault);
+        assert!(matches!(
+            arm.last_event,
+            Some(Error::Emergency { .. } | Error::DriveFault { .. })
+        ));
+        assert_eq!(
+            arm.arm_error(Error::Emergency {
+                node: 4,
+                code: 0x8611,
+                register: 1
+            }),
+            ArmError::DriveFault {
+                joint: 1,
+                code: 0x8611
+            }
+        );
+
+        arm.disable().unwrap();
+        drop(arm);
+        std::thread::sleep(Duration::from_millis(10));
+        assert_eq!(drives.state(3), DriveState::SwitchOnDisabled);
+    }
+}
