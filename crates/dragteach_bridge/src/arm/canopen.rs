@@ -427,6 +427,15 @@ impl ArmDriver for CanopenArmDriver {
 impl Drop for CanopenArmDriver {
     fn drop(&mut self) {
         self.master.shutdown();
+        self.drain_events();
+        // Off the control path now: say what went wrong while running.
+        if let Some(e) = self.last_event {
+            eprintln!(
+                "dragteach: CANopen: {} error(s) while running ({} lost), the last: {e}",
+                self.events_seen,
+                self.master.dropped_events()
+            );
+        }
     }
 }
 
