@@ -386,6 +386,32 @@ async fn teach_records_a_drag_and_replays_it_through_the_controller() {
     );
 }
 
+#[tokio::test(flavor = "current_thread")]
+async fn without_a_token_given_a_random_one_is_printed_and_works() {
+    let server = Server::start_with(QUIET);
+    let url = loop {
+        let line = server.stdout.recv_timeout(support::WAIT).unwrap();
+        if let Some(rest) = line.strip_prefix("dragteach serve: WebSocket ") {
+            break rest.to_string();
+        }
+    };
+    let token = url.split("token=").nth(1).unwrap().to_string();
+    assert!(token.len() >= 32, "{token}");
+    let with = Client::connect(&url).await;
+    assert!(with.hello.control.can_control && with.hello.control.you_control);
+    let guess = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    assert!(!guess.hello.control.can_control);
+    // Two servers do not share a token.
+    let other = Server::start_with(QUIET);
+    let other_url = loop {
+        let line = other.stdout.recv_timeout(support::WAIT).unwrap();
+        if let Some(rest) = line.strip_prefix("dragteach serve: WebSocket ") {
+            break rest.to_string();
+        }
+    };
+    assert!(!other_url.ends_with(&token));
+}
+
 #[test]
 fn ctrl_c_brings_the_arm_to_rest_and_disables_it() {
     let mut server = Server::start(QUIET);

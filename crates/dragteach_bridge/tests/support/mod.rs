@@ -31,10 +31,17 @@ pub struct Server {
 }
 
 impl Server {
-    /// Starts the server on an ephemeral loopback port with `extra` arguments.
+    /// Starts the server on an ephemeral loopback port with [`TOKEN`] and `extra` arguments.
     pub fn start(extra: &[&str]) -> Self {
+        let mut args = vec!["--token", TOKEN];
+        args.extend_from_slice(extra);
+        Self::start_with(&args)
+    }
+
+    /// Starts the server on an ephemeral loopback port with exactly these arguments.
+    pub fn start_with(extra: &[&str]) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_dragteach"))
-            .args(["serve", "--listen", "127.0.0.1:0", "--token", TOKEN])
+            .args(["serve", "--listen", "127.0.0.1:0"])
             .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
