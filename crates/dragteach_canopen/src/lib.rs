@@ -27,3 +27,6 @@ pub mod emulator;
 
 #[cfg(test)]
 mod master_tests;
+
+#[cfg(test)]
+mod alloc_count;

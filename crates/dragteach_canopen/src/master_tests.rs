@@ -426,3 +426,41 @@ fn bad_configurations_are_refused() {
         ));
     }
 }
+
+#[test]
+fn the_cycle_allocates_nothing_even_through_faults_and_bad_frames() {
+    let mut r = Rig::enabled_rig();
+    let targets = [3_000, -4_000, 25_000, 1_500];
+    // Warm up: the in-memory queues reach their size.
+    r.cycles(200, Some(&targets));
+    let mut total = 0;
+    for k in 0..2_000 {
+        r.now += PERIOD;
+        if k == 500 {
+            r.master
+                .transport_mut()
+                .inject_received(CanFrame::new(0x183, &[1, 2, 3]).unwrap());
+        }
+        if k == 1_000 {
+            r.bus.inject_fault(5, EMCY_FOLLOWING_ERROR);
+        }
+        if k == 1_500 {
+            let ((), n) = crate::alloc_count::counting(|| {
+                r.master.quick_stop();
+                r.master.enable().unwrap();
+            });
+            total += n;
+        }
+        let now = r.now;
+        let master = &mut r.master;
+        let ((), n) = crate::alloc_count::counting(|| {
+            master.poll(now);
+            let _ = master.cycle(now, Some(&targets));
+        });
+        total += n;
+        r.bus.step(r.now);
+    }
+    assert!(r.master.syncs() > 2_000);
+    assert!(r.master.fault().is_none(), "enabled again after the fault");
+    assert_eq!(total, 0, "allocations in poll/cycle");
+}

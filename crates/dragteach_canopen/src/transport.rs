@@ -248,4 +248,37 @@ mod tests {
         assert!(matches!(errors[0], Error::SlcanMalformed { .. }));
         assert_eq!(t.acks, 4);
     }
+
+    #[test]
+    fn slcan_send_and_receive_allocate_nothing() {
+        let mut input = Vec::new();
+        for _ in 0..2_000 {
+            input.extend_from_slice(b"t1836370200E80300\rt18X\rz\r");
+        }
+        let mut t = SlcanTransport::new(Script {
+            input,
+            at: 0,
+            piece: 7,
+            output: Vec::with_capacity(1 << 20),
+        });
+        let sync = crate::cia301::sync();
+        let rpdo = CanFrame::new(0x203, &[0x0F, 0, 0xE8, 0x03, 0, 0]).unwrap();
+        let ((frames, errors), n) = crate::alloc_count::counting(|| {
+            let (mut frames, mut errors) = (0, 0);
+            for _ in 0..2_000 {
+                t.send(&rpdo).unwrap();
+                t.send(&sync).unwrap();
+                for _ in 0..8 {
+                    match t.try_recv() {
+                        Ok(Some(_)) => frames += 1,
+                        Ok(None) => break,
+                        Err(_) => errors += 1,
+                    }
+                }
+            }
+            (frames, errors)
+        });
+        assert_eq!(n, 0, "allocations in send/try_recv");
+        assert!(frames > 1_000 && errors > 1_000, "{frames} {errors}");
+    }
 }
