@@ -50,6 +50,7 @@ pub struct CanopenArmDriver {
     enable_on_start: bool,
     enable_calls: u64,
     cycled: bool,
+    synced_this_tick: bool,
     targets: [i32; MAX_JOINTS],
     /// Errors the master reported (all of them, faults included).
     pub events_seen: u64,
@@ -295,6 +296,7 @@ impl CanopenArmDriver {
             enable_on_start,
             enable_calls: 0,
             cycled: true,
+            synced_this_tick: false,
             targets,
             events_seen: 0,
             last_event: None,
@@ -343,6 +345,19 @@ impl CanopenArmDriver {
         }
     }
 
+    /// One RPDO set and SYNC, at most once a tick (between two `actual` calls): a tick that
+    /// already held the drives leaves the new targets for the next.
+    fn send_cycle(&mut self, now: Duration, targets: Option<usize>) -> Result<(), Error> {
+        if self.synced_this_tick {
+            return self.master.fault().map_or(Ok(()), Err);
+        }
+        self.synced_this_tick = true;
+        match targets {
+            Some(n) => self.master.cycle(now, Some(&self.targets[..n])),
+            None => self.master.cycle(now, None),
+        }
+    }
+
     fn drain_events(&mut self) {
         while let Some(e) = self.master.take_event() {
             self.events_seen += 1;
@@ -382,9 +397,10 @@ impl ArmDriver for CanopenArmDriver {
     fn actual(&mut self) -> Result<JointVector, ArmError> {
         let now = self.now();
         self.master.poll(now);
+        self.synced_this_tick = false;
         if !self.cycled && self.master.is_running() {
             // No target last tick (disabled or stopped): keep SYNC and the TPDOs going.
-            let _ = self.master.cycle(now, None);
+            let _ = self.send_cycle(now, None);
         }
         self.cycled = false;
         self.drain_events();
@@ -402,17 +418,17 @@ impl ArmDriver for CanopenArmDriver {
         let now = self.now();
         self.cycled = true;
         if !target.iter().take(self.dof).all(|v| v.is_finite()) {
-            let _ = self.master.cycle(now, None);
+            let _ = self.send_cycle(now, None);
             return Err(ArmError::BadTarget);
         }
         if !self.master.is_enabled() {
-            let _ = self.master.cycle(now, None);
+            let _ = self.send_cycle(now, None);
             return Err(ArmError::NotEnabled);
         }
         for i in 0..self.dof {
             self.targets[i] = counts_from_rad(target[i]);
         }
-        let r = self.master.cycle(now, Some(&self.targets[..self.dof]));
+        let r = self.send_cycle(now, Some(self.dof));
         r.map_err(|e| self.arm_error(e))
     }
 
@@ -576,7 +592,10 @@ mod tests {
         assert!(arm.status().enabled);
         assert_eq!(drives.state(6), DriveState::OperationEnabled);
 
+        // One SYNC a tick, whether the tick holds (in `actual`) or sends targets.
+        let syncs = arm.master.syncs();
         ticks(&mut arm, 200, Some(&target));
+        assert_eq!(arm.master.syncs() - syncs, 200);
         let q = arm.actual().unwrap();
         assert!((q[0] - target[0]).abs() < 0.05f64.to_radians(), "{}", q[0]);
 
