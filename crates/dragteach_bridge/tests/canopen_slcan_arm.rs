@@ -123,6 +123,15 @@ impl Drop for Adapter {
     }
 }
 
+/// Polls `cond` until it holds; fails after the tests' generous wait.
+fn wait_until(what: &str, cond: impl Fn() -> bool) {
+    let deadline = Instant::now() + support::WAIT;
+    while !cond() {
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 #[tokio::test(flavor = "current_thread")]
 async fn enable_drag_and_a_drive_fault_stops_every_module() {
     let robot = Robot::paper_arm();
@@ -215,15 +224,17 @@ async fn enable_drag_and_a_drive_fault_stops_every_module() {
         s.mode == Mode::Disabled
     })
     .await;
-    std::thread::sleep(Duration::from_millis(50));
-    for (node, state) in adapter.states() {
-        let expected = if node == 5 {
-            DriveState::Fault
-        } else {
-            DriveState::QuickStopActive
-        };
-        assert_eq!(state, expected, "node {node}");
-    }
+    let all_stopped = |states: &[(u8, DriveState)]| {
+        states.iter().all(|(node, state)| {
+            *state
+                == if *node == 5 {
+                    DriveState::Fault
+                } else {
+                    DriveState::QuickStopActive
+                }
+        })
+    };
+    wait_until("every drive stopped", || all_stopped(&adapter.states()));
     let stopped = adapter.positions();
     c.wait_state("a while with the force on", Some(&push), |s| {
         s.t_s > moved.t_s + 0.5
@@ -245,14 +256,12 @@ async fn enable_drag_and_a_drive_fault_stops_every_module() {
         assert!(Instant::now() < deadline, "serve did not exit");
         std::thread::sleep(Duration::from_millis(20));
     }
-    std::thread::sleep(Duration::from_millis(50));
-    for (node, state) in adapter.states() {
-        assert_eq!(
-            state,
-            DriveState::SwitchOnDisabled,
-            "node {node} after exit"
-        );
-    }
+    wait_until("every drive disabled after exit", || {
+        adapter
+            .states()
+            .iter()
+            .all(|(_, s)| *s == DriveState::SwitchOnDisabled)
+    });
 }
 
 #[test]
