@@ -124,6 +124,8 @@ mod socketcan_transport {
     }
 
     impl SocketCanTransport {
+        /// Opens a raw CAN socket on `interface` (e.g. `can0`, brought up with
+        /// `ip link set can0 up type can bitrate 500000`).
         pub fn open(interface: &str) -> Result<Self> {
             let socket = CanSocket::open(interface)
                 .with_context(|| format!("opening CAN interface {interface:?}"))?;
@@ -505,6 +507,14 @@ mod tests {
         .err()
         .unwrap();
         assert!(e.to_string().contains("400000"), "{e}");
+        // SocketCAN: no such interface here (nor any CAN hardware); a clear error.
+        let e = crate::arm::open(
+            &DeviceSpec::parse("canopen:nosuchcan9?nodes=3,4,5,6").unwrap(),
+            &Robot::paper_arm(),
+        )
+        .err()
+        .unwrap();
+        assert!(format!("{e:#}").contains("nosuchcan9"), "{e:#}");
     }
 
     /// Emulated drives stepped by a thread, as a bus would run beside the control loop.
