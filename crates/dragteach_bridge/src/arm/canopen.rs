@@ -6,8 +6,8 @@
 //! - `canopen:can0?nodes=3,4,5,6&locked=7:0,8:0` — SocketCAN (Linux).
 //!
 //! `nodes`: the node ids of the model's joints, base first (as many as the robot has
-//! joints). `locked=NODE:DEG,…`: modules that are held at a fixed position (the paper's
-//! joints 4 and 6 of the six). Options: `mode=csp|ip` (cyclic synchronous or interpolated
+//! joints). `locked=NODE:DEG,…`: modules that are held at a fixed position, in the module's
+//! own degrees (the paper's joints 4 and 6 of the six). Options: `mode=csp|ip` (cyclic synchronous or interpolated
 //! position, default csp), `following_deg=5` (following error limit), `max_speed_deg_s=100`
 //! (the targets' rate limit), `missed=3` (SYNC cycles without a TPDO before a fault),
 //! `heartbeat_ms=100`, `heartbeat_timeout_ms=350`, `sdo_timeout_ms=100`, `period_ms=1`
@@ -22,8 +22,8 @@
 //! has already sent quick stop to every module; `enable` clears it. Dropping the driver
 //! disables the drives and puts them in NMT pre-operational.
 //!
-//! Joint angles map to drive counts one to one (0.001° a count, no offset): the robot
-//! description's zero must be the modules' zero.
+//! Joint angles map to drive counts at 0.001° a count as `drive = sign · model + offset`,
+//! with `sign=1,-1,…` (each ±1) and `offset_deg=0,90,…` (one a joint; default 1 and 0).
 
 use std::time::{Duration, Instant};
 
@@ -42,11 +42,82 @@ pub type BoxedTransport = Box<dyn CanTransport + Send>;
 /// How long [`open`] waits for the drives to be configured and report their positions.
 const STARTUP_TIMEOUT: Duration = Duration::from_secs(5);
 
+/// How a model joint angle maps to its module's: `drive = sign · model + offset`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointMap {
+    /// +1 or −1 a joint.
+    pub sign: [f64; MAX_JOINTS],
+    /// Radians a joint.
+    pub offset_rad: [f64; MAX_JOINTS],
+}
+
+impl JointMap {
+    /// Drive angle = model angle.
+    pub fn identity() -> Self {
+        Self {
+            sign: [1.0; MAX_JOINTS],
+            offset_rad: [0.0; MAX_JOINTS],
+        }
+    }
+
+    /// `sign` and `offset_deg` of a spec, `dof` values each.
+    fn from_spec(spec: &DeviceSpec, dof: usize) -> Result<Self> {
+        let mut map = Self::identity();
+        let list = |key: &str| -> Result<Option<Vec<f64>>> {
+            let Some(text) = spec.get(key) else {
+                return Ok(None);
+            };
+            let v: Vec<f64> = text
+                .split(',')
+                .map(|x| {
+                    x.trim()
+                        .parse::<f64>()
+                        .ok()
+                        .filter(|x| x.is_finite())
+                        .with_context(|| format!("{key}: {x:?} is not a number"))
+                })
+                .collect::<Result<_>>()?;
+            if v.len() != dof {
+                bail!("{key} needs {dof} values, got {}", v.len());
+            }
+            Ok(Some(v))
+        };
+        if let Some(v) = list("sign")? {
+            for (i, s) in v.into_iter().enumerate() {
+                if s != 1.0 && s != -1.0 {
+                    bail!("sign of joint {i} is {s}; it must be 1 or -1");
+                }
+                map.sign[i] = s;
+            }
+        }
+        if let Some(v) = list("offset_deg")? {
+            for (i, d) in v.into_iter().enumerate() {
+                if d.abs() > 360.0 {
+                    bail!("offset_deg of joint {i} is {d}; it must be within ±360");
+                }
+                map.offset_rad[i] = d.to_radians();
+            }
+        }
+        Ok(map)
+    }
+
+    /// Drive counts for model joint `i` at `q_rad`.
+    pub fn counts(&self, i: usize, q_rad: f64) -> i32 {
+        counts_from_rad(self.sign[i] * q_rad + self.offset_rad[i])
+    }
+
+    /// The model angle of joint `i` whose drive reports `counts`.
+    pub fn model_rad(&self, i: usize, counts: i32) -> f64 {
+        (rad_from_counts(counts) - self.offset_rad[i]) * self.sign[i]
+    }
+}
+
 /// The CANopen arm.
 pub struct CanopenArmDriver {
     master: Master<BoxedTransport>,
     epoch: Instant,
     dof: usize,
+    map: JointMap,
     enable_on_start: bool,
     enable_calls: u64,
     cycled: bool,
@@ -80,7 +151,8 @@ pub fn open(spec: &DeviceSpec, robot: &Robot) -> Result<CanopenArmDriver> {
         "canopen" => open_socketcan(spec)?,
         other => bail!("{other:?} is not a CANopen arm kind"),
     };
-    CanopenArmDriver::start(transport, config, robot.dof(), enable_on_start)
+    let map = JointMap::from_spec(spec, robot.dof())?;
+    CanopenArmDriver::start(transport, config, robot.dof(), map, enable_on_start)
 }
 
 fn open_slcan(spec: &DeviceSpec) -> Result<SlcanTransport<serialport::TTYPort>> {
@@ -250,6 +322,7 @@ impl CanopenArmDriver {
         transport: BoxedTransport,
         config: MasterConfig,
         dof: usize,
+        map: JointMap,
         enable_on_start: bool,
     ) -> Result<Self> {
         let period = config.period;
@@ -295,6 +368,7 @@ impl CanopenArmDriver {
             master,
             epoch,
             dof,
+            map,
             enable_on_start,
             enable_calls: 0,
             cycled: true,
@@ -409,7 +483,7 @@ impl ArmDriver for CanopenArmDriver {
         let mut q = JointVector::zeros();
         for i in 0..self.dof {
             match self.master.actual_counts(i) {
-                Some(c) => q[i] = rad_from_counts(c),
+                Some(c) => q[i] = self.map.model_rad(i, c),
                 None => return Err(ArmError::NoResponse { joint: i }),
             }
         }
@@ -428,7 +502,7 @@ impl ArmDriver for CanopenArmDriver {
             return Err(ArmError::NotEnabled);
         }
         for i in 0..self.dof {
-            self.targets[i] = counts_from_rad(target[i]);
+            self.targets[i] = self.map.counts(i, target[i]);
         }
         let r = self.send_cycle(now, Some(self.dof));
         r.map_err(|e| self.arm_error(e))
@@ -507,6 +581,21 @@ mod tests {
         .err()
         .unwrap();
         assert!(e.to_string().contains("400000"), "{e}");
+        let spec = DeviceSpec::parse("slcan:/x?sign=1,-1,1,1&offset_deg=0,90,0,-45").unwrap();
+        let map = JointMap::from_spec(&spec, 4).unwrap();
+        assert_eq!(map.counts(1, 0.0), 90_000);
+        assert_eq!(map.counts(1, 10f64.to_radians()), 80_000);
+        assert_eq!(map.counts(3, 0.0), -45_000);
+        assert!((map.model_rad(1, 80_000) - 10f64.to_radians()).abs() < 1e-12);
+        for bad in [
+            "sign=1,2,1,1",
+            "sign=1,1",
+            "offset_deg=0,0,0,x",
+            "offset_deg=0,0,0,400",
+        ] {
+            let spec = DeviceSpec::parse(&format!("slcan:/x?{bad}")).unwrap();
+            assert!(JointMap::from_spec(&spec, 4).is_err(), "{bad}");
+        }
         // SocketCAN: no such interface here (nor any CAN hardware); a clear error.
         let e = crate::arm::open(
             &DeviceSpec::parse("canopen:nosuchcan9?nodes=3,4,5,6").unwrap(),
@@ -585,9 +674,15 @@ mod tests {
         config.max_missed_tpdo = 200;
         config.sync_window = Duration::from_millis(500);
         config.heartbeat_timeout = Duration::from_secs(2);
-        let mut arm = CanopenArmDriver::start(Box::new(a), config, 4, false).unwrap();
+        let mut map = JointMap::identity();
+        // Joint 1 (node 4) turns the other way, 10° off the model's zero.
+        map.sign[1] = -1.0;
+        map.offset_rad[1] = 10f64.to_radians();
+        let mut arm = CanopenArmDriver::start(Box::new(a), config, 4, map, false).unwrap();
         let q0 = arm.actual().unwrap();
-        assert!((q0[1] - rad_from_counts(-20_000)).abs() < 1e-9);
+        // Drive −20° = −(model) + 10°: the model's joint 1 is at 30°.
+        assert!((q0[1] - 30f64.to_radians()).abs() < 1e-9, "{}", q0[1]);
+        assert!((q0[0] - rad_from_counts(10_000)).abs() < 1e-9);
 
         // The loop's enable at start is ignored; the next one enables.
         arm.enable().unwrap();
@@ -596,6 +691,7 @@ mod tests {
         assert_eq!(drives.state(3), DriveState::SwitchOnDisabled);
         let mut target = q0;
         target[0] += 2f64.to_radians();
+        target[1] += 1f64.to_radians();
         assert_eq!(arm.cycle(&target, 1e-3), Err(ArmError::NotEnabled));
         arm.enable().unwrap();
         ticks(&mut arm, 20, None);
@@ -608,6 +704,16 @@ mod tests {
         assert_eq!(arm.master.syncs() - syncs, 200);
         let q = arm.actual().unwrap();
         assert!((q[0] - target[0]).abs() < 0.05f64.to_radians(), "{}", q[0]);
+        assert!((q[1] - target[1]).abs() < 0.05f64.to_radians(), "{}", q[1]);
+        // +1° on the model's joint 1 is −1° on its drive.
+        let p4 = drives
+            .bus
+            .lock()
+            .unwrap()
+            .drive(4)
+            .unwrap()
+            .position_counts();
+        assert!((p4 + 21_000).abs() < 50, "{p4}");
 
         let mut nan = target;
         nan[2] = f64::NAN;
