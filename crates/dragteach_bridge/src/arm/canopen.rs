@@ -16,8 +16,9 @@
 //!
 //! Start-up (SDO configuration, NMT start, the first positions) happens in [`open`], before
 //! the control loop runs; the loop's calls only poll and send. The drives are enabled only
-//! by an explicit command: `serve` calls `enable` once as its loop starts, which this
-//! driver ignores unless `enable_on_start=1`; the controlling client's `reset` enables. A
+//! by an explicit command: `serve` calls `enable` once as its loop starts, before its first
+//! tick, which this driver ignores unless `enable_on_start=1`; an `enable` once the loop
+//! runs (the controlling client's `reset`) enables. A
 //! latched fault (EMCY, lost heartbeat, drive fault, following error, missed TPDOs or SYNC)
 //! has already sent quick stop to every module; `enable` clears it. Dropping the driver
 //! disables the drives and puts them in NMT pre-operational.
@@ -119,7 +120,7 @@ pub struct CanopenArmDriver {
     dof: usize,
     map: JointMap,
     enable_on_start: bool,
-    enable_calls: u64,
+    polled: bool,
     cycled: bool,
     synced_this_tick: bool,
     targets: [i32; MAX_JOINTS],
@@ -370,7 +371,7 @@ impl CanopenArmDriver {
             dof,
             map,
             enable_on_start,
-            enable_calls: 0,
+            polled: false,
             cycled: true,
             synced_this_tick: false,
             targets,
@@ -444,9 +445,9 @@ impl CanopenArmDriver {
 
 impl ArmDriver for CanopenArmDriver {
     fn enable(&mut self) -> Result<(), ArmError> {
-        self.enable_calls += 1;
-        if self.enable_calls == 1 && !self.enable_on_start {
-            // The loop's own enable at start: the drives wait for the client's command.
+        if !self.polled && !self.enable_on_start {
+            // An enable before the control loop's first tick is the loop's own at start,
+            // not a client's: the drives wait for the client's command.
             return Ok(());
         }
         for (i, t) in self.targets.iter_mut().enumerate().take(self.dof) {
@@ -472,6 +473,7 @@ impl ArmDriver for CanopenArmDriver {
 
     fn actual(&mut self) -> Result<JointVector, ArmError> {
         let now = self.now();
+        self.polled = true;
         self.master.poll(now);
         self.synced_this_tick = false;
         if !self.cycled && self.master.is_running() {
@@ -679,13 +681,13 @@ mod tests {
         map.sign[1] = -1.0;
         map.offset_rad[1] = 10f64.to_radians();
         let mut arm = CanopenArmDriver::start(Box::new(a), config, 4, map, false).unwrap();
+        // The loop's enable at start, before its first tick, is ignored; a later one enables.
+        arm.enable().unwrap();
         let q0 = arm.actual().unwrap();
         // Drive −20° = −(model) + 10°: the model's joint 1 is at 30°.
         assert!((q0[1] - 30f64.to_radians()).abs() < 1e-9, "{}", q0[1]);
         assert!((q0[0] - rad_from_counts(10_000)).abs() < 1e-9);
 
-        // The loop's enable at start is ignored; the next one enables.
-        arm.enable().unwrap();
         ticks(&mut arm, 20, None);
         assert!(!arm.status().enabled);
         assert_eq!(drives.state(3), DriveState::SwitchOnDisabled);
