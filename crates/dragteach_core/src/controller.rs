@@ -48,6 +48,8 @@ pub enum Fault {
     NonFiniteForce,
     /// The measured joints were not finite or out of reach of the command.
     BadJointMeasurement,
+    /// Something outside the controller (a sensor driver, an arm driver) reports a fault.
+    External,
 }
 
 /// The set of active faults.
@@ -59,12 +61,14 @@ pub struct Faults {
     pub non_finite_force: bool,
     /// See [`Fault::BadJointMeasurement`].
     pub bad_joint_measurement: bool,
+    /// See [`Fault::External`].
+    pub external: bool,
 }
 
 impl Faults {
     /// True when any fault is active.
     pub fn any(&self) -> bool {
-        self.stale_force || self.non_finite_force || self.bad_joint_measurement
+        self.stale_force || self.non_finite_force || self.bad_joint_measurement || self.external
     }
 
     /// Whether a given fault is active.
@@ -73,6 +77,7 @@ impl Faults {
             Fault::StaleForce => self.stale_force,
             Fault::NonFiniteForce => self.non_finite_force,
             Fault::BadJointMeasurement => self.bad_joint_measurement,
+            Fault::External => self.external,
         }
     }
 }
@@ -297,6 +302,13 @@ impl Controller {
         Ok(())
     }
 
+    /// Raises or clears a fault reported from outside (a sensor driver that sees garbage or
+    /// silence, say): while raised the arm is held at rest, as for the controller's own
+    /// faults; clearing it resumes.
+    pub fn set_external_fault(&mut self, faulted: bool) {
+        self.faults.external = faulted;
+    }
+
     /// Follows a point instead of the force (teach replay); `None` returns to guiding.
     pub fn set_tracking_target(&mut self, target_m: Option<[f64; 3]>) {
         self.track_target = target_m
@@ -377,7 +389,9 @@ impl Controller {
         };
         let tracking = self.track_target.is_some();
         // Tracking ignores the force, so a stale sensor does not stop a replay.
-        let faulted = self.faults.non_finite_force || (self.faults.stale_force && !tracking);
+        let faulted = self.faults.non_finite_force
+            || self.faults.external
+            || (self.faults.stale_force && !tracking);
         let mode = if self.estopped {
             ControlMode::EStopped
         } else if faulted {

@@ -229,3 +229,22 @@ fn configuration_optimization_keeps_w_lower() {
     let (on, off) = (drag(true), drag(false));
     assert!(on < off - 0.1, "W with optimization {on} vs without {off}");
 }
+
+#[test]
+fn an_external_fault_holds_the_arm_until_cleared() {
+    let mut rig = Rig::new(AdmittanceParams::default());
+    rig.push([10.0, 0.0, 0.0], 200);
+    rig.c.set_external_fault(true);
+    let path = rig.push([10.0, 0.0, 0.0], 600);
+    assert_eq!(rig.c.output().mode, ControlMode::Holding);
+    assert!(rig.c.output().faults.external);
+    let tail = &path[path.len() - 200..];
+    assert!(
+        (tail[tail.len() - 1] - tail[0]).norm() < 1e-4,
+        "at rest while faulted"
+    );
+    rig.c.set_external_fault(false);
+    let path = rig.push([10.0, 0.0, 0.0], 400);
+    assert_eq!(rig.c.output().mode, ControlMode::Guiding);
+    assert!(path[path.len() - 1].x > path[0].x + 0.01);
+}

@@ -140,7 +140,7 @@ pub enum Mode {
 pub struct StateFaults {
     /// No force sample within the controller's timeout.
     pub stale_force: bool,
-    /// A non-finite force sample was dropped (also set while the sensor reports a fault).
+    /// A non-finite force sample was dropped.
     pub non_finite_force: bool,
     /// The arm's measured joints were not finite or too far from the command.
     pub bad_joint_measurement: bool,

@@ -283,7 +283,9 @@ pub fn run(
             [0.0; 3]
         };
 
-        // The arm.
+        // The arm. Its fault flag is worked out afresh each tick from what the driver says.
+        let enable_failed = arm_fault;
+        arm_fault = enable_failed && !arm.status().enabled;
         let measured = match arm.actual() {
             Ok(a) => {
                 q = a;
@@ -295,21 +297,20 @@ pub fn run(
             }
         };
 
-        // The force. A faulted sensor is given to the controller as a non-finite sample: the
-        // controller drops it and holds until a good sample comes.
-        if sensor_fault.is_some() {
-            let _ = controller.set_force([f64::NAN; 3], t_s);
-        } else if let Some((f, ft)) = sample {
+        // The force. A faulted sensor holds the arm at rest until good samples return.
+        controller.set_external_fault(sensor_fault.is_some());
+        if sensor_fault.is_none()
+            && let Some((f, ft)) = sample
+        {
             let _ = controller.set_force([f[0] + vf[0], f[1] + vf[1], f[2] + vf[2]], ft);
         }
 
         let out = *controller.tick(t_s, measured);
         let status = arm.status();
-        if status.enabled {
-            match arm.cycle(&out.q_command, dt_s) {
-                Ok(()) => arm_fault = status.faulted,
-                Err(_) => arm_fault = true,
-            }
+        // A driver that latched a fault is no longer cycled; the client must still see why.
+        arm_fault |= status.faulted;
+        if status.enabled && arm.cycle(&out.q_command, dt_s).is_err() {
+            arm_fault = true;
         }
 
         let cost_ns = wake.elapsed().as_nanos() as u64;
@@ -326,7 +327,8 @@ pub fn run(
             let mut q_rad = [0.0; MAX_JOINTS];
             let mut q_command_rad = [0.0; MAX_JOINTS];
             for i in 0..dof {
-                q_rad[i] = measured[i];
+                // The last good measurement: a NaN would not survive JSON.
+                q_rad[i] = q[i];
                 q_command_rad[i] = out.q_command[i];
             }
             let snap = Snapshot {
