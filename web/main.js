@@ -140,6 +140,11 @@ function wirePointer(canvas, handle) {
     handle.wheel(e.deltaY * scale);
   }), { passive: false });
   canvas.addEventListener('contextmenu', (e) => e.preventDefault());
+  // Losing the window mid-drag must not leave the hand pulling: let go.
+  window.addEventListener('blur', guarded(() => handle.pointer_up()));
+  document.addEventListener('visibilitychange', guarded(() => {
+    if (document.hidden) handle.pointer_up();
+  }));
 }
 
 async function main() {

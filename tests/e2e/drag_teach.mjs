@@ -212,8 +212,26 @@ const tests = [
     const expected = Math.min(100, stats.frame_interval_ms);
     const ratio = stats.ticks_per_frame / expected;
     assert(ratio > 0.9 && ratio < 1.1, `ticks per frame ${stats.ticks_per_frame.toFixed(1)} for ${stats.frame_interval_ms.toFixed(1)} ms frames (want ${expected.toFixed(1)})`);
-    figures.wasm_controller_tick_median_us = await page.evaluate(() => window.dragteach.benchController(5000));
+    figures.wasm_controller_tick_median_us = await page.evaluate(() => window.dragteach.benchController(20000));
     await page.screenshot({ path: join(artifacts, 'e2e-page.png') });
+  }],
+
+  ['without WebGPU and WebGL2 the page says so', async () => {
+    const bare = await chromium.launch({
+      executablePath: '/usr/bin/chromium',
+      args: [...args.filter((a) => !a.includes('webgpu')), '--disable-3d-apis'],
+    });
+    try {
+      const p = await bare.newPage();
+      await p.goto(url);
+      await p.waitForFunction(() => window.dragteach?.error, null, { timeout: 60_000 });
+      const text = await p.textContent('#error');
+      assert(/neither WebGPU nor WebGL2|no graphics adapter/.test(text), `message: ${text}`);
+      assert(await p.isVisible('#error'), 'the message is visible');
+      assert(await p.evaluate(() => !window.dragteach.ready), 'not ready');
+    } finally {
+      await bare.close();
+    }
   }],
 
   ['no errors in the console', async () => {

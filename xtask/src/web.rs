@@ -268,6 +268,29 @@ pub fn run() -> Result<()> {
     Ok(())
 }
 
+/// playwright-core 1.66 needs Node.js 20 or newer (Debian 12's own nodejs is 18).
+fn check_node() -> Result<()> {
+    let out = Command::new("node")
+        .arg("--version")
+        .output()
+        .context("node is needed for the end-to-end test (Node.js 20 or newer)")?;
+    let version = String::from_utf8_lossy(&out.stdout);
+    let major: u32 = version
+        .trim()
+        .trim_start_matches('v')
+        .split('.')
+        .next()
+        .and_then(|m| m.parse().ok())
+        .unwrap_or(0);
+    if major < 20 {
+        bail!(
+            "the end-to-end test needs Node.js 20 or newer, found {}",
+            version.trim()
+        );
+    }
+    Ok(())
+}
+
 /// The web crate's tests in headless Chromium, then the page's end-to-end test: build the
 /// bundle, serve it on a free port, drive it with playwright-core and stop the server.
 pub fn test() -> Result<()> {
@@ -282,6 +305,7 @@ pub fn test() -> Result<()> {
             "crates/dragteach_web",
         ],
     )?;
+    check_node()?;
     let dist = build_bundle()?;
     npm_install("tests/e2e", "playwright-core/package.json")?;
     let served = serve(dist, "127.0.0.1:0")?;

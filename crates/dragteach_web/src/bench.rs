@@ -10,7 +10,7 @@ use crate::session::{Session, SessionError};
 
 /// Ticks per timed batch: enough that a coarse browser clock (0.1 ms steps) still resolves
 /// a batch to a few percent.
-pub const BATCH_TICKS: u32 = 200;
+pub const BATCH_TICKS: u32 = 2000;
 
 /// The median over batches of the mean time per tick, in microseconds, for about `n` ticks
 /// (at least one batch). `now_ms` returns a monotonic time in milliseconds.
@@ -45,7 +45,7 @@ mod tests {
     #[test]
     fn the_benchmark_reports_a_plausible_time_per_tick() {
         let start = std::time::Instant::now();
-        let us = controller_tick_median_us(2000, || start.elapsed().as_secs_f64() * 1000.0)
+        let us = controller_tick_median_us(20_000, || start.elapsed().as_secs_f64() * 1000.0)
             .expect("default parameters");
         // Printed for the figures: `cargo test -p dragteach_web --release bench -- --nocapture`.
         println!("native controller_tick median_us {us:.3}");
