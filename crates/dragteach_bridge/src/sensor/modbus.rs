@@ -5,90 +5,146 @@
 //! Spec: `modbus:PATH?baud=9600&unit=1&register=0&scale=0.01&gap_ms=20`. A response is
 //! complete at its expected length; silence of `gap_ms` inside one makes it a partial frame.
 //!
-//! The master is written here on the blocking serial port rather than on an async Modbus
-//! library: the sensor runs on its own thread and one request/response at a time is all it
-//! does, so a runtime would add nothing but weight.
+//! The Modbus master is `tokio-modbus` (RTU client) on a `tokio-serial` port. The sensor
+//! trait is blocking and the driver runs on the sensor thread, so the driver owns a
+//! current-thread runtime and `block_on`s one request at a time; every request is bounded by
+//! `tokio::time::timeout`. tokio-modbus resynchronises on a bad CRC by dropping bytes and
+//! waiting for more, so a broken response would look like silence: a thin wrapper around the
+//! port notes the bytes that arrive during a request, which tells a garbled or cut-short
+//! response (a fault) from no response at all.
 
-use std::io::{Read, Write};
-use std::time::{Duration, Instant};
+use std::io;
+use std::pin::Pin;
+use std::sync::{Arc, Mutex};
+use std::task::{Context as TaskContext, Poll};
+use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
+use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
+use tokio::time::Instant;
+use tokio_modbus::client::{Context as ModbusContext, Reader};
+use tokio_modbus::{ExceptionCode, Slave};
+use tokio_serial::SerialPortBuilderExt;
 
 use super::{ForceSensor, FrameError};
 use crate::spec::DeviceSpec;
 
-/// Modbus CRC-16 (polynomial 0xA001, initial 0xFFFF), sent low byte first.
-pub fn crc16(bytes: &[u8]) -> u16 {
-    let mut crc: u16 = 0xFFFF;
-    for &b in bytes {
-        crc ^= u16::from(b);
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 {
-                (crc >> 1) ^ 0xA001
-            } else {
-                crc >> 1
-            };
+/// Bytes in a complete response to the three-register read: unit, function, byte count, six
+/// data bytes, CRC.
+const RESPONSE_LEN: usize = 11;
+/// Bytes in an exception response: unit, function | 0x80, code, CRC.
+const EXCEPTION_LEN: usize = 5;
+/// Bytes in the request: unit, function, address, count, CRC.
+const REQUEST_LEN: usize = 8;
+
+/// What arrived on the port during the current request.
+#[derive(Debug, Clone, Copy, Default)]
+struct Received {
+    /// Bytes received.
+    count: usize,
+    /// The function byte (the second), once received.
+    function: Option<u8>,
+    /// When the latest byte came.
+    last: Option<Instant>,
+}
+
+impl Received {
+    /// The length the response will have, judged from its function byte.
+    fn expected_len(&self) -> usize {
+        match self.function {
+            Some(f) if f & 0x80 != 0 => EXCEPTION_LEN,
+            _ => RESPONSE_LEN,
         }
     }
-    crc
+
+    /// Why a request that got these bytes but no decoded response failed; `Timeout` when
+    /// nothing came.
+    fn error(&self) -> FrameError {
+        if self.count == 0 {
+            FrameError::Timeout
+        } else if self.count >= self.expected_len() {
+            FrameError::Garbage {
+                reason: format!(
+                    "modbus response of {} bytes did not decode (bad CRC or framing)",
+                    self.count
+                ),
+            }
+        } else {
+            FrameError::Partial {
+                reason: format!(
+                    "modbus response of {} of {} bytes",
+                    self.count,
+                    self.expected_len()
+                ),
+            }
+        }
+    }
 }
 
-/// The read-holding-registers request for three registers.
-pub fn request(unit: u8, register: u16) -> [u8; 8] {
-    let [rh, rl] = register.to_be_bytes();
-    let mut r = [unit, 0x03, rh, rl, 0x00, 0x03, 0, 0];
-    let [cl, ch] = crc16(&r[..6]).to_le_bytes();
-    r[6] = cl;
-    r[7] = ch;
-    r
+/// A serial port that records what it receives into a shared [`Received`].
+struct Watched<T> {
+    inner: T,
+    received: Arc<Mutex<Received>>,
 }
 
-/// Parses a response to [`request`]: three signed registers.
-pub fn parse_response(unit: u8, frame: &[u8]) -> Result<[i16; 3], FrameError> {
-    if frame.len() >= 5 && frame[1] == 0x83 {
-        return Err(FrameError::Garbage {
-            reason: format!("modbus exception code {}", frame[2]),
-        });
+impl<T: AsyncRead + Unpin> AsyncRead for Watched<T> {
+    fn poll_read(
+        self: Pin<&mut Self>,
+        cx: &mut TaskContext<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<io::Result<()>> {
+        let this = self.get_mut();
+        let before = buf.filled().len();
+        let poll = Pin::new(&mut this.inner).poll_read(cx, buf);
+        let new = &buf.filled()[before..];
+        if !new.is_empty()
+            && let Ok(mut r) = this.received.lock()
+        {
+            if r.function.is_none() && r.count < 2 {
+                // The function byte is the second of the response.
+                r.function = new.get(1 - r.count).copied();
+            }
+            r.count += new.len();
+            r.last = Some(Instant::now());
+        }
+        poll
     }
-    if frame.len() < 11 {
-        return Err(FrameError::Partial {
-            reason: format!("modbus response of {} of 11 bytes", frame.len()),
-        });
+}
+
+impl<T: AsyncWrite + Unpin> AsyncWrite for Watched<T> {
+    fn poll_write(
+        self: Pin<&mut Self>,
+        cx: &mut TaskContext<'_>,
+        buf: &[u8],
+    ) -> Poll<io::Result<usize>> {
+        Pin::new(&mut self.get_mut().inner).poll_write(cx, buf)
     }
-    let frame = &frame[..11];
-    let crc = u16::from_le_bytes([frame[9], frame[10]]);
-    if crc16(&frame[..9]) != crc {
-        return Err(FrameError::Garbage {
-            reason: "modbus CRC mismatch".to_string(),
-        });
+
+    fn poll_flush(self: Pin<&mut Self>, cx: &mut TaskContext<'_>) -> Poll<io::Result<()>> {
+        Pin::new(&mut self.get_mut().inner).poll_flush(cx)
     }
-    if frame[0] != unit || frame[1] != 0x03 || frame[2] != 6 {
-        return Err(FrameError::Garbage {
-            reason: format!(
-                "unexpected modbus header {:02x} {:02x} {:02x}",
-                frame[0], frame[1], frame[2]
-            ),
-        });
+
+    fn poll_shutdown(self: Pin<&mut Self>, cx: &mut TaskContext<'_>) -> Poll<io::Result<()>> {
+        Pin::new(&mut self.get_mut().inner).poll_shutdown(cx)
     }
-    Ok([
-        i16::from_be_bytes([frame[3], frame[4]]),
-        i16::from_be_bytes([frame[5], frame[6]]),
-        i16::from_be_bytes([frame[7], frame[8]]),
-    ])
 }
 
 /// A Modbus RTU master polling one slave.
-pub struct ModbusSensor<P> {
-    port: P,
-    unit: u8,
+pub struct ModbusSensor {
+    /// The sensor thread's own runtime: the port is registered with its reactor.
+    runtime: tokio::runtime::Runtime,
+    client: ModbusContext,
+    received: Arc<Mutex<Received>>,
     register: u16,
     /// Silence within a response after which it is taken as cut short.
     frame_gap: Duration,
-    /// How long to wait for a response.
+    /// How long to wait for the first byte of a response, from sending the request.
     response_timeout: Duration,
+    /// The most a whole request may take.
+    request_timeout: Duration,
 }
 
-impl ModbusSensor<Box<dyn serialport::SerialPort>> {
+impl ModbusSensor {
     /// Opens the serial port a spec names.
     pub fn open(spec: &DeviceSpec) -> Result<Self> {
         if spec.path.is_empty() {
@@ -106,10 +162,6 @@ impl ModbusSensor<Box<dyn serialport::SerialPort>> {
         if !(0.0..=65533.0).contains(&register) || register.fract() != 0.0 {
             bail!("modbus register {register} must be an integer in [0, 65533]");
         }
-        let port = serialport::new(&spec.path, baud as u32)
-            .timeout(Duration::from_millis(2))
-            .open()
-            .with_context(|| format!("opening sensor port {}", spec.path))?;
         let char_time_s = 11.0 / baud;
         let frame_gap = match spec.get_f64("gap_ms")? {
             Some(ms) if ms > 0.0 && ms < 10_000.0 => Duration::from_secs_f64(ms / 1000.0),
@@ -117,66 +169,126 @@ impl ModbusSensor<Box<dyn serialport::SerialPort>> {
             // 3.5 characters is the standard's gap; USB adapters need more.
             None => Duration::from_secs_f64((3.5 * char_time_s).max(0.02)),
         };
+        // The request's own time on the wire, then 100 ms for the slave to start answering.
+        let response_timeout =
+            Duration::from_secs_f64(REQUEST_LEN as f64 * char_time_s) + Duration::from_millis(100);
+        // The hard bound: the response's own time on the wire, plus one gap of slack for
+        // adapters that deliver in bursts.
+        let request_timeout = response_timeout
+            + Duration::from_secs_f64(RESPONSE_LEN as f64 * char_time_s)
+            + frame_gap;
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_io()
+            .enable_time()
+            .build()
+            .context("starting the modbus sensor's runtime")?;
+        // The port registers with the reactor of the runtime it is opened in.
+        let port = {
+            let _entered = runtime.enter();
+            tokio_serial::new(&spec.path, baud as u32)
+                .open_native_async()
+                .with_context(|| format!("opening sensor port {}", spec.path))?
+        };
+        let received = Arc::new(Mutex::new(Received::default()));
+        let transport = Watched {
+            inner: port,
+            received: received.clone(),
+        };
+        let client = tokio_modbus::client::rtu::attach_slave(transport, Slave(unit as u8));
         Ok(Self {
-            port,
-            unit: unit as u8,
+            runtime,
+            client,
+            received,
             register: register as u16,
             frame_gap,
-            response_timeout: Duration::from_millis(100),
+            response_timeout,
+            request_timeout,
         })
+    }
+
+    fn received(&self) -> Received {
+        self.received.lock().map(|r| *r).unwrap_or_default()
     }
 }
 
-impl<P: Read + Write + Send> ForceSensor for ModbusSensor<P> {
-    fn read_frame(&mut self, _timeout: Duration) -> Result<[f64; 3], FrameError> {
-        let io = |e: std::io::Error| FrameError::Io {
-            message: e.to_string(),
-        };
-        let req = request(self.unit, self.register);
-        self.port.write_all(&req).map_err(io)?;
-        self.port.flush().map_err(io)?;
-        let start = Instant::now();
-        let mut frame = [0u8; 64];
-        let mut n = 0;
-        let mut last_byte = start;
-        let mut buf = [0u8; 64];
-        loop {
-            match self.port.read(&mut buf) {
-                Ok(k) if k > 0 => {
-                    let take = k.min(frame.len() - n);
-                    frame[n..n + take].copy_from_slice(&buf[..take]);
-                    n += take;
-                    last_byte = Instant::now();
-                }
-                Ok(_) => {}
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::TimedOut
-                            | std::io::ErrorKind::WouldBlock
-                            | std::io::ErrorKind::Interrupted
-                    ) => {}
-                Err(e) => return Err(io(e)),
-            }
-            // Complete when the expected length is in (USB adapters deliver bytes in bursts,
-            // so the 3.5-character gap alone is not a reliable end of frame).
-            let expected = if n >= 2 && frame[1] & 0x80 != 0 {
-                5
-            } else {
-                11
-            };
-            if n >= expected {
-                break;
-            }
-            let now = Instant::now();
-            if n > 0 && now.duration_since(last_byte) > self.frame_gap {
-                break;
-            }
-            if n == 0 && now.duration_since(start) > self.response_timeout {
-                return Err(FrameError::Timeout);
-            }
+/// The three signed registers of a decoded response, or why there are none.
+fn registers(response: tokio_modbus::Result<Vec<u16>>) -> Result<[i16; 3], FrameError> {
+    match response {
+        Ok(Ok(words)) => match words[..] {
+            // Registers are two's complement: reinterpret the bits.
+            [x, y, z] => Ok([x, y, z].map(|w| w as i16)),
+            _ => Err(FrameError::Garbage {
+                reason: format!("modbus response of {} registers, not 3", words.len()),
+            }),
+        },
+        Ok(Err(code)) => Err(exception(code)),
+        Err(tokio_modbus::Error::Protocol(e)) => Err(FrameError::Garbage {
+            reason: format!("modbus: {e}"),
+        }),
+        Err(tokio_modbus::Error::Transport(e)) if e.kind() == io::ErrorKind::InvalidData => {
+            Err(FrameError::Garbage {
+                reason: format!("modbus: {e}"),
+            })
         }
-        let regs = parse_response(self.unit, &frame[..n])?;
+        Err(tokio_modbus::Error::Transport(e)) => Err(FrameError::Io {
+            message: e.to_string(),
+        }),
+    }
+}
+
+fn exception(code: ExceptionCode) -> FrameError {
+    FrameError::Garbage {
+        reason: format!("modbus exception code {}: {code}", u8::from(code)),
+    }
+}
+
+impl ForceSensor for ModbusSensor {
+    fn read_frame(&mut self, _timeout: Duration) -> Result<[f64; 3], FrameError> {
+        if let Ok(mut r) = self.received.lock() {
+            *r = Received::default();
+        }
+        let start = Instant::now();
+        let deadline = start + self.request_timeout;
+        let (frame_gap, response_timeout) = (self.frame_gap, self.response_timeout);
+        let received = self.received.clone();
+        let seen = move || received.lock().map(|r| *r).unwrap_or_default();
+        let client = &mut self.client;
+        let register = self.register;
+        let outcome = self.runtime.block_on(async move {
+            let call = client.read_holding_registers(register, 3);
+            tokio::pin!(call);
+            // The whole request is bounded; within it, a response that stops short (or that
+            // never starts) ends the wait early.
+            tokio::time::timeout_at(deadline, async {
+                loop {
+                    let r = seen();
+                    let wake = match r.last {
+                        None => start + response_timeout,
+                        Some(last) => last + frame_gap,
+                    };
+                    if let Ok(response) = tokio::time::timeout_at(wake, &mut call).await {
+                        return Some(response);
+                    }
+                    let r = seen();
+                    let quiet_since = r.last.unwrap_or(start);
+                    let limit = if r.last.is_some() {
+                        frame_gap
+                    } else {
+                        response_timeout
+                    };
+                    if Instant::now().duration_since(quiet_since) >= limit {
+                        return None;
+                    }
+                }
+            })
+            .await
+            .ok()
+            .flatten()
+        });
+        let regs = match outcome {
+            Some(response) => registers(response)?,
+            None => return Err(self.received().error()),
+        };
         // The register counts; `scale` (newtons per count) is applied by the calibration.
         Ok(regs.map(f64::from))
     }
@@ -188,33 +300,124 @@ mod tests {
     use super::*;
 
     #[test]
-    fn crc_of_a_known_frame() {
-        // Read 3 holding registers from 0 of unit 1: 01 03 00 00 00 03 05 CB.
+    fn decoded_responses() {
         assert_eq!(
-            request(1, 0),
-            [0x01, 0x03, 0x00, 0x00, 0x00, 0x03, 0x05, 0xCB]
+            registers(Ok(Ok(vec![100, 0xFF9C, 0]))).unwrap(),
+            [100, -100, 0]
         );
+        assert!(matches!(
+            registers(Ok(Ok(vec![1, 2]))),
+            Err(FrameError::Garbage { .. })
+        ));
+        assert!(matches!(
+            registers(Ok(Err(ExceptionCode::IllegalDataAddress))),
+            Err(FrameError::Garbage { .. })
+        ));
     }
 
     #[test]
-    fn responses() {
-        let mut r = vec![1, 3, 6, 0x00, 0x64, 0xFF, 0x9C, 0x00, 0x00];
-        let [cl, ch] = crc16(&r).to_le_bytes();
-        r.extend([cl, ch]);
-        assert_eq!(parse_response(1, &r).unwrap(), [100, -100, 0]);
-        let mut bad = r.clone();
-        bad[4] ^= 1;
-        assert!(matches!(
-            parse_response(1, &bad),
-            Err(FrameError::Garbage { .. })
-        ));
-        assert!(matches!(
-            parse_response(1, &r[..7]),
-            Err(FrameError::Partial { .. })
-        ));
-        assert!(matches!(
-            parse_response(2, &r),
-            Err(FrameError::Garbage { .. })
-        ));
+    fn undecoded_responses() {
+        let nothing = Received::default();
+        assert_eq!(nothing.error(), FrameError::Timeout);
+        let full = Received {
+            count: 11,
+            function: Some(3),
+            last: None,
+        };
+        assert!(matches!(full.error(), FrameError::Garbage { .. }));
+        let short = Received {
+            count: 7,
+            function: Some(3),
+            last: None,
+        };
+        assert!(matches!(short.error(), FrameError::Partial { .. }));
+        let exception = Received {
+            count: 5,
+            function: Some(0x83),
+            last: None,
+        };
+        assert!(matches!(exception.error(), FrameError::Garbage { .. }));
+    }
+
+    /// Modbus CRC-16 for the fixture's responses (the driver's CRC is tokio-modbus's).
+    fn crc(bytes: &[u8]) -> [u8; 2] {
+        let mut crc: u16 = 0xFFFF;
+        for &b in bytes {
+            crc ^= u16::from(b);
+            for _ in 0..8 {
+                crc = if crc & 1 != 0 {
+                    (crc >> 1) ^ 0xA001
+                } else {
+                    crc >> 1
+                };
+            }
+        }
+        crc.to_le_bytes()
+    }
+
+    fn with_crc(mut frame: Vec<u8>) -> Vec<u8> {
+        let c = crc(&frame);
+        frame.extend(c);
+        frame
+    }
+
+    /// A slave on a pseudo-terminal that answers each request with the next canned reply
+    /// (`None`: no answer), unpaced: framing here is by length and gap, not by timing.
+    #[test]
+    fn faults_and_recovery_on_a_pty() {
+        use serialport::{SerialPort, TTYPort};
+        use std::io::{Read, Write};
+        let (mut master, slave) = TTYPort::pair().unwrap();
+        master.set_timeout(Duration::from_millis(500)).unwrap();
+        let spec = DeviceSpec::parse(&format!(
+            "modbus:{}?baud=115200&unit=1&register=16&gap_ms=20",
+            slave.name().unwrap()
+        ))
+        .unwrap();
+        let mut sensor = ModbusSensor::open(&spec).unwrap();
+        let good = with_crc(vec![1, 3, 6, 0x00, 0x64, 0xFF, 0x9C, 0x00, 0x00]);
+        let mut bad_crc = good.clone();
+        bad_crc[10] ^= 0x55;
+        let replies: Vec<Option<Vec<u8>>> = vec![
+            Some(good.clone()),
+            Some(good[..7].to_vec()),
+            Some(bad_crc),
+            Some(with_crc(vec![1, 0x83, 0x02])),
+            None,
+            Some(good.clone()),
+        ];
+        let n = replies.len();
+        let slave_thread = std::thread::spawn(move || {
+            for reply in replies {
+                let mut req = [0u8; 8];
+                master.read_exact(&mut req).unwrap();
+                // Read holding registers from 16, three of them, unit 1.
+                assert_eq!(req[..6], [1, 3, 0, 16, 0, 3]);
+                assert_eq!(req[6..], crc(&req[..6]));
+                if let Some(r) = reply {
+                    master.write_all(&r).unwrap();
+                }
+            }
+            master
+        });
+        let results: Vec<_> = (0..n)
+            .map(|_| sensor.read_frame(Duration::from_millis(20)))
+            .collect();
+        let _master = slave_thread.join().unwrap();
+        assert_eq!(results[0], Ok([100.0, -100.0, 0.0]));
+        assert!(
+            matches!(results[1], Err(FrameError::Partial { .. })),
+            "{results:?}"
+        );
+        assert!(
+            matches!(results[2], Err(FrameError::Garbage { .. })),
+            "{results:?}"
+        );
+        assert!(
+            matches!(&results[3], Err(FrameError::Garbage { reason }) if reason.contains("exception code 2")),
+            "{results:?}"
+        );
+        assert_eq!(results[4], Err(FrameError::Timeout));
+        assert_eq!(results[5], Ok([100.0, -100.0, 0.0]));
     }
 }
