@@ -53,7 +53,8 @@ const api = {
 window.dragteach = api;
 
 function showError(message) {
-  api.error = String(message);
+  // A Rust panic leaves its message here before the module aborts.
+  api.error = window.dragteachPanic ? `${window.dragteachPanic}\n(${message})` : String(message);
   const box = $('error');
   box.textContent = api.error;
   box.hidden = false;

@@ -83,7 +83,7 @@ const meanW = (samples) => samples.reduce((a, s) => a + s.w, 0) / samples.length
 
 const tests = [
   ['the page starts and reports a backend', async () => {
-    await page.goto(url);
+    await page.goto(url, { waitUntil: 'domcontentloaded', timeout: 60_000 });
     await page.waitForFunction(() => window.dragteach && (window.dragteach.ready || window.dragteach.error), null, { timeout: 90_000 });
     const error = await page.evaluate(() => window.dragteach.error);
     assert(!error, `the page shows an error: ${error}`);

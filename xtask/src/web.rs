@@ -1,8 +1,7 @@
 //! The web page: build the bundle into `web/dist/`, serve it, and run its browser tests.
 
-use std::path::{Component, Path, PathBuf};
+use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use anyhow::{Context, Result, bail};
@@ -166,44 +165,10 @@ fn optimize(wasm: &Path) -> Result<()> {
     Ok(())
 }
 
-fn content_type(path: &Path) -> &'static str {
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("html") => "text/html; charset=utf-8",
-        Some("css") => "text/css; charset=utf-8",
-        Some("js" | "mjs") => "text/javascript; charset=utf-8",
-        Some("wasm") => "application/wasm",
-        Some("json") => "application/json",
-        Some("png") => "image/png",
-        _ => "application/octet-stream",
-    }
-}
-
-/// The file under `root` that a request path names, or `None` for paths that leave it.
-fn resolve(root: &Path, url: &str) -> Option<PathBuf> {
-    let path = url.split(['?', '#']).next().unwrap_or("/");
-    let mut out = root.to_path_buf();
-    for part in Path::new(path.trim_start_matches('/')).components() {
-        match part {
-            Component::Normal(p) => out.push(p),
-            Component::CurDir => {}
-            _ => return None,
-        }
-    }
-    if out.is_dir() {
-        out.push("index.html");
-    }
-    Some(out)
-}
-
-fn add_header<R: std::io::Read>(response: &mut tiny_http::Response<R>, name: &str, value: &str) {
-    if let Ok(h) = tiny_http::Header::from_bytes(name, value) {
-        response.add_header(h);
-    }
-}
-
-/// A static file server on a thread; stopped when dropped.
+/// A static file server (axum with tower-http's `ServeDir`) on its own thread and runtime;
+/// stopped when dropped.
 pub struct Served {
-    server: Arc<tiny_http::Server>,
+    shutdown: Option<tokio::sync::oneshot::Sender<()>>,
     thread: Option<JoinHandle<()>>,
     /// The address it listens on.
     pub addr: std::net::SocketAddr,
@@ -211,7 +176,9 @@ pub struct Served {
 
 impl Drop for Served {
     fn drop(&mut self) {
-        self.server.unblock();
+        if let Some(tx) = self.shutdown.take() {
+            tx.send(()).ok();
+        }
         if let Some(t) = self.thread.take() {
             t.join().ok();
         }
@@ -220,33 +187,33 @@ impl Drop for Served {
 
 /// Serves `root` on `addr` (port 0: any free port) until the returned value is dropped.
 pub fn serve(root: PathBuf, addr: &str) -> Result<Served> {
-    let server = Arc::new(
-        tiny_http::Server::http(addr).map_err(|e| anyhow::anyhow!("listening on {addr}: {e}"))?,
-    );
-    let addr = server
-        .server_addr()
-        .to_ip()
-        .context("the server listens on an IP address")?;
-    let worker = Arc::clone(&server);
+    let listener =
+        std::net::TcpListener::bind(addr).with_context(|| format!("listening on {addr}"))?;
+    listener.set_nonblocking(true)?;
+    let addr = listener.local_addr()?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the server's runtime")?;
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let thread = std::thread::spawn(move || {
-        for request in worker.incoming_requests() {
-            let mut response = match resolve(&root, request.url()) {
-                Some(path) if path.is_file() => match std::fs::read(&path) {
-                    Ok(bytes) => {
-                        let mut r = tiny_http::Response::from_data(bytes);
-                        add_header(&mut r, "Content-Type", content_type(&path));
-                        r
-                    }
-                    Err(_) => tiny_http::Response::from_string("read error").with_status_code(500),
-                },
-                _ => tiny_http::Response::from_string("not found").with_status_code(404),
-            };
-            add_header(&mut response, "Cache-Control", "no-store");
-            request.respond(response).ok();
+        let served = runtime.block_on(async move {
+            let listener = tokio::net::TcpListener::from_std(listener)?;
+            let app =
+                axum::Router::new().fallback_service(tower_http::services::ServeDir::new(root));
+            axum::serve(listener, app)
+                .with_graceful_shutdown(async {
+                    rx.await.ok();
+                })
+                .await
+        });
+        if let Err(e) = served {
+            eprintln!("xtask: the server stopped: {e}");
         }
     });
     Ok(Served {
-        server,
+        shutdown: Some(tx),
         thread: Some(thread),
         addr,
     })
@@ -326,15 +293,41 @@ pub fn test() -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::io::{Read, Write};
+
+    fn get(addr: std::net::SocketAddr, path: &str) -> String {
+        let mut stream = std::net::TcpStream::connect(addr).expect("connects");
+        write!(
+            stream,
+            "GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+        )
+        .expect("sends");
+        let mut reply = String::new();
+        stream.read_to_string(&mut reply).expect("reads");
+        reply
+    }
 
     #[test]
-    fn paths_that_leave_the_root_are_refused() {
-        let root = Path::new("/srv/site");
-        assert_eq!(resolve(root, "/../etc/passwd"), None);
-        assert_eq!(
-            resolve(root, "/pkg/a.js?v=1"),
-            Some(PathBuf::from("/srv/site/pkg/a.js"))
+    fn the_server_sends_files_with_their_type_and_nothing_outside_the_root() {
+        let root = std::env::temp_dir().join(format!("xtask-serve-{}", std::process::id()));
+        std::fs::create_dir_all(root.join("pkg")).expect("temp dir");
+        std::fs::write(root.join("index.html"), "<p>hi</p>").expect("write");
+        std::fs::write(root.join("pkg/m.wasm"), b"\0asm").expect("write");
+        let served = serve(root.clone(), "127.0.0.1:0").expect("serves");
+        let index = get(served.addr, "/");
+        assert!(
+            index.starts_with("HTTP/1.1 200") && index.contains("<p>hi</p>"),
+            "{index}"
         );
-        assert_eq!(content_type(Path::new("x.wasm")), "application/wasm");
+        let wasm = get(served.addr, "/pkg/m.wasm");
+        assert!(
+            wasm.to_ascii_lowercase()
+                .contains("content-type: application/wasm"),
+            "{wasm}"
+        );
+        let outside = get(served.addr, "/../Cargo.toml");
+        assert!(!outside.starts_with("HTTP/1.1 200"), "{outside}");
+        drop(served);
+        std::fs::remove_dir_all(root).ok();
     }
 }

@@ -73,6 +73,23 @@ where
     serde_wasm_bindgen::from_value(value).map_err(js_err)
 }
 
+/// A panic aborts the module (the "web" profile has panic = "abort") and the page would only
+/// see "unreachable": keep the panic's own message where the page shows errors from, and in
+/// the console.
+fn install_panic_message() {
+    std::panic::set_hook(Box::new(|info| {
+        let message = format!("internal error: {info}");
+        web_sys::console::error_1(&JsValue::from_str(&message));
+        if let Some(window) = web_sys::window() {
+            let _ = js_sys::Reflect::set(
+                &window,
+                &JsValue::from_str("dragteachPanic"),
+                &JsValue::from_str(&message),
+            );
+        }
+    }));
+}
+
 fn now_ms() -> f64 {
     web_sys::window()
         .and_then(|w| w.performance())
@@ -84,6 +101,7 @@ impl WebHandle {
     /// Starts on `canvas`: WebGPU where the browser has it, else WebGL2. Rejects with a
     /// message saying what is missing when neither works.
     pub async fn start(canvas: HtmlCanvasElement) -> Result<WebHandle, JsError> {
+        install_panic_message();
         let robot = Robot::paper_arm();
         let camera = dragteach_render::camera_for_robot(&robot);
         let session = Session::new(robot, AdmittanceParams::default()).map_err(js_err)?;
