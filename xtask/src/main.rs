@@ -154,5 +154,8 @@ fn run(extra: &[String]) -> Result<()> {
     )?;
     let mut args = vec!["sim", "--force-csv", "assets/demo/drag.csv"];
     args.extend(extra.iter().map(String::as_str));
-    sh("target/release/dragteach", &args)
+    let target =
+        std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| PathBuf::from("target"), PathBuf::from);
+    let binary = target.join("release").join("dragteach");
+    sh(&binary.to_string_lossy(), &args)
 }

@@ -338,7 +338,8 @@ impl Controller {
     }
 
     /// Re-synchronizes the command and the reference to a measured configuration (e.g.
-    /// after the simulated arm was moved to home).
+    /// after the simulated arm was moved to home). Parameters still blending toward the ones
+    /// set take their final values at once: nothing is moving, so nothing can jump.
     pub fn sync_to(&mut self, q_measured: &JointVector) {
         self.q_cmd = *q_measured;
         self.robot.clamp_to_limits(&mut self.q_cmd, 0.0);
@@ -347,6 +348,7 @@ impl Controller {
         self.e_prev = Vec3::zeros();
         self.e_int = Vec3::zeros();
         self.conditioner.reset();
+        self.active = self.target;
         self.synced = true;
         self.out.q_command = self.q_cmd;
     }

@@ -248,3 +248,39 @@ fn an_external_fault_holds_the_arm_until_cleared() {
     assert_eq!(rig.c.output().mode, ControlMode::Guiding);
     assert!(path[path.len() - 1].x > path[0].x + 0.01);
 }
+
+#[test]
+fn a_resync_finishes_parameter_blending() {
+    // After switching optimization off and resynchronizing, a drag is the same as from a
+    // controller that never had it on.
+    let drag = |c: &mut Controller, arm: &mut SimArm| {
+        let mut t = 0.0;
+        for _ in 0..1500 {
+            c.set_force([0.0, 15.0, 0.0], t).expect("finite");
+            let q = c.tick(t, arm.q()).q_command;
+            arm.step(&q, DT);
+            t += DT;
+        }
+        c.output().w
+    };
+    let robot = Robot::paper_arm();
+    let off = AdmittanceParams {
+        optimize: false,
+        ..Default::default()
+    };
+    let mut fresh = Controller::new(robot.clone(), off.clone()).expect("valid");
+    let mut arm = SimArm::new(&robot, robot.home());
+    let w_fresh = drag(&mut fresh, &mut arm);
+
+    let mut switched = Controller::new(robot.clone(), AdmittanceParams::default()).expect("valid");
+    let mut arm = SimArm::new(&robot, robot.home());
+    drag(&mut switched, &mut arm);
+    switched.set_params(off).expect("valid");
+    arm.set_q(robot.home());
+    switched.sync_to(&robot.home());
+    let w_switched = drag(&mut switched, &mut arm);
+    assert!(
+        (w_fresh - w_switched).abs() < 1e-6,
+        "{w_fresh} vs {w_switched}"
+    );
+}
