@@ -95,6 +95,20 @@ impl Robot {
         tool
     }
 
+    /// The orientation of the tool frame in the base frame, `base_from_tool`: a force
+    /// measured by a sensor on the tool is `base_from_tool * force_in_tool` in the base frame.
+    /// Allocation-free.
+    pub fn tool_rotation(&self, q: &JointVector) -> Matrix3<f64> {
+        let mut tool = Matrix3::identity();
+        let dof = self.dof();
+        self.walk(q, |i, r, _| {
+            if i == dof {
+                tool = *r;
+            }
+        });
+        tool
+    }
+
     /// The analytic position Jacobian: column i is `z_i × (p_tool − o_i)`.
     pub fn jacobian(&self, q: &JointVector) -> Jacobian {
         jacobian_of(&self.chain(q))

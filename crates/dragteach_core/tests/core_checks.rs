@@ -141,3 +141,25 @@ fn w_does_not_rise_when_the_task_is_still() {
         "the end effector stayed put"
     );
 }
+
+#[test]
+fn tool_rotation_is_the_last_frame_and_orthonormal() {
+    let robot = Robot::paper_arm();
+    let mut rng = Rng(17);
+    for _ in 0..100 {
+        let q = rng.configuration(&robot);
+        let r = robot.tool_rotation(&q);
+        let frames = robot.frames(&q);
+        let last = frames
+            .last()
+            .expect("tool frame")
+            .rotation
+            .to_rotation_matrix();
+        assert!((r - last.matrix()).norm() < 1e-12);
+        assert!((r.transpose() * r - nalgebra::Matrix3::identity()).norm() < 1e-12);
+        // For the paper's arm the tool x axis points along the last link, at angle ε in the arm's plane.
+        let eps = q[1] + q[2] + q[3];
+        let x = r.column(0);
+        assert!((x.z - eps.sin()).abs() < 1e-12);
+    }
+}

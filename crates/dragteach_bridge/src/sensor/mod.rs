@@ -223,6 +223,20 @@ pub struct OpenedSensor {
     pub calibration: Calibration,
     /// Supervision.
     pub supervision: Supervision,
+    /// Which frame the calibrated force is in.
+    pub frame: ForceFrame,
+}
+
+/// The frame a calibrated force is expressed in (`frame=` in the sensor spec).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ForceFrame {
+    /// The base frame: a handle or a sensor whose axes stay aligned with the base.
+    #[default]
+    Base,
+    /// The tool frame (the D-H frame of the tool point): a sensor mounted on the end
+    /// effector, as in the paper; the control loop rotates each sample into the base frame
+    /// with the arm's measured orientation.
+    Tool,
 }
 
 /// Opens the sensor a spec names.
@@ -262,11 +276,17 @@ pub fn open(spec: &DeviceSpec) -> Result<OpenedSensor> {
     if let Some(v) = spec.get("tare") {
         supervision.tare_at_start = spec::parse_bool(v).context("sensor tare")?;
     }
+    let frame = match spec.get("frame") {
+        None | Some("base") => ForceFrame::Base,
+        Some("tool") => ForceFrame::Tool,
+        Some(other) => bail!("sensor frame must be base or tool, got {other:?}"),
+    };
     spec.check_all_used()?;
     Ok(OpenedSensor {
         driver,
         calibration,
         supervision,
+        frame,
     })
 }
 

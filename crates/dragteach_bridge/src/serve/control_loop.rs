@@ -14,12 +14,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender};
 use std::time::{Duration, Instant};
 
-use dragteach_core::{AdmittanceParams, ControlMode, Controller, JointVector, MAX_JOINTS};
+use dragteach_core::{AdmittanceParams, ControlMode, Controller, JointVector, MAX_JOINTS, Vec3};
 use dragteach_protocol::{LoopStats, Mode, StateFaults};
 
 use super::stats::LoopTimer;
 use crate::arm::ArmDriver;
-use crate::sensor::{SensorEvent, SensorFault};
+use crate::sensor::{ForceFrame, SensorEvent, SensorFault};
 
 /// Commands from the async side to the loop. Plain data, no heap.
 #[derive(Debug, Clone)]
@@ -54,6 +54,9 @@ pub struct LoopConfig {
     pub publish_every: u32,
     /// A virtual force older than this is dropped, seconds.
     pub deadman_s: f64,
+    /// The frame the sensor's samples are in; tool-frame samples are rotated into the base
+    /// frame with the measured orientation each tick.
+    pub sensor_frame: ForceFrame,
 }
 
 /// A copy of the loop's state. `Copy`: handing it out allocates nothing.
@@ -302,6 +305,13 @@ pub fn run(
         if sensor_fault.is_none()
             && let Some((f, ft)) = sample
         {
+            let f = match config.sensor_frame {
+                ForceFrame::Base => f,
+                ForceFrame::Tool => {
+                    let base = controller.robot().tool_rotation(&q) * Vec3::new(f[0], f[1], f[2]);
+                    [base.x, base.y, base.z]
+                }
+            };
             let _ = controller.set_force([f[0] + vf[0], f[1] + vf[1], f[2] + vf[2]], ft);
         }
 
@@ -450,6 +460,79 @@ mod tests {
     #[global_allocator]
     static ALLOCATOR: Counting = Counting;
 
+    /// Runs the loop with a steady sensor force in `frame` for `ticks` ticks; the end
+    /// effector's displacement.
+    fn displacement_under(frame: ForceFrame, force_n: [f64; 3], ticks: u64) -> Vec3 {
+        let robot = Robot::paper_arm();
+        let controller = Controller::new(robot.clone(), Preset::Default.params()).unwrap();
+        let arm = crate::arm::open(&DeviceSpec::parse("sim").unwrap(), &robot).unwrap();
+        let (_cmd_tx, cmd_rx) = mpsc::sync_channel(64);
+        let (sensor_tx, sensor_rx) = mpsc::sync_channel(64);
+        let (snap_tx, snap_rx) = mpsc::sync_channel(16);
+        let stop = Arc::new(AtomicBool::new(false));
+        let io = LoopIo {
+            commands: cmd_rx,
+            sensor: sensor_rx,
+            snapshots: snap_tx,
+            stop: stop.clone(),
+        };
+        let config = LoopConfig {
+            period: Duration::from_millis(1),
+            spin: Duration::from_micros(100),
+            publish_every: 5,
+            deadman_s: 0.25,
+            sensor_frame: frame,
+        };
+        let clock = Instant::now();
+        let looped = std::thread::spawn(move || run(controller, arm, &config, clock, &io));
+        let watch = {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let (mut first, mut last) = (None, None);
+                for snap in snap_rx {
+                    let p = Vec3::new(snap.position_m[0], snap.position_m[1], snap.position_m[2]);
+                    first.get_or_insert(p);
+                    last = Some(p);
+                    if snap.tick >= ticks {
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                }
+                last.unwrap() - first.unwrap()
+            })
+        };
+        let give_up = Instant::now() + Duration::from_secs(60);
+        while !stop.load(Ordering::Relaxed) && Instant::now() < give_up {
+            let t_s = clock.elapsed().as_secs_f64();
+            let _ = sensor_tx.try_send(SensorEvent::Sample { force_n, t_s });
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        stop.store(true, Ordering::Relaxed);
+        looped.join().unwrap();
+        watch.join().unwrap()
+    }
+
+    #[test]
+    fn a_tool_frame_sensor_pushes_along_the_tool_axes() {
+        // Along the tool's x axis, the last link: at home it points down and out, at
+        // ε = q2 + q3 + q4 = −0.9 rad in the arm's plane.
+        let d_tool = displacement_under(ForceFrame::Tool, [12.0, 0.0, 0.0], 1500);
+        let d_base = displacement_under(ForceFrame::Base, [12.0, 0.0, 0.0], 1500);
+        let eps: f64 = 0.8 - 0.5 - 1.2;
+        let along = Vec3::new(eps.cos(), 0.0, eps.sin());
+        assert!(
+            d_tool.norm() > 0.02 && d_base.norm() > 0.02,
+            "{d_tool:?} {d_base:?}"
+        );
+        assert!(
+            d_tool.normalize().dot(&along) > 0.95,
+            "tool frame moved {d_tool:?}, expected along {along:?}"
+        );
+        assert!(
+            d_base.normalize().dot(&Vec3::x()) > 0.95,
+            "base frame moved {d_base:?}"
+        );
+    }
+
     /// Runs the loop for `ticks` ticks with commands and samples coming in; the allocations
     /// the loop thread made.
     fn allocations_over(ticks: u64) -> (u64, LoopSummary) {
@@ -471,6 +554,7 @@ mod tests {
             spin: Duration::from_micros(100),
             publish_every: 5,
             deadman_s: 0.25,
+            sensor_frame: ForceFrame::Base,
         };
         let clock = Instant::now();
         let looped = std::thread::spawn(move || {

@@ -142,6 +142,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
 
     let sensor_spec = DeviceSpec::parse(&args.sensor).context("--sensor")?;
     let opened = sensor::open(&sensor_spec).context("--sensor")?;
+    let sensor_frame = opened.frame;
     let arm_spec = DeviceSpec::parse(&args.arm).context("--arm")?;
     let arm = crate::arm::open(&arm_spec, robot).context("--arm")?;
 
@@ -168,6 +169,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
             .round()
             .max(1.0) as u32,
         deadman_s: args.deadman_s,
+        sensor_frame,
     };
     let validator = Mutex::new(controller.clone());
     let loop_thread = {
