@@ -48,9 +48,15 @@ fn workspace_root() -> Result<PathBuf> {
 }
 
 fn sh(program: &str, args: &[&str]) -> Result<()> {
-    eprintln!("+ {program} {}", args.join(" "));
+    sh_in(".", program, args)
+}
+
+/// Runs a program in `dir`, echoing the command; fails on a non-zero exit.
+fn sh_in(dir: &str, program: &str, args: &[&str]) -> Result<()> {
+    eprintln!("+ (cd {dir}) {program} {}", args.join(" "));
     let status = Command::new(program)
         .args(args)
+        .current_dir(dir)
         .status()
         .with_context(|| format!("starting {program}"))?;
     if !status.success() {
@@ -154,8 +160,6 @@ fn run(extra: &[String]) -> Result<()> {
     )?;
     let mut args = vec!["sim", "--force-csv", "assets/demo/drag.csv"];
     args.extend(extra.iter().map(String::as_str));
-    let target =
-        std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| PathBuf::from("target"), PathBuf::from);
-    let binary = target.join("release").join("dragteach");
+    let binary = web::target_dir().join("release").join("dragteach");
     sh(&binary.to_string_lossy(), &args)
 }

@@ -15,21 +15,8 @@ const STATIC_EXTENSIONS: &[&str] = &["html", "css", "js"];
 /// Files vendored from `web/node_modules` into `web/dist/vendor/`.
 const VENDORED: &[&str] = &["uplot/dist/uPlot.esm.js", "uplot/dist/uPlot.min.css"];
 
-fn sh_in(dir: &str, program: &str, args: &[&str]) -> Result<()> {
-    eprintln!("+ (cd {dir}) {program} {}", args.join(" "));
-    let status = Command::new(program)
-        .args(args)
-        .current_dir(dir)
-        .status()
-        .with_context(|| format!("starting {program}"))?;
-    if !status.success() {
-        bail!("{program} {} failed: {status}", args.join(" "));
-    }
-    Ok(())
-}
-
 /// The cargo target directory: `CARGO_TARGET_DIR` when set, else `target`.
-fn target_dir() -> PathBuf {
+pub(crate) fn target_dir() -> PathBuf {
     std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from("target"))
@@ -45,7 +32,7 @@ fn npm_install(dir: &str, probe: &str) -> Result<()> {
     } else {
         &["install", "--no-audit", "--no-fund"]
     };
-    sh_in(dir, "npm", args)
+    crate::sh_in(dir, "npm", args)
 }
 
 fn gzip_len(path: &Path) -> Result<u64> {

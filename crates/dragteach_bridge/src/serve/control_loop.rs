@@ -460,13 +460,23 @@ mod tests {
     #[global_allocator]
     static ALLOCATOR: Counting = Counting;
 
-    /// Runs the loop with a steady sensor force in `frame` for `ticks` ticks; the end
-    /// effector's displacement.
-    fn displacement_under(frame: ForceFrame, force_n: [f64; 3], ticks: u64) -> Vec3 {
+    /// A loop on the paper's arm and the simulated arm, its channels and its stop flag.
+    struct Fixture {
+        controller: Controller,
+        arm: Box<dyn ArmDriver>,
+        io: LoopIo,
+        config: LoopConfig,
+        cmd_tx: mpsc::SyncSender<LoopCommand>,
+        sensor_tx: mpsc::SyncSender<SensorEvent>,
+        snap_rx: mpsc::Receiver<Snapshot>,
+        stop: Arc<AtomicBool>,
+    }
+
+    fn fixture(sensor_frame: ForceFrame) -> Fixture {
         let robot = Robot::paper_arm();
         let controller = Controller::new(robot.clone(), Preset::Default.params()).unwrap();
         let arm = crate::arm::open(&DeviceSpec::parse("sim").unwrap(), &robot).unwrap();
-        let (_cmd_tx, cmd_rx) = mpsc::sync_channel(64);
+        let (cmd_tx, cmd_rx) = mpsc::sync_channel(64);
         let (sensor_tx, sensor_rx) = mpsc::sync_channel(64);
         let (snap_tx, snap_rx) = mpsc::sync_channel(16);
         let stop = Arc::new(AtomicBool::new(false));
@@ -481,8 +491,34 @@ mod tests {
             spin: Duration::from_micros(100),
             publish_every: 5,
             deadman_s: 0.25,
-            sensor_frame: frame,
+            sensor_frame,
         };
+        Fixture {
+            controller,
+            arm,
+            io,
+            config,
+            cmd_tx,
+            sensor_tx,
+            snap_rx,
+            stop,
+        }
+    }
+
+    /// Runs the loop with a steady sensor force in `frame` for `ticks` ticks; the end
+    /// effector's displacement.
+    fn displacement_under(frame: ForceFrame, force_n: [f64; 3], ticks: u64) -> Vec3 {
+        let Fixture {
+            controller,
+            arm,
+            io,
+            config,
+            // Kept open for the whole run, as a bridge's async side would.
+            cmd_tx: _cmd_tx,
+            sensor_tx,
+            snap_rx,
+            stop,
+        } = fixture(frame);
         let clock = Instant::now();
         let looped = std::thread::spawn(move || run(controller, arm, &config, clock, &io));
         let watch = {
@@ -536,26 +572,16 @@ mod tests {
     /// Runs the loop for `ticks` ticks with commands and samples coming in; the allocations
     /// the loop thread made.
     fn allocations_over(ticks: u64) -> (u64, LoopSummary) {
-        let robot = Robot::paper_arm();
-        let controller = Controller::new(robot.clone(), Preset::Default.params()).unwrap();
-        let arm = crate::arm::open(&DeviceSpec::parse("sim").unwrap(), &robot).unwrap();
-        let (cmd_tx, cmd_rx) = mpsc::sync_channel(64);
-        let (sensor_tx, sensor_rx) = mpsc::sync_channel(64);
-        let (snap_tx, snap_rx) = mpsc::sync_channel(16);
-        let stop = Arc::new(AtomicBool::new(false));
-        let io = LoopIo {
-            commands: cmd_rx,
-            sensor: sensor_rx,
-            snapshots: snap_tx,
-            stop: stop.clone(),
-        };
-        let config = LoopConfig {
-            period: Duration::from_millis(1),
-            spin: Duration::from_micros(100),
-            publish_every: 5,
-            deadman_s: 0.25,
-            sensor_frame: ForceFrame::Base,
-        };
+        let Fixture {
+            controller,
+            arm,
+            io,
+            config,
+            cmd_tx,
+            sensor_tx,
+            snap_rx,
+            stop,
+        } = fixture(ForceFrame::Base);
         let clock = Instant::now();
         let looped = std::thread::spawn(move || {
             COUNT_HERE.with(|c| c.set(true));
