@@ -5,6 +5,7 @@ import { setupControls } from './controls.js';
 import { setupReadouts } from './readouts.js';
 import { Plots } from './plots.js';
 import { setupTeach } from './teach.js';
+import { setupBridge, showLink } from './bridge.js';
 
 const $ = (id) => document.getElementById(id);
 
@@ -166,7 +167,41 @@ async function main() {
   fitCanvas(canvas, handle);
   wirePointer(canvas, handle);
 
-  const estop = guarded(() => handle.estop());
+  const controls = setupControls(handle, WebHandle);
+  const readouts = setupReadouts();
+  const plots = new Plots($('plots'));
+  const teach = setupTeach(handle);
+  const notice = (box) => (message) => {
+    box.textContent = message;
+    box.hidden = !message;
+  };
+  const bridgeError = notice($('bridge-error'));
+  const bridge = setupBridge(handle, {
+    onHello: () => {
+      bridgeError('');
+      controls.refresh();
+      readouts.reset();
+    },
+    onConnectionChange: () => controls.refresh(),
+    onError: bridgeError,
+  });
+  api.controls = controls;
+  api.teach = teach;
+  api.bridge = bridge;
+
+  // Arm commands: a refusal (say, the bridge's link is down) is shown beside the buttons;
+  // what could be sent goes out at once, not at the next frame.
+  const armError = notice($('arm-error'));
+  const command = (fn) => () => {
+    try {
+      fn();
+      armError('');
+    } catch (e) {
+      armError(e?.message ?? String(e));
+    }
+    bridge.flush();
+  };
+  const estop = command(() => handle.estop());
   $('estop').addEventListener('click', estop);
   window.addEventListener('keydown', (e) => {
     if (e.key === 'Escape') {
@@ -174,20 +209,16 @@ async function main() {
       e.preventDefault();
     }
   });
-  $('home').addEventListener('click', guarded(() => handle.home()));
-  $('reset').addEventListener('click', guarded(() => handle.reset()));
-
-  const controls = setupControls(handle, WebHandle);
-  const readouts = setupReadouts();
-  const plots = new Plots($('plots'));
-  const teach = setupTeach(handle);
-  api.controls = controls;
-  api.teach = teach;
+  $('home').addEventListener('click', command(() => handle.home()));
+  $('reset').addEventListener('click', command(() => handle.reset()));
+  $('bridge-take').addEventListener('click', command(() => handle.bridge_control(!api.lastState?.link?.you_control)));
+  $('bridge-tare').addEventListener('click', command(() => handle.bridge_tare()));
 
   let lastNow = null;
   const frame = guarded((now) => {
     const t0 = performance.now();
     const ticks = handle.frame(now);
+    bridge.flush();
     const st = handle.state();
     api.lastState = st;
     readouts.update(st);
@@ -196,7 +227,8 @@ async function main() {
     canvas.classList.toggle('hover', st.hover);
     canvas.classList.toggle('dragging', st.dragging);
     $('estop').classList.toggle('latched', st.estopped);
-    $('status').textContent = st.estopped ? 'E-STOP (Reset to resume)' : st.mode;
+    $('status').textContent = (st.remote ? 'bridge: ' : '') + (st.estopped ? 'E-STOP (Reset to resume)' : st.mode);
+    showLink(st, bridge.active());
     if (lastNow !== null) pushStat(frameStats.intervalsMs, now - lastNow);
     lastNow = now;
     pushStat(frameStats.ticks, ticks);

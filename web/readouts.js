@@ -8,7 +8,8 @@ export function setupReadouts() {
   let rows = null;
   return {
     update(st) {
-      if (!rows) {
+      if (!rows || rows.length !== st.q_rad.length) {
+        joints.replaceChildren();
         rows = st.q_rad.map((_, i) => {
           const row = document.createElement('div');
           row.className = 'joint';
@@ -31,7 +32,13 @@ export function setupReadouts() {
       $('ro-w').textContent = st.w.toFixed(3);
       const faults = Object.entries(st.faults).filter(([, on]) => on).map(([k]) => k);
       $('ro-mode').textContent = st.mode + (faults.length ? ` — ${faults.join(', ')}` : '');
-      $('ro-loop').textContent = `${st.ticks_last_frame} ticks/frame, t = ${st.t_s.toFixed(1)} s`;
+      $('ro-loop').textContent = st.remote
+        ? 'the bridge runs the loop (see Bridge)'
+        : `${st.ticks_last_frame} ticks/frame, t = ${st.t_s.toFixed(1)} s`;
+    },
+    /** Forget the joint rows (the robot changed). */
+    reset() {
+      rows = null;
     },
   };
 }

@@ -3,31 +3,13 @@
 // loop's timing. Usage: node drag_teach.mjs http://127.0.0.1:PORT/
 // Set DRAGTEACH_E2E_WEBGPU=1 to run on WebGPU (SwiftShader Vulkan) instead of WebGL2.
 import { chromium } from 'playwright-core';
-import { mkdirSync } from 'node:fs';
-import { dirname, join } from 'node:path';
-import { fileURLToPath } from 'node:url';
+import { join } from 'node:path';
+import {
+  artifacts, assert, chromiumArgs as args, dot, drag as dragOn, norm, runTests, sleep, stateOf, sub,
+  withinLimits, worstMiss,
+} from './support.mjs';
 
 const url = process.argv[2] ?? 'http://127.0.0.1:8080/';
-const here = dirname(fileURLToPath(import.meta.url));
-const artifacts = join(here, '..', 'artifacts');
-mkdirSync(artifacts, { recursive: true });
-
-const args = [
-  '--no-sandbox', '--disable-dev-shm-usage', '--disable-background-networking',
-  '--disable-component-update', '--disable-sync', '--no-first-run',
-  '--enable-unsafe-swiftshader',
-];
-if (process.env.DRAGTEACH_E2E_WEBGPU === '1') {
-  args.push('--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader', '--use-angle=swiftshader');
-}
-
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-const sub = (a, b) => a.map((v, i) => v - b[i]);
-const dot = (a, b) => a.reduce((s, v, i) => s + v * b[i], 0);
-const norm = (a) => Math.hypot(...a);
-function assert(cond, message) {
-  if (!cond) throw new Error(message);
-}
 
 const browser = await chromium.launch({ executablePath: '/usr/bin/chromium', args });
 const viewport = { width: Number(process.env.DRAGTEACH_E2E_WIDTH ?? 1280), height: Number(process.env.DRAGTEACH_E2E_HEIGHT ?? 800) };
@@ -36,49 +18,15 @@ const consoleErrors = [];
 page.on('console', (m) => { if (m.type() === 'error') consoleErrors.push(m.text()); });
 page.on('pageerror', (e) => consoleErrors.push(String(e)));
 
-const state = () => page.evaluate(() => window.dragteach.state());
+const state = () => stateOf(page);
 const figures = {};
-
-// Drags from the end effector by (dxM, dyM) metres of screen at the end effector (right,
-// up), over `moveMs`, then holds for `holdMs` while sampling; returns the samples.
-async function drag(segments, { moveMs = 800, holdMs = 2000, onHold } = {}) {
-  const st = await state();
-  assert(st.ee_client_px && st.px_per_m, 'the end effector is on screen');
-  const [x0, y0] = st.ee_client_px;
-  const samples = [st];
-  await page.mouse.move(x0, y0);
-  await page.mouse.down();
-  let [x, y] = [x0, y0];
-  for (const [dxM, dyM] of segments) {
-    const [tx, ty] = [x + dxM * st.px_per_m, y - dyM * st.px_per_m];
-    const steps = 20;
-    for (let i = 1; i <= steps; i++) {
-      await page.mouse.move(x + ((tx - x) * i) / steps, y + ((ty - y) * i) / steps);
-      await sleep(moveMs / steps);
-      samples.push(await state());
-    }
-    [x, y] = [tx, ty];
-  }
-  const end = Date.now() + holdMs;
-  let held = false;
-  while (Date.now() < end) {
-    await sleep(100);
-    samples.push(await state());
-    if (onHold && !held && Date.now() > end - holdMs / 2) {
-      held = true;
-      await onHold();
-    }
-  }
-  await page.mouse.up();
-  return samples;
-}
+const drag = (segments, options) => dragOn(page, segments, options);
 
 async function home() {
   await page.click('#home');
   await sleep(300);
 }
 
-const withinLimits = (s) => s.q_rad.every((q, i) => q >= s.q_min_rad[i] - 1e-9 && q <= s.q_max_rad[i] + 1e-9);
 const meanW = (samples) => samples.reduce((a, s) => a + s.w, 0) / samples.length;
 
 const tests = [
@@ -158,11 +106,7 @@ const tests = [
       assert(Date.now() < deadline, `the replay did not end: ${JSON.stringify(st.replay)} at ${st.position_m}`);
       await sleep(30);
     }
-    let worst = 0;
-    for (const s of rec.samples.filter((_, i) => i % 10 === 0)) {
-      const nearest = Math.min(...visited.map((v) => norm(sub(v, s.position_m))));
-      worst = Math.max(worst, nearest);
-    }
+    const worst = worstMiss(rec.samples, visited);
     figures.replay_worst_miss_m = worst;
     assert(worst < 0.015, `the replay missed a recorded point by ${(worst * 100).toFixed(1)} cm`);
     const csv = await page.evaluate(() => window.dragteach.handle.recording_csv());
@@ -239,18 +183,7 @@ const tests = [
   }],
 ];
 
-let passed = 0;
-let failed = 0;
-for (const [name, fn] of tests) {
-  try {
-    await fn();
-    passed += 1;
-    console.log(`ok   ${name}`);
-  } catch (e) {
-    failed += 1;
-    console.log(`FAIL ${name}\n     ${e.message}`);
-  }
-}
+const [passed, failed] = await runTests(tests);
 await page.screenshot({ path: join(artifacts, 'e2e-final.png') }).catch(() => {});
 await browser.close();
 console.log(`figures ${JSON.stringify(figures)}`);

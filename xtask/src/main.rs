@@ -14,7 +14,8 @@ const USAGE: &str = "usage: cargo xtask <setup | test | run>
           the version in Cargo.lock, wasm-pack, Chromium and ChromeDriver, the software
           Vulkan driver)
   test    setup, then every test: native (unit, property, golden images, end-to-end) and
-          in headless Chromium (wasm-pack test); `test web` only the web page's tests
+          in headless Chromium (wasm-pack test); `test web` only the web page's tests,
+          `test e2e` only the browser end-to-end tests (the page alone, and with the bridge)
   run     build the web page and serve it on http://127.0.0.1:8080 (simulated arm);
           `run sim [args]` runs the command-line closed-loop simulation instead";
 
@@ -28,6 +29,7 @@ fn main() -> Result<()> {
             setup()?;
             match args.get(1).map(String::as_str) {
                 Some("web") => web::test(),
+                Some("e2e") => web::e2e(),
                 _ => test(),
             }
         }

@@ -259,10 +259,16 @@ pub fn test() -> Result<()> {
             "crates/dragteach_web",
         ],
     )?;
+    e2e()
+}
+
+/// The browser end-to-end tests alone: build the bundle, serve it on a free port and drive
+/// the page with playwright-core, then the page against `dragteach serve`.
+pub fn e2e() -> Result<()> {
     check_node()?;
     let dist = build_bundle()?;
     npm_install("tests/e2e", "playwright-core/package.json")?;
-    let served = serve(dist, "127.0.0.1:0")?;
+    let served = serve(dist.clone(), "127.0.0.1:0")?;
     let url = format!("http://{}/", served.addr);
     eprintln!("+ node tests/e2e/drag_teach.mjs {url}");
     let status = Command::new("node")
@@ -273,6 +279,37 @@ pub fn test() -> Result<()> {
     drop(served);
     if !status.success() {
         bail!("the end-to-end test failed: {status}");
+    }
+    bridge_e2e(&dist)
+}
+
+/// The page as a bridge's console: `dragteach serve` serves the bundle and the page drags
+/// the bridge's (simulated) arm (`tests/e2e/bridge.mjs` starts and stops the bridge).
+fn bridge_e2e(dist: &Path) -> Result<()> {
+    crate::sh(
+        "cargo",
+        &[
+            "build",
+            "--package",
+            "dragteach_bridge",
+            "--bin",
+            "dragteach",
+        ],
+    )?;
+    let bin = target_dir().join("debug/dragteach");
+    eprintln!(
+        "+ node tests/e2e/bridge.mjs {} {}",
+        bin.display(),
+        dist.display()
+    );
+    let status = Command::new("node")
+        .arg("tests/e2e/bridge.mjs")
+        .arg(&bin)
+        .arg(dist)
+        .status()
+        .context("starting node")?;
+    if !status.success() {
+        bail!("the bridge's end-to-end test failed: {status}");
     }
     Ok(())
 }

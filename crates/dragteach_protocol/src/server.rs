@@ -1,6 +1,6 @@
 //! Server → client messages.
 
-use dragteach_core::{AdmittanceParams, RobotDescription};
+use dragteach_core::{AdmittanceParams, ControlMode, Faults, RobotDescription};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ErrorCode, ProtocolError};
@@ -135,6 +135,17 @@ pub enum Mode {
     Disabled,
 }
 
+impl From<ControlMode> for Mode {
+    fn from(mode: ControlMode) -> Self {
+        match mode {
+            ControlMode::Guiding => Mode::Guiding,
+            ControlMode::Tracking => Mode::Tracking,
+            ControlMode::Holding => Mode::Holding,
+            ControlMode::EStopped => Mode::EStopped,
+        }
+    }
+}
+
 /// Active faults. Any of them brings the arm to rest.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct StateFaults {
@@ -150,6 +161,19 @@ pub struct StateFaults {
     pub watchdog: bool,
     /// The arm driver reports a fault.
     pub arm: bool,
+}
+
+impl From<Faults> for StateFaults {
+    /// The controller's own faults; the driver faults (`sensor`, `watchdog`, `arm`), which
+    /// reach the controller as one external fault, are the caller's to fill in.
+    fn from(f: Faults) -> Self {
+        Self {
+            stale_force: f.stale_force,
+            non_finite_force: f.non_finite_force,
+            bad_joint_measurement: f.bad_joint_measurement,
+            ..Self::default()
+        }
+    }
 }
 
 /// The force sensor's status.

@@ -12,8 +12,10 @@
 //! - [`view`]: orbit, pan, zoom and grab from pointer events;
 //! - [`state`]: the snapshot the page's scripts read.
 //! - [`bench`]: the controller's cost per tick, natively and in the browser.
+//! - [`bridge`]: the page as a bridge's console, the protocol side of the WebSocket link.
 
 pub mod bench;
+pub mod bridge;
 pub mod drag;
 pub mod schedule;
 pub mod session;

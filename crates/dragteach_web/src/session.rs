@@ -1,8 +1,13 @@
 //! The page's local loop, free of browser code: the core controller and the simulated arm,
 //! ticked at the controller's period; the drag spring as the force sensor; teach recording
 //! and replay. Everything the page does to the arm goes through here.
+//!
+//! Connected to a bridge, the session *follows* it instead ([`Session::follow_remote`]):
+//! the arm shown is the bridge's, no local tick runs, and the spring's force is what the page
+//! sends as the virtual force.
 
 use dragteach_core::{AdmittanceParams, ControlOutput, Controller, ParamError, Robot, SimArm};
+use dragteach_protocol::{State as RemoteState, TeachState};
 use glam::{DVec3, Vec3};
 
 use crate::drag::{Grab, SpringError, SpringParams, spring_force};
@@ -55,6 +60,8 @@ pub struct Session {
     player: Option<Player>,
     recording: Option<Recording>,
     ticks_last_frame: u32,
+    remote: Option<RemoteState>,
+    remote_replay_since_s: Option<f64>,
 }
 
 impl Session {
@@ -82,6 +89,8 @@ impl Session {
             player: None,
             recording: None,
             ticks_last_frame: 0,
+            remote: None,
+            remote_replay_since_s: None,
         })
     }
 
@@ -142,7 +151,20 @@ impl Session {
     }
 
     /// Runs as many ticks as `elapsed_s` of wall time requires (capped); returns how many.
+    /// Following a bridge, no tick runs: only the spring's force is updated.
     pub fn advance(&mut self, elapsed_s: f64) -> u32 {
+        if self.remote.is_some() {
+            if elapsed_s.is_finite() && elapsed_s > 0.0 {
+                self.t_s += elapsed_s.min(f64::from(MAX_TICKS_PER_FRAME) * 1e-3);
+            }
+            let ee = self.ee_m().as_dvec3();
+            self.force_n = match &self.grab {
+                Some(grab) => spring_force(grab.stretch_m(ee), &self.spring),
+                None => DVec3::ZERO,
+            };
+            self.ticks_last_frame = 0;
+            return 0;
+        }
         let n = self.schedule.advance(elapsed_s);
         for _ in 0..n {
             self.tick();
@@ -192,6 +214,56 @@ impl Session {
                 [p.x, p.y, p.z],
                 [f.x, f.y, f.z],
             );
+        }
+    }
+
+    /// Follows a bridge's arm: shows its joints (when they fit this robot and are finite),
+    /// stops the local loop, and records the bridge's path when recording. A replay or home
+    /// move in progress locally ends.
+    pub fn follow_remote(&mut self, state: RemoteState) {
+        if self.remote.is_none() {
+            self.player = None;
+            self.controller.set_tracking_target(None);
+        }
+        let robot = self.controller.robot();
+        let finite = state.q_rad.iter().all(|v| v.is_finite());
+        if let Ok(q) = robot.joints_from_slice(&state.q_rad)
+            && finite
+        {
+            self.arm.set_q(q);
+        }
+        if let Some(recorder) = &mut self.recorder
+            && finite
+            && state.q_rad.len() == robot.dof()
+        {
+            recorder.offer(self.t_s, &state.q_rad, state.position_m, state.force_n);
+        }
+        self.remote_replay_since_s = match state.teach.state {
+            TeachState::Replaying => Some(self.remote_replay_since_s.unwrap_or(state.t_s)),
+            _ => None,
+        };
+        self.remote = Some(state);
+    }
+
+    /// Seconds since the bridge's replay started, while it runs.
+    pub fn remote_replay_s(&self) -> Option<f64> {
+        let since = self.remote_replay_since_s?;
+        self.remote.as_ref().map(|r| r.t_s - since)
+    }
+
+    /// The bridge's latest state while following one.
+    pub fn remote(&self) -> Option<&RemoteState> {
+        self.remote.as_ref()
+    }
+
+    /// Stops following the bridge: the local loop takes over where the bridge's arm was,
+    /// at rest.
+    pub fn leave_remote(&mut self) {
+        if self.remote.take().is_some() {
+            self.grab = None;
+            self.force_n = DVec3::ZERO;
+            self.schedule = TickSchedule::new(self.schedule.period_s(), MAX_TICKS_PER_FRAME);
+            self.controller.sync_to(self.arm.q());
         }
     }
 
@@ -512,5 +584,81 @@ mod tests {
         assert!(s.set_spring(spring).is_err());
         assert!(s.load_recording("not json").is_err());
         assert!(s.recording().is_none());
+    }
+
+    /// A bridge's state with the arm at `q` and the end effector where FK puts it.
+    fn remote_state(s: &Session, t_s: f64, q: [f64; 4]) -> RemoteState {
+        let jq = s.robot().joints_from_slice(&q).expect("4 joints");
+        let p = s.robot().fk(&jq);
+        let json = format!(
+            r#"{{"t_s":{t_s},"tick":1,"q_rad":{q:?},"q_command_rad":{q:?},
+            "position_m":[{},{},{}],"reference_m":[{},{},{}],"velocity_m_per_s":[0,0,0],
+            "force_n":[0,0,0],"force_raw_n":[0,0,0],"virtual_force_n":[0,0,0],"w":1.0,
+            "mode":"guiding","faults":{{"stale_force":false,"non_finite_force":false,
+            "bad_joint_measurement":false,"sensor":false,"watchdog":false,"arm":false}},
+            "sensor":{{"rate_hz":40,"samples":1,"errors":0,"fault":null,"force_n":[0,0,0]}},
+            "loop_stats":{{"cycles":1,"jitter_p50_us":0,"jitter_p99_us":0,"jitter_max_us":0,
+            "jitter_max_total_us":0,"missed_cycles":0,"overruns_2ms":0,"tick_cost_p50_us":0,
+            "tick_cost_p99_us":0,"tick_cost_max_us":0}},
+            "teach":{{"state":"idle","samples":0,"duration_s":0}},"controller":1}}"#,
+            p.x, p.y, p.z, p.x, p.y, p.z
+        );
+        serde_json::from_str(&json).expect("a state message")
+    }
+
+    #[test]
+    fn following_a_bridge_shows_its_arm_runs_no_ticks_and_the_spring_is_the_virtual_force() {
+        let mut s = session(true);
+        let q = [0.3, 0.6, -0.4, -1.0];
+        s.follow_remote(remote_state(&s, 1.0, q));
+        assert_eq!(&s.q().as_slice()[..4], &q);
+        let shown = s.ee_m();
+        let eye = shown + Vec3::new(0.0, -2.0, 0.0);
+        drag(&mut s, eye, Vec3::new(0.0, 0.0, 0.05));
+        assert_eq!(s.advance(0.1), 0, "no local tick while following");
+        assert_eq!(
+            &s.q().as_slice()[..4],
+            &q,
+            "the arm moves only with the bridge"
+        );
+        let f = s.hand_force_n();
+        assert!(
+            f.z > 5.0 && f.x.abs() < 0.5,
+            "the pull goes to the bridge: {f}"
+        );
+        // Joints that are not finite or of the wrong count are not shown.
+        let mut bad = remote_state(&s, 1.1, q);
+        bad.q_rad[1] = f64::NAN;
+        s.follow_remote(bad);
+        let mut short = remote_state(&s, 1.2, q);
+        short.q_rad.pop();
+        s.follow_remote(short);
+        assert_eq!(&s.q().as_slice()[..4], &q);
+    }
+
+    #[test]
+    fn recording_while_following_keeps_the_bridges_path_and_leaving_resumes_locally_at_rest() {
+        let mut s = session(true);
+        s.record_start();
+        for i in 0..50 {
+            let a = f64::from(i) * 0.004;
+            s.advance(0.005);
+            s.follow_remote(remote_state(&s, f64::from(i) * 0.005, [a, 0.8, -0.5, -1.2]));
+        }
+        let rec = s
+            .record_stop("bridge take".into())
+            .expect("a valid recording");
+        assert!(rec.samples.len() >= 20, "{} samples", rec.samples.len());
+        let last = rec.samples.last().expect("samples");
+        assert!((last.q_rad[0] - 0.196).abs() < 0.01, "{:?}", last.q_rad);
+        s.leave_remote();
+        assert!(s.remote().is_none());
+        let at = s.ee_m();
+        s.advance(0.2);
+        assert!(s.ticks_last_frame() > 0, "the local loop runs again");
+        assert!(
+            (s.ee_m() - at).length() < 1e-3,
+            "no jump when the local loop takes over"
+        );
     }
 }

@@ -1,8 +1,10 @@
 //! The snapshot the page's scripts read every frame (readouts, plots, tests).
 
-use dragteach_core::{ControlMode, Faults, objective};
+use dragteach_core::objective;
+use dragteach_protocol::{Mode, StateFaults, TeachState};
 use serde::Serialize;
 
+use crate::bridge::{BridgeLink, LinkStatus};
 use crate::session::Session;
 use crate::teach::ReplayPhase;
 use crate::view::View;
@@ -41,10 +43,10 @@ pub struct State {
     pub speed_m_per_s: f64,
     /// W(q) at the measured joints.
     pub w: f64,
-    /// The controller's mode.
-    pub mode: ControlMode,
+    /// The controller's mode (the bridge's when connected to one).
+    pub mode: Mode,
     /// Active faults.
-    pub faults: Faults,
+    pub faults: StateFaults,
     /// True while the e-stop is latched.
     pub estopped: bool,
     /// True while the end effector is dragged.
@@ -69,11 +71,15 @@ pub struct State {
     pub ticks_last_frame: u32,
     /// Wall time dropped because frames came too late, seconds.
     pub dropped_s: f64,
+    /// The link to a bridge, when the page is (or was) connected to one.
+    pub link: Option<LinkStatus>,
+    /// True while the arm shown is a bridge's.
+    pub remote: bool,
 }
 
 impl State {
-    /// The snapshot of a session seen through a view.
-    pub fn of(session: &Session, view: &View) -> Self {
+    /// The snapshot of a session seen through a view, with the bridge link if there is one.
+    pub fn of(session: &Session, view: &View, link: Option<&BridgeLink>) -> Self {
         let robot = session.robot();
         let dof = robot.dof();
         let out = session.output();
@@ -92,8 +98,8 @@ impl State {
             force_n: v3(&out.force_n),
             speed_m_per_s: out.velocity_m_per_s.norm(),
             w: objective::w(robot, q),
-            mode: out.mode,
-            faults: out.faults,
+            mode: out.mode.into(),
+            faults: out.faults.into(),
             estopped: session.controller().is_estopped(),
             dragging: session.grab().is_some(),
             hover: view.hover(),
@@ -110,7 +116,38 @@ impl State {
             }),
             ticks_last_frame: session.ticks_last_frame(),
             dropped_s: session.schedule().dropped_s(),
+            link: link.map(BridgeLink::status),
+            remote: false,
         }
+        .with_remote(session)
+    }
+
+    /// Replaces what the bridge knows better: its controller's figures and teach state.
+    fn with_remote(mut self, session: &Session) -> Self {
+        let Some(r) = session.remote() else {
+            return self;
+        };
+        self.remote = true;
+        self.position_m = r.position_m;
+        self.reference_m = r.reference_m;
+        self.force_raw_n = r.force_raw_n;
+        self.force_n = r.force_n;
+        self.speed_m_per_s = r.velocity_m_per_s.iter().map(|v| v * v).sum::<f64>().sqrt();
+        self.w = r.w;
+        self.mode = r.mode;
+        self.faults = r.faults;
+        self.estopped = r.mode == Mode::EStopped;
+        self.recording = r.teach.state == TeachState::Recording;
+        self.recorded_samples = if self.recording { r.teach.samples } else { 0 };
+        self.replay = (r.teach.state == TeachState::Replaying).then_some(ReplayState {
+            phase: ReplayPhase::Playing,
+            time_s: match session.remote_replay_s() {
+                Some(t) if r.teach.duration_s > 0.0 => t % r.teach.duration_s,
+                _ => 0.0,
+            },
+            duration_s: r.teach.duration_s,
+        });
+        self
     }
 }
 
@@ -128,7 +165,7 @@ mod tests {
         let camera = dragteach_render::camera_for_robot(&robot);
         let s = Session::new(robot, AdmittanceParams::default()).expect("defaults");
         let view = View::new(camera, 800.0, 600.0);
-        let st = State::of(&s, &view);
+        let st = State::of(&s, &view, None);
         assert_eq!(st.q_rad.len(), 4);
         assert!(st.q_rad.iter().zip(&st.q_min_rad).all(|(q, lo)| q >= lo));
         let px = st.ee_screen_px.expect("the end effector is in view");

@@ -3,11 +3,13 @@
 use std::collections::VecDeque;
 
 use dragteach_core::{AdmittanceParams, Preset, Robot};
+use dragteach_protocol::{ClientMessage, TeachAction};
 use dragteach_render::{HandleState, Renderer, Scene, best_sample_count, scene_for_robot};
 use glam::Vec3;
 use wasm_bindgen::prelude::*;
 use web_sys::HtmlCanvasElement;
 
+use crate::bridge::{BridgeLink, Received};
 use crate::drag::SpringParams;
 use crate::session::Session;
 use crate::state::State;
@@ -40,6 +42,7 @@ pub struct WebHandle {
     trail_m: VecDeque<Vec3>,
     last_frame_ms: Option<f64>,
     tick_us: f64,
+    link: Option<BridgeLink>,
 }
 
 fn js_err(e: impl std::fmt::Display) -> JsError {
@@ -116,6 +119,7 @@ impl WebHandle {
             trail_m: VecDeque::with_capacity(TRAIL_LEN),
             last_frame_ms: None,
             tick_us: 0.0,
+            link: None,
         })
     }
 
@@ -143,6 +147,11 @@ impl WebHandle {
             } else {
                 0.95 * self.tick_us + 0.05 * per_tick
             };
+        }
+        if let Some(link) = &mut self.link
+            && self.session.remote().is_some()
+        {
+            link.frame(now_ms(), self.session.hand_force_n().to_array());
         }
         if self.trail_m.len() == TRAIL_LEN {
             self.trail_m.pop_front();
@@ -207,6 +216,10 @@ impl WebHandle {
     /// ones are refused). The controller blends them in; refused as a whole when invalid.
     pub fn set_params(&mut self, params: JsValue) -> Result<(), JsError> {
         let params: AdmittanceParams = from_js(params)?;
+        if let Some(link) = self.connected_link() {
+            params.validate().map_err(js_err)?;
+            link.set_params(params.clone()).map_err(js_err)?;
+        }
         self.session.set_params(params).map_err(js_err)
     }
 
@@ -221,37 +234,63 @@ impl WebHandle {
         self.session.set_spring(spring).map_err(js_err)
     }
 
-    /// Emergency stop (latched until [`WebHandle::reset`]).
-    pub fn estop(&mut self) {
+    /// Emergency stop (latched until [`WebHandle::reset`]). Following a bridge, the e-stop
+    /// goes to the bridge; an error says when it could not be sent.
+    pub fn estop(&mut self) -> Result<(), JsError> {
         self.view.pointer_up(&mut self.session);
         self.session.estop();
+        match self.remote_link() {
+            Some(link) => link.command(&ClientMessage::Estop {}).map_err(js_err),
+            None => Ok(()),
+        }
     }
 
-    /// Clears the e-stop and faults.
-    pub fn reset(&mut self) {
+    /// Clears the e-stop and faults (the bridge's, when following one).
+    pub fn reset(&mut self) -> Result<(), JsError> {
         self.view.pointer_up(&mut self.session);
-        self.session.reset();
+        match self.remote_link() {
+            Some(link) => link.command(&ClientMessage::Reset {}).map_err(js_err),
+            None => {
+                self.session.reset();
+                Ok(())
+            }
+        }
     }
 
-    /// Puts the simulated arm at home.
-    pub fn home(&mut self) {
+    /// Puts the simulated arm at home. A bridge's arm has no home command: drag it there.
+    pub fn home(&mut self) -> Result<(), JsError> {
+        if self.session.remote().is_some() {
+            return Err(JsError::new(
+                "the bridge's arm has no home command: drag it, or replay a recording",
+            ));
+        }
         self.view.pointer_up(&mut self.session);
         self.session.home();
         self.trail_m.clear();
+        Ok(())
     }
 
     /// Everything the page shows, as a plain object (see the crate's `State`).
     pub fn state(&self) -> Result<JsValue, JsError> {
-        to_js(&State::of(&self.session, &self.view))
+        to_js(&State::of(&self.session, &self.view, self.link.as_ref()))
     }
 
-    /// Starts recording.
-    pub fn record_start(&mut self) {
+    /// Starts recording (the bridge records too when following one; the page keeps its
+    /// own copy of the path for saving).
+    pub fn record_start(&mut self) -> Result<(), JsError> {
+        if let Some(link) = self.remote_link() {
+            link.teach(TeachAction::Record, None, false)
+                .map_err(js_err)?;
+        }
         self.session.record_start();
+        Ok(())
     }
 
     /// Stops recording; returns the recording as JSON.
     pub fn record_stop(&mut self, name: String) -> Result<String, JsError> {
+        if let Some(link) = self.remote_link() {
+            link.teach(TeachAction::Stop, None, false).map_err(js_err)?;
+        }
         self.session
             .record_stop(name)
             .map(|r| r.to_json())
@@ -285,19 +324,122 @@ impl WebHandle {
     }
 
     /// Replays the current recording at `speed` (0.25 to 2), looping or not.
+    /// Following a bridge, the bridge replays its last recording.
     pub fn replay_start(&mut self, speed: f64, looping: bool) -> Result<(), JsError> {
         self.view.pointer_up(&mut self.session);
+        if let Some(link) = self.remote_link() {
+            return link
+                .teach(TeachAction::Replay, Some(speed), looping)
+                .map_err(js_err);
+        }
         self.session.replay_start(speed, looping).map_err(js_err)
     }
 
     /// Changes the speed or looping of the replay in progress.
     pub fn replay_adjust(&mut self, speed: f64, looping: bool) -> Result<(), JsError> {
+        if self.session.remote().is_some() {
+            return Err(JsError::new(
+                "the bridge's replay keeps the speed it started with: stop and replay again",
+            ));
+        }
         self.session.replay_adjust(speed, looping).map_err(js_err)
     }
 
     /// Stops the replay.
-    pub fn replay_stop(&mut self) {
+    pub fn replay_stop(&mut self) -> Result<(), JsError> {
+        if let Some(link) = self.remote_link() {
+            return link.teach(TeachAction::Stop, None, false).map_err(js_err);
+        }
         self.session.stop_replay();
+        Ok(())
+    }
+
+    /// A WebSocket to the bridge at `url` (shown without its token) is opening: the page's
+    /// script owns the socket and passes what it receives to [`WebHandle::bridge_message`].
+    pub fn bridge_connect(&mut self, url: &str) {
+        self.link = Some(BridgeLink::new(url));
+    }
+
+    /// One text frame from the bridge. The first (`hello`) makes the page's arm the
+    /// bridge's robot; every `state` moves it. Returns what the frame was (`hello`,
+    /// `state`, `control`, `error`, `pong`, `ignored`). A frame the page cannot read is
+    /// refused with an error and changes nothing.
+    pub fn bridge_message(&mut self, text: &str) -> Result<String, JsError> {
+        let link = self
+            .link
+            .as_mut()
+            .ok_or_else(|| JsError::new("no bridge link is open"))?;
+        let received = link.receive(text, now_ms()).map_err(js_err)?;
+        match &received {
+            Received::Hello => {
+                if let Some(hello) = link.hello() {
+                    let robot = Robot::from_description(hello.robot.clone()).map_err(js_err)?;
+                    let params = hello.params.clone();
+                    self.adopt_robot(robot, params)?;
+                }
+            }
+            Received::State => {
+                if let Some(state) = link.state() {
+                    self.session.follow_remote(state.clone());
+                }
+            }
+            _ => {}
+        }
+        Ok(match received {
+            Received::Hello => "hello",
+            Received::State => "state",
+            Received::Control => "control",
+            Received::Error(_) => "error",
+            Received::Pong => "pong",
+            Received::Ignored => "ignored",
+        }
+        .to_string())
+    }
+
+    /// The bridge's socket closed for `reason`. The page keeps showing the bridge's arm as
+    /// it was last seen (its script reconnects) until [`WebHandle::bridge_disconnect`].
+    pub fn bridge_closed(&mut self, reason: &str) {
+        self.view.pointer_up(&mut self.session);
+        if let Some(link) = &mut self.link {
+            link.closed(reason);
+        }
+    }
+
+    /// Leaves the bridge: the local simulation takes over where the bridge's arm was.
+    pub fn bridge_disconnect(&mut self) {
+        self.view.pointer_up(&mut self.session);
+        self.link = None;
+        self.session.leave_remote();
+    }
+
+    /// Messages for the bridge queued since the last call, oldest first; the page's script
+    /// sends them on the socket.
+    pub fn bridge_outbox(&mut self) -> Vec<String> {
+        self.link
+            .as_mut()
+            .map(BridgeLink::take_outbox)
+            .unwrap_or_default()
+    }
+
+    /// Asks the bridge for control (when nobody controls) or gives it up.
+    pub fn bridge_control(&mut self, take: bool) -> Result<(), JsError> {
+        let link = self
+            .connected_link()
+            .ok_or_else(|| JsError::new("not connected to a bridge"))?;
+        let message = if take {
+            ClientMessage::RequestControl {}
+        } else {
+            ClientMessage::ReleaseControl {}
+        };
+        link.command(&message).map_err(js_err)
+    }
+
+    /// Zeroes the bridge's force sensor.
+    pub fn bridge_tare(&mut self) -> Result<(), JsError> {
+        let link = self
+            .connected_link()
+            .ok_or_else(|| JsError::new("not connected to a bridge"))?;
+        link.command(&ClientMessage::Tare {}).map_err(js_err)
     }
 
     /// Times about `n` controller ticks in this browser; returns the median microseconds
@@ -308,6 +450,37 @@ impl WebHandle {
 }
 
 impl WebHandle {
+    /// The link while the page follows a bridge (connected or not: a command to a link
+    /// that is down is refused with a message rather than applied locally).
+    fn remote_link(&mut self) -> Option<&mut BridgeLink> {
+        if self.session.remote().is_some() {
+            self.link.as_mut()
+        } else {
+            None
+        }
+    }
+
+    /// The link while it is up.
+    fn connected_link(&mut self) -> Option<&mut BridgeLink> {
+        self.link.as_mut().filter(|l| l.is_connected())
+    }
+
+    /// Rebuilds the session for the bridge's robot and parameters (keeping the spring),
+    /// and re-frames the camera when the robot changed.
+    fn adopt_robot(&mut self, robot: Robot, params: AdmittanceParams) -> Result<(), JsError> {
+        let same_robot = self.session.robot().description() == robot.description();
+        let spring = *self.session.spring();
+        if !same_robot {
+            let (w, h) = self.view.size_px();
+            self.view = View::new(dragteach_render::camera_for_robot(&robot), w, h);
+        }
+        let mut session = Session::new(robot, params).map_err(js_err)?;
+        session.set_spring(spring).map_err(js_err)?;
+        self.session = session;
+        self.trail_m.clear();
+        Ok(())
+    }
+
     fn scene(&self) -> Scene {
         let s = &self.session;
         let f = s.hand_force_n();
@@ -322,8 +495,14 @@ impl WebHandle {
                 HandleState::Idle
             };
         }
-        let r = s.output().reference_m;
-        scene.target_m = Some(Vec3::new(r.x as f32, r.y as f32, r.z as f32));
+        let r = match s.remote() {
+            Some(remote) => remote.reference_m,
+            None => {
+                let r = s.output().reference_m;
+                [r.x, r.y, r.z]
+            }
+        };
+        scene.target_m = Some(Vec3::from_array(r.map(|v| v as f32)));
         scene.trail_m = self.trail_m.iter().copied().collect();
         if let Some(rec) = s.recording() {
             scene.path_m = rec

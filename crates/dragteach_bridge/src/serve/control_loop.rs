@@ -123,15 +123,6 @@ fn v3(v: &dragteach_core::Vec3) -> [f64; 3] {
     [v.x, v.y, v.z]
 }
 
-fn mode_of(mode: ControlMode) -> Mode {
-    match mode {
-        ControlMode::Guiding => Mode::Guiding,
-        ControlMode::Tracking => Mode::Tracking,
-        ControlMode::Holding => Mode::Holding,
-        ControlMode::EStopped => Mode::EStopped,
-    }
-}
-
 /// Puts the calling thread under SCHED_FIFO at `priority` (1-99).
 pub fn raise_priority(priority: u8) -> Result<(), String> {
     use thread_priority::{
@@ -355,17 +346,15 @@ pub fn run(
                 virtual_force_n: vf,
                 w: out.w,
                 mode: if status.enabled || out.mode == ControlMode::EStopped {
-                    mode_of(out.mode)
+                    Mode::from(out.mode)
                 } else {
                     Mode::Disabled
                 },
                 faults: StateFaults {
-                    stale_force: out.faults.stale_force,
-                    non_finite_force: out.faults.non_finite_force,
-                    bad_joint_measurement: out.faults.bad_joint_measurement,
                     sensor: sensor_fault.is_some(),
                     watchdog,
                     arm: arm_fault,
+                    ..StateFaults::from(out.faults)
                 },
                 sensor_fault,
                 sensor_rate_hz,

@@ -293,10 +293,14 @@ async fn serve(app: Arc<App>, args: &ServeArgs, token: &str, generated: bool) ->
         .with_context(|| format!("listening on {}", args.listen))?;
     let addr = listener.local_addr()?;
     println!("dragteach serve: listening on http://{addr}/");
+    // The page connects to the bridge named by `bridge=` and commands with `token=`.
     if generated {
-        println!("dragteach serve: open http://{addr}/?token={token}");
+        println!("dragteach serve: open http://{addr}/?bridge=ws://{addr}/ws&token={token}");
         println!("dragteach serve: WebSocket ws://{addr}/ws?token={token}");
     } else {
+        println!(
+            "dragteach serve: open http://{addr}/?bridge=ws://{addr}/ws&token=… (the --token)"
+        );
         println!("dragteach serve: WebSocket ws://{addr}/ws (token from --token)");
     }
     if !app.loopback {

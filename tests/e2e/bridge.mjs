@@ -1,0 +1,214 @@
+// End-to-end test of the page as the console of a bridge: starts `dragteach serve` (the
+// simulated sensor and arm) serving the built page, opens the page with ?bridge=…&token=…,
+// drags the bridge's arm, watches it from a second page without the token, e-stops and
+// resets through the bridge, records and replays on the bridge, and checks the deadman when
+// the controlling page vanishes mid-drag.
+// Usage: node bridge.mjs PATH/TO/dragteach WEB_DIR
+import { chromium } from 'playwright-core';
+import { spawn } from 'node:child_process';
+import { randomBytes } from 'node:crypto';
+import { join } from 'node:path';
+import {
+  artifacts, assert, chromiumArgs, dot, drag, norm, runTests, sleep, stateOf, sub, withinLimits,
+  worstMiss,
+} from './support.mjs';
+
+const [bin, webDir] = process.argv.slice(2);
+assert(bin && webDir, 'usage: node bridge.mjs PATH/TO/dragteach WEB_DIR');
+const token = randomBytes(12).toString('hex');
+
+// The bridge, on a free port; its first line names the address.
+const serve = spawn(bin, [
+  'serve', '--listen', '127.0.0.1:0', '--web-dir', webDir, '--token', token,
+  '--sensor', 'sim', '--arm', 'sim',
+], { stdio: ['ignore', 'pipe', 'inherit'] });
+const serveExit = new Promise((resolve) => serve.on('exit', (code, signal) => resolve({ code, signal })));
+const addr = await new Promise((resolve, reject) => {
+  let out = '';
+  const timer = setTimeout(() => reject(new Error(`the bridge did not start: ${out}`)), 30_000);
+  serve.stdout.on('data', (chunk) => {
+    out += chunk;
+    const m = out.match(/listening on http:\/\/([^/\s]+)\//);
+    if (m) {
+      clearTimeout(timer);
+      resolve(m[1]);
+    }
+  });
+  serve.on('exit', (code) => reject(new Error(`the bridge exited (${code}): ${out}`)));
+});
+serve.stdout.resume();
+
+const browser = await chromium.launch({ executablePath: '/usr/bin/chromium', args: chromiumArgs });
+const consoleErrors = [];
+async function openPage(url, viewport) {
+  const page = await browser.newPage({ viewport });
+  page.on('console', (m) => { if (m.type() === 'error') consoleErrors.push(m.text()); });
+  page.on('pageerror', (e) => consoleErrors.push(String(e)));
+  await page.goto(url, { waitUntil: 'domcontentloaded', timeout: 60_000 });
+  await page.waitForFunction(() => {
+    const d = window.dragteach;
+    if (d?.error) return true;
+    const st = d?.ready && d.state();
+    return st && st.remote && st.link?.phase === 'connected';
+  }, null, { timeout: 90_000 });
+  const error = await page.evaluate(() => window.dragteach.error);
+  assert(!error, `the page shows an error: ${error}`);
+  return page;
+}
+
+// Polls `page` until `pred(state)` holds; returns that state.
+async function until(page, pred, what, timeoutMs = 5000) {
+  const deadline = Date.now() + timeoutMs;
+  for (;;) {
+    const st = await stateOf(page);
+    if (pred(st)) return st;
+    assert(Date.now() < deadline, `${what}: still ${JSON.stringify({ mode: st.mode, faults: st.faults, link: st.link?.phase })}`);
+    await sleep(50);
+  }
+}
+
+let console_; // the page with the token: it controls
+let observer; // the page without it
+const figures = {};
+
+const tests = [
+  ['the page connects to the bridge, takes control and shows the bridge\'s arm', async () => {
+    console_ = await openPage(`http://${addr}/?bridge=ws://${addr}/ws&token=${token}`, { width: 1280, height: 800 });
+    const st = await stateOf(console_);
+    assert(st.link.you_control && st.link.can_control, `control: ${JSON.stringify(st.link)}`);
+    assert(/^dragteach/.test(st.link.server), `server ${st.link.server}`);
+    assert(st.link.sensor_spec.startsWith('sim') && st.link.arm_spec.startsWith('sim'), 'drivers named');
+    assert(st.q_rad.length === 4 && withinLimits(st), 'four joints within limits');
+    const text = await console_.textContent('#bridge-status');
+    assert(/you control the arm/.test(text), `status: ${text}`);
+    assert(!(await console_.inputValue('#bridge-url')).includes(token), 'the token is not shown');
+  }],
+
+  ['a page without the token observes the same arm and cannot command it', async () => {
+    observer = await openPage(`http://${addr}/?bridge`, { width: 480, height: 360 });
+    const st = await stateOf(observer);
+    assert(!st.link.can_control && !st.link.you_control, `observer: ${JSON.stringify(st.link)}`);
+    const mine = await stateOf(console_);
+    assert(norm(sub(st.position_m, mine.position_m)) < 0.005, 'both pages show one arm');
+    await observer.click('#estop');
+    const refusal = await observer.textContent('#arm-error');
+    assert(/token/.test(refusal), `the refusal says why: ${refusal}`);
+    await sleep(300);
+    const after = await stateOf(console_);
+    assert(after.mode === 'guiding', `an observer's e-stop changed the mode to ${after.mode}`);
+  }],
+
+  ['dragging on the page moves the bridge\'s arm that way, within the limits', async () => {
+    const before = await stateOf(console_);
+    const samples = await drag(console_, [[0.1, 0]], {
+      holdMs: 2000,
+      onHold: () => console_.screenshot({ path: join(artifacts, 'e2e-bridge.png') }),
+    });
+    await sleep(500);
+    const after = await stateOf(console_);
+    const moved = sub(after.position_m, before.position_m);
+    const along = dot(moved, before.camera_right);
+    figures.bridge_drag_along_m = along;
+    assert(along > 0.06, `the bridge's arm moved ${(along * 100).toFixed(1)} cm along the drag (want > 6)`);
+    const across = norm(moved.map((v, i) => v - along * before.camera_right[i]));
+    assert(across < 0.03, `moved ${(across * 100).toFixed(1)} cm off the drag direction`);
+    assert(samples.every(withinLimits), 'a joint left its limits');
+    const peak = Math.max(...samples.map((s) => dot(s.force_raw_n, before.camera_right)));
+    assert(peak > 2, `the bridge saw at most ${peak.toFixed(1)} N along the drag`);
+    const seen = await stateOf(observer);
+    assert(norm(sub(seen.position_m, after.position_m)) < 0.01, 'the observer sees where the arm went');
+    figures.force_to_state_ms = after.link.force_latency_ms;
+    figures.ping_rtt_ms = after.link.rtt_ms;
+    figures.state_rate_hz = after.link.state_rate_hz;
+    assert(after.link.force_latency_ms !== null && after.link.force_latency_ms < 500, `force→state ${after.link.force_latency_ms} ms`);
+    assert(after.link.rtt_ms !== null, 'a ping came back');
+  }],
+
+  ['Esc on the page e-stops the bridge\'s arm; Reset resumes', async () => {
+    await console_.keyboard.press('Escape');
+    const stopped = await until(observer, (s) => s.mode === 'e_stopped', 'the bridge did not e-stop');
+    await drag(console_, [[0.08, 0]], { holdMs: 800 });
+    const after = await stateOf(observer);
+    assert(norm(sub(after.position_m, stopped.position_m)) < 0.002, 'the arm moved under e-stop');
+    await console_.click('#reset');
+    await until(observer, (s) => s.mode === 'guiding', 'reset did not resume guiding');
+  }],
+
+  ['a recording on the bridge replays near the recorded points', async () => {
+    await console_.click('#record');
+    await until(console_, (s) => s.recording, 'the bridge did not start recording');
+    await drag(console_, [[-0.08, 0], [0, 0.05]], { holdMs: 1500 });
+    await sleep(300);
+    await console_.click('#record');
+    await until(console_, (s) => !s.recording, 'the bridge did not stop recording');
+    const rec = JSON.parse(await console_.evaluate(() => window.dragteach.handle.recording_json()));
+    assert(rec.samples.length > 100, `${rec.samples.length} samples kept by the page`);
+    await drag(console_, [[0.06, 0]], { holdMs: 1000 }); // somewhere else first
+    await console_.click('#replay');
+    await until(observer, (s) => s.mode === 'tracking', 'the bridge did not replay');
+    const visited = [];
+    const deadline = Date.now() + 30_000;
+    for (;;) {
+      const st = await stateOf(console_);
+      visited.push(st.position_m);
+      assert(withinLimits(st), 'a joint left its limits during the replay');
+      if (!st.replay && st.mode !== 'tracking') break;
+      assert(Date.now() < deadline, 'the replay did not end');
+      await sleep(30);
+    }
+    const worst = worstMiss(rec.samples, visited);
+    figures.bridge_replay_worst_miss_m = worst;
+    assert(worst < 0.02, `the replay missed a recorded point by ${(worst * 100).toFixed(1)} cm`);
+  }],
+
+  ['the deadman stops the arm when the controlling page hangs mid-drag', async () => {
+    await drag(console_, [[0.12, 0]], { moveMs: 300, holdMs: 200, release: false });
+    // The page's main thread stops for 2 s: no frame, no virtual force refresh.
+    await console_.evaluate(() => setTimeout(() => { const end = Date.now() + 2000; while (Date.now() < end); }, 0));
+    await until(observer, (s) => s.faults.watchdog, 'no watchdog fault while the page hung', 1500);
+    await sleep(600);
+    const a = await stateOf(observer);
+    await sleep(300);
+    const b = await stateOf(observer);
+    assert(a.faults.watchdog && norm(sub(b.position_m, a.position_m)) < 0.002,
+      `still moving ${norm(sub(b.position_m, a.position_m))} m in 0.3 s while the page hung`);
+    await sleep(1500);
+    await console_.mouse.up();
+    await until(observer, (s) => !s.faults.watchdog, 'the next virtual force did not clear the watchdog', 3000);
+  }],
+
+  ['the arm comes to rest when the controlling page vanishes mid-drag', async () => {
+    await drag(console_, [[-0.12, 0]], { moveMs: 300, holdMs: 200, release: false });
+    // A crash: no release, no close frame from the page.
+    console_.on('crash', () => {});
+    await console_.goto('chrome://crash').catch(() => {});
+    await until(observer, (s) => s.faults.watchdog, 'no watchdog fault after the page vanished', 3000);
+    await sleep(600);
+    const a = await stateOf(observer);
+    await sleep(400);
+    const b = await stateOf(observer);
+    assert(norm(sub(b.position_m, a.position_m)) < 0.002, `still moving ${norm(sub(b.position_m, a.position_m))} m in 0.4 s`);
+    await until(observer, (s) => s.link.controller === null, 'control stayed with the vanished page', 3000);
+  }],
+
+  ['no errors in the console', async () => {
+    assert(consoleErrors.length === 0, consoleErrors.join('\n'));
+  }],
+];
+
+const [passed, failed] = await runTests(tests);
+await observer?.screenshot({ path: join(artifacts, 'e2e-bridge-observer.png') }).catch(() => {});
+await browser.close();
+serve.kill('SIGINT');
+const exit = await Promise.race([serveExit, sleep(10_000).then(() => null)]);
+let stopFailed = 0;
+if (!exit || exit.code !== 0) {
+  stopFailed = 1;
+  console.log(`FAIL the bridge stops cleanly on Ctrl-C: ${JSON.stringify(exit)}`);
+  serve.kill('SIGKILL');
+} else {
+  console.log('ok   the bridge stops cleanly on Ctrl-C');
+}
+console.log(`figures ${JSON.stringify(figures)}`);
+console.log(`${passed + 1 - stopFailed} passed, ${failed + stopFailed} failed`);
+process.exit(failed + stopFailed === 0 ? 0 : 1);

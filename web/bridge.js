@@ -1,0 +1,166 @@
+// The link to a bridge (`dragteach serve`): the page becomes the console of a real (or the
+// bridge's simulated) arm. This file owns the WebSocket; the wasm module reads and writes
+// the protocol's messages. The URL comes from the field or from the page's own URL:
+//   ?bridge=ws://HOST:PORT/ws&token=TOKEN     (`?bridge` alone: this page's own server)
+const $ = (id) => document.getElementById(id);
+
+// Reconnection after the link drops: first try soon, then back off.
+const RETRY_FIRST_MS = 500;
+const RETRY_MAX_MS = 5000;
+
+/** The WebSocket URL for `base` (ws://, http:// or a path) with `token` added. */
+export function socketUrl(base, token) {
+  const url = new URL(base || '/ws', window.location.href);
+  if (url.protocol === 'http:') url.protocol = 'ws:';
+  if (url.protocol === 'https:') url.protocol = 'wss:';
+  if (url.pathname === '/' || url.pathname === '') url.pathname = '/ws';
+  if (token) url.searchParams.set('token', token);
+  return url;
+}
+
+/** The URL as shown: the token left out. */
+function shown(url) {
+  const copy = new URL(url);
+  copy.searchParams.delete('token');
+  return copy.toString();
+}
+
+export function setupBridge(handle, { onHello, onConnectionChange, onError }) {
+  let ws = null;
+  let wanted = null; // { url } while the user wants the link up
+  let retryMs = RETRY_FIRST_MS;
+  let retryTimer = null;
+  const field = $('bridge-url');
+  const button = $('bridge-connect');
+
+  const flush = () => {
+    const messages = handle.bridge_outbox();
+    if (ws?.readyState === WebSocket.OPEN) messages.forEach((m) => ws.send(m));
+  };
+
+  function open() {
+    const url = wanted.url;
+    handle.bridge_connect(shown(url));
+    const socket = new WebSocket(url);
+    ws = socket;
+    socket.addEventListener('message', (e) => {
+      if (socket !== ws) return;
+      if (typeof e.data !== 'string') return;
+      try {
+        if (handle.bridge_message(e.data) === 'hello') {
+          retryMs = RETRY_FIRST_MS;
+          onHello();
+        }
+      } catch (err) {
+        onError(err?.message ?? String(err));
+      }
+      flush();
+    });
+    socket.addEventListener('close', (e) => {
+      if (socket !== ws) return;
+      const why = e.reason || (e.code === 1006 ? 'the bridge is unreachable or went away' : `closed (${e.code})`);
+      handle.bridge_closed(why);
+      ws = null;
+      if (wanted) {
+        retryTimer = setTimeout(() => { retryTimer = null; if (wanted) open(); }, retryMs);
+        retryMs = Math.min(RETRY_MAX_MS, retryMs * 2);
+      }
+      onConnectionChange();
+    });
+    onConnectionChange();
+  }
+
+  function connect(base, token) {
+    disconnect();
+    let url;
+    try {
+      url = socketUrl(base, token);
+    } catch (e) {
+      onError(`not a bridge URL: ${base}`);
+      return;
+    }
+    wanted = { url: url.toString() };
+    field.value = shown(url);
+    retryMs = RETRY_FIRST_MS;
+    open();
+  }
+
+  function disconnect() {
+    wanted = null;
+    if (retryTimer) clearTimeout(retryTimer);
+    retryTimer = null;
+    const socket = ws;
+    ws = null;
+    socket?.close(1000, 'the page disconnected');
+    handle.bridge_disconnect();
+    onConnectionChange();
+  }
+
+  button.addEventListener('click', () => {
+    if (wanted) {
+      disconnect();
+    } else {
+      // A pasted URL may carry its token; the page's own ?token= is used otherwise.
+      const typed = field.value.trim();
+      const token = new URLSearchParams(window.location.search).get('token');
+      const hasToken = typed.includes('token=');
+      connect(typed, hasToken ? null : token);
+    }
+  });
+  field.addEventListener('keydown', (e) => { if (e.key === 'Enter') button.click(); });
+
+  const query = new URLSearchParams(window.location.search);
+  if (query.has('bridge')) connect(query.get('bridge'), query.get('token'));
+
+  return {
+    connect,
+    disconnect,
+    flush,
+    /** True while the user wants the link (connected or reconnecting). */
+    active: () => wanted !== null,
+  };
+}
+
+const fmt = (v, digits = 1, unit = '') => (v === null || v === undefined ? '–' : `${v.toFixed(digits)}${unit}`);
+
+/** The link's status line and buttons, from `state().link`. */
+export function showLink(st, active) {
+  const link = st.link;
+  $('bridge-connect').textContent = active ? 'Disconnect' : 'Connect';
+  $('bridge-panel').classList.toggle('connected', link?.phase === 'connected');
+  const take = $('bridge-take');
+  const tare = $('bridge-tare');
+  if (!link) {
+    $('bridge-status').textContent = 'not connected: the page runs its own simulated arm';
+    take.hidden = true;
+    tare.hidden = true;
+    $('home').disabled = false;
+    return;
+  }
+  $('home').disabled = st.remote;
+  let who;
+  if (link.you_control) who = 'you control the arm';
+  else if (!link.can_control) who = 'observing (no token)';
+  else if (link.controller !== null) who = `observing: client #${link.controller} controls`;
+  else who = 'nobody controls';
+  take.hidden = link.phase !== 'connected' || !link.can_control;
+  take.textContent = link.you_control ? 'Release control' : 'Take control';
+  take.disabled = !link.you_control && link.controller !== null;
+  tare.hidden = link.phase !== 'connected' || !link.you_control;
+  const lines = [];
+  if (link.phase === 'connected') {
+    lines.push(`connected to ${link.server} — ${who}`);
+    const sensor = link.sensor_fault ? `FAULT ${link.sensor_fault}` : `${fmt(link.sensor_rate_hz, 0, ' Hz')}`;
+    lines.push(`sensor ${link.sensor_spec}: ${sensor} · arm ${link.arm_spec}: ${st.faults.arm ? 'FAULT' : st.mode}`);
+    lines.push(`latency: ping ${fmt(link.rtt_ms, 1, ' ms')}, force→state ${fmt(link.force_latency_ms, 1, ' ms')} · state ${fmt(link.state_rate_hz, 0, ' Hz')}`);
+    const ls = link.loop_stats;
+    if (ls) lines.push(`bridge loop: jitter p99 ${fmt(ls.jitter_p99_us, 0, ' µs')}, tick ${fmt(ls.tick_cost_p50_us, 1, ' µs')}, missed ${ls.missed_cycles}`);
+  } else if (link.phase === 'connecting') {
+    lines.push(`connecting to ${link.url}…`);
+  } else {
+    lines.push(`link lost (${link.close_reason ?? 'closed'}); ${active ? 'reconnecting…' : 'disconnected'}`);
+    if (st.remote) lines.push('the arm shown is where the bridge last reported it');
+  }
+  if (link.last_error) lines.push(`bridge: ${link.last_error}`);
+  $('bridge-status').textContent = lines.join('\n');
+}
