@@ -43,6 +43,7 @@ const api = {
       frame_work_ms: mean(frameStats.workMs),
       ticks_per_frame: mean(frameStats.ticks),
       tick_us: api.handle ? api.handle.tick_us() : null,
+      render_scale: resolution.scale,
       frames: frameStats.ticks.length,
     };
   },
@@ -77,8 +78,30 @@ function guarded(fn) {
   };
 }
 
+// Adaptive resolution: a slow renderer (a software rasterizer, a weak GPU at a high pixel
+// ratio) draws fewer pixels rather than fewer frames. Every 2 s the mean frame interval
+// since the last change decides: above 20 ms a step down (to half the device pixels at
+// least), below 14 ms a step back up.
+const resolution = { scale: 1, since: 0, intervals: [] };
+const RESOLUTION_STEPS = [1, 0.75, 0.5];
+function adaptResolution(now, intervalMs, canvas, handle) {
+  resolution.intervals.push(intervalMs);
+  if (now - resolution.since < 2000 || resolution.intervals.length < 30) return;
+  const interval = mean(resolution.intervals);
+  const i = RESOLUTION_STEPS.indexOf(resolution.scale);
+  let next = resolution.scale;
+  if (interval > 20 && i < RESOLUTION_STEPS.length - 1) next = RESOLUTION_STEPS[i + 1];
+  else if (interval < 14 && i > 0) next = RESOLUTION_STEPS[i - 1];
+  resolution.since = now;
+  resolution.intervals = [];
+  if (next !== resolution.scale) {
+    resolution.scale = next;
+    fitCanvas(canvas, handle);
+  }
+}
+
 function fitCanvas(canvas, handle) {
-  const dpr = window.devicePixelRatio || 1;
+  const dpr = (window.devicePixelRatio || 1) * resolution.scale;
   const w = Math.max(1, Math.round(canvas.clientWidth * dpr));
   const h = Math.max(1, Math.round(canvas.clientHeight * dpr));
   if (canvas.width !== w || canvas.height !== h) {
@@ -229,7 +252,10 @@ async function main() {
     $('estop').classList.toggle('latched', st.estopped);
     $('status').textContent = (st.remote ? 'bridge: ' : '') + (st.estopped ? 'E-STOP (Reset to resume)' : st.mode);
     showLink(st, bridge.active());
-    if (lastNow !== null) pushStat(frameStats.intervalsMs, now - lastNow);
+    if (lastNow !== null) {
+      pushStat(frameStats.intervalsMs, now - lastNow);
+      adaptResolution(now, now - lastNow, canvas, handle);
+    }
     lastNow = now;
     pushStat(frameStats.ticks, ticks);
     pushStat(frameStats.workMs, performance.now() - t0);
