@@ -22,9 +22,11 @@ const state = () => stateOf(page);
 const figures = {};
 const drag = (segments, options) => dragOn(page, segments, options);
 
+// Home drives the arm there (a smooth joint move): wait until it has arrived.
 async function home() {
   await page.click('#home');
-  await sleep(300);
+  await page.waitForFunction(() => !window.dragteach.state().homing, null, { timeout: 20_000 });
+  await sleep(200);
 }
 
 const meanW = (samples) => samples.reduce((a, s) => a + s.w, 0) / samples.length;
@@ -61,6 +63,33 @@ const tests = [
     const peak = Math.max(...samples.map((s) => dot(s.force_raw_n, before.camera_right)));
     assert(peak > 2, `the drag pulled with at most ${peak.toFixed(1)} N along it`);
     assert(norm(after.force_raw_n) === 0 && !after.dragging, 'released: no force');
+  }],
+
+  ['Home drives the arm back in a smooth move, not a jump', async () => {
+    const start = { q_rad: (await state()).home_rad };
+    await drag([[0, 0.08]], { holdMs: 800 });
+    const away = await state();
+    assert(Math.max(...away.q_rad.map((q, i) => Math.abs(q - start.q_rad[i]))) > 0.05, 'dragged away first');
+    await page.click('#home');
+    await page.waitForFunction(() => window.dragteach.state().homing, null, { timeout: 5000 });
+    const samples = [];
+    for (let i = 0; i < 400; i++) {
+      const st = await state();
+      samples.push(st);
+      if (!st.homing) break;
+      await sleep(25);
+    }
+    const last = samples[samples.length - 1];
+    assert(!last.homing, 'the move ended');
+    assert(samples.filter((s) => s.homing).length >= 5, `the move lasted ${samples.length} samples: a jump?`);
+    const miss = Math.max(...last.q_rad.map((q, i) => Math.abs(q - start.q_rad[i])));
+    assert(miss < 0.01, `ended ${miss.toFixed(4)} rad from home`);
+    const mid = samples[Math.floor(samples.length / 2)];
+    const between = mid.q_rad.every((q, i) => {
+      const [a, b] = [start.q_rad[i], away.q_rad[i]];
+      return q >= Math.min(a, b) - 0.005 && q <= Math.max(a, b) + 0.005;
+    });
+    assert(between, 'half way, every joint is between where it was and home');
   }],
 
   ['W(q) stays lower with configuration optimization on than off over the same drag', async () => {

@@ -6,7 +6,9 @@
 //! the arm shown is the bridge's, no local tick runs, and the spring's force is what the page
 //! sends as the virtual force.
 
-use dragteach_core::{AdmittanceParams, ControlOutput, Controller, ParamError, Robot, SimArm};
+use dragteach_core::{
+    AdmittanceParams, ControlOutput, Controller, JointVector, ParamError, Robot, SimArm,
+};
 use dragteach_protocol::{State as RemoteState, TeachState};
 use glam::{DVec3, Vec3};
 
@@ -20,6 +22,56 @@ pub const MAX_TICKS_PER_FRAME: u32 = 100;
 pub const RECORD_INTERVAL_S: f64 = 0.01;
 /// The grab handle is picked within this multiple of its drawn radius (easier to hit).
 pub const PICK_RADIUS_SCALE: f32 = 1.5;
+/// The move to home uses at most this fraction of each joint's velocity limit.
+pub const HOME_VELOCITY_FRACTION: f64 = 0.5;
+/// The move to home takes at least this long, seconds.
+pub const HOME_MIN_DURATION_S: f64 = 0.5;
+
+/// A joint-space move to home (as a robot's "move to home" does) with a minimum-jerk profile:
+/// every joint starts and ends at rest and they all arrive together.
+#[derive(Debug, Clone, PartialEq)]
+struct HomeMove {
+    from: JointVector,
+    to: JointVector,
+    duration_s: f64,
+    elapsed_s: f64,
+}
+
+impl HomeMove {
+    fn new(robot: &Robot, from: JointVector, to: JointVector) -> Self {
+        // The minimum-jerk profile peaks at 15/8 of the mean speed.
+        let mut duration_s = HOME_MIN_DURATION_S;
+        for i in 0..robot.dof() {
+            let v = HOME_VELOCITY_FRACTION * robot.max_velocity()[i];
+            if v > 0.0 {
+                duration_s = duration_s.max(1.875 * (to[i] - from[i]).abs() / v);
+            }
+        }
+        Self {
+            from,
+            to,
+            duration_s,
+            elapsed_s: 0.0,
+        }
+    }
+
+    /// Advances by `dt_s`; returns the joint command then.
+    fn step(&mut self, dt_s: f64) -> JointVector {
+        self.elapsed_s += dt_s;
+        let tau = (self.elapsed_s / self.duration_s).min(1.0);
+        let s = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau));
+        self.from + (self.to - self.from) * s
+    }
+
+    fn done(&self) -> bool {
+        self.elapsed_s >= self.duration_s
+    }
+
+    /// Time past the profile's end, seconds.
+    fn overtime_s(&self) -> f64 {
+        (self.elapsed_s - self.duration_s).max(0.0)
+    }
+}
 
 /// Why the session refused a request.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -62,6 +114,7 @@ pub struct Session {
     ticks_last_frame: u32,
     remote: Option<RemoteState>,
     remote_replay_since_s: Option<f64>,
+    home_move: Option<HomeMove>,
 }
 
 impl Session {
@@ -91,6 +144,7 @@ impl Session {
             ticks_last_frame: 0,
             remote: None,
             remote_replay_since_s: None,
+            home_move: None,
         })
     }
 
@@ -183,6 +237,25 @@ impl Session {
     fn tick(&mut self) {
         let dt = self.schedule.period_s();
         self.t_s += dt;
+        if let Some(homing) = &mut self.home_move {
+            // The arm follows the move; the controller stays synchronized to it, at rest,
+            // so guiding resumes from wherever the move ends or is interrupted.
+            let q_command = homing.step(dt);
+            self.arm.step(&q_command, dt);
+            // Done once the arm has settled at home (it lags its command a little), or
+            // half a second after the profile ended, whatever the arm does.
+            let settled = (*self.arm.q() - q_command).amax() < 1e-5;
+            let done = homing.done() && (settled || homing.overtime_s() > 0.5);
+            self.force_n = DVec3::ZERO;
+            let _ = self.controller.set_force([0.0; 3], self.t_s);
+            self.controller.sync_to(self.arm.q());
+            let q_measured = *self.arm.q();
+            self.controller.tick(self.t_s, &q_measured);
+            if done {
+                self.home_move = None;
+            }
+            return;
+        }
         let measured = self.output().position_m;
         let ee = DVec3::new(measured.x, measured.y, measured.z);
         if let Some(player) = &mut self.player {
@@ -223,6 +296,7 @@ impl Session {
     pub fn follow_remote(&mut self, state: RemoteState) {
         if self.remote.is_none() {
             self.player = None;
+            self.home_move = None;
             self.controller.set_tracking_target(None);
         }
         let robot = self.controller.robot();
@@ -277,6 +351,7 @@ impl Session {
             return false;
         };
         self.stop_replay();
+        self.home_move = None;
         self.grab = Some(Grab::start(origin, dir, t, ee, view_dir));
         true
     }
@@ -322,6 +397,7 @@ impl Session {
     /// Emergency stop: the controller latches it; the drag and any replay end.
     pub fn estop(&mut self) {
         self.controller.estop();
+        self.home_move = None;
         self.grab = None;
         self.stop_replay();
     }
@@ -334,14 +410,23 @@ impl Session {
         self.controller.sync_to(self.arm.q());
     }
 
-    /// Puts the simulated arm back at home at once and re-synchronizes (the e-stop stays
-    /// as it is).
-    pub fn home(&mut self) {
+    /// Drives the simulated arm home: a joint-space move with a minimum-jerk profile at up
+    /// to half the joint velocity limits. A grab, a replay or the e-stop interrupts it;
+    /// refused while the e-stop is latched.
+    pub fn home(&mut self) -> Result<(), SessionError> {
+        if self.controller.is_estopped() {
+            return Err(SessionError::EStopped);
+        }
         self.grab = None;
         self.stop_replay();
-        let home = self.controller.robot().home();
-        self.arm.set_q(home);
-        self.controller.sync_to(&home);
+        let robot = self.controller.robot();
+        self.home_move = Some(HomeMove::new(robot, *self.arm.q(), robot.home()));
+        Ok(())
+    }
+
+    /// True while the arm is driven home.
+    pub fn is_homing(&self) -> bool {
+        self.home_move.is_some()
     }
 
     /// Starts recording (replaces a recording in progress).
@@ -400,6 +485,7 @@ impl Session {
             .clone()
             .ok_or(SessionError::NothingToReplay)?;
         let player = Player::new(rec, speed, looping)?;
+        self.home_move = None;
         self.grab = None;
         self.recorder = None;
         self.player = Some(player);
@@ -547,7 +633,7 @@ mod tests {
         let rec = s.record_stop("t".into()).expect("valid recording").clone();
         assert!(rec.samples.len() > 100);
         s.trim_recording().expect("trimmable");
-        s.home();
+        s.home().expect("not e-stopped");
         s.replay_start(1.0, false).expect("a recording exists");
         let mut visited = Vec::new();
         for _ in 0..600 {
@@ -660,5 +746,60 @@ mod tests {
             (s.ee_m() - at).length() < 1e-3,
             "no jump when the local loop takes over"
         );
+    }
+
+    #[test]
+    fn home_drives_the_arm_there_smoothly_within_the_velocity_limits() {
+        let mut s = session(true);
+        let home = s.robot().home();
+        let eye = s.ee_m() + Vec3::new(0.0, -2.0, 0.0);
+        drag(&mut s, eye, Vec3::new(0.1, 0.0, 0.05));
+        for _ in 0..90 {
+            s.advance(1.0 / 60.0);
+        }
+        s.grab_end();
+        s.advance(0.2);
+        let away = (*s.q() - home).amax();
+        assert!(away > 0.05, "dragged away from home first ({away} rad)");
+        s.home().expect("not e-stopped");
+        let dof = s.robot().dof();
+        let limit = s.robot().max_velocity().clone();
+        let mut last = *s.q();
+        let mut steps = 0;
+        while s.is_homing() {
+            s.run_ticks(1);
+            let q = *s.q();
+            for i in 0..dof {
+                let v = (q[i] - last[i]).abs() / 1e-3;
+                assert!(v <= limit[i] + 1e-9, "joint {i} at {v} rad/s");
+            }
+            last = q;
+            steps += 1;
+            assert!(steps < 20_000, "the move ends");
+        }
+        assert!(steps >= 500, "a move, not a jump: {steps} ticks");
+        assert!((*s.q() - home).amax() < 1e-4, "at home: {:?}", s.q());
+        assert_eq!(s.output().mode, ControlMode::Guiding);
+        // Guiding resumes from home without a jump (the optimization may then turn the
+        // redundant joints, keeping the end effector where it is).
+        let at = s.ee_m();
+        s.advance(0.3);
+        assert!(
+            (s.ee_m() - at).length() < 1e-3,
+            "moved {}",
+            (s.ee_m() - at).length()
+        );
+        // Refused under e-stop; a grab interrupts the move.
+        s.estop();
+        assert_eq!(s.home(), Err(SessionError::EStopped));
+        s.reset();
+        drag(&mut s, eye, Vec3::new(0.1, 0.0, 0.0));
+        s.advance(0.3);
+        s.grab_end();
+        s.home().expect("not e-stopped");
+        s.advance(0.05);
+        let eye = s.ee_m() + Vec3::new(0.0, -2.0, 0.0);
+        drag(&mut s, eye, Vec3::new(0.0, 0.0, 0.0));
+        assert!(!s.is_homing(), "grabbing ends the move");
     }
 }

@@ -31,6 +31,8 @@ pub struct State {
     pub q_min_rad: Vec<f64>,
     /// Upper joint limits, radians.
     pub q_max_rad: Vec<f64>,
+    /// The robot's home pose, radians.
+    pub home_rad: Vec<f64>,
     /// The end effector, base frame, metres.
     pub position_m: [f64; 3],
     /// The controller's reference point, metres.
@@ -53,6 +55,8 @@ pub struct State {
     pub dragging: bool,
     /// True while the pointer hovers over the end effector.
     pub hover: bool,
+    /// True while the arm is driven home.
+    pub homing: bool,
     /// The end effector on the canvas, CSS pixels from its top-left corner.
     pub ee_screen_px: Option<[f32; 2]>,
     /// CSS pixels per metre along the camera's right, at the end effector.
@@ -92,6 +96,7 @@ impl State {
             q_rad: q.as_slice()[..dof].to_vec(),
             q_min_rad: robot.min().as_slice()[..dof].to_vec(),
             q_max_rad: robot.max().as_slice()[..dof].to_vec(),
+            home_rad: robot.home().as_slice()[..dof].to_vec(),
             position_m: v3(&p),
             reference_m: v3(&out.reference_m),
             force_raw_n: v3(&out.force_raw_n),
@@ -103,6 +108,7 @@ impl State {
             estopped: session.controller().is_estopped(),
             dragging: session.grab().is_some(),
             hover: view.hover(),
+            homing: session.is_homing(),
             ee_screen_px: view.to_px(ee).map(|v| v.to_array()),
             px_per_m: view.px_per_m_at(ee),
             camera_right: view.right().to_array(),

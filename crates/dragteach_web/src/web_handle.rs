@@ -257,7 +257,8 @@ impl WebHandle {
         }
     }
 
-    /// Puts the simulated arm at home. A bridge's arm has no home command: drag it there.
+    /// Drives the simulated arm home (a smooth joint-space move). A bridge's arm has no home
+    /// command: drag it there.
     pub fn home(&mut self) -> Result<(), JsError> {
         if self.session.remote().is_some() {
             return Err(JsError::new(
@@ -265,9 +266,7 @@ impl WebHandle {
             ));
         }
         self.view.pointer_up(&mut self.session);
-        self.session.home();
-        self.trail_m.clear();
-        Ok(())
+        self.session.home().map_err(js_err)
     }
 
     /// Everything the page shows, as a plain object (see the crate's `State`).
