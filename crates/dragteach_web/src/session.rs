@@ -763,7 +763,7 @@ mod tests {
         assert!(away > 0.05, "dragged away from home first ({away} rad)");
         s.home().expect("not e-stopped");
         let dof = s.robot().dof();
-        let limit = s.robot().max_velocity().clone();
+        let limit = *s.robot().max_velocity();
         let mut last = *s.q();
         let mut steps = 0;
         while s.is_homing() {
