@@ -189,6 +189,39 @@ const tests = [
     await page.screenshot({ path: join(artifacts, 'e2e-page.png') });
   }],
 
+  ['on a phone held upright the arm is in view and a finger drags it', async () => {
+    const phone = await browser.newPage({ viewport: { width: 390, height: 844 }, hasTouch: true, isMobile: true, deviceScaleFactor: 2 });
+    try {
+      phone.on('pageerror', (e) => consoleErrors.push(String(e)));
+      await phone.goto(url);
+      await phone.waitForFunction(() => window.dragteach?.ready || window.dragteach?.error, null, { timeout: 90_000 });
+      const st = await stateOf(phone);
+      const box = await phone.evaluate(() => document.getElementById('canvas').getBoundingClientRect().toJSON());
+      const [x, y] = st.ee_client_px;
+      assert(x > box.left + 10 && x < box.right - 10 && y > box.top + 10 && y < box.bottom - 10,
+        `the end effector at ${x.toFixed(0)},${y.toFixed(0)} is outside the view ${JSON.stringify(box)}`);
+      await phone.screenshot({ path: join(artifacts, 'e2e-phone.png') });
+      const cdp = await phone.context().newCDPSession(phone);
+      const touch = (type, px, py) => cdp.send('Input.dispatchTouchEvent', {
+        type, touchPoints: type === 'touchEnd' ? [] : [{ x: px, y: py, id: 1 }],
+      });
+      const dx = 0.06 * st.px_per_m;
+      await touch('touchStart', x, y);
+      for (let i = 1; i <= 20; i++) {
+        await touch('touchMove', x + (dx * i) / 20, y);
+        await sleep(40);
+      }
+      await sleep(1500);
+      await touch('touchEnd');
+      const after = await stateOf(phone);
+      const along = dot(sub(after.position_m, st.position_m), st.camera_right);
+      figures.touch_drag_along_m = along;
+      assert(along > 0.03, `a 6 cm finger drag moved the end effector ${(along * 100).toFixed(1)} cm along it`);
+    } finally {
+      await phone.close();
+    }
+  }],
+
   ['without WebGPU and WebGL2 the page says so', async () => {
     const bare = await chromium.launch({
       executablePath: '/usr/bin/chromium',

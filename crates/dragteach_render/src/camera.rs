@@ -9,6 +9,9 @@ use glam::{Mat4, Vec2, Vec3, Vec4Swizzles};
 
 /// The steepest the camera may look up or down, short of the poles where yaw is undefined.
 const MAX_PITCH_RAD: f32 = 89.0 * std::f32::consts::PI / 180.0;
+/// Images at least this wide for their height (5:4) see the camera's whole vertical field;
+/// narrower ones see its horizontal field at this aspect (see [`Camera::fov_y_for`]).
+pub const NARROWEST_FULL_ASPECT: f32 = 1.25;
 
 /// A camera orbiting a target point; z is up.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,10 +65,28 @@ impl Camera {
         Mat4::look_at_rh(self.eye_m(), self.target_m, Vec3::Z)
     }
 
+    /// The vertical field of view for an image `width`×`height`: `fov_y_rad` down to an
+    /// aspect of [`NARROWEST_FULL_ASPECT`]; wider for narrower images, so that their
+    /// horizontal field stays that of a 5:4 image and what fits a landscape view still fits
+    /// a phone held upright.
+    pub fn fov_y_for(&self, width: f32, height: f32) -> f32 {
+        let aspect = if height > 0.0 { width / height } else { 1.0 };
+        if aspect >= NARROWEST_FULL_ASPECT || aspect <= 0.0 {
+            self.fov_y_rad
+        } else {
+            2.0 * ((0.5 * self.fov_y_rad).tan() * NARROWEST_FULL_ASPECT / aspect).atan()
+        }
+    }
+
     /// The projection (clip from camera), depth in [0, 1] as wgpu expects.
     pub fn clip_from_camera(&self, width: f32, height: f32) -> Mat4 {
         let aspect = if height > 0.0 { width / height } else { 1.0 };
-        Mat4::perspective_rh(self.fov_y_rad, aspect, self.near_m, self.far_m)
+        Mat4::perspective_rh(
+            self.fov_y_for(width, height),
+            aspect,
+            self.near_m,
+            self.far_m,
+        )
     }
 
     /// Projection times view.
@@ -108,12 +129,13 @@ impl Camera {
     }
 
     /// Moves the target in the view plane so that the scene follows a pointer moved by
-    /// `(dx_px, dy_px)` in an image `height_px` tall.
-    pub fn pan(&mut self, dx_px: f32, dy_px: f32, height_px: f32) {
+    /// `(dx_px, dy_px)` in an image `width_px`×`height_px`.
+    pub fn pan(&mut self, dx_px: f32, dy_px: f32, width_px: f32, height_px: f32) {
         if height_px <= 0.0 {
             return;
         }
-        let metres_per_pixel = 2.0 * self.distance_m * (0.5 * self.fov_y_rad).tan() / height_px;
+        let fov_y = self.fov_y_for(width_px, height_px);
+        let metres_per_pixel = 2.0 * self.distance_m * (0.5 * fov_y).tan() / height_px;
         let forward = (self.target_m - self.eye_m()).normalize_or_zero();
         let right = forward.cross(Vec3::Z).normalize_or_zero();
         let up = right.cross(forward);
@@ -232,11 +254,43 @@ mod tests {
     }
 
     #[test]
+    fn a_portrait_image_keeps_the_landscape_views_width() {
+        let cam = Camera::default();
+        // A point at the right edge of a 5:4 view, at the target's depth.
+        let (w, h) = (800.0_f32, 640.0_f32);
+        let edge = cam.pixel_to_ray(w, 0.5 * h, w, h);
+        let forward = (cam.target_m - cam.eye_m()).normalize();
+        let depth = (cam.target_m - edge.0).dot(forward) / edge.1.dot(forward);
+        let p = edge.0 + edge.1 * depth;
+        let landscape = cam.world_to_pixel(p, w, h).expect("in view");
+        assert!((landscape.x - w).abs() < 1.0, "{landscape}");
+        // Seen in a portrait image, it is at its right edge.
+        let (pw, ph) = (480.0, 800.0);
+        let portrait = cam.world_to_pixel(p, pw, ph).expect("in view");
+        assert!((portrait.x - pw).abs() < 1.0, "{portrait}");
+        assert!(cam.fov_y_for(pw, ph) > cam.fov_y_rad);
+        assert_eq!(cam.fov_y_for(w, h), cam.fov_y_rad);
+        // Panning follows the pointer there too.
+        let mut panned = cam;
+        let before = panned
+            .world_to_pixel(panned.target_m, pw, ph)
+            .expect("in view");
+        let t = panned.target_m;
+        panned.pan(30.0, 20.0, pw, ph);
+        let after = panned.world_to_pixel(t, pw, ph).expect("in view");
+        assert!(
+            (after - before - Vec2::new(30.0, 20.0)).length() < 0.5,
+            "{}",
+            after - before
+        );
+    }
+
+    #[test]
     fn pan_moves_the_target_with_the_pointer() {
         let mut cam = Camera::default();
         let p = cam.target_m;
         let before = cam.world_to_pixel(p, W, H).expect("in front of the camera");
-        cam.pan(40.0, -25.0, H);
+        cam.pan(40.0, -25.0, W, H);
         let after = cam.world_to_pixel(p, W, H).expect("in front of the camera");
         let moved = after - before;
         assert!((moved - Vec2::new(40.0, -25.0)).length() < 0.5, "{moved}");

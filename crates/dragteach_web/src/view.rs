@@ -160,7 +160,7 @@ impl View {
             Gesture::Orbit => self
                 .camera
                 .orbit(-d.x * ORBIT_RAD_PER_PX, d.y * ORBIT_RAD_PER_PX),
-            Gesture::Pan => self.camera.pan(d.x, d.y, self.height_px),
+            Gesture::Pan => self.camera.pan(d.x, d.y, self.width_px, self.height_px),
             Gesture::Idle => {
                 let (origin, dir) = self.ray(x_px, y_px);
                 let radius = session.handle_radius_m() * crate::session::PICK_RADIUS_SCALE;
