@@ -63,7 +63,8 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = 200, value_name = "US")]
     spin_us: u64,
     /// Run the control thread under SCHED_FIFO at this priority (1-99; needs root or
-    /// CAP_SYS_NICE, else a warning and normal priority). 0: normal scheduling.
+    /// CAP_SYS_NICE, else a warning and normal priority), with the memory locked (mlockall,
+    /// as root or with an unlimited `ulimit -l`). 0: normal scheduling, nothing locked.
     #[arg(long, default_value_t = 80, value_name = "P")]
     rt_priority: u8,
     /// Rate of `state` messages, Hz.
@@ -172,6 +173,12 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
         sensor_frame,
     };
     let validator = Mutex::new(controller.clone());
+    if args.rt_priority > 0 {
+        match control_loop::lock_memory() {
+            Ok(()) => println!("dragteach serve: memory locked (no page faults in the loop)"),
+            Err(e) => eprintln!("dragteach: memory not locked ({e})"),
+        }
+    }
     let loop_thread = {
         let io = LoopIo {
             commands: cmd_rx,
