@@ -30,6 +30,7 @@ mod error;
 pub mod ik;
 pub mod kinematics;
 pub mod objective;
+mod planar_kinematics;
 pub mod robot;
 pub mod sim_arm;
 

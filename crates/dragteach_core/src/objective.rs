@@ -37,6 +37,12 @@ pub fn w_joint(robot: &Robot, joint: usize, q: f64) -> f64 {
     term(q, robot.min()[joint], robot.max()[joint]).0
 }
 
+/// One joint's term of W with its first and second derivative.
+#[inline]
+pub(crate) fn w_joint_with_derivatives(robot: &Robot, joint: usize, q: f64) -> (f64, f64, f64) {
+    term(q, robot.min()[joint], robot.max()[joint])
+}
+
 /// W(q) (eq. 27).
 pub fn w(robot: &Robot, q: &JointVector) -> f64 {
     (0..robot.dof())

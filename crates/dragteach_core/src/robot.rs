@@ -134,9 +134,16 @@ pub struct Robot {
     max_velocity: JointVector,
     home: JointVector,
     planar: Option<PlanarStructure>,
+    /// The planar structure holds to rounding (not only to [`ANGLE_TOL`]): the closed-form
+    /// kinematics of [`crate::planar_kinematics`] then equal the chain walk.
+    planar_exact: bool,
 }
 
+/// Tolerance on sin α and cos α for the paper's structure (geometric IK).
 const ANGLE_TOL: f64 = 1e-9;
+/// Tolerance on sin α and cos α for the closed-form kinematics: what rounding leaves of
+/// exact right angles (cos(π/2) is 6e-17 in f64), so they match the chain walk to 1e-12 m.
+const EXACT_ANGLE_TOL: f64 = 1e-12;
 const LENGTH_TOL: f64 = 1e-12;
 
 impl Robot {
@@ -240,6 +247,7 @@ impl Robot {
             max_velocity,
             home: JointVector::zeros(),
             planar: None,
+            planar_exact: false,
             description,
         };
         robot.home = match &robot.description.home_rad {
@@ -256,19 +264,23 @@ impl Robot {
             }
             None => (min + max) * 0.5,
         };
-        robot.planar = robot.detect_planar();
+        robot.planar = robot.detect_planar(ANGLE_TOL);
+        robot.planar_exact = robot.detect_planar(EXACT_ANGLE_TOL).is_some();
         Ok(robot)
     }
 
-    fn detect_planar(&self) -> Option<PlanarStructure> {
+    /// The paper's structure with angles right to `angle_tol`: base yaw about a vertical
+    /// axis, a shoulder at right angles to it, two more parallel axes and a tool point on the
+    /// last link's x axis.
+    fn detect_planar(&self, angle_tol: f64) -> Option<PlanarStructure> {
         if self.rows.len() != 4 {
             return None;
         }
         let r = &self.rows;
         let zero = |x: f64| x.abs() < LENGTH_TOL;
-        let flat = |row: &DhRow| row.sin_alpha.abs() < ANGLE_TOL && row.cos_alpha > 0.0;
+        let flat = |row: &DhRow| row.sin_alpha.abs() < angle_tol && row.cos_alpha > 0.0;
         let base_ok = zero(r[0].a) && flat(&r[0]);
-        let shoulder_ok = zero(r[1].a) && zero(r[1].d) && r[1].cos_alpha.abs() < ANGLE_TOL;
+        let shoulder_ok = zero(r[1].a) && zero(r[1].d) && r[1].cos_alpha.abs() < angle_tol;
         let links_ok = flat(&r[2]) && flat(&r[3]) && zero(r[2].d) && zero(r[3].d);
         let tool_ok = flat(&self.tool) && zero(self.tool.d);
         let positive = r[2].a > 0.0 && r[3].a > 0.0 && self.tool.a >= 0.0;
@@ -328,6 +340,12 @@ impl Robot {
     /// The paper's planar structure, when the robot has it (enables the geometric IK).
     pub fn planar_structure(&self) -> Option<&PlanarStructure> {
         self.planar.as_ref()
+    }
+
+    /// The planar structure when it holds to rounding, so that the closed-form kinematics
+    /// of [`crate::planar_kinematics`] may stand in for the chain walk.
+    pub(crate) fn planar_exact(&self) -> Option<&PlanarStructure> {
+        self.planar.as_ref().filter(|_| self.planar_exact)
     }
 
     /// The longest distance from the first joint axis's origin to the tool point, an upper

@@ -15,6 +15,7 @@
 
 pub mod geometric;
 pub mod linalg;
+mod planar_step;
 pub mod step;
 
 use serde::Serialize;
@@ -22,7 +23,8 @@ use serde::Serialize;
 use crate::Vec3;
 use crate::error::IkError;
 use crate::objective;
-use crate::robot::{JointVector, MAX_JOINTS, Robot};
+use crate::planar_kinematics::PlanarPose;
+use crate::robot::{JointVector, MAX_JOINTS, PlanarStructure, Robot};
 use step::Linearization;
 
 /// Which IK method.
@@ -325,7 +327,7 @@ impl Robot {
             }
             let (q, its) = self.refine(target, seeds.q[s], options, method);
             iterations += its;
-            let err = (self.fk(&q) - target).norm();
+            let err = (self.fk_fast(&q) - target).norm();
             if err < options.tolerance_m && self.within_limits(&q) {
                 let w = objective::w(self, &q);
                 if best.is_none_or(|(_, bw, _)| w < bw) {
@@ -358,6 +360,11 @@ impl Robot {
         options: &IkOptions,
         method: IkMethod,
     ) -> (JointVector, usize) {
+        if method == IkMethod::Augmented
+            && let Some(s) = self.planar_exact()
+        {
+            return self.refine_planar(s, target, seed, options);
+        }
         let mut q = seed;
         let (null_gain, max_iterations) = match method {
             // Full Newton on [f(q) − P; g(q)] = 0.
@@ -396,6 +403,66 @@ impl Robot {
             // A seed that has not closed in on the target after a few Newton steps is in a
             // bad region (a limit, a singularity, W concave): leave it to the other seeds.
             let stalled = method == IkMethod::Augmented && iterations >= 8 && e.norm() > 1e-6;
+            if done || stalled || !moved.is_finite() {
+                break;
+            }
+        }
+        (q, iterations)
+    }
+
+    /// [`Robot::refine`] for the augmented method on a robot with the exact planar
+    /// structure: the same iteration with the closed-form kinematics and step.
+    fn refine_planar(
+        &self,
+        s: &PlanarStructure,
+        target: &Vec3,
+        seed: JointVector,
+        options: &IkOptions,
+    ) -> (JointVector, usize) {
+        let mut q = seed;
+        let mut iterations = 0;
+        for _ in 0..options.max_iterations {
+            iterations += 1;
+            let pose = PlanarPose::new(s, &q);
+            let e_arm = pose.error_in_arm_frame(s, target);
+            let e_norm = (e_arm[0] * e_arm[0] + e_arm[1] * e_arm[1] + e_arm[2] * e_arm[2]).sqrt();
+            let mut dq = match planar_step::augmented(self, &q, &pose, e_arm, 1.0) {
+                Some(dq) => dq,
+                None => {
+                    let lin = Linearization::new(self, &q);
+                    let e = target - lin.chain.tool_position;
+                    step::step(self, IkMethod::Augmented, &q, &lin, &e, Some(1.0)).dq
+                }
+            };
+            let largest = dq.amax();
+            if largest > 0.5 {
+                dq *= 0.5 / largest;
+            }
+            let (min, max) = (self.min(), self.max());
+            let inside = (0..4).all(|i| {
+                let next = q[i] + dq[i];
+                next >= min[i] && next <= max[i]
+            });
+            if !inside {
+                let e = pose.base_from_arm(s, e_arm);
+                let st = step::Step {
+                    dq,
+                    kind: step::StepKind::Exact,
+                };
+                dq = step::enforce_joint_limits_with_jacobian(
+                    self,
+                    &q,
+                    &pose.jacobian(s),
+                    &e,
+                    st,
+                    0.0,
+                )
+                .dq;
+            }
+            q += dq;
+            let moved = dq.amax();
+            let done = e_norm < 1e-10 && moved < 1e-7;
+            let stalled = iterations >= 8 && e_norm > 1e-6;
             if done || stalled || !moved.is_finite() {
                 break;
             }

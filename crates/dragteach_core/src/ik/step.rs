@@ -164,9 +164,14 @@ pub const DLS_DAMPING: f64 = 0.01;
 
 /// Damped least squares: `Δq = Jᵀ (J Jᵀ + μ² I)⁻¹ ΔP`, no null-space term.
 pub fn dls(lin: &Linearization, dp: &Vec3) -> Step {
-    let jjt = lin.j * lin.j.transpose();
+    dls_with_jacobian(&lin.j, dp)
+}
+
+/// [`dls`] for a Jacobian alone.
+fn dls_with_jacobian(j: &Jacobian, dp: &Vec3) -> Step {
+    let jjt = j * j.transpose();
     let (pinv, _) =
-        crate::ik::linalg::fixed_damping_pseudo_inverse(&lin.j, &jjt, DLS_DAMPING * DLS_DAMPING);
+        crate::ik::linalg::fixed_damping_pseudo_inverse(j, &jjt, DLS_DAMPING * DLS_DAMPING);
     Step {
         dq: pinv * dp,
         kind: StepKind::Exact,
@@ -266,6 +271,18 @@ pub fn enforce_joint_limits(
     step: Step,
     margin_rad: f64,
 ) -> Step {
+    enforce_joint_limits_with_jacobian(robot, q, &lin.j, dp, step, margin_rad)
+}
+
+/// [`enforce_joint_limits`] for a Jacobian alone (all it needs of the linearization).
+pub fn enforce_joint_limits_with_jacobian(
+    robot: &Robot,
+    q: &JointVector,
+    j: &Jacobian,
+    dp: &Vec3,
+    step: Step,
+    margin_rad: f64,
+) -> Step {
     let n = robot.dof();
     let mut dq = step.dq;
     let mut locked = [false; crate::MAX_JOINTS];
@@ -286,7 +303,7 @@ pub fn enforce_joint_limits(
         }
         kind = StepKind::LimitClamped;
         // Locked joints move only as far as their limit; the rest take up the task.
-        let mut j_free = lin.j;
+        let mut j_free = *j;
         let mut dq_locked = JointVector::zeros();
         for i in 0..n {
             if locked[i] {
@@ -296,14 +313,8 @@ pub fn enforce_joint_limits(
                 j_free.column_mut(i).fill(0.0);
             }
         }
-        let residual = dp - lin.j * dq_locked;
-        let free = dls(
-            &Linearization {
-                chain: lin.chain,
-                j: j_free,
-            },
-            &residual,
-        );
+        let residual = dp - j * dq_locked;
+        let free = dls_with_jacobian(&j_free, &residual);
         dq = dq_locked;
         for i in 0..n {
             if !locked[i] {

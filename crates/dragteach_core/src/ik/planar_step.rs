@@ -1,0 +1,138 @@
+//! The augmented-Jacobian step of [`super::step::augmented`] worked out in the arm's frame
+//! for robots with the exact planar structure (see [`crate::planar_kinematics`]).
+//!
+//! There the Jacobian is block diagonal: the base moves the tool along the plane's normal w
+//! only (by X per radian), the three planar joints move it within the plane (`J_p`, 2×3).
+//! So `J Jᵀ = diag(X², J_p J_pᵀ)`, the damped pseudo-inverse splits into a scalar and a 2×2
+//! inverse, the cofactor null vector is `X (0, m)` with `m` the cross product of the rows of
+//! `J_p`, and `m` depends on θ3 and θ4 only, through the links' cross and dot products.
+//! Same formulas as the generic step, a tenth of the arithmetic.
+
+use crate::planar_kinematics::{PlanarPose, cross2, dot2};
+use crate::robot::{JointVector, Robot};
+
+use super::linalg::{MANIPULABILITY_DAMPING_START, MAX_DAMPING, MIN_COFACTOR_NORM};
+use super::step::MIN_SELF_MOTION_CURVATURE;
+
+/// The augmented step `Δq = J⁺e + α n` (see [`super::step::augmented`]) for the error
+/// `e_arm` given in the arm's frame `(w, u, v)`, with null-space gain λ. `None` where the
+/// generic step would fall back to gradient projection (no usable null direction).
+pub(crate) fn augmented(
+    robot: &Robot,
+    q: &JointVector,
+    pose: &PlanarPose,
+    e_arm: [f64; 3],
+    lambda: f64,
+) -> Option<JointVector> {
+    let [p1, p2, p3] = pose.beyond;
+    let [l2, l3, l4] = pose.links;
+    let x = p1[0];
+    // Cofactor null vector of J_p and its derivatives along q3 and q4 (along q2 the whole
+    // plane turns and m does not change).
+    let (k23, k24, k34) = (cross2(l2, l3), cross2(l2, l4), cross2(l3, l4));
+    let (d23, d24, d34) = (dot2(l2, l3), dot2(l2, l4), dot2(l3, l4));
+    let m = [k34, -(k24 + k34), k23 + k24];
+    let dm = [[0.0, -d24, d23 + d24], [d34, -(d24 + d34), d24]];
+    let m2 = m[0] * m[0] + m[1] * m[1] + m[2] * m[2];
+    let m_norm = m2.sqrt();
+    // |ñ| = |X| |m| is also the manipulability sqrt(det J Jᵀ) (Cauchy-Binet).
+    let cofactor_norm = x.abs() * m_norm;
+    if cofactor_norm < MIN_COFACTOR_NORM {
+        return None;
+    }
+
+    // Damped pseudo-inverse, as in `linalg::damped_pseudo_inverse`.
+    let mut mu2 = 0.0;
+    if cofactor_norm < MANIPULABILITY_DAMPING_START {
+        let r = cofactor_norm / MANIPULABILITY_DAMPING_START;
+        mu2 = MAX_DAMPING * MAX_DAMPING * (1.0 - r * r);
+    }
+    let mu2 = f64::max(mu2, 1e-14);
+    let [e_w, e_u, e_v] = e_arm;
+    let mut dq = JointVector::zeros();
+    dq[0] = x * e_w / (x * x + mu2);
+    // J_p's columns are perp(P_k) = (−P_k.y, P_k.x).
+    let a_uu = p1[1] * p1[1] + p2[1] * p2[1] + p3[1] * p3[1] + mu2;
+    let a_vv = p1[0] * p1[0] + p2[0] * p2[0] + p3[0] * p3[0] + mu2;
+    let a_uv = -(p1[0] * p1[1] + p2[0] * p2[1] + p3[0] * p3[1]);
+    let det = a_uu * a_vv - a_uv * a_uv;
+    if det != 0.0 {
+        let y_u = (a_vv * e_u - a_uv * e_v) / det;
+        let y_v = (a_uu * e_v - a_uv * e_u) / det;
+        for (k, p) in pose.beyond.iter().enumerate() {
+            dq[k + 1] = p[0] * y_v - p[1] * y_u;
+        }
+    }
+
+    // g = nᵀ∇W with n = (0, m / |m|) (the sign of n cancels in α n), and its gradient J_N.
+    let mut grad = [0.0; 3];
+    let mut hess = [0.0; 3];
+    for k in 0..3 {
+        let (_, d1, d2) = crate::objective::w_joint_with_derivatives(robot, k + 1, q[k + 1]);
+        grad[k] = d1;
+        hess[k] = d2;
+    }
+    let raw_g = m[0] * grad[0] + m[1] * grad[1] + m[2] * grad[2];
+    let g = raw_g / m_norm;
+    let m3 = m2 * m_norm;
+    let mut jn = [m[0] * hess[0] / m_norm, 0.0, 0.0];
+    for k in 1..3 {
+        let d = &dm[k - 1];
+        let d_grad = d[0] * grad[0] + d[1] * grad[1] + d[2] * grad[2];
+        let m_d = m[0] * d[0] + m[1] * d[1] + m[2] * d[2];
+        jn[k] = (d_grad + m[k] * hess[k]) / m_norm - raw_g * m_d / m3;
+    }
+    let h = (jn[0] * m[0] + jn[1] * m[1] + jn[2] * m[2]) / m_norm;
+    let h_eff = h.max(MIN_SELF_MOTION_CURVATURE);
+    let alpha_descent = (-lambda * g / h_eff).clamp(-lambda, lambda);
+    let coupling = jn[0] * dq[1] + jn[1] * dq[2] + jn[2] * dq[3];
+    let alpha = (alpha_descent - coupling / h_eff) / m_norm;
+    for k in 0..3 {
+        dq[k + 1] += m[k] * alpha;
+    }
+    Some(dq)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Vec3;
+    use crate::ik::step::{self, Linearization};
+
+    #[test]
+    fn equals_the_generic_step() {
+        let robot = Robot::paper_arm();
+        let s = *robot.planar_exact().expect("exact");
+        let mut state = 3u64;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut compared = 0;
+        for _ in 0..2000 {
+            let mut q = JointVector::zeros();
+            for i in 0..4 {
+                q[i] = robot.min()[i] + (robot.max()[i] - robot.min()[i]) * next();
+            }
+            let dp = Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5) * 0.02;
+            let pose = PlanarPose::new(&s, &q);
+            let target = pose.tool_position(&s) + dp;
+            let e_arm = pose.error_in_arm_frame(&s, &target);
+            let lin = Linearization::new(&robot, &q);
+            let generic = step::augmented(&robot, &q, &lin, &dp, Some(1.0));
+            let Some(fast) = augmented(&robot, &q, &pose, e_arm, 1.0) else {
+                continue;
+            };
+            compared += 1;
+            let scale = 1.0 + generic.dq.amax();
+            assert!(
+                (fast - generic.dq).amax() < 1e-8 * scale,
+                "q={q:?}\nfast    {fast:?}\ngeneric {:?}",
+                generic.dq
+            );
+        }
+        assert!(compared > 1900, "{compared}");
+    }
+}
