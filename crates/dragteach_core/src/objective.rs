@@ -33,6 +33,7 @@ fn term(q: f64, min: f64, max: f64) -> (f64, f64, f64) {
 }
 
 /// One joint's term of W: 1 at the middle of its range, growing toward the limits.
+#[inline]
 pub fn w_joint(robot: &Robot, joint: usize, q: f64) -> f64 {
     term(q, robot.min()[joint], robot.max()[joint]).0
 }

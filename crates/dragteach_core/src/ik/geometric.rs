@@ -218,61 +218,124 @@ fn parabola_vertex(x: [f64; 3], w: [f64; 3]) -> Option<f64> {
 /// How far outside a limit an approximate seed angle may fall and still be kept (clamped).
 const SEED_LIMIT_SLACK_RAD: f64 = 1e-4;
 
-/// One branch's planar problem, set up once per target.
+/// sin x and cos x to within 2e-9 for |x| ≤ π: Taylor polynomials at x/2 (|x/2| ≤ π/2)
+/// and the double-angle formulas. Seeds need a good guess rather than the last digit, and
+/// this is several times cheaper than the library's.
+#[inline]
+pub fn approx_sin_cos(x: f64) -> (f64, f64) {
+    let h = 0.5 * x;
+    let t = h * h;
+    let s = h
+        * (1.0
+            + t * (-1.0 / 6.0
+                + t * (1.0 / 120.0
+                    + t * (-1.0 / 5040.0
+                        + t * (1.0 / 362_880.0
+                            + t * (-1.0 / 39_916_800.0 + t * (1.0 / 6_227_020_800.0)))))));
+    let c = 1.0
+        + t * (-0.5
+            + t * (1.0 / 24.0
+                + t * (-1.0 / 720.0
+                    + t * (1.0 / 40_320.0
+                        + t * (-1.0 / 3_628_800.0
+                            + t * (1.0 / 479_001_600.0 + t * (-1.0 / 87_178_291_200.0)))))));
+    (2.0 * s * c, c * c - s * s)
+}
+
+/// The elbow triangle for one wrist point: the elbow angle, the angle between the upper arm
+/// and the shoulder-wrist line, and that line's angle from the branch's centre direction.
+#[derive(Debug, Clone, Copy)]
+struct Triangle {
+    t3: f64,
+    beta: f64,
+    phi: f64,
+}
+
+/// One branch's planar problem, set up once per target. ε is written `center + δ`, with
+/// `center` the direction of the target from the shoulder in the arm's plane, so that ±δ
+/// give mirrored wrist points that share their triangle.
 struct PlanarBranch<'a> {
     robot: &'a Robot,
     s: &'a PlanarStructure,
     q1: f64,
-    x2: f64,
-    y2: f64,
+    /// W's term of the base joint, fixed on the branch.
+    w1: f64,
+    /// Distance of the target from the shoulder in the plane.
+    d: f64,
+    center: f64,
 }
 
 impl PlanarBranch<'_> {
-    /// Both elbows at one ε (given with its sine and cosine), with approximate angles; each
-    /// within limits with its W.
+    /// The triangle at offset δ (given by its cosine and sine), or `None` out of reach.
     #[inline]
-    fn eval(&self, eps: f64, se: f64, ce: f64) -> [Option<(JointVector, f64)>; 2] {
+    fn triangle(&self, cd: f64, sd: f64) -> Option<Triangle> {
         let s = self.s;
-        let (min, max) = (self.robot.min(), self.robot.max());
-        let x1 = self.x2 - s.l4 * ce;
-        let y1 = self.y2 - s.l4 * se;
-        let s2 = x1 * x1 + y1 * y1;
-        let c3 = (s2 - s.l2 * s.l2 - s.l3 * s.l3) / (2.0 * s.l2 * s.l3);
+        // The wrist point P'' − l4 e(ε), turned by −center.
+        let wx = self.d - s.l4 * cd;
+        let wy = -s.l4 * sd;
+        let c3 = (wx * wx + wy * wy - s.l2 * s.l2 - s.l3 * s.l3) / (2.0 * s.l2 * s.l3);
         if !(-1.0..=1.0).contains(&c3) {
-            return [None, None];
+            return None;
         }
         let s3 = (1.0 - c3 * c3).max(0.0).sqrt();
-        let t3 = fast_atan2(s3, c3);
-        let phi1 = fast_atan2(y1, x1);
-        let beta = fast_atan2(s.l3 * s3, s.l2 + s.l3 * c3);
-        let mut out = [None, None];
-        for (e, sign) in [(0usize, 1.0), (1, -1.0)] {
-            let theta3 = sign * t3;
-            let theta2 = phi1 - sign * beta;
-            let mut q = JointVector::zeros();
-            q[0] = self.q1;
-            let thetas = [theta2, theta3, eps - theta2 - theta3];
-            let mut inside = true;
-            for i in 1..4 {
-                // The angles are approximate: a target that needs a joint right at its limit
-                // must still get a seed, clamped onto the limit.
-                let v = wrap_into(thetas[i - 1] - s.offsets[i], min[i] - SEED_LIMIT_SLACK_RAD);
-                inside &= v <= max[i] + SEED_LIMIT_SLACK_RAD;
-                q[i] = v.clamp(min[i], max[i]);
+        Some(Triangle {
+            t3: fast_atan2(s3, c3),
+            beta: fast_atan2(s.l3 * s3, s.l2 + s.l3 * c3),
+            phi: fast_atan2(wy, wx),
+        })
+    }
+
+    /// The planar joints at offset δ for one elbow (±1), with approximate angles, and W of
+    /// the whole configuration; `None` outside the limits.
+    #[inline]
+    fn joints(&self, delta: f64, phi: f64, tri: &Triangle, elbow: f64) -> Option<([f64; 3], f64)> {
+        let s = self.s;
+        let (min, max) = (self.robot.min(), self.robot.max());
+        let thetas = [
+            self.center + phi - elbow * tri.beta,
+            elbow * tri.t3,
+            delta - phi + elbow * (tri.beta - tri.t3),
+        ];
+        let mut q = [0.0; 3];
+        let mut w = self.w1;
+        for k in 0..3 {
+            let i = k + 1;
+            // The angles are approximate: a target that needs a joint right at its limit
+            // must still get a seed, clamped onto the limit.
+            let v = wrap_into(thetas[k] - s.offsets[i], min[i] - SEED_LIMIT_SLACK_RAD);
+            if v > max[i] + SEED_LIMIT_SLACK_RAD {
+                return None;
             }
-            if inside {
-                out[e] = Some((q, objective::w(self.robot, &q)));
-            }
+            q[k] = v.clamp(min[i], max[i]);
+            w += objective::w_joint(self.robot, i, q[k]);
         }
-        out
+        Some((q, w))
+    }
+
+    /// One elbow at offset δ: joints and W, `None` out of reach or outside the limits.
+    #[inline]
+    fn at(&self, delta: f64, elbow: f64) -> Option<([f64; 3], f64)> {
+        let (sd, cd) = approx_sin_cos(delta);
+        let tri = self.triangle(cd, sd)?;
+        self.joints(delta, tri.phi, &tri, elbow)
+    }
+
+    fn configuration(&self, planar: [f64; 3]) -> JointVector {
+        let mut q = JointVector::zeros();
+        q[0] = self.q1;
+        q[1] = planar[0];
+        q[2] = planar[1];
+        q[3] = planar[2];
+        q
     }
 }
 
 /// Seeds for the iterative solvers: on each of the four branches, `samples` values of ε
 /// spread over the range where the wrist point is within the planar chain's reach (found in
 /// closed form), the best within limits by W, then moved to the vertex of the parabola
-/// through it and its neighbours. Trigonometry is shared between the two elbows, the ε
-/// samples are stepped by rotation, and the angles are approximate (see [`fast_atan2`]).
+/// through it and its neighbours. The samples are symmetric about the middle of the range,
+/// so each mirrored pair shares its elbow triangle, and the two elbows share everything but
+/// their signs; the angles are approximate (see [`fast_atan2`] and [`approx_sin_cos`]).
 pub fn branch_seeds(
     robot: &Robot,
     s: &PlanarStructure,
@@ -303,28 +366,22 @@ pub fn branch_seeds(
     // lower bound goes first, and the other is skipped when it cannot do better.
     let mut branches = [(0usize, rho, azimuth), (1, -rho, azimuth + PI)].map(|(b, x2, theta1)| {
         let q1 = wrap_into(theta1 - s.offsets[0], robot.min()[0]);
-        let bound = if q1 > robot.max()[0] {
+        let w1 = if q1 > robot.max()[0] {
             f64::INFINITY
         } else {
-            objective::w_joint(robot, 0, q1) + (robot.dof() - 1) as f64
+            objective::w_joint(robot, 0, q1)
         };
-        (b, x2, q1, bound)
+        (b, x2, q1, w1)
     });
+    let extra = (robot.dof() - 1) as f64;
     if branches[1].3 < branches[0].3 {
         branches.swap(0, 1);
     }
     let mut best_so_far = f64::INFINITY;
-    for (b, x2, q1, bound) in branches {
-        if !bound.is_finite() || bound >= best_so_far {
+    for (b, x2, q1, w1) in branches {
+        if !w1.is_finite() || w1 + extra >= best_so_far {
             continue;
         }
-        let branch = PlanarBranch {
-            robot,
-            s,
-            q1,
-            x2,
-            y2,
-        };
         // |P'' − l4 e(ε)|² = D² + l4² − 2 D l4 cos(ε − φ) must not exceed (l2 + l3)².
         let d = x2.hypot(y2);
         let (center, half) = if d * s.l4 < 1e-12 {
@@ -336,61 +393,80 @@ pub fn branch_seeds(
             }
             (y2.atan2(x2), c_out.max(-1.0).acos())
         };
+        let branch = PlanarBranch {
+            robot,
+            s,
+            q1,
+            w1,
+            d,
+            center,
+        };
         let full = half >= PI - 1e-9;
         // Around the whole circle: even spacing. On an interval: Chebyshev spacing, dense
-        // toward the ends, where the arm is nearly stretched and W is often lowest.
-        let eps_at = |k: usize| {
+        // toward the ends, where the arm is nearly stretched and W is often lowest. Either
+        // way δ of sample `samples − 1 − k` is minus δ of sample k.
+        let delta_at = |k: usize| {
             if full {
-                center - PI + TAU * (k as f64 + 0.5) / samples as f64
+                -PI + TAU * (k as f64 + 0.5) / samples as f64
             } else {
-                center - half * chebyshev[k]
+                -half * chebyshev[k]
             }
         };
-        let mut eps_k = [0.0; MAX_COARSE_SAMPLES];
+        let mut delta_k = [0.0; MAX_COARSE_SAMPLES];
         let mut w_elbow = [[f64::INFINITY; MAX_COARSE_SAMPLES]; 2];
-        let mut best: [Option<(usize, JointVector, f64)>; 2] = [None, None];
-        for k in 0..samples {
-            let eps = eps_at(k);
-            eps_k[k] = eps;
-            let (se, ce) = eps.sin_cos();
-            for (e, found) in branch.eval(eps, se, ce).into_iter().enumerate() {
-                if let Some((q, w)) = found {
-                    w_elbow[e][k] = w;
+        let mut best: [Option<(usize, [f64; 3], f64)>; 2] = [None, None];
+        for k in 0..samples.div_ceil(2) {
+            let mirror = samples - 1 - k;
+            let delta = delta_at(k);
+            delta_k[k] = delta;
+            delta_k[mirror] = -delta;
+            let (sd, cd) = approx_sin_cos(delta);
+            let Some(tri) = branch.triangle(cd, sd) else {
+                continue;
+            };
+            for (e, elbow) in [(0usize, 1.0), (1, -1.0)] {
+                for (index, sign) in [(k, 1.0), (mirror, -1.0)] {
+                    if sign < 0.0 && mirror == k {
+                        continue;
+                    }
+                    let Some((q, w)) = branch.joints(sign * delta, sign * tri.phi, &tri, elbow)
+                    else {
+                        continue;
+                    };
+                    w_elbow[e][index] = w;
                     if best[e].is_none_or(|(_, _, bw)| w < bw) {
-                        best[e] = Some((k, q, w));
+                        best[e] = Some((index, q, w));
                     }
                 }
             }
         }
-        for e in 0..2 {
+        for (e, elbow) in [(0usize, 1.0), (1, -1.0)] {
             let Some((k, q, w)) = best[e] else { continue };
             let mut seed = BranchSeed {
-                q,
+                q: branch.configuration(q),
                 w,
                 near_minimum: false,
-            };
-            let at = |eps: f64| {
-                let (sv, cv) = eps.sin_cos();
-                branch.eval(eps, sv, cv)[e]
             };
             // Parabola through the neighbours, when both are valid and it is convex; then once
             // more on a finer grid around its vertex.
             if k > 0 && k + 1 < samples {
-                let xs = [eps_k[k - 1], eps_k[k], eps_k[k + 1]];
+                let xs = [delta_k[k - 1], delta_k[k], delta_k[k + 1]];
                 let ws = [w_elbow[e][k - 1], w, w_elbow[e][k + 1]];
-                if let Some(mut eps) = parabola_vertex(xs, ws) {
+                if let Some(mut delta) = parabola_vertex(xs, ws) {
                     let fine = 0.25 * (xs[2] - xs[0]).abs() / 2.0;
-                    if let (Some(c), Some(m), Some(p)) = (at(eps), at(eps - fine), at(eps + fine))
+                    let at = |delta: f64| branch.at(delta, elbow);
+                    if let (Some(c), Some(m), Some(p)) =
+                        (at(delta), at(delta - fine), at(delta + fine))
                         && let Some(v) =
-                            parabola_vertex([eps - fine, eps, eps + fine], [m.1, c.1, p.1])
+                            parabola_vertex([delta - fine, delta, delta + fine], [m.1, c.1, p.1])
                     {
-                        eps = v;
+                        delta = v;
                     }
-                    if let Some((qv, wv)) = at(eps)
+                    if let Some((qv, wv)) = at(delta)
                         && wv < w
                     {
                         seed = BranchSeed {
-                            q: qv,
+                            q: branch.configuration(qv),
                             w: wv,
                             near_minimum: true,
                         };
@@ -421,5 +497,16 @@ mod tests {
         }
         assert!(worst < 2e-5, "worst error {worst}");
         assert_eq!(fast_atan2(0.0, 0.0), 0.0);
+    }
+
+    #[test]
+    fn approx_sin_cos_is_within_2e_9_up_to_pi() {
+        let mut worst: f64 = 0.0;
+        for i in 0..=4000 {
+            let x = -PI + TAU * i as f64 / 4000.0;
+            let (s, c) = approx_sin_cos(x);
+            worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
+        }
+        assert!(worst < 2e-9, "worst error {worst}");
     }
 }
