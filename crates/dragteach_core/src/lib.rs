@@ -33,6 +33,7 @@ pub mod objective;
 mod planar_kinematics;
 pub mod robot;
 pub mod sim_arm;
+mod trig;
 
 pub use admittance::{AdmittanceParams, Preset};
 pub use controller::{ControlMode, ControlOutput, Controller, Fault, Faults};

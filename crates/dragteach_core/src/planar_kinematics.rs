@@ -14,6 +14,7 @@
 use crate::Vec3;
 use crate::kinematics::Jacobian;
 use crate::robot::{JointVector, PlanarStructure, Robot};
+use crate::trig::sin_cos;
 
 /// 2-D cross product `a × b`.
 #[inline]
@@ -46,10 +47,10 @@ impl PlanarPose {
         let a = q[1] + s.offsets[1];
         let b = a + q[2] + s.offsets[2];
         let c = b + q[3] + s.offsets[3];
-        let (s1, c1) = (q[0] + s.offsets[0]).sin_cos();
-        let (sa, ca) = a.sin_cos();
-        let (sb, cb) = b.sin_cos();
-        let (sc, cc) = c.sin_cos();
+        let (s1, c1) = sin_cos(q[0] + s.offsets[0]);
+        let (sa, ca) = sin_cos(a);
+        let (sb, cb) = sin_cos(b);
+        let (sc, cc) = sin_cos(c);
         let l4 = [s.l4 * cc, s.l4 * sc];
         let l3 = [s.l3 * cb, s.l3 * sb];
         let l2 = [s.l2 * ca, s.l2 * sa];

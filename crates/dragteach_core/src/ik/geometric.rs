@@ -6,6 +6,7 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use crate::Vec3;
 use crate::objective;
+use crate::trig::approx_sin_cos;
 use crate::robot::{JointVector, PlanarStructure, Robot};
 
 /// Which of the two base angles: the target's azimuth (`Front`, eq. 14) or its opposite
@@ -218,30 +219,6 @@ fn parabola_vertex(x: [f64; 3], w: [f64; 3]) -> Option<f64> {
 /// How far outside a limit an approximate seed angle may fall and still be kept (clamped).
 const SEED_LIMIT_SLACK_RAD: f64 = 1e-4;
 
-/// sin x and cos x to within 2e-9 for |x| ≤ π: Taylor polynomials at x/2 (|x/2| ≤ π/2)
-/// and the double-angle formulas. Seeds need a good guess rather than the last digit, and
-/// this is several times cheaper than the library's.
-#[inline]
-pub fn approx_sin_cos(x: f64) -> (f64, f64) {
-    let h = 0.5 * x;
-    let t = h * h;
-    let s = h
-        * (1.0
-            + t * (-1.0 / 6.0
-                + t * (1.0 / 120.0
-                    + t * (-1.0 / 5040.0
-                        + t * (1.0 / 362_880.0
-                            + t * (-1.0 / 39_916_800.0 + t * (1.0 / 6_227_020_800.0)))))));
-    let c = 1.0
-        + t * (-0.5
-            + t * (1.0 / 24.0
-                + t * (-1.0 / 720.0
-                    + t * (1.0 / 40_320.0
-                        + t * (-1.0 / 3_628_800.0
-                            + t * (1.0 / 479_001_600.0 + t * (-1.0 / 87_178_291_200.0)))))));
-    (2.0 * s * c, c * c - s * s)
-}
-
 /// The elbow triangle for one wrist point: the elbow angle, the angle between the upper arm
 /// and the shoulder-wrist line, and that line's angle from the branch's centre direction.
 #[derive(Debug, Clone, Copy)]
@@ -335,7 +312,7 @@ impl PlanarBranch<'_> {
 /// closed form), the best within limits by W, then moved to the vertex of the parabola
 /// through it and its neighbours. The samples are symmetric about the middle of the range,
 /// so each mirrored pair shares its elbow triangle, and the two elbows share everything but
-/// their signs; the angles are approximate (see [`fast_atan2`] and [`approx_sin_cos`]).
+/// their signs; the angles are approximate (see [`fast_atan2`]; the sines and cosines are polynomials too).
 pub fn branch_seeds(
     robot: &Robot,
     s: &PlanarStructure,
@@ -497,16 +474,5 @@ mod tests {
         }
         assert!(worst < 2e-5, "worst error {worst}");
         assert_eq!(fast_atan2(0.0, 0.0), 0.0);
-    }
-
-    #[test]
-    fn approx_sin_cos_is_within_2e_9_up_to_pi() {
-        let mut worst: f64 = 0.0;
-        for i in 0..=4000 {
-            let x = -PI + TAU * i as f64 / 4000.0;
-            let (s, c) = approx_sin_cos(x);
-            worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
-        }
-        assert!(worst < 2e-9, "worst error {worst}");
     }
 }

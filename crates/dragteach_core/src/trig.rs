@@ -1,0 +1,121 @@
+//! Sine and cosine for the IK's inner loops, cheaper than the library's: the arguments there
+//! are joint angles of a few turns at most, which needs neither the library's reduction of
+//! huge arguments nor its last half ulp.
+
+use std::f64::consts::FRAC_2_PI;
+
+/// π/2 to 32 bits, so that `n · PIO2_HI` is exact for `|n| < 2^21`.
+const PIO2_HI: f64 = 1.570_796_326_734_125_6;
+/// π/2 − [`PIO2_HI`].
+const PIO2_LO: f64 = 6.077_100_506_506_192e-11;
+/// Adding and subtracting 1.5 · 2^52 rounds a double below 2^51 to the nearest integer.
+const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
+/// Above this the reduction by [`PIO2_HI`] is no longer exact: the library takes over.
+const REDUCTION_LIMIT: f64 = 1e5;
+
+/// Taylor polynomials of sin and cos on `|r| ≤ π/4`, truncated where the next term falls
+/// below 5e-17.
+#[inline]
+fn kernel(r: f64) -> (f64, f64) {
+    let t = r * r;
+    let s = r
+        * (1.0
+            + t * (-1.0 / 6.0
+                + t * (1.0 / 120.0
+                    + t * (-1.0 / 5040.0
+                        + t * (1.0 / 362_880.0
+                            + t * (-1.0 / 39_916_800.0
+                                + t * (1.0 / 6_227_020_800.0
+                                    + t * (-1.0 / 1_307_674_368_000.0))))))));
+    let c = 1.0
+        + t * (-0.5
+            + t * (1.0 / 24.0
+                + t * (-1.0 / 720.0
+                    + t * (1.0 / 40_320.0
+                        + t * (-1.0 / 3_628_800.0
+                            + t * (1.0 / 479_001_600.0
+                                + t * (-1.0 / 87_178_291_200.0
+                                    + t * (1.0 / 20_922_789_888_000.0))))))));
+    (s, c)
+}
+
+/// `(sin x, cos x)` to within 3e-16 of the library's for `|x| < 1e5` (the library's own
+/// beyond, and for non-finite x): reduction by π/2 in two parts, then [`kernel`].
+#[inline]
+pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
+    if x.is_nan() || x.abs() >= REDUCTION_LIMIT {
+        return x.sin_cos();
+    }
+    let n = (x * FRAC_2_PI + ROUND_MAGIC) - ROUND_MAGIC;
+    let r = (x - n * PIO2_HI) - n * PIO2_LO;
+    let (s, c) = kernel(r);
+    match (n as i64) & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
+/// sin x and cos x to within 2e-9 for |x| ≤ π: Taylor polynomials at x/2 (|x/2| ≤ π/2)
+/// and the double-angle formulas. Seeds need a good guess rather than the last digit, and
+/// this is cheaper still than [`sin_cos`].
+#[inline]
+pub(crate) fn approx_sin_cos(x: f64) -> (f64, f64) {
+    let h = 0.5 * x;
+    let t = h * h;
+    let s = h
+        * (1.0
+            + t * (-1.0 / 6.0
+                + t * (1.0 / 120.0
+                    + t * (-1.0 / 5040.0
+                        + t * (1.0 / 362_880.0
+                            + t * (-1.0 / 39_916_800.0 + t * (1.0 / 6_227_020_800.0)))))));
+    let c = 1.0
+        + t * (-0.5
+            + t * (1.0 / 24.0
+                + t * (-1.0 / 720.0
+                    + t * (1.0 / 40_320.0
+                        + t * (-1.0 / 3_628_800.0
+                            + t * (1.0 / 479_001_600.0 + t * (-1.0 / 87_178_291_200.0)))))));
+    (2.0 * s * c, c * c - s * s)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::f64::consts::{PI, TAU};
+
+    use super::*;
+
+    #[test]
+    fn sin_cos_matches_the_library_over_joint_angles() {
+        let mut worst: f64 = 0.0;
+        for i in 0..=200_000 {
+            let x = -40.0 + 80.0 * i as f64 / 200_000.0;
+            let (s, c) = sin_cos(x);
+            let (sl, cl) = x.sin_cos();
+            worst = worst.max((s - sl).abs()).max((c - cl).abs());
+        }
+        assert!(worst < 3e-16, "worst difference {worst}");
+        for x in [0.0, -0.0, 1e-300, PI, -PI, 0.5 * PI, 99_999.0, 1e6, 1e300] {
+            let (s, c) = sin_cos(x);
+            let (sl, cl) = x.sin_cos();
+            assert!((s - sl).abs() < 1e-15 && (c - cl).abs() < 1e-15, "{x}");
+        }
+        for x in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let (s, c) = sin_cos(x);
+            assert!(s.is_nan() && c.is_nan());
+        }
+    }
+
+    #[test]
+    fn approx_sin_cos_is_within_2e_9_up_to_pi() {
+        let mut worst: f64 = 0.0;
+        for i in 0..=4000 {
+            let x = -PI + TAU * i as f64 / 4000.0;
+            let (s, c) = approx_sin_cos(x);
+            worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
+        }
+        assert!(worst < 2e-9, "worst error {worst}");
+    }
+}
