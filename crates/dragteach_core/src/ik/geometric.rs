@@ -6,8 +6,8 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use crate::Vec3;
 use crate::objective;
-use crate::trig::approx_sin_cos;
 use crate::robot::{JointVector, PlanarStructure, Robot};
+use crate::trig::approx_sin_cos;
 
 /// Which of the two base angles: the target's azimuth (`Front`, eq. 14) or its opposite
 /// (`Back`, reaching over the shoulder).

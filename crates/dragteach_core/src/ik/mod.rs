@@ -147,6 +147,12 @@ pub const SECOND_BRANCH_FACTOR: f64 = 1.001;
 /// says less about the branch's minimum.
 pub const EDGE_SEED_FACTOR: f64 = 1.05;
 
+/// The planar Newton iteration stops after a step shorter than [`NEWTON_CLOSE_STEP_RAD`]
+/// taken from an error below this (metres): quadratic convergence leaves about 1e-12 m.
+const NEWTON_CLOSE_M: f64 = 1e-6;
+/// See [`NEWTON_CLOSE_M`].
+const NEWTON_CLOSE_STEP_RAD: f64 = 1e-6;
+
 /// Up to this many seeds per solve.
 const MAX_SEEDS: usize = 16;
 
@@ -426,18 +432,20 @@ impl Robot {
             let pose = PlanarPose::new(s, &q);
             let e_arm = pose.error_in_arm_frame(s, target);
             let e_norm = (e_arm[0] * e_arm[0] + e_arm[1] * e_arm[1] + e_arm[2] * e_arm[2]).sqrt();
-            let mut dq = match planar_step::augmented(self, &q, &pose, e_arm, 1.0) {
-                Some(dq) => dq,
+            let (mut dq, newton) = match planar_step::augmented(self, &q, &pose, e_arm, 1.0) {
+                Some(step) => step,
                 None => {
                     let lin = Linearization::new(self, &q);
                     let e = target - lin.chain.tool_position;
-                    step::step(self, IkMethod::Augmented, &q, &lin, &e, Some(1.0)).dq
+                    let st = step::step(self, IkMethod::Augmented, &q, &lin, &e, Some(1.0));
+                    (st.dq, false)
                 }
             };
             let largest = dq.amax();
             if largest > 0.5 {
                 dq *= 0.5 / largest;
             }
+            let newton = newton && largest <= 0.5;
             let (min, max) = (self.min(), self.max());
             let inside = (0..4).all(|i| {
                 let next = q[i] + dq[i];
@@ -461,7 +469,15 @@ impl Robot {
             }
             q += dq;
             let moved = dq.amax();
-            let done = e_norm < 1e-10 && moved < 1e-7;
+            // Newton converges quadratically: once in its range, a full step this small
+            // leaves an error (and a residual of the W-stationarity) of the order of its
+            // square. A damped or bounded step, or one cut short by a limit, says less: it
+            // must have nothing left to do.
+            let done = if newton && inside {
+                e_norm < NEWTON_CLOSE_M && moved < NEWTON_CLOSE_STEP_RAD
+            } else {
+                e_norm < 1e-10 && moved < 1e-7
+            };
             let stalled = iterations >= 8 && e_norm > 1e-6;
             if done || stalled || !moved.is_finite() {
                 break;

@@ -15,15 +15,16 @@ use super::linalg::{MANIPULABILITY_DAMPING_START, MAX_DAMPING, MIN_COFACTOR_NORM
 use super::step::MIN_SELF_MOTION_CURVATURE;
 
 /// The augmented step `Δq = J⁺e + α n` (see [`super::step::augmented`]) for the error
-/// `e_arm` given in the arm's frame `(w, u, v)`, with null-space gain λ. `None` where the
-/// generic step would fall back to gradient projection (no usable null direction).
+/// `e_arm` given in the arm's frame `(w, u, v)`, with null-space gain λ, and whether it is
+/// the exact Newton step (neither damped nor bounded). `None` where the generic step would
+/// fall back to gradient projection (no usable null direction).
 pub(crate) fn augmented(
     robot: &Robot,
     q: &JointVector,
     pose: &PlanarPose,
     e_arm: [f64; 3],
     lambda: f64,
-) -> Option<JointVector> {
+) -> Option<(JointVector, bool)> {
     let [p1, p2, p3] = pose.beyond;
     let [l2, l3, l4] = pose.links;
     let x = p1[0];
@@ -47,6 +48,7 @@ pub(crate) fn augmented(
         let r = cofactor_norm / MANIPULABILITY_DAMPING_START;
         mu2 = MAX_DAMPING * MAX_DAMPING * (1.0 - r * r);
     }
+    let damped = mu2 > 0.0;
     let mu2 = f64::max(mu2, 1e-14);
     let [e_w, e_u, e_v] = e_arm;
     let mut dq = JointVector::zeros();
@@ -90,7 +92,8 @@ pub(crate) fn augmented(
     for k in 0..3 {
         dq[k + 1] += m[k] * alpha;
     }
-    Some(dq)
+    let exact = !damped && h >= MIN_SELF_MOTION_CURVATURE && alpha_descent.abs() < lambda;
+    Some((dq, exact))
 }
 
 #[cfg(test)]
@@ -122,7 +125,7 @@ mod tests {
             let e_arm = pose.error_in_arm_frame(&s, &target);
             let lin = Linearization::new(&robot, &q);
             let generic = step::augmented(&robot, &q, &lin, &dp, Some(1.0));
-            let Some(fast) = augmented(&robot, &q, &pose, e_arm, 1.0) else {
+            let Some((fast, _)) = augmented(&robot, &q, &pose, e_arm, 1.0) else {
                 continue;
             };
             compared += 1;
