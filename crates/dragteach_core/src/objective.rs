@@ -32,6 +32,48 @@ fn term(q: f64, min: f64, max: f64) -> (f64, f64, f64) {
     (w, dw, ddw)
 }
 
+/// One joint's term of W with its constants worked out once, for loops that evaluate it
+/// many times; the same value as [`w_joint`], bit for bit.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct JointTerm {
+    min: f64,
+    max: f64,
+    /// Where the linear continuation starts.
+    lo: f64,
+    hi: f64,
+    /// ¼ (max − min)².
+    k: f64,
+}
+
+impl JointTerm {
+    /// The term of one joint of a robot.
+    pub fn new(robot: &Robot, joint: usize) -> Self {
+        let (min, max) = (robot.min()[joint], robot.max()[joint]);
+        let range = max - min;
+        let margin = LIMIT_MARGIN_FRACTION * range;
+        Self {
+            min,
+            max,
+            lo: min + margin,
+            hi: max - margin,
+            k: 0.25 * (range * range),
+        }
+    }
+
+    /// The value at q.
+    #[inline]
+    pub fn value(&self, q: f64) -> f64 {
+        if q >= self.lo && q <= self.hi {
+            return self.k / ((self.max - q) * (q - self.min));
+        }
+        let qc = if q < self.lo { self.lo } else { self.hi };
+        let a = self.max - qc;
+        let b = qc - self.min;
+        let ab = a * b;
+        self.k / ab + self.k * (b - a) / (ab * ab) * (q - qc)
+    }
+}
+
 /// One joint's term of W: 1 at the middle of its range, growing toward the limits.
 #[inline]
 pub fn w_joint(robot: &Robot, joint: usize, q: f64) -> f64 {
@@ -77,6 +119,23 @@ pub fn limit_proximity(robot: &Robot, q: &JointVector, joint: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn joint_term_equals_w_joint_bit_for_bit() {
+        let robot = Robot::paper_arm();
+        for joint in 0..4 {
+            let term = JointTerm::new(&robot, joint);
+            let (min, max) = (robot.min()[joint], robot.max()[joint]);
+            for i in 0..=1000 {
+                let q = min - 0.1 + (max - min + 0.2) * i as f64 / 1000.0;
+                assert_eq!(
+                    term.value(q),
+                    w_joint(&robot, joint, q),
+                    "joint {joint} q {q}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn w_is_one_per_joint_at_the_centre_and_grows_towards_limits() {

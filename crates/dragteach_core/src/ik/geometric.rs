@@ -5,7 +5,7 @@
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use crate::Vec3;
-use crate::objective;
+use crate::objective::{self, JointTerm};
 use crate::robot::{JointVector, PlanarStructure, Robot};
 use crate::trig::approx_sin_cos;
 
@@ -219,6 +219,19 @@ fn parabola_vertex(x: [f64; 3], w: [f64; 3]) -> Option<f64> {
 /// How far outside a limit an approximate seed angle may fall and still be kept (clamped).
 const SEED_LIMIT_SLACK_RAD: f64 = 1e-4;
 
+/// A planar joint's constants for the seeds.
+#[derive(Debug, Clone, Copy)]
+struct SeedJoint {
+    offset: f64,
+    /// Approximate angles are wrapped into `[wrap_from, wrap_from + 2π)`...
+    wrap_from: f64,
+    /// ... and kept when below this (then clamped into the limits).
+    accept_below: f64,
+    min: f64,
+    max: f64,
+    w: JointTerm,
+}
+
 /// The elbow triangle for one wrist point: the elbow angle, the angle between the upper arm
 /// and the shoulder-wrist line, and that line's angle from the branch's centre direction.
 #[derive(Debug, Clone, Copy)]
@@ -232,8 +245,8 @@ struct Triangle {
 /// `center` the direction of the target from the shoulder in the arm's plane, so that ±δ
 /// give mirrored wrist points that share their triangle.
 struct PlanarBranch<'a> {
-    robot: &'a Robot,
     s: &'a PlanarStructure,
+    joints: &'a [SeedJoint; 3],
     q1: f64,
     /// W's term of the base joint, fixed on the branch.
     w1: f64,
@@ -266,8 +279,6 @@ impl PlanarBranch<'_> {
     /// the whole configuration; `None` outside the limits.
     #[inline]
     fn joints(&self, delta: f64, phi: f64, tri: &Triangle, elbow: f64) -> Option<([f64; 3], f64)> {
-        let s = self.s;
-        let (min, max) = (self.robot.min(), self.robot.max());
         let thetas = [
             self.center + phi - elbow * tri.beta,
             elbow * tri.t3,
@@ -275,16 +286,15 @@ impl PlanarBranch<'_> {
         ];
         let mut q = [0.0; 3];
         let mut w = self.w1;
-        for k in 0..3 {
-            let i = k + 1;
+        for (k, joint) in self.joints.iter().enumerate() {
             // The angles are approximate: a target that needs a joint right at its limit
             // must still get a seed, clamped onto the limit.
-            let v = wrap_into(thetas[k] - s.offsets[i], min[i] - SEED_LIMIT_SLACK_RAD);
-            if v > max[i] + SEED_LIMIT_SLACK_RAD {
+            let v = wrap_into(thetas[k] - joint.offset, joint.wrap_from);
+            if v > joint.accept_below {
                 return None;
             }
-            q[k] = v.clamp(min[i], max[i]);
-            w += objective::w_joint(self.robot, i, q[k]);
+            q[k] = v.clamp(joint.min, joint.max);
+            w += joint.w.value(q[k]);
         }
         Some((q, w))
     }
@@ -321,6 +331,25 @@ pub fn branch_seeds(
     base_angle_on_axis: f64,
 ) -> [Option<BranchSeed>; 4] {
     let samples = samples.clamp(3, MAX_COARSE_SAMPLES);
+    // Buffers sized for the common case, so that it does not clear the dense case's.
+    if samples <= FEW_SAMPLES {
+        branch_seeds_in::<FEW_SAMPLES>(robot, s, target, samples, base_angle_on_axis)
+    } else {
+        branch_seeds_in::<MAX_COARSE_SAMPLES>(robot, s, target, samples, base_angle_on_axis)
+    }
+}
+
+/// Buffer size of [`branch_seeds`] for the usual sample counts.
+const FEW_SAMPLES: usize = 16;
+
+/// [`branch_seeds`] with buffers for up to N samples.
+fn branch_seeds_in<const N: usize>(
+    robot: &Robot,
+    s: &PlanarStructure,
+    target: &Vec3,
+    samples: usize,
+    base_angle_on_axis: f64,
+) -> [Option<BranchSeed>; 4] {
     let rho = target.x.hypot(target.y);
     let azimuth = if rho < 1e-12 {
         base_angle_on_axis
@@ -330,7 +359,7 @@ pub fn branch_seeds(
     let y2 = s.plane_sign * (target.z - s.l1);
     let r_out = s.l2 + s.l3;
     // cos(π (k + ½) / samples), stepped by rotation: shared by both base branches.
-    let mut chebyshev = [0.0; MAX_COARSE_SAMPLES];
+    let mut chebyshev = [0.0; N];
     let (sd, cd) = (PI / samples as f64).sin_cos();
     let (mut sk, mut ck) = (0.5 * PI / samples as f64).sin_cos();
     for node in chebyshev.iter_mut().take(samples) {
@@ -351,6 +380,14 @@ pub fn branch_seeds(
         (b, x2, q1, w1)
     });
     let extra = (robot.dof() - 1) as f64;
+    let joints = [1, 2, 3].map(|i| SeedJoint {
+        offset: s.offsets[i],
+        wrap_from: robot.min()[i] - SEED_LIMIT_SLACK_RAD,
+        accept_below: robot.max()[i] + SEED_LIMIT_SLACK_RAD,
+        min: robot.min()[i],
+        max: robot.max()[i],
+        w: JointTerm::new(robot, i),
+    });
     if branches[1].3 < branches[0].3 {
         branches.swap(0, 1);
     }
@@ -371,8 +408,8 @@ pub fn branch_seeds(
             (y2.atan2(x2), c_out.max(-1.0).acos())
         };
         let branch = PlanarBranch {
-            robot,
             s,
+            joints: &joints,
             q1,
             w1,
             d,
@@ -389,8 +426,8 @@ pub fn branch_seeds(
                 -half * chebyshev[k]
             }
         };
-        let mut delta_k = [0.0; MAX_COARSE_SAMPLES];
-        let mut w_elbow = [[f64::INFINITY; MAX_COARSE_SAMPLES]; 2];
+        let mut delta_k = [0.0; N];
+        let mut w_elbow = [[f64::INFINITY; N]; 2];
         let mut best: [Option<(usize, [f64; 3], f64)>; 2] = [None, None];
         for k in 0..samples.div_ceil(2) {
             let mirror = samples - 1 - k;

@@ -153,6 +153,19 @@ const NEWTON_CLOSE_M: f64 = 1e-6;
 /// See [`NEWTON_CLOSE_M`].
 const NEWTON_CLOSE_STEP_RAD: f64 = 1e-6;
 
+/// The largest |Δq_i| of a 4-joint step (NaN when any is NaN).
+#[inline]
+fn amax4(dq: &JointVector) -> f64 {
+    let mut m: f64 = 0.0;
+    for &v in dq.iter().take(4) {
+        let a = v.abs();
+        if a > m || a.is_nan() {
+            m = a;
+        }
+    }
+    m
+}
+
 /// Up to this many seeds per solve.
 const MAX_SEEDS: usize = 16;
 
@@ -441,7 +454,7 @@ impl Robot {
                     (st.dq, false)
                 }
             };
-            let largest = dq.amax();
+            let largest = amax4(&dq);
             if largest > 0.5 {
                 dq *= 0.5 / largest;
             }
@@ -468,7 +481,7 @@ impl Robot {
                 .dq;
             }
             q += dq;
-            let moved = dq.amax();
+            let moved = amax4(&dq);
             // Newton converges quadratically: once in its range, a full step this small
             // leaves an error (and a residual of the W-stationarity) of the order of its
             // square. A damped or bounded step, or one cut short by a limit, says less: it
