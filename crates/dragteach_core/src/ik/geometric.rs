@@ -461,21 +461,14 @@ fn branch_seeds_in<const N: usize>(
                 w,
                 near_minimum: false,
             };
-            // Parabola through the neighbours, when both are valid and it is convex; then once
-            // more on a finer grid around its vertex.
+            // Parabola through the neighbours, when both are valid and it is convex. (A
+            // second, finer parabola around its vertex saves the Newton iteration less than
+            // its three evaluations cost, and finds no better minima.)
             if k > 0 && k + 1 < samples {
                 let xs = [delta_k[k - 1], delta_k[k], delta_k[k + 1]];
                 let ws = [w_elbow[e][k - 1], w, w_elbow[e][k + 1]];
-                if let Some(mut delta) = parabola_vertex(xs, ws) {
-                    let fine = 0.25 * (xs[2] - xs[0]).abs() / 2.0;
+                if let Some(delta) = parabola_vertex(xs, ws) {
                     let at = |delta: f64| branch.at(delta, elbow);
-                    if let (Some(c), Some(m), Some(p)) =
-                        (at(delta), at(delta - fine), at(delta + fine))
-                        && let Some(v) =
-                            parabola_vertex([delta - fine, delta, delta + fine], [m.1, c.1, p.1])
-                    {
-                        delta = v;
-                    }
                     if let Some((qv, wv)) = at(delta)
                         && wv < w
                     {

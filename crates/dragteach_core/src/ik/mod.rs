@@ -147,11 +147,13 @@ pub const SECOND_BRANCH_FACTOR: f64 = 1.001;
 /// says less about the branch's minimum.
 pub const EDGE_SEED_FACTOR: f64 = 1.05;
 
-/// The planar Newton iteration stops after a step shorter than [`NEWTON_CLOSE_STEP_RAD`]
-/// taken from an error below this (metres): quadratic convergence leaves about 1e-12 m.
-const NEWTON_CLOSE_M: f64 = 1e-6;
+/// The planar Newton iteration stops after a full step shorter than
+/// [`NEWTON_CLOSE_STEP_RAD`] taken from an error below this (metres): quadratic convergence
+/// leaves an error of the order of the step's square, about 1e-10 m (the solution's error is
+/// then measured, not assumed).
+const NEWTON_CLOSE_M: f64 = 1e-5;
 /// See [`NEWTON_CLOSE_M`].
-const NEWTON_CLOSE_STEP_RAD: f64 = 1e-6;
+const NEWTON_CLOSE_STEP_RAD: f64 = 1e-5;
 
 /// The largest |Δq_i| of a 4-joint step (NaN when any is NaN).
 #[inline]
