@@ -44,10 +44,23 @@ impl PlanarPose {
     /// The pose at q.
     #[inline]
     pub fn new(s: &PlanarStructure, q: &JointVector) -> Self {
+        Self::with_base(s, q, Self::base_of(s, q[0]))
+    }
+
+    /// `(cos θ1, sin θ1)` for a base joint value.
+    #[inline]
+    pub fn base_of(s: &PlanarStructure, q1: f64) -> [f64; 2] {
+        let (s1, c1) = sin_cos(q1 + s.offsets[0]);
+        [c1, s1]
+    }
+
+    /// The pose at q, with the base's cosine and sine already known ([`PlanarPose::base_of`]
+    /// of `q[0]`): a Newton iteration seldom moves the base.
+    #[inline]
+    pub fn with_base(s: &PlanarStructure, q: &JointVector, base: [f64; 2]) -> Self {
         let a = q[1] + s.offsets[1];
         let b = a + q[2] + s.offsets[2];
         let c = b + q[3] + s.offsets[3];
-        let (s1, c1) = sin_cos(q[0] + s.offsets[0]);
         let (sa, ca) = sin_cos(a);
         let (sb, cb) = sin_cos(b);
         let (sc, cc) = sin_cos(c);
@@ -57,7 +70,7 @@ impl PlanarPose {
         let p2 = [l3[0] + l4[0], l3[1] + l4[1]];
         let p1 = [l2[0] + p2[0], l2[1] + p2[1]];
         Self {
-            base: [c1, s1],
+            base,
             links: [l2, l3, l4],
             beyond: [p1, p2, l4],
         }

@@ -442,9 +442,15 @@ impl Robot {
     ) -> (JointVector, usize) {
         let mut q = seed;
         let mut iterations = 0;
+        let mut base_q = q[0];
+        let mut base = PlanarPose::base_of(s, base_q);
         for _ in 0..options.max_iterations {
             iterations += 1;
-            let pose = PlanarPose::new(s, &q);
+            if q[0] != base_q {
+                base_q = q[0];
+                base = PlanarPose::base_of(s, base_q);
+            }
+            let pose = PlanarPose::with_base(s, &q, base);
             let e_arm = pose.error_in_arm_frame(s, target);
             let e_norm = (e_arm[0] * e_arm[0] + e_arm[1] * e_arm[1] + e_arm[2] * e_arm[2]).sqrt();
             let (mut dq, newton) = match planar_step::augmented(self, &q, &pose, e_arm, 1.0) {
