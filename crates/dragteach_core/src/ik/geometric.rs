@@ -275,21 +275,42 @@ impl PlanarBranch<'_> {
         })
     }
 
-    /// The planar joints at offset δ for one elbow (±1), with approximate angles, and W of
-    /// the whole configuration; `None` outside the limits.
+    /// The elbow joint for one elbow (±1) of a triangle, clamped into its limits, with its
+    /// term of W; `None` outside the limits. Mirrored samples share it.
     #[inline]
-    fn joints(&self, delta: f64, phi: f64, tri: &Triangle, elbow: f64) -> Option<([f64; 3], f64)> {
+    fn elbow_joint(&self, tri: &Triangle, elbow: f64) -> Option<(f64, f64)> {
+        let joint = &self.joints[1];
+        // The angles are approximate: a target that needs a joint right at its limit must
+        // still get a seed, clamped onto the limit.
+        let v = wrap_into(elbow * tri.t3 - joint.offset, joint.wrap_from);
+        if v > joint.accept_below {
+            return None;
+        }
+        let q = v.clamp(joint.min, joint.max);
+        Some((q, joint.w.value(q)))
+    }
+
+    /// The planar joints at offset δ for one elbow (±1), given its elbow joint
+    /// ([`PlanarBranch::elbow_joint`]), with approximate angles, and W of the whole
+    /// configuration; `None` outside the limits.
+    #[inline]
+    fn joints(
+        &self,
+        delta: f64,
+        phi: f64,
+        tri: &Triangle,
+        elbow: f64,
+        (q3, w3): (f64, f64),
+    ) -> Option<([f64; 3], f64)> {
+        let mut q = [0.0, q3, 0.0];
+        let mut w = self.w1 + w3;
         let thetas = [
             self.center + phi - elbow * tri.beta,
-            elbow * tri.t3,
             delta - phi + elbow * (tri.beta - tri.t3),
         ];
-        let mut q = [0.0; 3];
-        let mut w = self.w1;
-        for (k, joint) in self.joints.iter().enumerate() {
-            // The angles are approximate: a target that needs a joint right at its limit
-            // must still get a seed, clamped onto the limit.
-            let v = wrap_into(thetas[k] - joint.offset, joint.wrap_from);
+        for (theta, k) in thetas.into_iter().zip([0, 2]) {
+            let joint = &self.joints[k];
+            let v = wrap_into(theta - joint.offset, joint.wrap_from);
             if v > joint.accept_below {
                 return None;
             }
@@ -304,7 +325,8 @@ impl PlanarBranch<'_> {
     fn at(&self, delta: f64, elbow: f64) -> Option<([f64; 3], f64)> {
         let (sd, cd) = approx_sin_cos(delta);
         let tri = self.triangle(cd, sd)?;
-        self.joints(delta, tri.phi, &tri, elbow)
+        let elbow_joint = self.elbow_joint(&tri, elbow)?;
+        self.joints(delta, tri.phi, &tri, elbow, elbow_joint)
     }
 
     fn configuration(&self, planar: [f64; 3]) -> JointVector {
@@ -439,11 +461,15 @@ fn branch_seeds_in<const N: usize>(
                 continue;
             };
             for (e, elbow) in [(0usize, 1.0), (1, -1.0)] {
+                let Some(elbow_joint) = branch.elbow_joint(&tri, elbow) else {
+                    continue;
+                };
                 for (index, sign) in [(k, 1.0), (mirror, -1.0)] {
                     if sign < 0.0 && mirror == k {
                         continue;
                     }
-                    let Some((q, w)) = branch.joints(sign * delta, sign * tri.phi, &tri, elbow)
+                    let Some((q, w)) =
+                        branch.joints(sign * delta, sign * tri.phi, &tri, elbow, elbow_joint)
                     else {
                         continue;
                     };
