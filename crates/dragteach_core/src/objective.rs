@@ -72,18 +72,29 @@ impl JointTerm {
         let ab = a * b;
         self.k / ab + self.k * (b - a) / (ab * ab) * (q - qc)
     }
+
+    /// The value and its first two derivatives at q.
+    #[inline]
+    pub fn with_derivatives(&self, q: f64) -> (f64, f64, f64) {
+        let qc = q.clamp(self.lo, self.hi);
+        let a = self.max - qc;
+        let b = qc - self.min;
+        let ab = a * b;
+        let w = self.k / ab;
+        let dw = self.k * (b - a) / (ab * ab);
+        if qc != q {
+            return (w + dw * (q - qc), dw, 0.0);
+        }
+        // 2k = ½ (max − min)², exactly.
+        let ddw = 2.0 * self.k / (ab * ab) * (1.0 + (b - a) * (b - a) / ab);
+        (w, dw, ddw)
+    }
 }
 
 /// One joint's term of W: 1 at the middle of its range, growing toward the limits.
 #[inline]
 pub fn w_joint(robot: &Robot, joint: usize, q: f64) -> f64 {
     term(q, robot.min()[joint], robot.max()[joint]).0
-}
-
-/// One joint's term of W with its first and second derivative.
-#[inline]
-pub(crate) fn w_joint_with_derivatives(robot: &Robot, joint: usize, q: f64) -> (f64, f64, f64) {
-    term(q, robot.min()[joint], robot.max()[joint])
 }
 
 /// W(q) (eq. 27).
@@ -121,16 +132,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn joint_term_equals_w_joint_bit_for_bit() {
+    fn joint_term_equals_the_term_of_w_bit_for_bit() {
         let robot = Robot::paper_arm();
         for joint in 0..4 {
-            let term = JointTerm::new(&robot, joint);
+            let joint_term = JointTerm::new(&robot, joint);
             let (min, max) = (robot.min()[joint], robot.max()[joint]);
             for i in 0..=1000 {
                 let q = min - 0.1 + (max - min + 0.2) * i as f64 / 1000.0;
                 assert_eq!(
-                    term.value(q),
+                    joint_term.value(q),
                     w_joint(&robot, joint, q),
+                    "joint {joint} q {q}"
+                );
+                assert_eq!(
+                    joint_term.with_derivatives(q),
+                    term(q, min, max),
                     "joint {joint} q {q}"
                 );
             }

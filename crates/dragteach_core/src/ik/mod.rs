@@ -22,7 +22,7 @@ use serde::Serialize;
 
 use crate::Vec3;
 use crate::error::IkError;
-use crate::objective;
+use crate::objective::{self, JointTerm};
 use crate::planar_kinematics::PlanarPose;
 use crate::robot::{JointVector, MAX_JOINTS, PlanarStructure, Robot};
 use step::Linearization;
@@ -287,9 +287,8 @@ impl Robot {
         }
     }
 
-    /// Seeds for the iterative methods.
-    fn seeds(&self, target: &Vec3, options: &IkOptions) -> Seeds {
-        let mut seeds = Seeds::new();
+    /// Seeds for the iterative methods, into an empty list (filled in place: it is large).
+    fn seeds(&self, target: &Vec3, options: &IkOptions, seeds: &mut Seeds) {
         if let Some(from) = options.from {
             seeds.push(from, objective::w(self, &from), u8::MAX, false);
         }
@@ -316,18 +315,18 @@ impl Robot {
                 }
             }
             if seeds.len > first {
-                return seeds;
+                return;
             }
         }
         for k in 0..GENERIC_SEEDS {
             let q = generic_seed(self, k);
             seeds.push(q, objective::w(self, &q), u8::MAX - 1, false);
         }
-        seeds
     }
 
     fn solve_iterative(&self, target: &Vec3, options: &IkOptions, method: IkMethod) -> IkSolution {
-        let seeds = self.seeds(target, options);
+        let mut seeds = Seeds::new();
+        self.seeds(target, options, &mut seeds);
         let mut iterations = 0;
         let mut best: Option<(JointVector, f64, f64)> = None; // q, w, err
         for s in 0..seeds.len {
@@ -444,6 +443,7 @@ impl Robot {
         let mut iterations = 0;
         let mut base_q = q[0];
         let mut base = PlanarPose::base_of(s, base_q);
+        let terms = [1, 2, 3].map(|i| JointTerm::new(self, i));
         for _ in 0..options.max_iterations {
             iterations += 1;
             if q[0] != base_q {
@@ -453,7 +453,7 @@ impl Robot {
             let pose = PlanarPose::with_base(s, &q, base);
             let e_arm = pose.error_in_arm_frame(s, target);
             let e_norm = (e_arm[0] * e_arm[0] + e_arm[1] * e_arm[1] + e_arm[2] * e_arm[2]).sqrt();
-            let (mut dq, newton) = match planar_step::augmented(self, &q, &pose, e_arm, 1.0) {
+            let (mut dq, newton) = match planar_step::augmented(&terms, &q, &pose, e_arm, 1.0) {
                 Some(step) => step,
                 None => {
                     let lin = Linearization::new(self, &q);

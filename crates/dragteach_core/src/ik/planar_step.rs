@@ -8,8 +8,9 @@
 //! `J_p`, and `m` depends on θ3 and θ4 only, through the links' cross and dot products.
 //! Same formulas as the generic step, a tenth of the arithmetic.
 
+use crate::objective::JointTerm;
 use crate::planar_kinematics::{PlanarPose, cross2, dot2};
-use crate::robot::{JointVector, Robot};
+use crate::robot::JointVector;
 
 use super::linalg::{MANIPULABILITY_DAMPING_START, MAX_DAMPING, MIN_COFACTOR_NORM};
 use super::step::MIN_SELF_MOTION_CURVATURE;
@@ -19,7 +20,7 @@ use super::step::MIN_SELF_MOTION_CURVATURE;
 /// the exact Newton step (neither damped nor bounded). `None` where the generic step would
 /// fall back to gradient projection (no usable null direction).
 pub(crate) fn augmented(
-    robot: &Robot,
+    terms: &[JointTerm; 3],
     q: &JointVector,
     pose: &PlanarPose,
     e_arm: [f64; 3],
@@ -70,7 +71,7 @@ pub(crate) fn augmented(
     let mut grad = [0.0; 3];
     let mut hess = [0.0; 3];
     for k in 0..3 {
-        let (_, d1, d2) = crate::objective::w_joint_with_derivatives(robot, k + 1, q[k + 1]);
+        let (_, d1, d2) = terms[k].with_derivatives(q[k + 1]);
         grad[k] = d1;
         hess[k] = d2;
     }
@@ -101,6 +102,7 @@ mod tests {
     use super::*;
     use crate::Vec3;
     use crate::ik::step::{self, Linearization};
+    use crate::robot::Robot;
 
     #[test]
     fn equals_the_generic_step() {
@@ -125,7 +127,8 @@ mod tests {
             let e_arm = pose.error_in_arm_frame(&s, &target);
             let lin = Linearization::new(&robot, &q);
             let generic = step::augmented(&robot, &q, &lin, &dp, Some(1.0));
-            let Some((fast, _)) = augmented(&robot, &q, &pose, e_arm, 1.0) else {
+            let terms = [1, 2, 3].map(|i| JointTerm::new(&robot, i));
+            let Some((fast, _)) = augmented(&terms, &q, &pose, e_arm, 1.0) else {
                 continue;
             };
             compared += 1;
