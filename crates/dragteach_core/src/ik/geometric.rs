@@ -268,9 +268,17 @@ impl PlanarBranch<'_> {
             return None;
         }
         let s3 = (1.0 - c3 * c3).max(0.0).sqrt();
+        let t3 = fast_atan2(s3, c3);
+        // With equal links (the paper's arm) the triangle is isosceles: its base angles are
+        // equal and add up to the elbow's outer angle.
+        let beta = if s.l2 == s.l3 {
+            0.5 * t3
+        } else {
+            fast_atan2(s.l3 * s3, s.l2 + s.l3 * c3)
+        };
         Some(Triangle {
-            t3: fast_atan2(s3, c3),
-            beta: fast_atan2(s.l3 * s3, s.l2 + s.l3 * c3),
+            t3,
+            beta,
             phi: fast_atan2(wy, wx),
         })
     }
@@ -516,6 +524,48 @@ fn branch_seeds_in<const N: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ik::{IkMethod, IkOptions};
+
+    /// The paper's structure with unequal links, offsets and the plane flipped: the general
+    /// paths of the seeds and of the closed-form step.
+    fn unequal_arm() -> Robot {
+        let mut d = Robot::paper_arm().description().clone();
+        d.joints[1].alpha_rad = -std::f64::consts::FRAC_PI_2;
+        d.joints[2].a_m = 0.35;
+        d.joints[3].a_m = 0.25;
+        d.joints[2].theta_offset_rad = 0.2;
+        d.joints[3].theta_offset_rad = -0.3;
+        d.tool.a_m = 0.15;
+        d.home_rad = None;
+        Robot::from_description(d).expect("valid variant")
+    }
+
+    #[test]
+    fn augmented_ik_solves_every_reachable_target_of_an_unequal_arm() {
+        let robot = unequal_arm();
+        assert!(robot.planar_exact().is_some());
+        let options = IkOptions::new(IkMethod::Augmented);
+        let mut state = 11u64;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..500 {
+            let mut q = JointVector::zeros();
+            for i in 0..4 {
+                q[i] = robot.min()[i] + (robot.max()[i] - robot.min()[i]) * next();
+            }
+            let target = robot.fk(&q);
+            let s = robot.solve_ik(&target, &options).expect("finite");
+            assert!(s.converged, "{target:?}: {s:?}");
+            assert!((robot.fk(&s.q) - target).norm() < 1e-6);
+            assert!(robot.within_limits(&s.q));
+            // No worse than where the target came from, give or take the 2 % of the seeds.
+            assert!(s.w <= objective::w(&robot, &q) * 1.02, "{target:?}: {s:?}");
+        }
+    }
 
     #[test]
     fn fast_atan2_is_within_2e_5_rad() {
