@@ -144,8 +144,9 @@ pub const SEED_SAMPLES_PER_BRANCH: usize = 12;
 /// best solution so far (its seed sits near its minimum)...
 pub const SECOND_BRANCH_FACTOR: f64 = 1.001;
 /// ... or below this factor when its seed is at the edge of a valid interval, where its W
-/// says less about the branch's minimum.
-pub const EDGE_SEED_FACTOR: f64 = 1.05;
+/// says less about the branch's minimum. (Such a refinement is cheap when it cannot win: it
+/// gives up after a Newton step, see [`GIVE_UP_CLOSE_M`].)
+pub const EDGE_SEED_FACTOR: f64 = 1.1;
 
 /// The planar Newton iteration stops after a full step shorter than
 /// [`NEWTON_CLOSE_STEP_RAD`] taken from an error below this (metres): quadratic convergence
@@ -167,6 +168,10 @@ fn amax4(dq: &JointVector) -> f64 {
     }
     m
 }
+
+/// A further seed's iteration gives up (see [`Robot::refine`]) only within this distance of
+/// the target (metres), where its quadratic model of W along the self-motion is good.
+const GIVE_UP_CLOSE_M: f64 = 1e-4;
 
 /// Up to this many seeds per solve.
 const MAX_SEEDS: usize = 16;
@@ -345,7 +350,8 @@ impl Robot {
                     continue;
                 }
             }
-            let (q, its) = self.refine(target, seeds.q[s], options, method);
+            let give_up_above = best.map_or(f64::INFINITY, |(_, bw, _)| bw);
+            let (q, its) = self.refine(target, seeds.q[s], options, method, give_up_above);
             iterations += its;
             let err = (self.fk_fast(&q) - target).norm();
             if err < options.tolerance_m && self.within_limits(&q) {
@@ -373,17 +379,20 @@ impl Robot {
     }
 
     /// Iterates one method from a seed. Returns the last configuration and the iteration count.
+    /// The iteration may give up early once it is clear that W will not fall below
+    /// `give_up_above` (the best solution found so far).
     fn refine(
         &self,
         target: &Vec3,
         seed: JointVector,
         options: &IkOptions,
         method: IkMethod,
+        give_up_above: f64,
     ) -> (JointVector, usize) {
         if method == IkMethod::Augmented
             && let Some(s) = self.planar_exact()
         {
-            return self.refine_planar(s, target, seed, options);
+            return self.refine_planar(s, target, seed, options, give_up_above);
         }
         let mut q = seed;
         let (null_gain, max_iterations) = match method {
@@ -438,9 +447,11 @@ impl Robot {
         target: &Vec3,
         seed: JointVector,
         options: &IkOptions,
+        give_up_above: f64,
     ) -> (JointVector, usize) {
         let mut q = seed;
         let mut iterations = 0;
+        let w_base = JointTerm::new(self, 0).value(q[0]);
         let mut base_q = q[0];
         let mut base = PlanarPose::base_of(s, base_q);
         let terms = [1, 2, 3].map(|i| JointTerm::new(self, i));
@@ -454,7 +465,18 @@ impl Robot {
             let e_arm = pose.error_in_arm_frame(s, target);
             let e_norm = (e_arm[0] * e_arm[0] + e_arm[1] * e_arm[1] + e_arm[2] * e_arm[2]).sqrt();
             let (mut dq, newton) = match planar_step::augmented(&terms, &q, &pose, e_arm, 1.0) {
-                Some(step) => step,
+                Some(step) => {
+                    // Close to the target and with W convex along the self-motion, W's
+                    // least on this branch is about W − g²/2h: a seed that cannot beat the
+                    // best solution so far is left.
+                    if step.exact
+                        && e_norm < GIVE_UP_CLOSE_M
+                        && w_base + step.w_planar - step.g * step.g / (2.0 * step.h) > give_up_above
+                    {
+                        break;
+                    }
+                    (step.dq, step.exact)
+                }
                 None => {
                     let lin = Linearization::new(self, &q);
                     let e = target - lin.chain.tool_position;

@@ -15,17 +15,31 @@ use crate::robot::JointVector;
 use super::linalg::{MANIPULABILITY_DAMPING_START, MAX_DAMPING, MIN_COFACTOR_NORM};
 use super::step::MIN_SELF_MOTION_CURVATURE;
 
+/// A step of [`augmented`] and what it found on the way.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PlanarStep {
+    /// The joint change.
+    pub dq: JointVector,
+    /// The exact Newton step: neither damped nor bounded.
+    pub exact: bool,
+    /// The planar joints' share of W at q.
+    pub w_planar: f64,
+    /// `g = nᵀ∇W`, the slope of W along the self-motion.
+    pub g: f64,
+    /// `h = J_N n`, its curvature.
+    pub h: f64,
+}
+
 /// The augmented step `Δq = J⁺e + α n` (see [`super::step::augmented`]) for the error
-/// `e_arm` given in the arm's frame `(w, u, v)`, with null-space gain λ, and whether it is
-/// the exact Newton step (neither damped nor bounded). `None` where the generic step would
-/// fall back to gradient projection (no usable null direction).
+/// `e_arm` given in the arm's frame `(w, u, v)`, with null-space gain λ. `None` where the
+/// generic step would fall back to gradient projection (no usable null direction).
 pub(crate) fn augmented(
     terms: &[JointTerm; 3],
     q: &JointVector,
     pose: &PlanarPose,
     e_arm: [f64; 3],
     lambda: f64,
-) -> Option<(JointVector, bool)> {
+) -> Option<PlanarStep> {
     let [p1, p2, p3] = pose.beyond;
     let [l2, l3, l4] = pose.links;
     let x = p1[0];
@@ -70,8 +84,10 @@ pub(crate) fn augmented(
     // g = nᵀ∇W with n = (0, m / |m|) (the sign of n cancels in α n), and its gradient J_N.
     let mut grad = [0.0; 3];
     let mut hess = [0.0; 3];
+    let mut w_planar = 0.0;
     for k in 0..3 {
-        let (_, d1, d2) = terms[k].with_derivatives(q[k + 1]);
+        let (w, d1, d2) = terms[k].with_derivatives(q[k + 1]);
+        w_planar += w;
         grad[k] = d1;
         hess[k] = d2;
     }
@@ -93,8 +109,13 @@ pub(crate) fn augmented(
     for k in 0..3 {
         dq[k + 1] += m[k] * alpha;
     }
-    let exact = !damped && h >= MIN_SELF_MOTION_CURVATURE && alpha_descent.abs() < lambda;
-    Some((dq, exact))
+    Some(PlanarStep {
+        dq,
+        exact: !damped && h >= MIN_SELF_MOTION_CURVATURE && alpha_descent.abs() < lambda,
+        w_planar,
+        g,
+        h,
+    })
 }
 
 #[cfg(test)]
@@ -128,7 +149,7 @@ mod tests {
             let lin = Linearization::new(&robot, &q);
             let generic = step::augmented(&robot, &q, &lin, &dp, Some(1.0));
             let terms = [1, 2, 3].map(|i| JointTerm::new(&robot, i));
-            let Some((fast, _)) = augmented(&terms, &q, &pose, e_arm, 1.0) else {
+            let Some(PlanarStep { dq: fast, .. }) = augmented(&terms, &q, &pose, e_arm, 1.0) else {
                 continue;
             };
             compared += 1;
