@@ -7,7 +7,7 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use crate::Vec3;
 use crate::objective::{self, JointTerm};
 use crate::robot::{JointVector, PlanarStructure, Robot};
-use crate::trig::approx_sin_cos;
+use crate::trig::{approx_sin_cos, sin_cos};
 
 /// Which of the two base angles: the target's azimuth (`Front`, eq. 14) or its opposite
 /// (`Back`, reaching over the shoulder).
@@ -390,8 +390,8 @@ fn branch_seeds_in<const N: usize>(
     let r_out = s.l2 + s.l3;
     // cos(π (k + ½) / samples), stepped by rotation: shared by both base branches.
     let mut chebyshev = [0.0; N];
-    let (sd, cd) = (PI / samples as f64).sin_cos();
-    let (mut sk, mut ck) = (0.5 * PI / samples as f64).sin_cos();
+    let (sd, cd) = sin_cos(PI / samples as f64);
+    let (mut sk, mut ck) = sin_cos(0.5 * PI / samples as f64);
     for node in chebyshev.iter_mut().take(samples) {
         *node = ck;
         (sk, ck) = (sk * cd + ck * sd, ck * cd - sk * sd);
@@ -422,12 +422,13 @@ fn branch_seeds_in<const N: usize>(
         branches.swap(0, 1);
     }
     let mut best_so_far = f64::INFINITY;
+    let d = rho.hypot(y2);
     for (b, x2, q1, w1) in branches {
         if !w1.is_finite() || w1 + extra >= best_so_far {
             continue;
         }
-        // |P'' − l4 e(ε)|² = D² + l4² − 2 D l4 cos(ε − φ) must not exceed (l2 + l3)².
-        let d = x2.hypot(y2);
+        // |P'' − l4 e(ε)|² = D² + l4² − 2 D l4 cos(ε − φ) must not exceed (l2 + l3)²; D is
+        // the same on both base branches.
         let (center, half) = if d * s.l4 < 1e-12 {
             (0.0, PI)
         } else {
