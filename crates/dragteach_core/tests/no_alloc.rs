@@ -1,15 +1,23 @@
-//! `Controller::tick` allocates nothing: counted with a global allocator that tallies calls.
+//! `Controller::tick` and the augmented IK solve allocate nothing: counted, per thread (the
+//! tests run side by side), with a global allocator that tallies calls.
 #![cfg(not(target_family = "wasm"))]
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
-use dragteach_core::ik::IkMethod;
-use dragteach_core::{AdmittanceParams, Controller, Robot, SimArm};
+use dragteach_core::ik::{IkMethod, IkOptions};
+use dragteach_core::{AdmittanceParams, Controller, JointVector, Robot, SimArm};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // Const-initialised: reading it never allocates.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 // SAFETY: forwards to the system allocator; only counts.
 #[allow(
@@ -18,7 +26,7 @@ static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 )]
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        ALLOCATIONS.with(|n| n.set(n.get() + 1));
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(layout) }
     }
@@ -43,7 +51,7 @@ fn tick_allocates_nothing_for_any_method() {
             };
             let mut c = Controller::new(robot.clone(), params).expect("valid");
             let mut arm = SimArm::new(&robot, robot.home());
-            let before = ALLOCATIONS.load(Ordering::Relaxed);
+            let before = allocations();
             for k in 0..3000 {
                 let t = k as f64 * 1e-3;
                 let f = if k < 1500 {
@@ -59,7 +67,7 @@ fn tick_allocates_nothing_for_any_method() {
                     let _ = c.set_force([f64::NAN; 3], t);
                 }
             }
-            let after = ALLOCATIONS.load(Ordering::Relaxed);
+            let after = allocations();
             assert_eq!(
                 after - before,
                 0,
@@ -68,4 +76,27 @@ fn tick_allocates_nothing_for_any_method() {
             );
         }
     }
+}
+
+#[test]
+fn augmented_solve_allocates_nothing() {
+    let robot = Robot::paper_arm();
+    let options = IkOptions::new(IkMethod::Augmented);
+    let targets: Vec<_> = (0..2000)
+        .map(|k| {
+            let mut q = JointVector::zeros();
+            for i in 0..robot.dof() {
+                // A low-discrepancy walk over the joint box.
+                let r = (k as f64 * [0.618_034, 0.414_214, 0.732_051, 0.236_068][i]).fract();
+                q[i] = robot.min()[i] + (robot.max()[i] - robot.min()[i]) * r;
+            }
+            robot.fk(&q)
+        })
+        .collect();
+    let before = allocations();
+    for target in &targets {
+        let s = robot.solve_ik(target, &options).expect("finite");
+        assert!(s.converged);
+    }
+    assert_eq!(allocations() - before, 0, "allocations in solve_ik");
 }
