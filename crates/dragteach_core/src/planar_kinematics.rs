@@ -1,6 +1,6 @@
 //! Closed-form kinematics of the paper's structure (a base yaw q1, then a planar chain of
 //! three parallel joints, eq. 3), for robots whose D-H table has it exactly
-//! ([`Robot::planar_exact`]): the same tool point and Jacobian as the chain walk of
+//! ([`crate::Robot::planar_exact`]): the same tool point and Jacobian as the chain walk of
 //! [`crate::kinematics`], with four sines and cosines instead of matrix products.
 //!
 //! The arm lies in the plane spanned by `u = (cos θ1, sin θ1, 0)` and `v = (0, 0, ±1)`
@@ -13,8 +13,8 @@
 
 use crate::Vec3;
 use crate::kinematics::Jacobian;
-use crate::robot::{JointVector, PlanarStructure, Robot};
-use crate::trig::sin_cos;
+use crate::robot::{JointVector, PlanarStructure};
+use crate::trig::{SMALL_TURN_RAD, sin_cos, small_sin_cos};
 
 /// 2-D cross product `a × b`.
 #[inline]
@@ -33,6 +33,8 @@ pub(crate) fn dot2(a: [f64; 2], b: [f64; 2]) -> f64 {
 pub(crate) struct PlanarPose {
     /// cos θ1 and sin θ1.
     pub base: [f64; 2],
+    /// Cosine and sine of a, b and c.
+    trig: [[f64; 2]; 3],
     /// Link vectors L2, L3, L4 in the plane.
     pub links: [[f64; 2]; 3],
     /// Tool point relative to each planar joint: P1 (the tool point from the shoulder), P2,
@@ -55,7 +57,7 @@ impl PlanarPose {
     }
 
     /// The pose at q, with the base's cosine and sine already known ([`PlanarPose::base_of`]
-    /// of `q[0]`): a Newton iteration seldom moves the base.
+    /// of `q[0]`).
     #[inline]
     pub fn with_base(s: &PlanarStructure, q: &JointVector, base: [f64; 2]) -> Self {
         let a = q[1] + s.offsets[1];
@@ -64,6 +66,13 @@ impl PlanarPose {
         let (sa, ca) = sin_cos(a);
         let (sb, cb) = sin_cos(b);
         let (sc, cc) = sin_cos(c);
+        Self::from_trig(s, base, [[ca, sa], [cb, sb], [cc, sc]])
+    }
+
+    /// The pose from the cosines and sines of θ1 and of the links' angles a, b, c.
+    #[inline]
+    fn from_trig(s: &PlanarStructure, base: [f64; 2], trig: [[f64; 2]; 3]) -> Self {
+        let [[ca, sa], [cb, sb], [cc, sc]] = trig;
         let l4 = [s.l4 * cc, s.l4 * sc];
         let l3 = [s.l3 * cb, s.l3 * sb];
         let l2 = [s.l2 * ca, s.l2 * sa];
@@ -71,13 +80,35 @@ impl PlanarPose {
         let p1 = [l2[0] + p2[0], l2[1] + p2[1]];
         Self {
             base,
+            trig,
             links: [l2, l3, l4],
             beyond: [p1, p2, l4],
         }
     }
 
-    /// The tool point in the base frame.
+    /// The pose at `q = q_before + dq`: where every angle turns by less than
+    /// [`SMALL_TURN_RAD`] (as in a Newton iteration's last steps), by turning the sines and
+    /// cosines (rounding drifts them by about 1e-16 a step); else afresh.
     #[inline]
+    pub fn moved(&self, s: &PlanarStructure, q: &JointVector, dq: &JointVector) -> Self {
+        let turns = [dq[0], dq[1], dq[1] + dq[2], dq[1] + dq[2] + dq[3]];
+        if !turns.iter().all(|d| d.abs() < SMALL_TURN_RAD) {
+            return Self::new(s, q);
+        }
+        let turn = |[c, s]: [f64; 2], d: f64| {
+            let (sd, cd) = small_sin_cos(d);
+            [c * cd - s * sd, s * cd + c * sd]
+        };
+        let [ta, tb, tc] = self.trig;
+        Self::from_trig(
+            s,
+            turn(self.base, turns[0]),
+            [turn(ta, turns[1]), turn(tb, turns[2]), turn(tc, turns[3])],
+        )
+    }
+
+    /// The tool point in the base frame (the IK works with [`PlanarPose::error_in_arm_frame`]).
+    #[cfg(test)]
     pub fn tool_position(&self, s: &PlanarStructure) -> Vec3 {
         let [c1, s1] = self.base;
         let [x, y] = self.beyond[0];
@@ -120,21 +151,10 @@ impl PlanarPose {
     }
 }
 
-impl Robot {
-    /// The tool point by the closed form where the robot has the exact planar structure,
-    /// else by the chain walk.
-    #[inline]
-    pub(crate) fn fk_fast(&self, q: &JointVector) -> Vec3 {
-        match self.planar_exact() {
-            Some(s) => PlanarPose::new(s, q).tool_position(s),
-            None => self.fk(q),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::robot::Robot;
 
     /// Variants of the paper's arm that keep the structure: offsets, the plane flipped,
     /// another tool length.
@@ -185,6 +205,18 @@ mod tests {
                 let target = Vec3::new(0.1, -0.2, 0.4);
                 let e = pose.base_from_arm(&s, pose.error_in_arm_frame(&s, &target));
                 assert!((e - (target - chain.tool_position)).norm() < 1e-12);
+                // A few small turns, as in a Newton iteration, stay on the chain.
+                let (mut q_moved, mut moved) = (q, pose);
+                for k in 0..5 {
+                    let mut dq = JointVector::zeros();
+                    for i in 0..4 {
+                        dq[i] = 2e-3 * (k as f64 - 2.0) * (i as f64 - 1.5);
+                    }
+                    q_moved += dq;
+                    moved = moved.moved(&s, &q_moved, &dq);
+                }
+                let walked = robot.chain(&q_moved).tool_position;
+                assert!((moved.tool_position(&s) - walked).norm() < 1e-14);
             }
         }
     }

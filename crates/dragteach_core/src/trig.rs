@@ -57,6 +57,20 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
+/// Below this the Newton iteration turns its sines and cosines by [`small_sin_cos`]
+/// instead of evaluating them afresh (radians).
+pub(crate) const SMALL_TURN_RAD: f64 = 1e-2;
+
+/// `(sin d, cos d)` for `|d| ≤` [`SMALL_TURN_RAD`], to within 3e-18 (Taylor to d⁶).
+#[inline]
+pub(crate) fn small_sin_cos(d: f64) -> (f64, f64) {
+    let t = d * d;
+    (
+        d * (1.0 + t * (-1.0 / 6.0 + t * (1.0 / 120.0))),
+        1.0 + t * (-0.5 + t * (1.0 / 24.0 + t * (-1.0 / 720.0))),
+    )
+}
+
 /// sin x and cos x to within 2e-9 for |x| ≤ π: Taylor polynomials at x/2 (|x/2| ≤ π/2)
 /// and the double-angle formulas. Seeds need a good guess rather than the last digit, and
 /// this is cheaper still than [`sin_cos`].
@@ -105,6 +119,17 @@ mod tests {
         for x in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             let (s, c) = sin_cos(x);
             assert!(s.is_nan() && c.is_nan());
+        }
+    }
+
+    #[test]
+    fn small_sin_cos_matches_the_library_for_small_turns() {
+        for i in -1000..=1000 {
+            let d = SMALL_TURN_RAD * i as f64 / 1000.0;
+            let (s, c) = small_sin_cos(d);
+            let (sl, cl) = d.sin_cos();
+            assert!((s - sl).abs() < 4e-18 + 1e-16 * sl.abs(), "{d}");
+            assert!((c - cl).abs() < 2e-16, "{d}");
         }
     }
 

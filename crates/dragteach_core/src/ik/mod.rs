@@ -351,9 +351,8 @@ impl Robot {
                 }
             }
             let give_up_above = best.map_or(f64::INFINITY, |(_, bw, _)| bw);
-            let (q, its) = self.refine(target, seeds.q[s], options, method, give_up_above);
+            let (q, its, err) = self.refine(target, seeds.q[s], options, method, give_up_above);
             iterations += its;
-            let err = (self.fk_fast(&q) - target).norm();
             if err < options.tolerance_m && self.within_limits(&q) {
                 let w = objective::w(self, &q);
                 if best.is_none_or(|(_, bw, _)| w < bw) {
@@ -378,7 +377,8 @@ impl Robot {
         }
     }
 
-    /// Iterates one method from a seed. Returns the last configuration and the iteration count.
+    /// Iterates one method from a seed. Returns the last configuration, the iteration count
+    /// and the configuration's position error.
     /// The iteration may give up early once it is clear that W will not fall below
     /// `give_up_above` (the best solution found so far).
     fn refine(
@@ -388,7 +388,7 @@ impl Robot {
         options: &IkOptions,
         method: IkMethod,
         give_up_above: f64,
-    ) -> (JointVector, usize) {
+    ) -> (JointVector, usize, f64) {
         if method == IkMethod::Augmented
             && let Some(s) = self.planar_exact()
         {
@@ -436,7 +436,7 @@ impl Robot {
                 break;
             }
         }
-        (q, iterations)
+        (q, iterations, (self.fk(&q) - target).norm())
     }
 
     /// [`Robot::refine`] for the augmented method on a robot with the exact planar
@@ -448,20 +448,14 @@ impl Robot {
         seed: JointVector,
         options: &IkOptions,
         give_up_above: f64,
-    ) -> (JointVector, usize) {
+    ) -> (JointVector, usize, f64) {
         let mut q = seed;
         let mut iterations = 0;
         let w_base = JointTerm::new(self, 0).value(q[0]);
-        let mut base_q = q[0];
-        let mut base = PlanarPose::base_of(s, base_q);
         let terms = [1, 2, 3].map(|i| JointTerm::new(self, i));
+        let mut pose = PlanarPose::new(s, &q);
         for _ in 0..options.max_iterations {
             iterations += 1;
-            if q[0] != base_q {
-                base_q = q[0];
-                base = PlanarPose::base_of(s, base_q);
-            }
-            let pose = PlanarPose::with_base(s, &q, base);
             let e_arm = pose.error_in_arm_frame(s, target);
             let e_norm = (e_arm[0] * e_arm[0] + e_arm[1] * e_arm[1] + e_arm[2] * e_arm[2]).sqrt();
             let (mut dq, newton) = match planar_step::augmented(&terms, &q, &pose, e_arm, 1.0) {
@@ -511,6 +505,7 @@ impl Robot {
                 .dq;
             }
             q += dq;
+            pose = pose.moved(s, &q, &dq);
             let moved = amax4(&dq);
             // Newton converges quadratically: once in its range, a full step this small
             // leaves an error (and a residual of the W-stationarity) of the order of its
@@ -526,7 +521,9 @@ impl Robot {
                 break;
             }
         }
-        (q, iterations)
+        let e = pose.error_in_arm_frame(s, target);
+        let err = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+        (q, iterations, err)
     }
 
     /// The closest point the arm reaches within limits, for an unreachable target.
