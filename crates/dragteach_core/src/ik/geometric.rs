@@ -301,7 +301,9 @@ impl PlanarBranch<'_> {
     /// The planar joints at offset δ for one elbow (±1), given its elbow joint
     /// ([`PlanarBranch::elbow_joint`]), with approximate angles, and W of the whole
     /// configuration; `None` outside the limits.
-    #[inline]
+    // Always inline: it runs four times per sample pair, and out of line its arguments and
+    // result go through memory.
+    #[inline(always)]
     fn joints(
         &self,
         delta: f64,

@@ -33,6 +33,8 @@ pub(crate) struct PlanarStep {
 /// The augmented step `Δq = J⁺e + α n` (see [`super::step::augmented`]) for the error
 /// `e_arm` given in the arm's frame `(w, u, v)`, with null-space gain λ. `None` where the
 /// generic step would fall back to gradient projection (no usable null direction).
+// Always inline: its one caller is the Newton loop, where the call costs more than it saves.
+#[inline(always)]
 pub(crate) fn augmented(
     terms: &[JointTerm; 3],
     q: &JointVector,
