@@ -59,15 +59,15 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
 
 /// Below this the Newton iteration turns its sines and cosines by [`small_sin_cos`]
 /// instead of evaluating them afresh (radians).
-pub(crate) const SMALL_TURN_RAD: f64 = 1e-2;
+pub(crate) const SMALL_TURN_RAD: f64 = 5e-2;
 
-/// `(sin d, cos d)` for `|d| ≤` [`SMALL_TURN_RAD`], to within 3e-18 (Taylor to d⁶).
+/// `(sin d, cos d)` for `|d| ≤` [`SMALL_TURN_RAD`], to within 6e-18 (Taylor to d⁸).
 #[inline]
 pub(crate) fn small_sin_cos(d: f64) -> (f64, f64) {
     let t = d * d;
     (
-        d * (1.0 + t * (-1.0 / 6.0 + t * (1.0 / 120.0))),
-        1.0 + t * (-0.5 + t * (1.0 / 24.0 + t * (-1.0 / 720.0))),
+        d * (1.0 + t * (-1.0 / 6.0 + t * (1.0 / 120.0 + t * (-1.0 / 5040.0)))),
+        1.0 + t * (-0.5 + t * (1.0 / 24.0 + t * (-1.0 / 720.0 + t * (1.0 / 40_320.0)))),
     )
 }
 
@@ -128,7 +128,7 @@ mod tests {
             let d = SMALL_TURN_RAD * i as f64 / 1000.0;
             let (s, c) = small_sin_cos(d);
             let (sl, cl) = d.sin_cos();
-            assert!((s - sl).abs() < 4e-18 + 1e-16 * sl.abs(), "{d}");
+            assert!((s - sl).abs() < 8e-18 + 1e-16 * sl.abs(), "{d}");
             assert!((c - cl).abs() < 2e-16, "{d}");
         }
     }
