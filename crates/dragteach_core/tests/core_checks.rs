@@ -40,6 +40,32 @@ fn fk_matches_the_papers_position_equation() {
 }
 
 #[test]
+fn augmented_ik_chain_walk_agrees_with_the_closed_form() {
+    // A shoulder tilted by 1e-10 rad keeps the geometric seeds but not the closed-form
+    // kinematics: the generic chain walk and step solve the same problem.
+    let exact = Robot::paper_arm();
+    let mut d = exact.description().clone();
+    d.joints[1].alpha_rad += 1e-10;
+    let walked = Robot::from_description(d).expect("valid");
+    assert!(walked.planar_structure().is_some());
+    let mut rng = Rng(5);
+    let options = IkOptions::new(IkMethod::Augmented);
+    let mut differ = 0;
+    for _ in 0..300 {
+        let target = exact.fk(&rng.configuration(&exact));
+        let a = exact.solve_ik(&target, &options).expect("finite target");
+        let b = walked.solve_ik(&target, &options).expect("finite target");
+        assert!(a.converged && b.converged, "{target:?}: {a:?} {b:?}");
+        assert!((walked.fk(&b.q) - target).norm() < 1e-6 && walked.within_limits(&b.q));
+        if (a.w - b.w).abs() > 1e-6 * a.w {
+            differ += 1;
+        }
+    }
+    // They stop and give up by different tests, which may rarely pick another minimum.
+    assert!(differ <= 3, "{differ} of 300 targets differ in W");
+}
+
+#[test]
 fn augmented_ik_round_trips_within_limits() {
     let robot = Robot::paper_arm();
     let mut rng = Rng(11);
