@@ -352,9 +352,10 @@ impl PlanarBranch<'_> {
 /// Seeds for the iterative solvers: on each of the four branches, `samples` values of ε
 /// spread over the range where the wrist point is within the planar chain's reach (found in
 /// closed form), the best within limits by W, then moved to the vertex of the parabola
-/// through it and its neighbours. The samples are symmetric about the middle of the range,
-/// so each mirrored pair shares its elbow triangle, and the two elbows share everything but
-/// their signs; the angles are approximate (see [`fast_atan2`]; the sines and cosines are polynomials too).
+/// through it and its neighbours, and once more to the vertex of a parabola on a finer grid
+/// around that. The samples are symmetric about the middle of the range, so each mirrored
+/// pair shares its elbow triangle, and the two elbows share everything but their signs; the
+/// angles are approximate (see [`fast_atan2`]; the sines and cosines are polynomials too).
 pub fn branch_seeds(
     robot: &Robot,
     s: &PlanarStructure,
@@ -362,12 +363,38 @@ pub fn branch_seeds(
     samples: usize,
     base_angle_on_axis: f64,
 ) -> [Option<BranchSeed>; 4] {
+    branch_seeds_sized(robot, s, target, samples, base_angle_on_axis, true)
+}
+
+/// [`branch_seeds`] without the finer parabola: for the augmented Newton iteration, which
+/// converges from the first vertex in about the same iterations, so that the finer
+/// parabola's three evaluations would cost more than they save. (Gradient projection
+/// converges slowly in the null space and wants the better seed.)
+pub(crate) fn branch_seeds_coarse(
+    robot: &Robot,
+    s: &PlanarStructure,
+    target: &Vec3,
+    samples: usize,
+    base_angle_on_axis: f64,
+) -> [Option<BranchSeed>; 4] {
+    branch_seeds_sized(robot, s, target, samples, base_angle_on_axis, false)
+}
+
+fn branch_seeds_sized(
+    robot: &Robot,
+    s: &PlanarStructure,
+    target: &Vec3,
+    samples: usize,
+    base_angle_on_axis: f64,
+    finer_vertex: bool,
+) -> [Option<BranchSeed>; 4] {
     let samples = samples.clamp(3, MAX_COARSE_SAMPLES);
+    let args = (robot, s, target, samples, base_angle_on_axis, finer_vertex);
     // Buffers sized for the common case, so that it does not clear the dense case's.
     if samples <= FEW_SAMPLES {
-        branch_seeds_in::<FEW_SAMPLES>(robot, s, target, samples, base_angle_on_axis)
+        branch_seeds_in::<FEW_SAMPLES>(args)
     } else {
-        branch_seeds_in::<MAX_COARSE_SAMPLES>(robot, s, target, samples, base_angle_on_axis)
+        branch_seeds_in::<MAX_COARSE_SAMPLES>(args)
     }
 }
 
@@ -376,11 +403,14 @@ const FEW_SAMPLES: usize = 16;
 
 /// [`branch_seeds`] with buffers for up to N samples.
 fn branch_seeds_in<const N: usize>(
-    robot: &Robot,
-    s: &PlanarStructure,
-    target: &Vec3,
-    samples: usize,
-    base_angle_on_axis: f64,
+    (robot, s, target, samples, base_angle_on_axis, finer_vertex): (
+        &Robot,
+        &PlanarStructure,
+        &Vec3,
+        usize,
+        f64,
+        bool,
+    ),
 ) -> [Option<BranchSeed>; 4] {
     let rho = target.x.hypot(target.y);
     let azimuth = if rho < 1e-12 {
@@ -498,14 +528,22 @@ fn branch_seeds_in<const N: usize>(
                 w,
                 near_minimum: false,
             };
-            // Parabola through the neighbours, when both are valid and it is convex. (A
-            // second, finer parabola around its vertex saves the Newton iteration less than
-            // its three evaluations cost, and finds no better minima.)
+            // Parabola through the neighbours, when both are valid and it is convex; then, if
+            // asked, once more on a finer grid around its vertex.
             if k > 0 && k + 1 < samples {
                 let xs = [delta_k[k - 1], delta_k[k], delta_k[k + 1]];
                 let ws = [w_elbow[e][k - 1], w, w_elbow[e][k + 1]];
-                if let Some(delta) = parabola_vertex(xs, ws) {
+                if let Some(mut delta) = parabola_vertex(xs, ws) {
                     let at = |delta: f64| branch.at(delta, elbow);
+                    let fine = 0.25 * (xs[2] - xs[0]).abs() / 2.0;
+                    if finer_vertex
+                        && let (Some(c), Some(m), Some(p)) =
+                            (at(delta), at(delta - fine), at(delta + fine))
+                        && let Some(v) =
+                            parabola_vertex([delta - fine, delta, delta + fine], [m.1, c.1, p.1])
+                    {
+                        delta = v;
+                    }
                     if let Some((qv, wv)) = at(delta)
                         && wv < w
                     {

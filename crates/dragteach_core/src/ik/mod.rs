@@ -144,9 +144,12 @@ pub const SEED_SAMPLES_PER_BRANCH: usize = 12;
 /// best solution so far (its seed sits near its minimum)...
 pub const SECOND_BRANCH_FACTOR: f64 = 1.001;
 /// ... or below this factor when its seed is at the edge of a valid interval, where its W
-/// says less about the branch's minimum. (Such a refinement is cheap when it cannot win: it
-/// gives up after a Newton step, see [`GIVE_UP_CLOSE_M`].)
-pub const EDGE_SEED_FACTOR: f64 = 1.1;
+/// says less about the branch's minimum...
+pub const EDGE_SEED_FACTOR: f64 = 1.05;
+/// ... or this one where the iteration gives up early on seeds that cannot win (the
+/// augmented method with the closed-form kinematics, see [`GIVE_UP_CLOSE_M`]): refining them
+/// is cheap there.
+const EDGE_SEED_FACTOR_GIVING_UP: f64 = 1.1;
 
 /// The planar Newton iteration stops after a full step shorter than
 /// [`NEWTON_CLOSE_STEP_RAD`] taken from an error below this (metres): quadratic convergence
@@ -293,19 +296,23 @@ impl Robot {
     }
 
     /// Seeds for the iterative methods, into an empty list (filled in place: it is large).
-    fn seeds(&self, target: &Vec3, options: &IkOptions, seeds: &mut Seeds) {
+    fn seeds(&self, target: &Vec3, options: &IkOptions, method: IkMethod, seeds: &mut Seeds) {
         if let Some(from) = options.from {
             seeds.push(from, objective::w(self, &from), u8::MAX, false);
         }
         if let Some(s) = self.planar_structure() {
             let base = options.from.map_or(self.home()[0], |q| q[0]);
-            let mut branch_seeds =
-                geometric::branch_seeds(self, s, target, SEED_SAMPLES_PER_BRANCH, base);
+            // The augmented iteration with the closed form needs no finer vertex.
+            let search = if method == IkMethod::Augmented && self.planar_exact().is_some() {
+                geometric::branch_seeds_coarse
+            } else {
+                geometric::branch_seeds
+            };
+            let mut branch_seeds = search(self, s, target, SEED_SAMPLES_PER_BRANCH, base);
             if branch_seeds.iter().all(Option::is_none) {
                 // The valid range of ε can be a sliver (a joint right at its limit): look
                 // again, densely, before calling the target unreachable.
-                branch_seeds =
-                    geometric::branch_seeds(self, s, target, geometric::MAX_COARSE_SAMPLES, base);
+                branch_seeds = search(self, s, target, geometric::MAX_COARSE_SAMPLES, base);
             }
             // Best branch first.
             branch_seeds.sort_by(|a, b| {
@@ -331,9 +338,10 @@ impl Robot {
 
     fn solve_iterative(&self, target: &Vec3, options: &IkOptions, method: IkMethod) -> IkSolution {
         let mut seeds = Seeds::new();
-        self.seeds(target, options, &mut seeds);
+        self.seeds(target, options, method, &mut seeds);
         let mut iterations = 0;
         let mut best: Option<(JointVector, f64, f64)> = None; // q, w, err
+        let gives_up = method == IkMethod::Augmented && self.planar_exact().is_some();
         for s in 0..seeds.len {
             let from_given = seeds.branch[s] == u8::MAX;
             if let Some((_, bw, _)) = best {
@@ -343,6 +351,8 @@ impl Robot {
                 // methods that optimise W.
                 let factor = if seeds.near_minimum[s] {
                     SECOND_BRANCH_FACTOR
+                } else if gives_up {
+                    EDGE_SEED_FACTOR_GIVING_UP
                 } else {
                     EDGE_SEED_FACTOR
                 };
