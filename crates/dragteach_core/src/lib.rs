@@ -30,8 +30,10 @@ mod error;
 pub mod ik;
 pub mod kinematics;
 pub mod objective;
+mod planar_kinematics;
 pub mod robot;
 pub mod sim_arm;
+mod trig;
 
 pub use admittance::{AdmittanceParams, Preset};
 pub use controller::{ControlMode, ControlOutput, Controller, Fault, Faults};

@@ -5,8 +5,9 @@
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use crate::Vec3;
-use crate::objective;
+use crate::objective::{self, JointTerm};
 use crate::robot::{JointVector, PlanarStructure, Robot};
+use crate::trig::{approx_sin_cos, sin_cos};
 
 /// Which of the two base angles: the target's azimuth (`Front`, eq. 14) or its opposite
 /// (`Back`, reaching over the shoulder).
@@ -218,61 +219,143 @@ fn parabola_vertex(x: [f64; 3], w: [f64; 3]) -> Option<f64> {
 /// How far outside a limit an approximate seed angle may fall and still be kept (clamped).
 const SEED_LIMIT_SLACK_RAD: f64 = 1e-4;
 
-/// One branch's planar problem, set up once per target.
+/// A planar joint's constants for the seeds.
+#[derive(Debug, Clone, Copy)]
+struct SeedJoint {
+    offset: f64,
+    /// Approximate angles are wrapped into `[wrap_from, wrap_from + 2π)`...
+    wrap_from: f64,
+    /// ... and kept when below this (then clamped into the limits).
+    accept_below: f64,
+    min: f64,
+    max: f64,
+    w: JointTerm,
+}
+
+/// The elbow triangle for one wrist point: the elbow angle, the angle between the upper arm
+/// and the shoulder-wrist line, and that line's angle from the branch's centre direction.
+#[derive(Debug, Clone, Copy)]
+struct Triangle {
+    t3: f64,
+    beta: f64,
+    phi: f64,
+}
+
+/// One branch's planar problem, set up once per target. ε is written `center + δ`, with
+/// `center` the direction of the target from the shoulder in the arm's plane, so that ±δ
+/// give mirrored wrist points that share their triangle.
 struct PlanarBranch<'a> {
-    robot: &'a Robot,
     s: &'a PlanarStructure,
+    joints: &'a [SeedJoint; 3],
     q1: f64,
-    x2: f64,
-    y2: f64,
+    /// W's term of the base joint, fixed on the branch.
+    w1: f64,
+    /// Distance of the target from the shoulder in the plane.
+    d: f64,
+    center: f64,
 }
 
 impl PlanarBranch<'_> {
-    /// Both elbows at one ε (given with its sine and cosine), with approximate angles; each
-    /// within limits with its W.
+    /// The triangle at offset δ (given by its cosine and sine), or `None` out of reach.
     #[inline]
-    fn eval(&self, eps: f64, se: f64, ce: f64) -> [Option<(JointVector, f64)>; 2] {
+    fn triangle(&self, cd: f64, sd: f64) -> Option<Triangle> {
         let s = self.s;
-        let (min, max) = (self.robot.min(), self.robot.max());
-        let x1 = self.x2 - s.l4 * ce;
-        let y1 = self.y2 - s.l4 * se;
-        let s2 = x1 * x1 + y1 * y1;
-        let c3 = (s2 - s.l2 * s.l2 - s.l3 * s.l3) / (2.0 * s.l2 * s.l3);
+        // The wrist point P'' − l4 e(ε), turned by −center.
+        let wx = self.d - s.l4 * cd;
+        let wy = -s.l4 * sd;
+        let c3 = (wx * wx + wy * wy - s.l2 * s.l2 - s.l3 * s.l3) / (2.0 * s.l2 * s.l3);
         if !(-1.0..=1.0).contains(&c3) {
-            return [None, None];
+            return None;
         }
         let s3 = (1.0 - c3 * c3).max(0.0).sqrt();
         let t3 = fast_atan2(s3, c3);
-        let phi1 = fast_atan2(y1, x1);
-        let beta = fast_atan2(s.l3 * s3, s.l2 + s.l3 * c3);
-        let mut out = [None, None];
-        for (e, sign) in [(0usize, 1.0), (1, -1.0)] {
-            let theta3 = sign * t3;
-            let theta2 = phi1 - sign * beta;
-            let mut q = JointVector::zeros();
-            q[0] = self.q1;
-            let thetas = [theta2, theta3, eps - theta2 - theta3];
-            let mut inside = true;
-            for i in 1..4 {
-                // The angles are approximate: a target that needs a joint right at its limit
-                // must still get a seed, clamped onto the limit.
-                let v = wrap_into(thetas[i - 1] - s.offsets[i], min[i] - SEED_LIMIT_SLACK_RAD);
-                inside &= v <= max[i] + SEED_LIMIT_SLACK_RAD;
-                q[i] = v.clamp(min[i], max[i]);
-            }
-            if inside {
-                out[e] = Some((q, objective::w(self.robot, &q)));
-            }
+        // With equal links (the paper's arm) the triangle is isosceles: its base angles are
+        // equal and add up to the elbow's outer angle.
+        let beta = if s.l2 == s.l3 {
+            0.5 * t3
+        } else {
+            fast_atan2(s.l3 * s3, s.l2 + s.l3 * c3)
+        };
+        Some(Triangle {
+            t3,
+            beta,
+            phi: fast_atan2(wy, wx),
+        })
+    }
+
+    /// The elbow joint for one elbow (±1) of a triangle, clamped into its limits, with its
+    /// term of W; `None` outside the limits. Mirrored samples share it.
+    #[inline]
+    fn elbow_joint(&self, tri: &Triangle, elbow: f64) -> Option<(f64, f64)> {
+        let joint = &self.joints[1];
+        // The angles are approximate: a target that needs a joint right at its limit must
+        // still get a seed, clamped onto the limit.
+        let v = wrap_into(elbow * tri.t3 - joint.offset, joint.wrap_from);
+        if v > joint.accept_below {
+            return None;
         }
-        out
+        let q = v.clamp(joint.min, joint.max);
+        Some((q, joint.w.value(q)))
+    }
+
+    /// The planar joints at offset δ for one elbow (±1), given its elbow joint
+    /// ([`PlanarBranch::elbow_joint`]), with approximate angles, and W of the whole
+    /// configuration; `None` outside the limits.
+    // Always inline: it runs four times per sample pair, and out of line its arguments and
+    // result go through memory.
+    #[inline(always)]
+    fn joints(
+        &self,
+        delta: f64,
+        phi: f64,
+        tri: &Triangle,
+        elbow: f64,
+        (q3, w3): (f64, f64),
+    ) -> Option<([f64; 3], f64)> {
+        let mut q = [0.0, q3, 0.0];
+        let mut w = self.w1 + w3;
+        let thetas = [
+            self.center + phi - elbow * tri.beta,
+            delta - phi + elbow * (tri.beta - tri.t3),
+        ];
+        for (theta, k) in thetas.into_iter().zip([0, 2]) {
+            let joint = &self.joints[k];
+            let v = wrap_into(theta - joint.offset, joint.wrap_from);
+            if v > joint.accept_below {
+                return None;
+            }
+            q[k] = v.clamp(joint.min, joint.max);
+            w += joint.w.value(q[k]);
+        }
+        Some((q, w))
+    }
+
+    /// One elbow at offset δ: joints and W, `None` out of reach or outside the limits.
+    #[inline]
+    fn at(&self, delta: f64, elbow: f64) -> Option<([f64; 3], f64)> {
+        let (sd, cd) = approx_sin_cos(delta);
+        let tri = self.triangle(cd, sd)?;
+        let elbow_joint = self.elbow_joint(&tri, elbow)?;
+        self.joints(delta, tri.phi, &tri, elbow, elbow_joint)
+    }
+
+    fn configuration(&self, planar: [f64; 3]) -> JointVector {
+        let mut q = JointVector::zeros();
+        q[0] = self.q1;
+        q[1] = planar[0];
+        q[2] = planar[1];
+        q[3] = planar[2];
+        q
     }
 }
 
 /// Seeds for the iterative solvers: on each of the four branches, `samples` values of ε
 /// spread over the range where the wrist point is within the planar chain's reach (found in
 /// closed form), the best within limits by W, then moved to the vertex of the parabola
-/// through it and its neighbours. Trigonometry is shared between the two elbows, the ε
-/// samples are stepped by rotation, and the angles are approximate (see [`fast_atan2`]).
+/// through it and its neighbours, and once more to the vertex of a parabola on a finer grid
+/// around that. The samples are symmetric about the middle of the range, so each mirrored
+/// pair shares its elbow triangle, and the two elbows share everything but their signs; the
+/// angles are approximate (see [`fast_atan2`]; the sines and cosines are polynomials too).
 pub fn branch_seeds(
     robot: &Robot,
     s: &PlanarStructure,
@@ -280,7 +363,55 @@ pub fn branch_seeds(
     samples: usize,
     base_angle_on_axis: f64,
 ) -> [Option<BranchSeed>; 4] {
+    branch_seeds_sized(robot, s, target, samples, base_angle_on_axis, true)
+}
+
+/// [`branch_seeds`] without the finer parabola: for the augmented Newton iteration, which
+/// converges from the first vertex in about the same iterations, so that the finer
+/// parabola's three evaluations would cost more than they save. (Gradient projection
+/// converges slowly in the null space and wants the better seed.)
+pub(crate) fn branch_seeds_coarse(
+    robot: &Robot,
+    s: &PlanarStructure,
+    target: &Vec3,
+    samples: usize,
+    base_angle_on_axis: f64,
+) -> [Option<BranchSeed>; 4] {
+    branch_seeds_sized(robot, s, target, samples, base_angle_on_axis, false)
+}
+
+fn branch_seeds_sized(
+    robot: &Robot,
+    s: &PlanarStructure,
+    target: &Vec3,
+    samples: usize,
+    base_angle_on_axis: f64,
+    finer_vertex: bool,
+) -> [Option<BranchSeed>; 4] {
     let samples = samples.clamp(3, MAX_COARSE_SAMPLES);
+    let args = (robot, s, target, samples, base_angle_on_axis, finer_vertex);
+    // Buffers sized for the common case, so that it does not clear the dense case's.
+    if samples <= FEW_SAMPLES {
+        branch_seeds_in::<FEW_SAMPLES>(args)
+    } else {
+        branch_seeds_in::<MAX_COARSE_SAMPLES>(args)
+    }
+}
+
+/// Buffer size of [`branch_seeds`] for the usual sample counts.
+const FEW_SAMPLES: usize = 16;
+
+/// [`branch_seeds`] with buffers for up to N samples.
+fn branch_seeds_in<const N: usize>(
+    (robot, s, target, samples, base_angle_on_axis, finer_vertex): (
+        &Robot,
+        &PlanarStructure,
+        &Vec3,
+        usize,
+        f64,
+        bool,
+    ),
+) -> [Option<BranchSeed>; 4] {
     let rho = target.x.hypot(target.y);
     let azimuth = if rho < 1e-12 {
         base_angle_on_axis
@@ -290,9 +421,9 @@ pub fn branch_seeds(
     let y2 = s.plane_sign * (target.z - s.l1);
     let r_out = s.l2 + s.l3;
     // cos(π (k + ½) / samples), stepped by rotation: shared by both base branches.
-    let mut chebyshev = [0.0; MAX_COARSE_SAMPLES];
-    let (sd, cd) = (PI / samples as f64).sin_cos();
-    let (mut sk, mut ck) = (0.5 * PI / samples as f64).sin_cos();
+    let mut chebyshev = [0.0; N];
+    let (sd, cd) = sin_cos(PI / samples as f64);
+    let (mut sk, mut ck) = sin_cos(0.5 * PI / samples as f64);
     for node in chebyshev.iter_mut().take(samples) {
         *node = ck;
         (sk, ck) = (sk * cd + ck * sd, ck * cd - sk * sd);
@@ -303,30 +434,33 @@ pub fn branch_seeds(
     // lower bound goes first, and the other is skipped when it cannot do better.
     let mut branches = [(0usize, rho, azimuth), (1, -rho, azimuth + PI)].map(|(b, x2, theta1)| {
         let q1 = wrap_into(theta1 - s.offsets[0], robot.min()[0]);
-        let bound = if q1 > robot.max()[0] {
+        let w1 = if q1 > robot.max()[0] {
             f64::INFINITY
         } else {
-            objective::w_joint(robot, 0, q1) + (robot.dof() - 1) as f64
+            objective::w_joint(robot, 0, q1)
         };
-        (b, x2, q1, bound)
+        (b, x2, q1, w1)
+    });
+    let extra = (robot.dof() - 1) as f64;
+    let joints = [1, 2, 3].map(|i| SeedJoint {
+        offset: s.offsets[i],
+        wrap_from: robot.min()[i] - SEED_LIMIT_SLACK_RAD,
+        accept_below: robot.max()[i] + SEED_LIMIT_SLACK_RAD,
+        min: robot.min()[i],
+        max: robot.max()[i],
+        w: JointTerm::new(robot, i),
     });
     if branches[1].3 < branches[0].3 {
         branches.swap(0, 1);
     }
     let mut best_so_far = f64::INFINITY;
-    for (b, x2, q1, bound) in branches {
-        if !bound.is_finite() || bound >= best_so_far {
+    let d = rho.hypot(y2);
+    for (b, x2, q1, w1) in branches {
+        if !w1.is_finite() || w1 + extra >= best_so_far {
             continue;
         }
-        let branch = PlanarBranch {
-            robot,
-            s,
-            q1,
-            x2,
-            y2,
-        };
-        // |P'' − l4 e(ε)|² = D² + l4² − 2 D l4 cos(ε − φ) must not exceed (l2 + l3)².
-        let d = x2.hypot(y2);
+        // |P'' − l4 e(ε)|² = D² + l4² − 2 D l4 cos(ε − φ) must not exceed (l2 + l3)²; D is
+        // the same on both base branches.
         let (center, half) = if d * s.l4 < 1e-12 {
             (0.0, PI)
         } else {
@@ -336,61 +470,85 @@ pub fn branch_seeds(
             }
             (y2.atan2(x2), c_out.max(-1.0).acos())
         };
+        let branch = PlanarBranch {
+            s,
+            joints: &joints,
+            q1,
+            w1,
+            d,
+            center,
+        };
         let full = half >= PI - 1e-9;
         // Around the whole circle: even spacing. On an interval: Chebyshev spacing, dense
-        // toward the ends, where the arm is nearly stretched and W is often lowest.
-        let eps_at = |k: usize| {
+        // toward the ends, where the arm is nearly stretched and W is often lowest. Either
+        // way δ of sample `samples − 1 − k` is minus δ of sample k.
+        let delta_at = |k: usize| {
             if full {
-                center - PI + TAU * (k as f64 + 0.5) / samples as f64
+                -PI + TAU * (k as f64 + 0.5) / samples as f64
             } else {
-                center - half * chebyshev[k]
+                -half * chebyshev[k]
             }
         };
-        let mut eps_k = [0.0; MAX_COARSE_SAMPLES];
-        let mut w_elbow = [[f64::INFINITY; MAX_COARSE_SAMPLES]; 2];
-        let mut best: [Option<(usize, JointVector, f64)>; 2] = [None, None];
-        for k in 0..samples {
-            let eps = eps_at(k);
-            eps_k[k] = eps;
-            let (se, ce) = eps.sin_cos();
-            for (e, found) in branch.eval(eps, se, ce).into_iter().enumerate() {
-                if let Some((q, w)) = found {
-                    w_elbow[e][k] = w;
+        let mut delta_k = [0.0; N];
+        let mut w_elbow = [[f64::INFINITY; N]; 2];
+        let mut best: [Option<(usize, [f64; 3], f64)>; 2] = [None, None];
+        for k in 0..samples.div_ceil(2) {
+            let mirror = samples - 1 - k;
+            let delta = delta_at(k);
+            delta_k[k] = delta;
+            delta_k[mirror] = -delta;
+            let (sd, cd) = approx_sin_cos(delta);
+            let Some(tri) = branch.triangle(cd, sd) else {
+                continue;
+            };
+            for (e, elbow) in [(0usize, 1.0), (1, -1.0)] {
+                let Some(elbow_joint) = branch.elbow_joint(&tri, elbow) else {
+                    continue;
+                };
+                for (index, sign) in [(k, 1.0), (mirror, -1.0)] {
+                    if sign < 0.0 && mirror == k {
+                        continue;
+                    }
+                    let Some((q, w)) =
+                        branch.joints(sign * delta, sign * tri.phi, &tri, elbow, elbow_joint)
+                    else {
+                        continue;
+                    };
+                    w_elbow[e][index] = w;
                     if best[e].is_none_or(|(_, _, bw)| w < bw) {
-                        best[e] = Some((k, q, w));
+                        best[e] = Some((index, q, w));
                     }
                 }
             }
         }
-        for e in 0..2 {
+        for (e, elbow) in [(0usize, 1.0), (1, -1.0)] {
             let Some((k, q, w)) = best[e] else { continue };
             let mut seed = BranchSeed {
-                q,
+                q: branch.configuration(q),
                 w,
                 near_minimum: false,
             };
-            let at = |eps: f64| {
-                let (sv, cv) = eps.sin_cos();
-                branch.eval(eps, sv, cv)[e]
-            };
-            // Parabola through the neighbours, when both are valid and it is convex; then once
-            // more on a finer grid around its vertex.
+            // Parabola through the neighbours, when both are valid and it is convex; then, if
+            // asked, once more on a finer grid around its vertex.
             if k > 0 && k + 1 < samples {
-                let xs = [eps_k[k - 1], eps_k[k], eps_k[k + 1]];
+                let xs = [delta_k[k - 1], delta_k[k], delta_k[k + 1]];
                 let ws = [w_elbow[e][k - 1], w, w_elbow[e][k + 1]];
-                if let Some(mut eps) = parabola_vertex(xs, ws) {
+                if let Some(mut delta) = parabola_vertex(xs, ws) {
+                    let at = |delta: f64| branch.at(delta, elbow);
                     let fine = 0.25 * (xs[2] - xs[0]).abs() / 2.0;
-                    if let (Some(c), Some(m), Some(p)) = (at(eps), at(eps - fine), at(eps + fine))
+                    if finer_vertex
+                        && let (Some(c), Some(m), Some(p)) =
+                            (at(delta), at(delta - fine), at(delta + fine))
                         && let Some(v) =
-                            parabola_vertex([eps - fine, eps, eps + fine], [m.1, c.1, p.1])
+                            parabola_vertex([delta - fine, delta, delta + fine], [m.1, c.1, p.1])
                     {
-                        eps = v;
+                        delta = v;
                     }
-                    if let Some((qv, wv)) = at(eps)
+                    if let Some((qv, wv)) = at(delta)
                         && wv < w
                     {
                         seed = BranchSeed {
-                            q: qv,
+                            q: branch.configuration(qv),
                             w: wv,
                             near_minimum: true,
                         };
@@ -407,6 +565,48 @@ pub fn branch_seeds(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ik::{IkMethod, IkOptions};
+
+    /// The paper's structure with unequal links, offsets and the plane flipped: the general
+    /// paths of the seeds and of the closed-form step.
+    fn unequal_arm() -> Robot {
+        let mut d = Robot::paper_arm().description().clone();
+        d.joints[1].alpha_rad = -std::f64::consts::FRAC_PI_2;
+        d.joints[2].a_m = 0.35;
+        d.joints[3].a_m = 0.25;
+        d.joints[2].theta_offset_rad = 0.2;
+        d.joints[3].theta_offset_rad = -0.3;
+        d.tool.a_m = 0.15;
+        d.home_rad = None;
+        Robot::from_description(d).expect("valid variant")
+    }
+
+    #[test]
+    fn augmented_ik_solves_every_reachable_target_of_an_unequal_arm() {
+        let robot = unequal_arm();
+        assert!(robot.planar_exact().is_some());
+        let options = IkOptions::new(IkMethod::Augmented);
+        let mut state = 11u64;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..500 {
+            let mut q = JointVector::zeros();
+            for i in 0..4 {
+                q[i] = robot.min()[i] + (robot.max()[i] - robot.min()[i]) * next();
+            }
+            let target = robot.fk(&q);
+            let s = robot.solve_ik(&target, &options).expect("finite");
+            assert!(s.converged, "{target:?}: {s:?}");
+            assert!((robot.fk(&s.q) - target).norm() < 1e-6);
+            assert!(robot.within_limits(&s.q));
+            // No worse than where the target came from, give or take the 2 % of the seeds.
+            assert!(s.w <= objective::w(&robot, &q) * 1.02, "{target:?}: {s:?}");
+        }
+    }
 
     #[test]
     fn fast_atan2_is_within_2e_5_rad() {

@@ -15,14 +15,16 @@
 
 pub mod geometric;
 pub mod linalg;
+mod planar_step;
 pub mod step;
 
 use serde::Serialize;
 
 use crate::Vec3;
 use crate::error::IkError;
-use crate::objective;
-use crate::robot::{JointVector, MAX_JOINTS, Robot};
+use crate::objective::{self, JointTerm};
+use crate::planar_kinematics::PlanarPose;
+use crate::robot::{JointVector, MAX_JOINTS, PlanarStructure, Robot};
 use step::Linearization;
 
 /// Which IK method.
@@ -142,8 +144,37 @@ pub const SEED_SAMPLES_PER_BRANCH: usize = 12;
 /// best solution so far (its seed sits near its minimum)...
 pub const SECOND_BRANCH_FACTOR: f64 = 1.001;
 /// ... or below this factor when its seed is at the edge of a valid interval, where its W
-/// says less about the branch's minimum.
+/// says less about the branch's minimum...
 pub const EDGE_SEED_FACTOR: f64 = 1.05;
+/// ... or this one where the iteration gives up early on seeds that cannot win (the
+/// augmented method with the closed-form kinematics, see [`GIVE_UP_CLOSE_M`]): refining them
+/// is cheap there.
+const EDGE_SEED_FACTOR_GIVING_UP: f64 = 1.1;
+
+/// The planar Newton iteration stops after a full step shorter than
+/// [`NEWTON_CLOSE_STEP_RAD`] taken from an error below this (metres): quadratic convergence
+/// leaves an error of the order of the step's square, about 1e-10 m (the solution's error is
+/// then measured, not assumed).
+const NEWTON_CLOSE_M: f64 = 1e-5;
+/// See [`NEWTON_CLOSE_M`].
+const NEWTON_CLOSE_STEP_RAD: f64 = 1e-5;
+
+/// The largest |Δq_i| of a 4-joint step (NaN when any is NaN).
+#[inline]
+fn amax4(dq: &JointVector) -> f64 {
+    let mut m: f64 = 0.0;
+    for &v in dq.iter().take(4) {
+        let a = v.abs();
+        if a > m || a.is_nan() {
+            m = a;
+        }
+    }
+    m
+}
+
+/// A further seed's iteration gives up (see [`Robot::refine`]) only within this distance of
+/// the target (metres), where its quadratic model of W along the self-motion is good.
+const GIVE_UP_CLOSE_M: f64 = 1e-4;
 
 /// Up to this many seeds per solve.
 const MAX_SEEDS: usize = 16;
@@ -264,21 +295,24 @@ impl Robot {
         }
     }
 
-    /// Seeds for the iterative methods.
-    fn seeds(&self, target: &Vec3, options: &IkOptions) -> Seeds {
-        let mut seeds = Seeds::new();
+    /// Seeds for the iterative methods, into an empty list (filled in place: it is large).
+    fn seeds(&self, target: &Vec3, options: &IkOptions, method: IkMethod, seeds: &mut Seeds) {
         if let Some(from) = options.from {
             seeds.push(from, objective::w(self, &from), u8::MAX, false);
         }
         if let Some(s) = self.planar_structure() {
             let base = options.from.map_or(self.home()[0], |q| q[0]);
-            let mut branch_seeds =
-                geometric::branch_seeds(self, s, target, SEED_SAMPLES_PER_BRANCH, base);
+            // The augmented iteration with the closed form needs no finer vertex.
+            let search = if method == IkMethod::Augmented && self.planar_exact().is_some() {
+                geometric::branch_seeds_coarse
+            } else {
+                geometric::branch_seeds
+            };
+            let mut branch_seeds = search(self, s, target, SEED_SAMPLES_PER_BRANCH, base);
             if branch_seeds.iter().all(Option::is_none) {
                 // The valid range of ε can be a sliver (a joint right at its limit): look
                 // again, densely, before calling the target unreachable.
-                branch_seeds =
-                    geometric::branch_seeds(self, s, target, geometric::MAX_COARSE_SAMPLES, base);
+                branch_seeds = search(self, s, target, geometric::MAX_COARSE_SAMPLES, base);
             }
             // Best branch first.
             branch_seeds.sort_by(|a, b| {
@@ -293,20 +327,21 @@ impl Robot {
                 }
             }
             if seeds.len > first {
-                return seeds;
+                return;
             }
         }
         for k in 0..GENERIC_SEEDS {
             let q = generic_seed(self, k);
             seeds.push(q, objective::w(self, &q), u8::MAX - 1, false);
         }
-        seeds
     }
 
     fn solve_iterative(&self, target: &Vec3, options: &IkOptions, method: IkMethod) -> IkSolution {
-        let seeds = self.seeds(target, options);
+        let mut seeds = Seeds::new();
+        self.seeds(target, options, method, &mut seeds);
         let mut iterations = 0;
         let mut best: Option<(JointVector, f64, f64)> = None; // q, w, err
+        let gives_up = method == IkMethod::Augmented && self.planar_exact().is_some();
         for s in 0..seeds.len {
             let from_given = seeds.branch[s] == u8::MAX;
             if let Some((_, bw, _)) = best {
@@ -316,6 +351,8 @@ impl Robot {
                 // methods that optimise W.
                 let factor = if seeds.near_minimum[s] {
                     SECOND_BRANCH_FACTOR
+                } else if gives_up {
+                    EDGE_SEED_FACTOR_GIVING_UP
                 } else {
                     EDGE_SEED_FACTOR
                 };
@@ -323,9 +360,9 @@ impl Robot {
                     continue;
                 }
             }
-            let (q, its) = self.refine(target, seeds.q[s], options, method);
+            let give_up_above = best.map_or(f64::INFINITY, |(_, bw, _)| bw);
+            let (q, its, err) = self.refine(target, seeds.q[s], options, method, give_up_above);
             iterations += its;
-            let err = (self.fk(&q) - target).norm();
             if err < options.tolerance_m && self.within_limits(&q) {
                 let w = objective::w(self, &q);
                 if best.is_none_or(|(_, bw, _)| w < bw) {
@@ -350,14 +387,23 @@ impl Robot {
         }
     }
 
-    /// Iterates one method from a seed. Returns the last configuration and the iteration count.
+    /// Iterates one method from a seed. Returns the last configuration, the iteration count
+    /// and the configuration's position error.
+    /// The iteration may give up early once it is clear that W will not fall below
+    /// `give_up_above` (the best solution found so far).
     fn refine(
         &self,
         target: &Vec3,
         seed: JointVector,
         options: &IkOptions,
         method: IkMethod,
-    ) -> (JointVector, usize) {
+        give_up_above: f64,
+    ) -> (JointVector, usize, f64) {
+        if method == IkMethod::Augmented
+            && let Some(s) = self.planar_exact()
+        {
+            return self.refine_planar(s, target, seed, options, give_up_above);
+        }
         let mut q = seed;
         let (null_gain, max_iterations) = match method {
             // Full Newton on [f(q) − P; g(q)] = 0.
@@ -400,7 +446,94 @@ impl Robot {
                 break;
             }
         }
-        (q, iterations)
+        (q, iterations, (self.fk(&q) - target).norm())
+    }
+
+    /// [`Robot::refine`] for the augmented method on a robot with the exact planar
+    /// structure: the same iteration with the closed-form kinematics and step.
+    fn refine_planar(
+        &self,
+        s: &PlanarStructure,
+        target: &Vec3,
+        seed: JointVector,
+        options: &IkOptions,
+        give_up_above: f64,
+    ) -> (JointVector, usize, f64) {
+        let mut q = seed;
+        let mut iterations = 0;
+        let w_base = JointTerm::new(self, 0).value(q[0]);
+        let terms = [1, 2, 3].map(|i| JointTerm::new(self, i));
+        let mut pose = PlanarPose::new(s, &q);
+        for _ in 0..options.max_iterations {
+            iterations += 1;
+            let e_arm = pose.error_in_arm_frame(s, target);
+            let e_norm = (e_arm[0] * e_arm[0] + e_arm[1] * e_arm[1] + e_arm[2] * e_arm[2]).sqrt();
+            let (mut dq, newton) = match planar_step::augmented(&terms, &q, &pose, e_arm, 1.0) {
+                Some(step) => {
+                    // Close to the target and with W convex along the self-motion, W's
+                    // least on this branch is about W − g²/2h: a seed that cannot beat the
+                    // best solution so far is left.
+                    if step.exact
+                        && e_norm < GIVE_UP_CLOSE_M
+                        && w_base + step.w_planar - step.g * step.g / (2.0 * step.h) > give_up_above
+                    {
+                        break;
+                    }
+                    (step.dq, step.exact)
+                }
+                None => {
+                    let lin = Linearization::new(self, &q);
+                    let e = target - lin.chain.tool_position;
+                    let st = step::step(self, IkMethod::Augmented, &q, &lin, &e, Some(1.0));
+                    (st.dq, false)
+                }
+            };
+            let largest = amax4(&dq);
+            if largest > 0.5 {
+                dq *= 0.5 / largest;
+            }
+            let newton = newton && largest <= 0.5;
+            let (min, max) = (self.min(), self.max());
+            let inside = (0..4).all(|i| {
+                let next = q[i] + dq[i];
+                next >= min[i] && next <= max[i]
+            });
+            if !inside {
+                let e = pose.base_from_arm(s, e_arm);
+                let st = step::Step {
+                    dq,
+                    kind: step::StepKind::Exact,
+                };
+                dq = step::enforce_joint_limits_with_jacobian(
+                    self,
+                    &q,
+                    &pose.jacobian(s),
+                    &e,
+                    st,
+                    0.0,
+                )
+                .dq;
+            }
+            q += dq;
+            pose = pose.moved(s, &q, &dq);
+            let moved = amax4(&dq);
+            // Newton converges quadratically: once in its range, a full step this small
+            // leaves an error (and a residual of the W-stationarity) of the order of its
+            // square. A damped or bounded step, or one cut short by a limit, says less: it
+            // must have nothing left to do.
+            let done = if newton && inside {
+                e_norm < NEWTON_CLOSE_M && moved < NEWTON_CLOSE_STEP_RAD
+            } else {
+                e_norm < 1e-10 && moved < 1e-7
+            };
+            let stalled = iterations >= 8 && e_norm > 1e-6;
+            if done || stalled || !moved.is_finite() {
+                break;
+            }
+        }
+        let e = pose.error_in_arm_frame(s, target);
+        let err = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+        (q, iterations, err)
     }
 
     /// The closest point the arm reaches within limits, for an unreachable target.
