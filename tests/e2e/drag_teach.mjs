@@ -66,6 +66,8 @@ const tests = [
   }],
 
   ['Home drives the arm back in a smooth move, not a jump', async () => {
+    // Without the optimization the arm has no self-motion at rest once home.
+    await page.evaluate(() => window.dragteach.controls.apply({ optimize: false }));
     const start = { q_rad: (await state()).home_rad };
     await drag([[0, 0.08]], { holdMs: 800 });
     const away = await state();
@@ -90,6 +92,7 @@ const tests = [
       return q >= Math.min(a, b) - 0.005 && q <= Math.max(a, b) + 0.005;
     });
     assert(between, 'half way, every joint is between where it was and home');
+    await page.evaluate(() => window.dragteach.controls.apply({ optimize: true }));
   }],
 
   ['W(q) stays lower with configuration optimization on than off over the same drag', async () => {
