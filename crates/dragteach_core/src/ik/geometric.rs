@@ -232,6 +232,29 @@ struct SeedJoint {
     w: JointTerm,
 }
 
+/// The bit of one limit of planar joint `k` (0 to 2) that the wrapped angle `v` (outside
+/// the limits) violates: `1 << 2k` for the lower, `2 << 2k` for the upper, whichever is
+/// nearer around the circle.
+#[inline]
+fn violation_bit(joint: &SeedJoint, k: usize, v: f64) -> u8 {
+    let above = v - joint.max < joint.wrap_from + TAU - v;
+    (if above { 2 } else { 1 }) << (2 * k)
+}
+
+/// The three planar joints of a configuration and its W.
+type PlanarJoints = ([f64; 3], f64);
+
+/// [`branch_seeds`]'s mark of a sample whose wrist point is out of reach (no limit bit).
+const OUT_OF_REACH: u8 = u8::MAX;
+
+/// Runs of fewer valid samples than this are searched by [`PlanarBranch::short_run`].
+const SHORT_RUN: usize = 3;
+
+/// Bisection steps of [`PlanarBranch::window`] to find a point in a window...
+const WINDOW_SEARCH_STEPS: usize = 8;
+/// ... and then toward each of its edges.
+const WINDOW_EDGE_STEPS: usize = 3;
+
 /// The elbow triangle for one wrist point: the elbow angle, the angle between the upper arm
 /// and the shoulder-wrist line, and that line's angle from the branch's centre direction.
 #[derive(Debug, Clone, Copy)]
@@ -257,7 +280,7 @@ struct PlanarBranch<'a> {
 
 impl PlanarBranch<'_> {
     /// The triangle at offset δ (given by its cosine and sine), or `None` out of reach.
-    #[inline]
+    #[inline(always)]
     fn triangle(&self, cd: f64, sd: f64) -> Option<Triangle> {
         let s = self.s;
         // The wrist point P'' − l4 e(ε), turned by −center.
@@ -284,23 +307,24 @@ impl PlanarBranch<'_> {
     }
 
     /// The elbow joint for one elbow (±1) of a triangle, clamped into its limits, with its
-    /// term of W; `None` outside the limits. Mirrored samples share it.
+    /// term of W; outside the limits, the violation's bit (see [`violation_bit`]). Mirrored
+    /// samples share it.
     #[inline]
-    fn elbow_joint(&self, tri: &Triangle, elbow: f64) -> Option<(f64, f64)> {
+    fn elbow_joint(&self, tri: &Triangle, elbow: f64) -> Result<(f64, f64), u8> {
         let joint = &self.joints[1];
         // The angles are approximate: a target that needs a joint right at its limit must
         // still get a seed, clamped onto the limit.
         let v = wrap_into(elbow * tri.t3 - joint.offset, joint.wrap_from);
         if v > joint.accept_below {
-            return None;
+            return Err(violation_bit(joint, 1, v));
         }
         let q = v.clamp(joint.min, joint.max);
-        Some((q, joint.w.value(q)))
+        Ok((q, joint.w.value(q)))
     }
 
     /// The planar joints at offset δ for one elbow (±1), given its elbow joint
     /// ([`PlanarBranch::elbow_joint`]), with approximate angles, and W of the whole
-    /// configuration; `None` outside the limits.
+    /// configuration; outside the limits, the first violation's bit.
     // Always inline: it runs four times per sample pair, and out of line its arguments and
     // result go through memory.
     #[inline(always)]
@@ -311,7 +335,7 @@ impl PlanarBranch<'_> {
         tri: &Triangle,
         elbow: f64,
         (q3, w3): (f64, f64),
-    ) -> Option<([f64; 3], f64)> {
+    ) -> Result<([f64; 3], f64), u8> {
         let mut q = [0.0, q3, 0.0];
         let mut w = self.w1 + w3;
         let thetas = [
@@ -322,12 +346,12 @@ impl PlanarBranch<'_> {
             let joint = &self.joints[k];
             let v = wrap_into(theta - joint.offset, joint.wrap_from);
             if v > joint.accept_below {
-                return None;
+                return Err(violation_bit(joint, k, v));
             }
             q[k] = v.clamp(joint.min, joint.max);
             w += joint.w.value(q[k]);
         }
-        Some((q, w))
+        Ok((q, w))
     }
 
     /// One elbow at offset δ: joints and W, `None` out of reach or outside the limits.
@@ -335,8 +359,138 @@ impl PlanarBranch<'_> {
     fn at(&self, delta: f64, elbow: f64) -> Option<([f64; 3], f64)> {
         let (sd, cd) = approx_sin_cos(delta);
         let tri = self.triangle(cd, sd)?;
-        let elbow_joint = self.elbow_joint(&tri, elbow)?;
-        self.joints(delta, tri.phi, &tri, elbow, elbow_joint)
+        let elbow_joint = self.elbow_joint(&tri, elbow).ok()?;
+        self.joints(delta, tri.phi, &tri, elbow, elbow_joint).ok()
+    }
+
+    /// Every limit one elbow violates at offset δ, as a set of [`violation_bit`]s (0 within
+    /// the limits, with the joints and W), or `None` out of reach.
+    fn violations(&self, delta: f64, elbow: f64) -> Option<(u8, Option<PlanarJoints>)> {
+        let (sd, cd) = approx_sin_cos(delta);
+        let tri = self.triangle(cd, sd)?;
+        let thetas = [
+            self.center + tri.phi - elbow * tri.beta,
+            elbow * tri.t3,
+            delta - tri.phi + elbow * (tri.beta - tri.t3),
+        ];
+        let mut q = [0.0; 3];
+        let mut w = self.w1;
+        let mut mask = 0;
+        for (k, theta) in thetas.into_iter().enumerate() {
+            let joint = &self.joints[k];
+            let v = wrap_into(theta - joint.offset, joint.wrap_from);
+            if v > joint.accept_below {
+                mask |= violation_bit(joint, k, v);
+            } else {
+                q[k] = v.clamp(joint.min, joint.max);
+                w += joint.w.value(q[k]);
+            }
+        }
+        Some((mask, (mask == 0).then_some((q, w))))
+    }
+
+    /// A configuration within the limits between two offsets where one elbow violates
+    /// different limits (`mask_lo`, `mask_hi`, disjoint): the joints move smoothly with δ, so
+    /// such a gap may hold a narrow window where neither is violated, which coarse samples
+    /// step over. Bisection finds a point in it, then its two edges; the window's
+    /// configuration of least W among those evaluated is returned with that W.
+    fn window(
+        &self,
+        (mut lo, mut mask_lo): (f64, u8),
+        (mut hi, mut mask_hi): (f64, u8),
+        elbow: f64,
+    ) -> Option<([f64; 3], f64)> {
+        let mut best: Option<(f64, [f64; 3], f64)> = None;
+        for _ in 0..WINDOW_SEARCH_STEPS {
+            let mid = 0.5 * (lo + hi);
+            let (mask, inside) = self.violations(mid, elbow)?;
+            if let Some((q, w)) = inside {
+                best = Some((mid, q, w));
+                break;
+            }
+            // The side whose limits the middle shares moves in; a middle that violates both
+            // sides' limits (or others) says that there is no window.
+            match (mask & mask_lo != 0, mask & mask_hi != 0) {
+                (true, false) => (lo, mask_lo) = (mid, mask),
+                (false, true) => (hi, mask_hi) = (mid, mask),
+                _ => return None,
+            }
+        }
+        let (found, mut q_best, mut w_best) = best?;
+        // The edges, each from its side, then the middle between them: W grows toward the
+        // limits at the edges, so its least is inside.
+        let mut edges = [found; 2];
+        for (edge, mut out) in edges.iter_mut().zip([lo, hi]) {
+            for _ in 0..WINDOW_EDGE_STEPS {
+                let mid = 0.5 * (out + *edge);
+                match self.violations(mid, elbow) {
+                    Some((0, _)) => *edge = mid,
+                    _ => out = mid,
+                }
+            }
+        }
+        let middle = 0.5 * (edges[0] + edges[1]);
+        if let Some((_, Some((q, w)))) = self.violations(middle, elbow)
+            && w < w_best
+        {
+            (q_best, w_best) = (q, w);
+        }
+        Some((q_best, w_best))
+    }
+
+    /// A better guess than sample `k` (the best of its elbow) when it ends a run of valid
+    /// samples next to one outside the limits ([`branch_seeds`]' `violated` marks, offsets
+    /// `delta_k`): W grows toward that limit, and the samples say little of its least between
+    /// them. That end of the run is found by bisection, and the middle is tried between it
+    /// and the other end (found too) when the run is shorter than [`SHORT_RUN`] and bounded
+    /// by limits on both sides, else between it and `k`'s valid neighbour. `None` when `k` is
+    /// inside its run or the middle is not valid.
+    fn short_run(
+        &self,
+        violated: &[u8],
+        delta_k: &[f64],
+        k: usize,
+        elbow: f64,
+    ) -> Option<([f64; 3], f64)> {
+        let n = violated.len();
+        let limit = |i: usize| violated[i] != 0 && violated[i] != OUT_OF_REACH;
+        let (mut first, mut last) = (k, k);
+        while first > 0 && violated[first - 1] == 0 {
+            first -= 1;
+        }
+        while last + 1 < n && violated[last + 1] == 0 {
+            last += 1;
+        }
+        let low_limited = first > 0 && limit(first - 1);
+        let high_limited = last + 1 < n && limit(last + 1);
+        let at_low = k == first && low_limited;
+        let at_high = k == last && high_limited;
+        if !(at_low || at_high) {
+            return None;
+        }
+        let edge = |inside: f64, mut outside: f64| {
+            let mut inside = inside;
+            for _ in 0..WINDOW_EDGE_STEPS {
+                let mid = 0.5 * (outside + inside);
+                match self.violations(mid, elbow) {
+                    Some((0, _)) => inside = mid,
+                    _ => outside = mid,
+                }
+            }
+            inside
+        };
+        let short = last - first < SHORT_RUN && low_limited && high_limited;
+        let low = if at_low || short {
+            edge(delta_k[first], delta_k[first - 1])
+        } else {
+            delta_k[k.saturating_sub(1).max(first)]
+        };
+        let high = if at_high || short {
+            edge(delta_k[last], delta_k[last + 1])
+        } else {
+            delta_k[(k + 1).min(last)]
+        };
+        self.violations(0.5 * (low + high), elbow)?.1
     }
 
     fn configuration(&self, planar: [f64; 3]) -> JointVector {
@@ -363,31 +517,32 @@ pub fn branch_seeds(
     samples: usize,
     base_angle_on_axis: f64,
 ) -> [Option<BranchSeed>; 4] {
-    branch_seeds_sized(robot, s, target, samples, base_angle_on_axis, true)
+    seed_set(robot, s, target, samples, base_angle_on_axis, true).best
 }
 
-/// [`branch_seeds`] without the finer parabola: for the augmented Newton iteration, which
-/// converges from the first vertex in about the same iterations, so that the finer
-/// parabola's three evaluations would cost more than they save. (Gradient projection
-/// converges slowly in the null space and wants the better seed.)
-pub(crate) fn branch_seeds_coarse(
-    robot: &Robot,
-    s: &PlanarStructure,
-    target: &Vec3,
-    samples: usize,
-    base_angle_on_axis: f64,
-) -> [Option<BranchSeed>; 4] {
-    branch_seeds_sized(robot, s, target, samples, base_angle_on_axis, false)
+/// The seeds of one target, per branch in the order of [`BRANCHES`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SeedSet {
+    /// The best sample, as [`branch_seeds`] gives it.
+    pub best: [Option<BranchSeed>; 4],
+    /// A configuration in a narrow window within the limits that the samples step over
+    /// (between two samples that violate different limits), where one was found.
+    pub windows: [Option<BranchSeed>; 4],
 }
 
-fn branch_seeds_sized(
+/// [`branch_seeds`] with the windows between samples, and the finer parabola only if
+/// `finer_vertex`: the augmented Newton iteration converges from the first vertex in about
+/// the same iterations, so that the finer parabola's three evaluations would cost more than
+/// they save. (Gradient projection converges slowly in the null space and wants the better
+/// seed.)
+pub(crate) fn seed_set(
     robot: &Robot,
     s: &PlanarStructure,
     target: &Vec3,
     samples: usize,
     base_angle_on_axis: f64,
     finer_vertex: bool,
-) -> [Option<BranchSeed>; 4] {
+) -> SeedSet {
     let samples = samples.clamp(3, MAX_COARSE_SAMPLES);
     let args = (robot, s, target, samples, base_angle_on_axis, finer_vertex);
     // Buffers sized for the common case, so that it does not clear the dense case's.
@@ -411,7 +566,7 @@ fn branch_seeds_in<const N: usize>(
         f64,
         bool,
     ),
-) -> [Option<BranchSeed>; 4] {
+) -> SeedSet {
     let rho = target.x.hypot(target.y);
     let azimuth = if rho < 1e-12 {
         base_angle_on_axis
@@ -429,6 +584,7 @@ fn branch_seeds_in<const N: usize>(
         (sk, ck) = (sk * cd + ck * sd, ck * cd - sk * sd);
     }
     let mut out = [None; 4];
+    let mut windows = [None; 4];
     // The base angle is fixed on each base branch, so its term of W plus one per other
     // joint (each term is at least 1) bounds the branch's W from below: the branch with the
     // lower bound goes first, and the other is skipped when it cannot do better.
@@ -491,6 +647,9 @@ fn branch_seeds_in<const N: usize>(
         };
         let mut delta_k = [0.0; N];
         let mut w_elbow = [[f64::INFINITY; N]; 2];
+        // Per sample and elbow: 0 within the limits, else the first violated limit's bit;
+        // OUT_OF_REACH where the wrist point is.
+        let mut violated = [[OUT_OF_REACH; N]; 2];
         let mut best: [Option<(usize, [f64; 3], f64)>; 2] = [None, None];
         for k in 0..samples.div_ceil(2) {
             let mirror = samples - 1 - k;
@@ -502,18 +661,28 @@ fn branch_seeds_in<const N: usize>(
                 continue;
             };
             for (e, elbow) in [(0usize, 1.0), (1, -1.0)] {
-                let Some(elbow_joint) = branch.elbow_joint(&tri, elbow) else {
-                    continue;
+                let elbow_joint = match branch.elbow_joint(&tri, elbow) {
+                    Ok(joint) => joint,
+                    Err(bit) => {
+                        violated[e][k] = bit;
+                        violated[e][mirror] = bit;
+                        continue;
+                    }
                 };
                 for (index, sign) in [(k, 1.0), (mirror, -1.0)] {
                     if sign < 0.0 && mirror == k {
                         continue;
                     }
-                    let Some((q, w)) =
-                        branch.joints(sign * delta, sign * tri.phi, &tri, elbow, elbow_joint)
-                    else {
-                        continue;
-                    };
+                    let (q, w) =
+                        match branch.joints(sign * delta, sign * tri.phi, &tri, elbow, elbow_joint)
+                        {
+                            Ok(found) => found,
+                            Err(bit) => {
+                                violated[e][index] = bit;
+                                continue;
+                            }
+                        };
+                    violated[e][index] = 0;
                     w_elbow[e][index] = w;
                     if best[e].is_none_or(|(_, _, bw)| w < bw) {
                         best[e] = Some((index, q, w));
@@ -528,6 +697,15 @@ fn branch_seeds_in<const N: usize>(
                 w,
                 near_minimum: false,
             };
+            // A short run of valid samples between invalid ones (two joints near opposite
+            // limits): W grows toward both ends, and the samples say little of its least
+            // inside, so the run's ends are found and its middle tried.
+            if let Some((qm, wm)) = branch.short_run(&violated[e][..samples], &delta_k, k, elbow)
+                && wm < w
+            {
+                seed.q = branch.configuration(qm);
+                seed.w = wm;
+            }
             // Parabola through the neighbours, when both are valid and it is convex; then, if
             // asked, once more on a finer grid around its vertex.
             if k > 0 && k + 1 < samples {
@@ -558,8 +736,38 @@ fn branch_seeds_in<const N: usize>(
             best_so_far = best_so_far.min(seed.w);
             out[2 * b + e] = Some(seed);
         }
+        // Gaps between neighbouring samples that violate different limits: the samples
+        // may step over a narrow window within the limits there (two joints near their
+        // limits, where W can still be the branch's lowest).
+        for (e, elbow) in [(0usize, 1.0), (1, -1.0)] {
+            for k in 0..samples - 1 {
+                let (here, next) = (violated[e][k], violated[e][k + 1]);
+                if here == next || [here, next].iter().any(|&v| v == 0 || v == OUT_OF_REACH) {
+                    continue;
+                }
+                let (lo, hi) = (delta_k[k], delta_k[k + 1]);
+                let (Some((mask_lo, None)), Some((mask_hi, None))) =
+                    (branch.violations(lo, elbow), branch.violations(hi, elbow))
+                else {
+                    continue;
+                };
+                if mask_lo & mask_hi != 0 {
+                    continue;
+                }
+                if let Some((q, w)) = branch.window((lo, mask_lo), (hi, mask_hi), elbow)
+                    && windows[2 * b + e].is_none_or(|seed: BranchSeed| w < seed.w)
+                {
+                    windows[2 * b + e] = Some(BranchSeed {
+                        q: branch.configuration(q),
+                        w,
+                        near_minimum: false,
+                    });
+                    best_so_far = best_so_far.min(w);
+                }
+            }
+        }
     }
-    out
+    SeedSet { best: out, windows }
 }
 
 #[cfg(test)]
@@ -605,6 +813,47 @@ mod tests {
             assert!(robot.within_limits(&s.q));
             // No worse than where the target came from, give or take the 2 % of the seeds.
             assert!(s.w <= objective::w(&robot, &q) * 1.02, "{target:?}: {s:?}");
+        }
+    }
+
+    /// Targets whose best solution sits in a narrow window of ε between two joints' limits,
+    /// which the coarse samples stepped over or only touched at one edge: the augmented IK
+    /// found a solution up to 2.75 times worse in W than dense sampling.
+    #[test]
+    fn augmented_ik_finds_the_narrow_windows_between_limits() {
+        let robot = Robot::paper_arm();
+        let dense = IkOptions {
+            samples_per_branch: 3600,
+            ..IkOptions::new(IkMethod::Sampling)
+        };
+        let augmented = IkOptions::new(IkMethod::Augmented);
+        for t in [
+            [
+                -0.246_384_649_260_253_66,
+                0.018_741_253_036_427_895,
+                0.145_793_412_840_987_1,
+            ],
+            [
+                -0.175_315_242_220_552_8,
+                0.057_613_062_472_845_984,
+                0.511_232_925_644_954_2,
+            ],
+            [
+                -0.178_849_014_198_393_22,
+                0.094_245_809_353_233_37,
+                0.603_336_784_288_178_8,
+            ],
+            [
+                -0.346_214_040_429_456_36,
+                -0.011_038_285_552_030_024,
+                0.104_688_158_705_294_87,
+            ],
+        ] {
+            let target = Vec3::new(t[0], t[1], t[2]);
+            let best = robot.solve_ik(&target, &dense).expect("finite");
+            let s = robot.solve_ik(&target, &augmented).expect("finite");
+            assert!(s.converged && robot.within_limits(&s.q), "{t:?}: {s:?}");
+            assert!(s.w <= best.w * 1.02, "{t:?}: W {} against {}", s.w, best.w);
         }
     }
 

@@ -303,18 +303,16 @@ impl Robot {
         if let Some(s) = self.planar_structure() {
             let base = options.from.map_or(self.home()[0], |q| q[0]);
             // The augmented iteration with the closed form needs no finer vertex.
-            let search = if method == IkMethod::Augmented && self.planar_exact().is_some() {
-                geometric::branch_seeds_coarse
-            } else {
-                geometric::branch_seeds
-            };
-            let mut branch_seeds = search(self, s, target, SEED_SAMPLES_PER_BRANCH, base);
-            if branch_seeds.iter().all(Option::is_none) {
+            let finer = !(method == IkMethod::Augmented && self.planar_exact().is_some());
+            let search = |samples| geometric::seed_set(self, s, target, samples, base, finer);
+            let mut set = search(SEED_SAMPLES_PER_BRANCH);
+            if set.best.iter().chain(&set.windows).all(Option::is_none) {
                 // The valid range of ε can be a sliver (a joint right at its limit): look
                 // again, densely, before calling the target unreachable.
-                branch_seeds = search(self, s, target, geometric::MAX_COARSE_SAMPLES, base);
+                set = search(geometric::MAX_COARSE_SAMPLES);
             }
             // Best branch first.
+            let mut branch_seeds = set.best;
             branch_seeds.sort_by(|a, b| {
                 let wa = a.map_or(f64::INFINITY, |x| x.w);
                 let wb = b.map_or(f64::INFINITY, |x| x.w);
@@ -324,6 +322,11 @@ impl Robot {
             for (b, seed) in branch_seeds.iter().enumerate() {
                 if let Some(seed) = seed {
                     seeds.push(seed.q, seed.w, b as u8, seed.near_minimum);
+                }
+            }
+            for (b, seed) in set.windows.iter().enumerate() {
+                if let Some(seed) = seed {
+                    seeds.push(seed.q, seed.w, (4 + b) as u8, seed.near_minimum);
                 }
             }
             if seeds.len > first {
