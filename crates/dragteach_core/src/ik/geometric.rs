@@ -247,6 +247,13 @@ type PlanarJoints = ([f64; 3], f64);
 /// [`branch_seeds`]'s mark of a sample whose wrist point is out of reach (no limit bit).
 const OUT_OF_REACH: u8 = u8::MAX;
 
+/// Both bits of each joint that has one in `bits` (from [`violation_bit`]).
+#[inline]
+fn joint_bits(bits: u8) -> u8 {
+    let both = bits | ((bits >> 1) & 0b0101_0101);
+    both | (both & 0b0101_0101) << 1
+}
+
 /// Runs of fewer valid samples than this are searched by [`PlanarBranch::short_run`].
 const SHORT_RUN: usize = 3;
 
@@ -736,25 +743,21 @@ fn branch_seeds_in<const N: usize>(
             best_so_far = best_so_far.min(seed.w);
             out[2 * b + e] = Some(seed);
         }
-        // Gaps between neighbouring samples that violate different limits: the samples
-        // may step over a narrow window within the limits there (two joints near their
-        // limits, where W can still be the branch's lowest).
+        // Gaps between neighbouring samples whose (first) violated limits are of different
+        // joints: the samples may step over a narrow window within the limits there (two
+        // joints near their limits, where W can still be the branch's lowest). The two
+        // limits of one joint are left: between them lies the joint's forbidden arc as often
+        // as its whole range.
         for (e, elbow) in [(0usize, 1.0), (1, -1.0)] {
             for k in 0..samples - 1 {
                 let (here, next) = (violated[e][k], violated[e][k + 1]);
-                if here == next || [here, next].iter().any(|&v| v == 0 || v == OUT_OF_REACH) {
+                if [here, next].iter().any(|&v| v == 0 || v == OUT_OF_REACH)
+                    || joint_bits(here) & joint_bits(next) != 0
+                {
                     continue;
                 }
                 let (lo, hi) = (delta_k[k], delta_k[k + 1]);
-                let (Some((mask_lo, None)), Some((mask_hi, None))) =
-                    (branch.violations(lo, elbow), branch.violations(hi, elbow))
-                else {
-                    continue;
-                };
-                if mask_lo & mask_hi != 0 {
-                    continue;
-                }
-                if let Some((q, w)) = branch.window((lo, mask_lo), (hi, mask_hi), elbow)
+                if let Some((q, w)) = branch.window((lo, here), (hi, next), elbow)
                     && windows[2 * b + e].is_none_or(|seed: BranchSeed| w < seed.w)
                 {
                     windows[2 * b + e] = Some(BranchSeed {
