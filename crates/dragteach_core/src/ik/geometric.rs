@@ -371,8 +371,8 @@ impl PlanarBranch<'_> {
     }
 
     /// Every limit one elbow violates at offset δ, as a set of [`violation_bit`]s (0 within
-    /// the limits, with the joints and W), or `None` out of reach.
-    fn violations(&self, delta: f64, elbow: f64) -> Option<(u8, Option<PlanarJoints>)> {
+    /// the limits), or `None` out of reach.
+    fn violations(&self, delta: f64, elbow: f64) -> Option<u8> {
         let (sd, cd) = approx_sin_cos(delta);
         let tri = self.triangle(cd, sd)?;
         let thetas = [
@@ -380,39 +380,48 @@ impl PlanarBranch<'_> {
             elbow * tri.t3,
             delta - tri.phi + elbow * (tri.beta - tri.t3),
         ];
-        let mut q = [0.0; 3];
-        let mut w = self.w1;
         let mut mask = 0;
         for (k, theta) in thetas.into_iter().enumerate() {
             let joint = &self.joints[k];
             let v = wrap_into(theta - joint.offset, joint.wrap_from);
             if v > joint.accept_below {
                 mask |= violation_bit(joint, k, v);
-            } else {
-                q[k] = v.clamp(joint.min, joint.max);
-                w += joint.w.value(q[k]);
             }
         }
-        Some((mask, (mask == 0).then_some((q, w))))
+        Some(mask)
+    }
+
+    /// Moves `inside` (within the limits) toward `outside` (not) by bisection: an edge of
+    /// the valid range of δ, from within.
+    fn edge(&self, mut inside: f64, mut outside: f64, elbow: f64) -> f64 {
+        for _ in 0..WINDOW_EDGE_STEPS {
+            let mid = 0.5 * (outside + inside);
+            if self.violations(mid, elbow) == Some(0) {
+                inside = mid;
+            } else {
+                outside = mid;
+            }
+        }
+        inside
     }
 
     /// A configuration within the limits between two offsets where one elbow violates
-    /// different limits (`mask_lo`, `mask_hi`, disjoint): the joints move smoothly with δ, so
-    /// such a gap may hold a narrow window where neither is violated, which coarse samples
-    /// step over. Bisection finds a point in it, then its two edges; the window's
-    /// configuration of least W among those evaluated is returned with that W.
+    /// limits of different joints (`mask_lo`, `mask_hi`): the joints move smoothly with δ,
+    /// so such a gap may hold a narrow window where neither is violated, which coarse
+    /// samples step over. Bisection finds a point in it, then its two edges; the joints and
+    /// W in the middle between them (W grows toward the limits at the edges).
     fn window(
         &self,
         (mut lo, mut mask_lo): (f64, u8),
         (mut hi, mut mask_hi): (f64, u8),
         elbow: f64,
-    ) -> Option<([f64; 3], f64)> {
-        let mut best: Option<(f64, [f64; 3], f64)> = None;
+    ) -> Option<PlanarJoints> {
+        let mut found = None;
         for _ in 0..WINDOW_SEARCH_STEPS {
             let mid = 0.5 * (lo + hi);
-            let (mask, inside) = self.violations(mid, elbow)?;
-            if let Some((q, w)) = inside {
-                best = Some((mid, q, w));
+            let mask = self.violations(mid, elbow)?;
+            if mask == 0 {
+                found = Some(mid);
                 break;
             }
             // The side whose limits the middle shares moves in; a middle that violates both
@@ -423,26 +432,9 @@ impl PlanarBranch<'_> {
                 _ => return None,
             }
         }
-        let (found, mut q_best, mut w_best) = best?;
-        // The edges, each from its side, then the middle between them: W grows toward the
-        // limits at the edges, so its least is inside.
-        let mut edges = [found; 2];
-        for (edge, mut out) in edges.iter_mut().zip([lo, hi]) {
-            for _ in 0..WINDOW_EDGE_STEPS {
-                let mid = 0.5 * (out + *edge);
-                match self.violations(mid, elbow) {
-                    Some((0, _)) => *edge = mid,
-                    _ => out = mid,
-                }
-            }
-        }
-        let middle = 0.5 * (edges[0] + edges[1]);
-        if let Some((_, Some((q, w)))) = self.violations(middle, elbow)
-            && w < w_best
-        {
-            (q_best, w_best) = (q, w);
-        }
-        Some((q_best, w_best))
+        let found = found?;
+        let middle = 0.5 * (self.edge(found, lo, elbow) + self.edge(found, hi, elbow));
+        self.at(middle, elbow).or_else(|| self.at(found, elbow))
     }
 
     /// A better guess than sample `k` (the best of its elbow) when it ends a run of valid
@@ -475,29 +467,20 @@ impl PlanarBranch<'_> {
         if !(at_low || at_high) {
             return None;
         }
-        let edge = |inside: f64, mut outside: f64| {
-            let mut inside = inside;
-            for _ in 0..WINDOW_EDGE_STEPS {
-                let mid = 0.5 * (outside + inside);
-                match self.violations(mid, elbow) {
-                    Some((0, _)) => inside = mid,
-                    _ => outside = mid,
-                }
-            }
-            inside
-        };
+        let edge =
+            |inside: usize, outside: usize| self.edge(delta_k[inside], delta_k[outside], elbow);
         let short = last - first < SHORT_RUN && low_limited && high_limited;
         let low = if at_low || short {
-            edge(delta_k[first], delta_k[first - 1])
+            edge(first, first - 1)
         } else {
             delta_k[k.saturating_sub(1).max(first)]
         };
         let high = if at_high || short {
-            edge(delta_k[last], delta_k[last + 1])
+            edge(last, last + 1)
         } else {
             delta_k[(k + 1).min(last)]
         };
-        self.violations(0.5 * (low + high), elbow)?.1
+        self.at(0.5 * (low + high), elbow)
     }
 
     fn configuration(&self, planar: [f64; 3]) -> JointVector {
