@@ -687,10 +687,12 @@ fn branch_seeds_in<const N: usize>(
                 w,
                 near_minimum: false,
             };
-            // A short run of valid samples between invalid ones (two joints near opposite
-            // limits): W grows toward both ends, and the samples say little of its least
-            // inside, so the run's ends are found and its middle tried.
-            if let Some((qm, wm)) = branch.short_run(&violated[e][..samples], &delta_k, k, elbow)
+            // The best sample next to one past a limit: W grows toward that limit, and the
+            // samples say little of its least between them (see PlanarBranch::short_run).
+            let past_limit = |i: usize| violated[e][i] != 0 && violated[e][i] != OUT_OF_REACH;
+            if ((k > 0 && past_limit(k - 1)) || (k + 1 < samples && past_limit(k + 1)))
+                && let Some((qm, wm)) =
+                    branch.short_run(&violated[e][..samples], &delta_k, k, elbow)
                 && wm < w
             {
                 seed.q = branch.configuration(qm);
