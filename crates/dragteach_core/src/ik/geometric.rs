@@ -232,27 +232,20 @@ struct SeedJoint {
     w: JointTerm,
 }
 
-/// The bit of one limit of planar joint `k` (0 to 2) that the wrapped angle `v` (outside
-/// the limits) violates: `1 << 2k` for the lower, `2 << 2k` for the upper, whichever is
-/// nearer around the circle.
+/// The bit of planar joint `k` (0 to 2) in a set of joints past their limits. Which limit
+/// is left out: between the two limits of one joint lies its forbidden arc as often as its
+/// whole range, so a change of side says little.
 #[inline]
-fn violation_bit(joint: &SeedJoint, k: usize, v: f64) -> u8 {
-    let above = v - joint.max < joint.wrap_from + TAU - v;
-    (if above { 2 } else { 1 }) << (2 * k)
+fn violation_bit(k: usize) -> u8 {
+    1 << k
 }
 
 /// The three planar joints of a configuration and its W.
 type PlanarJoints = ([f64; 3], f64);
 
-/// [`branch_seeds`]'s mark of a sample whose wrist point is out of reach (no limit bit).
+/// [`branch_seeds`]'s mark of a sample whose wrist point is out of reach (every joint's
+/// bit, so that it shares one with any sample past a limit).
 const OUT_OF_REACH: u8 = u8::MAX;
-
-/// Both bits of each joint that has one in `bits` (from [`violation_bit`]).
-#[inline]
-fn joint_bits(bits: u8) -> u8 {
-    let both = bits | ((bits >> 1) & 0b0101_0101);
-    both | (both & 0b0101_0101) << 1
-}
 
 /// Runs of fewer valid samples than this are searched by [`PlanarBranch::short_run`].
 const SHORT_RUN: usize = 3;
@@ -314,7 +307,7 @@ impl PlanarBranch<'_> {
     }
 
     /// The elbow joint for one elbow (±1) of a triangle, clamped into its limits, with its
-    /// term of W; outside the limits, the violation's bit (see [`violation_bit`]). Mirrored
+    /// term of W; outside the limits, its bit (see [`violation_bit`]). Mirrored
     /// samples share it.
     #[inline]
     fn elbow_joint(&self, tri: &Triangle, elbow: f64) -> Result<(f64, f64), u8> {
@@ -323,7 +316,7 @@ impl PlanarBranch<'_> {
         // still get a seed, clamped onto the limit.
         let v = wrap_into(elbow * tri.t3 - joint.offset, joint.wrap_from);
         if v > joint.accept_below {
-            return Err(violation_bit(joint, 1, v));
+            return Err(violation_bit(1));
         }
         let q = v.clamp(joint.min, joint.max);
         Ok((q, joint.w.value(q)))
@@ -331,7 +324,7 @@ impl PlanarBranch<'_> {
 
     /// The planar joints at offset δ for one elbow (±1), given its elbow joint
     /// ([`PlanarBranch::elbow_joint`]), with approximate angles, and W of the whole
-    /// configuration; outside the limits, the first violation's bit.
+    /// configuration; outside the limits, the bit of the first joint past one.
     // Always inline: it runs four times per sample pair, and out of line its arguments and
     // result go through memory.
     #[inline(always)]
@@ -353,7 +346,7 @@ impl PlanarBranch<'_> {
             let joint = &self.joints[k];
             let v = wrap_into(theta - joint.offset, joint.wrap_from);
             if v > joint.accept_below {
-                return Err(violation_bit(joint, k, v));
+                return Err(violation_bit(k));
             }
             q[k] = v.clamp(joint.min, joint.max);
             w += joint.w.value(q[k]);
@@ -370,7 +363,7 @@ impl PlanarBranch<'_> {
         self.joints(delta, tri.phi, &tri, elbow, elbow_joint).ok()
     }
 
-    /// Every limit one elbow violates at offset δ, as a set of [`violation_bit`]s (0 within
+    /// The joints of one elbow past their limits at offset δ, as a set of [`violation_bit`]s (0 within
     /// the limits), or `None` out of reach.
     fn violations(&self, delta: f64, elbow: f64) -> Option<u8> {
         let (sd, cd) = approx_sin_cos(delta);
@@ -385,7 +378,7 @@ impl PlanarBranch<'_> {
             let joint = &self.joints[k];
             let v = wrap_into(theta - joint.offset, joint.wrap_from);
             if v > joint.accept_below {
-                mask |= violation_bit(joint, k, v);
+                mask |= violation_bit(k);
             }
         }
         Some(mask)
@@ -637,7 +630,7 @@ fn branch_seeds_in<const N: usize>(
         };
         let mut delta_k = [0.0; N];
         let mut w_elbow = [[f64::INFINITY; N]; 2];
-        // Per sample and elbow: 0 within the limits, else the first violated limit's bit;
+        // Per sample and elbow: 0 within the limits, else the bit of the first joint past one;
         // OUT_OF_REACH where the wrist point is.
         let mut violated = [[OUT_OF_REACH; N]; 2];
         let mut best: [Option<(usize, [f64; 3], f64)>; 2] = [None, None];
@@ -728,17 +721,14 @@ fn branch_seeds_in<const N: usize>(
             best_so_far = best_so_far.min(seed.w);
             out[2 * b + e] = Some(seed);
         }
-        // Gaps between neighbouring samples whose (first) violated limits are of different
-        // joints: the samples may step over a narrow window within the limits there (two
-        // joints near their limits, where W can still be the branch's lowest). The two
-        // limits of one joint are left: between them lies the joint's forbidden arc as often
-        // as its whole range.
+        // Gaps between neighbouring samples whose (first) joints past their limits differ:
+        // the samples may step over a narrow window within the limits there (two joints near
+        // their limits, where W can still be the branch's lowest).
         for (e, elbow) in [(0usize, 1.0), (1, -1.0)] {
             for k in 0..samples - 1 {
                 let (here, next) = (violated[e][k], violated[e][k + 1]);
-                if [here, next].iter().any(|&v| v == 0 || v == OUT_OF_REACH)
-                    || joint_bits(here) & joint_bits(next) != 0
-                {
+                // Both past a limit, of different joints (OUT_OF_REACH has every bit).
+                if here & next != 0 || here == 0 || next == 0 {
                     continue;
                 }
                 let (lo, hi) = (delta_k[k], delta_k[k + 1]);
