@@ -417,8 +417,8 @@ impl PlanarBranch<'_> {
                 found = Some(mid);
                 break;
             }
-            // The side whose limits the middle shares moves in; a middle that violates both
-            // sides' limits (or others) says that there is no window.
+            // The end whose joints past their limits the middle shares moves in; a middle
+            // that shares them with both ends (or with neither) says that there is no window.
             match (mask & mask_lo != 0, mask & mask_hi != 0) {
                 (true, false) => (lo, mask_lo) = (mid, mask),
                 (false, true) => (hi, mask_hi) = (mid, mask),
