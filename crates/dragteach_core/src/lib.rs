@@ -33,6 +33,8 @@ pub mod objective;
 mod planar_kinematics;
 pub mod robot;
 pub mod sim_arm;
+#[cfg(test)]
+mod test_rng;
 mod trig;
 
 pub use admittance::{AdmittanceParams, Preset};

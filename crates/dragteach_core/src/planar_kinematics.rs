@@ -174,13 +174,7 @@ mod tests {
 
     /// Deterministic configurations spread over the joint box.
     fn configurations(robot: &Robot, n: usize) -> Vec<JointVector> {
-        let mut state = 7u64;
-        let mut next = move || {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::test_rng::uniform(7u64);
         (0..n)
             .map(|_| {
                 let mut q = JointVector::zeros();

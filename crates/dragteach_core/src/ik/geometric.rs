@@ -772,13 +772,7 @@ mod tests {
         let robot = unequal_arm();
         assert!(robot.planar_exact().is_some());
         let options = IkOptions::new(IkMethod::Augmented);
-        let mut state = 11u64;
-        let mut next = move || {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::test_rng::uniform(11u64);
         for _ in 0..500 {
             let mut q = JointVector::zeros();
             for i in 0..4 {

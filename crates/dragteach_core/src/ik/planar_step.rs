@@ -131,13 +131,7 @@ mod tests {
     fn equals_the_generic_step() {
         let robot = Robot::paper_arm();
         let s = *robot.planar_exact().expect("exact");
-        let mut state = 3u64;
-        let mut next = move || {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::test_rng::uniform(3u64);
         let mut compared = 0;
         for _ in 0..2000 {
             let mut q = JointVector::zeros();
