@@ -25,7 +25,7 @@ function shown(url) {
   return copy.toString();
 }
 
-export function setupBridge(handle, { onHello, onConnectionChange, onError }) {
+export function setupBridge(handle, { onHello, onParams, onConnectionChange, onError }) {
   let ws = null;
   let wanted = null; // { url } while the user wants the link up
   let retryMs = RETRY_FIRST_MS;
@@ -47,9 +47,12 @@ export function setupBridge(handle, { onHello, onConnectionChange, onError }) {
       if (socket !== ws) return;
       if (typeof e.data !== 'string') return;
       try {
-        if (handle.bridge_message(e.data) === 'hello') {
+        const kind = handle.bridge_message(e.data);
+        if (kind === 'hello') {
           retryMs = RETRY_FIRST_MS;
           onHello();
+        } else if (kind === 'params') {
+          onParams();
         }
       } catch (err) {
         onError(err?.message ?? String(err));

@@ -32,7 +32,8 @@ function slider(spec, onInput) {
   input.dataset.key = spec.key;
   const show = () => { out.textContent = `${Number(input.value).toFixed(spec.digits)} ${spec.unit}`; };
   input.addEventListener('input', () => { show(); onInput(spec.key, Number(input.value)); });
-  return { label, set(v) { input.value = v; show(); } };
+  // An announcement from a bridge must not move the thumb under the user's pointer.
+  return { label, set(v) { if (document.activeElement !== input) { input.value = v; show(); } } };
 }
 
 export function setupControls(handle, WebHandle) {

@@ -205,6 +205,7 @@ async function main() {
       controls.refresh();
       readouts.reset();
     },
+    onParams: () => controls.refresh(),
     onConnectionChange: () => controls.refresh(),
     onError: bridgeError,
   });

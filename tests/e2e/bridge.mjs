@@ -124,6 +124,18 @@ const tests = [
     assert(after.link.rtt_ms !== null, 'a ping came back');
   }],
 
+  ['a parameter change on the console reaches the bridge and the observer page', async () => {
+    await console_.evaluate(() => window.dragteach.controls.apply({ speed_cap_m_per_s: 0.2, kd: 0.3 }));
+    await observer.waitForFunction(() => {
+      const p = window.dragteach.handle.params();
+      return p.speed_cap_m_per_s === 0.2 && p.kd === 0.3;
+    }, null, { timeout: 5000 });
+    const shown = await observer.evaluate(() => document.querySelector('input[data-key="speed_cap_m_per_s"]').value);
+    assert(Number(shown) === 0.2, `the observer's slider shows ${shown}`);
+    await console_.evaluate(() => window.dragteach.controls.preset('default'));
+    await observer.waitForFunction(() => window.dragteach.handle.params().speed_cap_m_per_s === 0.25, null, { timeout: 5000 });
+  }],
+
   ['Esc on the page e-stops the bridge\'s arm; Reset resumes', async () => {
     await console_.keyboard.press('Escape');
     const stopped = await until(observer, (s) => s.mode === 'e_stopped', 'the bridge did not e-stop');

@@ -174,6 +174,40 @@ async fn a_client_without_the_token_only_observes() {
     assert!(same.hello.control.you_control);
 }
 
+/// The next `params` announcement (skipping `control` changes).
+async fn next_params(c: &mut Client) -> dragteach_protocol::AdmittanceParams {
+    loop {
+        match c.next_reply().await {
+            ServerMessage::Params { params } => return params,
+            ServerMessage::Control(_) => {}
+            other => panic!("expected params, got {other:?}"),
+        }
+    }
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn accepted_parameters_are_announced_to_every_connection() {
+    let server = Server::start(QUIET);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let mut o = Client::connect(&server.ws_url(None)).await;
+    let mut params = c.hello.params.clone();
+    params.speed_cap_m_per_s = 0.1;
+    params.kd = 0.5;
+    c.send(&ClientMessage::SetParams {
+        params: params.clone(),
+    })
+    .await;
+    assert_eq!(next_params(&mut c).await, params);
+    assert_eq!(next_params(&mut o).await, params);
+    // A refused set is not announced, and the one in force stays.
+    let mut bad = params.clone();
+    bad.speed_cap_m_per_s = -1.0;
+    c.send(&ClientMessage::SetParams { params: bad }).await;
+    assert!(matches!(c.next_reply().await, ServerMessage::Error { .. }));
+    let late = Client::connect(&server.ws_url(None)).await;
+    assert_eq!(late.hello.params, params);
+}
+
 #[tokio::test(flavor = "current_thread")]
 async fn a_second_controller_is_refused_until_the_first_leaves() {
     let server = Server::start(QUIET);

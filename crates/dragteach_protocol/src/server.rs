@@ -29,6 +29,12 @@ pub enum ServerMessage {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         request: Option<String>,
     },
+    /// The controller's parameters changed (an accepted `set_params`, from any client):
+    /// every connection gets the full set.
+    Params {
+        /// The parameters now in force (blended in by the controller).
+        params: AdmittanceParams,
+    },
     /// Answer to `ping`.
     Pong {
         /// The ping's id.

@@ -71,6 +71,8 @@ pub enum Received {
     Control,
     /// The bridge refused one of this page's messages.
     Error(String),
+    /// The bridge's parameters changed (see [`BridgeLink::params`]).
+    Params,
     /// A ping came back.
     Pong,
     /// A message type this page does not know (a newer bridge's): ignored.
@@ -78,7 +80,7 @@ pub enum Received {
 }
 
 /// The server message types this page reads; others are a newer bridge's and are ignored.
-const KNOWN_TYPES: &[&str] = &["hello", "state", "control", "error", "pong"];
+const KNOWN_TYPES: &[&str] = &["hello", "state", "control", "error", "params", "pong"];
 
 /// The `type` of a JSON object, if it has one.
 fn type_tag(text: &str) -> Option<String> {
@@ -139,6 +141,7 @@ pub struct BridgeLink {
     hello: Option<Hello>,
     state: Option<RemoteState>,
     control: Option<ControlInfo>,
+    params: Option<AdmittanceParams>,
     outbox: Vec<String>,
     last_error: Option<String>,
     close_reason: Option<String>,
@@ -164,6 +167,7 @@ impl BridgeLink {
             hello: None,
             state: None,
             control: None,
+            params: None,
             outbox: Vec::new(),
             last_error: None,
             close_reason: None,
@@ -189,6 +193,11 @@ impl BridgeLink {
     /// The bridge's `hello`.
     pub fn hello(&self) -> Option<&Hello> {
         self.hello.as_ref()
+    }
+
+    /// The parameters in force at the bridge: from `hello`, then from each `params`.
+    pub fn params(&self) -> Option<&AdmittanceParams> {
+        self.params.as_ref()
     }
 
     /// The bridge's latest `state`.
@@ -217,6 +226,7 @@ impl BridgeLink {
             ServerMessage::Hello(hello) => {
                 self.phase = LinkPhase::Connected;
                 self.control = Some(hello.control);
+                self.params = Some(hello.params.clone());
                 self.hello = Some(*hello);
                 self.last_error = None;
                 Received::Hello
@@ -245,6 +255,10 @@ impl BridgeLink {
             ServerMessage::Control(info) => {
                 self.control = Some(info);
                 Received::Control
+            }
+            ServerMessage::Params { params } => {
+                self.params = Some(params);
+                Received::Params
             }
             ServerMessage::Error { message, .. } => {
                 self.last_error = Some(message.clone());
@@ -655,6 +669,16 @@ mod tests {
         let newer = r#"{"type":"diagnostics","cpu":0.3}"#;
         assert_eq!(link.receive(newer, 11.5), Ok(Received::Ignored));
         assert!(link.is_connected());
+        let changed = AdmittanceParams {
+            speed_cap_m_per_s: 0.1,
+            ..AdmittanceParams::default()
+        };
+        let announced = ServerMessage::Params {
+            params: changed.clone(),
+        }
+        .to_json();
+        assert_eq!(link.receive(&announced, 11.7), Ok(Received::Params));
+        assert_eq!(link.params(), Some(&changed));
         let refused = r#"{"type":"error","code":"rejected_params","message":"no"}"#;
         assert_eq!(
             link.receive(refused, 12.0),

@@ -360,8 +360,9 @@ impl WebHandle {
     }
 
     /// One text frame from the bridge. The first (`hello`) makes the page's arm the
-    /// bridge's robot; every `state` moves it. Returns what the frame was (`hello`,
-    /// `state`, `control`, `error`, `pong`, `ignored`). A frame the page cannot read is
+    /// bridge's robot; every `state` moves it; `params` (a change by any client) become the
+    /// page's. Returns what the frame was (`hello`, `state`, `control`, `error`, `params`,
+    /// `pong`, `ignored`). A frame the page cannot read is
     /// refused with an error and changes nothing.
     pub fn bridge_message(&mut self, text: &str) -> Result<String, JsError> {
         let link = self
@@ -382,6 +383,11 @@ impl WebHandle {
                     self.session.follow_remote(state.clone());
                 }
             }
+            Received::Params => {
+                if let Some(params) = link.params() {
+                    self.session.set_params(params.clone()).map_err(js_err)?;
+                }
+            }
             _ => {}
         }
         Ok(match received {
@@ -389,6 +395,7 @@ impl WebHandle {
             Received::State => "state",
             Received::Control => "control",
             Received::Error(_) => "error",
+            Received::Params => "params",
             Received::Pong => "pong",
             Received::Ignored => "ignored",
         }

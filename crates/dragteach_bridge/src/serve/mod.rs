@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use axum::serve::ListenerExt;
 use clap::Args;
-use dragteach_core::{Controller, Preset, Robot};
+use dragteach_core::{AdmittanceParams, Controller, Preset, Robot};
 use dragteach_protocol::{ClientId, Limits, LoopStats};
 use tokio::sync::watch;
 
@@ -86,6 +86,8 @@ pub(crate) struct App {
     pub sensor_commands: mpsc::SyncSender<SensorCommand>,
     pub state: watch::Receiver<Option<Snapshot>>,
     pub controller_id: watch::Sender<Option<ClientId>>,
+    /// The parameters in force, announced to every connection when they change.
+    pub params: watch::Sender<AdmittanceParams>,
     pub next_client: AtomicU64,
     /// A copy of the loop's controller, used only to check parameters before they are sent.
     pub validator: Mutex<Controller>,
@@ -225,6 +227,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
         sensor_commands: sensor_cmd_tx,
         state: state_rx,
         controller_id: watch::channel(None).0,
+        params: watch::channel(params.clone()).0,
         next_client: AtomicU64::new(1),
         validator,
         robot: robot.clone(),

@@ -188,7 +188,8 @@ fn handle(
             {
                 return Some(refused);
             }
-            let _ = validator.set_params(params);
+            let _ = validator.set_params(params.clone());
+            app.params.send_replace(params);
             None
         }
         ClientMessage::Reset {} => {
@@ -226,6 +227,7 @@ async fn send(socket: &mut WebSocket, message: &ServerMessage) -> bool {
 /// Serves one connection until it closes.
 pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, authorized: bool) {
     let mut control_rx = app.controller_id.subscribe();
+    let mut params_rx = app.params.subscribe();
     let mut state_rx = app.state.clone();
     if authorized {
         take_control(&app, id);
@@ -278,6 +280,15 @@ pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, auth
                     if let Some(s) = snap
                         && !send(&mut socket, &state_message(&app, &s)).await
                     {
+                        break;
+                    }
+                }
+                changed = params_rx.changed() => {
+                    if changed.is_err() {
+                        break;
+                    }
+                    let params = params_rx.borrow_and_update().clone();
+                    if !send(&mut socket, &ServerMessage::Params { params }).await {
                         break;
                     }
                 }
