@@ -133,17 +133,7 @@ fn setup() -> Result<()> {
 fn test() -> Result<()> {
     sh("cargo", &["test", "--workspace", "--all-targets"])?;
     sh("cargo", &["test", "--workspace", "--doc"])?;
-    sh(
-        "wasm-pack",
-        &[
-            "test",
-            "--headless",
-            "--chrome",
-            "--chromedriver",
-            "/usr/bin/chromedriver",
-            "crates/dragteach_core",
-        ],
-    )?;
+    web::wasm_pack_test("crates/dragteach_core")?;
     web::test()?;
     eprintln!("xtask: every test passed");
     Ok(())

@@ -245,9 +245,9 @@ fn check_node() -> Result<()> {
     Ok(())
 }
 
-/// The web crate's tests in headless Chromium, then the page's end-to-end test: build the
-/// bundle, serve it on a free port, drive it with playwright-core and stop the server.
-pub fn test() -> Result<()> {
+/// A crate's tests compiled to wasm and run in headless Chromium (Debian's chromium and
+/// chromium-driver).
+pub(crate) fn wasm_pack_test(crate_dir: &str) -> Result<()> {
     crate::sh(
         "wasm-pack",
         &[
@@ -256,9 +256,15 @@ pub fn test() -> Result<()> {
             "--chrome",
             "--chromedriver",
             "/usr/bin/chromedriver",
-            "crates/dragteach_web",
+            crate_dir,
         ],
-    )?;
+    )
+}
+
+/// The web crate's tests in headless Chromium, then the page's end-to-end test: build the
+/// bundle, serve it on a free port, drive it with playwright-core and stop the server.
+pub fn test() -> Result<()> {
+    wasm_pack_test("crates/dragteach_web")?;
     e2e()
 }
 

@@ -6,7 +6,7 @@
 
 use dragteach_protocol::{
     AdmittanceParams, ClientMessage, ControlInfo, Hello, LoopStats, MAX_VIRTUAL_FORCE_N,
-    PROTOCOL_VERSION, ServerMessage, State as RemoteState, TeachAction,
+    PROTOCOL_VERSION, SensorStatus, ServerMessage, State as RemoteState, TeachAction,
 };
 use serde::Serialize;
 
@@ -65,8 +65,9 @@ pub enum LinkPhase {
 pub enum Received {
     /// The bridge introduced itself: the page rebuilds its arm from this robot.
     Hello,
-    /// A new state of the bridge's arm.
-    State,
+    /// A new state of the bridge's arm, for the page to show (the link keeps only the
+    /// figures of its own status).
+    State(Box<RemoteState>),
     /// Who controls changed.
     Control,
     /// The bridge refused one of this page's messages.
@@ -139,7 +140,8 @@ pub struct BridgeLink {
     url: String,
     phase: LinkPhase,
     hello: Option<Hello>,
-    state: Option<RemoteState>,
+    sensor: Option<SensorStatus>,
+    loop_stats: Option<LoopStats>,
     control: Option<ControlInfo>,
     params: Option<AdmittanceParams>,
     outbox: Vec<String>,
@@ -165,7 +167,8 @@ impl BridgeLink {
             url: url.to_string(),
             phase: LinkPhase::Connecting,
             hello: None,
-            state: None,
+            sensor: None,
+            loop_stats: None,
             control: None,
             params: None,
             outbox: Vec::new(),
@@ -198,11 +201,6 @@ impl BridgeLink {
     /// The parameters in force at the bridge: from `hello`, then from each `params`.
     pub fn params(&self) -> Option<&AdmittanceParams> {
         self.params.as_ref()
-    }
-
-    /// The bridge's latest `state`.
-    pub fn state(&self) -> Option<&RemoteState> {
-        self.state.as_ref()
     }
 
     /// Handles one text frame from the bridge at `now_ms`. A frame this page cannot read is
@@ -249,8 +247,9 @@ impl BridgeLink {
                 if let Some(control) = &mut self.control {
                     control.controller = state.controller;
                 }
-                self.state = Some(*state);
-                Received::State
+                self.sensor = Some(state.sensor.clone());
+                self.loop_stats = Some(state.loop_stats);
+                Received::State(state)
             }
             ServerMessage::Control(info) => {
                 self.control = Some(info);
@@ -407,7 +406,6 @@ impl BridgeLink {
             can_control: false,
             controller: None,
         });
-        let state = self.state.as_ref();
         LinkStatus {
             url: self.url.clone(),
             phase: self.phase,
@@ -425,9 +423,9 @@ impl BridgeLink {
                 .filter(|dt| *dt > 0.0)
                 .map(|dt| 1000.0 / dt),
             state_age_ms: self.last_state_ms.map(|t| self.now_ms - t),
-            sensor_rate_hz: state.map(|s| s.sensor.rate_hz),
-            sensor_fault: state.and_then(|s| s.sensor.fault.clone()),
-            loop_stats: state.map(|s| s.loop_stats),
+            sensor_rate_hz: self.sensor.as_ref().map(|s| s.rate_hz),
+            sensor_fault: self.sensor.as_ref().and_then(|s| s.fault.clone()),
+            loop_stats: self.loop_stats,
             last_error: self.last_error.clone(),
             close_reason: self.close_reason.clone(),
         }
@@ -658,14 +656,18 @@ mod tests {
         ));
         assert!(link.take_outbox().is_empty());
         link.receive(&state(1.0, [0.0; 3]), 10.0).expect("state");
-        let before = link.state().cloned();
+        let before = link.status();
         for junk in ["", "{", "[1,2]", r#"{"type":"state","t_s":"soon"}"#] {
             assert!(
                 matches!(link.receive(junk, 11.0), Err(BridgeError::Unreadable(_))),
                 "{junk:?}"
             );
         }
-        assert_eq!(link.state().cloned(), before);
+        let after = link.status();
+        assert_eq!(
+            (after.sensor_rate_hz, after.loop_stats, after.phase),
+            (before.sensor_rate_hz, before.loop_stats, before.phase)
+        );
         let newer = r#"{"type":"diagnostics","cpu":0.3}"#;
         assert_eq!(link.receive(newer, 11.5), Ok(Received::Ignored));
         assert!(link.is_connected());

@@ -370,7 +370,16 @@ impl WebHandle {
             .as_mut()
             .ok_or_else(|| JsError::new("no bridge link is open"))?;
         let received = link.receive(text, now_ms()).map_err(js_err)?;
-        match &received {
+        let kind = match &received {
+            Received::Hello => "hello",
+            Received::State(_) => "state",
+            Received::Control => "control",
+            Received::Error(_) => "error",
+            Received::Params => "params",
+            Received::Pong => "pong",
+            Received::Ignored => "ignored",
+        };
+        match received {
             Received::Hello => {
                 if let Some(hello) = link.hello() {
                     let robot = Robot::from_description(hello.robot.clone()).map_err(js_err)?;
@@ -378,11 +387,7 @@ impl WebHandle {
                     self.adopt_robot(robot, params)?;
                 }
             }
-            Received::State => {
-                if let Some(state) = link.state() {
-                    self.session.follow_remote(state.clone());
-                }
-            }
+            Received::State(state) => self.session.follow_remote(*state),
             Received::Params => {
                 if let Some(params) = link.params() {
                     self.session.set_params(params.clone()).map_err(js_err)?;
@@ -390,16 +395,7 @@ impl WebHandle {
             }
             _ => {}
         }
-        Ok(match received {
-            Received::Hello => "hello",
-            Received::State => "state",
-            Received::Control => "control",
-            Received::Error(_) => "error",
-            Received::Params => "params",
-            Received::Pong => "pong",
-            Received::Ignored => "ignored",
-        }
-        .to_string())
+        Ok(kind.to_string())
     }
 
     /// The bridge's socket closed for `reason`. The page keeps showing the bridge's arm as

@@ -336,7 +336,8 @@ pub fn interrupt(child: &Child) {
     assert!(status.success());
 }
 
-/// Modbus CRC-16, as the bridge computes it (written again here so the test checks it).
+/// Modbus CRC-16 for the emulated slave's frames (the bridge's own comes from tokio-modbus;
+/// this one is independent of it, so the test checks the wire format).
 pub fn modbus_crc(bytes: &[u8]) -> u16 {
     let mut crc: u16 = 0xFFFF;
     for &b in bytes {
