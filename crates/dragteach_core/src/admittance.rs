@@ -69,8 +69,13 @@ pub struct AdmittanceParams {
     pub max_following_error_rad: f64,
     /// Gain that pulls the reference toward a tracking target (replay), 1/s.
     pub tracking_gain_per_s: f64,
-    /// Time over which parameter changes are blended in, seconds.
+    /// Time over which parameter changes are blended in, seconds. Changes that tighten
+    /// (a lower speed cap or saturation, a larger deadband or margin, an axis masked) take
+    /// effect at once.
     pub blend_time_s: f64,
+    /// A replay or joint move stops, and the arm holds, when the measured force exceeds this
+    /// (a hand or an obstacle in the way), N.
+    pub replay_stop_force_n: f64,
 }
 
 impl Default for AdmittanceParams {
@@ -97,6 +102,7 @@ impl Default for AdmittanceParams {
             max_following_error_rad: 0.2,
             tracking_gain_per_s: 8.0,
             blend_time_s: 0.1,
+            replay_stop_force_n: 20.0,
         }
     }
 }
@@ -136,72 +142,83 @@ impl Preset {
     }
 }
 
-fn check(name: &'static str, value: f64, min: f64, max: f64) -> Result<(), ParamError> {
-    if !value.is_finite() {
-        return Err(ParamError::NonFinite { name });
-    }
-    if value < min || value > max {
-        return Err(ParamError::OutOfRange {
-            name,
-            value,
-            min,
-            max,
-        });
-    }
-    Ok(())
+/// The range of every continuous parameter, `(name, min, max)`: what
+/// [`AdmittanceParams::validate`] accepts, and what the page's controls offer (before the
+/// safety ceilings narrow it).
+pub const PARAM_RANGES: [(&str, f64, f64); 19] = [
+    ("period_s", 1e-4, 0.1),
+    ("admittance_m_per_n_s", 0.0, 1.0),
+    ("kp_per_s", 0.0, 500.0),
+    ("ki_per_s2", 0.0, 1000.0),
+    ("kd", 0.0, 10.0),
+    ("speed_cap_m_per_s", 0.0, 1.0),
+    ("acceleration_limit_m_per_s2", 0.01, 100.0),
+    ("deadband_n", 0.0, 100.0),
+    ("saturation_n", 0.1, 1000.0),
+    ("filter_time_constant_s", 0.0, 2.0),
+    ("null_space_gain_per_s", 0.0, 100.0),
+    ("stale_force_timeout_s", 0.001, 10.0),
+    ("joint_speed_fraction", 0.0, 1.0),
+    ("joint_limit_margin_rad", 0.0, 0.5),
+    ("max_reference_lead_m", 0.0, 1.0),
+    ("max_following_error_rad", 0.001, 3.2),
+    ("tracking_gain_per_s", 0.0, 100.0),
+    ("blend_time_s", 0.0, 10.0),
+    ("replay_stop_force_n", 1.0, 1000.0),
+];
+
+/// The range `[min, max]` of a continuous parameter, by name.
+pub fn range_of(name: &str) -> Option<(f64, f64)> {
+    PARAM_RANGES
+        .iter()
+        .find(|(n, _, _)| *n == name)
+        .map(|&(_, min, max)| (min, max))
 }
 
 impl AdmittanceParams {
+    /// The continuous parameters by name, in the order of [`PARAM_RANGES`].
+    pub fn values(&self) -> [(&'static str, f64); 19] {
+        [
+            ("period_s", self.period_s),
+            ("admittance_m_per_n_s", self.admittance_m_per_n_s),
+            ("kp_per_s", self.kp_per_s),
+            ("ki_per_s2", self.ki_per_s2),
+            ("kd", self.kd),
+            ("speed_cap_m_per_s", self.speed_cap_m_per_s),
+            (
+                "acceleration_limit_m_per_s2",
+                self.acceleration_limit_m_per_s2,
+            ),
+            ("deadband_n", self.deadband_n),
+            ("saturation_n", self.saturation_n),
+            ("filter_time_constant_s", self.filter_time_constant_s),
+            ("null_space_gain_per_s", self.null_space_gain_per_s),
+            ("stale_force_timeout_s", self.stale_force_timeout_s),
+            ("joint_speed_fraction", self.joint_speed_fraction),
+            ("joint_limit_margin_rad", self.joint_limit_margin_rad),
+            ("max_reference_lead_m", self.max_reference_lead_m),
+            ("max_following_error_rad", self.max_following_error_rad),
+            ("tracking_gain_per_s", self.tracking_gain_per_s),
+            ("blend_time_s", self.blend_time_s),
+            ("replay_stop_force_n", self.replay_stop_force_n),
+        ]
+    }
+
     /// Checks every field; nothing is applied unless all pass.
     pub fn validate(&self) -> Result<(), ParamError> {
-        check("period_s", self.period_s, 1e-4, 0.1)?;
-        check("admittance_m_per_n_s", self.admittance_m_per_n_s, 0.0, 1.0)?;
-        check("kp_per_s", self.kp_per_s, 0.0, 500.0)?;
-        check("ki_per_s2", self.ki_per_s2, 0.0, 1000.0)?;
-        check("kd", self.kd, 0.0, 10.0)?;
-        check("speed_cap_m_per_s", self.speed_cap_m_per_s, 0.0, 1.0)?;
-        check(
-            "acceleration_limit_m_per_s2",
-            self.acceleration_limit_m_per_s2,
-            0.01,
-            100.0,
-        )?;
-        check("deadband_n", self.deadband_n, 0.0, 100.0)?;
-        check("saturation_n", self.saturation_n, 0.1, 1000.0)?;
-        check(
-            "filter_time_constant_s",
-            self.filter_time_constant_s,
-            0.0,
-            2.0,
-        )?;
-        check(
-            "null_space_gain_per_s",
-            self.null_space_gain_per_s,
-            0.0,
-            100.0,
-        )?;
-        check(
-            "stale_force_timeout_s",
-            self.stale_force_timeout_s,
-            0.001,
-            10.0,
-        )?;
-        check("joint_speed_fraction", self.joint_speed_fraction, 0.0, 1.0)?;
-        check(
-            "joint_limit_margin_rad",
-            self.joint_limit_margin_rad,
-            0.0,
-            0.5,
-        )?;
-        check("max_reference_lead_m", self.max_reference_lead_m, 0.0, 1.0)?;
-        check(
-            "max_following_error_rad",
-            self.max_following_error_rad,
-            0.001,
-            3.2,
-        )?;
-        check("tracking_gain_per_s", self.tracking_gain_per_s, 0.0, 100.0)?;
-        check("blend_time_s", self.blend_time_s, 0.0, 10.0)?;
+        for ((name, value), (_, min, max)) in self.values().into_iter().zip(PARAM_RANGES) {
+            if !value.is_finite() {
+                return Err(ParamError::NonFinite { name });
+            }
+            if value < min || value > max {
+                return Err(ParamError::OutOfRange {
+                    name,
+                    value,
+                    min,
+                    max,
+                });
+            }
+        }
         Ok(())
     }
 }

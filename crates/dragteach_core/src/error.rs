@@ -57,6 +57,14 @@ pub enum RobotError {
         /// The value found.
         value: f64,
     },
+    /// A joint's acceleration limit is not positive.
+    #[error("joint {joint}: max_acceleration_rad_per_s2 = {value} must be > 0")]
+    Acceleration {
+        /// The joint's index.
+        joint: usize,
+        /// The value found.
+        value: f64,
+    },
     /// The home pose has the wrong number of joints.
     #[error("home pose has {got} values for {expected} joints")]
     HomeLength {
@@ -142,6 +150,30 @@ pub enum ParamError {
         min: f64,
         /// Highest allowed.
         max: f64,
+    },
+    /// A parameter above the ceiling of the safety configuration.
+    #[error(
+        "parameter {name} = {value} is above its ceiling {ceiling} (set by the safety configuration)"
+    )]
+    AboveCeiling {
+        /// The parameter's name.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+        /// The ceiling.
+        ceiling: f64,
+    },
+    /// A parameter below the floor of the safety configuration.
+    #[error(
+        "parameter {name} = {value} is below its floor {floor} (set by the safety configuration)"
+    )]
+    BelowFloor {
+        /// The parameter's name.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+        /// The floor.
+        floor: f64,
     },
     /// The IK method cannot be used with this robot.
     #[error("IK method {method} is not available for this robot: {reason}")]

@@ -32,16 +32,19 @@ pub mod kinematics;
 pub mod objective;
 mod planar_kinematics;
 pub mod robot;
+pub mod safety;
 pub mod sim_arm;
 #[cfg(test)]
 mod test_rng;
+pub mod trajectory;
 mod trig;
 
 pub use admittance::{AdmittanceParams, Preset};
-pub use controller::{ControlMode, ControlOutput, Controller, Fault, Faults};
+pub use controller::{ControlMode, ControlOutput, Controller, Fault, Faults, MoveError};
 pub use error::{IkError, ParamError, RobotError};
 pub use ik::{IkMethod, IkOptions, IkSolution, IkStatus};
 pub use robot::{JointVector, MAX_JOINTS, Robot, RobotDescription};
+pub use safety::SafetyConfig;
 pub use sim_arm::SimArm;
 
 /// A point or vector in the base frame, in metres (or newtons for a force).

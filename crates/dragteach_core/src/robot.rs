@@ -39,11 +39,19 @@ pub struct JointDescription {
     /// Joint speed limit, rad/s.
     #[serde(default = "default_joint_velocity")]
     pub max_velocity_rad_per_s: f64,
+    /// Joint acceleration limit, rad/s². When left out: the velocity limit reached in
+    /// [`DEFAULT_ACCELERATION_TIME_S`] (5 × the velocity limit per second).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_acceleration_rad_per_s2: Option<f64>,
 }
 
 fn default_joint_velocity() -> f64 {
     1.0
 }
+
+/// A joint without an acceleration limit of its own reaches its velocity limit from rest in
+/// this long, seconds: `max_acceleration = max_velocity / 0.2 s`.
+pub const DEFAULT_ACCELERATION_TIME_S: f64 = 0.2;
 
 /// The fixed last row of the table, from the last joint's frame to the tool point.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -132,6 +140,7 @@ pub struct Robot {
     min: JointVector,
     max: JointVector,
     max_velocity: JointVector,
+    max_acceleration: JointVector,
     home: JointVector,
     planar: Option<PlanarStructure>,
     /// The planar structure holds to rounding (not only to [`ANGLE_TOL`]): the closed-form
@@ -190,6 +199,7 @@ impl Robot {
         let mut min = JointVector::zeros();
         let mut max = JointVector::zeros();
         let mut max_velocity = JointVector::zeros();
+        let mut max_acceleration = JointVector::zeros();
         for (i, j) in description.joints.iter().enumerate() {
             for (field, value) in [
                 ("a_m", j.a_m),
@@ -217,10 +227,26 @@ impl Robot {
                     value: j.max_velocity_rad_per_s,
                 });
             }
+            let acceleration = j
+                .max_acceleration_rad_per_s2
+                .unwrap_or(j.max_velocity_rad_per_s / DEFAULT_ACCELERATION_TIME_S);
+            if !acceleration.is_finite() {
+                return Err(RobotError::NonFinite {
+                    joint: i,
+                    field: "max_acceleration_rad_per_s2",
+                });
+            }
+            if acceleration <= 0.0 {
+                return Err(RobotError::Acceleration {
+                    joint: i,
+                    value: acceleration,
+                });
+            }
             rows.push(DhRow::new(j.a_m, j.alpha_rad, j.d_m, j.theta_offset_rad));
             min[i] = j.min_rad;
             max[i] = j.max_rad;
             max_velocity[i] = j.max_velocity_rad_per_s;
+            max_acceleration[i] = acceleration;
         }
         let t = &description.tool;
         for (field, value) in [
@@ -245,6 +271,7 @@ impl Robot {
             min,
             max,
             max_velocity,
+            max_acceleration,
             home: JointVector::zeros(),
             planar: None,
             planar_exact: false,
@@ -330,6 +357,11 @@ impl Robot {
     /// Joint speed limits, rad/s (zero past [`Robot::dof`]).
     pub fn max_velocity(&self) -> &JointVector {
         &self.max_velocity
+    }
+
+    /// Joint acceleration limits, rad/s² (zero past [`Robot::dof`]).
+    pub fn max_acceleration(&self) -> &JointVector {
+        &self.max_acceleration
     }
 
     /// The home configuration.

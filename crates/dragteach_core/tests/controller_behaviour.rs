@@ -134,15 +134,34 @@ fn a_nan_force_is_dropped_and_faults_until_good_data() {
 #[test]
 fn estop_latches_until_reset() {
     let mut rig = Rig::new(AdmittanceParams::default());
-    rig.push([10.0, 0.0, 0.0], 200);
+    rig.push([10.0, 0.0, 0.0], 199);
+    let before = rig.c.output().q_command;
+    rig.push([10.0, 0.0, 0.0], 1);
     rig.c.estop();
-    let frozen = rig.c.output().q_command;
-    rig.push([30.0, 0.0, 0.0], 300);
+    let at_stop = rig.c.output().q_command;
+    // The command brakes on its path at the joint acceleration limits, then holds: no
+    // joint travels further than v²/2a (plus a tick) from the speed it had.
+    let v = (at_stop - before) / DT;
+    rig.push([30.0, 0.0, 0.0], 200);
     assert_eq!(rig.c.output().mode, ControlMode::EStopped);
+    let settled = rig.c.output().q_command;
+    let robot = rig.c.robot().clone();
+    let stop_s = (0..4)
+        .map(|i| v[i].abs() / robot.max_acceleration()[i])
+        .fold(0.0, f64::max);
+    for i in 0..4 {
+        let allowed = 0.5 * v[i].abs() * stop_s + v[i].abs() * DT + 1e-9;
+        assert!(
+            (settled[i] - at_stop[i]).abs() <= allowed,
+            "joint {i} braked over {} rad, allowed {allowed}",
+            (settled[i] - at_stop[i]).abs()
+        );
+    }
+    rig.push([30.0, 0.0, 0.0], 300);
     assert_eq!(
         rig.c.output().q_command,
-        frozen,
-        "no command change while stopped"
+        settled,
+        "no command change once stopped"
     );
     rig.c.reset();
     let path = rig.push([10.0, 0.0, 0.0], 400);

@@ -133,6 +133,8 @@ pub enum Mode {
     Guiding,
     /// Following a replayed path.
     Tracking,
+    /// A joint move (to home).
+    Moving,
     /// At rest because of a fault.
     Holding,
     /// Emergency stop, latched until `reset`.
@@ -146,6 +148,7 @@ impl From<ControlMode> for Mode {
         match mode {
             ControlMode::Guiding => Mode::Guiding,
             ControlMode::Tracking => Mode::Tracking,
+            ControlMode::Moving => Mode::Moving,
             ControlMode::Holding => Mode::Holding,
             ControlMode::EStopped => Mode::EStopped,
         }

@@ -1,0 +1,436 @@
+//! The safety envelope: the last stage of every command.
+//!
+//! Given the command now, `q`, the joint step of the tick before, and a proposed command
+//! `q_prop` (from guiding, replay, a joint move, the null-space motion, a clamp, whatever),
+//! it returns the command to send. That command
+//!
+//! - keeps every joint inside `[min + margin, max − margin]`; a joint that is outside (the
+//!   measured arm was, at start-up, or a margin was raised) only moves back in;
+//! - moves each joint no faster than its speed limit and changes its speed by no more than
+//!   its acceleration limit allows in one period;
+//! - moves the tool point and every joint origin no faster than the speed cap;
+//! - keeps the tool point and every joint origin inside keep-in zones, out of keep-out zones
+//!   and above the floor;
+//! - and can always stop within those limits: after the step, braking every joint in
+//!   proportion (the path kept) at the acceleration limits must still end inside the joint
+//!   limits and the zones. This look-ahead is what lets the acceleration limit and the
+//!   position limits hold together.
+//!
+//! # How a step is chosen
+//! The requested step `d` is taken when it satisfies everything (the usual case; one chain
+//! walk). Otherwise the step is the largest fraction `t` of the way from the braking step
+//! (the last step slowed as fast as the acceleration limits allow, the path kept) to the
+//! requested one that satisfies everything: from rest that is the requested step scaled as a
+//! whole, its direction kept. Linear limits give `t` in closed form; the Cartesian speed and
+//! the zones by a linear estimate checked with a chain walk, then bisection (at most
+//! [`MAX_BISECTIONS`] walks). When a limit was tightened below the motion already under way
+//! (a lower cap, a larger margin), even the braking step exceeds it: the command brakes at the
+//! acceleration limits until it is back inside, the fastest a commanded stop may be.
+//!
+//! Allocation-free; its time is bounded.
+
+use serde::Serialize;
+
+use super::{WatchedPoints, ZoneSet};
+use crate::kinematics::Chain;
+use crate::robot::{JointVector, Robot};
+
+/// Bisection steps when the Cartesian limits bind and the linear estimate missed.
+pub const MAX_BISECTIONS: usize = 12;
+
+/// Relative slack on the limits, for rounding: what the envelope emits is checked with the
+/// same arithmetic that produced it.
+const SLACK: f64 = 1e-9;
+
+/// The look-ahead for zones checks where braking ends; the joint-space line it brakes along
+/// maps to a slightly curved path. The distance kept from a wall grows with the square of the
+/// braking distance `s` as `s² / ZONE_CURVATURE_ALLOWANCE_M` (the bulge of an arc of radius
+/// 2.5 cm over a chord `s`, below any link's radius of curvature here).
+const ZONE_CURVATURE_ALLOWANCE_M: f64 = 0.2;
+
+/// The limits in force for one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvelopeLimits {
+    /// Lowest joint command (the limit plus the margin), rad.
+    pub lo: JointVector,
+    /// Highest joint command (the limit minus the margin), rad.
+    pub hi: JointVector,
+    /// Joint speed limits, rad/s.
+    pub max_speed: JointVector,
+    /// Joint acceleration limits, rad/s².
+    pub max_acceleration: JointVector,
+    /// Cap on the speed of the tool point and every joint origin, m/s.
+    pub cap_m_per_s: f64,
+}
+
+/// Which limits bound a tick's requested step (all false: it went out unchanged).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Bound {
+    /// A joint limit (with the margin and the braking look-ahead).
+    pub joint_position: bool,
+    /// A joint speed limit.
+    pub joint_speed: bool,
+    /// A joint acceleration limit.
+    pub joint_acceleration: bool,
+    /// The speed cap, at the tool point.
+    pub tool_speed: bool,
+    /// The speed cap, at a joint origin (the elbow swinging in the self-motion, say).
+    pub origin_speed: bool,
+    /// A keep-in or keep-out zone or the floor.
+    pub zone: bool,
+    /// Nothing of the requested step could be taken: the command brakes (a limit was
+    /// tightened below the motion under way, or a stop).
+    pub braking: bool,
+}
+
+impl Bound {
+    /// True when any limit bound.
+    pub fn any(&self) -> bool {
+        self.joint_position
+            || self.joint_speed
+            || self.joint_acceleration
+            || self.tool_speed
+            || self.origin_speed
+            || self.zone
+            || self.braking
+    }
+
+    /// The names of the limits that bound, for messages and displays.
+    pub fn names(&self) -> impl Iterator<Item = &'static str> {
+        [
+            (self.joint_position, "joint_position"),
+            (self.joint_speed, "joint_speed"),
+            (self.joint_acceleration, "joint_acceleration"),
+            (self.tool_speed, "tool_speed"),
+            (self.origin_speed, "origin_speed"),
+            (self.zone, "zone"),
+            (self.braking, "braking"),
+        ]
+        .into_iter()
+        .filter_map(|(on, name)| on.then_some(name))
+    }
+}
+
+/// The state the envelope keeps between ticks: the joint velocity of the last command.
+#[derive(Debug, Clone, Copy)]
+pub struct Envelope {
+    dof: usize,
+    velocity: JointVector,
+}
+
+/// What one evaluated step breaks.
+#[derive(Debug, Clone, Copy, Default)]
+struct Verdict {
+    acceleration: bool,
+    speed: bool,
+    position: bool,
+    tool: bool,
+    origin: bool,
+    zone: bool,
+}
+
+impl Verdict {
+    fn ok(&self) -> bool {
+        !(self.acceleration || self.speed || self.position || self.tool || self.origin || self.zone)
+    }
+    fn hard(&self) -> bool {
+        self.position || self.zone
+    }
+    fn cartesian(&self) -> bool {
+        self.tool || self.origin
+    }
+}
+
+/// A step with the chain at its end and what it breaks.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    d: JointVector,
+    chain: Chain,
+    verdict: Verdict,
+}
+
+/// One tick's fixed inputs.
+struct Tick<'a> {
+    robot: &'a Robot,
+    zones: &'a ZoneSet,
+    q: &'a JointVector,
+    now: WatchedPoints,
+    /// The last step at this tick's period.
+    d_prev: JointVector,
+    /// Per-tick acceleration budget `a·dt²`.
+    delta: JointVector,
+    /// Per-tick speed budget `v·dt`.
+    step_max: JointVector,
+    lo: JointVector,
+    hi: JointVector,
+    chord_max: f64,
+}
+
+impl Tick<'_> {
+    /// Ticks a proportional stop from step `d` takes at the acceleration limits.
+    fn braking_ticks(&self, d: &JointVector) -> f64 {
+        let mut t: f64 = 0.0;
+        for i in 0..self.robot.dof() {
+            t = t.max(d[i].abs() / self.delta[i]);
+        }
+        t
+    }
+
+    fn evaluate(&self, d: JointVector) -> Candidate {
+        let n = self.robot.dof();
+        let mut v = Verdict::default();
+        let brake = self.braking_ticks(&d);
+        for i in 0..n {
+            if (d[i] - self.d_prev[i]).abs() > self.delta[i] * (1.0 + SLACK) {
+                v.acceleration = true;
+            }
+            if d[i].abs() > self.step_max[i] * (1.0 + SLACK) {
+                v.speed = true;
+            }
+            let post = self.q[i] + d[i];
+            // Braking from d in proportion covers at most |d|·T/2 more.
+            let end = post + d[i] * (0.5 * brake);
+            let lo = self.lo[i].min(self.q[i]);
+            let hi = self.hi[i].max(self.q[i]);
+            if post > hi || post < lo || end > hi || end < lo {
+                v.position = true;
+            }
+        }
+        let q_next = self.q + d;
+        let chain = self.robot.chain(&q_next);
+        let next = WatchedPoints::of(&chain);
+        let count = next.count;
+        for k in 0..count {
+            if (next.points[k] - self.now.points[k]).norm() > self.chord_max {
+                if k + 1 == count {
+                    v.tool = true;
+                } else {
+                    v.origin = true;
+                }
+            }
+        }
+        if !self.zones.is_empty() {
+            for k in 0..count {
+                if self.zones.step_enters(&self.now.points[k], &next.points[k]) {
+                    v.zone = true;
+                }
+            }
+            if !v.zone && brake > 0.0 {
+                let end = WatchedPoints::of(&self.robot.chain(&(q_next + d * (0.5 * brake))));
+                for k in 0..count {
+                    let s = (end.points[k] - next.points[k]).norm();
+                    let keep = s * s / ZONE_CURVATURE_ALLOWANCE_M;
+                    if self.zones.braking_enters(
+                        &self.now.points[k],
+                        &next.points[k],
+                        &end.points[k],
+                        keep,
+                    ) {
+                        v.zone = true;
+                    }
+                }
+            }
+        }
+        Candidate {
+            d,
+            chain,
+            verdict: v,
+        }
+    }
+
+    /// A step that goes no further into trouble than the command already is: within the
+    /// robot's own limits (no margin) or moving back toward them, and no deeper into a zone
+    /// right after the step. What a stop may do when the look-ahead could not be kept.
+    fn keeps_hard_limits(&self, c: &Candidate) -> bool {
+        let r = self.robot;
+        for i in 0..r.dof() {
+            let post = self.q[i] + c.d[i];
+            if post > r.max()[i].max(self.q[i]) || post < r.min()[i].min(self.q[i]) {
+                return false;
+            }
+        }
+        let next = WatchedPoints::of(&c.chain);
+        !(0..next.count).any(|k| self.zones.step_enters(&self.now.points[k], &next.points[k]))
+    }
+
+    /// The largest t in [0, 1] for which `a + t·b` stays within the linear limits
+    /// (acceleration, speed, the joint limits without the look-ahead), `a` within them.
+    fn linear_fraction(&self, a: &JointVector, b: &JointVector) -> f64 {
+        let mut t: f64 = 1.0;
+        let mut fit = |x: f64, dx: f64, lo: f64, hi: f64| {
+            if dx > 0.0 {
+                t = t.min(((hi - x) / dx).max(0.0));
+            } else if dx < 0.0 {
+                t = t.min(((lo - x) / dx).max(0.0));
+            }
+        };
+        for i in 0..self.robot.dof() {
+            fit(
+                a[i],
+                b[i],
+                self.d_prev[i] - self.delta[i],
+                self.d_prev[i] + self.delta[i],
+            );
+            fit(a[i], b[i], -self.step_max[i], self.step_max[i]);
+            let lo = self.lo[i].min(self.q[i]) - self.q[i];
+            let hi = self.hi[i].max(self.q[i]) - self.q[i];
+            fit(a[i], b[i], lo, hi);
+        }
+        t
+    }
+
+    /// A linear estimate of the largest t for which every point's chord stays under the cap,
+    /// from the chords at both ends.
+    fn cartesian_fraction(&self, at0: &Chain, at1: &Chain) -> f64 {
+        let p0 = WatchedPoints::of(at0);
+        let p1 = WatchedPoints::of(at1);
+        let c2 = self.chord_max * self.chord_max;
+        let mut t: f64 = 1.0;
+        for k in 0..p0.count {
+            let a = p0.points[k] - self.now.points[k];
+            let b = p1.points[k] - p0.points[k];
+            // |a + t b|² = c²: the larger root.
+            let (bb, ab, aa) = (b.norm_squared(), a.dot(&b), a.norm_squared() - c2);
+            if bb <= 0.0 || (aa + 2.0 * ab + bb) <= 0.0 {
+                continue;
+            }
+            let disc = (ab * ab - bb * aa).max(0.0);
+            t = t.min(((-ab + disc.sqrt()) / bb).clamp(0.0, 1.0));
+        }
+        t
+    }
+}
+
+impl Envelope {
+    /// At rest, for a robot with `dof` joints.
+    pub fn new(dof: usize) -> Self {
+        Self {
+            dof,
+            velocity: JointVector::zeros(),
+        }
+    }
+
+    /// Forgets the motion: the command is at rest (start-up, a re-sync).
+    pub fn reset(&mut self) {
+        self.velocity = JointVector::zeros();
+    }
+
+    /// The joint velocity of the last command, rad/s.
+    pub fn velocity(&self) -> &JointVector {
+        &self.velocity
+    }
+
+    /// The command after `q` given the proposed `q_prop`, over `dt_s`; `now` is the chain
+    /// walked at `q`. Returns the command, the chain walked there and which limits bound.
+    #[allow(clippy::too_many_arguments)]
+    pub fn limit(
+        &mut self,
+        robot: &Robot,
+        zones: &ZoneSet,
+        now: &Chain,
+        q: &JointVector,
+        q_prop: &JointVector,
+        dt_s: f64,
+        limits: &EnvelopeLimits,
+    ) -> (JointVector, Chain, Bound) {
+        let n = robot.dof().min(self.dof);
+        if dt_s.is_nan() || dt_s <= 0.0 {
+            // No time passed: the command stands, and the stream's last step is none.
+            self.velocity = JointVector::zeros();
+            return (*q, *now, Bound::default());
+        }
+        let mut d_des = JointVector::zeros();
+        for i in 0..n {
+            d_des[i] = q_prop[i] - q[i];
+        }
+        if !d_des.iter().all(|v| v.is_finite()) {
+            d_des = JointVector::zeros();
+        }
+        let now_points = WatchedPoints::of(now);
+        let dt2 = dt_s * dt_s;
+        let tick = Tick {
+            robot,
+            zones,
+            q,
+            now: now_points,
+            d_prev: self.velocity * dt_s,
+            delta: limits.max_acceleration * dt2,
+            step_max: limits.max_speed * dt_s,
+            lo: limits.lo,
+            hi: limits.hi,
+            chord_max: limits.cap_m_per_s * dt_s * (1.0 + SLACK),
+        };
+
+        let wanted = tick.evaluate(d_des);
+        let chosen = if wanted.verdict.ok() {
+            wanted
+        } else {
+            self.fallback(&tick, &wanted)
+        };
+        let v = wanted.verdict;
+        let bound = Bound {
+            joint_position: v.position,
+            joint_speed: v.speed,
+            joint_acceleration: v.acceleration,
+            tool_speed: v.tool,
+            origin_speed: v.origin,
+            zone: v.zone,
+            braking: !wanted.verdict.ok() && chosen.d == tick.braking_step(),
+        };
+        self.velocity = chosen.d / dt_s;
+        (q + chosen.d, chosen.chain, bound)
+    }
+
+    fn fallback(&self, tick: &Tick<'_>, wanted: &Candidate) -> Candidate {
+        let d_safe = tick.braking_step();
+        let safe = tick.evaluate(d_safe);
+        if safe.verdict.hard() {
+            // A limit tightened under the motion, or a look-ahead fell short: brake if that
+            // keeps the hard limits, else stop where the command is.
+            if tick.keeps_hard_limits(&safe) {
+                return safe;
+            }
+            return tick.evaluate(JointVector::zeros());
+        }
+        if !safe.verdict.ok() {
+            // Even braking exceeds a (lowered) cap: brake until back under it.
+            return safe;
+        }
+        let b = wanted.d - d_safe;
+        let mut t = tick.linear_fraction(&d_safe, &b);
+        if wanted.verdict.cartesian() {
+            t = t.min(tick.cartesian_fraction(&safe.chain, &wanted.chain));
+        }
+        let t = t * (1.0 - 1e-9);
+        let probe = tick.evaluate(d_safe + b * t);
+        if probe.verdict.ok() {
+            return probe;
+        }
+        // Bisection between the braking step (good) and the probe (not).
+        let (mut good, mut lo, mut hi) = (safe, 0.0, t);
+        for _ in 0..MAX_BISECTIONS {
+            let mid = 0.5 * (lo + hi);
+            let c = tick.evaluate(d_safe + b * mid);
+            if c.verdict.ok() {
+                good = c;
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        good
+    }
+}
+
+impl Tick<'_> {
+    /// The last step slowed as fast as the acceleration limits allow, in proportion (the
+    /// path kept).
+    fn braking_step(&self) -> JointVector {
+        let t = self.braking_ticks(&self.d_prev) * (1.0 + 1e-12);
+        if t <= 1.0 {
+            JointVector::zeros()
+        } else {
+            self.d_prev * (1.0 - 1.0 / t)
+        }
+    }
+}
