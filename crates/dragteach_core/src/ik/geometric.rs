@@ -35,7 +35,9 @@ pub fn wrap_from(angle: f64, min: f64) -> f64 {
 
 /// The joint angles for one (branch, elbow, ε), or `None` when the wrist point is out of
 /// the planar chain's reach. `elbow` is +1 or −1 (the two signs of eq. 9). Joint values are
-/// wrapped into each joint's range where a turn allows; limits are not checked here.
+/// wrapped into each joint's range where a turn allows; limits are not checked here. On the
+/// base axis, where every base angle reaches the target, θ1 (the base joint plus its offset)
+/// is `base_angle_on_axis` on the front branch.
 pub fn solve_planar(
     robot: &Robot,
     s: &PlanarStructure,
@@ -106,7 +108,8 @@ pub fn planar_parameters(
 
 /// The paper's method: sample ε at `samples_per_branch` evenly spaced values on each of the
 /// four branches, keep the configuration within limits with the smallest W. Returns the best
-/// configuration, its W and how many samples were evaluated.
+/// configuration, its W and how many samples were evaluated. `base_angle_on_axis` as in
+/// [`solve_planar`].
 pub fn sample_best(
     robot: &Robot,
     s: &PlanarStructure,

@@ -276,7 +276,7 @@ impl Robot {
                 reason: "the geometric IK needs the paper's structure (base yaw, then a planar three-link chain)",
             });
         };
-        let base = options.from.map_or(0.0, |q| q[0]);
+        let base = self.base_angle_on_axis(s, options);
         let (best, evaluated) =
             geometric::sample_best(self, s, target, options.samples_per_branch.max(1), base);
         match best {
@@ -295,13 +295,23 @@ impl Robot {
         }
     }
 
+    /// The base angle θ1 for a target on the base axis, where any reaches it: the given
+    /// configuration's, else the middle of the base joint's range, where its term of W is
+    /// least.
+    fn base_angle_on_axis(&self, s: &PlanarStructure, options: &IkOptions) -> f64 {
+        let q1 = options
+            .from
+            .map_or(0.5 * (self.min()[0] + self.max()[0]), |q| q[0]);
+        q1 + s.offsets[0]
+    }
+
     /// Seeds for the iterative methods, into an empty list (filled in place: it is large).
     fn seeds(&self, target: &Vec3, options: &IkOptions, method: IkMethod, seeds: &mut Seeds) {
         if let Some(from) = options.from {
             seeds.push(from, objective::w(self, &from), u8::MAX, false);
         }
         if let Some(s) = self.planar_structure() {
-            let base = options.from.map_or(self.home()[0], |q| q[0]);
+            let base = self.base_angle_on_axis(s, options);
             // The augmented iteration with the closed form needs no finer vertex.
             let finer = !(method == IkMethod::Augmented && self.planar_exact().is_some());
             let search = |samples| geometric::seed_set(self, s, target, samples, base, finer);

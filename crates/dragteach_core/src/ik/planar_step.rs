@@ -7,6 +7,15 @@
 //! inverse, the cofactor null vector is `X (0, m)` with `m` the cross product of the rows of
 //! `J_p`, and `m` depends on θ3 and θ4 only, through the links' cross and dot products.
 //! Same formulas as the generic step, a tenth of the arithmetic.
+//!
+//! One difference: the generic step judges the whole Jacobian by its manipulability
+//! `|ñ| = |X| |m|`, which vanishes on the base axis (X = 0) however well the planar chain is
+//! conditioned, and there damps every joint and loses the null direction. Here each block is
+//! judged on its own: the base by |X| (with |m| floored at [`PLANAR_REFERENCE_M2`]), the
+//! planar joints by |m| (with |X| floored at [`BASE_REFERENCE_M`]). Where neither floor
+//! applies both are `|X| |m|`, as in the generic step; on and near the axis the planar joints
+//! still take the exact Newton step toward the target and the least of W along the planar
+//! self-motion, while the base's step, which barely moves the tool there, is damped.
 
 use crate::objective::JointTerm;
 use crate::planar_kinematics::{PlanarPose, cross2, dot2};
@@ -14,6 +23,29 @@ use crate::robot::JointVector;
 
 use super::linalg::{MANIPULABILITY_DAMPING_START, MAX_DAMPING, MIN_COFACTOR_NORM};
 use super::step::MIN_SELF_MOTION_CURVATURE;
+
+/// The planar joints' conditioning is judged as if the tool were at least this far from the
+/// base axis (metres): `|m| max(|X|, BASE_REFERENCE_M)`.
+pub(crate) const BASE_REFERENCE_M: f64 = 0.1;
+/// The base joint's conditioning is judged as if the planar null vector were at least this
+/// large (m²): `|X| max(|m|, PLANAR_REFERENCE_M2)`.
+pub(crate) const PLANAR_REFERENCE_M2: f64 = 0.02;
+/// A damped base step still counts as exact when the error across the arm's plane, the only
+/// one it corrects, is below this (metres): on the base axis, with the base angle already
+/// right, it is rounding.
+const BASE_EXACT_ERROR_M: f64 = 1e-12;
+
+/// μ² of the damped pseudo-inverse at a manipulability, as in
+/// `linalg::damped_pseudo_inverse`.
+#[inline(always)]
+fn damping(manipulability: f64) -> f64 {
+    if manipulability < MANIPULABILITY_DAMPING_START {
+        let r = manipulability / MANIPULABILITY_DAMPING_START;
+        MAX_DAMPING * MAX_DAMPING * (1.0 - r * r)
+    } else {
+        0.0
+    }
+}
 
 /// A step of [`augmented`] and what it found on the way.
 #[derive(Debug, Clone, Copy)]
@@ -53,23 +85,21 @@ pub(crate) fn augmented(
     let dm = [[0.0, -d24, d23 + d24], [d34, -(d24 + d34), d24]];
     let m2 = m[0] * m[0] + m[1] * m[1] + m[2] * m[2];
     let m_norm = m2.sqrt();
-    // |ñ| = |X| |m| is also the manipulability sqrt(det J Jᵀ) (Cauchy-Binet).
-    let cofactor_norm = x.abs() * m_norm;
-    if cofactor_norm < MIN_COFACTOR_NORM {
+    // |ñ| = |X| |m| is also the manipulability sqrt(det J Jᵀ) (Cauchy-Binet); each block is
+    // judged by it with the other block's factor floored (see the module's documentation).
+    let planar_manipulability = m_norm * x.abs().max(BASE_REFERENCE_M);
+    if planar_manipulability < MIN_COFACTOR_NORM {
         return None;
     }
+    let base_manipulability = x.abs() * m_norm.max(PLANAR_REFERENCE_M2);
 
-    // Damped pseudo-inverse, as in `linalg::damped_pseudo_inverse`.
-    let mut mu2 = 0.0;
-    if cofactor_norm < MANIPULABILITY_DAMPING_START {
-        let r = cofactor_norm / MANIPULABILITY_DAMPING_START;
-        mu2 = MAX_DAMPING * MAX_DAMPING * (1.0 - r * r);
-    }
-    let damped = mu2 > 0.0;
-    let mu2 = f64::max(mu2, 1e-14);
+    // Damped pseudo-inverse, as in `linalg::damped_pseudo_inverse`, block by block.
+    let (mu2, mu2_base) = (damping(planar_manipulability), damping(base_manipulability));
     let [e_w, e_u, e_v] = e_arm;
+    let damped = mu2 > 0.0 || (mu2_base > 0.0 && e_w.abs() >= BASE_EXACT_ERROR_M);
+    let (mu2, mu2_base) = (f64::max(mu2, 1e-14), f64::max(mu2_base, 1e-14));
     let mut dq = JointVector::zeros();
-    dq[0] = x * e_w / (x * x + mu2);
+    dq[0] = x * e_w / (x * x + mu2_base);
     // J_p's columns are perp(P_k) = (−P_k.y, P_k.x).
     let a_uu = p1[1] * p1[1] + p2[1] * p2[1] + p3[1] * p3[1] + mu2;
     let a_vv = p1[0] * p1[0] + p2[0] * p2[0] + p3[0] * p3[0] + mu2;
@@ -124,6 +154,7 @@ pub(crate) fn augmented(
 mod tests {
     use super::*;
     use crate::Vec3;
+    use crate::ik::linalg::{cofactor_null_vector, damped_pseudo_inverse};
     use crate::ik::step::{self, Linearization};
     use crate::robot::Robot;
 
@@ -144,6 +175,15 @@ mod tests {
             let e_arm = pose.error_in_arm_frame(&s, &target);
             let lin = Linearization::new(&robot, &q);
             let generic = step::augmented(&robot, &q, &lin, &dp, Some(1.0));
+            // Where the generic step damps, the blocks' own damping differs from it when the
+            // tool is near the base axis or the planar chain near a singularity.
+            let (_, damped) = damped_pseudo_inverse(&lin.j);
+            let x = pose.beyond[0][0].abs();
+            let cofactor = cofactor_null_vector(&columns(&lin));
+            let m = cofactor.iter().map(|v| v * v).sum::<f64>().sqrt() / x;
+            if damped && (x < BASE_REFERENCE_M || m < PLANAR_REFERENCE_M2) {
+                continue;
+            }
             let terms = [1, 2, 3].map(|i| JointTerm::new(&robot, i));
             let Some(PlanarStep { dq: fast, .. }) = augmented(&terms, &q, &pose, e_arm, 1.0) else {
                 continue;
@@ -156,6 +196,63 @@ mod tests {
                 generic.dq
             );
         }
-        assert!(compared > 1900, "{compared}");
+        assert!(compared > 1800, "{compared}");
+    }
+
+    fn columns(lin: &Linearization) -> [Vec3; 4] {
+        [0, 1, 2, 3].map(|i| lin.j.column(i).into_owned())
+    }
+
+    /// With the tool on the base axis (X = 0) the generic step has no null direction (its
+    /// cofactor vector is X (0, m)) and damps every joint; the planar joints' Newton step
+    /// does not depend on X: it stays exact, leaves the base alone, and converges
+    /// quadratically to the target and to the least of W along the planar self-motion.
+    #[test]
+    fn on_the_base_axis_the_planar_joints_take_the_newton_step() {
+        let robot = Robot::paper_arm();
+        let s = *robot.planar_exact().expect("exact");
+        let terms = [1, 2, 3].map(|i| JointTerm::new(&robot, i));
+        // The least W on the axis at one height, then a target 1 cm above it.
+        let below = Vec3::new(0.0, 0.0, 0.55);
+        let found = robot
+            .solve_ik(
+                &below,
+                &crate::ik::IkOptions::new(crate::ik::IkMethod::Augmented),
+            )
+            .expect("finite");
+        assert!(found.converged, "{found:?}");
+        let q0 = found.q;
+        let pose = PlanarPose::new(&s, &q0);
+        assert!(pose.beyond[0][0].abs() < 1e-9, "{:?}", pose.beyond[0]);
+        let on_axis = pose.tool_position(&s);
+        let target = below + Vec3::new(0.0, 0.0, 0.01);
+        let lin = Linearization::new(&robot, &q0);
+        let generic = step::augmented(&robot, &q0, &lin, &(target - on_axis), Some(1.0));
+        assert_eq!(generic.kind, step::StepKind::Damped);
+        let (mut q, mut pose) = (q0, pose);
+        let mut errors = Vec::new();
+        for _ in 0..6 {
+            let e_arm = pose.error_in_arm_frame(&s, &target);
+            let st = augmented(&terms, &q, &pose, e_arm, 1.0).expect("planar chain regular");
+            assert_eq!(st.dq[0], 0.0, "the base moved: {:?}", st.dq);
+            errors.push((
+                dot2([e_arm[1], e_arm[2]], [e_arm[1], e_arm[2]]).sqrt(),
+                st.g,
+            ));
+            assert!(st.exact, "{st:?}");
+            q += st.dq;
+            pose = PlanarPose::new(&s, &q);
+        }
+        let (e_last, g_last) = errors[errors.len() - 1];
+        assert!(e_last < 1e-12 && g_last.abs() < 1e-9, "{errors:?}");
+        // Quadratic: once the residual [e / 1 m; g] is below 1e-3, each is at most about the
+        // square of the one before (down to rounding).
+        let residual = |(e, g): (f64, f64)| e.max(g.abs());
+        for pair in errors.windows(2) {
+            let (before, after) = (residual(pair[0]), residual(pair[1]));
+            if before < 1e-3 && after > 1e-12 {
+                assert!(after < 10.0 * before * before, "{errors:?}");
+            }
+        }
     }
 }

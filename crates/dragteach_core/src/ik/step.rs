@@ -214,7 +214,9 @@ pub fn sampling(
         } else {
             SAMPLING_WINDOW_RAD * (2.0 * k as f64 / (count - 1) as f64 - 1.0)
         };
-        let Some(mut cand) = solve_planar(robot, s, &target, branch, elbow, eps0 + offset, q[0])
+        // On the base axis, the base keeps its angle.
+        let theta1 = q[0] + s.offsets[0];
+        let Some(mut cand) = solve_planar(robot, s, &target, branch, elbow, eps0 + offset, theta1)
         else {
             continue;
         };
