@@ -1,5 +1,6 @@
 //! `dragteach bench`: success rate and time per solve of every IK method on random reachable
-//! targets, W against the paper's dense sampling, and the cost of `Controller::tick`.
+//! targets, W against the paper's dense sampling (also on and near the base axis), and the
+//! cost of `Controller::tick`.
 
 use std::hint::black_box;
 use std::io::Write;
@@ -137,6 +138,7 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
     }
 
     let dense = versus_dense_sampling(robot, &targets[..targets.len().min(DENSE_TARGETS)]);
+    let axis = base_axis(robot, args.seed);
     let tick = bench_tick(robot, args.ticks)?;
     let report = json!({
         "robot": robot.name(),
@@ -144,6 +146,7 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
         "methods": methods,
         "versus_sampling": comparison,
         "versus_dense_sampling": dense,
+        "base_axis": axis,
         "controller_tick": tick,
     });
     writeln!(
@@ -198,6 +201,80 @@ fn versus_dense_sampling(robot: &Robot, targets: &[Vec3]) -> serde_json::Value {
         "w_ratio_p99": percentile(&ratios, 0.99),
         "w_ratio_max": ratios.last().copied().unwrap_or(f64::NAN),
         "share_within_2_percent": within,
+    })
+}
+
+/// Targets on the base axis, and as many within 1e-9 … 1e-3 m of it, for [`base_axis`].
+const AXIS_TARGETS: usize = 1000;
+
+/// Targets on the base axis (x = y = 0, heights evenly spread over the arm's reach there) and
+/// near it (distance log-uniform in 1e-9 … 1e-3 m, any azimuth), where the base angle barely
+/// moves the tool.
+fn base_axis_targets(robot: &Robot, n: usize, seed: u64) -> Vec<Vec3> {
+    let Some(s) = robot.planar_structure() else {
+        return Vec::new();
+    };
+    let reach = s.l2 + s.l3 + s.l4;
+    let (low, high) = (s.l1 - reach, s.l1 + reach);
+    let mut rng = SplitMix(seed);
+    let mut out: Vec<Vec3> = (0..n)
+        .map(|k| Vec3::new(0.0, 0.0, low + (high - low) * (k as f64 + 0.5) / n as f64))
+        .collect();
+    out.extend((0..n).map(|_| {
+        let rho = 10f64.powf(-9.0 + 6.0 * rng.next_f64());
+        let azimuth = std::f64::consts::TAU * rng.next_f64();
+        let z = low + (high - low) * rng.next_f64();
+        Vec3::new(rho * azimuth.cos(), rho * azimuth.sin(), z)
+    }));
+    out
+}
+
+/// The augmented-Jacobian IK on and near the base axis, against the paper's sampling at 0.1°
+/// of ε: of the targets the sampling reaches, the share the augmented IK reaches and its W
+/// ratio.
+fn base_axis(robot: &Robot, seed: u64) -> serde_json::Value {
+    let targets = base_axis_targets(robot, AXIS_TARGETS, seed);
+    if targets.is_empty() {
+        return json!({"available": false});
+    }
+    let augmented = IkOptions::new(IkMethod::Augmented);
+    let dense = IkOptions {
+        samples_per_branch: DENSE_SAMPLES_PER_BRANCH,
+        ..IkOptions::new(IkMethod::Sampling)
+    };
+    let (mut reachable, mut converged) = (0usize, 0usize);
+    let (mut times, mut ratios) = (Vec::new(), Vec::new());
+    for target in &targets {
+        let Ok(d) = robot.solve_ik(target, &dense) else {
+            continue;
+        };
+        if !d.converged {
+            continue;
+        }
+        reachable += 1;
+        let start = Instant::now();
+        let a = robot.solve_ik(black_box(target), &augmented);
+        times.push(start.elapsed().as_secs_f64() * 1e6);
+        if let Ok(a) = a
+            && a.converged
+            && a.position_error_m < 1e-6
+            && robot.within_limits(&a.q)
+        {
+            converged += 1;
+            ratios.push(a.w / d.w);
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    ratios.sort_by(f64::total_cmp);
+    let within = ratios.iter().filter(|r| **r <= 1.02).count() as f64 / reachable.max(1) as f64;
+    json!({
+        "targets": targets.len(),
+        "reachable_by_dense_sampling": reachable,
+        "success_rate": converged as f64 / reachable.max(1) as f64,
+        "share_within_2_percent": within,
+        "w_ratio_max": ratios.last().copied().unwrap_or(f64::NAN),
+        "augmented_median_us": percentile(&times, 0.5),
+        "augmented_p99_us": percentile(&times, 0.99),
     })
 }
 
