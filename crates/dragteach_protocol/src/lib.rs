@@ -32,7 +32,7 @@ pub use client::{ClientMessage, TeachAction};
 pub use error::{ErrorCode, ProtocolError};
 pub use server::{
     ClientId, ControlInfo, Hello, Limits, LoopStats, Mode, SensorStatus, ServerMessage, State,
-    StateFaults, TeachState, TeachStatus,
+    StateFaults, TeachState, TeachStatus, bound_names,
 };
 
 /// The version of this protocol. Raised on any change a peer of the old version would

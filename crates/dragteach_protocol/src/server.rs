@@ -1,6 +1,7 @@
 //! Server → client messages.
 
-use dragteach_core::{AdmittanceParams, ControlMode, Faults, RobotDescription};
+use dragteach_core::safety::Bound;
+use dragteach_core::{AdmittanceParams, ControlMode, Faults, RobotDescription, SafetyConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ErrorCode, ProtocolError};
@@ -100,6 +101,10 @@ pub struct Hello {
     pub arm: String,
     /// Who controls.
     pub control: ControlInfo,
+    /// The safety configuration the bridge started with: the ceilings and floors no
+    /// `set_params` may pass, and the zones. Absent from servers that predate it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub safety: Option<SafetyConfig>,
 }
 
 /// Joint limits, one entry per joint.
@@ -111,6 +116,9 @@ pub struct Limits {
     pub max_rad: Vec<f64>,
     /// Velocity limits, rad/s.
     pub max_velocity_rad_per_s: Vec<f64>,
+    /// Acceleration limits, rad/s² (absent from servers that predate them).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub max_acceleration_rad_per_s2: Vec<f64>,
 }
 
 /// Who controls the arm, as seen by one connection.
@@ -170,6 +178,10 @@ pub struct StateFaults {
     pub watchdog: bool,
     /// The arm driver reports a fault.
     pub arm: bool,
+    /// A push past `replay_stop_force_n` stopped a replay; the arm holds until the replay
+    /// is stopped or reset.
+    #[serde(default)]
+    pub pushed: bool,
 }
 
 impl From<Faults> for StateFaults {
@@ -180,6 +192,7 @@ impl From<Faults> for StateFaults {
             stale_force: f.stale_force,
             non_finite_force: f.non_finite_force,
             bad_joint_measurement: f.bad_joint_measurement,
+            pushed: f.pushed,
             ..Self::default()
         }
     }
@@ -287,4 +300,21 @@ pub struct State {
     pub teach: TeachStatus,
     /// The controlling connection, if any.
     pub controller: Option<ClientId>,
+    /// The limits of the safety envelope that bound the command (`joint_position`,
+    /// `joint_speed`, `joint_acceleration`, `tool_speed`, `origin_speed`, `zone`, `braking`);
+    /// empty when none did.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bound: Vec<String>,
+    /// True while the configuration optimization moves the arm in its self-motion (only
+    /// while a hand guides it).
+    #[serde(default)]
+    pub optimizing: bool,
+    /// True while a zone wall turns the tool's motion along it.
+    #[serde(default)]
+    pub sliding: bool,
+}
+
+/// The names of the limits that bound, for [`State::bound`].
+pub fn bound_names(bound: &Bound) -> Vec<String> {
+    bound.names().map(str::to_string).collect()
 }

@@ -452,6 +452,7 @@ mod tests {
                 min_rad: robot.min().as_slice()[..4].to_vec(),
                 max_rad: robot.max().as_slice()[..4].to_vec(),
                 max_velocity_rad_per_s: vec![1.0; 4],
+                max_acceleration_rad_per_s2: vec![5.0; 4],
             },
             params: AdmittanceParams::default(),
             period_s: 0.001,
@@ -460,6 +461,7 @@ mod tests {
             sensor: "sim".into(),
             arm: "sim".into(),
             control,
+            safety: Some(dragteach_core::SafetyConfig::default()),
         };
         ServerMessage::Hello(Box::new(hello)).to_json()
     }
@@ -493,6 +495,9 @@ mod tests {
                 duration_s: 0.0,
             },
             controller: Some(2),
+            bound: Vec::new(),
+            optimizing: false,
+            sliding: false,
         };
         ServerMessage::State(Box::new(s)).to_json()
     }

@@ -102,6 +102,12 @@ pub struct Snapshot {
     pub sensor_force_n: [f64; 3],
     /// Loop timing.
     pub loop_stats: LoopStats,
+    /// Which limits of the safety envelope bound the command.
+    pub bound: dragteach_core::safety::Bound,
+    /// The self-motion runs.
+    pub optimizing: bool,
+    /// A wall turns the tool's motion.
+    pub sliding: bool,
 }
 
 /// What the loop reports when it ends.
@@ -384,6 +390,9 @@ pub fn run(
                 sensor_errors,
                 sensor_force_n: sample.map_or([0.0; 3], |s| s.0),
                 loop_stats: timer.published(),
+                bound: out.bound,
+                optimizing: out.optimizing,
+                sliding: out.sliding,
             };
             // A full queue: the reader is behind; this copy is dropped, the next one goes.
             let _ = io.snapshots.try_send(snap);

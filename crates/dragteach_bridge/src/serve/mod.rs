@@ -235,6 +235,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
             min_rad: robot.to_vec(robot.min()),
             max_rad: robot.to_vec(robot.max()),
             max_velocity_rad_per_s: robot.to_vec(robot.max_velocity()),
+            max_acceleration_rad_per_s2: robot.to_vec(robot.max_acceleration()),
         },
         period_s: params.period_s,
         state_rate_hz: 1.0 / (params.period_s * f64::from(config.publish_every)),

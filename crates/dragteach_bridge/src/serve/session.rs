@@ -81,6 +81,9 @@ pub(crate) fn state_message(app: &App, s: &Snapshot) -> ServerMessage {
         loop_stats: s.loop_stats,
         teach: app.teach.status(),
         controller: *app.controller_id.borrow(),
+        bound: dragteach_protocol::bound_names(&s.bound),
+        optimizing: s.optimizing,
+        sliding: s.sliding,
     }))
 }
 
@@ -233,8 +236,8 @@ pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, auth
         take_control(&app, id);
     }
     control_rx.borrow_and_update();
-    let params = match app.validator.lock() {
-        Ok(v) => v.params().clone(),
+    let (params, safety) = match app.validator.lock() {
+        Ok(v) => (v.params().clone(), v.safety().clone()),
         Err(_) => return,
     };
     let hello = ServerMessage::Hello(Box::new(Hello {
@@ -250,6 +253,7 @@ pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, auth
         sensor: app.sensor_name.clone(),
         arm: app.arm_name.clone(),
         control: control_info(&app, id, authorized),
+        safety: Some(safety),
     }));
     if send(&mut socket, &hello).await {
         loop {
