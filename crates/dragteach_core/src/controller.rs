@@ -807,28 +807,38 @@ impl Controller {
             0.0
         };
         let gain = a.null_gain * dt;
-        let mut st = if weight > 1e-3 {
-            let opt = step::step(robot, method, &self.q_cmd, &lin, &dp, Some(gain));
-            let plain = step::step(robot, method, &self.q_cmd, &lin, &dp, None);
-            // The self-motion's share, at most SELF_MOTION_MAX_SPEED_RAD_PER_S a joint.
-            let mut motion = (opt.dq - plain.dq) * weight;
-            let most = motion.amax();
-            let allowed = SELF_MOTION_MAX_SPEED_RAD_PER_S * dt;
-            if most > allowed {
-                motion *= allowed / most;
-            }
-            step::Step {
-                dq: plain.dq + motion,
-                kind: opt.kind,
-            }
-        } else {
-            step::step(robot, method, &self.q_cmd, &lin, &dp, None)
+        let st = step::split(
+            robot,
+            method,
+            &self.q_cmd,
+            &lin,
+            &dp,
+            (weight > 1e-3).then_some(gain),
+        );
+        // The self-motion's share, at most SELF_MOTION_MAX_SPEED_RAD_PER_S a joint.
+        let mut motion = st.self_motion * weight;
+        let most = motion.amax();
+        let allowed = SELF_MOTION_MAX_SPEED_RAD_PER_S * dt;
+        if most > allowed {
+            motion *= allowed / most;
+        }
+        let mut st = step::Step {
+            dq: st.task + motion,
+            kind: st.kind,
         };
         let max_delta = robot.max_velocity() * (a.speed_fraction * dt);
         let factor = step::scale_to_joint_speed(robot, &mut st.dq, &max_delta);
         let mut st = step::enforce_joint_limits(robot, &self.q_cmd, &lin, &dp, st, a.margin);
-        // Locking joints re-solves the others: scale again.
-        let factor = factor.min(step::scale_to_joint_speed(robot, &mut st.dq, &max_delta));
+        // Locking joints re-solves the others: scale again, and keep every watched point
+        // (the elbow too) under the cap to first order, a little below it so the envelope's
+        // exact check rarely has to act.
+        let factor = factor
+            .min(step::scale_to_joint_speed(robot, &mut st.dq, &max_delta))
+            .min(scale_to_point_speed(
+                &self.chain_cmd,
+                &mut st.dq,
+                cap * dt * PROPOSAL_CAP_FRACTION,
+            ));
         let mut q = self.q_cmd + st.dq;
         // The command may not run away from an arm that does not follow.
         let fe = self.params.max_following_error_rad;
@@ -844,6 +854,36 @@ impl Controller {
             optimizing: weight > 1e-3,
             sliding,
         }
+    }
+}
+
+/// The proposal keeps every watched point's first-order speed this far under the cap: the
+/// envelope's exact check then acts only on second-order effects and sudden changes.
+const PROPOSAL_CAP_FRACTION: f64 = 0.99;
+
+/// Scales a joint step as a whole so that no joint origin and not the tool point moves more
+/// than `max_m` to first order (`Σ_{i<k} z_i × (p_k − o_i) Δq_i` for point k); the factor.
+fn scale_to_point_speed(chain: &Chain, dq: &mut JointVector, max_m: f64) -> f64 {
+    let n = chain.dof;
+    let mut fastest: f64 = 0.0;
+    for k in 1..=n {
+        let p = if k == n {
+            chain.tool_position
+        } else {
+            chain.origins[k]
+        };
+        let mut v = Vec3::zeros();
+        for i in 0..k {
+            v += chain.axes[i].cross(&(p - chain.origins[i])) * dq[i];
+        }
+        fastest = fastest.max(v.norm());
+    }
+    if fastest > max_m && fastest > 0.0 {
+        let f = max_m / fastest;
+        *dq *= f;
+        f
+    } else {
+        1.0
     }
 }
 

@@ -60,6 +60,36 @@ impl Linearization {
     }
 }
 
+/// A step in its two parts: the task's (`J⁺ΔP`, the minimum-norm step) and the self-motion
+/// the null-space term adds (zero without it). `task + self_motion` is the method's step.
+#[derive(Debug, Clone, Copy)]
+pub struct SplitStep {
+    /// The minimum-norm part that moves the task.
+    pub task: JointVector,
+    /// The null-space part (configuration optimization).
+    pub self_motion: JointVector,
+    /// How it was computed.
+    pub kind: StepKind,
+}
+
+impl SplitStep {
+    /// The whole step.
+    pub fn step(&self) -> Step {
+        Step {
+            dq: self.task + self.self_motion,
+            kind: self.kind,
+        }
+    }
+}
+
+fn exact_or_damped(damped: bool) -> StepKind {
+    if damped {
+        StepKind::Damped
+    } else {
+        StepKind::Exact
+    }
+}
+
 /// Augmented-Jacobian step: solves `J_a Δq = [ΔP; −λ g]` with `J_a = [J; J_N]`, written as
 /// `Δq = J⁺ΔP + α n`, `α = (−λ g − J_N J⁺ ΔP) / (J_N n)` (the same solution, and it makes the
 /// singular cases explicit). `null_gain = None` gives the minimum-norm step `J⁺ΔP`.
@@ -70,16 +100,24 @@ pub fn augmented(
     dp: &Vec3,
     null_gain: Option<f64>,
 ) -> Step {
+    augmented_split(robot, q, lin, dp, null_gain).step()
+}
+
+/// [`augmented`] in its two parts.
+pub fn augmented_split(
+    robot: &Robot,
+    q: &JointVector,
+    lin: &Linearization,
+    dp: &Vec3,
+    null_gain: Option<f64>,
+) -> SplitStep {
     let (pinv, damped) = damped_pseudo_inverse(&lin.j);
     let dq_task = pinv * dp;
     let Some(lambda) = null_gain else {
-        return Step {
-            dq: dq_task,
-            kind: if damped {
-                StepKind::Damped
-            } else {
-                StepKind::Exact
-            },
+        return SplitStep {
+            task: dq_task,
+            self_motion: JointVector::zeros(),
+            kind: exact_or_damped(damped),
         };
     };
     let (_, grad, hess) = objective::w_with_derivatives(robot, q);
@@ -95,26 +133,18 @@ pub fn augmented(
             0.0
         };
         let alpha = alpha_descent - coupling / h_eff;
-        let kind = if damped || weak {
-            StepKind::Damped
-        } else {
-            StepKind::Exact
-        };
-        return Step {
-            dq: dq_task + probe.n * alpha,
-            kind,
+        return SplitStep {
+            task: dq_task,
+            self_motion: probe.n * alpha,
+            kind: exact_or_damped(damped || weak),
         };
     }
     // No usable constraint row (3 joints, more than 4, or singular): gradient projection.
     let null = project_null(&lin.j, &pinv, &grad, robot.dof());
-    let kind = if damped || robot.dof() == 4 {
-        StepKind::Damped
-    } else {
-        StepKind::Exact
-    };
-    Step {
-        dq: dq_task - null * descent_step_length(&null, &hess, lambda),
-        kind,
+    SplitStep {
+        task: dq_task,
+        self_motion: -(null * descent_step_length(&null, &hess, lambda)),
+        kind: exact_or_damped(damped || robot.dof() == 4),
     }
 }
 
@@ -142,20 +172,29 @@ pub fn projection(
     dp: &Vec3,
     null_gain: Option<f64>,
 ) -> Step {
+    projection_split(robot, q, lin, dp, null_gain).step()
+}
+
+/// [`projection`] in its two parts.
+pub fn projection_split(
+    robot: &Robot,
+    q: &JointVector,
+    lin: &Linearization,
+    dp: &Vec3,
+    null_gain: Option<f64>,
+) -> SplitStep {
     let (pinv, damped) = damped_pseudo_inverse(&lin.j);
-    let mut dq = pinv * dp;
+    let task = pinv * dp;
+    let mut self_motion = JointVector::zeros();
     if let Some(lambda) = null_gain {
         let (_, grad, hess) = objective::w_with_derivatives(robot, q);
         let null = project_null(&lin.j, &pinv, &grad, robot.dof());
-        dq -= null * descent_step_length(&null, &hess, lambda);
+        self_motion = -(null * descent_step_length(&null, &hess, lambda));
     }
-    Step {
-        dq,
-        kind: if damped {
-            StepKind::Damped
-        } else {
-            StepKind::Exact
-        },
+    SplitStep {
+        task,
+        self_motion,
+        kind: exact_or_damped(damped),
     }
 }
 
@@ -242,6 +281,46 @@ pub fn sampling(
             kind: StepKind::Damped,
             ..dls(lin, dp)
         },
+    }
+}
+
+/// A method's step in its two parts. For the paper's sampling, the task part is the step at
+/// the current ε and the self-motion what the sampled ε adds.
+pub fn split(
+    robot: &Robot,
+    method: IkMethod,
+    q: &JointVector,
+    lin: &Linearization,
+    dp: &Vec3,
+    null_gain: Option<f64>,
+) -> SplitStep {
+    match method {
+        IkMethod::Augmented => augmented_split(robot, q, lin, dp, null_gain),
+        IkMethod::Projection => projection_split(robot, q, lin, dp, null_gain),
+        IkMethod::Dls => {
+            let st = dls(lin, dp);
+            SplitStep {
+                task: st.dq,
+                self_motion: JointVector::zeros(),
+                kind: st.kind,
+            }
+        }
+        IkMethod::Sampling => {
+            let plain = sampling(robot, q, lin, dp, None);
+            if null_gain.is_none() {
+                return SplitStep {
+                    task: plain.dq,
+                    self_motion: JointVector::zeros(),
+                    kind: plain.kind,
+                };
+            }
+            let opt = sampling(robot, q, lin, dp, null_gain);
+            SplitStep {
+                task: plain.dq,
+                self_motion: opt.dq - plain.dq,
+                kind: opt.kind,
+            }
+        }
     }
 }
 

@@ -31,7 +31,7 @@
 
 use serde::Serialize;
 
-use super::{WatchedPoints, ZoneSet};
+use super::{Allowance, WatchedPoints, ZoneSet};
 use crate::kinematics::Chain;
 use crate::robot::{JointVector, Robot};
 
@@ -42,11 +42,12 @@ pub const MAX_BISECTIONS: usize = 12;
 /// same arithmetic that produced it.
 const SLACK: f64 = 1e-9;
 
-/// The look-ahead for zones checks where braking ends; the joint-space line it brakes along
-/// maps to a slightly curved path. The distance kept from a wall grows with the square of the
-/// braking distance `s` as `s² / ZONE_CURVATURE_ALLOWANCE_M` (the bulge of an arc of radius
-/// 2.5 cm over a chord `s`, below any link's radius of curvature here).
-const ZONE_CURVATURE_ALLOWANCE_M: f64 = 0.2;
+/// The look-ahead for zones checks the braking path: a straight line in joint space, which
+/// bows away from the chord between its ends in Cartesian space. Along a joint-space segment
+/// `u` a point's second derivative is at most `reach·|u|₁²` (every joint turns the point
+/// about an axis within the robot's reach), so the path stays within `reach·|u|₁²/8` of the
+/// chord.
+const BULGE_FACTOR: f64 = 0.125;
 
 /// The limits in force for one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -111,11 +112,14 @@ impl Bound {
     }
 }
 
-/// The state the envelope keeps between ticks: the joint velocity of the last command.
+/// The state the envelope keeps between ticks: the joint velocity of the last command, and
+/// for each watched point the shallowest it has been in each zone.
 #[derive(Debug, Clone, Copy)]
 pub struct Envelope {
     dof: usize,
     velocity: JointVector,
+    best: Option<[Allowance; crate::MAX_JOINTS + 1]>,
+    allowed: [Allowance; crate::MAX_JOINTS + 1],
 }
 
 /// What one evaluated step breaks.
@@ -155,6 +159,8 @@ struct Tick<'a> {
     zones: &'a ZoneSet,
     q: &'a JointVector,
     now: WatchedPoints,
+    /// What each point may reach in each zone (only read with zones).
+    allowed: &'a [Allowance; crate::MAX_JOINTS + 1],
     /// The last step at this tick's period.
     d_prev: JointVector,
     /// Per-tick acceleration budget `a·dt²`.
@@ -211,20 +217,21 @@ impl Tick<'_> {
         }
         if !self.zones.is_empty() {
             for k in 0..count {
-                if self.zones.step_enters(&self.now.points[k], &next.points[k]) {
+                if self.zones.step_enters(&self.allowed[k], &next.points[k]) {
                     v.zone = true;
                 }
             }
             if !v.zone && brake > 0.0 {
-                let end = WatchedPoints::of(&self.robot.chain(&(q_next + d * (0.5 * brake))));
+                let u = d * (0.5 * brake);
+                let end = WatchedPoints::of(&self.robot.chain(&(q_next + u)));
+                let span: f64 = (0..n).map(|i| u[i].abs()).sum();
+                let bulge = BULGE_FACTOR * self.robot.reach_m() * span * span;
                 for k in 0..count {
-                    let s = (end.points[k] - next.points[k]).norm();
-                    let keep = s * s / ZONE_CURVATURE_ALLOWANCE_M;
                     if self.zones.braking_enters(
-                        &self.now.points[k],
+                        &self.allowed[k],
                         &next.points[k],
                         &end.points[k],
-                        keep,
+                        bulge,
                     ) {
                         v.zone = true;
                     }
@@ -250,7 +257,7 @@ impl Tick<'_> {
             }
         }
         let next = WatchedPoints::of(&c.chain);
-        !(0..next.count).any(|k| self.zones.step_enters(&self.now.points[k], &next.points[k]))
+        !(0..next.count).any(|k| self.zones.step_enters(&self.allowed[k], &next.points[k]))
     }
 
     /// The largest t in [0, 1] for which `a + t·b` stays within the linear limits
@@ -307,12 +314,16 @@ impl Envelope {
         Self {
             dof,
             velocity: JointVector::zeros(),
+            best: None,
+            allowed: [[0.0; super::MAX_ZONES]; crate::MAX_JOINTS + 1],
         }
     }
 
-    /// Forgets the motion: the command is at rest (start-up, a re-sync).
+    /// Forgets the motion: the command is at rest (start-up, a re-sync), and where it is
+    /// now is where each point's zone record starts.
     pub fn reset(&mut self) {
         self.velocity = JointVector::zeros();
+        self.best = None;
     }
 
     /// The joint velocity of the last command, rad/s.
@@ -347,12 +358,25 @@ impl Envelope {
             d_des = JointVector::zeros();
         }
         let now_points = WatchedPoints::of(now);
+        if !zones.is_empty() {
+            let best = self.best.get_or_insert_with(|| {
+                let mut b = [[f64::NEG_INFINITY; super::MAX_ZONES]; crate::MAX_JOINTS + 1];
+                for (k, slot) in b.iter_mut().enumerate().take(now_points.count) {
+                    *slot = zones.violations(&now_points.points[k]);
+                }
+                b
+            });
+            for (allowed, best) in self.allowed.iter_mut().zip(best.iter()) {
+                *allowed = zones.allowance(best);
+            }
+        }
         let dt2 = dt_s * dt_s;
         let tick = Tick {
             robot,
             zones,
             q,
             now: now_points,
+            allowed: &self.allowed,
             d_prev: self.velocity * dt_s,
             delta: limits.max_acceleration * dt2,
             step_max: limits.max_speed * dt_s,
@@ -378,11 +402,32 @@ impl Envelope {
             braking: !wanted.verdict.ok() && chosen.d == tick.braking_step(),
         };
         self.velocity = chosen.d / dt_s;
+        if !zones.is_empty()
+            && let Some(best) = &mut self.best
+        {
+            let next = WatchedPoints::of(&chosen.chain);
+            for (point, best) in next.as_slice().iter().zip(best.iter_mut()) {
+                let v = zones.violations(point);
+                for (b, v) in best.iter_mut().zip(v.iter()).take(zones.len()) {
+                    *b = b.min(*v);
+                }
+            }
+        }
         (q + chosen.d, chosen.chain, bound)
     }
 
     fn fallback(&self, tick: &Tick<'_>, wanted: &Candidate) -> Candidate {
         let d_safe = tick.braking_step();
+        let b = wanted.d - d_safe;
+        if !(wanted.verdict.cartesian() || wanted.verdict.hard()) {
+            // Only a joint speed or acceleration limit: the largest fraction in closed form is
+            // usually the answer (one chain walk to confirm it).
+            let t = tick.linear_fraction(&d_safe, &b) * (1.0 - 1e-9);
+            let probe = tick.evaluate(d_safe + b * t);
+            if probe.verdict.ok() {
+                return probe;
+            }
+        }
         let safe = tick.evaluate(d_safe);
         if safe.verdict.hard() {
             // A limit tightened under the motion, or a look-ahead fell short: brake if that
@@ -396,7 +441,6 @@ impl Envelope {
             // Even braking exceeds a (lowered) cap: brake until back under it.
             return safe;
         }
-        let b = wanted.d - d_safe;
         let mut t = tick.linear_fraction(&d_safe, &b);
         if wanted.verdict.cartesian() {
             t = t.min(tick.cartesian_fraction(&safe.chain, &wanted.chain));

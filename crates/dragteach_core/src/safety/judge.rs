@@ -125,6 +125,8 @@ pub struct StreamJudge {
     /// The stream braking after the cap was lowered under it.
     cap_ramp: bool,
     ramp_s: f64,
+    /// Per point and zone, the shallowest the point has been.
+    zone_best: Option<[super::Allowance; crate::MAX_JOINTS + 1]>,
     report: JudgeReport,
 }
 
@@ -146,6 +148,7 @@ impl StreamJudge {
             position_ramp: [false; crate::MAX_JOINTS],
             cap_ramp: false,
             ramp_s: 0.0,
+            zone_best: None,
             report: JudgeReport::default(),
         }
     }
@@ -164,6 +167,7 @@ impl StreamJudge {
         self.position_ramp = [false; crate::MAX_JOINTS];
         self.cap_ramp = false;
         self.ramp_s = 0.0;
+        self.zone_best = None;
     }
 
     /// Judges the next command, `dt_s` after the previous one, under `limits`.
@@ -240,18 +244,29 @@ impl StreamJudge {
             r.joint_limit_violations += 1;
         }
 
-        // Zones: never deeper in than before.
+        // Zones: never past a wall; a point that started past one never deeper than the
+        // shallowest it has been (plus the envelope's stated tolerance).
         let mut in_zone = false;
-        for k in 0..points.count {
-            let depth = self.zones.violation(&points.points[k]);
-            if depth > EPS {
-                let before = self
-                    .prev
-                    .map_or(f64::INFINITY, |(_, p)| self.zones.violation(&p.points[k]));
-                if depth > before + EPS {
+        let best = self.zone_best.get_or_insert_with(|| {
+            let mut b = [[f64::NEG_INFINITY; super::MAX_ZONES]; crate::MAX_JOINTS + 1];
+            for (k, slot) in b.iter_mut().enumerate().take(points.count) {
+                *slot = self.zones.violations(&points.points[k]);
+            }
+            b
+        });
+        for (point, best) in points.as_slice().iter().zip(best.iter_mut()) {
+            let depth = self.zones.violations(point);
+            for (b, d) in best.iter_mut().zip(depth.iter()).take(self.zones.len()) {
+                let allowed = if *b > 0.0 {
+                    *b + super::STARTED_INSIDE_TOLERANCE_M
+                } else {
+                    0.0
+                };
+                if *d > allowed + EPS {
                     in_zone = true;
-                    r.worst_zone_depth_m = r.worst_zone_depth_m.max(depth);
+                    r.worst_zone_depth_m = r.worst_zone_depth_m.max(*d);
                 }
+                *b = b.min(*d);
             }
         }
         if in_zone {

@@ -37,7 +37,9 @@ mod zones;
 
 pub use envelope::{Bound, Envelope, EnvelopeLimits};
 pub use judge::{JudgeLimits, JudgeReport, StreamJudge};
-pub use zones::{MAX_ZONES, Zone, ZoneKind, ZoneSet, ZoneSpec};
+pub use zones::{
+    Allowance, MAX_ZONES, STARTED_INSIDE_TOLERANCE_M, Zone, ZoneKind, ZoneSet, ZoneSpec,
+};
 
 /// Ceilings: a client may set these parameters at most this high. The defaults are the
 /// default parameters ([`AdmittanceParams::default`]).

@@ -30,6 +30,31 @@ pub const SLIDE_STANDOFF_M: f64 = 5e-4;
 /// Rounding allowance on zone distances, m.
 const ROUNDING_M: f64 = 1e-12;
 
+/// A point that starts past a wall (the arm was there when the controller synced, or the
+/// zones were drawn through it) may come back out, but goes no more than this deeper than the
+/// shallowest it has been, m: a millimetre of creep at most, while the motion of the rest of
+/// the arm goes on.
+pub const STARTED_INSIDE_TOLERANCE_M: f64 = 1e-3;
+
+/// Per zone, how far past its wall a point may be (see [`ZoneSet::allowance`]).
+pub type Allowance = [f64; MAX_ZONES];
+
+/// True when `(1 − t)·a + t·b + 4·bulge·t(1 − t)` rises above zero for some t in [0, 1]: a
+/// violation that is linear (or convex) along a segment, plus a bulge of the path around it.
+fn tube_exceeds(a: f64, b: f64, bulge: f64) -> bool {
+    if a > 0.0 || b > 0.0 {
+        return true;
+    }
+    if bulge <= 0.0 {
+        return false;
+    }
+    let t = (b - a + 4.0 * bulge) / (8.0 * bulge);
+    if t <= 0.0 || t >= 1.0 {
+        return false;
+    }
+    a + (b - a + 4.0 * bulge).powi(2) / (16.0 * bulge) > 0.0
+}
+
 /// True when the segment `a → b` meets the box `[min, max]` grown by `grow` (slabs).
 fn segment_meets_box(a: &Vec3, b: &Vec3, min: &Vec3, max: &Vec3, grow: f64) -> bool {
     let d = b - a;
@@ -121,29 +146,6 @@ impl Zone {
                 least
             }
             Zone::Floor { z } => z - p.z,
-        }
-    }
-
-    /// The rate of change of the violation at `p` moving along `u` (of a keep-in box or the
-    /// floor, where it is the largest of linear functions: the largest slope among those that
-    /// are largest at `p`).
-    fn slope_at(&self, p: &Vec3, u: &Vec3) -> f64 {
-        match self {
-            Zone::KeepIn { min, max } => {
-                let v = self.violation(p);
-                let mut slope = f64::NEG_INFINITY;
-                for k in 0..3 {
-                    if (min[k] - p[k] - v).abs() <= ROUNDING_M {
-                        slope = slope.max(-u[k]);
-                    }
-                    if (p[k] - max[k] - v).abs() <= ROUNDING_M {
-                        slope = slope.max(u[k]);
-                    }
-                }
-                slope
-            }
-            Zone::Floor { .. } => -u.z,
-            Zone::KeepOut { .. } => 0.0,
         }
     }
 
@@ -276,52 +278,58 @@ impl ZoneSet {
             .fold(f64::NEG_INFINITY, f64::max)
     }
 
-    /// True when a step from `now` to `post` takes the point deeper into any zone than it
-    /// is (not at all, for a point where it may be).
+    /// Each zone's violation of `p`.
     #[inline]
-    pub fn step_enters(&self, now: &Vec3, post: &Vec3) -> bool {
-        self.iter()
-            .any(|z| z.violation(post) > z.violation(now).max(0.0) + ROUNDING_M)
+    pub fn violations(&self, p: &Vec3) -> Allowance {
+        let mut v = [f64::NEG_INFINITY; MAX_ZONES];
+        for (slot, z) in v.iter_mut().zip(self.iter()) {
+            *slot = z.violation(p);
+        }
+        v
     }
 
-    /// True when braking from `post` to `end` may take the point deeper into a zone than it
-    /// is at `now`. The braking path is close to the segment `post → end`: for the convex
-    /// regions (inside a keep-in box, above a floor) its end decides; around a keep-out box
-    /// the whole segment must pass by it. `keep` is the distance kept for the path's bulge.
+    /// What a point may reach in each zone: nothing past a wall where it is allowed; where
+    /// it started past one, no deeper than the shallowest it has been (`best`) plus
+    /// [`STARTED_INSIDE_TOLERANCE_M`].
     #[inline]
-    pub fn braking_enters(&self, now: &Vec3, post: &Vec3, end: &Vec3, keep: f64) -> bool {
-        self.iter().any(|z| {
-            let allowed = z.violation(now).max(0.0) + ROUNDING_M;
-            match z {
-                Zone::KeepOut { min, max } if allowed <= 2.0 * ROUNDING_M => {
-                    segment_meets_box(post, end, min, max, keep)
-                }
-                Zone::KeepOut { min, max } => {
-                    // Inside (it started there): the depth, concave along a line, must not
-                    // grow from `post` on; then it shrinks all the way to `end`.
-                    let depth = z.violation(post);
-                    let u = end - post;
-                    let mut slope = f64::INFINITY;
-                    for k in 0..3 {
-                        if (post[k] - min[k] - depth).abs() <= ROUNDING_M {
-                            slope = slope.min(u[k]);
-                        }
-                        if (max[k] - post[k] - depth).abs() <= ROUNDING_M {
-                            slope = slope.min(-u[k]);
-                        }
-                    }
-                    // The path's tangent leaves the chord by up to 4·keep/|u|: fall at least
-                    // that fast.
-                    depth > allowed || slope > -4.0 * keep || z.violation(end) + keep > allowed
-                }
-                Zone::KeepIn { .. } | Zone::Floor { .. } if allowed > 2.0 * ROUNDING_M => {
-                    // Outside (it started there): the violation, convex along a line, must
-                    // not grow anywhere on the way: it must still be falling at `end`.
-                    z.violation(end) + keep > allowed
-                        || z.slope_at(end, &(end - post)) > -4.0 * keep
-                }
-                _ => z.violation(end) + keep > allowed,
+    pub fn allowance(&self, best: &Allowance) -> Allowance {
+        let mut a = [ROUNDING_M; MAX_ZONES];
+        for (slot, b) in a.iter_mut().zip(best.iter()).take(self.count) {
+            if *b > 0.0 {
+                *slot = b + STARTED_INSIDE_TOLERANCE_M;
             }
+        }
+        a
+    }
+
+    /// True when `post` lies past what `allowed` lets the point reach in any zone.
+    #[inline]
+    pub fn step_enters(&self, allowed: &Allowance, post: &Vec3) -> bool {
+        self.iter()
+            .zip(allowed.iter())
+            .any(|(z, a)| z.violation(post) > *a)
+    }
+
+    /// True when braking from `post` to `end` may take the point past what `allowed` lets it
+    /// reach. The braking path stays within `bulge` of the segment `post → end` (it bows away
+    /// from it in the middle, by at most `bulge`): around a keep-out box the segment, grown by
+    /// the bulge, must pass by it; elsewhere the violation along the segment, plus the bulge's
+    /// profile `4·bulge·t(1 − t)`, must stay within what is allowed.
+    #[inline]
+    pub fn braking_enters(&self, allowed: &Allowance, post: &Vec3, end: &Vec3, bulge: f64) -> bool {
+        self.iter().zip(allowed.iter()).any(|(z, a)| match z {
+            Zone::KeepOut { min, max } if *a <= ROUNDING_M => {
+                segment_meets_box(post, end, min, max, bulge)
+            }
+            Zone::KeepOut { .. } => {
+                // Inside (it started there), where the depth is concave: bounded by its
+                // tangent at `post`.
+                let at_post = z.violation(post) - a;
+                let slope = z.violation(&(post + (end - post) * 1e-6)) - z.violation(post);
+                let at_end = at_post + slope * 1e6;
+                tube_exceeds(at_post, at_end.max(z.violation(end) - a), bulge)
+            }
+            _ => tube_exceeds(z.violation(post) - a, z.violation(end) - a, bulge),
         })
     }
 
