@@ -1,21 +1,25 @@
-//! End-to-end test of `dragteach serve --arm slcan:…` with six emulated CiA 402 drives (four
-//! driven, two locked) behind an emulated SLCAN adapter on a pseudo-terminal.
+//! End-to-end tests of `dragteach serve --arm slcan:…` with six emulated CiA 402 drives (four
+//! driven, two locked) behind an emulated SLCAN adapter on a pseudo-terminal: the drives
+//! written with the master ([`EmulatedDrive`]) and the model written from the standard's
+//! tables ([`StandardDrive`]).
 
 #![allow(clippy::unwrap_used)] // a test fails loudly on a surprise
 
 mod support;
 
 use std::io::{Read, Write};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use dragteach_canopen::CanFrame;
 use dragteach_canopen::CanTransport;
 use dragteach_canopen::cia402::{DriveState, counts_from_rad, rad_from_counts};
 use dragteach_canopen::emulator::{
-    EMCY_FOLLOWING_ERROR, EmulatedBus, EmulatedDrive, MemoryTransport, memory_pair,
+    Device, EMCY_FOLLOWING_ERROR, EmulatedBus, EmulatedDrive, MemoryTransport, memory_pair,
 };
 use dragteach_canopen::slcan::{self, Decoder, Event};
+use dragteach_canopen::standard_drive::StandardDrive;
 use dragteach_core::Robot;
 use dragteach_protocol::{ClientMessage, Mode};
 use serialport::{SerialPort, TTYPort};
@@ -24,31 +28,46 @@ use support::{Client, Server, TOKEN, interrupt};
 const DRIVEN: [u8; 4] = [3, 4, 5, 6];
 const LOCKED: [u8; 2] = [7, 8];
 
-type Bus = Arc<Mutex<EmulatedBus<MemoryTransport>>>;
+type Bus<D> = Arc<Mutex<EmulatedBus<MemoryTransport, D>>>;
 
 /// An SLCAN adapter with drives behind it, on the far end of a pseudo-terminal.
-struct Adapter {
+struct Adapter<D = EmulatedDrive> {
     path: String,
-    bus: Bus,
+    bus: Bus<D>,
     malformed_sent: Arc<Mutex<u32>>,
+    /// Bytes the host wrote to the adapter.
+    received: Arc<AtomicU64>,
+    /// Every SLCAN command letter the host sent (`C`, `S`, `O`), in order.
+    commands: Arc<Mutex<Vec<u8>>>,
+    epoch: Instant,
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
     _slave: TTYPort,
 }
 
-impl Adapter {
-    fn start(drives: Vec<EmulatedDrive>) -> Self {
+impl<D: Device + Send + 'static> Adapter<D> {
+    fn start(drives: Vec<D>) -> Self {
+        Self::start_with(drives, true)
+    }
+
+    /// `garbage`: a malformed line every 100 ms.
+    fn start_with(drives: Vec<D>, garbage: bool) -> Self {
         let (mut pty, slave) = TTYPort::pair().unwrap();
         pty.set_timeout(Duration::from_millis(1)).unwrap();
         let path = slave.name().unwrap();
         let (mut host_end, drives_end) = memory_pair();
-        let bus: Bus = Arc::new(Mutex::new(EmulatedBus::new(drives_end, drives)));
+        let mut emulated = EmulatedBus::new(drives_end, drives);
+        emulated.record = true;
+        let bus: Bus<D> = Arc::new(Mutex::new(emulated));
         let stop = Arc::new(AtomicBool::new(false));
         let malformed_sent = Arc::new(Mutex::new(0));
+        let received = Arc::new(AtomicU64::new(0));
+        let commands = Arc::new(Mutex::new(Vec::new()));
+        let epoch = Instant::now();
         let thread = {
             let (bus, stop, malformed_sent) = (bus.clone(), stop.clone(), malformed_sent.clone());
+            let (received, commands) = (received.clone(), commands.clone());
             std::thread::spawn(move || {
-                let epoch = Instant::now();
                 let mut decoder = Decoder::new();
                 let mut buf = [0u8; 1024];
                 let mut out = Vec::new();
@@ -59,10 +78,16 @@ impl Adapter {
                         Err(e) if e.kind() == std::io::ErrorKind::TimedOut => 0,
                         Err(_) => return,
                     };
+                    received.fetch_add(n as u64, Ordering::Relaxed);
                     out.clear();
                     decoder.feed(&buf[..n], |ev| match ev {
                         Ok(Event::Frame(f)) => host_end.send(&f).unwrap(),
-                        Ok(Event::Open | Event::Close | Event::SetBitrate(_)) => {
+                        Ok(e @ (Event::Open | Event::Close | Event::SetBitrate(_))) => {
+                            commands.lock().unwrap().push(match e {
+                                Event::Open => b'O',
+                                Event::Close => b'C',
+                                _ => b'S',
+                            });
                             out.push(slcan::OK);
                         }
                         Ok(Event::Ok) => {}
@@ -75,7 +100,7 @@ impl Adapter {
                         out.extend_from_slice(&text[..k]);
                     }
                     // A malformed line now and then: the driver must report it and go on.
-                    if last_garbage.elapsed() > Duration::from_millis(100) {
+                    if garbage && last_garbage.elapsed() > Duration::from_millis(100) {
                         last_garbage = Instant::now();
                         out.extend_from_slice(b"t18X6ZZ\r");
                         *malformed_sent.lock().unwrap() += 1;
@@ -90,31 +115,49 @@ impl Adapter {
             path,
             bus,
             malformed_sent,
+            received,
+            commands,
+            epoch,
             stop,
             thread: Some(thread),
             _slave: slave,
         }
     }
 
-    fn with<R>(&self, f: impl FnOnce(&mut EmulatedBus<MemoryTransport>) -> R) -> R {
+    fn with<R>(&self, f: impl FnOnce(&mut EmulatedBus<MemoryTransport, D>) -> R) -> R {
         f(&mut self.bus.lock().unwrap())
+    }
+
+    /// The bus's clock.
+    fn now(&self) -> Duration {
+        self.epoch.elapsed()
+    }
+
+    /// The frames the host sent.
+    fn seen(&self) -> Vec<CanFrame> {
+        self.with(|b| b.seen.clone())
     }
 
     fn positions(&self) -> Vec<i32> {
         self.with(|b| {
             DRIVEN
                 .iter()
-                .map(|n| b.drive(*n).unwrap().position_counts())
+                .map(|n| b.drive(*n).unwrap().position())
                 .collect()
         })
     }
 
     fn states(&self) -> Vec<(u8, DriveState)> {
-        self.with(|b| b.drives.iter().map(|d| (d.node, d.state())).collect())
+        self.with(|b| {
+            b.drives
+                .iter()
+                .map(|d| (d.node(), d.power_state()))
+                .collect()
+        })
     }
 }
 
-impl Drop for Adapter {
+impl<D> Drop for Adapter<D> {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
@@ -149,10 +192,18 @@ async fn enable_drag_and_a_drive_fault_stops_every_module() {
     // Generous TPDO and SYNC windows: the pseudo-terminal and the emulator thread share two
     // loaded cores with the build; on a real bus the defaults (3 cycles, 20 ms) apply.
     let spec = format!(
-        "slcan:{}?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0&missed=200&sync_window_ms=500&heartbeat_timeout_ms=2000",
+        "slcan:{}?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0&missed=200&sync_window_ms=500&heartbeat_timeout_ms=2000&watchdog_ms=2000",
         adapter.path
     );
-    let mut server = Server::start(&["--arm", &spec, "--spin-us", "0", "--rt-priority", "0"]);
+    let mut server = Server::start(&[
+        "--arm",
+        &spec,
+        "--spin-us",
+        "0",
+        "--rt-priority",
+        "0",
+        "--stats",
+    ]);
     let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
     assert_eq!(c.hello.arm, spec);
 
@@ -262,6 +313,14 @@ async fn enable_drag_and_a_drive_fault_stops_every_module() {
             .iter()
             .all(|(_, s)| *s == DriveState::SwitchOnDisabled)
     });
+    // The adapter's channel was closed last: `C`, after the set-up's `C`, `S`, `O`.
+    assert_eq!(*adapter.commands.lock().unwrap(), b"CSOC");
+    // The figures: the loop's timing with the CANopen arm, the start-up.
+    for line in server.stdout.try_iter() {
+        if line.starts_with("stats total") || line.contains("CANopen:") {
+            eprintln!("{line}");
+        }
+    }
 }
 
 #[test]
@@ -289,4 +348,229 @@ fn a_start_up_that_fails_is_reported_and_serve_exits() {
         err.contains("node 4") && err.contains("0x06090030") && err.contains("invalid value"),
         "{err}"
     );
+}
+
+fn standard_drives() -> Vec<StandardDrive> {
+    let home = Robot::paper_arm().home();
+    let mut drives: Vec<StandardDrive> = DRIVEN
+        .iter()
+        .enumerate()
+        .map(|(i, n)| StandardDrive::new(*n, counts_from_rad(home[i])))
+        .collect();
+    drives.push(StandardDrive::new(7, 0));
+    drives.push(StandardDrive::new(8, 0));
+    drives
+}
+
+/// `dragteach serve` with `--arm` and these arguments, run to its end.
+fn serve_once(arm: &str, extra: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_dragteach"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--token", TOKEN])
+        .args(["--rt-priority", "0", "--arm", arm])
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_spec_typo_or_an_overloaded_bus_sends_nothing() {
+    let adapter = Adapter::start_with(standard_drives(), false);
+    let base = format!(
+        "slcan:{}?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0",
+        adapter.path
+    );
+    let out = serve_once(&format!("{base}&perod_ms=2"), &[]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("perod_ms"), "{err}");
+    // Six modules at 1 kHz on 1 Mbit/s: refused, with the shortest period that fits.
+    let out = serve_once(&format!("{base}&period_ms=1"), &[]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("144 %") && err.contains("at least 2100 µs"),
+        "{err}"
+    );
+    let out = serve_once(&base, &["--period-ms", "2"]);
+    assert!(!out.status.success());
+    // Two periods that disagree.
+    let out = serve_once(&format!("{base}&period_ms=3"), &["--period-ms", "4"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("given twice"),
+        "{err}"
+    );
+    std::thread::sleep(Duration::from_millis(50));
+    assert_eq!(
+        adapter.received.load(Ordering::Relaxed),
+        0,
+        "bytes on the line"
+    );
+}
+
+#[test]
+fn a_wrong_identity_refuses_to_enable_and_probe_reads_without_enabling() {
+    let adapter = Adapter::start_with(standard_drives(), false);
+    let base = format!(
+        "slcan:{}?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0",
+        adapter.path
+    );
+    let out = serve_once(&base, &["--probe"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for node in [3, 4, 5, 6, 7, 8] {
+        let line = text
+            .lines()
+            .find(|l| l.contains(&format!("node {node}: ")))
+            .unwrap_or_else(|| panic!("node {node} missing: {text}"));
+        assert!(
+            line.contains("device type 0x00020192")
+                && line.contains("vendor 0x00000999")
+                && line.contains("product 0x00000402")
+                && line.contains(&format!("serial {node}"))
+                && line.contains("modes pp,pv,hm,ip,csp"),
+            "{line}"
+        );
+    }
+    let no_writes = |seen: &[CanFrame]| {
+        !seen.iter().any(|f| {
+            (0x201..=0x27F).contains(&f.id())
+                || (f.id() == 0x000 && f.data()[0] == 0x01)
+                || ((0x601..=0x67F).contains(&f.id()) && f.data()[0] & 0xE0 == 0x20)
+        })
+    };
+    assert!(no_writes(&adapter.seen()), "the probe wrote or enabled");
+
+    let out = serve_once(&format!("{base}&vendor=0x1234"), &[]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("vendor id 0x00000999, expected 0x00001234"),
+        "{err}"
+    );
+    assert!(no_writes(&adapter.seen()), "a wrong identity got writes");
+    for (node, state) in adapter.states() {
+        assert_eq!(state, DriveState::SwitchOnDisabled, "node {node}");
+    }
+}
+
+/// The gaps between SYNCs a drive saw: p99 and max of |gap − period|, µs.
+fn sync_jitter_us(times: &[Duration], period: Duration) -> (f64, f64) {
+    let mut dev: Vec<f64> = times
+        .windows(2)
+        .map(|w| ((w[1] - w[0]).as_secs_f64() - period.as_secs_f64()).abs() * 1e6)
+        .collect();
+    dev.sort_by(f64::total_cmp);
+    let p99 = dev[(dev.len() * 99 / 100).min(dev.len() - 1)];
+    (p99, *dev.last().unwrap())
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn kill_9_mid_drag_in_ip_mode_and_the_drives_stop_by_themselves() {
+    let mut drives = standard_drives();
+    for d in &mut drives {
+        // The heartbeat watchdog alone (SYNC monitoring is the drive's choice, and the
+        // pseudo-terminal on a loaded machine has jitter a real bus does not).
+        d.monitor_sync = false;
+    }
+    let adapter = Adapter::start_with(drives, false);
+    let watchdog_ms = 300;
+    let spec = format!(
+        "slcan:{}?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0&mode=ip&missed=200&sync_window_ms=500&heartbeat_timeout_ms=2000&watchdog_ms={watchdog_ms}",
+        adapter.path
+    );
+    let mut server = Server::start(&["--arm", &spec, "--spin-us", "0", "--rt-priority", "0"]);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    c.wait_state("disabled at start", None, |s| s.mode == Mode::Disabled)
+        .await;
+    c.send(&ClientMessage::Reset {}).await;
+    let enabled = c
+        .wait_state("enabled", None, |s| s.mode == Mode::Guiding)
+        .await;
+    let enabled_at = adapter.now();
+    // Interpolated position mode: ip mode active on every module.
+    adapter.with(|b| {
+        for d in &b.drives {
+            assert_eq!(d.value(0x6061, 0), Some(7), "node {}", d.node);
+            assert_ne!(d.value(0x6041, 0).unwrap() & 0x1000, 0, "node {}", d.node);
+        }
+    });
+    let start_counts = adapter.positions();
+    let push = ClientMessage::VirtualForce {
+        force_n: [0.0, 15.0, 0.0],
+    };
+    c.wait_state("2 cm along +y", Some(&push), |s| {
+        s.position_m[1] - enabled.position_m[1] > 0.02
+    })
+    .await;
+    let moved = adapter
+        .positions()
+        .iter()
+        .zip(&start_counts)
+        .map(|(a, b)| (a - b).abs())
+        .max()
+        .unwrap();
+    assert!(
+        moved > 500,
+        "ip mode moved the drives {moved} counts at most"
+    );
+    let period = Duration::from_micros(2_500);
+    let (p99, max) = adapter.with(|b| {
+        let steady: Vec<Duration> = b.drives[0]
+            .sync_times
+            .iter()
+            .copied()
+            .filter(|t| *t >= enabled_at)
+            .collect();
+        sync_jitter_us(&steady, period)
+    });
+
+    // kill -9 mid-drag: nothing more comes from the master.
+    server.child.kill().unwrap();
+    let killed = adapter.now();
+    let _ = server.child.wait();
+    let bound = Duration::from_millis(watchdog_ms + 20);
+    wait_until("every drive stopped by its watchdog", || {
+        adapter.with(|b| {
+            b.drives
+                .iter()
+                .all(|d| !matches!(d.state(), DriveState::OperationEnabled) && d.velocity() == 0.0)
+        })
+    });
+    let mut worst = Duration::ZERO;
+    adapter.with(|b| {
+        for d in &b.drives {
+            let stopped = d
+                .entered(DriveState::QuickStopActive, killed)
+                .or_else(|| d.entered(DriveState::SwitchOnDisabled, killed))
+                .unwrap_or_else(|| {
+                    panic!(
+                        "node {}: {:?}",
+                        d.node,
+                        &d.log[d.log.len().saturating_sub(5)..]
+                    )
+                });
+            worst = worst.max(stopped - killed);
+        }
+    });
+    eprintln!(
+        "SYNC period {} ms at the drives: jitter p99 {p99:.0} µs, max {max:.0} µs",
+        period.as_secs_f64() * 1e3
+    );
+    eprintln!(
+        "kill -9 -> every drive stopping: {:.0} ms (watchdog {watchdog_ms} ms + master heartbeat 20 ms)",
+        worst.as_secs_f64() * 1e3
+    );
+    // The documented bound, with 100 ms for this loaded test machine's scheduling.
+    assert!(
+        worst <= bound + Duration::from_millis(100),
+        "{worst:?} > {bound:?}"
+    );
+    let held = adapter.positions();
+    std::thread::sleep(Duration::from_millis(200));
+    assert_eq!(adapter.positions(), held, "stopped drives must not move");
 }

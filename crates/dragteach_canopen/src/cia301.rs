@@ -453,11 +453,68 @@ impl Emergency {
     }
 }
 
+/// What an emergency message asks of the master.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EmcyClass {
+    /// 0x0000: the device's errors are reset (its statusword tells whether it is well).
+    Reset,
+    /// A condition to report while the arm goes on.
+    Warning,
+    /// An error: the arm must stop.
+    Fault,
+}
+
+/// Error register (0x1001) bit 0: generic error, set by CiA 301 whenever an error is present.
+pub const ERROR_REGISTER_GENERIC: u8 = 0x01;
+
+/// Classifies an emergency by its code and error register (CiA 301 table 21 and the
+/// CiA 402 codes):
+/// - 0x0000 is an error reset;
+/// - always a warning: 0x8110 (CAN overrun), 0x8120 (CAN in error passive mode), 0x8140
+///   (recovered from bus off) — the bus still works, and the TPDO and heartbeat checks see
+///   whether it keeps working;
+/// - always a fault: 0x8100 (communication, e.g. SYNC lost), 0x8130 (heartbeat or life guard
+///   lost: the drive no longer hears the master), 0x8200-0x82FF (protocol: a PDO not
+///   processed), 0x8400-0x87FF (velocity, position, positioning and sync controllers: a
+///   following error is 0x8611);
+/// - any other code: a fault when the error register reports an error (bit 0, generic
+///   error, which CiA 301 sets for every error), else a warning.
+///
+/// # Examples
+/// ```
+/// use dragteach_canopen::cia301::{classify_emcy, EmcyClass};
+/// assert_eq!(classify_emcy(0x4210, 0x09), EmcyClass::Fault); // temperature, register set
+/// assert_eq!(classify_emcy(0x4210, 0x00), EmcyClass::Warning); // the same, no error
+/// assert_eq!(classify_emcy(0x8611, 0x00), EmcyClass::Fault); // following error
+/// assert_eq!(classify_emcy(0x8120, 0x11), EmcyClass::Warning); // error passive
+/// ```
+pub fn classify_emcy(code: u16, register: u8) -> EmcyClass {
+    match code {
+        0x0000 => EmcyClass::Reset,
+        0x8110 | 0x8120 | 0x8140 => EmcyClass::Warning,
+        0x8100 | 0x8130 | 0x8200..=0x82FF | 0x8400..=0x87FF => EmcyClass::Fault,
+        _ if register & ERROR_REGISTER_GENERIC != 0 => EmcyClass::Fault,
+        _ => EmcyClass::Warning,
+    }
+}
+
+/// A consumer heartbeat time entry (0x1016:n): watch `node`'s heartbeat, lost after `ms`.
+///
+/// # Examples
+/// ```
+/// use dragteach_canopen::cia301::consumer_heartbeat_entry;
+/// assert_eq!(consumer_heartbeat_entry(0x7F, 100), 0x007F_0064);
+/// ```
+pub fn consumer_heartbeat_entry(node: u8, ms: u16) -> u32 {
+    (u32::from(node) << 16) | u32::from(ms)
+}
+
 /// A short meaning of an emergency error code by its class (CiA 301 table 21, CiA 402).
 pub fn emcy_meaning(code: u16) -> &'static str {
     match code {
         0x0000 => "error reset or no error",
         0x8611 => "following error",
+        0x8100 => "communication (SYNC or PDO lost)",
         0x8130 => "life guard or heartbeat error",
         0x8120 => "CAN in error passive mode",
         0x8140 => "recovered from bus off",
@@ -528,6 +585,9 @@ pub fn mapping_entry(index: u16, subindex: u8, bits: u8) -> u32 {
 
 /// The "PDO not valid" bit of a PDO communication parameter's COB-ID (subindex 1).
 pub const PDO_INVALID: u32 = 0x8000_0000;
+/// The "no RTR allowed on this PDO" bit of a TPDO's COB-ID (subindex 1); some drives refuse
+/// a TPDO COB-ID without it.
+pub const PDO_NO_RTR: u32 = 0x4000_0000;
 
 #[cfg(test)]
 mod tests {
@@ -677,6 +737,18 @@ mod tests {
         assert_eq!(emcy_meaning(0x8611), "following error");
         assert_eq!(emcy_meaning(0x4310), "temperature");
         assert!(Emergency::decode(&[0x11]).is_none());
+        // Classes: the reset, communication warnings, faults by code and by register.
+        assert_eq!(classify_emcy(0x0000, 0x00), EmcyClass::Reset);
+        for code in [0x8110, 0x8120, 0x8140] {
+            assert_eq!(classify_emcy(code, 0x11), EmcyClass::Warning, "{code:#x}");
+        }
+        for code in [0x8100, 0x8130, 0x8210, 0x8611, 0x8500, 0x8700] {
+            assert_eq!(classify_emcy(code, 0x00), EmcyClass::Fault, "{code:#x}");
+        }
+        assert_eq!(classify_emcy(0x2310, 0x03), EmcyClass::Fault);
+        assert_eq!(classify_emcy(0x3210, 0x00), EmcyClass::Warning);
+        assert_eq!(classify_emcy(0xFF01, 0x81), EmcyClass::Fault);
+        assert_eq!(consumer_heartbeat_entry(1, 500), 0x0001_01F4);
         // Heartbeat of node 5, operational.
         let f = heartbeat(5, NmtState::Operational);
         assert_eq!((f.id(), f.data()), (0x705, &[0x05][..]));

@@ -21,6 +21,25 @@ pub mod object {
     pub const INTERPOLATION_PERIOD: u16 = 0x60C2;
     /// Error code (UNSIGNED16), the last fault.
     pub const ERROR_CODE: u16 = 0x603F;
+    /// Abort connection option code (INTEGER16): what the drive does when the connection to
+    /// the master is lost (heartbeat consumer timeout, NMT state left, bus off).
+    pub const ABORT_CONNECTION: u16 = 0x6007;
+    /// Quick stop option code (INTEGER16).
+    pub const QUICK_STOP_OPTION: u16 = 0x605A;
+    /// Supported drive modes (UNSIGNED32), one bit a mode.
+    pub const SUPPORTED_DRIVE_MODES: u16 = 0x6502;
+    /// Device type (UNSIGNED32): profile number in the low 16 bits.
+    pub const DEVICE_TYPE: u16 = 0x1000;
+    /// Error register (UNSIGNED8).
+    pub const ERROR_REGISTER: u16 = 0x1001;
+    /// Communication cycle period, µs (UNSIGNED32): the expected SYNC interval.
+    pub const COMMUNICATION_CYCLE_PERIOD: u16 = 0x1006;
+    /// Synchronous window length, µs (UNSIGNED32); 0: no window.
+    pub const SYNCHRONOUS_WINDOW: u16 = 0x1007;
+    /// Consumer heartbeat time (UNSIGNED32 entries: node id << 16 | time in ms).
+    pub const CONSUMER_HEARTBEAT: u16 = 0x1016;
+    /// Identity: 1 vendor id, 2 product code, 3 revision number, 4 serial number (UNSIGNED32).
+    pub const IDENTITY: u16 = 0x1018;
     /// Producer heartbeat time, ms (UNSIGNED16).
     pub const HEARTBEAT_PRODUCER: u16 = 0x1017;
     /// RPDO1 communication parameter.
@@ -119,6 +138,74 @@ pub const SW_REMOTE: u16 = 0x0200;
 pub const SW_TARGET_REACHED: u16 = 0x0400;
 /// Statusword bit 12 in CSP: drive follows the command value.
 pub const SW_FOLLOWING: u16 = 0x1000;
+/// Statusword bit 12 in interpolated position mode: ip mode active (the drive interpolates
+/// the set-points).
+pub const SW_IP_MODE_ACTIVE: u16 = 0x1000;
+/// Controlword bit 4 in interpolated position mode: enable ip mode. Without it a drive in
+/// operation enabled holds its position and ignores the set-points.
+pub const CW_ENABLE_IP_MODE: u16 = 0x0010;
+/// The profile number of CiA 402 drives in the low 16 bits of the device type (0x1000).
+pub const DEVICE_PROFILE_402: u16 = 402;
+/// The abort connection option code (0x6007) for "quick stop".
+pub const ABORT_CONNECTION_QUICK_STOP: i16 = 3;
+
+/// The modes of operation of the supported drive modes bits (0x6502), bit 0 first.
+pub const DRIVE_MODE_BITS: [(u32, &str); 10] = [
+    (0, "pp"),
+    (1, "vl"),
+    (2, "pv"),
+    (3, "tq"),
+    (5, "hm"),
+    (6, "ip"),
+    (7, "csp"),
+    (8, "csv"),
+    (9, "cst"),
+    (10, "cstca"),
+];
+
+/// Writes the short names of the modes in a 0x6502 value (`pp,pv,hm,ip,csp`).
+pub fn write_drive_modes(bits: u32, out: &mut impl std::fmt::Write) -> std::fmt::Result {
+    let mut first = true;
+    for (bit, name) in DRIVE_MODE_BITS {
+        if bits & (1 << bit) != 0 {
+            if !first {
+                out.write_char(',')?;
+            }
+            out.write_str(name)?;
+            first = false;
+        }
+    }
+    if first {
+        out.write_str("none")?;
+    }
+    Ok(())
+}
+
+/// The interpolation time period (0x60C2) for a period in µs: `(value, index)` with
+/// period = value · 10^index s, the value 1-255; the coarsest exact one (ms, then 0.1 ms, …).
+///
+/// # Examples
+/// ```
+/// use dragteach_canopen::cia402::interpolation_period;
+/// assert_eq!(interpolation_period(2_000), Some((2, -3)));
+/// assert_eq!(interpolation_period(2_500), Some((25, -4)));
+/// assert_eq!(interpolation_period(1_234_567), None);
+/// ```
+pub fn interpolation_period(period_us: u32) -> Option<(u8, i8)> {
+    // 10^-3 s = 1000 µs, 10^-4 = 100, 10^-5 = 10, 10^-6 = 1.
+    for (index, unit_us) in [(-3i8, 1_000u32), (-4, 100), (-5, 10), (-6, 1)] {
+        if period_us.is_multiple_of(unit_us) {
+            let value = period_us / unit_us;
+            if (1..=255).contains(&value) {
+                return Some((value as u8, index));
+            }
+            if value > 255 {
+                return None;
+            }
+        }
+    }
+    None
+}
 /// Statusword bit 13 in CSP: following error.
 pub const SW_FOLLOWING_ERROR: u16 = 0x2000;
 
@@ -212,6 +299,44 @@ impl ModeOfOperation {
         }
     }
 
+    /// Its bit in the supported drive modes (0x6502).
+    pub fn supported_bit(self) -> u32 {
+        match self {
+            Self::InterpolatedPosition => 1 << 6,
+            Self::CyclicSynchronousPosition => 1 << 7,
+        }
+    }
+
+    /// The controlword that keeps a drive in operation enabled following set-points:
+    /// 0x000F, and in interpolated position mode 0x001F (bit 4, enable ip mode).
+    pub fn enabled_controlword(self) -> u16 {
+        match self {
+            Self::InterpolatedPosition => {
+                Command::EnableOperation.controlword() | CW_ENABLE_IP_MODE
+            }
+            Self::CyclicSynchronousPosition => Command::EnableOperation.controlword(),
+        }
+    }
+
+    /// The drive reports that it follows the set-points: in interpolated position mode,
+    /// statusword bit 12 (ip mode active); in cyclic synchronous position mode the state
+    /// alone (bit 12 there is optional on many drives).
+    pub fn following(self, statusword: u16) -> bool {
+        DriveState::from_statusword(statusword) == DriveState::OperationEnabled
+            && match self {
+                Self::InterpolatedPosition => statusword & SW_IP_MODE_ACTIVE != 0,
+                Self::CyclicSynchronousPosition => true,
+            }
+    }
+
+    /// The short name (`ip`, `csp`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::InterpolatedPosition => "ip",
+            Self::CyclicSynchronousPosition => "csp",
+        }
+    }
+
     /// The object the position set-point is mapped from: (index, subindex).
     pub fn setpoint_object(self) -> (u16, u8) {
         match self {
@@ -245,6 +370,7 @@ pub fn rad_from_counts(counts: i32) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)]
     use super::*;
 
     #[test]
@@ -341,6 +467,35 @@ mod tests {
             (0x607A, 0)
         );
         assert_eq!(ModeOfOperation::from_value(6), None);
+        // CiA 402: ip mode needs controlword bit 4 and reports statusword bit 12.
+        assert_eq!(
+            ModeOfOperation::InterpolatedPosition.enabled_controlword(),
+            0x001F
+        );
+        assert_eq!(
+            ModeOfOperation::CyclicSynchronousPosition.enabled_controlword(),
+            0x000F
+        );
+        assert!(!ModeOfOperation::InterpolatedPosition.following(0x0637));
+        assert!(ModeOfOperation::InterpolatedPosition.following(0x1637));
+        assert!(ModeOfOperation::CyclicSynchronousPosition.following(0x0637));
+        assert!(!ModeOfOperation::CyclicSynchronousPosition.following(0x0633));
+        // 0x6502: bit 6 ip, bit 7 csp.
+        assert_eq!(ModeOfOperation::InterpolatedPosition.supported_bit(), 0x40);
+        assert_eq!(
+            ModeOfOperation::CyclicSynchronousPosition.supported_bit(),
+            0x80
+        );
+        let mut names = String::new();
+        write_drive_modes(0x0000_00E5, &mut names).unwrap();
+        assert_eq!(names, "pp,pv,hm,ip,csp");
+        // 0x60C2: 1 ms = 1 × 10^-3 s, 2.5 ms = 25 × 10^-4 s, 0.25 ms = 25 × 10^-5 s.
+        assert_eq!(interpolation_period(1_000), Some((1, -3)));
+        assert_eq!(interpolation_period(2_500), Some((25, -4)));
+        assert_eq!(interpolation_period(250), Some((25, -5)));
+        assert_eq!(interpolation_period(255_000), Some((255, -3)));
+        assert_eq!(interpolation_period(256_000), None);
+        assert_eq!(interpolation_period(0), None);
         // 1 count = 0.001°, so 1° = 1000 counts and 180° = 180 000 counts.
         assert_eq!(counts_from_rad(1f64.to_radians()), 1000);
         assert_eq!(counts_from_rad(std::f64::consts::PI), 180_000);

@@ -6,8 +6,10 @@
 //! RPDO1/TPDO1 parameters 0x1400/0x1600/0x1800/0x1A00, with the CiA 301 rule that a
 //! mapping may only change while its PDO is invalid), NMT, the CiA 402 state machine, the
 //! synchronous PDOs (the RPDO is acted on at SYNC; the TPDO answers each SYNC), a first-order
-//! lag with a velocity limit from target to position, heartbeats, and injected faults (EMCY
-//! plus the statusword's fault state).
+//! lag with a velocity limit from target to position, heartbeats, a heartbeat consumer that
+//! quick-stops the drive when the master's heartbeat stops, and injected faults (EMCY plus
+//! the statusword's fault state). Written alongside the master; [`crate::standard_drive`] is
+//! a second model written from the standard's tables.
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, PoisonError};
@@ -19,6 +21,22 @@ use crate::{CanFrame, CanTransport, Error};
 
 /// EMCY code of a following error (CiA 402).
 pub const EMCY_FOLLOWING_ERROR: u16 = 0x8611;
+
+/// A device on an [`EmulatedBus`].
+pub trait Device {
+    /// Its node id.
+    fn node(&self) -> u8;
+    /// A frame from the bus; answers go to `out`.
+    fn handle(&mut self, f: &CanFrame, now: Duration, out: &mut dyn FnMut(CanFrame));
+    /// Time passes (heartbeats, watchdogs, motion).
+    fn tick(&mut self, now: Duration, out: &mut dyn FnMut(CanFrame));
+    /// Faults the device now with this EMCY code.
+    fn inject_fault(&mut self, code: u16, now: Duration, out: &mut dyn FnMut(CanFrame));
+    /// Its position, counts.
+    fn position(&self) -> i32;
+    /// Its power state.
+    fn power_state(&self) -> DriveState;
+}
 
 /// One emulated drive.
 #[derive(Debug, Clone)]
@@ -33,6 +51,12 @@ pub struct EmulatedDrive {
     pub mute: bool,
     /// SDO writes to these (index, subindex) are aborted with the code.
     pub refuse: Vec<(u16, u8, u32)>,
+    /// When set, SDO requests get no answer (the rest works).
+    pub ignore_sdo: bool,
+    /// Identity (0x1018:1-4): vendor, product, revision, serial.
+    pub identity: [u32; 4],
+    /// Supported drive modes (0x6502).
+    pub supported_modes: u32,
     nmt: NmtState,
     state: DriveState,
     mode: i8,
@@ -53,6 +77,13 @@ pub struct EmulatedDrive {
     tpdo_map: [u32; 8],
     tpdo_count: u8,
     interpolation: (u8, u8),
+    cycle_period_us: u32,
+    sync_window_us: u32,
+    abort_connection: u16,
+    consumer: Option<(u8, u16)>,
+    consumer_seen: Option<Duration>,
+    /// Heartbeat consumer timeouts (the master's heartbeat stopped).
+    pub watchdog_trips: u32,
     /// Quick stop commands acted on.
     pub quick_stops: u32,
     /// SYNCs seen while operational.
@@ -71,6 +102,9 @@ impl EmulatedDrive {
             max_velocity_counts_per_s: 200_000.0,
             mute: false,
             refuse: Vec::new(),
+            ignore_sdo: false,
+            identity: [0x0000_0999, 0x0000_0402, 0x0001_0000, u32::from(node)],
+            supported_modes: 0x0000_00E5,
             nmt: NmtState::PreOperational,
             state: DriveState::SwitchOnDisabled,
             mode: 0,
@@ -91,6 +125,12 @@ impl EmulatedDrive {
             tpdo_map: [0; 8],
             tpdo_count: 0,
             interpolation: (1, 0xFD),
+            cycle_period_us: 0,
+            sync_window_us: 0,
+            abort_connection: 0,
+            consumer: None,
+            consumer_seen: None,
+            watchdog_trips: 0,
             quick_stops: 0,
             syncs: 0,
             sdo_writes: 0,
@@ -119,7 +159,60 @@ impl EmulatedDrive {
         ) {
             sw |= cia402::SW_VOLTAGE_ENABLED;
         }
+        if self.follows() {
+            // Bit 12: ip mode active (mode 7) or "follows the command value" (mode 8).
+            sw |= cia402::SW_IP_MODE_ACTIVE;
+        }
         sw
+    }
+
+    /// In operation enabled and following set-points: in ip mode only with controlword
+    /// bit 4 (enable ip mode).
+    fn follows(&self) -> bool {
+        self.state == DriveState::OperationEnabled
+            && (self.mode != 7 || self.controlword & cia402::CW_ENABLE_IP_MODE != 0)
+    }
+
+    /// The communication cycle period (0x1006), µs.
+    pub fn cycle_period_us(&self) -> u32 {
+        self.cycle_period_us
+    }
+
+    /// The abort connection option code (0x6007).
+    pub fn abort_connection(&self) -> u16 {
+        self.abort_connection
+    }
+
+    /// The consumer heartbeat entry (0x1016:1): the node watched and the time, ms.
+    pub fn consumer_heartbeat(&self) -> Option<(u8, u16)> {
+        self.consumer
+    }
+
+    /// The interpolation period (0x60C2:1, :2).
+    pub fn interpolation_period(&self) -> (u8, i8) {
+        (self.interpolation.0, self.interpolation.1 as i8)
+    }
+
+    /// The TPDO1 COB-ID as written (0x1800:1).
+    pub fn tpdo_cob_id(&self) -> u32 {
+        self.tpdo_cob
+    }
+
+    fn reset_communication(&mut self) {
+        let node = self.node;
+        self.rpdo_cob = u32::from(cob::RPDO[0]) + u32::from(node);
+        self.tpdo_cob = u32::from(cob::TPDO[0]) + u32::from(node);
+        self.rpdo_type = 0xFF;
+        self.tpdo_type = 0xFF;
+        self.rpdo_count = 0;
+        self.tpdo_count = 0;
+        self.heartbeat_ms = 0;
+        self.consumer = None;
+        self.consumer_seen = None;
+        self.cycle_period_us = 0;
+        self.sync_window_us = 0;
+        self.pending = None;
+        self.nmt = NmtState::PreOperational;
     }
 
     /// The position, counts.
@@ -153,7 +246,7 @@ impl EmulatedDrive {
     }
 
     /// Faults the drive: fault state, 0x603F = `code`, and an EMCY with it.
-    pub fn inject_fault(&mut self, code: u16, out: &mut impl FnMut(CanFrame)) {
+    pub fn fault(&mut self, code: u16, out: &mut dyn FnMut(CanFrame)) {
         self.state = DriveState::Fault;
         self.error_code = code;
         if !self.mute {
@@ -166,9 +259,34 @@ impl EmulatedDrive {
         }
     }
 
-    /// Time passes: heartbeats.
-    pub fn tick(&mut self, now: Duration, out: &mut impl FnMut(CanFrame)) {
-        if self.mute || self.heartbeat_ms == 0 {
+    /// Time passes: heartbeats, and the watch on the master's.
+    pub fn step_time(&mut self, now: Duration, out: &mut dyn FnMut(CanFrame)) {
+        if self.mute {
+            return;
+        }
+        if let (Some((_, ms)), Some(seen)) = (self.consumer, self.consumer_seen)
+            && ms > 0
+            && now.saturating_sub(seen) > Duration::from_millis(ms.into())
+        {
+            // The master's heartbeat is lost: EMCY, pre-operational, and the abort
+            // connection option (3: quick stop).
+            self.consumer_seen = None;
+            self.watchdog_trips += 1;
+            out(Emergency {
+                code: 0x8130,
+                register: 0x11,
+                manufacturer: [0; 5],
+            }
+            .encode(self.node));
+            if self.nmt == NmtState::Operational {
+                self.nmt = NmtState::PreOperational;
+            }
+            if self.abort_connection == 3 && self.state == DriveState::OperationEnabled {
+                self.quick_stops += 1;
+                self.state = DriveState::QuickStopActive;
+            }
+        }
+        if self.heartbeat_ms == 0 {
             return;
         }
         let due = self.last_heartbeat.is_none_or(|t| {
@@ -181,11 +299,14 @@ impl EmulatedDrive {
     }
 
     /// A frame from the bus.
-    pub fn handle(&mut self, f: &CanFrame, now: Duration, out: &mut impl FnMut(CanFrame)) {
+    pub fn receive(&mut self, f: &CanFrame, now: Duration, out: &mut dyn FnMut(CanFrame)) {
         if self.mute {
             return;
         }
         match cia301::classify(f.id()) {
+            CobKind::Heartbeat(node) if self.consumer.is_some_and(|(n, _)| n == node) => {
+                self.consumer_seen = Some(now);
+            }
             CobKind::Nmt => {
                 let d = f.data();
                 if d.len() != 2 || (d[1] != 0 && d[1] != self.node) {
@@ -196,13 +317,15 @@ impl EmulatedDrive {
                     Some(NmtCommand::Stop) => self.nmt = NmtState::Stopped,
                     Some(NmtCommand::EnterPreOperational) => self.nmt = NmtState::PreOperational,
                     Some(NmtCommand::ResetNode | NmtCommand::ResetCommunication) => {
-                        self.nmt = NmtState::PreOperational;
+                        self.reset_communication();
                         out(cia301::heartbeat(self.node, NmtState::BootUp));
                     }
                     None => {}
                 }
             }
-            CobKind::SdoRequest(node) if node == self.node && self.nmt != NmtState::Stopped => {
+            CobKind::SdoRequest(node)
+                if node == self.node && self.nmt != NmtState::Stopped && !self.ignore_sdo =>
+            {
                 self.sdo(f, out);
             }
             CobKind::Sync => self.sync(now, out),
@@ -275,7 +398,7 @@ impl EmulatedDrive {
         self.state = next;
     }
 
-    fn sync(&mut self, now: Duration, out: &mut impl FnMut(CanFrame)) {
+    fn sync(&mut self, now: Duration, out: &mut dyn FnMut(CanFrame)) {
         if self.nmt != NmtState::Operational {
             return;
         }
@@ -286,8 +409,11 @@ impl EmulatedDrive {
         self.last_sync = Some(now);
         if let Some((cw, target)) = self.pending.take() {
             self.apply_controlword(cw);
-            if self.state == DriveState::OperationEnabled {
+            if self.follows() {
                 self.target = target;
+            } else if self.state == DriveState::OperationEnabled {
+                // Ip mode not active: the drive holds where it is.
+                self.target = self.position_counts();
             }
         }
         if self.state == DriveState::OperationEnabled {
@@ -318,7 +444,7 @@ impl EmulatedDrive {
         }
     }
 
-    fn sdo(&mut self, f: &CanFrame, out: &mut impl FnMut(CanFrame)) {
+    fn sdo(&mut self, f: &CanFrame, out: &mut dyn FnMut(CanFrame)) {
         let node = self.node;
         let abort = move |index, subindex, code| {
             cia301::sdo_abort(cob::SDO_TX + u16::from(node), index, subindex, code)
@@ -368,6 +494,11 @@ impl EmulatedDrive {
     /// The size in bytes of an object, or the abort code when there is none.
     fn size_of(index: u16, subindex: u8) -> Result<u8, u32> {
         Ok(match (index, subindex) {
+            (object::DEVICE_TYPE, 0) | (object::IDENTITY, 1..=4) => 4,
+            (object::SUPPORTED_DRIVE_MODES, 0) => 4,
+            (object::CONSUMER_HEARTBEAT, 1) => 4,
+            (object::COMMUNICATION_CYCLE_PERIOD | object::SYNCHRONOUS_WINDOW, 0) => 4,
+            (object::ABORT_CONNECTION, 0) => 2,
             (object::CONTROLWORD | object::STATUSWORD | object::ERROR_CODE, 0) => 2,
             (object::HEARTBEAT_PRODUCER, 0) => 2,
             (object::MODES_OF_OPERATION | object::MODES_OF_OPERATION_DISPLAY, 0) => 1,
@@ -392,7 +523,14 @@ impl EmulatedDrive {
                 | object::RPDO1_COMM
                 | object::TPDO1_COMM
                 | object::RPDO1_MAP
-                | object::TPDO1_MAP,
+                | object::TPDO1_MAP
+                | object::DEVICE_TYPE
+                | object::IDENTITY
+                | object::SUPPORTED_DRIVE_MODES
+                | object::CONSUMER_HEARTBEAT
+                | object::COMMUNICATION_CYCLE_PERIOD
+                | object::SYNCHRONOUS_WINDOW
+                | object::ABORT_CONNECTION,
                 _,
             ) => return Err(cia301::ABORT_NO_SUBINDEX),
             _ => return Err(cia301::ABORT_NO_OBJECT),
@@ -407,10 +545,20 @@ impl EmulatedDrive {
         let mappable_tx = [0x6041_0010, 0x6064_0020, 0x6061_0008];
         match (index, subindex) {
             (object::STATUSWORD | object::POSITION_ACTUAL | object::ERROR_CODE, _)
-            | (object::MODES_OF_OPERATION_DISPLAY, _) => return Err(cia301::ABORT_READ_ONLY),
+            | (object::MODES_OF_OPERATION_DISPLAY, _)
+            | (object::DEVICE_TYPE | object::IDENTITY | object::SUPPORTED_DRIVE_MODES, _) => {
+                return Err(cia301::ABORT_READ_ONLY);
+            }
+            (object::CONSUMER_HEARTBEAT, 1) => {
+                self.consumer = Some(((value >> 16) as u8, value as u16));
+                self.consumer_seen = None;
+            }
+            (object::COMMUNICATION_CYCLE_PERIOD, 0) => self.cycle_period_us = value,
+            (object::SYNCHRONOUS_WINDOW, 0) => self.sync_window_us = value,
+            (object::ABORT_CONNECTION, 0) => self.abort_connection = value as u16,
             (object::CONTROLWORD, 0) => self.apply_controlword(value as u16),
             (object::MODES_OF_OPERATION, 0) => match value as u8 as i8 {
-                7 | 8 => self.mode = value as u8 as i8,
+                m @ (7 | 8) if self.supported_modes & (1 << (m - 1)) != 0 => self.mode = m,
                 _ => return Err(cia301::ABORT_INVALID_VALUE),
             },
             (object::TARGET_POSITION, 0) | (object::INTERPOLATION_DATA, 1) => {
@@ -467,6 +615,15 @@ impl EmulatedDrive {
     fn read(&self, index: u16, subindex: u8) -> Result<(u32, u8), u32> {
         let size = Self::size_of(index, subindex)?;
         let value = match (index, subindex) {
+            (object::DEVICE_TYPE, 0) => 0x0002_0192,
+            (object::IDENTITY, s @ 1..=4) => self.identity[usize::from(s - 1)],
+            (object::SUPPORTED_DRIVE_MODES, 0) => self.supported_modes,
+            (object::CONSUMER_HEARTBEAT, 1) => self
+                .consumer
+                .map_or(0, |(n, ms)| cia301::consumer_heartbeat_entry(n, ms)),
+            (object::COMMUNICATION_CYCLE_PERIOD, 0) => self.cycle_period_us,
+            (object::SYNCHRONOUS_WINDOW, 0) => self.sync_window_us,
+            (object::ABORT_CONNECTION, 0) => u32::from(self.abort_connection),
             (object::CONTROLWORD, 0) => u32::from(self.controlword),
             (object::STATUSWORD, 0) => u32::from(self.statusword()),
             (object::ERROR_CODE, 0) => u32::from(self.error_code),
@@ -492,6 +649,27 @@ impl EmulatedDrive {
     }
 }
 
+impl Device for EmulatedDrive {
+    fn node(&self) -> u8 {
+        self.node
+    }
+    fn handle(&mut self, f: &CanFrame, now: Duration, out: &mut dyn FnMut(CanFrame)) {
+        self.receive(f, now, out);
+    }
+    fn tick(&mut self, now: Duration, out: &mut dyn FnMut(CanFrame)) {
+        self.step_time(now, out);
+    }
+    fn inject_fault(&mut self, code: u16, _now: Duration, out: &mut dyn FnMut(CanFrame)) {
+        self.fault(code, out);
+    }
+    fn position(&self) -> i32 {
+        self.position_counts()
+    }
+    fn power_state(&self) -> DriveState {
+        self.state
+    }
+}
+
 type Queue = Arc<Mutex<VecDeque<CanFrame>>>;
 
 /// One end of an in-memory CAN bus: what one end sends, the other receives.
@@ -501,10 +679,12 @@ pub struct MemoryTransport {
     rx: Queue,
 }
 
-/// A connected pair of in-memory transports (master end, drives end).
+/// A connected pair of in-memory transports (master end, drives end). Each queue holds
+/// 4096 frames before it grows.
 pub fn memory_pair() -> (MemoryTransport, MemoryTransport) {
-    let a: Queue = Arc::default();
-    let b: Queue = Arc::default();
+    let queue = || -> Queue { Arc::new(Mutex::new(VecDeque::with_capacity(4096))) };
+    let a = queue();
+    let b = queue();
     (
         MemoryTransport {
             tx: a.clone(),
@@ -546,9 +726,9 @@ impl CanTransport for MemoryTransport {
 /// Drives on one bus: every frame from the transport goes to every drive; what they send
 /// goes back.
 #[derive(Debug)]
-pub struct EmulatedBus<T> {
+pub struct EmulatedBus<T, D = EmulatedDrive> {
     /// The drives.
-    pub drives: Vec<EmulatedDrive>,
+    pub drives: Vec<D>,
     /// The drives' end of the bus.
     pub transport: T,
     /// Every frame seen from the master, oldest first (kept only when `record` is set).
@@ -557,27 +737,31 @@ pub struct EmulatedBus<T> {
     pub record: bool,
     /// Errors from the transport (malformed frames, …).
     pub errors: Vec<Error>,
+    /// The time of the last step.
+    pub now: Duration,
 }
 
-impl<T: CanTransport> EmulatedBus<T> {
+impl<T: CanTransport, D: Device> EmulatedBus<T, D> {
     /// A bus with these drives.
-    pub fn new(transport: T, drives: Vec<EmulatedDrive>) -> Self {
+    pub fn new(transport: T, drives: Vec<D>) -> Self {
         Self {
             drives,
             transport,
             seen: Vec::new(),
             record: false,
             errors: Vec::new(),
+            now: Duration::ZERO,
         }
     }
 
     /// The drive with this node id.
-    pub fn drive(&mut self, node: u8) -> Option<&mut EmulatedDrive> {
-        self.drives.iter_mut().find(|d| d.node == node)
+    pub fn drive(&mut self, node: u8) -> Option<&mut D> {
+        self.drives.iter_mut().find(|d| d.node() == node)
     }
 
     /// Delivers what has come and sends the answers; heartbeats.
     pub fn step(&mut self, now: Duration) {
+        self.now = now;
         let mut out = Vec::new();
         loop {
             match self.transport.try_recv() {
@@ -612,8 +796,9 @@ impl<T: CanTransport> EmulatedBus<T> {
     /// Faults a drive now (EMCY with `code`).
     pub fn inject_fault(&mut self, node: u8, code: u16) {
         let mut out = Vec::new();
+        let now = self.now;
         if let Some(d) = self.drive(node) {
-            d.inject_fault(code, &mut |f| out.push(f));
+            d.inject_fault(code, now, &mut |f| out.push(f));
         }
         for f in out {
             if let Err(e) = self.transport.send(&f) {

@@ -1,5 +1,6 @@
 //! The crate's error type.
 
+use crate::cia301::NmtState;
 use crate::cia402::DriveState;
 
 /// What can go wrong in the codecs and the master. Every variant carries the facts; none
@@ -105,6 +106,122 @@ pub enum Error {
         code: u16,
         /// The error register (0x1001).
         register: u8,
+    },
+    /// An emergency message that is not 8 bytes long: it cannot be classified, so it stops
+    /// the arm.
+    #[error("node {node}: emergency message of {len} bytes (8 expected)")]
+    EmergencyMalformed {
+        /// The node.
+        node: u8,
+        /// Its length.
+        len: usize,
+    },
+    /// An emergency message that reports a warning (see [`crate::cia301::classify_emcy`]):
+    /// reported, the arm goes on.
+    #[error("node {node}: warning {code:#06x} ({}), error register {register:#04x}", crate::cia301::emcy_meaning(*code))]
+    EmergencyWarning {
+        /// The node.
+        node: u8,
+        /// The emergency error code.
+        code: u16,
+        /// The error register.
+        register: u8,
+    },
+    /// A drive's statusword raised its warning bit (bit 7).
+    #[error("node {node}: drive warning (statusword {statusword:#06x})")]
+    DriveWarning {
+        /// The node.
+        node: u8,
+        /// The statusword.
+        statusword: u16,
+    },
+    /// A drive's heartbeat reports that it left NMT operational while in use.
+    #[error("node {node}: heartbeat reports {state:?}, not operational")]
+    NotOperational {
+        /// The node.
+        node: u8,
+        /// The state it reports.
+        state: NmtState,
+    },
+    /// A node did not send its boot-up message after NMT reset communication.
+    #[error(
+        "node {node}: no boot-up message within {timeout_ms} ms of NMT reset communication (wrong node id or bit rate, or no power?)"
+    )]
+    NoBootUp {
+        /// The node.
+        node: u8,
+        /// The wait.
+        timeout_ms: u32,
+    },
+    /// No SDO answer within the timeout; the request is sent again.
+    #[error("node {node}: no answer to SDO {index:#06x}:{subindex:02x}, try {attempt}")]
+    SdoRetry {
+        /// The node.
+        node: u8,
+        /// The object's index.
+        index: u16,
+        /// The object's subindex.
+        subindex: u8,
+        /// The try that follows (2 is the first retry).
+        attempt: u32,
+    },
+    /// The device is not a CiA 402 drive.
+    #[error("node {node}: device type {device_type:#010x} is not a CiA 402 drive (profile {}, expected 402)", device_type & 0xFFFF)]
+    NotADrive {
+        /// The node.
+        node: u8,
+        /// Its device type (0x1000).
+        device_type: u32,
+    },
+    /// The device's identity (0x1018) is not the one configured.
+    #[error("node {node}: {field} {got:#010x}, expected {expected:#010x}")]
+    WrongIdentity {
+        /// The node.
+        node: u8,
+        /// `vendor id` or `product code`.
+        field: &'static str,
+        /// What it reports.
+        got: u32,
+        /// What was configured (the first of the allowed values).
+        expected: u32,
+    },
+    /// The drive does not list the mode in its supported drive modes (0x6502).
+    #[error("node {node}: mode {mode} is not among its supported drive modes {supported:#010x}")]
+    ModeUnsupported {
+        /// The node.
+        node: u8,
+        /// The mode of operation asked for.
+        mode: i8,
+        /// Its 0x6502.
+        supported: u32,
+    },
+    /// The drive's mode display (0x6061) is not the mode written to 0x6060.
+    #[error("node {node}: mode of operation display is {display}, not the mode {mode} written")]
+    ModeRefused {
+        /// The node.
+        node: u8,
+        /// The mode written.
+        mode: i8,
+        /// What 0x6061 reads.
+        display: i8,
+    },
+    /// The configured traffic does not fit the bus.
+    #[error(
+        "{nodes} modules every {period_us} µs need {load_percent} % of {bit_per_s} bit/s (worst case); at most {max_percent} % leaves room for SDO, EMCY and retransmissions: use a period of at least {shortest_us} µs"
+    )]
+    BusOverload {
+        /// Modules on the bus.
+        nodes: u32,
+        /// The period asked for, µs.
+        period_us: u32,
+        /// The bit rate.
+        bit_per_s: u32,
+        /// The worst-case load, %.
+        load_percent: u32,
+        /// The largest load allowed, %.
+        max_percent: u32,
+        /// The shortest period within that load, µs, rounded up to 0.1 ms.
+        shortest_us: u32,
     },
     /// A drive's heartbeat stopped.
     #[error("node {node}: no heartbeat for {silent_ms} ms")]

@@ -19,11 +19,13 @@ pub use frame::CanFrame;
 pub mod master;
 pub mod transport;
 
-pub use master::{Master, MasterConfig, Phase, Want};
+pub use master::{Identity, Master, MasterConfig, Phase, Want};
 pub use transport::{CanTransport, SlcanTransport};
 
 #[cfg(any(test, feature = "emulator"))]
 pub mod emulator;
+#[cfg(any(test, feature = "emulator"))]
+pub mod standard_drive;
 
 #[cfg(test)]
 mod master_tests;

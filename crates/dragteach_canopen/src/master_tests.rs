@@ -7,7 +7,7 @@ use std::time::Duration;
 use crate::cia301::NmtState;
 use crate::cia402::DriveState;
 use crate::emulator::{
-    EMCY_FOLLOWING_ERROR, EmulatedBus, EmulatedDrive, MemoryTransport, memory_pair,
+    Device, EMCY_FOLLOWING_ERROR, EmulatedBus, EmulatedDrive, MemoryTransport, memory_pair,
 };
 use crate::{CanFrame, Error, Master, MasterConfig, Phase};
 
@@ -16,28 +16,46 @@ const START: [i32; 4] = [1_000, -2_000, 30_000, 0];
 /// Locked nodes: node 7 starts away from where it is held, node 8 at it.
 const LOCKED: [(u8, i32); 2] = [(7, 0), (8, 12_000)];
 const LOCKED_START: [i32; 2] = [400, 12_000];
-const PERIOD: Duration = Duration::from_millis(1);
+/// The tests' control period: the in-memory bus carries anything, but the master checks the
+/// load of a real one: six modules at 1 Mbit/s need 2.1 ms or more.
+const PERIOD_BUS_OK: Duration = Duration::from_micros(2_500);
+const PERIOD: Duration = PERIOD_BUS_OK;
 
-struct Rig {
-    master: Master<MemoryTransport>,
-    bus: EmulatedBus<MemoryTransport>,
-    now: Duration,
+pub(crate) struct Rig<D = EmulatedDrive> {
+    pub master: Master<MemoryTransport>,
+    pub bus: EmulatedBus<MemoryTransport, D>,
+    pub now: Duration,
 }
 
-impl Rig {
+impl Rig<EmulatedDrive> {
     fn new(configure: impl FnOnce(&mut MasterConfig, &mut Vec<EmulatedDrive>)) -> Self {
+        Self::with(EmulatedDrive::new, configure)
+    }
+}
+
+impl<D: Device> Rig<D> {
+    /// The six modules (four driven, two locked) of the model `make`.
+    pub fn with(
+        make: impl Fn(u8, i32) -> D,
+        configure: impl FnOnce(&mut MasterConfig, &mut Vec<D>),
+    ) -> Self {
         let (a, b) = memory_pair();
         let mut config = MasterConfig::new(DRIVEN.to_vec(), LOCKED.to_vec());
-        let mut drives: Vec<EmulatedDrive> = DRIVEN
+        // Six modules at 1 ms need 1 Mbit/s and more: the rig's bus is in memory.
+        config.bit_per_s = 1_000_000;
+        config.period = PERIOD_BUS_OK;
+        let mut drives: Vec<D> = DRIVEN
             .iter()
             .zip(START)
             .chain(LOCKED.iter().map(|(n, _)| n).zip(LOCKED_START))
-            .map(|(n, p)| EmulatedDrive::new(*n, p))
+            .map(|(n, p)| make(*n, p))
             .collect();
         configure(&mut config, &mut drives);
+        let mut bus = EmulatedBus::new(b, drives);
+        bus.record = true;
         Self {
             master: Master::new(a, config).unwrap(),
-            bus: EmulatedBus::new(b, drives),
+            bus,
             now: Duration::ZERO,
         }
     }
@@ -45,7 +63,7 @@ impl Rig {
     /// Starts and waits for the master to run (or fail).
     fn start(&mut self) {
         self.master.start(self.now);
-        for _ in 0..500 {
+        for _ in 0..2_000 {
             self.now += PERIOD;
             self.bus.step(self.now);
             self.master.poll(self.now);
@@ -73,7 +91,7 @@ impl Rig {
         }
     }
 
-    fn drive(&mut self, node: u8) -> &mut EmulatedDrive {
+    fn drive(&mut self, node: u8) -> &mut D {
         self.bus.drive(node).unwrap()
     }
 
@@ -81,14 +99,32 @@ impl Rig {
         std::iter::from_fn(|| self.master.take_event()).collect()
     }
 
+    /// Delivers a frame to one drive as if it came over the bus (what it answers goes to
+    /// the master).
+    fn deliver_to(&mut self, node: u8, f: &CanFrame) {
+        let now = self.now;
+        let mut out = Vec::new();
+        self.drive(node).handle(f, now, &mut |r| out.push(r));
+        for r in out {
+            self.master.transport_mut().inject_received(r);
+        }
+    }
+
+    /// Started, cycled, enabled.
+    fn enabled(mut self) -> Self {
+        self.start();
+        assert_eq!(self.master.phase(), Phase::Running, "{:?}", self.events());
+        self.cycles(5, None);
+        self.master.enable().unwrap();
+        self.cycles(10, None);
+        assert!(self.master.is_enabled(), "{:?}", self.events());
+        self
+    }
+}
+
+impl Rig<EmulatedDrive> {
     fn enabled_rig() -> Self {
-        let mut r = Self::new(|_, _| {});
-        r.start();
-        r.cycles(5, None);
-        r.master.enable().unwrap();
-        r.cycles(10, None);
-        assert!(r.master.is_enabled(), "{:?}", r.events());
-        r
+        Self::new(|_, _| {}).enabled()
     }
 }
 
@@ -102,8 +138,28 @@ fn startup_configures_every_drive_and_enables_only_when_asked() {
         assert_eq!(d.mode(), 8, "node {node}: cyclic synchronous position");
         assert_eq!(d.heartbeat_ms(), 100);
         assert_eq!(d.nmt(), NmtState::Operational);
-        // 18 writes: mode, 7 for RPDO1, 7 for TPDO1, heartbeat, interpolation period.
-        assert_eq!(d.sdo_writes, 18, "node {node}");
+        // 22 writes: mode, 7 for RPDO1, 7 for TPDO1, heartbeat, interpolation period (2),
+        // communication cycle period, synchronous window, abort connection, consumer
+        // heartbeat.
+        assert_eq!(d.sdo_writes, 22, "node {node}");
+        assert_eq!(d.cycle_period_us(), 2_500);
+        assert_eq!(d.interpolation_period(), (25, -4));
+        assert_eq!(
+            d.abort_connection(),
+            3,
+            "quick stop when the master is lost"
+        );
+        assert_eq!(d.consumer_heartbeat(), Some((127, 100)));
+        assert_eq!(d.tpdo_cob_id(), 0x4000_0180 + u32::from(node));
+    }
+    for node in [3, 8] {
+        let id = r.master.identity(node).unwrap();
+        assert_eq!(id.device_type, Some(0x0002_0192));
+        assert_eq!(id.vendor, Some(0x999));
+        assert_eq!(id.serial, Some(u32::from(node)));
+        assert_eq!(id.supported_modes, Some(0xE5));
+        let text = id.to_string();
+        assert!(text.contains("modes pp,pv,hm,ip,csp"), "{text}");
     }
     // Cycling without an enable leaves the drives where they are, power off.
     r.cycles(50, Some(&[9_000; 4]));
@@ -261,19 +317,73 @@ fn a_required_sdo_abort_fails_start_up_without_starting_the_drives() {
 }
 
 #[test]
-fn an_sdo_timeout_is_reported() {
-    let mut r = Rig::new(|_, drives| drives[0].mute = true);
+fn an_unanswered_sdo_is_tried_three_times_then_fails_the_start_up() {
+    let mut r = Rig::new(|_, drives| drives[0].ignore_sdo = true);
     r.start();
     assert_eq!(r.master.phase(), Phase::Failed);
     assert_eq!(
         r.master.fault(),
         Some(Error::SdoTimeout {
             node: 3,
-            index: 0x6060,
+            index: 0x1000,
             subindex: 0,
             timeout_ms: 100
         })
     );
+    // On the wire: the upload of 0x1000:00 to node 3, three times.
+    let requests = r
+        .bus
+        .seen
+        .iter()
+        .filter(|f| f.id() == 0x603 && f.data() == [0x40, 0x00, 0x10, 0x00, 0, 0, 0, 0])
+        .count();
+    assert_eq!(requests, 3);
+    assert!(r.events().contains(&Error::SdoRetry {
+        node: 3,
+        index: 0x1000,
+        subindex: 0,
+        attempt: 2
+    }));
+}
+
+#[test]
+fn a_retry_that_is_answered_goes_on() {
+    let mut r = Rig::new(|_, drives| drives[1].ignore_sdo = true);
+    r.master.start(r.now);
+    for _ in 0..50 {
+        r.now += PERIOD;
+        r.bus.step(r.now);
+        r.master.poll(r.now);
+    }
+    r.drive(4).ignore_sdo = false;
+    r.start();
+    assert_eq!(r.master.phase(), Phase::Running, "{:?}", r.events());
+    assert!(
+        r.events()
+            .iter()
+            .any(|e| matches!(e, Error::SdoRetry { node: 4, .. }))
+    );
+}
+
+#[test]
+fn a_node_that_does_not_boot_fails_the_start_up_before_any_sdo() {
+    let mut r = Rig::new(|_, drives| drives[2].mute = true);
+    r.start();
+    assert_eq!(
+        r.master.fault(),
+        Some(Error::NoBootUp {
+            node: 5,
+            timeout_ms: 3_000
+        })
+    );
+    // The reset went to each node; node 5 got no SDO request.
+    assert!(
+        r.bus
+            .seen
+            .iter()
+            .any(|f| f.id() == 0x000 && f.data() == [0x82, 0x05])
+    );
+    assert!(!r.bus.seen.iter().any(|f| f.id() == 0x605));
 }
 
 #[test]
@@ -282,7 +392,6 @@ fn malformed_frames_are_reported_and_not_fatal() {
     let bad = [
         CanFrame::new(0x183, &[0x37, 0x02, 0x00]).unwrap(), // TPDO too short
         CanFrame::new(0x584, &[0x60, 0x00]).unwrap(),       // SDO too short
-        CanFrame::new(0x085, &[0x11]).unwrap(),             // EMCY too short
         CanFrame::new(0x7A0, &[1, 2, 3]).unwrap(),          // nobody's
     ];
     for f in bad {
@@ -301,15 +410,28 @@ fn malformed_frames_are_reported_and_not_fatal() {
         }),
         "{events:?}"
     );
-    assert!(
-        events.contains(&Error::BadPdo {
-            node: 5,
-            len: 1,
-            expected: 8
-        }),
-        "{events:?}"
-    );
     assert!((r.drive(3).position_counts() - 1_500).abs() <= 20);
+}
+
+#[test]
+fn a_short_emergency_is_not_dropped_it_stops_all() {
+    let mut r = Rig::enabled_rig();
+    r.master
+        .transport_mut()
+        .inject_received(CanFrame::new(0x085, &[0x11, 0x86]).unwrap());
+    let before = r.bus.seen.len();
+    r.master.poll(r.now + PERIOD);
+    assert_eq!(
+        r.master.fault(),
+        Some(Error::EmergencyMalformed { node: 5, len: 2 })
+    );
+    // In the same poll: quick stop (0x0002) to all six modules.
+    r.bus.step(r.now + PERIOD);
+    let stops = r.bus.seen[before..]
+        .iter()
+        .filter(|f| (0x203..=0x208).contains(&f.id()) && f.data()[..2] == [0x02, 0x00])
+        .count();
+    assert_eq!(stops, 6);
 }
 
 #[test]
@@ -399,7 +521,7 @@ fn shutdown_disables_every_drive() {
 }
 
 #[test]
-fn interpolated_position_mode_maps_0x60c1() {
+fn interpolated_position_mode_maps_0x60c1_and_sets_bit_4() {
     let mut r = Rig::new(|c, _| c.mode = crate::cia402::ModeOfOperation::InterpolatedPosition);
     r.start();
     assert_eq!(r.master.phase(), Phase::Running);
@@ -408,6 +530,15 @@ fn interpolated_position_mode_maps_0x60c1() {
     r.cycles(10, None);
     r.cycles(100, Some(&[1_500, -2_000, 30_000, 0]));
     assert!((r.drive(3).position_counts() - 1_500).abs() <= 20);
+    // The enabled controlword on the wire is 0x001F: bit 4, enable ip mode.
+    assert!(
+        r.bus
+            .seen
+            .iter()
+            .rev()
+            .find(|f| f.id() == 0x203)
+            .is_some_and(|f| f.data()[..2] == [0x1F, 0x00])
+    );
 }
 
 #[test]
@@ -419,12 +550,47 @@ fn bad_configurations_are_refused() {
         (vec![3, 3], vec![]),
         (vec![3], vec![(3, 0)]),
         (vec![128], vec![]),
+        (vec![127], vec![]),
     ] {
+        let mut c = MasterConfig::new(nodes, locked);
+        c.period = Duration::from_millis(3);
         assert!(matches!(
-            Master::new(a.clone(), MasterConfig::new(nodes, locked)),
+            Master::new(a.clone(), c),
             Err(Error::Config { .. })
         ));
     }
+    let bad = |f: &dyn Fn(&mut MasterConfig)| {
+        let mut c = MasterConfig::new(vec![3], vec![]);
+        c.period = Duration::from_millis(3);
+        f(&mut c);
+        Master::new(a.clone(), c).err()
+    };
+    assert!(bad(&|_| {}).is_none());
+    assert!(matches!(
+        bad(&|c| c.period = Duration::from_micros(1_234)),
+        Some(Error::Config { .. })
+    ));
+    assert!(matches!(
+        bad(&|c| c.watchdog_ms = 30),
+        Some(Error::Config { .. })
+    ));
+    // Four modules at 1 kHz and 500 kbit/s: 195 % worst case; the error names 2.9 ms.
+    let mut c = MasterConfig::new(DRIVEN.to_vec(), vec![]);
+    c.period = Duration::from_millis(1);
+    let e = Master::new(a.clone(), c).err().unwrap();
+    assert!(
+        matches!(
+            e,
+            Error::BusOverload {
+                nodes: 4,
+                load_percent: 196,
+                shortest_us: 2_900,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("at least 2900 µs"), "{e}");
 }
 
 #[test]
@@ -464,3 +630,97 @@ fn the_cycle_allocates_nothing_even_through_faults_and_bad_frames() {
     assert!(r.master.fault().is_none(), "enabled again after the fault");
     assert_eq!(total, 0, "allocations in poll/cycle");
 }
+
+/// The time from `inject` to the first quick stop (controlword 0x0002) on the wire, in
+/// simulated time, cycling with `targets`.
+fn time_to_quick_stop<D: Device>(
+    r: &mut Rig<D>,
+    targets: &[i32; 4],
+    inject: impl FnOnce(&mut Rig<D>),
+) -> Duration {
+    let from = r.bus.seen.len();
+    let t0 = r.now;
+    inject(r);
+    for _ in 0..2_000 {
+        // What the master sent in reaction to the injection (its own poll included).
+        let stopped = r.bus.seen[from..]
+            .iter()
+            .any(|f| (0x201..=0x27F).contains(&f.id()) && f.data()[..2] == [0x02, 0x00]);
+        if stopped {
+            return r.now - t0;
+        }
+        let _ = r.cycle(Some(targets));
+    }
+    panic!("no quick stop within 2000 cycles: {:?}", r.events());
+}
+
+#[test]
+fn the_time_from_each_fault_to_quick_stop() {
+    let targets = [3_000, -4_000, 25_000, 1_500];
+    let mut figures = Vec::new();
+    let rig = || {
+        let mut r = Rig::enabled_rig();
+        r.cycles(20, Some(&targets));
+        r
+    };
+    let period_ms = PERIOD.as_secs_f64() * 1e3;
+
+    let mut r = rig();
+    let t = time_to_quick_stop(&mut r, &targets, |r| r.bus.inject_fault(4, 0x2310));
+    figures.push(("EMCY (fault class)", t));
+    assert!(t <= PERIOD, "{t:?}");
+
+    let mut r = rig();
+    let t = time_to_quick_stop(&mut r, &targets, |r| r.drive(6).mute = true);
+    figures.push(("TPDO missing (missed=3)", t));
+    assert!(t <= 4 * PERIOD, "{t:?}");
+
+    let mut r = rig();
+    let t = time_to_quick_stop(&mut r, &targets, |r| r.drive(5).stop_heartbeat());
+    figures.push(("heartbeat lost (350 ms)", t));
+    assert!(
+        t > Duration::from_millis(250) && t <= Duration::from_millis(460),
+        "{t:?}"
+    );
+
+    let mut r = rig();
+    let t = time_to_quick_stop(&mut r, &[100_000, -4_000, 25_000, 1_500], |r| {
+        r.drive(3).max_velocity_counts_per_s = 1_000.0;
+    });
+    figures.push(("following error (5°)", t));
+    assert!(t < Duration::from_millis(200), "{t:?}");
+
+    let mut r = rig();
+    let t = time_to_quick_stop(&mut r, &targets, |r| {
+        r.master
+            .transport_mut()
+            .inject_received(CanFrame::new(0x706, &[0x7F]).unwrap());
+    });
+    figures.push(("heartbeat says pre-operational", t));
+    assert!(t <= PERIOD, "{t:?}");
+
+    let mut r = rig();
+    let t = time_to_quick_stop(&mut r, &targets, |r| {
+        r.master
+            .transport_mut()
+            .inject_received(CanFrame::new(0x703, &[0x00]).unwrap());
+    });
+    figures.push(("boot-up (a reboot)", t));
+    assert!(t <= PERIOD, "{t:?}");
+
+    let mut r = rig();
+    let t = time_to_quick_stop(&mut r, &targets, |r| {
+        r.now += Duration::from_millis(25);
+    });
+    figures.push(("SYNC gap beyond 20 ms (after the gap)", t));
+    assert!(t <= Duration::from_millis(25) + PERIOD, "{t:?}");
+
+    for (what, t) in &figures {
+        eprintln!(
+            "fault to quick stop: {what}: {:.1} ms (period {period_ms} ms)",
+            t.as_secs_f64() * 1e3
+        );
+    }
+}
+
+mod against_the_standard_drive;

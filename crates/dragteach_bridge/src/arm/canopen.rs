@@ -7,21 +7,23 @@
 //!
 //! `nodes`: the node ids of the model's joints, base first (as many as the robot has
 //! joints). `locked=NODE:DEG,…`: modules that are held at a fixed position, in the module's
-//! own degrees (the paper's joints 4 and 6 of the six). Options: `mode=csp|ip` (cyclic synchronous or interpolated
-//! position, default csp), `following_deg=5` (following error limit), `max_speed_deg_s=100`
-//! (the targets' rate limit), `missed=3` (SYNC cycles without a TPDO before a fault),
-//! `heartbeat_ms=100`, `heartbeat_timeout_ms=350`, `sdo_timeout_ms=100`, `period_ms=1`
-//! (the control period: for the rate limit and the drives' interpolation period),
-//! `sync_window_ms=20`, `enable_on_start=0`, and for slcan `serial_baud=115200`.
+//! own degrees (the paper's joints 4 and 6 of the six). The other options are in
+//! docs/canopen.md; every one is checked, with the bus load of the configured modules at the
+//! period, by [`plan`] before anything is sent ([`Plan::open`] sends the first frame).
 //!
-//! Start-up (SDO configuration, NMT start, the first positions) happens in [`open`], before
-//! the control loop runs; the loop's calls only poll and send. The drives are enabled only
+//! The control period is the arm's: `period_ms` in the spec or `serve --period-ms` (one of
+//! them, or both the same), else the shortest period within the bus load limit rounded up
+//! to 0.5 ms. It sets the loop's period, the targets' rate limit and the drives'
+//! interpolation and communication cycle periods.
+//!
+//! Start-up (reset, identity, configuration, NMT start, the first positions) happens in
+//! [`Plan::open`], before the control loop runs; the loop's calls only poll and send, and the
+//! SLCAN I/O runs on threads of its own ([`super::slcan_thread`]). The drives are enabled only
 //! by an explicit command: `serve` calls `enable` once as its loop starts, before its first
 //! tick, which this driver ignores unless `enable_on_start=1`; an `enable` once the loop
-//! runs (the controlling client's `reset`) enables. A
-//! latched fault (EMCY, lost heartbeat, drive fault, following error, missed TPDOs or SYNC)
-//! has already sent quick stop to every module; `enable` clears it. Dropping the driver
-//! disables the drives and puts them in NMT pre-operational.
+//! runs (the controlling client's `reset`) enables. A latched fault has already sent quick
+//! stop to every module; `enable` clears it. Dropping the driver disables the drives, puts
+//! them in NMT pre-operational and closes the adapter's channel.
 //!
 //! Joint angles map to drive counts at 0.001° a count as `drive = sign · model + offset`,
 //! with `sign=1,-1,…` (each ±1) and `offset_deg=0,90,…` (one a joint; default 1 and 0).
@@ -31,16 +33,18 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use dragteach_canopen::cia402::{ModeOfOperation, counts_from_rad, rad_from_counts};
 use dragteach_canopen::slcan::Bitrate;
-use dragteach_canopen::{CanTransport, Error, Master, MasterConfig, Phase, SlcanTransport};
+use dragteach_canopen::{CanTransport, Error, Identity, Master, MasterConfig, Phase};
 use dragteach_core::{JointVector, MAX_JOINTS, Robot};
 
+use super::slcan_thread::ThreadedSlcan;
 use super::{ArmDriver, ArmError, ArmStatus};
 use crate::spec::DeviceSpec;
 
 /// A CAN transport that may move to the control thread.
 pub type BoxedTransport = Box<dyn CanTransport + Send>;
 
-/// How long [`open`] waits for the drives to be configured and report their positions.
+/// How long the start-up may take after the boot-up wait for the configuration and the
+/// first positions.
 const STARTUP_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// How a model joint angle maps to its module's: `drive = sign · model + offset`.
@@ -140,48 +144,202 @@ impl std::fmt::Debug for CanopenArmDriver {
     }
 }
 
-/// Opens a `slcan:` or `canopen:` arm and runs its start-up.
-pub fn open(spec: &DeviceSpec, robot: &Robot) -> Result<CanopenArmDriver> {
-    let config = master_config(spec, robot)?;
+/// Where the frames go.
+#[derive(Debug, Clone)]
+enum Link {
+    /// A serial-line adapter speaking SLCAN.
+    Slcan {
+        path: String,
+        bitrate: Bitrate,
+        baud: u32,
+    },
+    /// A SocketCAN interface.
+    SocketCan { interface: String },
+}
+
+/// Where the control period came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PeriodSource {
+    /// `period_ms` in the arm spec.
+    Spec,
+    /// `--period-ms` on the command line.
+    CommandLine,
+    /// Neither: the shortest within the bus load limit, rounded up to 0.5 ms.
+    Automatic,
+}
+
+/// A CANopen arm checked from its spec, with nothing sent yet: every option parsed, the
+/// period settled and the bus load within [`dragteach_canopen::bus_load::MAX_LOAD`].
+#[derive(Debug, Clone)]
+pub struct Plan {
+    config: MasterConfig,
+    link: Link,
+    map: JointMap,
+    enable_on_start: bool,
+    dof: usize,
+    load: f64,
+    source: PeriodSource,
+}
+
+/// Checks a `slcan:` or `canopen:` spec for `robot`; `period` is the command line's.
+pub fn plan(spec: &DeviceSpec, robot: &Robot, period: Option<Duration>) -> Result<Plan> {
+    let link = match spec.kind.as_str() {
+        "slcan" => {
+            if spec.path.is_empty() {
+                bail!("slcan arm needs a port: slcan:/dev/ttyACM0?bitrate=500000&nodes=3,4,5,6");
+            }
+            let bitrate = spec.get_f64("bitrate")?.unwrap_or(500_000.0);
+            let baud = spec.get_f64("serial_baud")?.unwrap_or(115_200.0);
+            if !(300.0..=12_000_000.0).contains(&baud) {
+                bail!("serial_baud={baud} is not a serial line's rate");
+            }
+            Link::Slcan {
+                path: spec.path.clone(),
+                bitrate: Bitrate::from_bit_per_s(bitrate as u32)?,
+                baud: baud as u32,
+            }
+        }
+        "canopen" => {
+            if spec.path.is_empty() {
+                bail!("canopen arm needs an interface: canopen:can0?nodes=3,4,5,6");
+            }
+            Link::SocketCan {
+                interface: spec.path.clone(),
+            }
+        }
+        other => bail!("{other:?} is not a CANopen arm kind"),
+    };
+    let bit_per_s = match &link {
+        Link::Slcan { bitrate, .. } => bitrate.bit_per_s(),
+        // The interface's bit rate is set with `ip link`; this is for the load check.
+        Link::SocketCan { .. } => {
+            let b = spec.get_f64("bitrate")?.unwrap_or(500_000.0);
+            Bitrate::from_bit_per_s(b as u32)?.bit_per_s()
+        }
+    };
+    let (config, source) = master_config(spec, robot, bit_per_s, period)?;
     let enable_on_start = match spec.get("enable_on_start") {
         Some(v) => crate::spec::parse_bool(v).context("enable_on_start")?,
         None => false,
     };
-    let transport: BoxedTransport = match spec.kind.as_str() {
-        "slcan" => Box::new(open_slcan(spec)?),
-        "canopen" => open_socketcan(spec)?,
-        other => bail!("{other:?} is not a CANopen arm kind"),
-    };
     let map = JointMap::from_spec(spec, robot.dof())?;
-    CanopenArmDriver::start(transport, config, robot.dof(), map, enable_on_start)
+    let load = config.validate()?;
+    Ok(Plan {
+        config,
+        link,
+        map,
+        enable_on_start,
+        dof: robot.dof(),
+        load,
+        source,
+    })
 }
 
-fn open_slcan(spec: &DeviceSpec) -> Result<SlcanTransport<serialport::TTYPort>> {
-    if spec.path.is_empty() {
-        bail!("slcan arm needs a port: slcan:/dev/ttyACM0?bitrate=500000&nodes=3,4,5,6");
+impl Plan {
+    /// The control period.
+    pub fn period(&self) -> Duration {
+        self.config.period
     }
-    let bitrate = spec.get_f64("bitrate")?.unwrap_or(500_000.0);
-    let bitrate = Bitrate::from_bit_per_s(bitrate as u32)?;
-    let baud = spec.get_f64("serial_baud")?.unwrap_or(115_200.0);
-    // Zero timeout: a read returns at once with what there is.
-    let port = serialport::new(&spec.path, baud as u32)
-        .timeout(Duration::ZERO)
+
+    /// One line on the period and the bus load.
+    pub fn summary(&self) -> String {
+        let source = match self.source {
+            PeriodSource::Spec => "period_ms in --arm",
+            PeriodSource::CommandLine => "--period-ms",
+            PeriodSource::Automatic => {
+                "the shortest within the bus load limit, rounded up to 0.5 ms; set period_ms to choose"
+            }
+        };
+        format!(
+            "{} modules every {} ms ({source}): {:.0} % of {} kbit/s at worst",
+            self.config.node_count(),
+            self.config.period.as_secs_f64() * 1e3,
+            self.load * 100.0,
+            self.config.bit_per_s / 1000,
+        )
+    }
+
+    fn transport(&self) -> Result<BoxedTransport> {
+        match &self.link {
+            Link::Slcan {
+                path,
+                bitrate,
+                baud,
+            } => open_slcan(path, *bitrate, *baud),
+            Link::SocketCan { interface } => open_socketcan(interface),
+        }
+    }
+
+    /// Opens the transport and runs the start-up (the first frames go out here).
+    pub fn open(self) -> Result<CanopenArmDriver> {
+        println!("dragteach serve: CANopen: {}", self.summary());
+        let transport = self.transport()?;
+        CanopenArmDriver::start(
+            transport,
+            self.config,
+            self.dof,
+            self.map,
+            self.enable_on_start,
+        )
+    }
+
+    /// Resets each module's communication, waits for its boot-up and reads its identity
+    /// and supported modes; writes and enables nothing. The modules are left
+    /// pre-operational.
+    pub fn probe(self) -> Result<Vec<(u8, Identity)>> {
+        let transport = self.transport()?;
+        let mut master = Master::new(transport, self.config)?;
+        let epoch = Instant::now();
+        master.probe(epoch.elapsed());
+        let deadline = epoch + master.config().boot_timeout + STARTUP_TIMEOUT;
+        while master.phase() == Phase::Configuring && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(1));
+            master.poll(epoch.elapsed());
+            while let Some(e) = master.take_event() {
+                eprintln!("dragteach: CANopen: {e}");
+            }
+        }
+        let phase = master.phase();
+        let fault = master.fault();
+        let found: Vec<(u8, Identity)> = master
+            .node_ids()
+            .collect::<Vec<_>>()
+            .into_iter()
+            .filter_map(|id| master.identity(id).map(|i| (id, i)))
+            .collect();
+        master.shutdown();
+        match phase {
+            Phase::Probed => Ok(found),
+            _ => bail!(
+                "CANopen probe did not finish ({phase:?}): {}",
+                fault.map_or("no answer".to_string(), |e| e.to_string())
+            ),
+        }
+    }
+}
+
+fn open_slcan(path: &str, bitrate: Bitrate, baud: u32) -> Result<BoxedTransport> {
+    // The reader's timeout bounds how long its thread takes to see the end.
+    let port = serialport::new(path, baud)
+        .timeout(Duration::from_millis(20))
         .open_native()
-        .with_context(|| format!("opening SLCAN port {}", spec.path))?;
-    let mut t = SlcanTransport::new(port);
-    t.open_channel(bitrate)?;
-    Ok(t)
+        .with_context(|| format!("opening SLCAN port {path}"))?;
+    let reader = port
+        .try_clone_native()
+        .with_context(|| format!("a second handle on {path}"))?;
+    let t = ThreadedSlcan::start(reader, port, bitrate).context("starting the SLCAN threads")?;
+    Ok(Box::new(t))
 }
 
 #[cfg(target_os = "linux")]
-fn open_socketcan(spec: &DeviceSpec) -> Result<BoxedTransport> {
+fn open_socketcan(interface: &str) -> Result<BoxedTransport> {
     Ok(Box::new(socketcan_transport::SocketCanTransport::open(
-        &spec.path,
+        interface,
     )?))
 }
 
 #[cfg(not(target_os = "linux"))]
-fn open_socketcan(_spec: &DeviceSpec) -> Result<BoxedTransport> {
+fn open_socketcan(_interface: &str) -> Result<BoxedTransport> {
     bail!("SocketCAN is only on Linux; use slcan:")
 }
 
@@ -246,7 +404,22 @@ mod socketcan_transport {
     }
 }
 
-fn master_config(spec: &DeviceSpec, robot: &Robot) -> Result<MasterConfig> {
+/// A number in decimal or `0x` hex.
+fn parse_u32(key: &str, text: &str) -> Result<u32> {
+    let t = text.trim();
+    let v = match t.strip_prefix("0x").or_else(|| t.strip_prefix("0X")) {
+        Some(hex) => u32::from_str_radix(hex, 16),
+        None => t.parse(),
+    };
+    v.with_context(|| format!("{key}: {t:?} is not a number (decimal or 0x hex)"))
+}
+
+fn master_config(
+    spec: &DeviceSpec,
+    robot: &Robot,
+    bit_per_s: u32,
+    cli_period: Option<Duration>,
+) -> Result<(MasterConfig, PeriodSource)> {
     let nodes: Vec<u8> = spec
         .get("nodes")
         .context("a CANopen arm needs nodes=ID,ID,… (one a joint, base first)")?
@@ -285,6 +458,7 @@ fn master_config(spec: &DeviceSpec, robot: &Robot) -> Result<MasterConfig> {
         }
     }
     let mut c = MasterConfig::new(nodes, locked);
+    c.bit_per_s = bit_per_s;
     c.mode = match spec.get("mode").unwrap_or("csp") {
         "csp" => ModeOfOperation::CyclicSynchronousPosition,
         "ip" => ModeOfOperation::InterpolatedPosition,
@@ -297,22 +471,70 @@ fn master_config(spec: &DeviceSpec, robot: &Robot) -> Result<MasterConfig> {
         }
         Ok(v)
     };
-    let period_ms = positive("period_ms", 1.0, 100.0)?;
-    c.period = Duration::from_secs_f64(period_ms / 1000.0);
-    let following_deg = positive("following_deg", 5.0, 90.0)?;
-    c.following_error_limit_counts = i64::from(counts_from_rad(following_deg.to_radians()));
-    let speed = positive("max_speed_deg_s", 100.0, 720.0)?;
-    c.max_step_counts = counts_from_rad((speed * period_ms / 1000.0).to_radians()).max(1);
+    let ms = |key: &str, default: f64, min: f64, max: f64| -> Result<u16> {
+        let v = spec.get_f64(key)?.unwrap_or(default);
+        if !(min..=max).contains(&v) || v.fract() != 0.0 {
+            bail!("{key}={v} must be a whole number in [{min}, {max}]");
+        }
+        Ok(v as u16)
+    };
     c.max_missed_tpdo = positive("missed", 3.0, 1000.0)? as u32;
-    c.heartbeat_ms = spec
-        .get_f64("heartbeat_ms")?
-        .unwrap_or(100.0)
-        .clamp(0.0, 10_000.0) as u16;
+    c.heartbeat_ms = ms("heartbeat_ms", 100.0, 0.0, 10_000.0)?;
     c.heartbeat_timeout =
         Duration::from_secs_f64(positive("heartbeat_timeout_ms", 350.0, 60_000.0)? / 1000.0);
     c.sdo_timeout = Duration::from_secs_f64(positive("sdo_timeout_ms", 100.0, 10_000.0)? / 1000.0);
+    c.sdo_retries = ms("sdo_retries", 2.0, 0.0, 10.0)?.into();
+    c.boot_timeout =
+        Duration::from_secs_f64(positive("boot_timeout_ms", 3_000.0, 60_000.0)? / 1000.0);
     c.sync_window = Duration::from_secs_f64(positive("sync_window_ms", 20.0, 10_000.0)? / 1000.0);
-    Ok(c)
+    c.master_node = ms("master_node", 127.0, 1.0, 127.0)? as u8;
+    c.master_heartbeat_ms = ms("master_heartbeat_ms", 20.0, 1.0, 1_000.0)?;
+    c.watchdog_ms = ms("watchdog_ms", 100.0, 0.0, 60_000.0)?;
+    if let Some(v) = spec.get("vendor") {
+        c.expect_vendor = Some(parse_u32("vendor", v)?);
+    }
+    if let Some(v) = spec.get("product") {
+        c.expect_products = v
+            .split(',')
+            .map(|p| parse_u32("product", p))
+            .collect::<Result<_>>()?;
+    }
+    let spec_period = match spec.get_f64("period_ms")? {
+        Some(ms) => {
+            let us = ms * 1000.0;
+            if !(100.0..=100_000.0).contains(&us) || (us - us.round()).abs() > 1e-6 {
+                bail!("period_ms={ms} must be 0.1-100 ms in whole µs");
+            }
+            Some(Duration::from_micros(us.round() as u64))
+        }
+        None => None,
+    };
+    let source = match (spec_period, cli_period) {
+        (Some(a), Some(b)) if a != b => bail!(
+            "the period is given twice: period_ms={} in --arm and --period-ms {}; give one",
+            a.as_secs_f64() * 1e3,
+            b.as_secs_f64() * 1e3
+        ),
+        (Some(p), _) => {
+            c.period = p;
+            PeriodSource::Spec
+        }
+        (None, Some(p)) => {
+            c.period = p;
+            PeriodSource::CommandLine
+        }
+        (None, None) => {
+            let shortest = c.traffic().shortest_period(bit_per_s).as_micros() as u64;
+            c.period = Duration::from_micros(shortest.div_ceil(500).max(2) * 500);
+            PeriodSource::Automatic
+        }
+    };
+    let period_s = c.period.as_secs_f64();
+    let following_deg = positive("following_deg", 5.0, 90.0)?;
+    c.following_error_limit_counts = i64::from(counts_from_rad(following_deg.to_radians()));
+    let speed = positive("max_speed_deg_s", 100.0, 720.0)?;
+    c.max_step_counts = counts_from_rad((speed * period_s).to_radians()).max(1);
+    Ok((c, source))
 }
 
 impl CanopenArmDriver {
@@ -330,9 +552,9 @@ impl CanopenArmDriver {
         let mut master = Master::new(transport, config)?;
         let epoch = Instant::now();
         master.start(epoch.elapsed());
-        let deadline = epoch + STARTUP_TIMEOUT;
+        let deadline = epoch + master.config().boot_timeout + STARTUP_TIMEOUT;
         loop {
-            std::thread::sleep(period);
+            std::thread::sleep(period.min(Duration::from_millis(1)));
             let now = epoch.elapsed();
             master.poll(now);
             while let Some(e) = master.take_event() {
@@ -358,8 +580,27 @@ impl CanopenArmDriver {
             if Instant::now() > deadline {
                 let phase = master.phase();
                 master.shutdown();
-                bail!("CANopen start-up did not finish within 5 s ({phase:?})");
+                bail!(
+                    "CANopen start-up did not finish within {} s ({phase:?})",
+                    (deadline - epoch).as_secs()
+                );
             }
+        }
+        for id in master.node_ids().collect::<Vec<_>>() {
+            if let Some(identity) = master.identity(id) {
+                println!("dragteach serve: CANopen node {id}: {identity}");
+            }
+        }
+        println!(
+            "dragteach serve: CANopen: {} modules configured in {:.0} ms, positions known after {:.0} ms",
+            master.config().node_count(),
+            master.startup_time().unwrap_or_default().as_secs_f64() * 1e3,
+            epoch.elapsed().as_secs_f64() * 1e3
+        );
+        if master.config().watchdog_ms == 0 {
+            eprintln!(
+                "dragteach: CANopen: watchdog_ms=0: the drives do not watch the master; they would stay enabled if serve died"
+            );
         }
         let mut targets = [0; MAX_JOINTS];
         for (i, t) in targets.iter_mut().enumerate().take(dof) {
@@ -413,8 +654,13 @@ impl CanopenArmDriver {
                 joint: joint_of(node),
                 code: 0x8611,
             },
+            Error::EmergencyMalformed { node, .. } => ArmError::DriveFault {
+                joint: joint_of(node),
+                code: 0,
+            },
             Error::MissedTpdo { node, .. }
             | Error::HeartbeatLost { node, .. }
+            | Error::NotOperational { node, .. }
             | Error::NodeRebooted { node } => ArmError::NoResponse {
                 joint: joint_of(node),
             },
@@ -545,7 +791,13 @@ mod tests {
     use super::*;
 
     fn config_of(text: &str) -> Result<MasterConfig> {
-        master_config(&DeviceSpec::parse(text).unwrap(), &Robot::paper_arm())
+        master_config(
+            &DeviceSpec::parse(text).unwrap(),
+            &Robot::paper_arm(),
+            1_000_000,
+            None,
+        )
+        .map(|(c, _)| c)
     }
 
     #[test]
@@ -650,12 +902,14 @@ mod tests {
         }
     }
 
+    const PERIOD: Duration = Duration::from_millis(3);
+
     fn ticks(arm: &mut CanopenArmDriver, n: usize, target: Option<&JointVector>) {
         for _ in 0..n {
-            std::thread::sleep(Duration::from_millis(1));
+            std::thread::sleep(PERIOD);
             let q = arm.actual().unwrap();
             if arm.status().enabled {
-                let _ = arm.cycle(target.unwrap_or(&q), 1e-3);
+                let _ = arm.cycle(target.unwrap_or(&q), PERIOD.as_secs_f64());
             }
         }
     }
@@ -672,6 +926,8 @@ mod tests {
             b,
         );
         let mut config = MasterConfig::new(vec![3, 4, 5, 6], vec![]);
+        // Four modules at 500 kbit/s: 3 ms.
+        config.period = PERIOD;
         // Loose windows: the test shares the machine with other builds.
         config.max_missed_tpdo = 200;
         config.sync_window = Duration::from_millis(500);

@@ -10,6 +10,9 @@
 
 pub mod canopen;
 pub mod sim;
+pub mod slcan_thread;
+
+use std::time::Duration;
 
 use anyhow::{Result, bail};
 use dragteach_core::{JointVector, Robot};
@@ -70,13 +73,63 @@ pub trait ArmDriver: Send {
     fn status(&self) -> ArmStatus;
 }
 
-/// Opens the arm a spec names.
-pub fn open(spec: &DeviceSpec, robot: &Robot) -> Result<Box<dyn ArmDriver>> {
-    let arm: Box<dyn ArmDriver> = match spec.kind.as_str() {
-        "sim" => Box::new(sim::SimArmDriver::from_spec(spec, robot)?),
-        "slcan" | "canopen" => Box::new(canopen::open(spec, robot)?),
+/// An arm checked from its spec, nothing opened or sent yet.
+#[derive(Debug)]
+pub enum ArmPlan {
+    /// The simulated arm (built: it touches nothing).
+    Sim(sim::SimArmDriver),
+    /// A CANopen arm.
+    Canopen(canopen::Plan),
+}
+
+/// Checks the spec of an arm for `robot` before anything is opened: every option (an
+/// unknown one is an error, so a typo sends nothing on the bus), and for a CANopen arm the
+/// control period (`period` is `serve --period-ms`) and the bus load.
+pub fn plan(spec: &DeviceSpec, robot: &Robot, period: Option<Duration>) -> Result<ArmPlan> {
+    let plan = match spec.kind.as_str() {
+        "sim" => ArmPlan::Sim(sim::SimArmDriver::from_spec(spec, robot)?),
+        "slcan" | "canopen" => ArmPlan::Canopen(canopen::plan(spec, robot, period)?),
         other => bail!("unknown arm kind {other:?} (sim, slcan, canopen)"),
     };
     spec.check_all_used()?;
-    Ok(arm)
+    Ok(plan)
+}
+
+impl ArmPlan {
+    /// The control period the arm needs, if it has one (the simulation has none).
+    pub fn period(&self) -> Option<Duration> {
+        match self {
+            Self::Sim(_) => None,
+            Self::Canopen(p) => Some(p.period()),
+        }
+    }
+
+    /// Opens the arm (a CANopen arm runs its start-up here).
+    pub fn open(self) -> Result<Box<dyn ArmDriver>> {
+        Ok(match self {
+            Self::Sim(arm) => Box::new(arm),
+            Self::Canopen(p) => Box::new(p.open()?),
+        })
+    }
+
+    /// What the arm's modules say about themselves, one line each; enables nothing.
+    pub fn probe(self) -> Result<Vec<String>> {
+        match self {
+            Self::Sim(_) => Ok(vec!["sim: a simulated arm, nothing to probe".to_string()]),
+            Self::Canopen(p) => {
+                let summary = p.summary();
+                let mut lines = vec![format!("CANopen: {summary}")];
+                for (node, identity) in p.probe()? {
+                    lines.push(format!("node {node}: {identity}"));
+                }
+                Ok(lines)
+            }
+        }
+    }
+}
+
+/// Checks and opens the arm a spec names.
+#[cfg(test)]
+pub fn open(spec: &DeviceSpec, robot: &Robot) -> Result<Box<dyn ArmDriver>> {
+    plan(spec, robot, None)?.open()
 }

@@ -397,6 +397,13 @@ pub fn run(
             timer.missed_cycles += behind as u64;
             deadline += config.period * behind as u32;
         }
+        // A tick that started more than half a period late moves the schedule: the next one
+        // is a period after it, so no two ticks (and the arm's SYNCs) come closer together
+        // than half a period.
+        if deadline < wake + config.period / 2 {
+            deadline = wake + config.period;
+            timer.missed_cycles += 1;
+        }
     }
 
     // Shutdown: stop the motion, let the arm settle on the held command, then disable it.
@@ -432,7 +439,7 @@ pub fn run(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     #![allow(clippy::unwrap_used)]
     use std::alloc::{GlobalAlloc, Layout, System};
     use std::cell::Cell;
@@ -470,6 +477,15 @@ mod tests {
 
     #[global_allocator]
     static ALLOCATOR: Counting = Counting;
+
+    /// Runs `f`, counting the allocations this thread makes in it.
+    pub(crate) fn count_allocations<R>(f: impl FnOnce() -> R) -> (R, u64) {
+        let before = ALLOCATIONS.with(Cell::get);
+        COUNT_HERE.with(|c| c.set(true));
+        let r = f();
+        COUNT_HERE.with(|c| c.set(false));
+        (r, ALLOCATIONS.with(Cell::get) - before)
+    }
 
     /// A loop on the paper's arm and the simulated arm, its channels and its stop flag.
     struct Fixture {

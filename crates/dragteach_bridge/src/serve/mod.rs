@@ -41,9 +41,18 @@ pub struct ServeArgs {
     /// (see docs/protocol.md and the driver docs for the options).
     #[arg(long, default_value = "sim", value_name = "SPEC")]
     sensor: String,
-    /// Arm: `sim`.
+    /// Arm: `sim`, `slcan:/dev/ttyACM0?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0`,
+    /// `canopen:can0?nodes=…` (see docs/canopen.md).
     #[arg(long, default_value = "sim", value_name = "SPEC")]
     arm: String,
+    /// The control period, ms: the loop's and the arm's. A CANopen arm may give it instead
+    /// (`period_ms` in its spec; both must agree) or take the shortest its bus carries.
+    #[arg(long, value_name = "MS")]
+    period_ms: Option<f64>,
+    /// Print what the arm's modules report (identity, supported modes) and exit, enabling
+    /// nothing.
+    #[arg(long)]
+    probe: bool,
     /// The token clients must give to command; a random one is printed when omitted.
     #[arg(long, value_name = "T")]
     token: Option<String>,
@@ -138,16 +147,33 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
         Some(d) => Some(d.clone()),
         None => Some(PathBuf::from("web/dist")).filter(|d| d.is_dir()),
     };
+    let cli_period = match args.period_ms {
+        Some(ms) if !(0.1..=100.0).contains(&ms) => bail!("--period-ms must be in [0.1, 100]"),
+        Some(ms) => Some(Duration::from_micros((ms * 1000.0).round() as u64)),
+        None => None,
+    };
+    // The arm's spec, period and bus load are checked before anything is opened or sent.
+    let arm_spec = DeviceSpec::parse(&args.arm).context("--arm")?;
+    let arm_plan = crate::arm::plan(&arm_spec, robot, cli_period).context("--arm")?;
+    if args.probe {
+        for line in arm_plan.probe().context("--arm")? {
+            println!("dragteach serve: {line}");
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
     let preset = Preset::from_name(&args.preset).unwrap_or(Preset::Default);
-    let params = preset.params();
+    let mut params = preset.params();
+    // One source of truth for the period: the arm's, else --period-ms, else the preset's.
+    if let Some(p) = arm_plan.period().or(cli_period) {
+        params.period_s = p.as_secs_f64();
+    }
     let controller =
         Controller::new(robot.clone(), params.clone()).context("controller parameters")?;
 
     let sensor_spec = DeviceSpec::parse(&args.sensor).context("--sensor")?;
     let opened = sensor::open(&sensor_spec).context("--sensor")?;
     let sensor_frame = opened.frame;
-    let arm_spec = DeviceSpec::parse(&args.arm).context("--arm")?;
-    let arm = crate::arm::open(&arm_spec, robot).context("--arm")?;
+    let arm = arm_plan.open().context("--arm")?;
 
     let clock_start = Instant::now();
     let stop = Arc::new(AtomicBool::new(false));
