@@ -574,3 +574,101 @@ async fn kill_9_mid_drag_in_ip_mode_and_the_drives_stop_by_themselves() {
     std::thread::sleep(Duration::from_millis(200));
     assert_eq!(adapter.positions(), held, "stopped drives must not move");
 }
+
+/// Drags the arm back and forth (±10 N along y, 2 s each way) with a virtual force at 60 Hz
+/// for `seconds`, then stops `serve` with Ctrl-C; its stdout.
+async fn drag_and_stop(server: Server, seconds: u64) -> Vec<String> {
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    c.send(&ClientMessage::Reset {}).await;
+    c.wait_state("enabled", None, |s| s.mode == Mode::Guiding)
+        .await;
+    let start = Instant::now();
+    let mut frame = tokio::time::interval(Duration::from_micros(16_667));
+    while start.elapsed() < Duration::from_secs(seconds) {
+        frame.tick().await;
+        let fy = if (start.elapsed().as_secs() / 2).is_multiple_of(2) {
+            10.0
+        } else {
+            -10.0
+        };
+        c.send(&ClientMessage::VirtualForce {
+            force_n: [0.0, fy, 0.0],
+        })
+        .await;
+        while let Ok(Some(_)) =
+            tokio::time::timeout(Duration::ZERO, futures_util::StreamExt::next(&mut c.ws)).await
+        {
+        }
+    }
+    interrupt(&server.child);
+    let mut lines = Vec::new();
+    let deadline = Instant::now() + support::WAIT;
+    while let Ok(line) = server
+        .stdout
+        .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+    {
+        lines.push(line);
+    }
+    lines
+}
+
+#[tokio::test(flavor = "current_thread")]
+#[ignore = "a measurement; run it on an optimized build with --ignored --nocapture"]
+async fn loop_and_bus_figures_with_the_canopen_arm() {
+    let seconds: u64 = std::env::var("DRAGTEACH_TIMING_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
+    let priority = std::env::var("DRAGTEACH_RT_PRIORITY").unwrap_or_else(|_| "0".into());
+    let mut drives = standard_drives();
+    for d in &mut drives {
+        // Measured, not enforced: a real drive watching SYNC at 1.5 periods would trip on
+        // the jitter this reports beyond 1.25 ms.
+        d.monitor_sync = false;
+    }
+    let adapter = Adapter::start_with(drives, false);
+    let spec = format!(
+        "slcan:{}?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0",
+        adapter.path
+    );
+    let server = Server::start(&["--arm", &spec, "--stats", "--rt-priority", &priority]);
+    let from = adapter.now() + Duration::from_secs(1);
+    let lines = drag_and_stop(server, seconds).await;
+    for line in &lines {
+        if line.starts_with("stats total") || line.contains("CANopen") {
+            eprintln!("canopen arm: {line}");
+        }
+    }
+    let period = Duration::from_micros(2_500);
+    adapter.with(|b| {
+        for d in &b.drives {
+            let steady: Vec<Duration> = d
+                .sync_times
+                .iter()
+                .copied()
+                .filter(|t| *t >= from)
+                .collect();
+            let (p99, max) = sync_jitter_us(&steady, period);
+            eprintln!(
+                "node {}: {} SYNCs, period jitter p99 {p99:.0} µs, max {max:.0} µs",
+                d.node,
+                steady.len()
+            );
+        }
+    });
+    // The simulated arm at the same period, on the same machine.
+    let server = Server::start(&[
+        "--arm",
+        "sim",
+        "--period-ms",
+        "2.5",
+        "--stats",
+        "--rt-priority",
+        &priority,
+    ]);
+    for line in drag_and_stop(server, seconds).await {
+        if line.starts_with("stats total") {
+            eprintln!("sim arm: {line}");
+        }
+    }
+}

@@ -677,6 +677,7 @@ type Queue = Arc<Mutex<VecDeque<CanFrame>>>;
 pub struct MemoryTransport {
     tx: Queue,
     rx: Queue,
+    failed: Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// A connected pair of in-memory transports (master end, drives end). Each queue holds
@@ -689,8 +690,13 @@ pub fn memory_pair() -> (MemoryTransport, MemoryTransport) {
         MemoryTransport {
             tx: a.clone(),
             rx: b.clone(),
+            failed: Arc::default(),
         },
-        MemoryTransport { tx: b, rx: a },
+        MemoryTransport {
+            tx: b,
+            rx: a,
+            failed: Arc::default(),
+        },
     )
 }
 
@@ -705,8 +711,26 @@ impl MemoryTransport {
     }
 }
 
+impl MemoryTransport {
+    /// From now on this end fails every call with an I/O error (an adapter unplugged).
+    pub fn unplug(&self) {
+        self.failed
+            .store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    fn check(&self) -> Result<(), Error> {
+        if self.failed.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(Error::Io {
+                kind: std::io::ErrorKind::BrokenPipe,
+            });
+        }
+        Ok(())
+    }
+}
+
 impl CanTransport for MemoryTransport {
     fn send(&mut self, frame: &CanFrame) -> Result<(), Error> {
+        self.check()?;
         self.tx
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
@@ -715,6 +739,7 @@ impl CanTransport for MemoryTransport {
     }
 
     fn try_recv(&mut self) -> Result<Option<CanFrame>, Error> {
+        self.check()?;
         Ok(self
             .rx
             .lock()

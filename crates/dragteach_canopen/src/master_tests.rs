@@ -435,6 +435,20 @@ fn a_short_emergency_is_not_dropped_it_stops_all() {
 }
 
 #[test]
+fn an_unplugged_adapter_faults_the_arm() {
+    let mut r = Rig::enabled_rig();
+    r.master.transport_mut().unplug();
+    assert!(r.cycle(None).is_err());
+    assert_eq!(
+        r.master.fault(),
+        Some(Error::Io {
+            kind: std::io::ErrorKind::BrokenPipe
+        })
+    );
+    assert!(!r.master.is_enabled());
+}
+
+#[test]
 fn a_silent_drive_stops_all() {
     let mut r = Rig::enabled_rig();
     r.drive(6).mute = true;

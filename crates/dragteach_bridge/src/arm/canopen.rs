@@ -835,6 +835,35 @@ mod tests {
         .err()
         .unwrap();
         assert!(e.to_string().contains("400000"), "{e}");
+        // No period given: the shortest within 70 % of the bus, rounded up to 0.5 ms (the
+        // docs' table), and the step limit follows it.
+        let automatic = |text: &str, bit_per_s| {
+            let spec = DeviceSpec::parse(text).unwrap();
+            let (c, source) = master_config(&spec, &Robot::paper_arm(), bit_per_s, None).unwrap();
+            assert_eq!(source, PeriodSource::Automatic);
+            (c.period.as_micros(), c.max_step_counts)
+        };
+        let four = "slcan:/x?nodes=3,4,5,6";
+        let six = "slcan:/x?nodes=3,4,5,6&locked=7:0,8:0";
+        assert_eq!(automatic(four, 500_000), (3_000, 300));
+        assert_eq!(automatic(four, 1_000_000), (1_500, 150));
+        assert_eq!(automatic(six, 500_000), (4_500, 450));
+        assert_eq!(automatic(six, 1_000_000), (2_500, 250));
+        // The command line's period, the spec's, or both when they agree.
+        let spec = DeviceSpec::parse("slcan:/x?nodes=3,4,5,6&period_ms=3").unwrap();
+        let robot = Robot::paper_arm();
+        let ms3 = Some(Duration::from_millis(3));
+        assert!(master_config(&spec, &robot, 500_000, ms3).is_ok());
+        let e = master_config(&spec, &robot, 500_000, Some(Duration::from_millis(4)))
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("given twice"), "{e}");
+        let spec = DeviceSpec::parse("slcan:/x?nodes=3,4,5,6").unwrap();
+        let (c, source) = master_config(&spec, &robot, 500_000, ms3).unwrap();
+        assert_eq!(
+            (c.period, source),
+            (Duration::from_millis(3), PeriodSource::CommandLine)
+        );
         let spec = DeviceSpec::parse("slcan:/x?sign=1,-1,1,1&offset_deg=0,90,0,-45").unwrap();
         let map = JointMap::from_spec(&spec, 4).unwrap();
         assert_eq!(map.counts(1, 0.0), 90_000);
@@ -912,6 +941,37 @@ mod tests {
                 let _ = arm.cycle(target.unwrap_or(&q), PERIOD.as_secs_f64());
             }
         }
+    }
+
+    #[test]
+    fn a_tick_of_the_driver_allocates_nothing() {
+        let (a, b) = memory_pair();
+        let drives = Drives::start((3..=6).map(|n| EmulatedDrive::new(n, 0)).collect(), b);
+        let mut config = MasterConfig::new(vec![3, 4, 5, 6], vec![]);
+        config.period = PERIOD;
+        config.max_missed_tpdo = 200;
+        config.sync_window = Duration::from_millis(500);
+        config.heartbeat_timeout = Duration::from_secs(2);
+        config.watchdog_ms = 2_000;
+        let mut arm =
+            CanopenArmDriver::start(Box::new(a), config, 4, JointMap::identity(), false).unwrap();
+        let _ = arm.actual().unwrap();
+        arm.enable().unwrap();
+        ticks(&mut arm, 30, None);
+        assert!(arm.status().enabled);
+        let mut target = arm.actual().unwrap();
+        target[0] += 0.01;
+        let (moved, n) = crate::serve::control_loop::tests::count_allocations(|| {
+            for _ in 0..300 {
+                std::thread::sleep(PERIOD);
+                let _ = arm.actual();
+                let _ = arm.cycle(&target, PERIOD.as_secs_f64());
+            }
+            arm.actual().map(|q| q[0])
+        });
+        assert_eq!(n, 0, "allocations in actual/cycle");
+        assert!((moved.unwrap() - target[0]).abs() < 1e-3);
+        drop(drives);
     }
 
     #[test]

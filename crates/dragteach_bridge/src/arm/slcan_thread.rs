@@ -347,6 +347,22 @@ mod tests {
     }
 
     #[test]
+    fn an_unplugged_adapter_is_an_io_error() {
+        let (mut t, adapter, keep) = pair();
+        drop(adapter);
+        drop(keep);
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let e = loop {
+            match t.try_recv() {
+                Err(e) => break e,
+                Ok(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(1)),
+                Ok(_) => panic!("no error after the adapter went away"),
+            }
+        };
+        assert!(matches!(e, Error::Io { .. }), "{e:?}");
+    }
+
+    #[test]
     fn a_stalled_line_never_blocks_the_caller() {
         // Nobody reads the adapter's end: the pty's buffer fills, the writer blocks, the
         // queue fills, and `send` refuses at once.
