@@ -575,6 +575,42 @@ async fn kill_9_mid_drag_in_ip_mode_and_the_drives_stop_by_themselves() {
     assert_eq!(adapter.positions(), held, "stopped drives must not move");
 }
 
+/// Starts `serve` as [`Server::start`] does, keeping what it printed before it listened.
+fn start_keeping(extra: &[&str]) -> (Server, Vec<String>) {
+    use std::io::BufRead;
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_dragteach"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--token", TOKEN])
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = child.stdout.take().unwrap();
+    let (tx, stdout) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(out).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let mut before = Vec::new();
+    let addr = loop {
+        let line = stdout.recv_timeout(support::WAIT).unwrap();
+        match line.strip_prefix("dragteach serve: listening on http://") {
+            Some(rest) => break rest.trim_end_matches('/').to_string(),
+            None => before.push(line),
+        }
+    };
+    (
+        Server {
+            child,
+            addr,
+            stdout,
+        },
+        before,
+    )
+}
+
 /// Drags the arm back and forth (±10 N along y, 2 s each way) with a virtual force at 60 Hz
 /// for `seconds`, then stops `serve` with Ctrl-C; its stdout.
 async fn drag_and_stop(server: Server, seconds: u64) -> Vec<String> {
@@ -627,11 +663,16 @@ async fn loop_and_bus_figures_with_the_canopen_arm() {
         d.monitor_sync = false;
     }
     let adapter = Adapter::start_with(drives, false);
+    // TPDO and SYNC checks loosened: a fault would end the drag; the figures say what the
+    // pseudo-terminal's timing is.
     let spec = format!(
-        "slcan:{}?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0",
+        "slcan:{}?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0&missed=50&sync_window_ms=200",
         adapter.path
     );
-    let server = Server::start(&["--arm", &spec, "--stats", "--rt-priority", &priority]);
+    let (server, startup) = start_keeping(&["--arm", &spec, "--stats", "--rt-priority", &priority]);
+    for line in startup.iter().filter(|l| l.contains("CANopen")) {
+        eprintln!("canopen arm: {line}");
+    }
     let from = adapter.now() + Duration::from_secs(1);
     let lines = drag_and_stop(server, seconds).await;
     for line in &lines {

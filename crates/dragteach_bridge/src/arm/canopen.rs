@@ -130,6 +130,10 @@ pub struct CanopenArmDriver {
     targets: [i32; MAX_JOINTS],
     /// Errors the master reported (all of them, faults included).
     pub events_seen: u64,
+    /// The first one.
+    pub first_event: Option<Error>,
+    /// The first fault latched while running.
+    pub first_fault: Option<Error>,
     /// The last one.
     pub last_event: Option<Error>,
 }
@@ -179,6 +183,7 @@ pub struct Plan {
     dof: usize,
     load: f64,
     source: PeriodSource,
+    io_priority: u8,
 }
 
 /// Checks a `slcan:` or `canopen:` spec for `robot`; `period` is the command line's.
@@ -232,6 +237,7 @@ pub fn plan(spec: &DeviceSpec, robot: &Robot, period: Option<Duration>) -> Resul
         dof: robot.dof(),
         load,
         source,
+        io_priority: 0,
     })
 }
 
@@ -239,6 +245,12 @@ impl Plan {
     /// The control period.
     pub fn period(&self) -> Duration {
         self.config.period
+    }
+
+    /// Runs the SLCAN writer and reader under SCHED_FIFO at this priority (0: normal): they
+    /// carry the SYNCs, so their latency is the drives' SYNC jitter.
+    pub fn set_io_priority(&mut self, priority: u8) {
+        self.io_priority = priority;
     }
 
     /// One line on the period and the bus load.
@@ -265,7 +277,7 @@ impl Plan {
                 path,
                 bitrate,
                 baud,
-            } => open_slcan(path, *bitrate, *baud),
+            } => open_slcan(path, *bitrate, *baud, self.io_priority),
             Link::SocketCan { interface } => open_socketcan(interface),
         }
     }
@@ -318,7 +330,7 @@ impl Plan {
     }
 }
 
-fn open_slcan(path: &str, bitrate: Bitrate, baud: u32) -> Result<BoxedTransport> {
+fn open_slcan(path: &str, bitrate: Bitrate, baud: u32, priority: u8) -> Result<BoxedTransport> {
     // The reader's timeout bounds how long its thread takes to see the end.
     let port = serialport::new(path, baud)
         .timeout(Duration::from_millis(20))
@@ -327,7 +339,8 @@ fn open_slcan(path: &str, bitrate: Bitrate, baud: u32) -> Result<BoxedTransport>
     let reader = port
         .try_clone_native()
         .with_context(|| format!("a second handle on {path}"))?;
-    let t = ThreadedSlcan::start(reader, port, bitrate).context("starting the SLCAN threads")?;
+    let t = ThreadedSlcan::start(reader, port, bitrate, priority)
+        .context("starting the SLCAN threads")?;
     Ok(Box::new(t))
 }
 
@@ -617,6 +630,8 @@ impl CanopenArmDriver {
             synced_this_tick: false,
             targets,
             events_seen: 0,
+            first_event: None,
+            first_fault: None,
             last_event: None,
         })
     }
@@ -684,7 +699,11 @@ impl CanopenArmDriver {
     fn drain_events(&mut self) {
         while let Some(e) = self.master.take_event() {
             self.events_seen += 1;
+            self.first_event.get_or_insert(e);
             self.last_event = Some(e);
+        }
+        if let Some(f) = self.master.fault() {
+            self.first_fault.get_or_insert(f);
         }
     }
 }
@@ -769,11 +788,20 @@ impl Drop for CanopenArmDriver {
         self.master.shutdown();
         self.drain_events();
         // Off the control path now: say what went wrong while running.
-        if let Some(e) = self.last_event {
+        if let (Some(first), Some(last)) = (self.first_event, self.last_event) {
             eprintln!(
-                "dragteach: CANopen: {} error(s) while running ({} lost), the last: {e}",
+                "dragteach: CANopen: {} error(s) while running ({} lost), the first: {first}; the last: {last}",
                 self.events_seen,
                 self.master.dropped_events()
+            );
+        }
+        if let Some(f) = self.first_fault {
+            eprintln!("dragteach: CANopen: the first fault that stopped the arm: {f}");
+        }
+        if self.master.skipped_syncs() > 0 {
+            eprintln!(
+                "dragteach: CANopen: {} SYNC(s) skipped (a tick less than half a period after the last)",
+                self.master.skipped_syncs()
             );
         }
     }

@@ -104,6 +104,13 @@ impl ArmPlan {
         }
     }
 
+    /// Runs the arm's I/O threads, where it has any, under SCHED_FIFO at this priority.
+    pub fn set_io_priority(&mut self, priority: u8) {
+        if let Self::Canopen(p) = self {
+            p.set_io_priority(priority);
+        }
+    }
+
     /// Opens the arm (a CANopen arm runs its start-up here).
     pub fn open(self) -> Result<Box<dyn ArmDriver>> {
         Ok(match self {

@@ -80,8 +80,14 @@ fn transient(kind: ErrorKind) -> bool {
 impl ThreadedSlcan {
     /// Starts the threads on the two ends of a port (`reader` should time out within tens of
     /// milliseconds so that the thread sees the end) and queues the adapter's set-up: close,
-    /// the bit rate, open.
-    pub fn start<R, W>(reader: R, writer: W, bitrate: Bitrate) -> std::io::Result<Self>
+    /// the bit rate, open. With `priority` > 0 both threads run under SCHED_FIFO at it
+    /// (where the process may; else at normal priority).
+    pub fn start<R, W>(
+        reader: R,
+        writer: W,
+        bitrate: Bitrate,
+        priority: u8,
+    ) -> std::io::Result<Self>
     where
         R: Read + Send + 'static,
         W: Write + Send + 'static,
@@ -95,13 +101,19 @@ impl ThreadedSlcan {
             let (stop, failed, counters) = (stop.clone(), write_failed.clone(), counters.clone());
             std::thread::Builder::new()
                 .name("slcan-write".into())
-                .spawn(move || write_loop(writer, &out_rx, bitrate, &stop, &failed, &counters))?
+                .spawn(move || {
+                    raise(priority);
+                    write_loop(writer, &out_rx, bitrate, &stop, &failed, &counters);
+                })?
         };
         let reader = {
             let (stop, counters) = (stop.clone(), counters.clone());
             std::thread::Builder::new()
                 .name("slcan-read".into())
-                .spawn(move || read_loop(reader, &in_tx, &stop, &counters))?
+                .spawn(move || {
+                    raise(priority);
+                    read_loop(reader, &in_tx, &stop, &counters);
+                })?
         };
         Ok(Self {
             out: out_tx,
@@ -112,6 +124,13 @@ impl ThreadedSlcan {
             write_failed,
             counters,
         })
+    }
+}
+
+fn raise(priority: u8) {
+    // The control thread says whether real-time scheduling is to be had.
+    if priority > 0 {
+        let _ = crate::serve::control_loop::raise_priority(priority);
     }
 }
 
@@ -230,8 +249,9 @@ impl CanTransport for ThreadedSlcan {
         }
         match self.out.try_send(Outgoing::Frame(*frame)) {
             Ok(()) => Ok(()),
+            // The queue's frames as the bytes of SLCAN text they make.
             Err(TrySendError::Full(_)) => Err(Error::SendBufferFull {
-                capacity: SEND_QUEUE,
+                capacity: SEND_QUEUE * slcan::MAX_ENCODED,
             }),
             Err(TrySendError::Disconnected(_)) => Err(Error::Io {
                 kind: ErrorKind::BrokenPipe,
@@ -287,7 +307,7 @@ mod tests {
         let mut reader = host.try_clone_native().unwrap();
         reader.set_timeout(Duration::from_millis(20)).unwrap();
         let keep = host.try_clone_native().unwrap();
-        let t = ThreadedSlcan::start(reader, host, Bitrate::M1).unwrap();
+        let t = ThreadedSlcan::start(reader, host, Bitrate::M1, 0).unwrap();
         (t, adapter, keep)
     }
 

@@ -154,7 +154,9 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
     };
     // The arm's spec, period and bus load are checked before anything is opened or sent.
     let arm_spec = DeviceSpec::parse(&args.arm).context("--arm")?;
-    let arm_plan = crate::arm::plan(&arm_spec, robot, cli_period).context("--arm")?;
+    let mut arm_plan = crate::arm::plan(&arm_spec, robot, cli_period).context("--arm")?;
+    // The arm's I/O threads carry its SYNCs: as real-time as the loop, just below it.
+    arm_plan.set_io_priority(args.rt_priority.saturating_sub(1));
     if args.probe {
         for line in arm_plan.probe().context("--arm")? {
             println!("dragteach serve: {line}");
