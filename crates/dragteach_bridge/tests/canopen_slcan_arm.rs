@@ -19,7 +19,7 @@ use dragteach_canopen::emulator::{
     Device, EMCY_FOLLOWING_ERROR, EmulatedBus, EmulatedDrive, MemoryTransport, memory_pair,
 };
 use dragteach_canopen::slcan::{self, Decoder, Event};
-use dragteach_canopen::standard_drive::StandardDrive;
+use dragteach_canopen::standard_drive::{LogEvent, StandardDrive};
 use dragteach_core::Robot;
 use dragteach_protocol::{ClientMessage, Mode};
 use serialport::{SerialPort, TTYPort};
@@ -478,7 +478,9 @@ async fn kill_9_mid_drag_in_ip_mode_and_the_drives_stop_by_themselves() {
         d.monitor_sync = false;
     }
     let adapter = Adapter::start_with(drives, false);
-    let watchdog_ms = 300;
+    // Longer than the default 100 ms: the loop runs at normal priority here, on a machine
+    // shared with builds, and must not trip the watchdog before the kill.
+    let watchdog_ms = 1_000;
     let spec = format!(
         "slcan:{}?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0&mode=ip&missed=200&sync_window_ms=500&heartbeat_timeout_ms=2000&watchdog_ms={watchdog_ms}",
         adapter.path
@@ -554,6 +556,20 @@ async fn kill_9_mid_drag_in_ip_mode_and_the_drives_stop_by_themselves() {
                         &d.log[d.log.len().saturating_sub(5)..]
                     )
                 });
+            // Stopped by its watchdog on the master's heartbeat, not by anything earlier.
+            assert!(
+                d.log
+                    .iter()
+                    .any(|(t, e)| *e == LogEvent::HeartbeatLost(127) && *t >= killed),
+                "node {}",
+                d.node
+            );
+            assert!(
+                stopped - killed >= Duration::from_millis(watchdog_ms - 20),
+                "node {}: {:?}",
+                d.node,
+                stopped - killed
+            );
             worst = worst.max(stopped - killed);
         }
     });
