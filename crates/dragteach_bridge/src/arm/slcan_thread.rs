@@ -173,10 +173,15 @@ fn write_loop(
             match port.write(&buf[written..]) {
                 Ok(0) => break,
                 Ok(n) => written += n,
-                // A line that takes nothing: wait for it, but only so long once stopping.
+                // A line that takes nothing: wait for it, but only so long once stopping,
+                // and never by spinning (this thread may run under real-time scheduling,
+                // where a spin starves everything else on its core).
                 Err(e)
                     if transient(e.kind())
-                        && !(stop.load(Ordering::Relaxed) && Instant::now() > deadline) => {}
+                        && !(stop.load(Ordering::Relaxed) && Instant::now() > deadline) =>
+                {
+                    std::thread::sleep(Duration::from_micros(200));
+                }
                 Err(_) => {
                     failed.store(true, Ordering::Relaxed);
                     return;
@@ -215,7 +220,16 @@ fn read_loop(
     let mut buf = [0u8; 1024];
     while !stop.load(Ordering::Relaxed) {
         let n = match port.read(&mut buf) {
+            Ok(0) => {
+                // Nothing (a closed far end reads as no bytes): wait rather than spin.
+                std::thread::sleep(Duration::from_millis(1));
+                continue;
+            }
             Ok(n) => n,
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                std::thread::sleep(Duration::from_micros(200));
+                continue;
+            }
             Err(e) if transient(e.kind()) => continue,
             Err(e) => {
                 let _ = queue.try_send(Incoming::Error(Error::Io { kind: e.kind() }));
