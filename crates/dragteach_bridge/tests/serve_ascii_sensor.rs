@@ -12,7 +12,7 @@ fn start(emulator: &SensorEmulator) -> Server {
     // A partial frame is bytes then 150 ms of silence: longer than a loaded machine may
     // leave the emulator's thread waiting between two bytes.
     let spec = format!("ascii:{}?baud=9600&gap_ms=150", emulator.path);
-    Server::start(&["--sensor", &spec, "--spin-us", "0", "--rt-priority", "0"])
+    Server::start(&["--sensor", &spec, "--no-rt"])
 }
 
 #[tokio::test(flavor = "current_thread")]

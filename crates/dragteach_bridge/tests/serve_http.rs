@@ -39,7 +39,7 @@ fn serves_the_web_directory_and_nothing_outside_it() {
     std::fs::write(dist.join("pkg/app.wasm"), b"\0asm\x01\0\0\0").unwrap();
     std::fs::write(root.join("secret.txt"), "do not serve").unwrap();
     let dir = dist.to_str().unwrap().to_string();
-    let server = Server::start(&["--web-dir", &dir, "--rt-priority", "0"]);
+    let server = Server::start(&["--web-dir", &dir, "--no-rt"]);
 
     let (code, page) = get(&server.addr, "/");
     assert_eq!(code, 200, "{page}");
@@ -67,7 +67,7 @@ fn serves_the_web_directory_and_nothing_outside_it() {
 
 #[test]
 fn without_a_web_page_it_serves_a_status_page() {
-    let server = Server::start(&["--rt-priority", "0"]);
+    let server = Server::start(&["--no-rt"]);
     let (code, page) = get(&server.addr, "/");
     assert_eq!(code, 200);
     assert!(
@@ -77,4 +77,55 @@ fn without_a_web_page_it_serves_a_status_page() {
     // A plain GET of /ws is not an upgrade.
     let (code, _) = get(&server.addr, "/ws");
     assert!((400..500).contains(&code), "{code}");
+}
+
+/// `--no-rt` says what it turned off, and is refused beside the options it replaces.
+#[test]
+fn no_rt_is_announced_and_excludes_the_real_time_options() {
+    use std::io::BufRead;
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dragteach"))
+        .args([
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--token",
+            "t",
+            "--no-rt",
+        ])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut seen = Vec::new();
+    for line in out.lines() {
+        let line = line.unwrap();
+        let listening = line.contains("listening on");
+        seen.push(line);
+        if listening {
+            break;
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(
+        seen.iter().any(|l| l.contains("--no-rt: normal priority")),
+        "{seen:#?}"
+    );
+    assert!(
+        !seen
+            .iter()
+            .any(|l| l.contains("SCHED_FIFO") || l.contains("memory locked")),
+        "{seen:#?}"
+    );
+    for clash in [["--rt-priority", "80"], ["--spin-us", "100"]] {
+        let refused = Command::new(env!("CARGO_BIN_EXE_dragteach"))
+            .args(["serve", "--no-rt"])
+            .args(clash)
+            .output()
+            .unwrap();
+        assert_eq!(refused.status.code(), Some(2), "{clash:?}");
+        let why = String::from_utf8_lossy(&refused.stderr);
+        assert!(why.contains("cannot be used with"), "{clash:?}: {why}");
+    }
 }

@@ -12,7 +12,7 @@ use support::{Client, ModbusEmulator, Server, Slave, norm, sub};
 async fn registers_move_the_arm_and_bad_crc_or_silence_fault_then_recover() {
     let emu = ModbusEmulator::start(Slave::Registers([0, 0, 0]));
     let spec = format!("modbus:{}?baud=9600&unit=1&register=0&scale=0.01", emu.path);
-    let server = Server::start(&["--sensor", &spec, "--spin-us", "0", "--rt-priority", "0"]);
+    let server = Server::start(&["--sensor", &spec, "--no-rt"]);
     let mut c = Client::connect(&server.ws_url(None)).await;
     let start = c
         .wait_state("guiding", None, |s| {

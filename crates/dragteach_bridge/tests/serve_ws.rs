@@ -11,7 +11,7 @@ use dragteach_protocol::{ClientMessage, ErrorCode, Mode, ServerMessage};
 use support::{Client, Server, TOKEN, norm, sub};
 
 /// Test servers leave the CPU to each other: no spinning before deadlines, normal priority.
-const QUIET: &[&str] = &["--spin-us", "0", "--rt-priority", "0"];
+const QUIET: &[&str] = &["--no-rt"];
 
 fn push(f: [f64; 3]) -> ClientMessage {
     ClientMessage::VirtualForce { force_n: f }

@@ -67,6 +67,12 @@ pub struct ServeArgs {
     /// as root or with an unlimited `ulimit -l`). 0: normal scheduling, nothing locked.
     #[arg(long, default_value_t = 80, value_name = "P")]
     rt_priority: u8,
+    /// No real-time measures: the control thread at normal priority, memory not locked, and
+    /// no yielding before each deadline (it sleeps to it). For a machine shared with other
+    /// work (a desktop, tests beside a browser), where ticks may then be late by
+    /// milliseconds. The same as `--rt-priority 0 --spin-us 0`.
+    #[arg(long, conflicts_with_all = ["rt_priority", "spin_us"])]
+    no_rt: bool,
     /// Rate of `state` messages, Hz.
     #[arg(long, default_value_t = 200.0, value_name = "HZ")]
     state_rate_hz: f64,
@@ -128,6 +134,11 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
     if args.spin_us > 900 {
         bail!("--spin-us must be at most 900");
     }
+    let (rt_priority, spin_us) = if args.no_rt {
+        (0, 0)
+    } else {
+        (args.rt_priority, args.spin_us)
+    };
     let (token, generated) = match &args.token {
         Some(t) if t.trim().is_empty() => bail!("--token must not be empty"),
         Some(t) => (t.clone(), false),
@@ -167,7 +178,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
     let period = Duration::from_secs_f64(params.period_s);
     let config = LoopConfig {
         period,
-        spin: Duration::from_micros(args.spin_us),
+        spin: Duration::from_micros(spin_us),
         publish_every: ((1.0 / params.period_s) / args.state_rate_hz)
             .round()
             .max(1.0) as u32,
@@ -175,7 +186,9 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
         sensor_frame,
     };
     let validator = Mutex::new(controller.clone());
-    if args.rt_priority > 0 {
+    if args.no_rt {
+        println!("dragteach serve: --no-rt: normal priority, memory not locked, no spin");
+    } else if rt_priority > 0 {
         match control_loop::lock_memory() {
             Ok(()) => println!("dragteach serve: memory locked (no page faults in the loop)"),
             Err(e) => eprintln!("dragteach: memory not locked ({e})"),
@@ -189,7 +202,6 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
             stop: stop.clone(),
         };
         let config = config.clone();
-        let rt_priority = args.rt_priority;
         std::thread::Builder::new()
             .name("control".into())
             .spawn(move || {
