@@ -1,48 +1,58 @@
 //! Comparing a rendered image with a reference, under the one tolerance every golden test
-//! (native or in the browser) uses.
+//! uses: NVIDIA's ꟻLIP, the perceptual difference wgpu's own image tests use, pixel by pixel.
+//!
+//! ꟻLIP gives each pixel an error between 0 (the same) and 1 (as different as black and
+//! white), weighing colour and edges as a viewer sees them at a given distance: a silhouette
+//! edge resolved a little differently scores low, a feature that is missing or moved scores
+//! high over its whole area. The tolerance counts the pixels that score high.
 
 use image::{Rgba, RgbaImage};
 
-/// A pixel differs when any channel differs from the reference by more than this.
-///
-/// Why 8 (of 255): the same driver renders bit-identically run to run, but another driver,
-/// LLVM version or backend rounds lighting and MSAA resolves differently by a few levels;
-/// a lit surface that changes colour (a joint tinted by its limit, a force arrow changing
-/// from yellow to red) moves by tens of levels.
-pub const CHANNEL_TOLERANCE: u8 = 8;
+/// How the images are looked at: ꟻLIP's default, a 0.7 m wide 4K monitor seen from 0.7 m
+/// (67 pixels per degree).
+const PIXELS_PER_DEGREE: f32 = nv_flip::DEFAULT_PIXELS_PER_DEGREE;
 
-/// The comparison fails when more than this share of pixels differ.
+/// A pixel differs visibly when its ꟻLIP error is above this.
 ///
-/// Why 0.5 %: rasterisation rules differ between drivers only on silhouette edges, a thin
-/// band of pixels; at 320×256 this allows 409 pixels, while moving a link by a few degrees
-/// changes thousands.
-pub const MAX_DIFFERING_FRACTION: f64 = 0.005;
+/// The tolerance, in one place, from what lavapipe does (320×256 scenes of the arm; the test
+/// `every_canvas_format_renders_the_same_image` and the figures it prints):
+/// - the same driver renders bit-identically run to run: error 0 everywhere;
+/// - the largest legitimate difference is an sRGB target's MSAA resolve in linear light,
+///   which moves silhouette edges: channels up to 51 levels apart on 0.35 % of the pixels,
+///   yet a largest ꟻLIP error of 0.26 (mean 0.005);
+/// - a missing feature scores far above: without the force arrow, 301 pixels score above
+///   0.4, up to 0.98 (the arrow covers 183 pixels; its outline counts too).
+///
+/// 0.4 is half as much again as the edge noise, and well below a missing feature's score.
+pub const PIXEL_ERROR: f32 = 0.4;
+
+/// The comparison fails when more pixels than this differ visibly: a tenth of the smallest
+/// feature a golden image checks (the force arrow, 183 pixels at 320×256), so a missing or
+/// displaced feature fails while an edge resolved differently here and there passes. The
+/// noise above gives none.
+pub const MAX_VISIBLE_PIXELS: u64 = 18;
 
 /// The result of comparing two images.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Comparison {
-    /// Pixels with a channel beyond [`CHANNEL_TOLERANCE`].
-    pub differing_pixels: u64,
+    /// Pixels whose ꟻLIP error is above [`PIXEL_ERROR`].
+    pub visible_pixels: u64,
     /// Pixels compared.
     pub total_pixels: u64,
-    /// The largest channel difference seen.
+    /// The largest ꟻLIP error.
+    pub max_error: f32,
+    /// The mean ꟻLIP error.
+    pub mean_error: f32,
+    /// The largest difference of a colour channel, 0 to 255 (0: identical colours).
     pub max_channel_difference: u8,
     /// The images have different sizes (nothing else is compared).
     pub size_mismatch: bool,
 }
 
 impl Comparison {
-    /// The share of differing pixels.
-    pub fn differing_fraction(&self) -> f64 {
-        if self.total_pixels == 0 {
-            return if self.size_mismatch { 1.0 } else { 0.0 };
-        }
-        self.differing_pixels as f64 / self.total_pixels as f64
-    }
-
     /// Whether the images match under the tolerance.
     pub fn passes(&self) -> bool {
-        !self.size_mismatch && self.differing_fraction() <= MAX_DIFFERING_FRACTION
+        !self.size_mismatch && self.visible_pixels <= MAX_VISIBLE_PIXELS
     }
 }
 
@@ -53,27 +63,30 @@ impl std::fmt::Display for Comparison {
         }
         write!(
             f,
-            "{} of {} pixels ({:.3} %) differ by more than {} (allowed {:.3} %); largest \
-             channel difference {}",
-            self.differing_pixels,
+            "{} of {} pixels differ visibly (ꟻLIP error above {PIXEL_ERROR}; allowed \
+             {MAX_VISIBLE_PIXELS}); largest error {:.3}, mean {:.5}; largest channel \
+             difference {}",
+            self.visible_pixels,
             self.total_pixels,
-            100.0 * self.differing_fraction(),
-            CHANNEL_TOLERANCE,
-            100.0 * MAX_DIFFERING_FRACTION,
+            self.max_error,
+            self.mean_error,
             self.max_channel_difference
         )
     }
 }
 
-fn channel_difference(a: &Rgba<u8>, b: &Rgba<u8>) -> u8 {
-    a.0.iter()
-        .zip(b.0.iter())
-        .map(|(x, y)| x.abs_diff(*y))
-        .max()
-        .unwrap_or(0)
+fn rgb(image: &RgbaImage) -> nv_flip::FlipImageRgb8 {
+    let data: Vec<u8> = image.pixels().flat_map(|p| [p[0], p[1], p[2]]).collect();
+    nv_flip::FlipImageRgb8::with_data(image.width(), image.height(), &data)
 }
 
-/// Compares `actual` with `reference` pixel by pixel.
+/// The ꟻLIP error of each pixel, row by row; `None` when the sizes differ.
+fn flip_errors(actual: &RgbaImage, reference: &RgbaImage) -> Option<nv_flip::FlipImageFloat> {
+    (actual.dimensions() == reference.dimensions())
+        .then(|| nv_flip::flip(rgb(reference), rgb(actual), PIXELS_PER_DEGREE))
+}
+
+/// Compares `actual` with `reference` (colour; alpha is not compared).
 ///
 /// # Examples
 /// ```
@@ -82,50 +95,64 @@ fn channel_difference(a: &Rgba<u8>, b: &Rgba<u8>) -> u8 {
 /// let mut b = a.clone();
 /// b.put_pixel(3, 3, image::Rgba([200, 20, 30, 255]));
 /// let c = compare(&b, &a);
-/// assert_eq!(c.differing_pixels, 1);
-/// assert!(c.passes());
+/// assert!(c.visible_pixels >= 1 && c.passes());
+/// for x in 0..16 {
+///     for y in 0..16 {
+///         b.put_pixel(x, y, image::Rgba([200, 200, 30, 255]));
+///     }
+/// }
+/// assert!(!compare(&b, &a).passes());
 /// ```
 pub fn compare(actual: &RgbaImage, reference: &RgbaImage) -> Comparison {
-    if actual.dimensions() != reference.dimensions() {
+    let Some(errors) = flip_errors(actual, reference) else {
         return Comparison {
-            differing_pixels: 0,
+            visible_pixels: 0,
             total_pixels: 0,
+            max_error: 1.0,
+            mean_error: 1.0,
             max_channel_difference: 0,
             size_mismatch: true,
         };
-    }
-    let mut differing_pixels = 0;
-    let mut max_channel_difference = 0;
-    for (a, r) in actual.pixels().zip(reference.pixels()) {
-        let d = channel_difference(a, r);
-        max_channel_difference = max_channel_difference.max(d);
-        if d > CHANNEL_TOLERANCE {
-            differing_pixels += 1;
-        }
-    }
+    };
+    let errors = errors.to_vec();
+    let visible_pixels = errors.iter().filter(|e| **e > PIXEL_ERROR).count() as u64;
+    let max_error = errors.iter().copied().fold(0.0, f32::max);
+    let mean_error = if errors.is_empty() {
+        0.0
+    } else {
+        errors.iter().map(|e| f64::from(*e)).sum::<f64>() / errors.len() as f64
+    };
+    let max_channel_difference = actual
+        .pixels()
+        .zip(reference.pixels())
+        .flat_map(|(a, r)| (0..3).map(move |c| a[c].abs_diff(r[c])))
+        .max()
+        .unwrap_or(0);
     Comparison {
-        differing_pixels,
+        visible_pixels,
         total_pixels: u64::from(actual.width()) * u64::from(actual.height()),
+        max_error,
+        mean_error: mean_error as f32,
         max_channel_difference,
         size_mismatch: false,
     }
 }
 
-/// An image showing where two images of the same size differ: differing pixels in red
-/// (brighter for larger differences), the rest a faded copy of the reference.
+/// An image showing where two images of the same size differ: the ꟻLIP error of each
+/// pixel on ꟻLIP's "magma" scale (black none, through purple and orange, to pale yellow for
+/// the most); magenta everywhere when the sizes differ.
 pub fn difference_image(actual: &RgbaImage, reference: &RgbaImage) -> RgbaImage {
+    let Some(errors) = flip_errors(actual, reference) else {
+        return RgbaImage::from_pixel(
+            reference.width(),
+            reference.height(),
+            Rgba([255, 0, 255, 255]),
+        );
+    };
+    let colours = errors.apply_color_lut(&nv_flip::magma_lut()).to_vec();
     RgbaImage::from_fn(reference.width(), reference.height(), |x, y| {
-        let r = reference.get_pixel(x, y);
-        let faded = |c: u8| 192 + c / 4;
-        let Some(a) = actual.get_pixel_checked(x, y) else {
-            return Rgba([255, 0, 255, 255]);
-        };
-        let d = channel_difference(a, r);
-        if d > CHANNEL_TOLERANCE {
-            Rgba([128 + d / 2, 0, 0, 255])
-        } else {
-            Rgba([faded(r[0]), faded(r[1]), faded(r[2]), 255])
-        }
+        let i = 3 * (y as usize * reference.width() as usize + x as usize);
+        Rgba([colours[i], colours[i + 1], colours[i + 2], 255])
     })
 }
 
@@ -137,30 +164,48 @@ mod tests {
         RgbaImage::from_pixel(w, h, Rgba([v, v, v, 255]))
     }
 
+    /// `image` with a `side`×`side` square of `colour` at (x, y).
+    fn with_square(image: &RgbaImage, x: u32, y: u32, side: u32, colour: [u8; 3]) -> RgbaImage {
+        let mut out = image.clone();
+        for dx in 0..side {
+            for dy in 0..side {
+                out.put_pixel(x + dx, y + dy, Rgba([colour[0], colour[1], colour[2], 255]));
+            }
+        }
+        out
+    }
+
     #[test]
     fn identical_and_slightly_shifted_images_pass() {
         let a = flat(64, 32, 100);
-        assert!(compare(&a, &a).passes());
-        let b = flat(64, 32, 100 + CHANNEL_TOLERANCE);
-        let c = compare(&b, &a);
-        assert_eq!(c.differing_pixels, 0);
+        let same = compare(&a, &a);
+        assert!(same.passes() && same.visible_pixels == 0 && same.max_error == 0.0);
+        // A few levels everywhere, as another driver's rounding would give.
+        let c = compare(&flat(64, 32, 104), &a);
+        assert_eq!(c.visible_pixels, 0, "{c}");
+        assert_eq!(c.max_channel_difference, 4);
         assert!(c.passes());
     }
 
     #[test]
-    fn too_many_differing_pixels_fail() {
-        let a = flat(100, 100, 100);
-        let mut b = a.clone();
-        // 0.5 % of 10 000 pixels is 50: 50 pass, 51 fail.
-        for i in 0..50 {
-            b.put_pixel(i, 0, Rgba([255, 100, 100, 255]));
-        }
-        assert!(compare(&b, &a).passes());
-        b.put_pixel(0, 1, Rgba([100, 100, 100 + CHANNEL_TOLERANCE + 1, 255]));
-        let c = compare(&b, &a);
+    fn a_missing_feature_fails_where_scattered_pixels_pass() {
+        let background = flat(100, 100, 120);
+        // A feature of 10×10 pixels, far fewer than any share-of-pixels tolerance would
+        // notice (1 %), is visible.
+        let feature = with_square(&background, 40, 40, 10, [230, 200, 40]);
+        let c = compare(&background, &feature);
         assert!(!c.passes(), "{c}");
-        assert_eq!(c.differing_pixels, 51);
-        assert_eq!(c.max_channel_difference, 155);
+        assert!(
+            c.visible_pixels > MAX_VISIBLE_PIXELS && c.max_error > 0.5,
+            "{c}"
+        );
+        // A handful of isolated pixels (edge noise) is not.
+        let mut speckled = background.clone();
+        for i in 0..4 {
+            speckled.put_pixel(10 + 20 * i, 10 + 20 * i, Rgba([170, 170, 170, 255]));
+        }
+        let c = compare(&speckled, &background);
+        assert!(c.passes(), "{c}");
     }
 
     #[test]
@@ -174,12 +219,20 @@ mod tests {
     }
 
     #[test]
-    fn the_difference_image_marks_differing_pixels_red() {
-        let a = flat(4, 4, 50);
-        let mut b = a.clone();
-        b.put_pixel(2, 1, Rgba([250, 50, 50, 255]));
+    fn the_difference_image_is_dark_where_nothing_differs_and_bright_where_much_does() {
+        let a = flat(32, 32, 50);
+        let b = with_square(&a, 8, 8, 8, [250, 250, 250]);
         let d = difference_image(&b, &a);
-        assert_eq!(d.get_pixel(2, 1), &Rgba([228, 0, 0, 255]));
-        assert_eq!(d.get_pixel(0, 0), &Rgba([204, 204, 204, 255]));
+        let brightness = |p: &Rgba<u8>| u32::from(p[0]) + u32::from(p[1]) + u32::from(p[2]);
+        assert!(
+            brightness(d.get_pixel(0, 0)) < 60,
+            "{:?}",
+            d.get_pixel(0, 0)
+        );
+        assert!(
+            brightness(d.get_pixel(12, 12)) > 300,
+            "{:?}",
+            d.get_pixel(12, 12)
+        );
     }
 }

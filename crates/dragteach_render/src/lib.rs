@@ -10,8 +10,8 @@
 //! - [`Renderer`] owns the pipelines and draws a scene, lit, with a depth buffer and 4×
 //!   MSAA where the adapter allows. It asks nothing beyond WebGL2 downlevel limits.
 //! - [`render_to_image`] and [`OffscreenRenderer`] render into an [`image::RgbaImage`]
-//!   (native only: they block on the GPU). [`image_compare`] holds the golden-image
-//!   tolerance.
+//!   (native only: they block on the GPU). [`image_compare`] (native only) holds the
+//!   golden-image comparison and its tolerance.
 //!
 //! # Examples
 //! ```no_run
@@ -29,6 +29,7 @@ mod arm_geometry;
 mod camera;
 mod draw_list;
 mod error;
+#[cfg(not(target_family = "wasm"))]
 pub mod image_compare;
 mod instance;
 mod mesh;

@@ -1,6 +1,6 @@
 //! Golden-image tests: fixed scenes rendered off-screen and compared with the reference PNGs
 //! in `tests/golden/` at the workspace root, under the tolerance of
-//! `dragteach_render::image_compare`.
+//! `dragteach_render::image_compare` (ꟻLIP).
 //!
 //! - A failing test writes `<name>-actual.png` and `<name>-difference.png` next to the
 //!   reference (both gitignored).
@@ -209,6 +209,38 @@ fn a_different_pose_does_not_match_the_home_reference() {
     }
 }
 
+/// The tolerance catches the smallest feature: the picture without the force arrow fails
+/// against the arrow's reference (committed and freshly rendered), and the arrow's picture
+/// against the home pose's.
+#[test]
+fn a_picture_without_the_force_arrow_fails_against_the_arrow_reference() {
+    let q = [0.0, 0.8, -0.5, -1.2];
+    let (bare, camera) = robot_scene(&q, None);
+    let (with_arrow, _) = robot_scene(&q, Some(Vec3::new(6.0, 12.0, -20.0)));
+    let without = render(&bare, &camera);
+    let arrow = render(&with_arrow, &camera);
+    let mut references = vec![("a fresh render with the arrow", arrow.clone())];
+    if std::env::var_os("UPDATE_GOLDEN").is_none() {
+        let committed = image::open(golden_dir().join("force_arrow.png"))
+            .expect("tests/golden/force_arrow.png (written by force_arrow under UPDATE_GOLDEN=1)")
+            .to_rgba8();
+        references.push(("force_arrow.png", committed));
+    }
+    for (what, reference) in &references {
+        let c = compare(&without, reference);
+        eprintln!("without the arrow against {what}: {c}");
+        assert!(
+            !c.passes(),
+            "the arrow-less picture passed against {what}: {c}"
+        );
+    }
+    let c = compare(&arrow, &without);
+    assert!(
+        !c.passes(),
+        "the arrow's picture passed against the bare one: {c}"
+    );
+}
+
 /// Picking agrees with the GPU: the pixel the camera maps the handle's centre to shows the
 /// handle's colour, and the ray back through that pixel hits the handle.
 #[test]
@@ -236,8 +268,9 @@ fn the_handle_is_drawn_where_picking_finds_it() {
 /// A browser canvas is often sRGB or BGRA: the renderer encodes sRGB itself for linear
 /// targets and leaves it to sRGB ones, so every supported format gives the reference image.
 /// Linear formats match it exactly (which also proves the BGRA read-back swaps channels);
-/// sRGB formats resolve MSAA in linear light, which shifts silhouette edges only (seen on
-/// lavapipe: 0.35 % of pixels), inside the golden tolerance.
+/// sRGB formats resolve MSAA in linear light, which shifts silhouette edges only: the
+/// largest difference lavapipe makes between legitimate renders, printed here as the noise
+/// the tolerance of `image_compare` is set above.
 #[test]
 fn every_canvas_format_renders_the_same_image() {
     let (scene, camera) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
@@ -249,6 +282,7 @@ fn every_canvas_format_renders_the_same_image() {
             .render(&scene, &camera, WIDTH, HEIGHT)
             .unwrap_or_else(|e| panic!("{format:?}: {e}"));
         let c = compare(&image, &reference);
+        eprintln!("{format:?} against the linear reference: {c}");
         assert!(c.passes(), "{format:?}: {c}");
         if !format.is_srgb() {
             assert_eq!(c.max_channel_difference, 0, "{format:?}: {c}");
