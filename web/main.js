@@ -24,9 +24,12 @@ const api = {
   handle: null,
   backend: null,
   lastState: null,
-  /** Joint angles, end effector, force, W and the end effector's screen position. */
+  /**
+   * Joint angles, end effector, force, W and the end effector's screen position: as they
+   * are now (a command given since the last frame shows), not as the last frame drew them.
+   */
   state() {
-    const st = api.lastState;
+    const st = api.handle && api.lastState ? api.handle.state() : null;
     if (!st) return null;
     const rect = $('canvas').getBoundingClientRect();
     const px = st.ee_screen_px;
@@ -36,14 +39,18 @@ const api = {
       ee_client_px: px ? [rect.left + px[0], rect.top + px[1]] : null,
     };
   },
-  /** Mean frame interval, work per frame and ticks per frame over the last ~2 s. */
+  /**
+   * Mean frame interval, work per frame and ticks per frame over the last ~2 s, and the
+   * pacing: render scale and the least interval between drawn frames.
+   */
   frameStats() {
     return {
       frame_interval_ms: mean(frameStats.intervalsMs),
       frame_work_ms: mean(frameStats.workMs),
       ticks_per_frame: mean(frameStats.ticks),
       tick_us: api.handle ? api.handle.tick_us() : null,
-      render_scale: resolution.scale,
+      render_scale: pacing.scale,
+      draw_interval_ms: pacing.drawIntervalMs,
       frames: frameStats.ticks.length,
     };
   },
@@ -78,30 +85,59 @@ function guarded(fn) {
   };
 }
 
-// Adaptive resolution: a slow renderer (a software rasterizer, a weak GPU at a high pixel
-// ratio) draws fewer pixels rather than fewer frames. Every 2 s the mean frame interval
-// since the last change decides: above 20 ms a step down (to half the device pixels at
-// least), below 14 ms a step back up.
-const resolution = { scale: 1, since: 0, intervals: [] };
+// Frame pacing. A slow renderer (a software rasterizer, a weak GPU at a high pixel ratio)
+// first draws fewer pixels, then fewer frames: every animation frame still runs the ticks
+// due, the link to a bridge (virtual force, ping) and the readouts; only drawing is skipped,
+// so that a busy GPU (or, with a software one, a busy CPU) leaves time for the pointer and
+// the WebSocket. What decides is how long the frame after a drawn one comes, against the
+// display's own frame period (the shortest interval after a frame not drawn): every 2 s, when drawn frames
+// came after more than 20 ms and a quarter more than the period, a step down (to half the
+// device pixels, then to 30, 15 and 10 drawn frames a second); when they came within the
+// period and 2 ms, a step back up.
+const pacing = {
+  scale: 1, drawIntervalMs: 0, since: 0, afterDraw: [], shortest: Infinity, lastDrawMs: -Infinity, drewLast: false,
+};
 const RESOLUTION_STEPS = [1, 0.75, 0.5];
-function adaptResolution(now, intervalMs, canvas, handle) {
-  resolution.intervals.push(intervalMs);
-  if (now - resolution.since < 2000 || resolution.intervals.length < 30) return;
-  const interval = mean(resolution.intervals);
-  const i = RESOLUTION_STEPS.indexOf(resolution.scale);
-  let next = resolution.scale;
-  if (interval > 20 && i < RESOLUTION_STEPS.length - 1) next = RESOLUTION_STEPS[i + 1];
-  else if (interval < 14 && i > 0) next = RESOLUTION_STEPS[i - 1];
-  resolution.since = now;
-  resolution.intervals = [];
-  if (next !== resolution.scale) {
-    resolution.scale = next;
+const DRAW_INTERVAL_STEPS_MS = [0, 33, 66, 100];
+// Between animation frames held back by a slow draw, the link is kept alive from a timer:
+// the bridge drops a virtual force not refreshed within its deadman (0.25 s).
+const PUMP_MS = 50;
+
+/** Whether this frame draws: the first, and then at most one per `drawIntervalMs`. */
+function shouldDraw(now) {
+  // Half a 60 Hz frame of slack: a 33 ms interval draws every second frame, not every third.
+  return now - pacing.lastDrawMs >= pacing.drawIntervalMs - 8;
+}
+
+function adaptPacing(now, intervalMs, canvas, handle) {
+  if (pacing.drewLast) pacing.afterDraw.push(intervalMs);
+  else pacing.shortest = Math.min(pacing.shortest, Math.max(4, intervalMs));
+  if (now - pacing.since < 2000 || pacing.afterDraw.length < 10) return;
+  const cost = mean(pacing.afterDraw);
+  // Drawing every frame, no frame shows the display's period: take 60 Hz.
+  const period = Number.isFinite(pacing.shortest) ? pacing.shortest : 1000 / 60;
+  const r = RESOLUTION_STEPS.indexOf(pacing.scale);
+  const d = DRAW_INTERVAL_STEPS_MS.indexOf(pacing.drawIntervalMs);
+  let { scale, drawIntervalMs } = pacing;
+  if (cost > 20 && cost > 1.25 * period) {
+    if (r < RESOLUTION_STEPS.length - 1) scale = RESOLUTION_STEPS[r + 1];
+    else if (d < DRAW_INTERVAL_STEPS_MS.length - 1) drawIntervalMs = DRAW_INTERVAL_STEPS_MS[d + 1];
+  } else if (cost < period + 2) {
+    if (d > 0) drawIntervalMs = DRAW_INTERVAL_STEPS_MS[d - 1];
+    else if (r > 0) scale = RESOLUTION_STEPS[r - 1];
+  }
+  pacing.since = now;
+  pacing.afterDraw = [];
+  pacing.shortest = Infinity;
+  pacing.drawIntervalMs = drawIntervalMs;
+  if (scale !== pacing.scale) {
+    pacing.scale = scale;
     fitCanvas(canvas, handle);
   }
 }
 
 function fitCanvas(canvas, handle) {
-  const dpr = (window.devicePixelRatio || 1) * resolution.scale;
+  const dpr = (window.devicePixelRatio || 1) * pacing.scale;
   const w = Math.max(1, Math.round(canvas.clientWidth * dpr));
   const h = Math.max(1, Math.round(canvas.clientHeight * dpr));
   if (canvas.width !== w || canvas.height !== h) {
@@ -239,9 +275,15 @@ async function main() {
   $('bridge-tare').addEventListener('click', command(() => handle.bridge_tare()));
 
   let lastNow = null;
+  let lastFrameMs = -Infinity;
+  let pumpedTicks = 0;
   const frame = guarded((now) => {
     const t0 = performance.now();
-    const ticks = handle.frame(now);
+    const draw = shouldDraw(now);
+    // The timer may have run after this frame's timestamp: time only goes forward.
+    const ticks = handle.frame(Math.max(now, lastFrameMs), draw) + pumpedTicks;
+    pumpedTicks = 0;
+    lastFrameMs = Math.max(now, lastFrameMs);
     bridge.flush();
     const st = handle.state();
     api.lastState = st;
@@ -255,13 +297,26 @@ async function main() {
     showLink(st, bridge.active());
     if (lastNow !== null) {
       pushStat(frameStats.intervalsMs, now - lastNow);
-      adaptResolution(now, now - lastNow, canvas, handle);
+      adaptPacing(now, now - lastNow, canvas, handle);
     }
+    if (draw) pacing.lastDrawMs = now;
+    pacing.drewLast = draw;
     lastNow = now;
     pushStat(frameStats.ticks, ticks);
     pushStat(frameStats.workMs, performance.now() - t0);
     if (!api.error) requestAnimationFrame(frame);
   });
+  // When drawing holds animation frames back, the timer runs the ticks and the link (no
+  // drawing); its ticks count towards the next frame's.
+  const pump = guarded(() => {
+    const now = performance.now();
+    if (api.error || !api.ready || now - lastFrameMs < PUMP_MS || document.hidden) return;
+    pumpedTicks += handle.frame(now, false);
+    lastFrameMs = now;
+    bridge.flush();
+    api.lastState = handle.state();
+  });
+  setInterval(pump, PUMP_MS);
   requestAnimationFrame((now) => {
     frame(now);
     // Ready once a frame has been drawn and presented (the second one).

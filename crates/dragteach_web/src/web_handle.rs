@@ -33,7 +33,8 @@ struct Gpu {
 ///
 /// Created with [`WebHandle::start`] on a canvas; the page calls [`WebHandle::frame`] every
 /// animation frame with `performance.now()`, which runs as many 1 ms control ticks as the
-/// wall time requires (at most 100) and draws. Pointer events go to the `pointer_*` methods.
+/// wall time requires (at most 100) and draws (or skips drawing when the page says so).
+/// Pointer events go to the `pointer_*` methods.
 #[wasm_bindgen]
 pub struct WebHandle {
     session: Session,
@@ -128,9 +129,10 @@ impl WebHandle {
         self.gpu.backend.clone()
     }
 
-    /// One animation frame at `now_ms` (`performance.now()`): runs the ticks due, then
-    /// draws. Returns the number of ticks run.
-    pub fn frame(&mut self, now_ms_: f64) -> u32 {
+    /// One animation frame at `now_ms` (`performance.now()`): runs the ticks due, keeps the
+    /// bridge's link alive, then draws when `draw` is true (a page whose renderer is slow
+    /// skips drawing some frames, never the rest). Returns the number of ticks run.
+    pub fn frame(&mut self, now_ms_: f64, draw: bool) -> u32 {
         let elapsed_s = match self.last_frame_ms {
             Some(last) if now_ms_.is_finite() => (now_ms_ - last) / 1000.0,
             _ => 0.0,
@@ -157,8 +159,10 @@ impl WebHandle {
             self.trail_m.pop_front();
         }
         self.trail_m.push_back(self.session.ee_m());
-        let scene = self.scene();
-        self.gpu.draw(&scene, &self.view);
+        if draw {
+            let scene = self.scene();
+            self.gpu.draw(&scene, &self.view);
+        }
         n
     }
 
