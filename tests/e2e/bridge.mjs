@@ -9,18 +9,21 @@ import { spawn } from 'node:child_process';
 import { randomBytes } from 'node:crypto';
 import { join } from 'node:path';
 import {
-  artifacts, assert, chromiumArgs, dot, drag, norm, runTests, sleep, stateOf, sub, withinLimits,
-  worstMiss,
+  artifacts, assert, brief, CALL_MS, chromiumArgs, dot, drag, evaluate, norm, runTests, sleep,
+  stateOf, sub, until, untilInPage, within, withinLimits, worstMiss,
 } from './support.mjs';
 
 const [bin, webDir] = process.argv.slice(2);
 assert(bin && webDir, 'usage: node bridge.mjs PATH/TO/dragteach WEB_DIR');
 const token = randomBytes(12).toString('hex');
 
-// The bridge, on a free port; its first line names the address.
+// The bridge, on a free port; its first line names the address. It runs beside Chromium's
+// software renderer on a small machine and this test measures no real-time figures: no
+// real-time priority, locked memory or busy wait (`--no-rt`), as a user would run it on a
+// desktop. The loop's timing is measured on its own (`tests/serve_timing.rs`).
 const serve = spawn(bin, [
   'serve', '--listen', '127.0.0.1:0', '--web-dir', webDir, '--token', token,
-  '--sensor', 'sim', '--arm', 'sim',
+  '--sensor', 'sim', '--arm', 'sim', '--no-rt',
 ], { stdio: ['ignore', 'pipe', 'inherit'] });
 const serveExit = new Promise((resolve) => serve.on('exit', (code, signal) => resolve({ code, signal })));
 const addr = await new Promise((resolve, reject) => {
@@ -42,29 +45,18 @@ const browser = await chromium.launch({ executablePath: '/usr/bin/chromium', arg
 const consoleErrors = [];
 async function openPage(url, viewport) {
   const page = await browser.newPage({ viewport });
+  page.setDefaultTimeout(CALL_MS);
   page.on('console', (m) => { if (m.type() === 'error') consoleErrors.push(m.text()); });
   page.on('pageerror', (e) => consoleErrors.push(String(e)));
   await page.goto(url, { waitUntil: 'domcontentloaded', timeout: 60_000 });
-  await page.waitForFunction(() => {
+  const { seen } = await untilInPage(page, () => {
     const d = window.dragteach;
-    if (d?.error) return true;
-    const st = d?.ready && d.state();
-    return st && st.remote && st.link?.phase === 'connected';
-  }, null, { timeout: 90_000 });
-  const error = await page.evaluate(() => window.dragteach.error);
-  assert(!error, `the page shows an error: ${error}`);
+    const st = d?.ready ? d.state() : null;
+    const seen = { error: d?.error ?? null, ready: !!d?.ready, remote: st?.remote, link: st?.link?.phase };
+    return { done: !!d?.error || (!!st?.remote && st.link?.phase === 'connected'), seen };
+  }, null, 'the page connects to the bridge', 90_000);
+  assert(!seen.error, `the page shows an error: ${seen.error}`);
   return page;
-}
-
-// Polls `page` until `pred(state)` holds; returns that state.
-async function until(page, pred, what, timeoutMs = 5000) {
-  const deadline = Date.now() + timeoutMs;
-  for (;;) {
-    const st = await stateOf(page);
-    if (pred(st)) return st;
-    assert(Date.now() < deadline, `${what}: still ${JSON.stringify({ mode: st.mode, faults: st.faults, link: st.link?.phase })}`);
-    await sleep(50);
-  }
 }
 
 let console_; // the page with the token: it controls
@@ -118,26 +110,54 @@ const tests = [
     const seen = await stateOf(observer);
     assert(norm(sub(seen.position_m, after.position_m)) < 0.01, 'the observer sees where the arm went');
     figures.force_to_state_ms = after.link.force_latency_ms;
-    figures.ping_rtt_ms = after.link.rtt_ms;
     figures.state_rate_hz = after.link.state_rate_hz;
-    assert(after.link.force_latency_ms !== null && after.link.force_latency_ms < 500, `force→state ${after.link.force_latency_ms} ms`);
-    assert(after.link.rtt_ms !== null, 'a ping came back');
+    assert(after.link.force_latency_ms !== null && after.link.force_latency_ms < 250, `force→state ${after.link.force_latency_ms} ms`);
+  }],
+
+  ['the link stays responsive while both pages render: ping and state age', async () => {
+    // The page answers the bridge between frames however slow its renderer is: it draws
+    // fewer pixels and fewer frames rather than let messages queue up.
+    const rtts = [];
+    const ages = [];
+    let last;
+    for (let i = 0; i < 8; i++) {
+      await sleep(1000);
+      last = await stateOf(console_);
+      if (last.link.rtt_ms !== null) rtts.push(last.link.rtt_ms);
+      ages.push(last.link.state_age_ms);
+    }
+    const pacing = await evaluate(console_, () => window.dragteach.frameStats());
+    figures.ping_rtt_ms = { min: Math.min(...rtts), max: Math.max(...rtts) };
+    figures.state_age_max_ms = Math.max(...ages);
+    figures.console_pacing = {
+      frame_interval_ms: pacing.frame_interval_ms, render_scale: pacing.render_scale, draw_interval_ms: pacing.draw_interval_ms,
+    };
+    // Within the bridge's deadman (250 ms): a pull refreshed at the page's pace holds. The
+    // state's age, read at a random moment, may catch a stall of the loaded machine now and
+    // then; most reads find a fresh one.
+    assert(rtts.length >= 4, `${rtts.length} pings came back in 8 s`);
+    assert(Math.max(...rtts) < 250, `ping round trips ${rtts.map((r) => r.toFixed(0)).join(', ')} ms (want < 250): ${brief(last)}`);
+    const median = [...ages].sort((a, b) => a - b)[ages.length >> 1];
+    assert(median < 50, `states ${ages.map((a) => a.toFixed(0)).join(', ')} ms old when read (want a median < 50)`);
   }],
 
   ['a parameter change on the console reaches the bridge and the observer page', async () => {
-    await console_.evaluate(() => window.dragteach.controls.apply({ speed_cap_m_per_s: 0.2, kd: 0.3 }));
-    await observer.waitForFunction(() => {
-      const p = window.dragteach.handle.params();
-      return p.speed_cap_m_per_s === 0.2 && p.kd === 0.3;
-    }, null, { timeout: 5000 });
-    const shown = await observer.evaluate(() => document.querySelector('input[data-key="speed_cap_m_per_s"]').value);
+    await evaluate(console_, () => window.dragteach.controls.apply({ speed_cap_m_per_s: 0.2, kd: 0.3 }));
+    await untilInPage(observer, () => {
+      const { speed_cap_m_per_s, kd } = window.dragteach.handle.params();
+      return { done: speed_cap_m_per_s === 0.2 && kd === 0.3, seen: { speed_cap_m_per_s, kd } };
+    }, null, 'the observer adopts the new parameters', 5000);
+    const shown = await evaluate(observer, () => document.querySelector('input[data-key="speed_cap_m_per_s"]').value);
     assert(Number(shown) === 0.2, `the observer's slider shows ${shown}`);
-    await console_.evaluate(() => window.dragteach.controls.preset('default'));
-    await observer.waitForFunction(() => window.dragteach.handle.params().speed_cap_m_per_s === 0.25, null, { timeout: 5000 });
+    await evaluate(console_, () => window.dragteach.controls.preset('default'));
+    await untilInPage(observer, () => {
+      const { speed_cap_m_per_s } = window.dragteach.handle.params();
+      return { done: speed_cap_m_per_s === 0.25, seen: { speed_cap_m_per_s } };
+    }, null, 'the observer adopts the default preset', 5000);
   }],
 
   ['Esc on the page e-stops the bridge\'s arm; Reset resumes', async () => {
-    await console_.keyboard.press('Escape');
+    await within(console_.keyboard.press('Escape'), CALL_MS, 'the Escape key');
     const stopped = await until(observer, (s) => s.mode === 'e_stopped', 'the bridge did not e-stop');
     await drag(console_, [[0.08, 0]], { holdMs: 800 });
     const after = await stateOf(observer);
@@ -153,21 +173,24 @@ const tests = [
     await sleep(300);
     await console_.click('#record');
     await until(console_, (s) => !s.recording, 'the bridge did not stop recording');
-    const rec = JSON.parse(await console_.evaluate(() => window.dragteach.handle.recording_json()));
+    const rec = JSON.parse(await evaluate(console_, () => window.dragteach.handle.recording_json()));
     assert(rec.samples.length > 100, `${rec.samples.length} samples kept by the page`);
     await drag(console_, [[0.06, 0]], { holdMs: 1000 }); // somewhere else first
     await console_.click('#replay');
-    await until(observer, (s) => s.mode === 'tracking', 'the bridge did not replay');
+    const started = await until(console_, (s) => s.replay && s.mode === 'tracking', 'the bridge replays');
+    // The bridge's replay lasts as long as its recording (speed 1), then settles 0.5 s.
+    const lastsMs = (started.replay.duration_s + 0.5) * 1000;
+    const deadline = Date.now() + lastsMs + 10_000;
     const visited = [];
-    const deadline = Date.now() + 30_000;
     for (;;) {
       const st = await stateOf(console_);
       visited.push(st.position_m);
       assert(withinLimits(st), 'a joint left its limits during the replay');
       if (!st.replay && st.mode !== 'tracking') break;
-      assert(Date.now() < deadline, 'the replay did not end');
+      assert(Date.now() < deadline, `the replay of ${started.replay.duration_s.toFixed(1)} s did not end within ${((lastsMs + 10_000) / 1000).toFixed(1)} s: last seen ${brief(st)}`);
       await sleep(30);
     }
+    figures.bridge_replay_duration_s = started.replay.duration_s;
     const worst = worstMiss(rec.samples, visited);
     figures.bridge_replay_worst_miss_m = worst;
     assert(worst < 0.02, `the replay missed a recorded point by ${(worst * 100).toFixed(1)} cm`);
@@ -176,7 +199,7 @@ const tests = [
   ['the deadman stops the arm when the controlling page hangs mid-drag', async () => {
     await drag(console_, [[0.12, 0]], { moveMs: 300, holdMs: 200, release: false });
     // The page's main thread stops for 2 s: no frame, no virtual force refresh.
-    await console_.evaluate(() => setTimeout(() => { const end = Date.now() + 2000; while (Date.now() < end); }, 0));
+    await evaluate(console_, () => setTimeout(() => { const end = Date.now() + 2000; while (Date.now() < end); }, 0));
     await until(observer, (s) => s.faults.watchdog, 'no watchdog fault while the page hung', 1500);
     await sleep(600);
     const a = await stateOf(observer);
@@ -185,7 +208,7 @@ const tests = [
     assert(a.faults.watchdog && norm(sub(b.position_m, a.position_m)) < 0.002,
       `still moving ${norm(sub(b.position_m, a.position_m))} m in 0.3 s while the page hung`);
     await sleep(1500);
-    await console_.mouse.up();
+    await within(console_.mouse.up(), CALL_MS, 'a mouse release');
     await until(observer, (s) => !s.faults.watchdog, 'the next virtual force did not clear the watchdog', 3000);
   }],
 
@@ -220,6 +243,12 @@ if (!exit || exit.code !== 0) {
   serve.kill('SIGKILL');
 } else {
   console.log('ok   the bridge stops cleanly on Ctrl-C');
+}
+const loop = (await stateOf(observer).catch(() => null))?.link?.loop_stats;
+if (loop) {
+  // A debug build beside Chromium, without real-time measures: what the page shows, not
+  // what the loop achieves (tests/serve_timing.rs measures that).
+  figures.bridge_loop_debug_no_rt = { tick_us: loop.tick_cost_p50_us, jitter_p99_us: loop.jitter_p99_us, missed_cycles: loop.missed_cycles };
 }
 console.log(`figures ${JSON.stringify(figures)}`);
 console.log(`${passed + 1 - stopFailed} passed, ${failed + stopFailed} failed`);

@@ -5,8 +5,8 @@
 import { chromium } from 'playwright-core';
 import { join } from 'node:path';
 import {
-  artifacts, assert, chromiumArgs as args, dot, drag as dragOn, norm, runTests, sleep, stateOf, sub,
-  withinLimits, worstMiss,
+  artifacts, assert, brief, CALL_MS, chromiumArgs as args, dot, drag as dragOn, evaluate, norm, runTests,
+  sleep, stateOf, sub, until, untilInPage, within, withinLimits, worstMiss,
 } from './support.mjs';
 
 const url = process.argv[2] ?? 'http://127.0.0.1:8080/';
@@ -14,6 +14,7 @@ const url = process.argv[2] ?? 'http://127.0.0.1:8080/';
 const browser = await chromium.launch({ executablePath: '/usr/bin/chromium', args });
 const viewport = { width: Number(process.env.DRAGTEACH_E2E_WIDTH ?? 1280), height: Number(process.env.DRAGTEACH_E2E_HEIGHT ?? 800) };
 const page = await browser.newPage({ viewport });
+page.setDefaultTimeout(CALL_MS);
 const consoleErrors = [];
 page.on('console', (m) => { if (m.type() === 'error') consoleErrors.push(m.text()); });
 page.on('pageerror', (e) => consoleErrors.push(String(e)));
@@ -25,8 +26,18 @@ const drag = (segments, options) => dragOn(page, segments, options);
 // Home drives the arm there (a smooth joint move): wait until it has arrived.
 async function home() {
   await page.click('#home');
-  await page.waitForFunction(() => !window.dragteach.state().homing, null, { timeout: 20_000 });
+  await until(page, (s) => !s.homing, 'the arm arrives home', 20_000);
   await sleep(200);
+}
+
+// Waits until the page is ready or shows an error; returns what it showed.
+async function started(p, what) {
+  const { seen } = await untilInPage(p, () => {
+    const d = window.dragteach;
+    const seen = { ready: !!d?.ready, error: d?.error ?? null };
+    return { done: seen.ready || !!seen.error, seen };
+  }, null, what, 90_000);
+  return seen;
 }
 
 const meanW = (samples) => samples.reduce((a, s) => a + s.w, 0) / samples.length;
@@ -34,10 +45,9 @@ const meanW = (samples) => samples.reduce((a, s) => a + s.w, 0) / samples.length
 const tests = [
   ['the page starts and reports a backend', async () => {
     await page.goto(url, { waitUntil: 'domcontentloaded', timeout: 60_000 });
-    await page.waitForFunction(() => window.dragteach && (window.dragteach.ready || window.dragteach.error), null, { timeout: 90_000 });
-    const error = await page.evaluate(() => window.dragteach.error);
+    const { error } = await started(page, 'the page starts');
     assert(!error, `the page shows an error: ${error}`);
-    const backend = await page.evaluate(() => window.dragteach.backend);
+    const backend = await evaluate(page, () => window.dragteach.backend);
     figures.backend = backend;
     assert(/WebGL2|WebGPU/.test(backend), `backend ${backend}`);
     const st = await state();
@@ -67,13 +77,13 @@ const tests = [
 
   ['Home drives the arm back in a smooth move, not a jump', async () => {
     // Without the optimization the arm has no self-motion at rest once home.
-    await page.evaluate(() => window.dragteach.controls.apply({ optimize: false }));
+    await evaluate(page, () => window.dragteach.controls.apply({ optimize: false }));
     const start = { q_rad: (await state()).home_rad };
     await drag([[0, 0.08]], { holdMs: 800 });
     const away = await state();
     assert(Math.max(...away.q_rad.map((q, i) => Math.abs(q - start.q_rad[i]))) > 0.05, 'dragged away first');
     await page.click('#home');
-    await page.waitForFunction(() => window.dragteach.state().homing, null, { timeout: 5000 });
+    await until(page, (s) => s.homing, 'the home move starts', 5000);
     const samples = [];
     for (let i = 0; i < 400; i++) {
       const st = await state();
@@ -92,13 +102,13 @@ const tests = [
       return q >= Math.min(a, b) - 0.005 && q <= Math.max(a, b) + 0.005;
     });
     assert(between, 'half way, every joint is between where it was and home');
-    await page.evaluate(() => window.dragteach.controls.apply({ optimize: true }));
+    await evaluate(page, () => window.dragteach.controls.apply({ optimize: true }));
   }],
 
   ['W(q) stays lower with configuration optimization on than off over the same drag', async () => {
     const run = async (optimize) => {
       // Switch first, then home: the switch is blended in, and each run starts alike.
-      await page.evaluate((o) => window.dragteach.controls.apply({ optimize: o }), optimize);
+      await evaluate(page, (o) => window.dragteach.controls.apply({ optimize: o }), optimize);
       await sleep(500);
       await home();
       const samples = await drag([[0.1, 0]], { holdMs: 2500 });
@@ -107,7 +117,7 @@ const tests = [
     };
     const on = await run(true);
     const off = await run(false);
-    await page.evaluate(() => window.dragteach.controls.apply({ optimize: true }));
+    await evaluate(page, () => window.dragteach.controls.apply({ optimize: true }));
     figures.w_mean_on = on;
     figures.w_mean_off = off;
     // Lower by a clear margin (seen here: 4.31 against 4.43), not by rounding.
@@ -120,34 +130,35 @@ const tests = [
     await drag([[0.1, 0], [0, 0.06]], { holdMs: 1500 });
     await sleep(300);
     await page.click('#record');
-    const rec = JSON.parse(await page.evaluate(() => window.dragteach.handle.recording_json()));
+    const rec = JSON.parse(await evaluate(page, () => window.dragteach.handle.recording_json()));
     assert(rec.samples.length > 100, `${rec.samples.length} samples recorded`);
-    const stored = await page.evaluate(() => JSON.parse(localStorage.getItem('dragteach.recordings.v1')).length);
+    const stored = await evaluate(page, () => JSON.parse(localStorage.getItem('dragteach.recordings.v1')).length);
     assert(stored >= 1, 'the recording is kept in localStorage');
     await page.click('#trim');
     await home();
     await page.click('#replay');
     const visited = [];
-    const deadline = Date.now() + 30_000;
-    await sleep(100);
+    const first = await until(page, (s) => s.replay, 'the replay starts');
+    // The replay lasts as long as the trimmed recording (speed 1).
+    const deadline = Date.now() + first.replay.duration_s * 1000 + 10_000;
     for (;;) {
       const st = await state();
       visited.push(st.position_m);
       assert(withinLimits(st), 'a joint left its limits during the replay');
       if (!st.replay) break;
-      assert(Date.now() < deadline, `the replay did not end: ${JSON.stringify(st.replay)} at ${st.position_m}`);
+      assert(Date.now() < deadline, `the replay of ${first.replay.duration_s.toFixed(1)} s did not end: last seen ${brief(st)}`);
       await sleep(30);
     }
     const worst = worstMiss(rec.samples, visited);
     figures.replay_worst_miss_m = worst;
     assert(worst < 0.015, `the replay missed a recorded point by ${(worst * 100).toFixed(1)} cm`);
-    const csv = await page.evaluate(() => window.dragteach.handle.recording_csv());
+    const csv = await evaluate(page, () => window.dragteach.handle.recording_csv());
     assert(csv.startsWith('t_s,x_m,y_m,z_m'), 'CSV export has its header');
   }],
 
   ['Esc stops the arm and Reset resumes', async () => {
     await home();
-    await page.keyboard.press('Escape');
+    await within(page.keyboard.press('Escape'), CALL_MS, 'the Escape key');
     await sleep(100);
     const stopped = await state();
     assert(stopped.estopped && stopped.mode === 'e_stopped', `mode ${stopped.mode}`);
@@ -161,7 +172,7 @@ const tests = [
 
   ['bad parameters are refused with a reason and nothing moves', async () => {
     const before = await state();
-    const replies = await page.evaluate(() => {
+    const replies = await evaluate(page, () => {
       const h = window.dragteach.handle;
       const attempt = (p) => { try { h.set_params(p); return 'accepted'; } catch (e) { return e.message; } };
       return [
@@ -180,7 +191,7 @@ const tests = [
 
   ['each frame runs the ticks its wall time requires (1 kHz), at most 100', async () => {
     await sleep(2500);
-    const stats = await page.evaluate(() => window.dragteach.frameStats());
+    const stats = await evaluate(page, () => window.dragteach.frameStats());
     Object.assign(figures, stats);
     assert(stats.frames >= 60, `only ${stats.frames} frames measured`);
     // 1 ms ticks: as many per frame as its milliseconds, unless the frame is longer than
@@ -188,7 +199,7 @@ const tests = [
     const expected = Math.min(100, stats.frame_interval_ms);
     const ratio = stats.ticks_per_frame / expected;
     assert(ratio > 0.9 && ratio < 1.1, `ticks per frame ${stats.ticks_per_frame.toFixed(1)} for ${stats.frame_interval_ms.toFixed(1)} ms frames (want ${expected.toFixed(1)})`);
-    figures.wasm_controller_tick_median_us = await page.evaluate(() => window.dragteach.benchController(20000));
+    figures.wasm_controller_tick_median_us = await evaluate(page, () => window.dragteach.benchController(20000));
     await page.screenshot({ path: join(artifacts, 'e2e-page.png') });
   }],
 
@@ -196,18 +207,20 @@ const tests = [
     const phone = await browser.newPage({ viewport: { width: 390, height: 844 }, hasTouch: true, isMobile: true, deviceScaleFactor: 2 });
     try {
       phone.on('pageerror', (e) => consoleErrors.push(String(e)));
+      phone.setDefaultTimeout(CALL_MS);
       await phone.goto(url);
-      await phone.waitForFunction(() => window.dragteach?.ready || window.dragteach?.error, null, { timeout: 90_000 });
+      const { error } = await started(phone, 'the page starts on the phone');
+      assert(!error, `the page shows an error: ${error}`);
       const st = await stateOf(phone);
-      const box = await phone.evaluate(() => document.getElementById('canvas').getBoundingClientRect().toJSON());
+      const box = await evaluate(phone, () => document.getElementById('canvas').getBoundingClientRect().toJSON());
       const [x, y] = st.ee_client_px;
       assert(x > box.left + 10 && x < box.right - 10 && y > box.top + 10 && y < box.bottom - 10,
         `the end effector at ${x.toFixed(0)},${y.toFixed(0)} is outside the view ${JSON.stringify(box)}`);
       await phone.screenshot({ path: join(artifacts, 'e2e-phone.png') });
       const cdp = await phone.context().newCDPSession(phone);
-      const touch = (type, px, py) => cdp.send('Input.dispatchTouchEvent', {
+      const touch = (type, px, py) => within(cdp.send('Input.dispatchTouchEvent', {
         type, touchPoints: type === 'touchEnd' ? [] : [{ x: px, y: py, id: 1 }],
-      });
+      }), CALL_MS, `a ${type}`);
       const dx = 0.06 * st.px_per_m;
       await touch('touchStart', x, y);
       for (let i = 1; i <= 20; i++) {
@@ -232,12 +245,16 @@ const tests = [
     });
     try {
       const p = await bare.newPage();
+      p.setDefaultTimeout(CALL_MS);
       await p.goto(url);
-      await p.waitForFunction(() => window.dragteach?.error, null, { timeout: 60_000 });
+      await untilInPage(p, () => {
+        const d = window.dragteach;
+        return { done: !!d?.error, seen: { ready: !!d?.ready, error: d?.error ?? null } };
+      }, null, 'the page reports that it cannot draw', 60_000);
       const text = await p.textContent('#error');
       assert(/neither WebGPU nor WebGL2|no graphics adapter/.test(text), `message: ${text}`);
       assert(await p.isVisible('#error'), 'the message is visible');
-      assert(await p.evaluate(() => !window.dragteach.ready), 'not ready');
+      assert(await evaluate(p, () => !window.dragteach.ready), 'not ready');
     } finally {
       await bare.close();
     }

@@ -1,5 +1,5 @@
-// What the browser end-to-end tests share: Chromium's flags, small vector helpers, the
-// drag gesture and the test runner.
+// What the browser end-to-end tests share: Chromium's flags, small vector helpers, bounded
+// waits, the drag gesture and the test runner.
 import { mkdirSync } from 'node:fs';
 import { dirname, join } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -28,29 +28,106 @@ export function assert(cond, message) {
 }
 export const withinLimits = (s) => s.q_rad.every((q, i) => q >= s.q_min_rad[i] - 1e-9 && q <= s.q_max_rad[i] + 1e-9);
 
+// Every wait is bounded. A page that stops answering (a hung main thread) fails the step
+// that waited on it, saying what it waited for, instead of stalling the run.
+/** How long one call into a page (evaluate, a mouse or key event) may take. */
+export const CALL_MS = 15_000;
+/** How long one test may take in all. */
+export const TEST_MS = 180_000;
+
+/** `promise`, or an error naming `what` when it has not settled within `ms`. */
+export function within(promise, ms, what) {
+  let timer;
+  const late = new Promise((_, reject) => {
+    timer = setTimeout(() => reject(new Error(`${what}: no answer within ${ms} ms`)), ms);
+  });
+  promise.catch(() => {}); // an answer after the deadline is no longer awaited
+  return Promise.race([promise, late]).finally(() => clearTimeout(timer));
+}
+
+/** `page.evaluate(fn, arg)` within [`CALL_MS`]. */
+export const evaluate = (page, fn, arg, what = 'page.evaluate') => within(page.evaluate(fn, arg), CALL_MS, what);
+
 /** The page's `window.dragteach.state()`. */
-export const stateOf = (page) => page.evaluate(() => window.dragteach.state());
+export const stateOf = (page) => evaluate(page, () => window.dragteach.state(), undefined, "the page's state()");
+
+/** The parts of a state that say where a wait stands, for failure messages. */
+export function brief(st) {
+  if (!st) return 'no state yet';
+  const faults = Object.entries(st.faults ?? {}).filter(([, v]) => v).map(([k]) => k);
+  const p = st.position_m?.map((v) => v.toFixed(3)).join(',');
+  const link = st.link
+    ? ` link ${st.link.phase}, state ${st.link.state_age_ms?.toFixed(0)} ms old, ping ${st.link.rtt_ms?.toFixed(0)} ms`
+    : '';
+  const replay = st.replay ? ` replay ${st.replay.time_s.toFixed(1)}/${st.replay.duration_s.toFixed(1)} s` : '';
+  return `mode ${st.mode}${replay}${st.recording ? ' recording' : ''}, faults [${faults}], at ${p}${link}`;
+}
+
+/**
+ * Polls `page` until `pred(state)` holds and returns that state; past `timeoutMs` fails with
+ * `what` and the last state seen.
+ */
+export async function until(page, pred, what, timeoutMs = 5000) {
+  const deadline = Date.now() + timeoutMs;
+  for (;;) {
+    const st = await stateOf(page);
+    if (st && pred(st)) return st;
+    assert(Date.now() < deadline, `${what} within ${timeoutMs} ms: last seen ${brief(st)}`);
+    await sleep(50);
+  }
+}
+
+/**
+ * Polls `probe` in the page until it returns `{ done: true }`; past `timeoutMs` fails with
+ * `what` and the last `seen` it returned.
+ */
+export async function untilInPage(page, probe, arg, what, timeoutMs) {
+  const deadline = Date.now() + timeoutMs;
+  let last;
+  for (;;) {
+    try {
+      last = await evaluate(page, probe, arg, what);
+      if (last?.done) return last;
+    } catch (e) {
+      // A page still loading destroys its context: try again until the deadline.
+      last = { seen: e.message };
+    }
+    assert(Date.now() < deadline, `${what} within ${timeoutMs} ms: last seen ${JSON.stringify(last?.seen)}`);
+    await sleep(100);
+  }
+}
+
+/** Mouse input, each event within [`CALL_MS`]. */
+const mouse = (page) => ({
+  move: (x, y) => within(page.mouse.move(x, y), CALL_MS, 'a mouse move'),
+  down: () => within(page.mouse.down(), CALL_MS, 'a mouse press'),
+  up: () => within(page.mouse.up(), CALL_MS, 'a mouse release'),
+});
 
 /**
  * Drags from the end effector by (dxM, dyM) metres of screen at the end effector (right,
- * up) per segment, over `moveMs` each, then holds for `holdMs` while sampling (calling
- * `onHold` once half way); releases unless `release` is false. Returns the samples.
+ * up) per segment, each over `moveMs` of wall time however slowly the page answers, then
+ * holds for `holdMs` while sampling (calling `onHold` once half way); releases unless
+ * `release` is false. Returns the samples.
  */
 export async function drag(page, segments, { moveMs = 800, holdMs = 2000, onHold, release = true } = {}) {
   const st = await stateOf(page);
   assert(st.ee_client_px && st.px_per_m, 'the end effector is on screen');
   const [x0, y0] = st.ee_client_px;
   const samples = [st];
-  await page.mouse.move(x0, y0);
-  await page.mouse.down();
+  const m = mouse(page);
+  await m.move(x0, y0);
+  await m.down();
   let [x, y] = [x0, y0];
   for (const [dxM, dyM] of segments) {
     const [tx, ty] = [x + dxM * st.px_per_m, y - dyM * st.px_per_m];
-    const steps = 20;
-    for (let i = 1; i <= steps; i++) {
-      await page.mouse.move(x + ((tx - x) * i) / steps, y + ((ty - y) * i) / steps);
-      await sleep(moveMs / steps);
+    const start = Date.now();
+    for (;;) {
+      const f = Math.min(1, (Date.now() - start) / moveMs);
+      await m.move(x + (tx - x) * f, y + (ty - y) * f);
       samples.push(await stateOf(page));
+      if (f >= 1) break;
+      await sleep(moveMs / 20);
     }
     [x, y] = [tx, ty];
   }
@@ -64,7 +141,7 @@ export async function drag(page, segments, { moveMs = 800, holdMs = 2000, onHold
       await onHold();
     }
   }
-  if (release) await page.mouse.up();
+  if (release) await m.up();
   return samples;
 }
 
@@ -78,18 +155,19 @@ export function worstMiss(recordedSamples, visited) {
   return worst;
 }
 
-/** Runs `[name, fn]` pairs in order, printing each; returns [passed, failed]. */
+/** Runs `[name, fn]` pairs in order, each within [`TEST_MS`], printing each; returns [passed, failed]. */
 export async function runTests(tests) {
   let passed = 0;
   let failed = 0;
   for (const [name, fn] of tests) {
+    const t0 = Date.now();
     try {
-      await fn();
+      await within(fn(), TEST_MS, `the test "${name}"`);
       passed += 1;
-      console.log(`ok   ${name}`);
+      console.log(`ok   ${name} (${((Date.now() - t0) / 1000).toFixed(1)} s)`);
     } catch (e) {
       failed += 1;
-      console.log(`FAIL ${name}\n     ${e.message}`);
+      console.log(`FAIL ${name} (${((Date.now() - t0) / 1000).toFixed(1)} s)\n     ${e.message}`);
     }
   }
   return [passed, failed];
