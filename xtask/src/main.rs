@@ -11,10 +11,10 @@ mod web;
 const USAGE: &str = "usage: cargo xtask <setup | test | run>
 
   setup   install what the tests need and is missing (wasm32 target, wasm-bindgen-cli at
-          the version in Cargo.lock, wasm-pack, Chromium and ChromeDriver, the software
-          Vulkan driver)
-  test    setup, then every test: native (unit, property, golden images, end-to-end) and
-          in headless Chromium (wasm-pack test); `test web` only the web page's tests,
+          the version in Cargo.lock, Chromium and ChromeDriver, the software Vulkan driver)
+  test    setup, then every test: native (unit, property, golden images, end-to-end), the
+          wasm tests in headless Chromium, and the browser end-to-end tests; prints the time
+          of each step at the end. `test web` only the web page's tests (wasm and browser),
           `test e2e` only the browser end-to-end tests (the page alone, and with the bridge)
   run     build the web page and serve it on http://127.0.0.1:8080 (simulated arm);
           `run sim [args]` runs the command-line closed-loop simulation instead";
@@ -26,18 +26,66 @@ fn main() -> Result<()> {
     match args.first().map(String::as_str) {
         Some("setup") => setup(),
         Some("test") => {
-            setup()?;
-            match args.get(1).map(String::as_str) {
-                Some("web") => web::test(),
-                Some("e2e") => web::e2e(),
-                _ => test(),
-            }
+            let mut steps = Steps::default();
+            let result =
+                steps
+                    .run("install", setup)
+                    .and_then(|()| match args.get(1).map(String::as_str) {
+                        Some("web") => web::test(&mut steps),
+                        Some("e2e") => web::e2e(&mut steps),
+                        _ => test(&mut steps),
+                    });
+            steps.report(result.is_ok());
+            result
         }
         Some("run") => run(&args[1..]),
         _ => {
             eprintln!("{USAGE}");
             bail!("unknown or missing task")
         }
+    }
+}
+
+/// The steps of a test run and how long each took, printed at the end.
+#[derive(Default)]
+pub(crate) struct Steps {
+    done: Vec<(&'static str, std::time::Duration, bool)>,
+    start: Option<std::time::Instant>,
+}
+
+impl Steps {
+    /// Runs one step, timing it.
+    pub(crate) fn run(&mut self, name: &'static str, f: impl FnOnce() -> Result<()>) -> Result<()> {
+        let now = std::time::Instant::now();
+        self.start.get_or_insert(now);
+        eprintln!("xtask: step {name}");
+        let result = f();
+        self.done.push((name, now.elapsed(), result.is_ok()));
+        result
+    }
+
+    /// Prints each step's time (and whether it passed) and the total.
+    fn report(&self, passed: bool) {
+        let minutes = |d: std::time::Duration| {
+            let s = d.as_secs();
+            format!("{:>3}:{:02}", s / 60, s % 60)
+        };
+        eprintln!("xtask: step times (min:s)");
+        for (name, took, ok) in &self.done {
+            let mark = if *ok { "" } else { "  FAILED" };
+            eprintln!("  {name:<14} {}{mark}", minutes(*took));
+        }
+        if let Some(start) = self.start {
+            eprintln!("  {:<14} {}", "total", minutes(start.elapsed()));
+        }
+        eprintln!(
+            "xtask: {}",
+            if passed {
+                "every test passed"
+            } else {
+                "a step failed"
+            }
+        );
     }
 }
 
@@ -104,18 +152,7 @@ fn setup() -> Result<()> {
     {
         sh("rustup", &["target", "add", "wasm32-unknown-unknown"])?;
     }
-    let wanted = locked_version("wasm-bindgen")?;
-    let have = output("wasm-bindgen", &["--version"]).unwrap_or_default();
-    if have.split_whitespace().nth(1) != Some(wanted.as_str()) {
-        // Not --locked: one of its pinned dependencies is not in the registry.
-        sh(
-            "cargo",
-            &["install", "wasm-bindgen-cli", "--version", &wanted],
-        )?;
-    }
-    if output("wasm-pack", &["--version"]).is_none() {
-        sh("cargo", &["install", "wasm-pack"])?;
-    }
+    install_wasm_bindgen()?;
     let missing: Vec<&str> = APT_PACKAGES
         .iter()
         .filter(|(path, _)| !Path::new(path).exists())
@@ -130,14 +167,54 @@ fn setup() -> Result<()> {
     Ok(())
 }
 
-fn test() -> Result<()> {
-    sh("cargo", &["test", "--workspace", "--all-targets"])?;
-    sh("cargo", &["test", "--workspace", "--doc"])?;
-    web::wasm_pack_test("crates/dragteach_core")?;
-    web::test()?;
-    eprintln!("xtask: every test passed");
+/// wasm-bindgen-cli at the Cargo.lock version (its `wasm-bindgen` makes the page's module,
+/// its `wasm-bindgen-test-runner` runs the wasm tests in Chromium), when another or none is
+/// installed. Built for speed of building: it only ever talks to a local ChromeDriver (no
+/// TLS), and its work (a few megabytes of wasm) takes seconds at opt-level 1.
+fn install_wasm_bindgen() -> Result<()> {
+    let wanted = locked_version("wasm-bindgen")?;
+    let version_of = |tool| {
+        output(tool, &["--version"])
+            .and_then(|v| v.split_whitespace().nth(1).map(str::to_string))
+            .unwrap_or_default()
+    };
+    if version_of("wasm-bindgen") == wanted && version_of("wasm-bindgen-test-runner") == wanted {
+        return Ok(());
+    }
+    let args = [
+        "install",
+        "wasm-bindgen-cli",
+        "--version",
+        &wanted,
+        "--no-default-features",
+        "--force",
+    ];
+    // Not --locked: one of its pinned dependencies is not in the registry.
+    eprintln!("+ cargo {}", args.join(" "));
+    let status = Command::new("cargo")
+        .args(args)
+        .env("CARGO_PROFILE_RELEASE_OPT_LEVEL", "1")
+        .env("CARGO_PROFILE_RELEASE_DEBUG", "0")
+        .env("CARGO_PROFILE_RELEASE_LTO", "false")
+        .status()
+        .context("starting cargo install")?;
+    if !status.success() {
+        bail!("cargo install wasm-bindgen-cli {wanted} failed: {status}");
+    }
     Ok(())
 }
+
+fn test(steps: &mut Steps) -> Result<()> {
+    steps.run("native tests", || {
+        sh("cargo", &NATIVE_TESTS)?;
+        sh("cargo", &["test", "--workspace", "--doc"])
+    })?;
+    web::test(steps)
+}
+
+/// The native tests: every target of every crate. They also build the `dragteach` binary
+/// (`target/debug/dragteach`, for the bridge's tests), which the browser test reuses.
+pub(crate) const NATIVE_TESTS: [&str; 3] = ["test", "--workspace", "--all-targets"];
 
 fn run(extra: &[String]) -> Result<()> {
     if extra.first().map(String::as_str) != Some("sim") {

@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 
 /// Where `cargo xtask run` serves the page.
 pub const ADDRESS: &str = "127.0.0.1:8080";
-/// The bundle, rebuilt by every run.
+/// The bundle, laid out afresh by every build.
 const DIST: &str = "web/dist";
 /// The page's own files, copied as they are.
 const STATIC_EXTENSIONS: &[&str] = &["html", "css", "js"];
@@ -47,48 +47,47 @@ fn gzip_len(path: &Path) -> Result<u64> {
     Ok(out.stdout.len() as u64)
 }
 
+/// The wasm profile: the bundle and the wasm tests share it, so the crate graph is compiled
+/// for wasm once (see the workspace's Cargo.toml).
+const WASM_PROFILE: &str = "web";
+const WASM_TARGET: &str = "wasm32-unknown-unknown";
+
 /// Builds the bundle into `web/dist/`: the wasm in the "web" profile, wasm-bindgen's
 /// module, wasm-opt from the npm package binaryen when it works, the page's files and the
-/// vendored uPlot. Prints the wasm's size, raw and gzipped.
+/// vendored uPlot. Prints the wasm's size, raw and gzipped. wasm-bindgen and wasm-opt run
+/// only when cargo's module differs from the one they last processed (kept with their
+/// output in the target directory); otherwise their last output is used as it is.
 pub fn build_bundle() -> Result<PathBuf> {
     crate::sh(
         "cargo",
         &[
             "build",
             "--profile",
-            "web",
+            WASM_PROFILE,
             "--target",
-            "wasm32-unknown-unknown",
+            WASM_TARGET,
             "--package",
             "dragteach_web",
         ],
     )?;
-    let wasm = target_dir().join("wasm32-unknown-unknown/web/dragteach_web.wasm");
+    let wasm = target_dir().join(format!("{WASM_TARGET}/{WASM_PROFILE}/dragteach_web.wasm"));
+    npm_install("web", "uplot/dist/uPlot.esm.js")?;
+    let pkg = bound_module(&wasm)?;
+
     let dist = PathBuf::from(DIST);
     if dist.exists() {
         std::fs::remove_dir_all(&dist).context("clearing web/dist")?;
     }
-    let pkg = dist.join("pkg");
-    std::fs::create_dir_all(&pkg)?;
-    let wasm_arg = wasm.to_string_lossy().into_owned();
-    let pkg_arg = pkg.to_string_lossy().into_owned();
-    crate::sh(
-        "wasm-bindgen",
-        &[
-            "--target",
-            "web",
-            "--no-typescript",
-            "--out-dir",
-            &pkg_arg,
-            &wasm_arg,
-        ],
-    )?;
-    let bg = pkg.join("dragteach_web_bg.wasm");
-    let raw_before = std::fs::metadata(&bg)?.len();
-
-    npm_install("web", "uplot/dist/uPlot.esm.js")?;
-    optimize(&bg)?;
-
+    let dist_pkg = dist.join("pkg");
+    std::fs::create_dir_all(&dist_pkg)?;
+    for entry in std::fs::read_dir(&pkg)? {
+        let path = entry?.path();
+        if let Some(name) = path.file_name()
+            && path.is_file()
+        {
+            std::fs::copy(&path, dist_pkg.join(name))?;
+        }
+    }
     for entry in std::fs::read_dir("web")? {
         let path = entry?.path();
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
@@ -106,15 +105,53 @@ pub fn build_bundle() -> Result<PathBuf> {
             .with_context(|| format!("vendoring {}", from.display()))?;
     }
 
+    let bg = dist_pkg.join("dragteach_web_bg.wasm");
     let raw = std::fs::metadata(&bg)?.len();
     let gz = gzip_len(&bg)?;
-    let js = pkg.join("dragteach_web.js");
+    let js = dist_pkg.join("dragteach_web.js");
     eprintln!(
-        "xtask: wasm {raw} bytes raw, {gz} bytes gzip (before wasm-opt {raw_before}); \
-         glue js {} bytes",
+        "xtask: wasm {raw} bytes raw, {gz} bytes gzip (cargo's module {}); glue js {} bytes",
+        std::fs::metadata(&wasm)?.len(),
         std::fs::metadata(&js)?.len()
     );
     Ok(dist)
+}
+
+/// wasm-bindgen's and wasm-opt's output for cargo's module `wasm`, in
+/// `target/web-bundle/pkg`: made afresh when `wasm` differs from the copy kept beside it
+/// (`input.wasm`, written last, so an interrupted run is redone).
+fn bound_module(wasm: &Path) -> Result<PathBuf> {
+    let cache = target_dir().join("web-bundle");
+    let pkg = cache.join("pkg");
+    let input = cache.join("input.wasm");
+    let module = std::fs::read(wasm).with_context(|| format!("reading {}", wasm.display()))?;
+    let unchanged = std::fs::read(&input).is_ok_and(|kept| kept == module)
+        && pkg.join("dragteach_web_bg.wasm").is_file()
+        && pkg.join("dragteach_web.js").is_file();
+    if unchanged {
+        eprintln!("xtask: the wasm module is unchanged: wasm-bindgen and wasm-opt skipped");
+        return Ok(pkg);
+    }
+    if cache.exists() {
+        std::fs::remove_dir_all(&cache).context("clearing target/web-bundle")?;
+    }
+    std::fs::create_dir_all(&pkg)?;
+    let wasm_arg = wasm.to_string_lossy().into_owned();
+    let pkg_arg = pkg.to_string_lossy().into_owned();
+    crate::sh(
+        "wasm-bindgen",
+        &[
+            "--target",
+            "web",
+            "--no-typescript",
+            "--out-dir",
+            &pkg_arg,
+            &wasm_arg,
+        ],
+    )?;
+    optimize(&pkg.join("dragteach_web_bg.wasm"))?;
+    std::fs::write(&input, module).context("keeping the module's copy")?;
+    Ok(pkg)
 }
 
 /// Runs wasm-opt from the npm package binaryen (never Debian's 108, which breaks the
@@ -245,36 +282,50 @@ fn check_node() -> Result<()> {
     Ok(())
 }
 
-/// A crate's tests compiled to wasm and run in headless Chromium (Debian's chromium and
-/// chromium-driver).
-pub(crate) fn wasm_pack_test(crate_dir: &str) -> Result<()> {
-    crate::sh(
-        "wasm-pack",
-        &[
-            "test",
-            "--headless",
-            "--chrome",
-            "--chromedriver",
-            "/usr/bin/chromedriver",
-            crate_dir,
-        ],
-    )
+/// The wasm tests of the core and the web crate, in headless Chromium (Debian's chromium and
+/// chromium-driver): `cargo test` for wasm32 with wasm-bindgen-test-runner as the runner
+/// (see `.cargo/config.toml`), in the bundle's profile, so the crates compiled for them are
+/// the bundle's too.
+pub(crate) fn wasm_tests() -> Result<()> {
+    eprintln!("+ CHROMEDRIVER=/usr/bin/chromedriver cargo test --target {WASM_TARGET} ...");
+    let status = Command::new("cargo")
+        .args(["test", "--profile", WASM_PROFILE, "--target", WASM_TARGET])
+        .args(["--package", "dragteach_core", "--package", "dragteach_web"])
+        .args(["--lib", "--tests"])
+        .env("CHROMEDRIVER", "/usr/bin/chromedriver")
+        .status()
+        .context("starting cargo test")?;
+    if !status.success() {
+        bail!("the wasm tests failed: {status}");
+    }
+    Ok(())
 }
 
-/// The web crate's tests in headless Chromium, then the page's end-to-end test: build the
-/// bundle, serve it on a free port, drive it with playwright-core and stop the server.
-pub fn test() -> Result<()> {
-    wasm_pack_test("crates/dragteach_web")?;
-    e2e()
+/// The wasm tests, the bundle, then the browser end-to-end tests.
+pub fn test(steps: &mut crate::Steps) -> Result<()> {
+    steps.run("wasm tests", wasm_tests)?;
+    e2e(steps)
 }
 
 /// The browser end-to-end tests alone: build the bundle, serve it on a free port and drive
 /// the page with playwright-core, then the page against `dragteach serve`.
-pub fn e2e() -> Result<()> {
+pub fn e2e(steps: &mut crate::Steps) -> Result<()> {
     check_node()?;
-    let dist = build_bundle()?;
-    npm_install("tests/e2e", "playwright-core/package.json")?;
-    let served = serve(dist.clone(), "127.0.0.1:0")?;
+    let mut dist = PathBuf::new();
+    steps.run("bundle", || {
+        dist = build_bundle()?;
+        Ok(())
+    })?;
+    steps.run("browser tests", || {
+        npm_install("tests/e2e", "playwright-core/package.json")?;
+        page_e2e(&dist)?;
+        bridge_e2e(&dist)
+    })
+}
+
+/// The page alone, served on a free port.
+fn page_e2e(dist: &Path) -> Result<()> {
+    let served = serve(dist.to_path_buf(), "127.0.0.1:0")?;
     let url = format!("http://{}/", served.addr);
     eprintln!("+ node tests/e2e/drag_teach.mjs {url}");
     let status = Command::new("node")
@@ -286,22 +337,18 @@ pub fn e2e() -> Result<()> {
     if !status.success() {
         bail!("the end-to-end test failed: {status}");
     }
-    bridge_e2e(&dist)
+    Ok(())
 }
 
 /// The page as a bridge's console: `dragteach serve` serves the bundle and the page drags
-/// the bridge's (simulated) arm (`tests/e2e/bridge.mjs` starts and stops the bridge).
+/// the bridge's (simulated) arm (`tests/e2e/bridge.mjs` starts it with `--no-rt` and stops
+/// it). The binary is the one the native tests built (`cargo test` places it in
+/// `target/debug/`); the same cargo command builds it when they have not run, so nothing is
+/// compiled a second time with other features.
 fn bridge_e2e(dist: &Path) -> Result<()> {
-    crate::sh(
-        "cargo",
-        &[
-            "build",
-            "--package",
-            "dragteach_bridge",
-            "--bin",
-            "dragteach",
-        ],
-    )?;
+    let mut build = crate::NATIVE_TESTS.to_vec();
+    build.push("--no-run");
+    crate::sh("cargo", &build)?;
     let bin = target_dir().join("debug/dragteach");
     eprintln!(
         "+ node tests/e2e/bridge.mjs {} {}",

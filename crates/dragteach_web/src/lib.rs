@@ -28,6 +28,6 @@ mod web_handle;
 #[cfg(target_family = "wasm")]
 pub use web_handle::WebHandle;
 
-// The tests also run in headless Chromium (`wasm-pack test --headless --chrome`).
+// The tests also run in headless Chromium (`cargo test --target wasm32-unknown-unknown`).
 #[cfg(all(test, target_family = "wasm"))]
 wasm_bindgen_test::wasm_bindgen_test_configure!(run_in_browser);
