@@ -142,29 +142,49 @@ const APT_PACKAGES: &[(&str, &str)] = &[
         "mesa-vulkan-drivers",
     ),
     ("/usr/lib/x86_64-linux-gnu/libvulkan.so.1", "libvulkan1"),
+    // The golden images' comparison (ꟻLIP) is C++.
+    ("/usr/bin/g++", "g++"),
 ];
 
 fn setup() -> Result<()> {
-    let targets = output("rustup", &["target", "list", "--installed"]).unwrap_or_default();
-    if !targets
-        .lines()
-        .any(|l| l.trim() == "wasm32-unknown-unknown")
-    {
-        sh("rustup", &["target", "add", "wasm32-unknown-unknown"])?;
-    }
-    install_wasm_bindgen()?;
+    // The Debian packages download while wasm-bindgen-cli compiles.
     let missing: Vec<&str> = APT_PACKAGES
         .iter()
         .filter(|(path, _)| !Path::new(path).exists())
         .map(|(_, pkg)| *pkg)
         .collect();
-    if !missing.is_empty() {
-        sh("apt-get", &["update"])?;
-        let mut args = vec!["install", "-y", "--no-install-recommends"];
-        args.extend(&missing);
-        sh("apt-get", &args)?;
+    let apt = if missing.is_empty() {
+        None
+    } else {
+        let script = format!(
+            "apt-get update && apt-get install -y --no-install-recommends {}",
+            missing.join(" ")
+        );
+        eprintln!("+ {script} (beside what follows)");
+        let child = Command::new("sh")
+            .args(["-c", &script])
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .context("starting apt-get")?;
+        Some(child)
+    };
+    let targets = output("rustup", &["target", "list", "--installed"]).unwrap_or_default();
+    let rust = if targets
+        .lines()
+        .any(|l| l.trim() == "wasm32-unknown-unknown")
+    {
+        Ok(())
+    } else {
+        sh("rustup", &["target", "add", "wasm32-unknown-unknown"])
     }
-    Ok(())
+    .and_then(|()| install_wasm_bindgen());
+    if let Some(mut child) = apt {
+        let status = child.wait().context("waiting for apt-get")?;
+        if !status.success() {
+            bail!("installing {} failed: {status}", missing.join(", "));
+        }
+    }
+    rust
 }
 
 /// wasm-bindgen-cli at the Cargo.lock version (its `wasm-bindgen` makes the page's module,
