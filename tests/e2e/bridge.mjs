@@ -233,7 +233,7 @@ const tests = [
 
 const [passed, failed] = await runTests(tests);
 await observer?.screenshot({ path: join(artifacts, 'e2e-bridge-observer.png') }).catch(() => {});
-await browser.close();
+await within(browser.close(), CALL_MS, "closing the browser").catch((e) => console.log(`note: ${e.message}`));
 serve.kill('SIGINT');
 const exit = await Promise.race([serveExit, sleep(10_000).then(() => null)]);
 let stopFailed = 0;

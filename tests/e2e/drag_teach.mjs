@@ -234,7 +234,7 @@ const tests = [
       figures.touch_drag_along_m = along;
       assert(along > 0.03, `a 6 cm finger drag moved the end effector ${(along * 100).toFixed(1)} cm along it`);
     } finally {
-      await phone.close();
+      await within(phone.close(), CALL_MS, "closing the phone page");
     }
   }],
 
@@ -256,7 +256,7 @@ const tests = [
       assert(await p.isVisible('#error'), 'the message is visible');
       assert(await evaluate(p, () => !window.dragteach.ready), 'not ready');
     } finally {
-      await bare.close();
+      await within(bare.close(), CALL_MS, "closing the second browser");
     }
   }],
 
@@ -267,7 +267,7 @@ const tests = [
 
 const [passed, failed] = await runTests(tests);
 await page.screenshot({ path: join(artifacts, 'e2e-final.png') }).catch(() => {});
-await browser.close();
+await within(browser.close(), CALL_MS, "closing the browser").catch((e) => console.log(`note: ${e.message}`));
 console.log(`figures ${JSON.stringify(figures)}`);
 console.log(`${passed} passed, ${failed} failed`);
 process.exit(failed === 0 ? 0 : 1);

@@ -168,16 +168,7 @@ fn setup() -> Result<()> {
             .context("starting apt-get")?;
         Some(child)
     };
-    let targets = output("rustup", &["target", "list", "--installed"]).unwrap_or_default();
-    let rust = if targets
-        .lines()
-        .any(|l| l.trim() == "wasm32-unknown-unknown")
-    {
-        Ok(())
-    } else {
-        sh("rustup", &["target", "add", "wasm32-unknown-unknown"])
-    }
-    .and_then(|()| install_wasm_bindgen());
+    let rust = wasm_tools();
     if let Some(mut child) = apt {
         let status = child.wait().context("waiting for apt-get")?;
         if !status.success() {
@@ -185,6 +176,18 @@ fn setup() -> Result<()> {
         }
     }
     rust
+}
+
+/// What building the page needs: the wasm32 target and wasm-bindgen-cli, when missing.
+pub(crate) fn wasm_tools() -> Result<()> {
+    let targets = output("rustup", &["target", "list", "--installed"]).unwrap_or_default();
+    if !targets
+        .lines()
+        .any(|l| l.trim() == "wasm32-unknown-unknown")
+    {
+        sh("rustup", &["target", "add", "wasm32-unknown-unknown"])?;
+    }
+    install_wasm_bindgen()
 }
 
 /// wasm-bindgen-cli at the Cargo.lock version (its `wasm-bindgen` makes the page's module,

@@ -245,6 +245,7 @@ pub fn serve(root: PathBuf, addr: &str) -> Result<Served> {
 
 /// `cargo xtask run`: builds the bundle and serves it on [`ADDRESS`] until interrupted.
 pub fn run() -> Result<()> {
+    crate::wasm_tools()?;
     let dist = build_bundle()?;
     let served = serve(dist, ADDRESS)?;
     eprintln!(
