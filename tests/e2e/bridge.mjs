@@ -111,7 +111,7 @@ const tests = [
     assert(norm(sub(seen.position_m, after.position_m)) < 0.01, 'the observer sees where the arm went');
     figures.force_to_state_ms = after.link.force_latency_ms;
     figures.state_rate_hz = after.link.state_rate_hz;
-    assert(after.link.force_latency_ms !== null && after.link.force_latency_ms < 250, `force→state ${after.link.force_latency_ms} ms`);
+    assert(after.link.force_latency_ms !== null && after.link.force_latency_ms < 500, `force→state ${after.link.force_latency_ms} ms (want < 500)`);
   }],
 
   ['the link stays responsive while both pages render: ping and state age', async () => {

@@ -291,13 +291,17 @@ impl Session {
     }
 
     /// Follows a bridge's arm: shows its joints (when they fit this robot and are finite),
-    /// stops the local loop, and records the bridge's path when recording. A replay or home
-    /// move in progress locally ends.
+    /// stops the local loop, and records the bridge's path when recording, on the bridge's
+    /// clock (every state is offered, however seldom the page draws). A replay or home move
+    /// in progress locally ends, and so does a local recording's clock.
     pub fn follow_remote(&mut self, state: RemoteState) {
         if self.remote.is_none() {
             self.player = None;
             self.home_move = None;
             self.controller.set_tracking_target(None);
+            if self.recorder.is_some() {
+                self.recorder = Some(Recorder::start(state.t_s, RECORD_INTERVAL_S));
+            }
         }
         let robot = self.controller.robot();
         let finite = state.q_rad.iter().all(|v| v.is_finite());
@@ -310,7 +314,7 @@ impl Session {
             && finite
             && state.q_rad.len() == robot.dof()
         {
-            recorder.offer(self.t_s, &state.q_rad, state.position_m, state.force_n);
+            recorder.offer(state.t_s, &state.q_rad, state.position_m, state.force_n);
         }
         self.remote_replay_since_s = match state.teach.state {
             TeachState::Replaying => Some(self.remote_replay_since_s.unwrap_or(state.t_s)),
@@ -429,9 +433,11 @@ impl Session {
         self.home_move.is_some()
     }
 
-    /// Starts recording (replaces a recording in progress).
+    /// Starts recording (replaces a recording in progress): on this page's clock, or on the
+    /// bridge's while following one.
     pub fn record_start(&mut self) {
-        self.recorder = Some(Recorder::start(self.t_s, RECORD_INTERVAL_S));
+        let now_s = self.remote.as_ref().map_or(self.t_s, |r| r.t_s);
+        self.recorder = Some(Recorder::start(now_s, RECORD_INTERVAL_S));
     }
 
     /// True while recording.
@@ -725,16 +731,30 @@ mod tests {
     #[test]
     fn recording_while_following_keeps_the_bridges_path_and_leaving_resumes_locally_at_rest() {
         let mut s = session(true);
+        s.follow_remote(remote_state(&s, 1.0, [0.0, 0.8, -0.5, -1.2]));
         s.record_start();
-        for i in 0..50 {
+        // States every 5 ms of the bridge's clock, the page's frames ten times slower: the
+        // recording keeps one per 10 ms of the bridge's clock all the same.
+        for i in 1..=50 {
             let a = f64::from(i) * 0.004;
-            s.advance(0.005);
-            s.follow_remote(remote_state(&s, f64::from(i) * 0.005, [a, 0.8, -0.5, -1.2]));
+            if i % 10 == 0 {
+                s.advance(0.05);
+            }
+            s.follow_remote(remote_state(
+                &s,
+                1.0 + f64::from(i) * 0.005,
+                [a, 0.8, -0.5, -1.2],
+            ));
         }
         let rec = s
             .record_stop("bridge take".into())
             .expect("a valid recording");
-        assert!(rec.samples.len() >= 20, "{} samples", rec.samples.len());
+        assert!(rec.samples.len() >= 24, "{} samples", rec.samples.len());
+        let span = rec.samples.last().map_or(0.0, |l| l.t_s) - rec.samples[0].t_s;
+        assert!(
+            (span - 0.24).abs() < 0.011,
+            "spans {span} s of the bridge's clock"
+        );
         let last = rec.samples.last().expect("samples");
         assert!((last.q_rad[0] - 0.196).abs() < 0.01, "{:?}", last.q_rad);
         s.leave_remote();
