@@ -1,5 +1,5 @@
 //! Deterministic sweeps of the core's properties. They run natively and in a browser
-//! (`wasm-pack test --headless --chrome crates/dragteach_core`).
+//! (`cargo xtask test web` runs them in headless Chromium).
 
 #[cfg(target_family = "wasm")]
 use wasm_bindgen_test::wasm_bindgen_test as test;
