@@ -631,6 +631,10 @@ impl Controller {
             target.optimize_weight = 0.0;
         }
         self.active.blend_toward(&target, blend);
+        if !hand_on {
+            // The self-motion stops with the hand (the envelope brakes it).
+            self.active.optimize_weight = 0.0;
+        }
         let a = self.active;
         let force = self.conditioner.apply(
             &raw,
@@ -757,6 +761,27 @@ impl Controller {
         }
         let max_dv = a.acceleration * dt;
         self.v_ref += limit_norm(v_desired - self.v_ref, max_dv);
+        if matches!(mode, ControlMode::Guiding | ControlMode::Holding)
+            && v_desired == Vec3::zeros()
+            && self.v_ref == Vec3::zeros()
+        {
+            // At rest (no hand, or a fault), once the reference has stopped: the arm stays
+            // where its command brakes to. The reference follows the command, so nothing
+            // pulls the arm back, and guiding resumes from where it is.
+            self.x_ref = self.chain_cmd.tool_position;
+            self.e_prev = self.x_ref - x_meas;
+            self.e_int = Vec3::zeros();
+            self.v_cmd = Vec3::zeros();
+            return Proposal {
+                q: self.q_cmd,
+                velocity: Vec3::zeros(),
+                step_kind: StepKind::Exact,
+                joint_speed_limited: false,
+                speed_capped,
+                optimizing: false,
+                sliding: slid_ref,
+            };
+        }
         self.x_ref += self.v_ref * dt;
         let lead = self.x_ref - x_meas;
         if lead.norm() > self.params.max_reference_lead_m {

@@ -303,3 +303,33 @@ fn a_resync_finishes_parameter_blending() {
         "{w_fresh} vs {w_switched}"
     );
 }
+
+#[test]
+fn letting_go_stops_the_arm_without_pulling_it_back() {
+    // Regression: after a fast drag the reference led the arm, and on release the PD pulled
+    // the arm 5 mm back the way it came.
+    let mut rig = Rig::new(AdmittanceParams::default());
+    let path = rig.push([-20.0, 0.0, 0.0], 500);
+    let along = (path[path.len() - 1] - path[path.len() - 100]).normalize();
+    let released_at = path[path.len() - 1];
+    let path = rig.push([0.0; 3], 1500);
+    let mut before = released_at;
+    for (k, p) in path.iter().enumerate() {
+        assert!(
+            (p - before).dot(&along) > -1e-6,
+            "tick {k} after release: moved back by {} m",
+            -(p - before).dot(&along)
+        );
+        before = *p;
+    }
+    let rest = &path[400..];
+    assert!(
+        (rest[rest.len() - 1] - rest[0]).norm() < 1e-6,
+        "at rest 0.4 s after release"
+    );
+    assert!(
+        (path[path.len() - 1] - released_at).norm() < 0.03,
+        "stopped within 3 cm of the release point"
+    );
+    assert!(!rig.c.output().optimizing, "no self-motion once let go");
+}
