@@ -1,11 +1,22 @@
-// Joint angles with limit bars, end-effector position, force, W and loop figures.
+// Joint angles with limit bars, end-effector position, force, W, the safety envelope's
+// activity (which limit bound, the self-motion, sliding along a wall) and loop figures.
 const $ = (id) => document.getElementById(id);
+
+// The badges of the envelope's activity, rebuilt only when they change.
+function envelopeBadges(st) {
+  const badges = st.bound.map((name) => ['bound', name, name.replaceAll('_', ' ')]);
+  if (st.optimizing) badges.push(['optimizing', 'optimizing', 'self-motion']);
+  if (st.sliding) badges.push(['sliding', 'sliding', 'sliding on a wall']);
+  return badges;
+}
 const deg = (rad) => (rad * 180) / Math.PI;
 const fmt3 = (v, k = 1, d = 1) => v.map((x) => (x * k).toFixed(d).padStart(6)).join(' ');
 
 export function setupReadouts() {
   const joints = $('joints');
+  const envelope = $('ro-envelope');
   let rows = null;
+  let envelopeKey = null;
   return {
     update(st) {
       if (!rows || rows.length !== st.q_rad.length) {
@@ -32,6 +43,20 @@ export function setupReadouts() {
       $('ro-w').textContent = st.w.toFixed(3);
       const faults = Object.entries(st.faults).filter(([, on]) => on).map(([k]) => k);
       $('ro-mode').textContent = st.mode + (faults.length ? ` — ${faults.join(', ')}` : '');
+      const badges = envelopeBadges(st);
+      const key = badges.map((b) => b[1]).join(' ');
+      if (envelope && key !== envelopeKey) {
+        envelopeKey = key;
+        envelope.replaceChildren(...badges.map(([kind, name, text]) => {
+          const b = document.createElement('span');
+          b.className = `badge ${kind}`;
+          b.dataset.name = name;
+          b.textContent = text;
+          return b;
+        }));
+        if (!badges.length) envelope.textContent = 'within every limit';
+        envelope.classList.toggle('muted', !badges.length);
+      }
       $('ro-loop').textContent = st.remote
         ? 'the bridge runs the loop (see Bridge)'
         : `${st.ticks_last_frame} ticks/frame, t = ${st.t_s.toFixed(1)} s`;

@@ -136,6 +136,27 @@ const tests = [
     await observer.waitForFunction(() => window.dragteach.handle.params().speed_cap_m_per_s === 0.25, null, { timeout: 5000 });
   }],
 
+  ['the console\'s sliders stop at the bridge\'s ceilings; its envelope activity is shown', async () => {
+    const safety = await console_.evaluate(() => window.dragteach.handle.safety());
+    const ceiling = safety.ceilings.speed_cap_m_per_s;
+    const max = await console_.$eval('input[data-key="speed_cap_m_per_s"]', (i) => Number(i.max));
+    assert(max === ceiling, `the speed-cap slider stops at ${max}, the bridge's ceiling is ${ceiling}`);
+    // A set past the ceiling is refused on the page, naming it, and never reaches the bridge.
+    await console_.evaluate(() => window.dragteach.controls.apply({ speed_cap_m_per_s: 0.5 }));
+    const message = await console_.textContent('#params-error');
+    assert(/speed_cap_m_per_s/.test(message) && message.includes(String(ceiling)), `message: ${message}`);
+    await sleep(300);
+    const theirs = await observer.evaluate(() => window.dragteach.handle.params().speed_cap_m_per_s);
+    assert(theirs === ceiling, `the bridge took ${theirs}`);
+    await console_.evaluate(() => window.dragteach.controls.apply({}));
+    // Dragging hard: the bridge's state says the self-motion runs (and which limit bound).
+    const samples = await drag(console_, [[0.3, 0.15]], { holdMs: 1200 });
+    const optimizing = samples.some((st) => st.optimizing);
+    figures.bridge_bound_while_dragging_hard = [...new Set(samples.flatMap((st) => st.bound))];
+    assert(optimizing, 'the console never showed the bridge\'s self-motion');
+    await sleep(1500);
+  }],
+
   ['Esc on the page e-stops the bridge\'s arm; Reset resumes', async () => {
     await console_.keyboard.press('Escape');
     const stopped = await until(observer, (s) => s.mode === 'e_stopped', 'the bridge did not e-stop');

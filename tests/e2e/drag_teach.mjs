@@ -31,6 +31,38 @@ async function home() {
 
 const meanW = (samples) => samples.reduce((a, s) => a + s.w, 0) / samples.length;
 
+// The mean colour of a 5×5 patch of a screenshot around (x, y) CSS pixels, decoded by the
+// page itself (a canvas that draws the PNG), so no image library is needed here.
+async function patchColour(png, x, y) {
+  return page.evaluate(async ([b64, cx, cy]) => {
+    const img = new Image();
+    img.src = `data:image/png;base64,${b64}`;
+    await img.decode();
+    const c = document.createElement('canvas');
+    c.width = img.width;
+    c.height = img.height;
+    const ctx = c.getContext('2d');
+    ctx.drawImage(img, 0, 0);
+    const scale = img.width / window.innerWidth;
+    const d = ctx.getImageData(Math.round(cx * scale) - 2, Math.round(cy * scale) - 2, 5, 5).data;
+    const sum = [0, 0, 0];
+    for (let i = 0; i < d.length; i += 4) for (let k = 0; k < 3; k++) sum[k] += d[i + k];
+    return sum.map((v) => v / 25);
+  }, [png.toString('base64'), x, y]);
+}
+
+// Where a world point is in the viewport, CSS pixels.
+async function clientPx(p) {
+  return page.evaluate(([x, y, z]) => {
+    const px = window.dragteach.handle.screen_px(x, y, z);
+    const r = document.getElementById('canvas').getBoundingClientRect();
+    return px ? [r.left + px[0], r.top + px[1]] : null;
+  }, p);
+}
+
+// Two animation frames: what was set is drawn.
+const frames = () => page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+
 const tests = [
   ['the page starts and reports a backend', async () => {
     await page.goto(url, { waitUntil: 'domcontentloaded', timeout: 60_000 });
@@ -241,6 +273,109 @@ const tests = [
     } finally {
       await bare.close();
     }
+  }],
+
+  ['the sliders stop at the safety ceilings and floors; a set past one is refused, naming it', async () => {
+    const ranges = await page.evaluate(() => window.dragteach.handle.param_ranges());
+    const range = (name) => ranges.find((r) => r.name === name);
+    const slider = (key) => page.$eval(`input[data-key="${key}"]`, (i) => ({ min: Number(i.min), max: Number(i.max) }));
+    const speed = range('speed_cap_m_per_s');
+    assert(speed.ceiling === 0.25, `the default speed ceiling is ${speed.ceiling}`);
+    assert((await slider('speed_cap_m_per_s')).max === speed.ceiling, 'the speed-cap slider stops at the ceiling');
+    const ka = range('admittance_m_per_n_s');
+    assert((await slider('admittance_m_per_n_s')).max === ka.ceiling, 'the admittance slider stops at the ceiling');
+    const deadband = range('deadband_n');
+    assert((await slider('deadband_n')).min === deadband.floor, 'the deadband slider stops at the floor');
+    // Pushed to its ends, the slider sets its floor, then the ceiling and no more.
+    await page.focus('input[data-key="speed_cap_m_per_s"]');
+    await page.keyboard.press('Home');
+    const low = await page.evaluate(() => window.dragteach.handle.params());
+    assert(low.speed_cap_m_per_s === (await slider('speed_cap_m_per_s')).min, `at its start the slider set ${low.speed_cap_m_per_s}`);
+    await page.keyboard.press('End');
+    const p = await page.evaluate(() => window.dragteach.handle.params());
+    assert(p.speed_cap_m_per_s === speed.ceiling, `at its end the slider set ${p.speed_cap_m_per_s}`);
+    assert(await page.isHidden('#params-error'), 'no error at the ceiling');
+    // Past it, as a script or an old saved set would ask: refused, with the field and its ceiling.
+    await page.evaluate(() => window.dragteach.controls.apply({ speed_cap_m_per_s: 0.5 }));
+    const message = await page.textContent('#params-error');
+    assert(await page.isVisible('#params-error'), 'the refusal is shown');
+    assert(/speed_cap_m_per_s/.test(message) && /0\.25/.test(message), `message: ${message}`);
+    const after = await page.evaluate(() => window.dragteach.handle.params());
+    assert(after.speed_cap_m_per_s === speed.ceiling, 'nothing changed');
+    figures.speed_ceiling_message = message;
+    await page.evaluate(() => window.dragteach.controls.apply({}));
+    await page.evaluate(() => document.activeElement?.blur());
+  }],
+
+  ['the page ticks at the period its parameters set', async () => {
+    await page.evaluate(() => window.dragteach.controls.apply({ period_s: 0.005 }));
+    await sleep(2500);
+    const stats = await page.evaluate(() => window.dragteach.frameStats());
+    await page.evaluate(() => window.dragteach.controls.apply({ period_s: 0.001 }));
+    const expected = Math.min(20, stats.frame_interval_ms / 5);
+    const ratio = stats.ticks_per_frame / expected;
+    figures.ticks_per_frame_at_5ms = stats.ticks_per_frame;
+    assert(ratio > 0.85 && ratio < 1.15, `at 5 ms: ${stats.ticks_per_frame.toFixed(2)} ticks per ${stats.frame_interval_ms.toFixed(1)} ms frame (want ${expected.toFixed(2)})`);
+  }],
+
+  ['dragging hard shows which envelope limit bound and the self-motion', async () => {
+    await home();
+    const seen = { bound: new Set(), optimizing: false, badges: new Set() };
+    const look = async () => {
+      const badges = await page.$$eval('#ro-envelope .badge', (bs) => bs.map((b) => b.dataset.name));
+      badges.forEach((b) => seen.badges.add(b));
+    };
+    const samples = await drag([[0.45, 0.25]], { holdMs: 1500, onHold: look });
+    for (const st of samples) {
+      st.bound.forEach((b) => seen.bound.add(b));
+      seen.optimizing ||= st.optimizing;
+    }
+    await look();
+    figures.bound_while_dragging_hard = [...seen.bound];
+    assert(seen.optimizing, 'the self-motion never showed while the hand guided');
+    assert(seen.bound.size > 0, 'no envelope limit bound in a hard pull');
+    assert(seen.badges.size > 0, 'no badge was shown');
+    // At rest again: nothing binds, and the badges go.
+    await sleep(1500);
+    const rest = await state();
+    assert(rest.bound.length === 0 && !rest.optimizing, `at rest: ${JSON.stringify([rest.bound, rest.optimizing])}`);
+    assert((await page.$$('#ro-envelope .badge')).length === 0, 'the badges stay after the drag');
+  }],
+
+  ['a keep-out box and a floor are drawn translucent; the page alone refuses looser limits', async () => {
+    await home();
+    const centre = [0.5, -0.2, 0.2];
+    const at = await clientPx(centre);
+    assert(at, 'the box centre is in view');
+    const before = await patchColour(await page.screenshot(), ...at);
+    const fitted = await page.evaluate(() => window.dragteach.controls.loadSafety(JSON.stringify({
+      zones: [
+        { name: 'fixture', kind: 'keep_out', min_m: [0.4, -0.3, 0.0], max_m: [0.6, -0.1, 0.25] },
+        { name: 'table', kind: 'floor', z_m: 0.03 },
+      ],
+    })));
+    assert(Array.isArray(fitted), `the configuration was refused: ${await page.textContent('#params-error')}`);
+    await frames();
+    const st = await state();
+    assert(st.zones === 2, `${st.zones} zones in force`);
+    assert(/keep-out/.test(await page.textContent('#safety-status')), 'the panel names the zones');
+    const shot = await page.screenshot({ path: join(artifacts, 'e2e-zones.png') });
+    const after = await patchColour(shot, ...at);
+    const redness = (c) => c[0] - (c[1] + c[2]) / 2;
+    figures.zone_patch_before = before.map(Math.round);
+    figures.zone_patch_after = after.map(Math.round);
+    assert(redness(after) > redness(before) + 20, `the box is not drawn: ${before} → ${after}`);
+    assert(after[1] > 60, `the box hides what is behind it: ${after}`);
+    // A configuration looser than the default is refused, naming the field; the zones stay.
+    const loose = await page.evaluate(() => window.dragteach.controls.loadSafety('{"ceilings": {"speed_cap_m_per_s": 0.5}}'));
+    assert(loose === null, 'a looser ceiling was taken');
+    assert(/ceilings\.speed_cap_m_per_s/.test(await page.textContent('#params-error')), 'the refusal names the field');
+    assert((await state()).zones === 2, 'the zones stay after a refusal');
+    // Back to the default: no zones drawn.
+    await page.evaluate(() => window.dragteach.controls.loadSafety('{}'));
+    await frames();
+    const cleared = await patchColour(await page.screenshot(), ...at);
+    assert(Math.abs(redness(cleared) - redness(before)) < 10, `the box is still drawn: ${cleared}`);
   }],
 
   ['no errors in the console', async () => {

@@ -1,13 +1,13 @@
 //! A scene turned into instances by shape (opaque and translucent) and a line list.
 //! Rebuilt every frame into the same vectors, so a steady scene allocates nothing.
 
-use glam::Vec3;
+use glam::{Mat4, Vec3};
 
 use crate::arm_geometry::{ArmPaint, push_arm};
 use crate::instance::{Instance, LineVertex, along, ball};
 use crate::mesh::{SHAPE_COUNT, Shape};
 use crate::palette::{self, Rgba};
-use crate::scene::{ForceArrow, Grid, HandleState, Scene};
+use crate::scene::{FloorPlane, ForceArrow, Grid, HandleState, Scene, ZoneBox, ZoneStyle};
 
 /// Radius of the trail tube.
 const TRAIL_RADIUS_M: f32 = 0.006;
@@ -23,6 +23,11 @@ const TARGET_CROSS_M: f32 = 0.05;
 const AXIS_RADIUS_M: f32 = 0.006;
 /// Radius of the force arrow's shaft; its head is three times as wide.
 const FORCE_SHAFT_RADIUS_M: f32 = 0.007;
+/// Thickness of a drawn floor, below its height.
+const FLOOR_THICKNESS_M: f32 = 0.004;
+/// A floor is drawn this far above its height, so it does not fight the ground grid for
+/// depth where it is at z = 0.
+const FLOOR_LIFT_M: f32 = 0.0005;
 
 /// Instances by shape index, then lines.
 #[derive(Debug, Default)]
@@ -31,6 +36,8 @@ pub(crate) struct DrawList {
     pub opaque: [Vec<Instance>; SHAPE_COUNT],
     /// Translucent solids (the ghost), drawn after the opaque ones without depth writes.
     pub translucent: [Vec<Instance>; SHAPE_COUNT],
+    /// Zones and floors: translucent cubes seen from both sides, drawn last.
+    pub zones: Vec<Instance>,
     /// Line list: pairs of vertices.
     pub lines: Vec<LineVertex>,
 }
@@ -40,6 +47,7 @@ impl DrawList {
     fn clear(&mut self) {
         self.opaque.iter_mut().for_each(Vec::clear);
         self.translucent.iter_mut().for_each(Vec::clear);
+        self.zones.clear();
         self.lines.clear();
     }
 
@@ -116,6 +124,12 @@ impl DrawList {
         if let Some(grid) = &scene.grid {
             self.grid(grid);
         }
+        for zone in &scene.zones {
+            self.zone_box(zone);
+        }
+        for floor in &scene.floors {
+            self.floor(floor);
+        }
         if let Some(length) = scene.axes_length_m {
             for (axis, c) in [
                 (Vec3::X, palette::AXIS_X),
@@ -160,6 +174,63 @@ impl DrawList {
             let c = palette::mix(palette::TRAIL_OLD, palette::TRAIL_NEW, age);
             self.solid(Shape::Tube, along(pair[0], pair[1], TRAIL_RADIUS_M), c);
             self.line(pair[0], pair[1], c);
+        }
+    }
+
+    /// A box's faces (translucent) and its twelve edges.
+    fn zone_box(&mut self, zone: &ZoneBox) {
+        let (min, max) = (zone.min_m.min(zone.max_m), zone.min_m.max(zone.max_m));
+        let (face, edge) = match zone.style {
+            ZoneStyle::KeepIn => (palette::ZONE_KEEP_IN, palette::ZONE_KEEP_IN_EDGE),
+            ZoneStyle::KeepOut => (palette::ZONE_KEEP_OUT, palette::ZONE_KEEP_OUT_EDGE),
+        };
+        let m = Mat4::from_scale_rotation_translation(
+            max - min,
+            glam::Quat::IDENTITY,
+            0.5 * (min + max),
+        );
+        if let Some(inst) = Instance::new(m, face) {
+            self.zones.push(inst);
+        }
+        let corner = |i: u32| {
+            Vec3::new(
+                if i & 1 == 0 { min.x } else { max.x },
+                if i & 2 == 0 { min.y } else { max.y },
+                if i & 4 == 0 { min.z } else { max.z },
+            )
+        };
+        // Corners that differ in one coordinate bit share an edge.
+        for i in 0..8u32 {
+            for bit in [1, 2, 4] {
+                if i & bit == 0 {
+                    self.line(corner(i), corner(i | bit), edge);
+                }
+            }
+        }
+    }
+
+    /// A floor: a thin translucent slab whose top is at its height, and its outline.
+    fn floor(&mut self, floor: &FloorPlane) {
+        let (z, e) = (floor.z_m + FLOOR_LIFT_M, floor.half_extent_m);
+        if !(z.is_finite() && e.is_finite() && e > 0.0) {
+            return;
+        }
+        let m = Mat4::from_scale_rotation_translation(
+            Vec3::new(2.0 * e, 2.0 * e, FLOOR_THICKNESS_M),
+            glam::Quat::IDENTITY,
+            Vec3::new(0.0, 0.0, z - 0.5 * FLOOR_THICKNESS_M),
+        );
+        if let Some(inst) = Instance::new(m, palette::ZONE_FLOOR) {
+            self.zones.push(inst);
+        }
+        let c = [
+            Vec3::new(-e, -e, z),
+            Vec3::new(e, -e, z),
+            Vec3::new(e, e, z),
+            Vec3::new(-e, e, z),
+        ];
+        for k in 0..4 {
+            self.line(c[k], c[(k + 1) % 4], palette::ZONE_FLOOR_EDGE);
         }
     }
 
@@ -273,6 +344,50 @@ mod tests {
             ..Scene::default()
         });
         assert_eq!(count(&dl.opaque) + dl.lines.len(), 0);
+    }
+
+    #[test]
+    fn zones_are_translucent_cubes_with_their_edges_and_absent_by_default() {
+        let mut dl = DrawList::default();
+        dl.build(&Scene {
+            grid: None,
+            axes_length_m: None,
+            ..Scene::default()
+        });
+        assert!(dl.zones.is_empty() && dl.lines.is_empty());
+        dl.build(&Scene {
+            grid: None,
+            axes_length_m: None,
+            zones: vec![ZoneBox {
+                min_m: Vec3::new(0.3, -0.1, 0.0),
+                max_m: Vec3::new(0.5, 0.1, 0.2),
+                style: ZoneStyle::KeepOut,
+            }],
+            floors: vec![FloorPlane {
+                z_m: 0.05,
+                half_extent_m: 1.0,
+            }],
+            ..Scene::default()
+        });
+        assert_eq!(dl.zones.len(), 2);
+        assert_eq!(count(&dl.opaque) + count(&dl.translucent), 0);
+        // The box spans its corners; the floor's top is at its height.
+        let boxed = Mat4::from_cols_array_2d(&dl.zones[0].world_from_shape);
+        let lo = boxed.transform_point3(Vec3::splat(-0.5));
+        let hi = boxed.transform_point3(Vec3::splat(0.5));
+        assert!((lo - Vec3::new(0.3, -0.1, 0.0)).length() < 1e-6, "{lo}");
+        assert!((hi - Vec3::new(0.5, 0.1, 0.2)).length() < 1e-6, "{hi}");
+        assert!(dl.zones[0].colour[3] < 0.5, "translucent");
+        let floor = Mat4::from_cols_array_2d(&dl.zones[1].world_from_shape);
+        let top = floor.transform_point3(Vec3::new(0.0, 0.0, 0.5)).z;
+        assert!((top - 0.05).abs() < 1e-3, "{top}");
+        // Twelve box edges and four floor edges.
+        assert_eq!(dl.lines.len(), 2 * (12 + 4));
+        for pair in dl.lines[..24].chunks(2) {
+            let d = Vec3::from(pair[1].position) - Vec3::from(pair[0].position);
+            let axes = d.to_array().iter().filter(|v| v.abs() > 1e-6).count();
+            assert_eq!(axes, 1, "an edge runs along one axis: {d}");
+        }
     }
 
     #[test]

@@ -3,8 +3,9 @@
 //!
 //! - [`Scene`] is plain data: the arm's joint frames with their limit tints, the grab
 //!   handle, the hand force, the target, the trail, recorded waypoints and path, the ground
-//!   grid and world axes, and an optional translucent ghost arm. [`scene_for_robot`] makes
-//!   one from the core robot model.
+//!   grid and world axes, an optional translucent ghost arm, and the safety configuration's
+//!   zones (translucent boxes and floor planes, none by default). [`scene_for_robot`] makes
+//!   one from the core robot model, [`add_zones`] adds a safety configuration's zones.
 //! - [`Camera`] orbits, pans and zooms as data; [`Camera::pixel_to_ray`] and
 //!   [`Camera::world_to_pixel`] serve picking ([`ray_sphere_hit`] tests the handle).
 //! - [`Renderer`] owns the pipelines and draws a scene, lit, with a depth buffer and 4×
@@ -49,11 +50,12 @@ pub use offscreen::{
 };
 pub use renderer::{DEPTH_FORMAT, Renderer, best_sample_count};
 pub use robot_scene::{
-    FORCE_FULL_SCALE_N, FORCE_METRES_PER_NEWTON, arm_pose, camera_for_robot, chain_length_m,
-    mat4_from_isometry, scene_for_robot, vec3_from,
+    FORCE_FULL_SCALE_N, FORCE_METRES_PER_NEWTON, add_zones, arm_pose, camera_for_robot,
+    chain_length_m, mat4_from_isometry, scene_for_robot, vec3_from,
 };
 pub use scene::{
-    ArmPose, ArmStyle, ForceArrow, Ghost, GrabHandle, Grid, HandleState, JointPose, Scene,
+    ArmPose, ArmStyle, FloorPlane, ForceArrow, Ghost, GrabHandle, Grid, HandleState, JointPose,
+    Scene, ZoneBox, ZoneStyle,
 };
 
 pub use glam;

@@ -47,6 +47,18 @@ pub const AXIS_Y: Rgba = [0.1, 0.7, 0.15, 1.0];
 pub const AXIS_Z: Rgba = [0.1, 0.25, 0.9, 1.0];
 /// Ghost arm colour (its alpha comes from the scene).
 pub const GHOST: Rgba = [0.45, 0.7, 1.0, 1.0];
+/// A keep-out zone's faces (translucent red).
+pub const ZONE_KEEP_OUT: Rgba = [0.9, 0.08, 0.05, 0.22];
+/// A keep-out zone's edges.
+pub const ZONE_KEEP_OUT_EDGE: Rgba = [0.75, 0.05, 0.03, 1.0];
+/// A keep-in zone's faces (faint green: the arm works inside it).
+pub const ZONE_KEEP_IN: Rgba = [0.1, 0.65, 0.25, 0.08];
+/// A keep-in zone's edges.
+pub const ZONE_KEEP_IN_EDGE: Rgba = [0.08, 0.5, 0.18, 1.0];
+/// A floor's plane (translucent amber).
+pub const ZONE_FLOOR: Rgba = [0.85, 0.55, 0.1, 0.12];
+/// A floor's outline.
+pub const ZONE_FLOOR_EDGE: Rgba = [0.7, 0.42, 0.05, 1.0];
 /// Default background, as displayed (sRGB-encoded).
 pub const BACKGROUND_DISPLAY: Rgba = [0.93, 0.94, 0.96, 1.0];
 

@@ -1,10 +1,11 @@
-//! The render pipelines: lit instanced solids (opaque and translucent) and unlit lines.
+//! The render pipelines: lit instanced solids (opaque, translucent, and translucent
+//! double-sided for the zones) and unlit lines.
 
 use crate::instance::{Instance, LineVertex};
 use crate::mesh::MeshVertex;
 use crate::renderer::DEPTH_FORMAT;
 
-/// Makes the three pipelines, which differ only in shader, blending and depth writes.
+/// Makes the pipelines, which differ only in shader, blending, culling and depth writes.
 pub(crate) struct PipelineFactory<'a> {
     pub device: &'a wgpu::Device,
     pub layout: &'a wgpu::PipelineLayout,
@@ -20,14 +21,15 @@ impl PipelineFactory<'_> {
         buffers: &[Option<wgpu::VertexBufferLayout<'_>>],
         topology: wgpu::PrimitiveTopology,
         translucent: bool,
+        double_sided: bool,
     ) -> wgpu::RenderPipeline {
         let blend = if translucent {
             wgpu::BlendState::ALPHA_BLENDING
         } else {
             wgpu::BlendState::REPLACE
         };
-        let cull_mode =
-            (topology == wgpu::PrimitiveTopology::TriangleList).then_some(wgpu::Face::Back);
+        let cull_mode = (topology == wgpu::PrimitiveTopology::TriangleList && !double_sided)
+            .then_some(wgpu::Face::Back);
         self.device
             .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
@@ -69,7 +71,23 @@ impl PipelineFactory<'_> {
             })
     }
 
+    /// Lit solids; translucent ones are alpha-blended without depth writes.
     pub fn solid(&self, module: &wgpu::ShaderModule, translucent: bool) -> wgpu::RenderPipeline {
+        self.solid_with(module, translucent, false)
+    }
+
+    /// Translucent solids seen from inside as well as out (zones: the camera may be inside a
+    /// keep-in box).
+    pub fn double_sided_translucent(&self, module: &wgpu::ShaderModule) -> wgpu::RenderPipeline {
+        self.solid_with(module, true, true)
+    }
+
+    fn solid_with(
+        &self,
+        module: &wgpu::ShaderModule,
+        translucent: bool,
+        double_sided: bool,
+    ) -> wgpu::RenderPipeline {
         let vertex_attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
         let instance_attributes = wgpu::vertex_attr_array![
             2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4,
@@ -87,10 +105,10 @@ impl PipelineFactory<'_> {
                 attributes: &instance_attributes,
             }),
         ];
-        let label = if translucent {
-            "dragteach translucent solids"
-        } else {
-            "dragteach solids"
+        let label = match (translucent, double_sided) {
+            (_, true) => "dragteach zones",
+            (true, false) => "dragteach translucent solids",
+            (false, false) => "dragteach solids",
         };
         self.pipeline(
             label,
@@ -98,6 +116,7 @@ impl PipelineFactory<'_> {
             &buffers,
             wgpu::PrimitiveTopology::TriangleList,
             translucent,
+            double_sided,
         )
     }
 
@@ -113,6 +132,7 @@ impl PipelineFactory<'_> {
             module,
             &buffers,
             wgpu::PrimitiveTopology::LineList,
+            false,
             false,
         )
     }

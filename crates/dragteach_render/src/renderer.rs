@@ -109,6 +109,7 @@ pub struct Renderer {
     bind_group: wgpu::BindGroup,
     solid_opaque: wgpu::RenderPipeline,
     solid_translucent: wgpu::RenderPipeline,
+    zones: wgpu::RenderPipeline,
     lines: wgpu::RenderPipeline,
     meshes: Vec<GpuMesh>,
     instances: GrowingBuffer,
@@ -207,6 +208,7 @@ impl Renderer {
             bind_group,
             solid_opaque: pipes.solid(&mesh_module, false),
             solid_translucent: pipes.solid(&mesh_module, true),
+            zones: pipes.double_sided_translucent(&mesh_module),
             lines: pipes.lines(&line_module),
             meshes,
             instances: GrowingBuffer::new(device, "dragteach instances", 64 * 1024),
@@ -241,7 +243,7 @@ impl Renderer {
         let size = target.texture().size();
         let (width, height) = (size.width.max(1), size.height.max(1));
         self.prepare(device, queue, scene, camera, (width, height));
-        let batches = self.upload_instances(device, queue);
+        let (batches, zones) = self.upload_instances(device, queue);
         let Some(targets) = &self.targets else {
             return;
         };
@@ -291,6 +293,14 @@ impl Renderer {
 
             pass.set_pipeline(&self.solid_translucent);
             self.draw_batches(&mut pass, &batches[SHAPE_COUNT..]);
+
+            // Zones last, over everything, seen from both sides.
+            if zones.count > 0 {
+                pass.set_pipeline(&self.zones);
+                let mut only_cubes = [Batch::default(); SHAPE_COUNT];
+                only_cubes[Shape::Cube.index()] = zones;
+                self.draw_batches(&mut pass, &only_cubes);
+            }
         }
         queue.submit([encoder.finish()]);
     }
@@ -387,12 +397,12 @@ impl Renderer {
     }
 
     /// Packs the draw list into the instance and line buffers; returns the batches, opaque
-    /// shapes first, then translucent.
+    /// shapes first, then translucent, and the zones' cubes.
     fn upload_instances(
         &mut self,
         device: &wgpu::Device,
         queue: &wgpu::Queue,
-    ) -> [Batch; 2 * SHAPE_COUNT] {
+    ) -> ([Batch; 2 * SHAPE_COUNT], Batch) {
         let mut batches = [Batch::default(); 2 * SHAPE_COUNT];
         self.staging.clear();
         let groups = self
@@ -405,6 +415,11 @@ impl Renderer {
             batch.count = list.len() as u32;
             self.staging.extend_from_slice(list);
         }
+        let zones = Batch {
+            first: self.staging.len() as u32,
+            count: self.draw_list.zones.len() as u32,
+        };
+        self.staging.extend_from_slice(&self.draw_list.zones);
         self.instances
             .upload(device, queue, bytemuck::cast_slice(&self.staging));
         self.line_vertices.upload(
@@ -412,7 +427,7 @@ impl Renderer {
             queue,
             bytemuck::cast_slice::<LineVertex, u8>(&self.draw_list.lines),
         );
-        batches
+        (batches, zones)
     }
 }
 

@@ -1,11 +1,15 @@
 //! Scenes from the core robot model: the arm at a configuration, with its limit tints.
 
+use dragteach_core::safety::{ZoneKind, ZoneSpec};
 use dragteach_core::{JointVector, Robot, objective};
 use glam::{Mat4, Vec3};
 use nalgebra::Isometry3;
 
 use crate::camera::Camera;
-use crate::scene::{ArmPose, ArmStyle, ForceArrow, GrabHandle, HandleState, JointPose, Scene};
+use crate::scene::{
+    ArmPose, ArmStyle, FloorPlane, ForceArrow, GrabHandle, Grid, HandleState, JointPose, Scene,
+    ZoneBox, ZoneStyle,
+};
 
 /// Arrow length per newton of a hand force drawn by [`scene_for_robot`].
 pub const FORCE_METRES_PER_NEWTON: f32 = 0.01;
@@ -81,6 +85,51 @@ pub fn scene_for_robot(robot: &Robot, q: &JointVector, force_n: Option<Vec3>) ->
         handle: Some(handle),
         force,
         ..Scene::default()
+    }
+}
+
+/// Adds the zones of a safety configuration (`SafetyConfig::zone_specs`) to a scene: keep-in
+/// and keep-out boxes, and floors as squares as wide as the ground grid (1 m a side from the
+/// base without one). A spec that is not a box or a floor as the configuration's validation
+/// requires is skipped.
+///
+/// # Examples
+/// ```
+/// use dragteach_core::{Robot, SafetyConfig};
+/// let safety = SafetyConfig::from_json(
+///     r#"{"zones": [{"kind": "keep_out", "min_m": [0.3, -0.1, 0], "max_m": [0.5, 0.1, 0.2]},
+///                   {"kind": "floor", "z_m": 0.02}]}"#,
+/// )?;
+/// let robot = Robot::paper_arm();
+/// let mut scene = dragteach_render::scene_for_robot(&robot, &robot.home(), None);
+/// dragteach_render::add_zones(&mut scene, safety.zone_specs());
+/// assert_eq!((scene.zones.len(), scene.floors.len()), (1, 1));
+/// # Ok::<(), dragteach_core::safety::SafetyError>(())
+/// ```
+pub fn add_zones(scene: &mut Scene, specs: &[ZoneSpec]) {
+    let half_extent_m = scene
+        .grid
+        .map_or(Grid::default().half_extent_m, |g| g.half_extent_m);
+    let v = |p: [f64; 3]| Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
+    for spec in specs {
+        match (spec.kind, spec.min_m, spec.max_m, spec.z_m) {
+            (ZoneKind::Floor, _, _, Some(z)) => scene.floors.push(FloorPlane {
+                z_m: z as f32,
+                half_extent_m,
+            }),
+            (kind @ (ZoneKind::KeepIn | ZoneKind::KeepOut), Some(min), Some(max), _) => {
+                scene.zones.push(ZoneBox {
+                    min_m: v(min),
+                    max_m: v(max),
+                    style: if kind == ZoneKind::KeepIn {
+                        ZoneStyle::KeepIn
+                    } else {
+                        ZoneStyle::KeepOut
+                    },
+                });
+            }
+            _ => {}
+        }
     }
 }
 
@@ -185,6 +234,29 @@ mod tests {
         assert!(arm.style.link_radius_m > 1.5 * ArmStyle::default().link_radius_m);
         let camera = camera_for_robot(&robot);
         assert!(camera.distance_m > 2.0 * camera_for_robot(&Robot::paper_arm()).distance_m * 0.9);
+    }
+
+    #[test]
+    fn zones_become_boxes_and_floors_and_none_are_drawn_by_default() {
+        let robot = Robot::paper_arm();
+        let mut scene = scene_for_robot(&robot, &robot.home(), None);
+        assert!(scene.zones.is_empty() && scene.floors.is_empty());
+        let safety = dragteach_core::SafetyConfig::from_json(
+            r#"{"zones": [
+                {"name": "cell", "kind": "keep_in", "min_m": [-1, -1, 0], "max_m": [1, 1, 1.2]},
+                {"name": "box", "kind": "keep_out", "min_m": [0.3, -0.1, 0], "max_m": [0.5, 0.1, 0.2]},
+                {"name": "table", "kind": "floor", "z_m": 0.02}]}"#,
+        )
+        .expect("valid");
+        add_zones(&mut scene, safety.zone_specs());
+        assert_eq!(scene.zones.len(), 2);
+        assert_eq!(scene.zones[0].style, ZoneStyle::KeepIn);
+        assert_eq!(scene.zones[1].style, ZoneStyle::KeepOut);
+        assert_eq!(scene.zones[1].min_m, Vec3::new(0.3, -0.1, 0.0));
+        assert_eq!(scene.zones[1].max_m, Vec3::new(0.5, 0.1, 0.2));
+        assert_eq!(scene.floors.len(), 1);
+        assert!((scene.floors[0].z_m - 0.02).abs() < 1e-7);
+        assert_eq!(scene.floors[0].half_extent_m, 1.0);
     }
 
     #[test]

@@ -138,6 +138,37 @@ pub struct Ghost {
     pub opacity: f32,
 }
 
+/// What a zone box does, which sets its colour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ZoneStyle {
+    /// The arm stays inside (green).
+    KeepIn,
+    /// The arm stays outside (red).
+    KeepOut,
+}
+
+/// A keep-in or keep-out zone: an axis-aligned box in the world frame, drawn translucent
+/// with its edges.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZoneBox {
+    /// The lowest corner.
+    pub min_m: Vec3,
+    /// The highest corner.
+    pub max_m: Vec3,
+    /// Keep-in or keep-out.
+    pub style: ZoneStyle,
+}
+
+/// A floor the arm stays above: a translucent square at height `z_m`, centred under the
+/// base.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FloorPlane {
+    /// The height, metres.
+    pub z_m: f32,
+    /// Half the side of the drawn square.
+    pub half_extent_m: f32,
+}
+
 /// Everything the renderer draws in one frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scene {
@@ -161,6 +192,10 @@ pub struct Scene {
     pub grid: Option<Grid>,
     /// Length of the drawn world axes (x red, y green, z blue); none when `None`.
     pub axes_length_m: Option<f32>,
+    /// Keep-in and keep-out boxes, drawn translucent after everything opaque.
+    pub zones: Vec<ZoneBox>,
+    /// Floors, drawn as translucent squares.
+    pub floors: Vec<FloorPlane>,
     /// The background colour as displayed (sRGB-encoded, like a colour picker's).
     pub background: Rgba,
 }
@@ -189,6 +224,8 @@ impl Default for Scene {
             path_m: Vec::new(),
             grid: Some(Grid::default()),
             axes_length_m: Some(0.15),
+            zones: Vec::new(),
+            floors: Vec::new(),
             background: palette::BACKGROUND_DISPLAY,
         }
     }

@@ -15,8 +15,8 @@ use std::sync::{Mutex, OnceLock};
 use dragteach_core::{JointVector, Robot};
 use dragteach_render::image_compare::{compare, difference_image};
 use dragteach_render::{
-    AdapterChoice, Camera, Ghost, OffscreenRenderer, Scene, arm_pose, camera_for_robot,
-    scene_for_robot, vec3_from,
+    AdapterChoice, Camera, Ghost, OffscreenRenderer, Scene, ZoneBox, add_zones, arm_pose,
+    camera_for_robot, scene_for_robot, vec3_from,
 };
 use glam::Vec3;
 use image::RgbaImage;
@@ -267,4 +267,67 @@ fn rendering_is_repeatable_and_follows_the_camera() {
     assert_eq!(compare(&a, &b).max_channel_difference, 0);
     camera.orbit(0.5, 0.0);
     assert!(!compare(&render(&scene, &camera), &a).passes());
+}
+
+/// A keep-out box beside the arm and a floor just above the ground, as a safety
+/// configuration gives them: translucent, blended over what is behind them.
+fn zones_scene() -> (Scene, Camera, ZoneBox) {
+    let (mut scene, camera) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
+    let safety = dragteach_core::SafetyConfig::from_json(
+        r#"{"zones": [
+            {"name": "fixture", "kind": "keep_out", "min_m": [0.4, -0.3, 0.0], "max_m": [0.6, -0.1, 0.25]},
+            {"name": "table", "kind": "floor", "z_m": 0.03}]}"#,
+    )
+    .expect("a valid safety configuration");
+    add_zones(&mut scene, safety.zone_specs());
+    let keep_out = scene.zones[0];
+    (scene, camera, keep_out)
+}
+
+#[test]
+fn zones_are_drawn_translucent() {
+    let (scene, camera, _) = zones_scene();
+    check_golden("zones", &render(&scene, &camera));
+}
+
+/// Per feature: inside the keep-out box's outline the picture turns red but what is behind
+/// still shows (the background stays light: blended, not painted over); the floor tints the
+/// ground amber; without zones the picture is the plain one.
+#[test]
+fn a_keep_out_box_tints_what_is_behind_it_and_the_floor_tints_the_ground() {
+    let (with_zones, camera, keep_out) = zones_scene();
+    let (plain, _) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
+    let a = render(&with_zones, &camera);
+    let b = render(&plain, &camera);
+    let (w, h) = (WIDTH as f32, HEIGHT as f32);
+    let at = |img: &RgbaImage, p: Vec3| {
+        let px = camera
+            .world_to_pixel(p, w, h)
+            .expect("in front of the camera");
+        img.get_pixel(px.x as u32, px.y as u32).0.map(i32::from)
+    };
+    // The box's far top corner region: background behind it in the plain picture.
+    let inside = Vec3::new(
+        0.5 * (keep_out.min_m.x + keep_out.max_m.x),
+        0.5 * (keep_out.min_m.y + keep_out.max_m.y),
+        keep_out.max_m.z - 0.02,
+    );
+    let (zone_px, plain_px) = (at(&a, inside), at(&b, inside));
+    let redness = |p: [i32; 4]| p[0] - (p[1] + p[2]) / 2;
+    assert!(
+        redness(zone_px) > redness(plain_px) + 25,
+        "the box is not red: {zone_px:?} against {plain_px:?}"
+    );
+    assert!(
+        zone_px[1] > 80,
+        "translucent: what is behind still shows ({zone_px:?})"
+    );
+    // The ground in front of the base, under the floor plane only.
+    let ground = Vec3::new(0.0, 0.6, 0.0);
+    let (floor_px, bare_px) = (at(&a, ground), at(&b, ground));
+    assert!(
+        floor_px[0] - floor_px[2] > bare_px[0] - bare_px[2] + 15,
+        "the floor does not tint the ground: {floor_px:?} against {bare_px:?}"
+    );
+    assert!(!compare(&a, &b).passes(), "zones change the picture");
 }

@@ -6,7 +6,9 @@
 //! plain Rust that builds and is tested natively and in the browser:
 //!
 //! - [`drag`]: the mouse as a force sensor, a capped spring on a camera-facing plane;
-//! - [`schedule`]: how many 1 ms ticks an animation frame runs;
+//! - [`schedule`]: how many ticks (of the controller's period) an animation frame runs;
+//! - [`limits`]: the parameter ranges under the safety configuration's ceilings and floors;
+//! - [`activity`]: which envelope limits bound, the self-motion, sliding, held for display;
 //! - [`teach`]: recording, trimming, JSON and CSV, replay as a moving target;
 //! - [`session`]: the loop tying them to the controller;
 //! - [`view`]: orbit, pan, zoom and grab from pointer events;
@@ -14,9 +16,11 @@
 //! - [`bench`]: the controller's cost per tick, natively and in the browser.
 //! - [`bridge`]: the page as a bridge's console, the protocol side of the WebSocket link.
 
+pub mod activity;
 pub mod bench;
 pub mod bridge;
 pub mod drag;
+pub mod limits;
 pub mod schedule;
 pub mod session;
 pub mod state;

@@ -1,7 +1,8 @@
-//! How many 1 ms control ticks an animation frame runs: as many as the wall time elapsed
-//! since the last frame requires, capped so a tab that slept (background, debugger) does not
-//! run thousands at once. Time beyond the cap is dropped, not owed: the simulation then runs
-//! slower than the wall clock instead of catching up in a burst.
+//! How many control ticks (of the controller's period, 1 ms by default) an animation frame
+//! runs: as many as the wall time elapsed since the last frame requires, capped so a tab that
+//! slept (background, debugger) does not run thousands at once. Time beyond the cap is
+//! dropped, not owed: the simulation then runs slower than the wall clock instead of catching
+//! up in a burst.
 
 /// Turns elapsed wall time into a whole number of fixed ticks.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,6 +38,15 @@ impl TickSchedule {
     /// The cap on ticks per frame.
     pub fn max_ticks_per_frame(&self) -> u32 {
         self.max_ticks_per_frame
+    }
+
+    /// Ticks at `period_s` from now on, at most `max_ticks_per_frame` a frame (as
+    /// [`TickSchedule::new`] takes them). The wall time owed so far is kept: the next frame
+    /// runs it at the new period.
+    pub fn set_period(&mut self, period_s: f64, max_ticks_per_frame: u32) {
+        let fresh = Self::new(period_s, max_ticks_per_frame);
+        self.period_s = fresh.period_s;
+        self.max_ticks_per_frame = fresh.max_ticks_per_frame;
     }
 
     /// Wall time dropped so far because frames came too late, seconds.
@@ -105,6 +115,24 @@ mod tests {
         assert_eq!(s.advance(f64::INFINITY), 0);
         assert_eq!(s.advance(0.0005), 0);
         assert_eq!(s.advance(0.0005), 1, "fractions add up");
+    }
+
+    #[test]
+    fn a_new_period_changes_the_ticks_per_wall_second_and_keeps_what_was_owed() {
+        let mut s = TickSchedule::new(1e-3, 100);
+        assert_eq!(s.advance(0.0105), 10, "half a tick owed");
+        s.set_period(5e-3, 20);
+        assert_eq!(s.period_s(), 5e-3);
+        assert_eq!(s.max_ticks_per_frame(), 20);
+        // 0.5 ms owed + 9.5 ms: two 5 ms ticks.
+        assert_eq!(s.advance(0.0095), 2);
+        let total: u32 = (0..60).map(|_| s.advance(1.0 / 60.0)).sum();
+        assert!(
+            (199..=200).contains(&total),
+            "{total} ticks in a second at 5 ms"
+        );
+        s.set_period(f64::NAN, 0);
+        assert_eq!((s.period_s(), s.max_ticks_per_frame()), (1e-3, 1));
     }
 
     #[test]

@@ -1,75 +1,44 @@
 //! The page's local loop, free of browser code: the core controller and the simulated arm,
-//! ticked at the controller's period; the drag spring as the force sensor; teach recording
-//! and replay. Everything the page does to the arm goes through here.
+//! ticked at the controller's period (`period_s`: the tick schedule follows a change); the
+//! drag spring as the force sensor; teach recording and replay; Home as the controller's
+//! joint move ([`Controller::move_to`]). Everything the page does to the arm goes through
+//! the controller, and so through its safety envelope.
 //!
 //! Connected to a bridge, the session *follows* it instead ([`Session::follow_remote`]):
 //! the arm shown is the bridge's, no local tick runs, and the spring's force is what the page
 //! sends as the virtual force.
 
 use dragteach_core::{
-    AdmittanceParams, ControlOutput, Controller, JointVector, ParamError, Robot, SimArm,
+    AdmittanceParams, ControlOutput, Controller, MoveError, ParamError, Robot, SafetyConfig, SimArm,
 };
 use dragteach_protocol::{State as RemoteState, TeachState};
 use glam::{DVec3, Vec3};
 
+use crate::activity::{Activity, ActivityNow};
 use crate::drag::{Grab, SpringError, SpringParams, spring_force};
 use crate::schedule::TickSchedule;
 use crate::teach::{Player, Recorder, Recording, ReplayPhase, TeachError};
 
-/// At most this many ticks per animation frame (100 ms of simulated time).
-pub const MAX_TICKS_PER_FRAME: u32 = 100;
+/// At most this much simulated time per animation frame, seconds: 100 ticks of 1 ms.
+pub const MAX_FRAME_TIME_S: f64 = 0.1;
+/// At most this many ticks per animation frame, whatever the period (the shortest period,
+/// 0.1 ms, runs 100 ms a frame in them).
+pub const MAX_TICKS_PER_FRAME: u32 = 1000;
+
 /// Teach samples are kept this often, seconds.
 pub const RECORD_INTERVAL_S: f64 = 0.01;
 /// The grab handle is picked within this multiple of its drawn radius (easier to hit).
 pub const PICK_RADIUS_SCALE: f32 = 1.5;
-/// The move to home uses at most this fraction of each joint's velocity limit.
-pub const HOME_VELOCITY_FRACTION: f64 = 0.5;
-/// The move to home takes at least this long, seconds.
-pub const HOME_MIN_DURATION_S: f64 = 0.5;
 
-/// A joint-space move to home (as a robot's "move to home" does) with a minimum-jerk profile:
-/// every joint starts and ends at rest and they all arrive together.
-#[derive(Debug, Clone, PartialEq)]
-struct HomeMove {
-    from: JointVector,
-    to: JointVector,
-    duration_s: f64,
-    elapsed_s: f64,
-}
-
-impl HomeMove {
-    fn new(robot: &Robot, from: JointVector, to: JointVector) -> Self {
-        // The minimum-jerk profile peaks at 15/8 of the mean speed.
-        let mut duration_s = HOME_MIN_DURATION_S;
-        for i in 0..robot.dof() {
-            let v = HOME_VELOCITY_FRACTION * robot.max_velocity()[i];
-            if v > 0.0 {
-                duration_s = duration_s.max(1.875 * (to[i] - from[i]).abs() / v);
-            }
-        }
-        Self {
-            from,
-            to,
-            duration_s,
-            elapsed_s: 0.0,
-        }
-    }
-
-    /// Advances by `dt_s`; returns the joint command then.
-    fn step(&mut self, dt_s: f64) -> JointVector {
-        self.elapsed_s += dt_s;
-        let tau = (self.elapsed_s / self.duration_s).min(1.0);
-        let s = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau));
-        self.from + (self.to - self.from) * s
-    }
-
-    fn done(&self) -> bool {
-        self.elapsed_s >= self.duration_s
-    }
-
-    /// Time past the profile's end, seconds.
-    fn overtime_s(&self) -> f64 {
-        (self.elapsed_s - self.duration_s).max(0.0)
+/// The tick cap for a period: [`MAX_FRAME_TIME_S`] of ticks, at least one, at most
+/// [`MAX_TICKS_PER_FRAME`].
+fn ticks_per_frame(period_s: f64) -> u32 {
+    let n = (MAX_FRAME_TIME_S / period_s).round();
+    if n.is_finite() {
+        // Clamped into 1..=MAX_TICKS_PER_FRAME, which fits a u32.
+        n.clamp(1.0, f64::from(MAX_TICKS_PER_FRAME)) as u32
+    } else {
+        1
     }
 }
 
@@ -95,6 +64,18 @@ pub enum SessionError {
     /// A request that the e-stop forbids.
     #[error("the emergency stop is latched: reset first")]
     EStopped,
+    /// A joint move (Home) refused by the controller.
+    #[error(transparent)]
+    Move(MoveError),
+}
+
+impl From<MoveError> for SessionError {
+    fn from(e: MoveError) -> Self {
+        match e {
+            MoveError::EStopped => SessionError::EStopped,
+            e => SessionError::Move(e),
+        }
+    }
 }
 
 /// The simulated arm under its controller, driven by the mouse's spring.
@@ -114,12 +95,23 @@ pub struct Session {
     ticks_last_frame: u32,
     remote: Option<RemoteState>,
     remote_replay_since_s: Option<f64>,
-    home_move: Option<HomeMove>,
+    activity: Activity,
 }
 
 impl Session {
-    /// A session for `robot` at its home pose with the given controller parameters.
+    /// A session for `robot` at its home pose with the given controller parameters, under
+    /// the default safety configuration (the same ceilings as the bridge's default).
     pub fn new(robot: Robot, params: AdmittanceParams) -> Result<Self, SessionError> {
+        Self::with_safety(robot, params, SafetyConfig::default())
+    }
+
+    /// A session under a safety configuration (a bridge's, from its `hello`): `params`
+    /// must lie within its ceilings and floors.
+    pub fn with_safety(
+        robot: Robot,
+        params: AdmittanceParams,
+        safety: SafetyConfig,
+    ) -> Result<Self, SessionError> {
         let home = robot.home();
         let arm = SimArm::new(&robot, home);
         let period_s = params.period_s;
@@ -127,12 +119,12 @@ impl Session {
         let handle_radius_m = dragteach_render::scene_for_robot(&robot, &home, None)
             .handle
             .map_or(0.03, |h| h.radius_m);
-        let mut controller = Controller::new(robot, params)?;
+        let mut controller = Controller::with_safety(robot, params, safety)?;
         controller.sync_to(&home);
         Ok(Self {
             controller,
             arm,
-            schedule: TickSchedule::new(period_s, MAX_TICKS_PER_FRAME),
+            schedule: TickSchedule::new(period_s, ticks_per_frame(period_s)),
             t_s: 0.0,
             spring: SpringParams::default(),
             grab: None,
@@ -144,7 +136,7 @@ impl Session {
             ticks_last_frame: 0,
             remote: None,
             remote_replay_since_s: None,
-            home_move: None,
+            activity: Activity::default(),
         })
     }
 
@@ -209,7 +201,7 @@ impl Session {
     pub fn advance(&mut self, elapsed_s: f64) -> u32 {
         if self.remote.is_some() {
             if elapsed_s.is_finite() && elapsed_s > 0.0 {
-                self.t_s += elapsed_s.min(f64::from(MAX_TICKS_PER_FRAME) * 1e-3);
+                self.t_s += elapsed_s.min(MAX_FRAME_TIME_S);
             }
             let ee = self.ee_m().as_dvec3();
             self.force_n = match &self.grab {
@@ -237,25 +229,6 @@ impl Session {
     fn tick(&mut self) {
         let dt = self.schedule.period_s();
         self.t_s += dt;
-        if let Some(homing) = &mut self.home_move {
-            // The arm follows the move; the controller stays synchronized to it, at rest,
-            // so guiding resumes from wherever the move ends or is interrupted.
-            let q_command = homing.step(dt);
-            self.arm.step(&q_command, dt);
-            // Done once the arm has settled at home (it lags its command a little), or
-            // half a second after the profile ended, whatever the arm does.
-            let settled = (*self.arm.q() - q_command).amax() < 1e-5;
-            let done = homing.done() && (settled || homing.overtime_s() > 0.5);
-            self.force_n = DVec3::ZERO;
-            let _ = self.controller.set_force([0.0; 3], self.t_s);
-            self.controller.sync_to(self.arm.q());
-            let q_measured = *self.arm.q();
-            self.controller.tick(self.t_s, &q_measured);
-            if done {
-                self.home_move = None;
-            }
-            return;
-        }
         let measured = self.output().position_m;
         let ee = DVec3::new(measured.x, measured.y, measured.z);
         if let Some(player) = &mut self.player {
@@ -274,7 +247,10 @@ impl Session {
         // and hold the arm.
         let _ = self.controller.set_force(self.force_n.to_array(), self.t_s);
         let q_measured = *self.arm.q();
-        let q_command = self.controller.tick(self.t_s, &q_measured).q_command;
+        let out = self.controller.tick(self.t_s, &q_measured);
+        let q_command = out.q_command;
+        self.activity
+            .note(out.bound.names(), out.optimizing, out.sliding, self.t_s);
         self.arm.step(&q_command, dt);
         if let Some(recorder) = &mut self.recorder {
             let out = self.controller.output();
@@ -296,9 +272,16 @@ impl Session {
     pub fn follow_remote(&mut self, state: RemoteState) {
         if self.remote.is_none() {
             self.player = None;
-            self.home_move = None;
+            self.controller.stop_move();
             self.controller.set_tracking_target(None);
+            self.activity.clear();
         }
+        self.activity.note(
+            state.bound.iter().map(String::as_str),
+            state.optimizing,
+            state.sliding,
+            state.t_s,
+        );
         let robot = self.controller.robot();
         let finite = state.q_rad.iter().all(|v| v.is_finite());
         if let Ok(q) = robot.joints_from_slice(&state.q_rad)
@@ -336,8 +319,10 @@ impl Session {
         if self.remote.take().is_some() {
             self.grab = None;
             self.force_n = DVec3::ZERO;
-            self.schedule = TickSchedule::new(self.schedule.period_s(), MAX_TICKS_PER_FRAME);
+            let period_s = self.schedule.period_s();
+            self.schedule = TickSchedule::new(period_s, ticks_per_frame(period_s));
             self.controller.sync_to(self.arm.q());
+            self.activity.clear();
         }
     }
 
@@ -351,7 +336,7 @@ impl Session {
             return false;
         };
         self.stop_replay();
-        self.home_move = None;
+        self.controller.stop_move();
         self.grab = Some(Grab::start(origin, dir, t, ee, view_dir));
         true
     }
@@ -376,10 +361,44 @@ impl Session {
         self.grab = None;
     }
 
-    /// Replaces the controller parameters (blended in by the controller). Refused as a whole.
+    /// Replaces the controller parameters (blended in by the controller). Refused as a
+    /// whole, also past a ceiling or floor of the safety configuration. The local loop ticks
+    /// at the new `period_s` from the next frame on.
     pub fn set_params(&mut self, params: AdmittanceParams) -> Result<(), SessionError> {
+        let period_s = params.period_s;
         self.controller.set_params(params)?;
+        self.schedule
+            .set_period(period_s, ticks_per_frame(period_s));
         Ok(())
+    }
+
+    /// Replaces the safety configuration: the controller is rebuilt under it, at rest where
+    /// the arm is, with the parameters brought within its ceilings and floors (the names of
+    /// those it changed are returned). A drag, a replay or a move in progress ends; a latched
+    /// e-stop stays latched.
+    pub fn set_safety(&mut self, safety: SafetyConfig) -> Result<Vec<&'static str>, SessionError> {
+        let mut params = self.controller.params().clone();
+        let changed = safety.fit(&mut params);
+        let mut controller = Controller::with_safety(self.robot().clone(), params, safety)?;
+        controller.sync_to(self.arm.q());
+        if self.controller.is_estopped() {
+            controller.estop();
+        }
+        self.grab = None;
+        self.player = None;
+        self.controller = controller;
+        self.schedule.set_period(
+            self.controller.params().period_s,
+            ticks_per_frame(self.controller.params().period_s),
+        );
+        Ok(changed)
+    }
+
+    /// What the envelope has been doing (the bridge's, while following one): the limits that
+    /// bound, the self-motion, sliding along a wall, each held a moment.
+    pub fn activity(&self) -> ActivityNow {
+        let now_s = self.remote.as_ref().map_or(self.t_s, |r| r.t_s);
+        self.activity.at(now_s)
     }
 
     /// Replaces the spring parameters.
@@ -397,7 +416,6 @@ impl Session {
     /// Emergency stop: the controller latches it; the drag and any replay end.
     pub fn estop(&mut self) {
         self.controller.estop();
-        self.home_move = None;
         self.grab = None;
         self.stop_replay();
     }
@@ -410,23 +428,24 @@ impl Session {
         self.controller.sync_to(self.arm.q());
     }
 
-    /// Drives the simulated arm home: a joint-space move with a minimum-jerk profile at up
-    /// to half the joint velocity limits. A grab, a replay or the e-stop interrupts it;
-    /// refused while the e-stop is latched.
+    /// Drives the simulated arm home: the controller's joint move (a minimum-jerk profile
+    /// within half the joint velocity and acceleration limits) through the same safety
+    /// envelope as every other command. A grab, a replay, a push or the e-stop interrupts
+    /// it; refused while the e-stop is latched.
     pub fn home(&mut self) -> Result<(), SessionError> {
         if self.controller.is_estopped() {
             return Err(SessionError::EStopped);
         }
         self.grab = None;
         self.stop_replay();
-        let robot = self.controller.robot();
-        self.home_move = Some(HomeMove::new(robot, *self.arm.q(), robot.home()));
+        let home = self.controller.robot().home();
+        self.controller.move_to(&home)?;
         Ok(())
     }
 
     /// True while the arm is driven home.
     pub fn is_homing(&self) -> bool {
-        self.home_move.is_some()
+        self.controller.is_moving()
     }
 
     /// Starts recording (replaces a recording in progress).
@@ -485,7 +504,7 @@ impl Session {
             .clone()
             .ok_or(SessionError::NothingToReplay)?;
         let player = Player::new(rec, speed, looping)?;
-        self.home_move = None;
+        self.controller.stop_move();
         self.grab = None;
         self.recorder = None;
         self.player = Some(player);
@@ -519,6 +538,7 @@ mod tests {
     use wasm_bindgen_test::wasm_bindgen_test as test;
 
     use super::*;
+    use dragteach_core::safety::{JudgeLimits, StreamJudge};
     use dragteach_core::{ControlMode, objective};
 
     fn session(optimize: bool) -> Session {
@@ -723,6 +743,31 @@ mod tests {
     }
 
     #[test]
+    fn following_a_bridge_shows_its_envelope_activity_held_a_moment() {
+        let mut s = session(true);
+        let q = [0.3, 0.6, -0.4, -1.0];
+        let mut st = remote_state(&s, 1.0, q);
+        st.bound = vec!["zone".into(), "tool_speed".into()];
+        st.optimizing = true;
+        st.sliding = true;
+        s.follow_remote(st);
+        let view =
+            crate::view::View::new(dragteach_render::camera_for_robot(s.robot()), 800.0, 600.0);
+        let shown = crate::state::State::of(&s, &view, None);
+        assert_eq!(shown.bound, ["zone", "tool_speed"]);
+        assert!(shown.optimizing && shown.sliding && shown.remote);
+        // Later states without them: held for a moment, then gone.
+        s.follow_remote(remote_state(&s, 1.1, q));
+        assert_eq!(s.activity().bound, ["zone", "tool_speed"]);
+        s.follow_remote(remote_state(&s, 1.5, q));
+        let later = crate::state::State::of(&s, &view, None);
+        assert!(
+            later.bound.is_empty() && !later.optimizing && !later.sliding,
+            "{later:?}"
+        );
+    }
+
+    #[test]
     fn recording_while_following_keeps_the_bridges_path_and_leaving_resumes_locally_at_rest() {
         let mut s = session(true);
         s.record_start();
@@ -748,37 +793,84 @@ mod tests {
         );
     }
 
-    #[test]
-    fn home_drives_the_arm_there_smoothly_within_the_velocity_limits() {
-        let mut s = session(true);
-        let home = s.robot().home();
+    /// Shows the judge the command now, under the controller's limits in force.
+    fn observe(s: &Session, judge: &mut StreamJudge) {
+        let p = s.controller().params();
+        let limits = JudgeLimits::of(
+            s.robot(),
+            p.joint_limit_margin_rad,
+            p.joint_speed_fraction,
+            p.speed_cap_m_per_s,
+        );
+        judge.observe(&s.output().q_command, s.schedule().period_s(), &limits);
+    }
+
+    /// Judges the command stream of `n` ticks (or until `stop` says so); returns how many
+    /// ticks ran.
+    fn judge_ticks(
+        s: &mut Session,
+        judge: &mut StreamJudge,
+        n: u32,
+        stop: impl Fn(&Session) -> bool,
+    ) -> u32 {
+        for k in 0..n {
+            if stop(s) {
+                return k;
+            }
+            s.run_ticks(1);
+            observe(s, judge);
+        }
+        n
+    }
+
+    /// A judge of the command stream from the command now (the arm at rest: a stream starts
+    /// at rest).
+    fn judge_from_here(s: &Session) -> StreamJudge {
+        let mut judge = StreamJudge::new(s.robot(), s.controller().safety().zones());
+        observe(s, &mut judge);
+        judge
+    }
+
+    /// Drags the end effector away from home and lets it come to rest there.
+    fn drag_away(s: &mut Session) {
         let eye = s.ee_m() + Vec3::new(0.0, -2.0, 0.0);
-        drag(&mut s, eye, Vec3::new(0.1, 0.0, 0.05));
+        drag(s, eye, Vec3::new(0.1, 0.0, 0.05));
         for _ in 0..90 {
             s.advance(1.0 / 60.0);
         }
         s.grab_end();
-        s.advance(0.2);
+        s.advance(0.3);
+    }
+
+    #[test]
+    fn home_goes_through_the_controller_and_its_command_stream_keeps_the_limits() {
+        let mut s = session(true);
+        let home = s.robot().home();
+        drag_away(&mut s);
         let away = (*s.q() - home).amax();
         assert!(away > 0.05, "dragged away from home first ({away} rad)");
+        let mut judge = judge_from_here(&s);
         s.home().expect("not e-stopped");
-        let dof = s.robot().dof();
-        let limit = *s.robot().max_velocity();
-        let mut last = *s.q();
-        let mut steps = 0;
-        while s.is_homing() {
-            s.run_ticks(1);
-            let q = *s.q();
-            for i in 0..dof {
-                let v = (q[i] - last[i]).abs() / 1e-3;
-                assert!(v <= limit[i] + 1e-9, "joint {i} at {v} rad/s");
-            }
-            last = q;
-            steps += 1;
-            assert!(steps < 20_000, "the move ends");
-        }
-        assert!(steps >= 500, "a move, not a jump: {steps} ticks");
-        assert!((*s.q() - home).amax() < 1e-4, "at home: {:?}", s.q());
+        assert!(s.is_homing());
+        let ticks = judge_ticks(&mut s, &mut judge, 20_000, |s| !s.is_homing());
+        assert!(ticks < 20_000, "the move ends");
+        assert!(ticks >= 500, "a move, not a jump: {ticks} ticks");
+        let r = *judge.report();
+        assert!(r.clean(1e-6), "the command stream broke a limit: {r:?}");
+        // The move used the room it has (half the joint speed limits), not a crawl.
+        assert!(
+            r.worst_joint_speed_ratio > 0.2,
+            "peak joint speed {} of the limit",
+            r.worst_joint_speed_ratio
+        );
+        assert!(r.worst_tool_speed_m_per_s <= 0.25 * (1.0 + 1e-6), "{r:?}");
+        assert!((*s.q() - home).amax() < 1e-3, "at home: {:?}", s.q());
+        assert!(
+            (s.output().q_command - home).amax() < 1e-5,
+            "the command is home: {:?}",
+            s.output().q_command
+        );
+        s.run_ticks(1);
         assert_eq!(s.output().mode, ControlMode::Guiding);
         // Guiding resumes from home without a jump (the optimization may then turn the
         // redundant joints, keeping the end effector where it is).
@@ -789,17 +881,253 @@ mod tests {
             "moved {}",
             (s.ee_m() - at).length()
         );
-        // Refused under e-stop; a grab interrupts the move.
-        s.estop();
-        assert_eq!(s.home(), Err(SessionError::EStopped));
-        s.reset();
-        drag(&mut s, eye, Vec3::new(0.1, 0.0, 0.0));
-        s.advance(0.3);
-        s.grab_end();
+    }
+
+    #[test]
+    fn the_controller_reports_the_home_move_as_moving_and_a_grab_replay_or_estop_ends_it() {
+        for interrupt in ["grab", "replay", "estop"] {
+            let mut s = session(true);
+            s.record_start();
+            drag_away(&mut s);
+            s.record_stop("t".into()).expect("a recording");
+            let mut judge = judge_from_here(&s);
+            s.home().expect("not e-stopped");
+            judge_ticks(&mut s, &mut judge, 300, |_| false);
+            assert!(s.is_homing(), "{interrupt}: still moving after 0.3 s");
+            assert_eq!(s.output().mode, ControlMode::Moving, "{interrupt}");
+            let mid = *s.q();
+            match interrupt {
+                "grab" => {
+                    let eye = s.ee_m() + Vec3::new(0.0, -2.0, 0.0);
+                    drag(&mut s, eye, Vec3::ZERO);
+                }
+                "replay" => s.replay_start(1.0, false).expect("a recording"),
+                _ => s.estop(),
+            }
+            assert!(!s.is_homing(), "{interrupt} ends the move");
+            // The command brakes within the limits: no jump, no step past them.
+            judge_ticks(&mut s, &mut judge, 500, |_| false);
+            let r = *judge.report();
+            assert!(r.clean(1e-6), "{interrupt}: {r:?}");
+            if interrupt == "estop" {
+                assert_eq!(s.output().mode, ControlMode::EStopped);
+                assert_eq!(s.home(), Err(SessionError::EStopped));
+                let held = *s.q();
+                s.run_ticks(300);
+                assert!((*s.q() - held).amax() < 1e-6, "at rest under e-stop");
+                assert!((held - mid).amax() < 0.1, "stopped near where it was");
+            }
+        }
+    }
+
+    #[test]
+    fn home_keeps_out_of_a_zone_across_its_path() {
+        // The straight joint-space path home passes through this box; home goes through the
+        // controller's envelope, so the commanded tool point and joint origins stay out.
+        let mut s = session(false);
+        drag_away(&mut s);
+        let start = s.output().q_command;
+        let home = s.robot().home();
+        let mid = s.robot().fk(&((start + home) * 0.5));
+        let half = 0.02;
+        let spec = dragteach_core::safety::ZoneSpec {
+            name: "in the way".into(),
+            kind: dragteach_core::safety::ZoneKind::KeepOut,
+            min_m: Some([mid.x - half, mid.y - 0.3, mid.z - half]),
+            max_m: Some([mid.x + half, mid.y + 0.3, mid.z + half]),
+            z_m: None,
+        };
+        let safety = SafetyConfig::default()
+            .with_zones(vec![spec])
+            .expect("a valid zone");
+        let zones = *safety.zones();
+        // The straight path does enter it (the test would prove nothing otherwise).
+        let straight_enters = (0..=100).any(|k| {
+            let q = start + (home - start) * (f64::from(k) / 100.0);
+            zones.violation(&s.robot().fk(&q)) > 0.0
+        });
+        assert!(straight_enters, "the box is on the straight path");
+        assert!(zones.violation(&s.robot().fk(&start)) < 0.0);
+        s.set_safety(safety).expect("tighter than the default");
+        let mut judge = judge_from_here(&s);
         s.home().expect("not e-stopped");
-        s.advance(0.05);
+        judge_ticks(&mut s, &mut judge, 4000, |_| false);
+        let r = *judge.report();
+        assert!(r.clean(1e-6), "{r:?}");
+        assert_eq!(r.zone_violations, 0);
+        assert!(
+            (s.output().q_command - home).amax() > 0.01,
+            "the box holds the move short of home"
+        );
+    }
+
+    #[test]
+    fn the_page_ticks_at_the_period_it_has() {
+        for period_s in [1e-3, 5e-3, 0.02] {
+            let mut s = session(true);
+            let params = AdmittanceParams {
+                period_s,
+                ..AdmittanceParams::default()
+            };
+            s.set_params(params).expect("a valid period");
+            assert_eq!(s.schedule().period_s(), period_s);
+            let t0 = s.time_s();
+            let mut ticks = 0;
+            for _ in 0..60 {
+                ticks += s.advance(1.0 / 60.0);
+            }
+            let expected = (1.0 / period_s).round() as u32;
+            assert!(
+                ticks + 1 >= expected && ticks <= expected,
+                "{period_s} s: {ticks} ticks in a second (want {expected})"
+            );
+            assert!(
+                (s.time_s() - t0 - 1.0).abs() < period_s + 1e-9,
+                "simulated time keeps the wall clock: {}",
+                s.time_s() - t0
+            );
+            // A drag at this period: the command stream, judged at the period, keeps the
+            // limits, and the arm follows the hand as it does at 1 ms.
+            let eye = s.ee_m() + Vec3::new(0.0, -2.0, 0.0);
+            let start = s.ee_m();
+            let mut judge = judge_from_here(&s);
+            drag(&mut s, eye, Vec3::new(0.1, 0.0, 0.0));
+            judge_ticks(&mut s, &mut judge, (1.5 / period_s) as u32, |_| false);
+            let r = *judge.report();
+            assert!(r.clean(1e-6), "{period_s} s: {r:?}");
+            let moved = (s.ee_m() - start).x;
+            assert!(moved > 0.06, "{period_s} s: followed the hand {moved} m");
+        }
+        // A frame never runs more than 100 ms of simulated time, whatever the period.
+        let mut s = session(true);
+        let slow = AdmittanceParams {
+            period_s: 0.05,
+            ..AdmittanceParams::default()
+        };
+        s.set_params(slow).expect("valid");
+        assert_eq!(s.advance(5.0), 2);
+        let fast = AdmittanceParams {
+            period_s: 1e-4,
+            ..AdmittanceParams::default()
+        };
+        s.set_params(fast).expect("valid");
+        assert_eq!(s.advance(5.0), 1000);
+    }
+
+    #[test]
+    fn a_set_past_a_ceiling_is_refused_naming_the_field_and_the_ceiling() {
+        let mut s = session(true);
+        let before = s.controller().params().clone();
+        let fast = AdmittanceParams {
+            speed_cap_m_per_s: 0.5,
+            ..AdmittanceParams::default()
+        };
+        let e = s.set_params(fast).expect_err("past the ceiling");
+        assert_eq!(
+            e,
+            SessionError::Params(ParamError::AboveCeiling {
+                name: "speed_cap_m_per_s",
+                value: 0.5,
+                ceiling: 0.25
+            })
+        );
+        let text = e.to_string();
+        assert!(
+            text.contains("speed_cap_m_per_s") && text.contains("0.25"),
+            "{text}"
+        );
+        assert_eq!(s.controller().params(), &before, "nothing changed");
+        let no_deadband = AdmittanceParams {
+            deadband_n: 0.0,
+            ..AdmittanceParams::default()
+        };
+        assert!(matches!(
+            s.set_params(no_deadband),
+            Err(SessionError::Params(ParamError::BelowFloor {
+                name: "deadband_n",
+                ..
+            }))
+        ));
+        // Under a bridge's tighter ceilings, a set the defaults allow is refused, and a hard
+        // drag's command stream keeps the tighter cap.
+        let tight =
+            SafetyConfig::from_json(r#"{"ceilings": {"speed_cap_m_per_s": 0.1}}"#).expect("valid");
+        let params = AdmittanceParams {
+            speed_cap_m_per_s: 0.1,
+            ..AdmittanceParams::default()
+        };
+        let mut s = Session::with_safety(Robot::paper_arm(), params, tight).expect("within");
+        let e = s
+            .set_params(AdmittanceParams::default())
+            .expect_err("0.25 is past 0.1");
+        assert!(e.to_string().contains("0.1"), "{e}");
         let eye = s.ee_m() + Vec3::new(0.0, -2.0, 0.0);
-        drag(&mut s, eye, Vec3::new(0.0, 0.0, 0.0));
-        assert!(!s.is_homing(), "grabbing ends the move");
+        let mut judge = judge_from_here(&s);
+        drag(&mut s, eye, Vec3::new(0.3, 0.0, 0.0));
+        judge_ticks(&mut s, &mut judge, 1500, |_| false);
+        let r = *judge.report();
+        assert!(r.clean(1e-6), "{r:?}");
+        assert!(
+            r.worst_tool_speed_m_per_s > 0.08 && r.worst_tool_speed_m_per_s <= 0.1 + 1e-9,
+            "tool speed {} against the 0.1 m/s ceiling",
+            r.worst_tool_speed_m_per_s
+        );
+    }
+
+    #[test]
+    fn a_safety_configuration_rebuilds_the_controller_at_rest_and_fits_the_parameters() {
+        let mut s = session(true);
+        drag_away(&mut s);
+        s.estop();
+        let at = *s.q();
+        let tight = SafetyConfig::from_json(
+            r#"{"ceilings": {"speed_cap_m_per_s": 0.1},
+                "zones": [{"name": "table", "kind": "floor", "z_m": 0.05}]}"#,
+        )
+        .expect("valid");
+        let changed = s.set_safety(tight).expect("applies");
+        assert_eq!(changed, ["speed_cap_m_per_s"]);
+        assert_eq!(s.controller().params().speed_cap_m_per_s, 0.1);
+        assert_eq!(s.controller().safety().zones().len(), 1);
+        assert!(s.controller().is_estopped(), "the e-stop stays latched");
+        s.run_ticks(100);
+        assert!((*s.q() - at).amax() < 1e-6, "nothing moved");
+    }
+
+    #[test]
+    fn dragging_shows_the_self_motion_and_the_limits_that_bind() {
+        let mut s = session(true);
+        let eye = s.ee_m() + Vec3::new(0.0, -2.0, 0.0);
+        // A hard pull far out: the arm stretches toward its reach and its joint limits.
+        drag(&mut s, eye, Vec3::new(0.6, 0.0, 0.3));
+        let mut seen_optimizing = false;
+        let mut seen_bound: Vec<String> = Vec::new();
+        for _ in 0..240 {
+            s.advance(1.0 / 60.0);
+            let a = s.activity();
+            seen_optimizing |= a.optimizing;
+            for name in a.bound {
+                if !seen_bound.contains(&name) {
+                    seen_bound.push(name);
+                }
+            }
+        }
+        assert!(
+            seen_optimizing,
+            "the self-motion runs while the hand guides"
+        );
+        assert!(
+            !seen_bound.is_empty(),
+            "no envelope limit bound in a hard pull"
+        );
+        s.grab_end();
+        // The self-motion's weight blends out (`blend_time_s`), then the badge's hold ends.
+        for _ in 0..90 {
+            s.advance(1.0 / 60.0);
+        }
+        let a = s.activity();
+        assert!(!a.optimizing, "no self-motion without a hand");
+        assert!(a.bound.is_empty(), "at rest nothing binds: {:?}", a.bound);
+        eprintln!("bound in a hard pull: {seen_bound:?}");
     }
 }

@@ -57,6 +57,16 @@ pub struct State {
     pub hover: bool,
     /// True while the arm is driven home.
     pub homing: bool,
+    /// The safety envelope's limits that bound the command within the last moment
+    /// (`joint_position`, `joint_speed`, `joint_acceleration`, `tool_speed`, `origin_speed`,
+    /// `zone`, `braking`); the bridge's when connected to one.
+    pub bound: Vec<String>,
+    /// True while the configuration optimization moves the arm in its self-motion.
+    pub optimizing: bool,
+    /// True while a zone wall turns the motion along it.
+    pub sliding: bool,
+    /// How many keep-in, keep-out and floor zones the safety configuration has.
+    pub zones: usize,
     /// The end effector on the canvas, CSS pixels from its top-left corner.
     pub ee_screen_px: Option<[f32; 2]>,
     /// CSS pixels per metre along the camera's right, at the end effector.
@@ -91,6 +101,7 @@ impl State {
         let v3 = |v: &dragteach_core::Vec3| [v.x, v.y, v.z];
         let ee = session.ee_m();
         let p = robot.fk(q);
+        let activity = session.activity();
         Self {
             t_s: session.time_s(),
             q_rad: q.as_slice()[..dof].to_vec(),
@@ -109,6 +120,10 @@ impl State {
             dragging: session.grab().is_some(),
             hover: view.hover(),
             homing: session.is_homing(),
+            bound: activity.bound,
+            optimizing: activity.optimizing,
+            sliding: activity.sliding,
+            zones: session.controller().safety().zone_specs().len(),
             ee_screen_px: view.to_px(ee).map(|v| v.to_array()),
             px_per_m: view.px_per_m_at(ee),
             camera_right: view.right().to_array(),

@@ -2,9 +2,11 @@
 
 use std::collections::VecDeque;
 
-use dragteach_core::{AdmittanceParams, Preset, Robot};
+use dragteach_core::{AdmittanceParams, Preset, Robot, SafetyConfig};
 use dragteach_protocol::{ClientMessage, TeachAction};
-use dragteach_render::{HandleState, Renderer, Scene, best_sample_count, scene_for_robot};
+use dragteach_render::{
+    HandleState, Renderer, Scene, add_zones, best_sample_count, scene_for_robot,
+};
 use glam::Vec3;
 use wasm_bindgen::prelude::*;
 use web_sys::HtmlCanvasElement;
@@ -213,14 +215,62 @@ impl WebHandle {
     }
 
     /// Replaces the controller parameters (missing fields take their defaults; unknown
-    /// ones are refused). The controller blends them in; refused as a whole when invalid.
+    /// ones are refused). The controller blends them in; refused as a whole when invalid or
+    /// past a ceiling or floor of the safety configuration (the error names the field and
+    /// the bound). Following a bridge, a set refused here is not sent.
     pub fn set_params(&mut self, params: JsValue) -> Result<(), JsError> {
         let params: AdmittanceParams = from_js(params)?;
+        params.validate().map_err(js_err)?;
+        self.session
+            .controller()
+            .safety()
+            .check(&params)
+            .map_err(js_err)?;
         if let Some(link) = self.connected_link() {
-            params.validate().map_err(js_err)?;
             link.set_params(params.clone()).map_err(js_err)?;
         }
         self.session.set_params(params).map_err(js_err)
+    }
+
+    /// The range of every continuous parameter (`{name, min, max, ceiling, floor}`, in the
+    /// core's order): the core's ranges narrowed by the ceilings and floors of the safety
+    /// configuration in force (the default one, or the bridge's). The page's sliders stop
+    /// there.
+    pub fn param_ranges(&self) -> Result<JsValue, JsError> {
+        to_js(&crate::limits::param_ranges(
+            self.session.controller().safety(),
+        ))
+    }
+
+    /// The safety configuration in force (ceilings, floors, zones), as its JSON form.
+    pub fn safety(&self) -> Result<JsValue, JsError> {
+        to_js(self.session.controller().safety())
+    }
+
+    /// Loads a safety configuration (JSON, as `dragteach serve --safety` reads) into the
+    /// page's own simulation: zones, lower ceilings, higher floors. Nothing may be looser
+    /// than the default configuration. The controller restarts at rest where the arm is;
+    /// returns the parameters that were lowered (or raised) to fit. Refused while the page
+    /// follows a bridge: the bridge's configuration is in force there.
+    pub fn set_safety(&mut self, json: &str) -> Result<Vec<String>, JsError> {
+        if self.session.remote().is_some() {
+            return Err(JsError::new(
+                "the bridge's safety configuration is in force: it is set where the bridge starts",
+            ));
+        }
+        let safety = SafetyConfig::from_json(json).map_err(js_err)?;
+        crate::limits::no_looser_than(&safety, &SafetyConfig::default()).map_err(js_err)?;
+        self.view.pointer_up(&mut self.session);
+        let changed = self.session.set_safety(safety).map_err(js_err)?;
+        Ok(changed.into_iter().map(str::to_string).collect())
+    }
+
+    /// Where a world point (base frame, metres) is on the canvas, CSS pixels from its
+    /// top-left corner; `undefined` behind the camera.
+    pub fn screen_px(&self, x: f32, y: f32, z: f32) -> Option<Vec<f32>> {
+        self.view
+            .to_px(Vec3::new(x, y, z))
+            .map(|p| p.to_array().to_vec())
     }
 
     /// The drag spring's parameters.
@@ -257,8 +307,8 @@ impl WebHandle {
         }
     }
 
-    /// Drives the simulated arm home (a smooth joint-space move). A bridge's arm has no home
-    /// command: drag it there.
+    /// Drives the simulated arm home: the controller's joint move, through its safety
+    /// envelope. A bridge's arm has no home command: drag it there.
     pub fn home(&mut self) -> Result<(), JsError> {
         if self.session.remote().is_some() {
             return Err(JsError::new(
@@ -384,7 +434,9 @@ impl WebHandle {
                 if let Some(hello) = link.hello() {
                     let robot = Robot::from_description(hello.robot.clone()).map_err(js_err)?;
                     let params = hello.params.clone();
-                    self.adopt_robot(robot, params)?;
+                    // A bridge that predates safety configurations has today's defaults.
+                    let safety = hello.safety.clone().unwrap_or_default();
+                    self.adopt_robot(robot, params, safety)?;
                 }
             }
             Received::State(state) => self.session.follow_remote(*state),
@@ -467,16 +519,24 @@ impl WebHandle {
         self.link.as_mut().filter(|l| l.is_connected())
     }
 
-    /// Rebuilds the session for the bridge's robot and parameters (keeping the spring),
-    /// and re-frames the camera when the robot changed.
-    fn adopt_robot(&mut self, robot: Robot, params: AdmittanceParams) -> Result<(), JsError> {
+    /// Rebuilds the session for the bridge's robot, parameters and safety configuration
+    /// (keeping the spring), and re-frames the camera when the robot changed.
+    fn adopt_robot(
+        &mut self,
+        robot: Robot,
+        mut params: AdmittanceParams,
+        safety: SafetyConfig,
+    ) -> Result<(), JsError> {
         let same_robot = self.session.robot().description() == robot.description();
         let spring = *self.session.spring();
         if !same_robot {
             let (w, h) = self.view.size_px();
             self.view = View::new(dragteach_render::camera_for_robot(&robot), w, h);
         }
-        let mut session = Session::new(robot, params).map_err(js_err)?;
+        // The bridge's parameters lie within its ceilings; fitting only guards the page's
+        // copy against a bridge that says otherwise.
+        safety.fit(&mut params);
+        let mut session = Session::with_safety(robot, params, safety).map_err(js_err)?;
         session.set_spring(spring).map_err(js_err)?;
         self.session = session;
         self.trail_m.clear();
@@ -488,6 +548,7 @@ impl WebHandle {
         let f = s.hand_force_n();
         let force = (f.length() > 1e-3).then(|| f.as_vec3());
         let mut scene = scene_for_robot(s.robot(), s.q(), force);
+        add_zones(&mut scene, s.controller().safety().zone_specs());
         if let Some(handle) = &mut scene.handle {
             handle.state = if s.grab().is_some() {
                 HandleState::Grabbed

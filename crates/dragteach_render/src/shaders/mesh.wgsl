@@ -61,8 +61,9 @@ fn finish(linear: vec3<f32>, alpha: f32) -> vec4<f32> {
 }
 
 @fragment
-fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
-    let n = normalize(in.world_normal);
+fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+    // Only double-sided solids (zones) show back faces: lit as seen from the viewer's side.
+    let n = normalize(in.world_normal) * select(-1.0, 1.0, front);
     let to_eye = normalize(globals.eye_m.xyz - in.world_position);
     let l = globals.key_light.xyz;
     let albedo = in.colour.rgb;
