@@ -308,14 +308,32 @@ const tests = [
   }],
 
   ['the page ticks at the period its parameters set', async () => {
+    // Ticks per wall second over 2 s of frames, counted from each frame's state.
+    const rate = () => page.evaluate(() => new Promise((resolve) => {
+      let ticks = 0;
+      let frames = 0;
+      const t0 = performance.now();
+      const step = () => {
+        ticks += window.dragteach.lastState.ticks_last_frame;
+        frames += 1;
+        const wall = performance.now() - t0;
+        if (wall < 2000) requestAnimationFrame(step);
+        else resolve({ ticks_per_s: (1000 * ticks) / wall, frame_ms: wall / frames });
+      };
+      requestAnimationFrame(step);
+    }));
     await page.evaluate(() => window.dragteach.controls.apply({ period_s: 0.005 }));
-    await sleep(2500);
-    const stats = await page.evaluate(() => window.dragteach.frameStats());
+    await sleep(300);
+    const slow = await rate();
     await page.evaluate(() => window.dragteach.controls.apply({ period_s: 0.001 }));
-    const expected = Math.min(20, stats.frame_interval_ms / 5);
-    const ratio = stats.ticks_per_frame / expected;
-    figures.ticks_per_frame_at_5ms = stats.ticks_per_frame;
-    assert(ratio > 0.85 && ratio < 1.15, `at 5 ms: ${stats.ticks_per_frame.toFixed(2)} ticks per ${stats.frame_interval_ms.toFixed(1)} ms frame (want ${expected.toFixed(2)})`);
+    await sleep(300);
+    const fast = await rate();
+    figures.ticks_per_s_at_5ms = slow.ticks_per_s;
+    figures.ticks_per_s_at_1ms = fast.ticks_per_s;
+    // Frames shorter than the 100 ms a frame may run: the tick rate is 1 / period_s.
+    assert(slow.frame_ms < 90 && fast.frame_ms < 90, `frames of ${slow.frame_ms.toFixed(0)} / ${fast.frame_ms.toFixed(0)} ms`);
+    assert(Math.abs(slow.ticks_per_s / 200 - 1) < 0.1, `at 5 ms: ${slow.ticks_per_s.toFixed(0)} ticks/s (want 200)`);
+    assert(Math.abs(fast.ticks_per_s / 1000 - 1) < 0.1, `at 1 ms: ${fast.ticks_per_s.toFixed(0)} ticks/s (want 1000)`);
   }],
 
   ['dragging hard shows which envelope limit bound and the self-motion', async () => {
