@@ -1,9 +1,10 @@
 //! The dragteach web page's wasm module.
 //!
 //! The browser part is one type, [`WebHandle`] (wasm only): it owns a [`session::Session`]
-//! (the core controller and the simulated arm, ticking at 1 kHz), a [`view::View`] (camera
-//! and pointer gestures) and the renderer drawing into the page's canvas. Everything else is
-//! plain Rust that builds and is tested natively and in the browser:
+//! (the core controller and the simulated arm, ticking at its `period_s`, 1 kHz by
+//! default), a [`view::View`] (camera and pointer gestures) and the renderer drawing into the
+//! page's canvas. Everything else is plain Rust that builds and is tested natively and in
+//! the browser:
 //!
 //! - [`drag`]: the mouse as a force sensor, a capped spring on a camera-facing plane;
 //! - [`schedule`]: how many ticks (of the controller's period) an animation frame runs;

@@ -34,8 +34,9 @@ struct Gpu {
 /// The page's handle on the simulation and the 3D view.
 ///
 /// Created with [`WebHandle::start`] on a canvas; the page calls [`WebHandle::frame`] every
-/// animation frame with `performance.now()`, which runs as many 1 ms control ticks as the
-/// wall time requires (at most 100) and draws. Pointer events go to the `pointer_*` methods.
+/// animation frame with `performance.now()`, which runs as many control ticks (of the
+/// parameters' `period_s`, 1 ms by default) as the wall time requires (at most 100 ms of
+/// them) and draws. Pointer events go to the `pointer_*` methods.
 #[wasm_bindgen]
 pub struct WebHandle {
     session: Session,
