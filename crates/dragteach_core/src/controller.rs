@@ -219,8 +219,11 @@ pub const SELF_MOTION_MAX_SPEED_RAD_PER_S: f64 = 0.5;
 pub const MOVE_LIMIT_FRACTION: f64 = 0.5;
 /// A joint move lasts at least this long, s.
 pub const MOVE_MIN_DURATION_S: f64 = 0.5;
-/// A joint move has arrived when the command is this close to its target, rad.
+/// A joint move has arrived when the command is this close to its target, rad (and at rest,
+/// rad/s).
 const MOVE_ARRIVED_RAD: f64 = 1e-6;
+/// A joint move held short of its target ends this long after its profile, once at rest, s.
+const MOVE_SETTLE_S: f64 = 0.5;
 
 /// A joint move refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -444,12 +447,17 @@ impl Controller {
             return Err(MoveError::EStopped);
         }
         self.robot.check_limits(target)?;
+        // A target in the margin band is taken to its edge: the envelope would hold the
+        // command there anyway.
+        let mut target = *target;
+        self.robot
+            .clamp_to_limits(&mut target, self.params.joint_limit_margin_rad);
         self.track_target = None;
         self.faults.pushed = false;
         self.joint_move = Some(MinimumJerk::new(
             &self.robot,
             &self.q_cmd,
-            target,
+            &target,
             MOVE_LIMIT_FRACTION,
             MOVE_MIN_DURATION_S,
         ));
@@ -664,9 +672,12 @@ impl Controller {
         );
         self.q_cmd = q_next;
         self.chain_cmd = chain;
+        // A move ends once its profile has and the command has come to rest: at the target,
+        // or short of it where the envelope holds it (a zone in the way).
         if let Some(m) = &self.joint_move
             && m.done()
-            && (self.q_cmd - m.target()).amax() < MOVE_ARRIVED_RAD
+            && ((self.q_cmd - m.target()).amax() < MOVE_ARRIVED_RAD
+                || m.elapsed_s() > m.duration_s() + MOVE_SETTLE_S)
             && self.envelope.velocity().amax() < MOVE_ARRIVED_RAD
         {
             self.joint_move = None;

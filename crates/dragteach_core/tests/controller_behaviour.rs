@@ -333,3 +333,54 @@ fn letting_go_stops_the_arm_without_pulling_it_back() {
     );
     assert!(!rig.c.output().optimizing, "no self-motion once let go");
 }
+
+#[test]
+fn a_joint_move_ends_at_a_target_in_the_margin_band_and_short_of_a_wall() {
+    use dragteach_core::SafetyConfig;
+    use dragteach_core::safety::{ZoneKind, ZoneSpec};
+    let robot = Robot::paper_arm();
+    // 5 mrad from q2's limit, inside the 10 mrad margin: the move ends at the band's edge.
+    let mut rig = Rig::new(AdmittanceParams::default());
+    let mut target = robot.home();
+    target[1] = robot.max()[1] - 0.005;
+    rig.c.move_to(&target).expect("within the limits");
+    rig.push([0.0; 3], 8000);
+    assert!(!rig.c.is_moving(), "the move ended");
+    assert!((rig.c.output().q_command[1] - (robot.max()[1] - 0.01)).abs() < 1e-6);
+    // A keep-out box around where the tool would be at home: the move ends held short.
+    let mut q = robot.home();
+    q[1] = 0.0;
+    q[2] = 0.0;
+    q[3] = 0.0;
+    let p = robot.fk(&robot.home());
+    let safety = SafetyConfig::default()
+        .with_zones(vec![ZoneSpec {
+            name: "fixture".into(),
+            kind: ZoneKind::KeepOut,
+            min_m: Some([p.x - 0.03, p.y - 0.03, p.z - 0.03]),
+            max_m: Some([p.x + 0.03, p.y + 0.03, p.z + 0.03]),
+            z_m: None,
+        }])
+        .expect("valid");
+    let mut c =
+        Controller::with_safety(robot.clone(), AdmittanceParams::default(), safety).expect("valid");
+    let mut arm = SimArm::new(&robot, q);
+    let mut t = 0.0;
+    c.set_force([0.0; 3], t).expect("finite");
+    c.tick(t, arm.q());
+    c.move_to(&robot.home()).expect("home is within the limits");
+    for _ in 0..10_000 {
+        t += DT;
+        c.set_force([0.0; 3], t).expect("finite");
+        let q = c.tick(t, arm.q()).q_command;
+        arm.step(&q, DT);
+        if !c.is_moving() {
+            break;
+        }
+    }
+    assert!(!c.is_moving(), "held short of the fixture, the move ended");
+    let q_end = c.output().q_command;
+    assert!((q_end - robot.home()).amax() > 0.01, "it did not get home");
+    c.set_force([0.0; 3], t + DT).expect("finite");
+    assert_eq!(c.tick(t + DT, arm.q()).mode, ControlMode::Guiding);
+}
