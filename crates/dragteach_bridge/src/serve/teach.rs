@@ -1,6 +1,7 @@
 //! Teach: record the end-effector path from the state stream, replay it through the
 //! controller as a tracking target. Runs on the async side; the loop only sees targets.
 
+use std::sync::mpsc::TrySendError;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
@@ -61,7 +62,7 @@ impl Teach {
         let mut inner = self.lock();
         if let Some(h) = inner.replay.take() {
             h.abort();
-            let _ = app.commands.try_send(LoopCommand::Track(None));
+            end_tracking(app);
         }
         inner.state = TeachState::Idle;
     }
@@ -118,10 +119,30 @@ async fn replay(app: Arc<App>, path: Vec<(f64, [f64; 3])>, speed: f64, repeat: b
     }
     // Let the arm settle on the last point, then hand back to guiding.
     tokio::time::sleep(Duration::from_millis(500)).await;
-    let _ = app.commands.try_send(LoopCommand::Track(None));
+    end_tracking(&app);
     let mut inner = app.teach.lock();
     inner.state = TeachState::Idle;
     inner.replay = None;
+}
+
+/// Hands the loop back to guiding. Unlike a replay's targets (a dropped one is superseded by
+/// the next), this command must arrive, or the arm would go on holding the last target
+/// against the hand: when the loop's queue is full it is sent again each millisecond, the
+/// time the loop takes to drain the queue, until the loop takes it or has stopped.
+fn end_tracking(app: &App) {
+    if let Err(TrySendError::Full(command)) = app.commands.try_send(LoopCommand::Track(None)) {
+        let commands = app.commands.clone();
+        tokio::spawn(async move {
+            let mut command = command;
+            loop {
+                tokio::time::sleep(Duration::from_millis(1)).await;
+                match commands.try_send(command) {
+                    Err(TrySendError::Full(again)) => command = again,
+                    Ok(()) | Err(TrySendError::Disconnected(_)) => break,
+                }
+            }
+        });
+    }
 }
 
 /// Appends the measured end-effector position of every state while recording.
