@@ -1,6 +1,7 @@
 //! `dragteach bench`: success rate and time per solve of every IK method on random reachable
-//! targets, W against the paper's dense sampling (also on and near the base axis), and the
-//! cost of `Controller::tick`.
+//! targets, W against the paper's dense sampling (also on and near the base axis), the
+//! cost of `Controller::tick`, and the safety envelope judged on the command streams of
+//! random drags.
 
 use std::hint::black_box;
 use std::io::Write;
@@ -10,7 +11,10 @@ use std::time::Instant;
 use anyhow::Result;
 use clap::Args;
 use dragteach_core::ik::{IkMethod, IkOptions};
-use dragteach_core::{AdmittanceParams, Controller, JointVector, Robot, SimArm, Vec3};
+use dragteach_core::safety::{JudgeLimits, JudgeReport, StreamJudge, ZoneKind, ZoneSpec};
+use dragteach_core::{
+    AdmittanceParams, Controller, JointVector, Robot, SafetyConfig, SimArm, Vec3,
+};
 use serde_json::json;
 
 /// Arguments of `dragteach bench`.
@@ -25,6 +29,12 @@ pub struct BenchArgs {
     /// Controller ticks to time.
     #[arg(long, default_value_t = 200_000)]
     ticks: usize,
+    /// Random drags judged on their command streams for the safety section.
+    #[arg(long, default_value_t = 1000)]
+    safety_drags: usize,
+    /// Length of each of those drags, s.
+    #[arg(long, default_value_t = 2.0)]
+    safety_drag_s: f64,
 }
 
 /// SplitMix64: a few lines, good enough to draw benchmark targets.
@@ -38,6 +48,14 @@ impl SplitMix {
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         z ^= z >> 31;
         (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next_f64()
+    }
+
+    fn chance(&mut self, p: f64) -> bool {
+        self.next_f64() < p
     }
 }
 
@@ -140,6 +158,10 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
     let dense = versus_dense_sampling(robot, &targets[..targets.len().min(DENSE_TARGETS)]);
     let axis = base_axis(robot, args.seed);
     let tick = bench_tick(robot, args.ticks)?;
+    if !(args.safety_drag_s.is_finite() && args.safety_drag_s > 0.0) {
+        anyhow::bail!("--safety-drag-s must be a positive number");
+    }
+    let safety = safety_section(robot, args.safety_drags, args.safety_drag_s, args.seed)?;
     let report = json!({
         "robot": robot.name(),
         "targets": targets.len(),
@@ -148,6 +170,7 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
         "versus_dense_sampling": dense,
         "base_axis": axis,
         "controller_tick": tick,
+        "safety": safety,
     });
     writeln!(
         std::io::stdout().lock(),
@@ -302,4 +325,247 @@ fn bench_tick(robot: &Robot, ticks: usize) -> Result<serde_json::Value> {
     let mut v = summary(times);
     v["ticks"] = json!(ticks);
     Ok(v)
+}
+
+/// A force segment of a drag lasts this long, s.
+const SEGMENT_S: f64 = 0.25;
+/// Control period of the drags, s.
+const DT: f64 = 1e-3;
+
+/// A parameter set drawn within the ceilings and floors of `safety`.
+fn random_params(rng: &mut SplitMix, safety: &SafetyConfig, method: IkMethod) -> AdmittanceParams {
+    let c = &safety.ceilings;
+    let f = &safety.floors;
+    AdmittanceParams {
+        admittance_m_per_n_s: rng.range(0.0, c.admittance_m_per_n_s),
+        kp_per_s: rng.range(0.0, 50.0),
+        ki_per_s2: if rng.chance(0.3) {
+            rng.range(0.0, 20.0)
+        } else {
+            0.0
+        },
+        kd: rng.range(0.0, 3.0),
+        speed_cap_m_per_s: rng.range(0.02, c.speed_cap_m_per_s),
+        acceleration_limit_m_per_s2: rng.range(0.1, c.acceleration_limit_m_per_s2),
+        deadband_n: rng.range(f.deadband_n, f.deadband_n + 8.0),
+        saturation_n: rng.range(5.0, c.saturation_n),
+        stale_force_timeout_s: rng.range(0.01, c.stale_force_timeout_s),
+        filter_time_constant_s: rng.range(0.0, 0.2),
+        axis_mask: [rng.chance(0.85), rng.chance(0.85), rng.chance(0.85)],
+        ik_method: method,
+        optimize: rng.chance(0.7),
+        null_space_gain_per_s: rng.range(0.0, 20.0),
+        joint_speed_fraction: rng.range(0.1, c.joint_speed_fraction),
+        joint_limit_margin_rad: rng.range(f.joint_limit_margin_rad, 0.2),
+        max_following_error_rad: rng.range(0.01, c.max_following_error_rad),
+        blend_time_s: rng.range(0.0, 0.5),
+        replay_stop_force_n: rng.range(5.0, c.replay_stop_force_n),
+        ..AdmittanceParams::default()
+    }
+}
+
+/// A floor, and often a keep-out box and a keep-in cell, placed at random around the arm.
+fn random_zones(rng: &mut SplitMix) -> Vec<ZoneSpec> {
+    let mut zones = vec![ZoneSpec {
+        name: "floor".into(),
+        kind: ZoneKind::Floor,
+        min_m: None,
+        max_m: None,
+        z_m: Some(rng.range(-0.3, 0.15)),
+    }];
+    if rng.chance(0.7) {
+        let c = [
+            rng.range(-0.5, 0.5),
+            rng.range(-0.5, 0.5),
+            rng.range(0.0, 0.7),
+        ];
+        let h = [
+            rng.range(0.05, 0.2),
+            rng.range(0.05, 0.2),
+            rng.range(0.05, 0.2),
+        ];
+        zones.push(ZoneSpec {
+            name: "fixture".into(),
+            kind: ZoneKind::KeepOut,
+            min_m: Some([c[0] - h[0], c[1] - h[1], c[2] - h[2]]),
+            max_m: Some([c[0] + h[0], c[1] + h[1], c[2] + h[2]]),
+            z_m: None,
+        });
+    }
+    if rng.chance(0.5) {
+        let r = rng.range(0.5, 0.9);
+        zones.push(ZoneSpec {
+            name: "cell".into(),
+            kind: ZoneKind::KeepIn,
+            min_m: Some([-r, -r, -0.4]),
+            max_m: Some([r, r, rng.range(0.6, 1.2)]),
+            z_m: None,
+        });
+    }
+    zones
+}
+
+/// One random drag on the simulated arm, its command stream judged; the tick times (µs) are
+/// appended to `times`.
+fn judged_drag(
+    robot: &Robot,
+    method: IkMethod,
+    seconds: f64,
+    seed: u64,
+    times: &mut Vec<f64>,
+) -> Result<JudgeReport> {
+    let mut rng = SplitMix(seed);
+    let safety = SafetyConfig::default().with_zones(random_zones(&mut rng))?;
+    let mut params = random_params(&mut rng, &safety, method);
+    let mut c = Controller::with_safety(robot.clone(), params.clone(), safety.clone())?;
+    // A random start within the limits, or at them.
+    let mut q0 = JointVector::zeros();
+    let at_limits = rng.chance(0.25);
+    for i in 0..robot.dof() {
+        let (lo, hi) = (robot.min()[i], robot.max()[i]);
+        q0[i] = if at_limits && rng.chance(0.6) {
+            if rng.chance(0.5) { lo } else { hi }
+        } else {
+            rng.range(lo, hi)
+        };
+    }
+    let mut arm = SimArm::new(robot, q0);
+    let mut judge = StreamJudge::new(robot, safety.zones());
+    let mut force = [0.0; 3];
+    let ticks = (seconds / DT).round() as usize;
+    let per_segment = (SEGMENT_S / DT).round() as usize;
+    for k in 0..ticks {
+        let t = k as f64 * DT;
+        if k % per_segment == 0 {
+            // A new pull, up to ±200 N an axis, or the hand off.
+            force = if rng.chance(0.2) {
+                [0.0; 3]
+            } else {
+                [
+                    rng.range(-200.0, 200.0),
+                    rng.range(-200.0, 200.0),
+                    rng.range(-200.0, 200.0),
+                ]
+            };
+            if k > 0 && rng.chance(0.3) {
+                params = random_params(&mut rng, &safety, method);
+                c.set_params(params.clone())?;
+            }
+            // Now and then a replay toward a random point (through the same envelope).
+            if rng.chance(0.1) {
+                c.set_tracking_target(Some([
+                    rng.range(-0.7, 0.7),
+                    rng.range(-0.7, 0.7),
+                    rng.range(-0.2, 0.9),
+                ]));
+                force = [rng.range(-5.0, 5.0), 0.0, 0.0];
+            } else {
+                c.set_tracking_target(None);
+            }
+        }
+        c.set_force(force, t)?;
+        let start = Instant::now();
+        let q_cmd = c.tick(t, black_box(arm.q())).q_command;
+        times.push(start.elapsed().as_secs_f64() * 1e6);
+        judge.observe(
+            &q_cmd,
+            DT,
+            &JudgeLimits::of(
+                robot,
+                params.joint_limit_margin_rad,
+                params.joint_speed_fraction,
+                params.speed_cap_m_per_s,
+            ),
+        );
+        arm.step(&q_cmd, DT);
+    }
+    Ok(*judge.report())
+}
+
+fn report_json(r: &JudgeReport) -> serde_json::Value {
+    json!({
+        "commands": r.commands,
+        "worst_joint_speed_ratio": r.worst_joint_speed_ratio,
+        "worst_joint_acceleration_ratio": r.worst_joint_acceleration_ratio,
+        "worst_tool_speed_m_per_s": r.worst_tool_speed_m_per_s,
+        "worst_origin_speed_m_per_s": r.worst_origin_speed_m_per_s,
+        "worst_cap_ratio": r.worst_cap_ratio,
+        "zone_violations": r.zone_violations,
+        "worst_zone_depth_m": r.worst_zone_depth_m,
+        "joint_limit_violations": r.joint_limit_violations,
+        "worst_limit_excess_rad": r.worst_limit_excess_rad,
+        "longest_ramp_s": r.longest_ramp_s,
+    })
+}
+
+/// The safety envelope over `drags` random drags of `seconds`, judged on the command stream
+/// by [`StreamJudge`] (FK of consecutive commands): every IK method in turn, random starts,
+/// forces up to ±200 N an axis changed every 250 ms, random parameter changes within the
+/// ceilings, random zones, now and then a replay. Ratios are over the limit in force (≤ 1
+/// keeps it), the speeds over the default cap of 0.25 m/s at most.
+fn safety_section(
+    robot: &Robot,
+    drags: usize,
+    seconds: f64,
+    seed: u64,
+) -> Result<serde_json::Value> {
+    let methods: Vec<IkMethod> = IkMethod::ALL
+        .into_iter()
+        .filter(|m| *m != IkMethod::Sampling || robot.planar_structure().is_some())
+        .collect();
+    let mut total = JudgeReport::default();
+    let mut by_method: Vec<JudgeReport> = vec![JudgeReport::default(); methods.len()];
+    let mut times = Vec::with_capacity(drags * (seconds / DT).round() as usize);
+    let mut rng = SplitMix(seed ^ 0x5AFE_7E57);
+    for d in 0..drags {
+        let m = d % methods.len();
+        let drag_seed = (rng.next_f64() * (1u64 << 53) as f64) as u64;
+        let r = judged_drag(robot, methods[m], seconds, drag_seed, &mut times)?;
+        total.merge(&r);
+        by_method[m].merge(&r);
+    }
+    let mut per_method = serde_json::Map::new();
+    for (m, r) in methods.iter().zip(&by_method) {
+        per_method.insert(m.name().into(), report_json(r));
+    }
+    let mut v = report_json(&total);
+    v["drags"] = json!(drags);
+    v["drag_s"] = json!(seconds);
+    v["clean"] = json!(total.clean(1e-6));
+    v["tick"] = summary(times);
+    v["by_method"] = serde_json::Value::Object(per_method);
+    Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn the_safety_section_judges_every_method_and_finds_the_envelope_kept() {
+        let robot = Robot::paper_arm();
+        let v = safety_section(&robot, 8, 1.0, 3).unwrap();
+        assert_eq!(v["drags"], 8);
+        assert_eq!(v["commands"], 8000);
+        for m in ["augmented", "projection", "dls", "sampling"] {
+            assert_eq!(v["by_method"][m]["commands"], 2000, "{m}");
+        }
+        assert_eq!(v["zone_violations"], 0, "{v:#}");
+        assert_eq!(v["joint_limit_violations"], 0, "{v:#}");
+        for key in [
+            "worst_joint_speed_ratio",
+            "worst_joint_acceleration_ratio",
+            "worst_cap_ratio",
+        ] {
+            let r = v[key].as_f64().unwrap();
+            assert!(r > 0.05 && r <= 1.0 + 1e-6, "{key} = {r}");
+        }
+        // The drags moved the arm: the judge saw speed.
+        assert!(
+            v["worst_tool_speed_m_per_s"].as_f64().unwrap() > 0.01,
+            "{v:#}"
+        );
+        assert!(v["tick"]["median_us"].as_f64().unwrap() > 0.0);
+    }
 }

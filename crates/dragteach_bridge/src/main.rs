@@ -7,6 +7,7 @@ mod arm;
 mod bench;
 mod cli;
 mod render;
+mod safety;
 mod sensor;
 mod serve;
 mod sim;

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use dragteach_core::{Controller, Preset, Robot, SimArm, objective};
+use dragteach_core::{Controller, Preset, Robot, SafetyConfig, SimArm, objective};
 
 use crate::cli::MethodArg;
 
@@ -29,6 +29,13 @@ pub struct SimArgs {
     /// IK step used each tick.
     #[arg(long, value_enum)]
     method: Option<MethodArg>,
+    /// Safety configuration (JSON: ceilings, floors, zones; see docs/safety.md); the
+    /// defaults when omitted. The parameters are fitted to it (said on stderr).
+    #[arg(long, value_name = "FILE")]
+    safety: Option<PathBuf>,
+    /// Append the joint commands the arm was sent, `qc1_rad,…,qcN_rad`, to each row.
+    #[arg(long)]
+    command_columns: bool,
 }
 
 /// One row of the force profile.
@@ -84,6 +91,21 @@ pub fn run(robot: &Robot, args: &SimArgs) -> Result<ExitCode> {
     let text = std::fs::read_to_string(&args.force_csv)
         .with_context(|| format!("reading {}", args.force_csv.display()))?;
     let rows = parse_force_csv(&text)?;
+    let safety = crate::safety::load(args.safety.as_deref())?;
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    simulate(robot, args, &rows, safety, &mut out)?;
+    out.flush()?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The closed loop under `rows`, as CSV into `out`.
+fn simulate(
+    robot: &Robot,
+    args: &SimArgs,
+    rows: &[ForceRow],
+    safety: SafetyConfig,
+    out: &mut impl Write,
+) -> Result<()> {
     let duration = match args.duration_s {
         Some(d) if d.is_finite() && d >= 0.0 => d,
         Some(d) => bail!("--duration-s {d} must be a finite number >= 0"),
@@ -95,16 +117,25 @@ pub fn run(robot: &Robot, args: &SimArgs) -> Result<ExitCode> {
     if let Some(m) = args.method {
         params.ik_method = m.into();
     }
+    for line in crate::safety::fit(&safety, &mut params) {
+        eprintln!("dragteach sim: safety: {line}");
+    }
     let dt = params.period_s;
-    let mut controller = Controller::new(robot.clone(), params)?;
+    let mut controller = Controller::with_safety(robot.clone(), params, safety)?;
     let mut arm = SimArm::new(robot, robot.home());
-    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     // For the paper's arm: t_s,q1_rad,q2_rad,q3_rad,q4_rad,x_m,y_m,z_m,fx_n,fy_n,fz_n,w
+    // (then qc1_rad,…,qc4_rad with --command-columns).
     write!(out, "t_s")?;
     for i in 1..=robot.dof() {
         write!(out, ",q{i}_rad")?;
     }
-    writeln!(out, ",x_m,y_m,z_m,fx_n,fy_n,fz_n,w")?;
+    write!(out, ",x_m,y_m,z_m,fx_n,fy_n,fz_n,w")?;
+    if args.command_columns {
+        for i in 1..=robot.dof() {
+            write!(out, ",qc{i}_rad")?;
+        }
+    }
+    writeln!(out)?;
     let steps = (duration / dt).round() as u64;
     let mut next_row = 0;
     let mut force = [0.0; 3];
@@ -122,7 +153,7 @@ pub fn run(robot: &Robot, args: &SimArgs) -> Result<ExitCode> {
         for i in 0..robot.dof() {
             write!(out, ",{:.9}", q[i])?;
         }
-        writeln!(
+        write!(
             out,
             ",{:.9},{:.9},{:.9},{},{},{},{:.9}",
             p.x,
@@ -133,14 +164,20 @@ pub fn run(robot: &Robot, args: &SimArgs) -> Result<ExitCode> {
             force[2],
             objective::w(robot, &q)
         )?;
+        if args.command_columns {
+            for i in 0..robot.dof() {
+                write!(out, ",{:.9}", q_cmd[i])?;
+            }
+        }
+        writeln!(out)?;
         arm.step(&q_cmd, dt);
     }
-    out.flush()?;
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)]
     use super::*;
 
     #[test]
@@ -151,5 +188,81 @@ mod tests {
         assert!(parse_force_csv("0,1,2\n").is_err());
         assert!(parse_force_csv("0,1,2,nan\n").is_err());
         assert!(parse_force_csv("1,0,0,0\n0.5,0,0,0\n").is_err());
+    }
+
+    fn args(command_columns: bool) -> SimArgs {
+        SimArgs {
+            force_csv: PathBuf::new(),
+            duration_s: Some(0.8),
+            no_optimize: false,
+            preset: "default".into(),
+            method: None,
+            safety: None,
+            command_columns,
+        }
+    }
+
+    fn table(csv: &str) -> Vec<Vec<f64>> {
+        csv.lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect()
+    }
+
+    #[test]
+    fn command_columns_append_the_commands_the_arm_followed() {
+        let robot = Robot::paper_arm();
+        let rows = parse_force_csv("0,15,5,-3\n0.3,-25,10,0\n0.6,0,0,0\n").unwrap();
+        let run = |command_columns| {
+            let mut out = Vec::new();
+            simulate(
+                &robot,
+                &args(command_columns),
+                &rows,
+                SafetyConfig::default(),
+                &mut out,
+            )
+            .unwrap();
+            String::from_utf8(out).unwrap()
+        };
+        let plain = run(false);
+        let with = run(true);
+        assert_eq!(
+            plain.lines().next(),
+            Some("t_s,q1_rad,q2_rad,q3_rad,q4_rad,x_m,y_m,z_m,fx_n,fy_n,fz_n,w")
+        );
+        assert_eq!(
+            with.lines().next(),
+            Some(
+                "t_s,q1_rad,q2_rad,q3_rad,q4_rad,x_m,y_m,z_m,fx_n,fy_n,fz_n,w,\
+                 qc1_rad,qc2_rad,qc3_rad,qc4_rad"
+            )
+        );
+        // Otherwise unchanged: each row is the plain row with four numbers appended.
+        assert_eq!(plain.lines().count(), 802);
+        for (p, w) in plain.lines().zip(with.lines()).skip(1) {
+            let rest = w.strip_prefix(p).unwrap();
+            assert_eq!(rest.matches(',').count(), 4, "{rest}");
+        }
+        // The appended columns are what the arm was sent: the simulated arm of the next row
+        // moved toward them by its first-order lag (1 − e^(−dt/τ)), within its speed limit.
+        let t = table(&with);
+        let k = 1.0 - (-1e-3 / dragteach_core::sim_arm::DEFAULT_TIME_CONSTANT_S).exp();
+        let mut lead: f64 = 0.0;
+        for w in t.windows(2) {
+            for i in 0..4 {
+                let (q, qc, next) = (w[0][1 + i], w[0][12 + i], w[1][1 + i]);
+                let max_step = robot.max_velocity()[i] * 1e-3;
+                let expected = (q + ((qc - q) * k).clamp(-max_step, max_step))
+                    .clamp(robot.min()[i], robot.max()[i]);
+                assert!(
+                    (next - expected).abs() < 1e-8,
+                    "t = {}: joint {i} went to {next}, its command {qc} says {expected}",
+                    w[0][0]
+                );
+                lead = lead.max((qc - q).abs());
+            }
+        }
+        assert!(lead > 1e-3, "the commands led the arm: {lead}");
     }
 }
