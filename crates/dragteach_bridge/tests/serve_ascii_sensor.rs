@@ -105,9 +105,7 @@ async fn garbage_partial_frames_nan_out_of_range_and_silence_fault_then_recover(
             })
             .await;
         let rest = c
-            .wait_state("holding at rest", None, |s| {
-                s.mode == Mode::Holding && norm(s.velocity_m_per_s) < 1e-3
-            })
+            .wait_still("holding", None, |s| s.mode == Mode::Holding)
             .await;
         assert!(
             rest.t_s - s.t_s < 1.0,

@@ -134,10 +134,11 @@ async fn a_client_without_the_token_only_observes() {
     let before = o
         .wait_state("guiding", None, |s| s.mode == Mode::Guiding)
         .await;
+    // (The e-stop is the one command an observer may give: see serve_safety.rs.)
     for m in [
         push([0.0, 40.0, 0.0]),
         ClientMessage::RequestControl {},
-        ClientMessage::Estop {},
+        ClientMessage::Reset {},
         ClientMessage::Teach {
             action: dragteach_protocol::TeachAction::Record,
             speed: None,
@@ -254,14 +255,16 @@ async fn the_watchdog_stops_motion_when_the_controller_stops_refreshing_or_vanis
     let mut a = Client::connect(&server.ws_url(Some(TOKEN))).await;
     let mut o = Client::connect(&server.ws_url(None)).await;
     let f = push([0.0, 20.0, 0.0]);
-    a.wait_state("moving", Some(&f), |s| s.velocity_m_per_s[1] > 0.05)
+    let moving = a
+        .wait_state("moving", Some(&f), |s| s.velocity_m_per_s[1] > 0.05)
+        .await;
+    // The observer's states from here on (not what queued up for it while A dragged).
+    o.wait_state("the drag", None, |s| s.t_s >= moving.t_s)
         .await;
     // 1. A stops refreshing but stays connected: the deadman drops the force.
     let stopped_at = Instant::now();
     let s = o
-        .wait_state("watchdog rest", None, |s| {
-            s.faults.watchdog && norm(s.velocity_m_per_s) < 1e-3
-        })
+        .wait_still("the watchdog", None, |s| s.faults.watchdog)
         .await;
     assert_eq!(s.virtual_force_n, [0.0; 3]);
     assert!(stopped_at.elapsed() < Duration::from_secs(3));
@@ -399,16 +402,19 @@ async fn teach_records_a_drag_and_replays_it_through_the_controller() {
         s.position_m[1] < start.position_m[1] + 0.01
     })
     .await;
-    c.send(&push([0.0; 3])).await;
+    // The controlling client keeps the replay alive (a zero virtual force, as a page does
+    // when nothing drags).
+    let zero = push([0.0; 3]);
+    c.send(&zero).await;
     c.send(&teach(TeachAction::Replay)).await;
-    c.wait_state("tracking", None, |s| s.mode == Mode::Tracking)
+    c.wait_state("tracking", Some(&zero), |s| s.mode == Mode::Tracking)
         .await;
-    c.wait_state("passing the recorded point", None, |s| {
+    c.wait_state("passing the recorded point", Some(&zero), |s| {
         s.mode == Mode::Tracking && norm(sub(s.position_m, end.position_m)) < 0.005
     })
     .await;
     let done = c
-        .wait_state("replayed to the end", None, |s| {
+        .wait_state("replayed to the end", Some(&zero), |s| {
             s.teach.state == TeachState::Idle && s.mode == Mode::Guiding
         })
         .await;

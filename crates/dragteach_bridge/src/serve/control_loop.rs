@@ -1,16 +1,24 @@
 //! The 1 kHz control thread.
 //!
-//! Each tick: drain the commands and sensor events (bounded channels, `try_recv`), read the
-//! arm's actual joints, give the controller the held force sample (plus the virtual force
-//! while its deadman holds), tick it, write the target to the arm, and every few ticks hand
-//! a copy of the state out (`try_send`: a full queue drops the copy, the loop never waits).
-//! Nothing here allocates, locks or does blocking I/O once the loop runs.
+//! Each tick: read the e-stop counter (an atomic, outside the command queue, so no backlog
+//! can delay or refuse an e-stop), drain the commands and sensor events (bounded channels,
+//! `try_recv`), read the arm's actual joints, give the controller the held force sample
+//! (plus the virtual force while its deadman holds), tick it, write the target to the arm,
+//! and every few ticks hand a copy of the state out (`try_send`: a full queue drops the
+//! copy, the loop never waits). Nothing here allocates, locks or does blocking I/O once the
+//! loop runs.
+//!
+//! A replay is under the deadman too ([`ReplayGuard`]): the controlling client keeps it
+//! alive with `virtual_force` messages; without one for the deadman, or when the sensor
+//! faults, the loop stops the replay and the arm comes to rest. A quick stop the arm does
+//! not carry out ([`QuickStopWatch`]) is escalated to disabling the drives and reported as
+//! an arm fault.
 //!
 //! The loop sleeps until shortly before its deadline (`spin`), then yields until it; a tick
 //! more than a period late skips the deadlines it missed instead of bursting to catch up.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender};
 use std::time::{Duration, Instant};
 
@@ -18,6 +26,7 @@ use dragteach_core::{AdmittanceParams, ControlMode, Controller, JointVector, MAX
 use dragteach_protocol::{LoopStats, Mode, StateFaults};
 
 use super::stats::LoopTimer;
+use super::stops::{QuickStopWatch, ReplayGuard, ReplayStop};
 use crate::arm::ArmDriver;
 use crate::sensor::{ForceFrame, SensorEvent, SensorFault};
 
@@ -35,10 +44,12 @@ pub enum LoopCommand {
     ClearVirtual,
     /// New parameters (already validated).
     SetParams(AdmittanceParams),
-    /// Emergency stop (latched).
-    Estop,
-    /// Clear e-stop and faults.
-    Reset,
+    /// Clear e-stop and faults: the e-stops pressed until `presses` (the counter's value
+    /// when the reset was sent); one pressed after it stays latched.
+    Reset {
+        /// [`LoopIo::estop`] as the sender read it.
+        presses: u64,
+    },
     /// Replay target, or `None` to go back to guiding.
     Track(Option<[f64; 3]>),
 }
@@ -108,6 +119,8 @@ pub struct Snapshot {
     pub optimizing: bool,
     /// A wall turns the tool's motion.
     pub sliding: bool,
+    /// The loop stopped the replay, and why (until the player acknowledges).
+    pub replay_stop: Option<ReplayStop>,
 }
 
 /// What the loop reports when it ends.
@@ -175,6 +188,9 @@ pub struct LoopIo {
     pub snapshots: SyncSender<Snapshot>,
     /// Set to end the loop (it brings the arm to rest and disables it first).
     pub stop: Arc<AtomicBool>,
+    /// E-stops pressed: every increment e-stops the controller and quick-stops the arm at
+    /// the next tick, whatever waits in the command queue.
+    pub estop: Arc<AtomicU64>,
 }
 
 /// Runs the loop until `io.stop`; then brings the arm to rest and disables it.
@@ -201,6 +217,11 @@ pub fn run(
     let mut virtual_t_s = f64::NEG_INFINITY;
     let mut watchdog = false;
     let mut arm_fault = false;
+    let mut estops = io.estop.load(Ordering::Acquire);
+    let mut replay = ReplayGuard::default();
+    let mut quick_stop = QuickStopWatch::new(controller.robot());
+    // The quick stop failed and the drives were disabled: an arm fault until reset.
+    let mut stop_escalated = false;
 
     let start = Instant::now();
     let mut deadline = start + config.period;
@@ -232,6 +253,24 @@ pub fn run(
         last_wake = Some(wake);
         let t_s = wake.duration_since(clock_start).as_secs_f64();
 
+        // The e-stop first: it shares nothing with the command queue.
+        let presses = io.estop.load(Ordering::Acquire);
+        if presses != estops {
+            estops = presses;
+            controller.estop();
+            if replay.stop(ReplayStop::EStop) {
+                controller.set_tracking_target(None);
+            }
+            // The drives stop too; `reset` enables them again. A refused quick stop is
+            // escalated at once: disable voltage.
+            if arm.quick_stop().is_ok() {
+                quick_stop.start(t_s);
+            } else {
+                let _ = arm.disable();
+                stop_escalated = true;
+            }
+        }
+
         // Inputs.
         for _ in 0..64 {
             let Ok(cmd) = io.commands.try_recv() else {
@@ -244,11 +283,17 @@ pub fn run(
                     watchdog = false;
                 }
                 LoopCommand::ClearVirtual => {
-                    if virtual_force != [0.0; 3] && t_s - virtual_t_s <= config.deadman_s {
+                    if (virtual_force != [0.0; 3] && t_s - virtual_t_s <= config.deadman_s)
+                        || replay.active()
+                    {
                         watchdog = true;
                     }
                     virtual_force = [0.0; 3];
                     virtual_t_s = f64::NEG_INFINITY;
+                    // Nobody keeps a replay alive any more.
+                    if replay.stop(ReplayStop::Deadman) {
+                        controller.set_tracking_target(None);
+                    }
                 }
                 LoopCommand::SetParams(p) => {
                     // Validated by the async side against a copy of this controller.
@@ -256,19 +301,23 @@ pub fn run(
                     // controller; a refusal would leave the old set in force.
                     let _ = controller.set_params(p);
                 }
-                LoopCommand::Estop => {
-                    controller.estop();
-                    // The drives stop too; `reset` enables them again.
-                    let _ = arm.quick_stop();
-                }
-                LoopCommand::Reset => {
+                // An e-stop pressed after this reset was sent stays latched.
+                LoopCommand::Reset { presses } if presses < estops => {}
+                LoopCommand::Reset { .. } => {
                     controller.reset();
                     watchdog = false;
+                    replay = ReplayGuard::default();
+                    quick_stop.clear();
+                    stop_escalated = false;
                     if (arm.status().faulted || !arm.status().enabled) && arm.enable().is_err() {
                         arm_fault = true;
                     }
                 }
-                LoopCommand::Track(target) => controller.set_tracking_target(target),
+                LoopCommand::Track(target) => {
+                    if replay.admit(target, t_s) {
+                        controller.set_tracking_target(target);
+                    }
+                }
             }
         }
         for _ in 0..64 {
@@ -304,20 +353,33 @@ pub fn run(
         } else {
             [0.0; 3]
         };
+        // A replay lives on the client's keep-alives and a good sensor.
+        let last = controller.output().faults;
+        let sensor_ok = sensor_fault.is_none() && !last.stale_force && !last.non_finite_force;
+        if let Some(why) = replay.check(t_s, virtual_t_s, config.deadman_s, sensor_ok) {
+            controller.set_tracking_target(None);
+            watchdog |= why == ReplayStop::Deadman;
+        }
 
         // The arm. Its fault flag is worked out afresh each tick from what the driver says.
         let enable_failed = arm_fault;
         arm_fault = enable_failed && !arm.status().enabled;
-        let measured = match arm.actual() {
+        let (measured, measured_now) = match arm.actual() {
             Ok(a) => {
                 q = a;
-                &q
+                (&q, true)
             }
             Err(_) => {
                 arm_fault = true;
-                &nan
+                (&nan, false)
             }
         };
+        // A quick stop the arm does not carry out: disable voltage.
+        if quick_stop.failed(t_s, measured_now.then_some(&q), arm.status().enabled) {
+            let _ = arm.disable();
+            stop_escalated = true;
+        }
+        arm_fault |= stop_escalated;
 
         // The force. A faulted sensor holds the arm at rest until good samples return.
         controller.set_external_fault(sensor_fault.is_some());
@@ -335,6 +397,10 @@ pub fn run(
         }
 
         let out = *controller.tick(t_s, measured);
+        // A push stopped the replay; the controller holds until the player acknowledges.
+        if out.faults.pushed {
+            replay.stop(ReplayStop::Pushed);
+        }
         let status = arm.status();
         // A driver that latched a fault is no longer cycled; the client must still see why.
         arm_fault |= status.faulted;
@@ -393,6 +459,7 @@ pub fn run(
                 bound: out.bound,
                 optimizing: out.optimizing,
                 sliding: out.sliding,
+                replay_stop: replay.stopped(),
             };
             // A full queue: the reader is behind; this copy is dropped, the next one goes.
             let _ = io.snapshots.try_send(snap);
@@ -490,6 +557,7 @@ mod tests {
         sensor_tx: mpsc::SyncSender<SensorEvent>,
         snap_rx: mpsc::Receiver<Snapshot>,
         stop: Arc<AtomicBool>,
+        estop: Arc<AtomicU64>,
     }
 
     fn fixture(sensor_frame: ForceFrame) -> Fixture {
@@ -500,11 +568,13 @@ mod tests {
         let (sensor_tx, sensor_rx) = mpsc::sync_channel(64);
         let (snap_tx, snap_rx) = mpsc::sync_channel(16);
         let stop = Arc::new(AtomicBool::new(false));
+        let estop = Arc::new(AtomicU64::new(0));
         let io = LoopIo {
             commands: cmd_rx,
             sensor: sensor_rx,
             snapshots: snap_tx,
             stop: stop.clone(),
+            estop: estop.clone(),
         };
         let config = LoopConfig {
             period: Duration::from_millis(1),
@@ -522,6 +592,7 @@ mod tests {
             sensor_tx,
             snap_rx,
             stop,
+            estop,
         }
     }
 
@@ -538,6 +609,7 @@ mod tests {
             sensor_tx,
             snap_rx,
             stop,
+            ..
         } = fixture(frame);
         let clock = Instant::now();
         let looped = std::thread::spawn(move || run(controller, arm, &config, clock, &io));
@@ -601,6 +673,7 @@ mod tests {
             sensor_tx,
             snap_rx,
             stop,
+            estop,
         } = fixture(ForceFrame::Base);
         let clock = Instant::now();
         let looped = std::thread::spawn(move || {
@@ -637,6 +710,23 @@ mod tests {
             if i.is_multiple_of(20) {
                 let _ = cmd_tx.try_send(LoopCommand::SetParams(Preset::Paper.params()));
             }
+            // Replays, the e-stop and resets: every path of the loop, again and again.
+            match i % 30 {
+                3..=12 => {
+                    let _ = cmd_tx.try_send(LoopCommand::Track(Some([0.5, 0.1, 0.4])));
+                }
+                13 => {
+                    let _ = cmd_tx.try_send(LoopCommand::Track(None));
+                }
+                15 => {
+                    estop.fetch_add(1, Ordering::AcqRel);
+                }
+                20 => {
+                    let presses = estop.load(Ordering::Acquire);
+                    let _ = cmd_tx.try_send(LoopCommand::Reset { presses });
+                }
+                _ => {}
+            }
             i += 1;
             std::thread::sleep(Duration::from_millis(10));
         }
@@ -659,5 +749,151 @@ mod tests {
             s1.stats.cycles, s2.stats.cycles
         );
         assert!(s2.rested && s2.disabled);
+    }
+
+    /// How a test arm answers a quick stop.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    enum StopBehaviour {
+        /// It refuses it (an error, say a drive that did not answer).
+        Refuses,
+        /// It says yes, stays enabled and runs on (joint 1 at 0.5 rad/s, whatever the target).
+        RunsOn,
+    }
+
+    /// An arm that follows its targets like the simulated one until a quick stop, and then
+    /// misbehaves; disabled, it stands still. What it was told is recorded.
+    struct BadStopArm {
+        arm: dragteach_core::SimArm,
+        enabled: bool,
+        stopped: bool,
+        behaviour: StopBehaviour,
+        disabled_at: Arc<std::sync::Mutex<Option<Instant>>>,
+    }
+
+    impl ArmDriver for BadStopArm {
+        fn enable(&mut self) -> Result<(), crate::arm::ArmError> {
+            self.enabled = true;
+            Ok(())
+        }
+        fn disable(&mut self) -> Result<(), crate::arm::ArmError> {
+            self.enabled = false;
+            let mut at = self.disabled_at.lock().unwrap();
+            at.get_or_insert_with(Instant::now);
+            Ok(())
+        }
+        fn quick_stop(&mut self) -> Result<(), crate::arm::ArmError> {
+            self.stopped = true;
+            match self.behaviour {
+                StopBehaviour::Refuses => Err(crate::arm::ArmError::NoResponse { joint: 2 }),
+                StopBehaviour::RunsOn => Ok(()),
+            }
+        }
+        fn actual(&mut self) -> Result<JointVector, crate::arm::ArmError> {
+            Ok(*self.arm.q())
+        }
+        fn cycle(&mut self, target: &JointVector, dt_s: f64) -> Result<(), crate::arm::ArmError> {
+            if !self.enabled {
+                return Err(crate::arm::ArmError::NotEnabled);
+            }
+            if self.stopped {
+                let mut q = *self.arm.q();
+                q[0] += 0.5 * dt_s;
+                self.arm.set_q(q);
+            } else {
+                self.arm.step(target, dt_s);
+            }
+            Ok(())
+        }
+        fn status(&self) -> crate::arm::ArmStatus {
+            crate::arm::ArmStatus {
+                enabled: self.enabled,
+                faulted: false,
+            }
+        }
+    }
+
+    /// A drag on a [`BadStopArm`], then an e-stop: when the drives were disabled (after the
+    /// press, s), and the snapshots from the press on.
+    fn estop_on_a_bad_arm(behaviour: StopBehaviour) -> (Option<f64>, Vec<Snapshot>) {
+        let f = fixture(ForceFrame::Base);
+        let robot = Robot::paper_arm();
+        let disabled_at = Arc::new(std::sync::Mutex::new(None));
+        let arm = Box::new(BadStopArm {
+            arm: dragteach_core::SimArm::new(&robot, robot.home()),
+            enabled: false,
+            stopped: false,
+            behaviour,
+            disabled_at: disabled_at.clone(),
+        });
+        let (controller, config, io) = (f.controller, f.config, f.io);
+        let clock = Instant::now();
+        let looped = std::thread::spawn(move || run(controller, arm, &config, clock, &io));
+        let mut pressed: Option<Instant> = None;
+        let mut after = Vec::new();
+        let give_up = Instant::now() + Duration::from_secs(60);
+        while Instant::now() < give_up {
+            let t_s = clock.elapsed().as_secs_f64();
+            let _ = f.sensor_tx.try_send(SensorEvent::Sample {
+                force_n: [0.0, 15.0, 0.0],
+                t_s,
+            });
+            while let Ok(snap) = f.snap_rx.try_recv() {
+                if pressed.is_some() {
+                    after.push(snap);
+                } else if snap.tick > 400 {
+                    f.estop.fetch_add(1, Ordering::AcqRel);
+                    pressed = Some(Instant::now());
+                }
+            }
+            if pressed.is_some_and(|p| p.elapsed() > Duration::from_millis(1500)) {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        f.stop.store(true, Ordering::Relaxed);
+        looped.join().unwrap();
+        let pressed = pressed.expect("the drag ran");
+        let disabled = *disabled_at.lock().unwrap();
+        // The disable at shutdown does not count.
+        let disabled = disabled
+            .map(|d| d.duration_since(pressed).as_secs_f64())
+            .filter(|&s| s < 1.4);
+        (disabled, after)
+    }
+
+    #[test]
+    fn a_refused_quick_stop_disables_the_drives_at_once_and_is_an_arm_fault() {
+        let (disabled, after) = estop_on_a_bad_arm(StopBehaviour::Refuses);
+        let d = disabled.expect("the drives were disabled");
+        assert!(d < 0.05, "disabled {d} s after the press");
+        assert!(after.len() > 50);
+        // The arm stands still from then on and every state says why.
+        let last = after.last().unwrap().q_rad;
+        for s in after.iter().skip(5) {
+            assert_eq!(s.q_rad, last, "moved at t = {}", s.t_s);
+            assert!(s.faults.arm && s.mode == Mode::EStopped, "{:?}", s.faults);
+        }
+    }
+
+    #[test]
+    fn a_quick_stop_the_arm_runs_through_is_escalated_to_disable_voltage() {
+        let (disabled, after) = estop_on_a_bad_arm(StopBehaviour::RunsOn);
+        // Allowed: twice the 0.2 s the arm needs to stop, plus 0.2 s.
+        let d = disabled.expect("the drives were disabled");
+        assert!((0.55..1.0).contains(&d), "disabled {d} s after the press");
+        let t0 = after[0].t_s;
+        let moving_until = after
+            .windows(2)
+            .filter(|w| w[1].q_rad != w[0].q_rad)
+            .map(|w| w[1].t_s - t0)
+            .fold(0.0, f64::max);
+        assert!(
+            (0.5..1.0).contains(&moving_until),
+            "the runaway ran until {moving_until} s"
+        );
+        let last = after.last().unwrap();
+        assert!(last.faults.arm, "reported: {:?}", last.faults);
+        let early = after.iter().find(|s| s.t_s - t0 > 0.1).unwrap();
+        assert!(!early.faults.arm, "not before its time is up");
     }
 }

@@ -5,12 +5,14 @@
 //! own thread, see [`crate::sensor::run`]), a forwarder that moves the loop's state copies
 //! into a `tokio::sync::watch`, and a single-threaded tokio runtime for HTTP and WebSocket
 //! sessions. Commands reach the loop through a bounded channel the loop drains with
-//! `try_recv`; the loop never waits for the async side.
+//! `try_recv`; the e-stop through an atomic counter the loop reads every tick, so that no
+//! backlog in the queue can delay or refuse it. The loop never waits for the async side.
 
 pub mod control_loop;
 mod http;
 mod session;
 pub mod stats;
+pub mod stops;
 mod teach;
 
 use std::net::SocketAddr;
@@ -59,6 +61,11 @@ pub struct ServeArgs {
     /// Parameter preset at start.
     #[arg(long, value_parser = ["default", "paper"], default_value = "default")]
     preset: String,
+    /// Safety configuration (JSON: the ceilings and floors no client may pass, keep-in and
+    /// keep-out zones; see docs/safety.md). The defaults when omitted. The starting
+    /// parameters are lowered (or raised) to fit it.
+    #[arg(long, value_name = "FILE")]
+    safety: Option<PathBuf>,
     /// The loop sleeps until this long before each deadline, then yields until it, µs.
     #[arg(long, default_value_t = 200, value_name = "US")]
     spin_us: u64,
@@ -83,6 +90,8 @@ pub(crate) struct App {
     pub allow_origins: Vec<String>,
     pub web_dir: Option<PathBuf>,
     pub commands: mpsc::SyncSender<LoopCommand>,
+    /// E-stops pressed (see [`LoopIo::estop`]).
+    pub estop: Arc<AtomicU64>,
     pub sensor_commands: mpsc::SyncSender<SensorCommand>,
     pub state: watch::Receiver<Option<Snapshot>>,
     pub controller_id: watch::Sender<Option<ClientId>>,
@@ -139,9 +148,21 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
         None => Some(PathBuf::from("web/dist")).filter(|d| d.is_dir()),
     };
     let preset = Preset::from_name(&args.preset).unwrap_or(Preset::Default);
-    let params = preset.params();
-    let controller =
-        Controller::new(robot.clone(), params.clone()).context("controller parameters")?;
+    let mut params = preset.params();
+    let safety = crate::safety::load(args.safety.as_deref())?;
+    // Said once the server listens, with the rest of what it tells at start.
+    let mut notes = Vec::new();
+    if let Some(path) = &args.safety {
+        notes.push(format!(
+            "{}: speed cap {} m/s, {} zone(s)",
+            path.display(),
+            safety.ceilings.speed_cap_m_per_s,
+            safety.zone_specs().len()
+        ));
+    }
+    notes.extend(crate::safety::fit(&safety, &mut params));
+    let controller = Controller::with_safety(robot.clone(), params.clone(), safety)
+        .context("controller parameters")?;
 
     let sensor_spec = DeviceSpec::parse(&args.sensor).context("--sensor")?;
     let opened = sensor::open(&sensor_spec).context("--sensor")?;
@@ -151,6 +172,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
 
     let clock_start = Instant::now();
     let stop = Arc::new(AtomicBool::new(false));
+    let estop = Arc::new(AtomicU64::new(0));
     let (cmd_tx, cmd_rx) = mpsc::sync_channel::<LoopCommand>(64);
     let (sensor_tx, sensor_rx) = mpsc::sync_channel(64);
     let (sensor_cmd_tx, sensor_cmd_rx) = mpsc::sync_channel(4);
@@ -187,6 +209,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
             sensor: sensor_rx,
             snapshots: snap_tx,
             stop: stop.clone(),
+            estop: estop.clone(),
         };
         let config = config.clone();
         let rt_priority = args.rt_priority;
@@ -224,6 +247,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
         allow_origins: args.allow_origin.clone(),
         web_dir,
         commands: cmd_tx,
+        estop,
         sensor_commands: sensor_cmd_tx,
         state: state_rx,
         controller_id: watch::channel(None).0,
@@ -249,7 +273,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
         .enable_all()
         .build()
         .context("starting the async runtime")?;
-    let served = runtime.block_on(serve(app.clone(), args, &token, generated));
+    let served = runtime.block_on(serve(app.clone(), args, &token, generated, &notes));
     runtime.shutdown_timeout(Duration::from_millis(200));
 
     stop.store(true, Ordering::Relaxed);
@@ -298,7 +322,13 @@ fn stats_line(s: &LoopStats) -> String {
     )
 }
 
-async fn serve(app: Arc<App>, args: &ServeArgs, token: &str, generated: bool) -> Result<()> {
+async fn serve(
+    app: Arc<App>,
+    args: &ServeArgs,
+    token: &str,
+    generated: bool,
+    safety_notes: &[String],
+) -> Result<()> {
     let listener = tokio::net::TcpListener::bind(args.listen)
         .await
         .with_context(|| format!("listening on {}", args.listen))?;
@@ -316,6 +346,9 @@ async fn serve(app: Arc<App>, args: &ServeArgs, token: &str, generated: bool) ->
     }
     if !app.loopback {
         println!("dragteach serve: not on loopback: every connection needs the token");
+    }
+    for note in safety_notes {
+        println!("dragteach serve: safety: {note}");
     }
     match &app.web_dir {
         Some(d) => println!("dragteach serve: web page from {}", d.display()),

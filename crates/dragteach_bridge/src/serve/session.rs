@@ -2,6 +2,7 @@
 //! change of controller, and an answer to each refused message.
 
 use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::sync::mpsc::TrySendError;
 
 use axum::extract::ws::{Message, WebSocket};
@@ -117,6 +118,13 @@ fn handle(
             t_s: app.now_s(),
         });
     }
+    // Like the stop button on any pendant: every connection may press it, and it is never
+    // refused (it does not go through the command queue; the loop reads the counter every
+    // tick).
+    if let ClientMessage::Estop {} = message {
+        app.estop.fetch_add(1, Ordering::AcqRel);
+        return None;
+    }
     if !authorized {
         return Some(error(
             ErrorCode::Unauthorized,
@@ -126,7 +134,6 @@ fn handle(
     }
     let controller = *app.controller_id.borrow();
     match &message {
-        ClientMessage::Estop {} => return send_to_loop(app, LoopCommand::Estop, request),
         ClientMessage::RequestControl {} => {
             return if take_control(app, id) {
                 None
@@ -197,7 +204,9 @@ fn handle(
         }
         ClientMessage::Reset {} => {
             app.teach.stop(app);
-            send_to_loop(app, LoopCommand::Reset, request)
+            // Clears the e-stops pressed until now, not one pressed while this is queued.
+            let presses = app.estop.load(Ordering::Acquire);
+            send_to_loop(app, LoopCommand::Reset { presses }, request)
         }
         ClientMessage::Tare {} => match app.sensor_commands.try_send(SensorCommand::Tare) {
             Ok(()) => None,

@@ -1,5 +1,9 @@
 //! Teach: record the end-effector path from the state stream, replay it through the
 //! controller as a tracking target. Runs on the async side; the loop only sees targets.
+//!
+//! The loop may end a replay on its own (the controlling client stopped keeping it alive,
+//! the sensor faulted, a push, the e-stop: see [`super::stops::ReplayGuard`]); the player
+//! watches the state for that, stops, and acknowledges with `Track(None)`.
 
 use std::sync::mpsc::TrySendError;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -8,7 +12,7 @@ use std::time::Duration;
 use dragteach_protocol::{TeachAction, TeachState, TeachStatus};
 
 use super::App;
-use super::control_loop::LoopCommand;
+use super::control_loop::{LoopCommand, Snapshot};
 
 /// At most this many samples are kept (10 minutes at 200 Hz).
 const MAX_SAMPLES: usize = 120_000;
@@ -103,22 +107,66 @@ impl Teach {
     }
 }
 
+/// The loop's word on a replay, read from the state stream.
+struct LoopStops {
+    state: tokio::sync::watch::Receiver<Option<Snapshot>>,
+    /// A state without a stop was seen: the loop has taken this replay's start (a stop still
+    /// shown before that is the previous replay's).
+    armed: bool,
+}
+
+impl LoopStops {
+    fn new(app: &App) -> Self {
+        Self {
+            state: app.state.clone(),
+            armed: false,
+        }
+    }
+
+    /// Waits until `at`; true when the loop stopped the replay first (or has stopped).
+    async fn stopped_before(&mut self, at: tokio::time::Instant) -> bool {
+        loop {
+            tokio::select! {
+                () = tokio::time::sleep_until(at) => return false,
+                changed = self.state.changed() => {
+                    if changed.is_err() {
+                        return true;
+                    }
+                    let snap = *self.state.borrow_and_update();
+                    if let Some(s) = snap {
+                        if s.replay_stop.is_none() && !s.faults.pushed {
+                            self.armed = true;
+                        } else if self.armed {
+                            return true;
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 async fn replay(app: Arc<App>, path: Vec<(f64, [f64; 3])>, speed: f64, repeat: bool) {
     let t0 = path.first().map_or(0.0, |p| p.0);
-    loop {
+    let mut stops = LoopStops::new(&app);
+    'play: loop {
         let start = tokio::time::Instant::now();
         for (t, p) in &path {
             let at = start + Duration::from_secs_f64(((t - t0) / speed).max(0.0));
-            tokio::time::sleep_until(at).await;
+            if stops.stopped_before(at).await {
+                break 'play;
+            }
             // A full queue drops this target; the next one supersedes it.
             let _ = app.commands.try_send(LoopCommand::Track(Some(*p)));
         }
         if !repeat {
+            // Let the arm settle on the last point, then hand back to guiding.
+            let settled = tokio::time::Instant::now() + Duration::from_millis(500);
+            let _ = stops.stopped_before(settled).await;
             break;
         }
     }
-    // Let the arm settle on the last point, then hand back to guiding.
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    // Also the acknowledgement of a stop by the loop: it takes targets again after this.
     end_tracking(&app);
     let mut inner = app.teach.lock();
     inner.state = TeachState::Idle;

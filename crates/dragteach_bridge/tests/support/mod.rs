@@ -273,6 +273,16 @@ impl Client {
         }
     }
 
+    /// Sends `keep` when it was last sent 50 ms ago or more (a deadman refresh).
+    pub async fn keep_alive(&mut self, keep: Option<&ClientMessage>, last: &mut Option<Instant>) {
+        if let Some(k) = keep
+            && last.is_none_or(|t| t.elapsed() >= Duration::from_millis(50))
+        {
+            self.send(k).await;
+            *last = Some(Instant::now());
+        }
+    }
+
     /// Reads states until `pred` holds, resending `keep` every 50 ms (a deadman refresh).
     pub async fn wait_state(
         &mut self,
@@ -281,14 +291,9 @@ impl Client {
         pred: impl Fn(&State) -> bool,
     ) -> State {
         let deadline = Instant::now() + WAIT;
-        let mut last_keep = Instant::now() - Duration::from_secs(1);
+        let mut last_keep = None;
         loop {
-            if let Some(k) = keep
-                && last_keep.elapsed() >= Duration::from_millis(50)
-            {
-                self.send(k).await;
-                last_keep = Instant::now();
-            }
+            self.keep_alive(keep, &mut last_keep).await;
             let s = self.state().await;
             if pred(&s) {
                 return s;
@@ -296,6 +301,41 @@ impl Client {
             assert!(
                 Instant::now() < deadline,
                 "timed out waiting for {what}; last state: {s:?}"
+            );
+        }
+    }
+}
+
+impl Client {
+    /// Reads states until `pred` holds and the measured tool point has stood still (within
+    /// 0.1 mm) for 50 ms of bridge time, resending `keep` every 50 ms; the first state of that
+    /// stillness. (The commanded velocity is zero as soon as the arm holds; the arm itself
+    /// comes to rest on the joint acceleration limits.)
+    pub async fn wait_still(
+        &mut self,
+        what: &str,
+        keep: Option<&ClientMessage>,
+        pred: impl Fn(&State) -> bool,
+    ) -> State {
+        let deadline = Instant::now() + WAIT;
+        let mut last_keep = None;
+        let mut still_since: Option<State> = None;
+        loop {
+            self.keep_alive(keep, &mut last_keep).await;
+            let s = self.state().await;
+            still_since = match still_since {
+                Some(a) if pred(&s) && norm(sub(s.position_m, a.position_m)) < 1e-4 => {
+                    if s.t_s - a.t_s >= 0.05 {
+                        return a;
+                    }
+                    Some(a)
+                }
+                _ if pred(&s) => Some(s.clone()),
+                _ => None,
+            };
+            assert!(
+                Instant::now() < deadline,
+                "timed out waiting for {what} at rest; last state: {s:?}"
             );
         }
     }
