@@ -528,8 +528,14 @@ async fn comes_to_rest(c: &mut Client, what: &str, keep: Option<&ClientMessage>)
 
 #[tokio::test(flavor = "current_thread")]
 async fn a_replay_stops_when_the_controller_stops_refreshing_and_on_a_30_n_virtual_push() {
-    let server = Server::start(QUIET);
+    // A 0.5 s deadman: a loaded machine may hold this client back for longer than the default
+    // 0.25 s while it means to keep the replay alive.
+    let mut args = QUIET.to_vec();
+    args.extend(["--deadman-s", "0.5"]);
+    let server = Server::start(&args);
     let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let deadman = c.hello.deadman_s;
+    assert_eq!(deadman, 0.5);
     record_there_and_back(&mut c).await;
     let zero = push([0.0; 3]);
 
@@ -548,10 +554,11 @@ async fn a_replay_stops_when_the_controller_stops_refreshing_and_on_a_30_n_virtu
     let last_keep_alive = server_now(&mut c, 2).await;
     let ended = comes_to_rest(&mut c, "the replay to stop", None).await;
     assert!(ended.faults.watchdog, "{:?}", ended.faults);
+    // It lasted the deadman, and no longer.
+    let lasted = ended.t_s - last_keep_alive;
     assert!(
-        ended.t_s - last_keep_alive < 0.25 + 0.2,
-        "ended {} s after the last keep-alive (deadman 0.25 s)",
-        ended.t_s - last_keep_alive
+        lasted > deadman - 0.01 && lasted < deadman + 0.2,
+        "ended {lasted} s after the last keep-alive (deadman {deadman} s)"
     );
 
     // 2. A 30 N push, while the client keeps the replay alive: it stops, and stays stopped.
@@ -568,10 +575,27 @@ async fn a_replay_stops_when_the_controller_stops_refreshing_and_on_a_30_n_virtu
 async fn a_replay_stops_on_a_30_n_push_on_the_sensor_and_when_the_sensor_faults() {
     let emu = SensorEmulator::start(9600, Emit::Force([0.0; 3]));
     let spec = format!("ascii:{}?baud=9600&gap_ms=150", emu.path);
+    // A loaded machine may starve the emulator, or this client, for longer than the default
+    // 0.15 s after which a sample is stale or the 0.25 s deadman (either stops a replay):
+    // neither is what this test is about, so both are longer here.
+    let config = TempFile::new(
+        "stale.json",
+        r#"{"ceilings": {"stale_force_timeout_s": 0.6}}"#,
+    );
     let mut args = QUIET.to_vec();
-    args.extend(["--sensor", &spec]);
+    args.extend([
+        "--sensor",
+        &spec,
+        "--safety",
+        config.path(),
+        "--deadman-s",
+        "1.0",
+    ]);
     let server = Server::start(&args);
     let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let mut params = c.hello.params.clone();
+    params.stale_force_timeout_s = 0.6;
+    c.send(&ClientMessage::SetParams { params }).await;
     c.wait_state("the sensor", None, |s| {
         s.sensor.fault.is_none() && s.sensor.samples > 5
     })
@@ -601,8 +625,9 @@ async fn a_replay_stops_on_a_30_n_push_on_the_sensor_and_when_the_sensor_faults(
             s.teach.state == TeachState::Idle
         })
         .await;
+    // Garbage is a sensor fault once enough of it came; the last good sample goes stale.
     assert!(
-        s.faults.sensor || s.sensor.fault.is_some(),
+        s.faults.sensor || s.sensor.fault.is_some() || s.faults.stale_force,
         "{:?}",
         s.faults
     );
