@@ -265,4 +265,35 @@ mod tests {
         }
         assert!(lead > 1e-3, "the commands led the arm: {lead}");
     }
+
+    /// The fastest the commanded tool point moved from row to row, m/s.
+    fn fastest_command(robot: &Robot, csv: &str) -> f64 {
+        let t = table(csv);
+        let tool = |r: &Vec<f64>| {
+            let q = robot.joints_from_slice(&r[12..16]).unwrap();
+            robot.fk(&q)
+        };
+        t.windows(2)
+            .map(|w| (tool(&w[1]) - tool(&w[0])).norm() / (w[1][0] - w[0][0]))
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn a_safety_configuration_bounds_the_commands_of_the_simulation() {
+        let robot = Robot::paper_arm();
+        let rows = parse_force_csv("0,0,40,0\n").unwrap();
+        let run = |safety: SafetyConfig| {
+            let mut out = Vec::new();
+            simulate(&robot, &args(true), &rows, safety, &mut out).unwrap();
+            String::from_utf8(out).unwrap()
+        };
+        let open = fastest_command(&robot, &run(SafetyConfig::default()));
+        let capped = SafetyConfig::from_json(r#"{"ceilings":{"speed_cap_m_per_s":0.05}}"#).unwrap();
+        let slow = fastest_command(&robot, &run(capped));
+        assert!(open > 0.2, "the default cap lets it reach {open} m/s");
+        assert!(
+            slow > 0.04 && slow <= 0.05 * (1.0 + 1e-6),
+            "under a ceiling of 0.05 m/s: {slow} m/s"
+        );
+    }
 }
