@@ -76,18 +76,18 @@ const tests = [
     assert(!(await console_.inputValue('#bridge-url')).includes(token), 'the token is not shown');
   }],
 
-  ['a page without the token observes the same arm and cannot command it', async () => {
+  ['a page without the token observes the same arm and may only e-stop it', async () => {
     observer = await openPage(`http://${addr}/?bridge`, { width: 480, height: 360 });
     const st = await stateOf(observer);
     assert(!st.link.can_control && !st.link.you_control, `observer: ${JSON.stringify(st.link)}`);
     const mine = await stateOf(console_);
     assert(norm(sub(st.position_m, mine.position_m)) < 0.005, 'both pages show one arm');
+    // The e-stop is every page's, like the stop button on any pendant; only the controller
+    // may reset it.
     await observer.click('#estop');
-    const refusal = await observer.textContent('#arm-error');
-    assert(/token/.test(refusal), `the refusal says why: ${refusal}`);
-    await sleep(300);
-    const after = await stateOf(console_);
-    assert(after.mode === 'guiding', `an observer's e-stop changed the mode to ${after.mode}`);
+    await until(console_, (s) => s.mode === 'e_stopped', "an observer's e-stop did not stop the arm", 3000);
+    await console_.click('#reset');
+    await until(observer, (s) => s.mode === 'guiding', 'the controller\'s reset did not resume guiding', 3000);
   }],
 
   ['dragging on the page moves the bridge\'s arm that way, within the limits', async () => {

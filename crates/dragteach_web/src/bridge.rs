@@ -298,12 +298,13 @@ impl BridgeLink {
             } else {
                 [0.0; 3]
             };
+            // Refreshed while this page controls, pulling or not: the bridge's deadman
+            // (and a replay's) holds only while the controller keeps it alive.
             let changed = force_n != self.last_force;
-            let pulling = force_n != [0.0; 3];
             let stale = self
                 .last_force_ms
                 .is_none_or(|t| now_ms - t >= FORCE_REFRESH_MS);
-            if changed || (pulling && stale) {
+            if changed || stale {
                 self.push(&ClientMessage::VirtualForce { force_n });
                 if changed && self.force_probe.is_none() {
                     self.force_probe = Some((force_n, now_ms));
@@ -348,14 +349,18 @@ impl BridgeLink {
     }
 
     /// Queues a command for the bridge, after checking this page may give it. The e-stop
-    /// goes out from any page with the token, controller or not.
+    /// goes out from any connected page, observers included.
     pub fn command(&mut self, message: &ClientMessage) -> Result<(), BridgeError> {
         if let Err(e) = message.validate() {
             return Err(BridgeError::Invalid(e.to_string()));
         }
         let allowed = match (message, self.may_command()) {
             (_, Ok(())) => Ok(()),
-            (ClientMessage::Estop {}, Err(BridgeError::OtherController(_))) => Ok(()),
+            // Like the stop button on any pendant: every connected page may press it.
+            (
+                ClientMessage::Estop {},
+                Err(BridgeError::OtherController(_) | BridgeError::NoToken),
+            ) => Ok(()),
             (ClientMessage::RequestControl {}, Err(BridgeError::OtherController(_))) => Ok(()),
             (_, Err(e)) => Err(e),
         };
@@ -526,14 +531,16 @@ mod tests {
     }
 
     #[test]
-    fn a_drag_sends_the_force_every_frame_it_changes_refreshes_it_and_zero_once_on_release() {
+    fn a_drag_sends_the_force_every_frame_it_changes_and_keeps_the_deadman_alive() {
         let mut link = connected(CONTROLLING);
         link.frame(0.0, [0.0; 3]);
         assert_eq!(
             types(&link.take_outbox()),
-            ["ping"],
-            "nothing to say at rest"
+            ["virtual_force", "ping"],
+            "a zero at rest keeps the deadman (and a replay) alive"
         );
+        link.frame(10.0, [0.0; 3]);
+        assert!(link.take_outbox().is_empty(), "not every frame");
         link.frame(16.0, [5.0, 0.0, 0.0]);
         link.frame(32.0, [6.0, 0.0, 0.0]);
         let out = link.take_outbox();
@@ -567,12 +574,14 @@ mod tests {
                 })
             ]
         );
-        // Release: one zero, then silence.
+        // Release: a zero at once, then one each refresh period.
         link.frame(100.0, [0.0; 3]);
-        link.frame(200.0, [0.0; 3]);
+        link.frame(120.0, [0.0; 3]);
         let out = link.take_outbox();
         assert_eq!(types(&out), ["virtual_force"]);
         assert!(out[0].contains("[0.0,0.0,0.0]"), "{}", out[0]);
+        link.frame(100.0 + FORCE_REFRESH_MS, [0.0; 3]);
+        assert_eq!(types(&link.take_outbox()), ["virtual_force"]);
     }
 
     #[test]
@@ -612,11 +621,8 @@ mod tests {
             link.set_params(AdmittanceParams::default()),
             Err(BridgeError::NoToken)
         );
-        assert_eq!(
-            link.command(&ClientMessage::Estop {}),
-            Err(BridgeError::NoToken)
-        );
-        assert!(link.take_outbox().is_empty());
+        assert_eq!(link.command(&ClientMessage::Estop {}), Ok(()));
+        assert_eq!(types(&link.take_outbox()), ["estop"], "but it may e-stop");
         assert!(
             link.status()
                 .last_error

@@ -43,11 +43,12 @@ pub const MAX_BISECTIONS: usize = 12;
 const SLACK: f64 = 1e-9;
 
 /// The look-ahead for zones checks the braking path: a straight line in joint space, which
-/// bows away from the chord between its ends in Cartesian space. Along a joint-space segment
-/// `u` a point's second derivative is at most `reach·|u|₁²` (every joint turns the point
-/// about an axis within the robot's reach), so the path stays within `reach·|u|₁²/8` of the
-/// chord.
-const BULGE_FACTOR: f64 = 0.125;
+/// bows away from the chord between its ends in Cartesian space. Every second derivative of a
+/// point with respect to two revolute joints, `(z_j × z_i) × (p − o_i) + z_i × (z_j × (p −
+/// o_i))`, is at most `2·|p − o_i| ≤ 2·reach`, so along a joint-space segment `u` the point's
+/// second derivative is at most `2·reach·|u|₁²` and the path stays within `reach·|u|₁²/4` of
+/// the chord.
+const BULGE_FACTOR: f64 = 0.25;
 
 /// The limits in force for one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -435,7 +436,19 @@ impl Envelope {
             if tick.keeps_hard_limits(&safe) {
                 return safe;
             }
-            return tick.evaluate(JointVector::zeros());
+            // The least abrupt stop that keeps them: the largest share of the braking step.
+            let (mut good, mut lo, mut hi) = (tick.evaluate(JointVector::zeros()), 0.0, 1.0);
+            for _ in 0..MAX_BISECTIONS / 2 {
+                let mid = 0.5 * (lo + hi);
+                let c = tick.evaluate(d_safe * mid);
+                if tick.keeps_hard_limits(&c) {
+                    good = c;
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            return good;
         }
         if !safe.verdict.ok() {
             // Even braking exceeds a (lowered) cap: brake until back under it.
