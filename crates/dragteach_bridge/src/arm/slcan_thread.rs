@@ -54,6 +54,8 @@ pub struct ThreadedSlcan {
     out: SyncSender<Outgoing>,
     incoming: Receiver<Incoming>,
     writer: Option<JoinHandle<()>>,
+    /// Says the writer has ended.
+    writer_done: Receiver<()>,
     reader: Option<JoinHandle<()>>,
     stop: Arc<AtomicBool>,
     /// The writer's I/O failed.
@@ -97,6 +99,7 @@ impl ThreadedSlcan {
         let stop = Arc::new(AtomicBool::new(false));
         let write_failed = Arc::new(AtomicBool::new(false));
         let counters = Arc::new(Counters::default());
+        let (writer_done_tx, writer_done) = mpsc::sync_channel(1);
         let writer = {
             let (stop, failed, counters) = (stop.clone(), write_failed.clone(), counters.clone());
             std::thread::Builder::new()
@@ -104,6 +107,7 @@ impl ThreadedSlcan {
                 .spawn(move || {
                     raise(priority);
                     write_loop(writer, &out_rx, bitrate, &stop, &failed, &counters);
+                    let _ = writer_done_tx.try_send(());
                 })?
         };
         let reader = {
@@ -119,6 +123,7 @@ impl ThreadedSlcan {
             out: out_tx,
             incoming: in_rx,
             writer: Some(writer),
+            writer_done,
             reader: Some(reader),
             stop,
             write_failed,
@@ -297,7 +302,16 @@ impl Drop for ThreadedSlcan {
         self.stop.store(true, Ordering::Relaxed);
         let _ = self.out.try_send(Outgoing::Close);
         if let Some(w) = self.writer.take() {
-            let _ = w.join();
+            // A write(2) on a line that takes nothing may never return (the port is a
+            // blocking descriptor): past its wait the writer is left to the process's end
+            // rather than hanging whoever drops the transport.
+            if self
+                .writer_done
+                .recv_timeout(CLOSE_WAIT + Duration::from_millis(500))
+                .is_ok()
+            {
+                let _ = w.join();
+            }
         }
         if let Some(r) = self.reader.take() {
             let _ = r.join();
