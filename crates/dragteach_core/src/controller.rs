@@ -672,6 +672,11 @@ impl Controller {
         );
         self.q_cmd = q_next;
         self.chain_cmd = chain;
+        // The proposal is shaped by the same caps a little inside them (so that the envelope
+        // rarely has to act): a cap that held it there holds the command as well.
+        let mut bound = bound;
+        bound.tool_speed |= proposal.speed_capped;
+        bound.joint_speed |= proposal.joint_speed_limited;
         // A move ends once its profile has and the command has come to rest: at the target,
         // or short of it where the envelope holds it (a zone in the way).
         if let Some(m) = &self.joint_move
@@ -696,8 +701,8 @@ impl Controller {
             mode,
             faults: self.faults,
             step_kind: proposal.step_kind,
-            joint_speed_limited: proposal.joint_speed_limited || bound.joint_speed,
-            speed_capped: proposal.speed_capped || bound.tool_speed || bound.origin_speed,
+            joint_speed_limited: bound.joint_speed,
+            speed_capped: bound.tool_speed || bound.origin_speed,
             bound,
             optimizing: proposal.optimizing,
             sliding: proposal.sliding,
@@ -868,13 +873,13 @@ impl Controller {
         // Locking joints re-solves the others: scale again, and keep every watched point
         // (the elbow too) under the cap to first order, a little below it so the envelope's
         // exact check rarely has to act.
-        let factor = factor
-            .min(step::scale_to_joint_speed(robot, &mut st.dq, &max_delta))
-            .min(scale_to_point_speed(
-                &self.chain_cmd,
-                &mut st.dq,
-                cap * dt * PROPOSAL_CAP_FRACTION,
-            ));
+        let factor = factor.min(step::scale_to_joint_speed(robot, &mut st.dq, &max_delta));
+        let point_factor = scale_to_point_speed(
+            &self.chain_cmd,
+            &mut st.dq,
+            cap * dt * PROPOSAL_CAP_FRACTION,
+        );
+        speed_capped |= point_factor < 1.0;
         let mut q = self.q_cmd + st.dq;
         // The command may not run away from an arm that does not follow.
         let fe = self.params.max_following_error_rad;
