@@ -1,8 +1,9 @@
-//! Sine and cosine for the IK's inner loops, cheaper than the library's: the arguments there
-//! are joint angles of a few turns at most, which needs neither the library's reduction of
-//! huge arguments nor its last half ulp.
+//! Sine, cosine and atan2 for the IK's inner loops, cheaper than the library's: the
+//! arguments there are joint angles of a few turns at most, which needs neither the
+//! library's reduction of huge arguments nor its last half ulp; the seeds' approximations
+//! are cheaper still.
 
-use std::f64::consts::FRAC_2_PI;
+use std::f64::consts::{FRAC_2_PI, FRAC_PI_2, PI, TAU};
 
 /// π/2 to 32 bits, so that `n · PIO2_HI` is exact for `|n| < 2^21`.
 const PIO2_HI: f64 = 1.570_796_326_734_125_6;
@@ -95,10 +96,48 @@ pub(crate) fn approx_sin_cos(x: f64) -> (f64, f64) {
     (2.0 * s * c, c * c - s * s)
 }
 
+/// Wraps an angle into `[min, min + 2π)` by whole turns; for angles one or two turns away
+/// at most.
+#[inline]
+pub(crate) fn wrap_into(angle: f64, min: f64) -> f64 {
+    // One or two turns at most here: cheaper than rem_euclid.
+    let mut a = angle;
+    while a < min {
+        a += TAU;
+    }
+    while a >= min + TAU {
+        a -= TAU;
+    }
+    a
+}
+
+/// atan2 to within 2e-5 rad: a polynomial for atan on [0, 1] (Abramowitz & Stegun 4.4.49,
+/// error below 1e-5) and octant reduction.
+/// Seeds need a good guess rather than the last digit, and this is several times cheaper than
+/// the library's; the refinement that follows is exact.
+#[inline]
+pub fn fast_atan2(y: f64, x: f64) -> f64 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    if hi == 0.0 {
+        return 0.0;
+    }
+    let a = lo / hi;
+    let s = a * a;
+    let mut r = a
+        * (0.999_866_0
+            + s * (-0.330_299_5 + s * (0.180_141_0 + s * (-0.085_133_0 + s * 0.020_835_1))));
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 { -r } else { r }
+}
+
 #[cfg(test)]
 mod tests {
-    use std::f64::consts::{PI, TAU};
-
     use super::*;
 
     #[test]
@@ -142,5 +181,20 @@ mod tests {
             worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
         }
         assert!(worst < 2e-9, "worst error {worst}");
+    }
+
+    #[test]
+    fn fast_atan2_is_within_2e_5_rad() {
+        let mut worst: f64 = 0.0;
+        for i in 0..2000 {
+            let a = -PI + TAU * i as f64 / 2000.0;
+            for r in [1e-3, 1.0, 250.0] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                let d = (fast_atan2(y, x) - y.atan2(x) + PI).rem_euclid(TAU) - PI;
+                worst = worst.max(d.abs());
+            }
+        }
+        assert!(worst < 2e-5, "worst error {worst}");
+        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
     }
 }
