@@ -3,9 +3,9 @@
 //! `W(q) = Σ ¼ (q_max − q_min)² / ((q_max − q_i)(q_i − q_min))`: 1 per joint at the middle of
 //! its range, growing without bound at a limit. Near a limit the raw gradient is unbounded, so
 //! within [`LIMIT_MARGIN_FRACTION`] of the range from a limit the objective is continued by
-//! its second-order Taylor expansion at the margin (value, slope and curvature match): W stays
-//! finite, its gradient bounded over the joint range and still pointing away from the limit,
-//! and its curvature positive, so Newton steps on it stay well behaved.
+//! its tangent at the margin (value and slope match): W stays finite, its gradient bounded
+//! over the joint range (held at its value at the margin) and still pointing away from the
+//! limit. The continuation has no curvature: the Hessian's diagonal is 0 there.
 
 use crate::robot::{JointVector, Robot};
 

@@ -10,7 +10,7 @@ mod common;
 
 use common::{Rng, singular_poses};
 use dragteach_core::ik::step::{self, Linearization};
-use dragteach_core::ik::{IkMethod, IkOptions};
+use dragteach_core::ik::{IkMethod, IkOptions, IkStatus};
 use dragteach_core::{AdmittanceParams, Controller, Robot, SimArm, Vec3};
 
 /// Eq. (3) of the paper, written out.
@@ -76,6 +76,30 @@ fn augmented_ik_round_trips_within_limits() {
         assert!(s.converged, "target {target:?} not reached: {s:?}");
         assert!((robot.fk(&s.q) - target).norm() < 1e-6);
         assert!(robot.within_limits(&s.q));
+    }
+}
+
+/// The sampling method reported `status: Converged` with `converged: false` for a solution
+/// outside the tolerance.
+#[test]
+fn sampling_reports_the_status_its_converged_flag_says() {
+    let robot = Robot::paper_arm();
+    let target = robot.fk(&robot.home());
+    for (tolerance_m, converged) in [(1e-6, true), (0.0, false)] {
+        let options = IkOptions {
+            tolerance_m,
+            ..IkOptions::new(IkMethod::Sampling)
+        };
+        let s = robot.solve_ik(&target, &options).expect("finite target");
+        assert_eq!(s.converged, converged, "{s:?}");
+        match s.status {
+            IkStatus::Converged => assert!(s.converged, "{s:?}"),
+            IkStatus::Unreachable { closest_m } => {
+                assert!(!s.converged, "{s:?}");
+                let p = robot.fk(&s.q);
+                assert_eq!(closest_m, [p.x, p.y, p.z]);
+            }
+        }
     }
 }
 

@@ -112,16 +112,29 @@ impl IkOptions {
 pub enum IkStatus {
     /// Reached the target within tolerance and within limits.
     Converged,
-    /// No configuration within limits reaches the target; `closest_m` is the nearest point
-    /// found that the arm can reach.
+    /// No configuration found within limits reaches the target within tolerance;
+    /// `closest_m` is the nearest point found that the arm can reach.
     Unreachable {
         /// The closest reachable point.
         closest_m: [f64; 3],
     },
 }
 
+impl IkStatus {
+    /// `Converged` when `converged`, else `Unreachable` with `reached` as the closest point.
+    fn of(converged: bool, reached: &Vec3) -> Self {
+        if converged {
+            Self::Converged
+        } else {
+            Self::Unreachable {
+                closest_m: [reached.x, reached.y, reached.z],
+            }
+        }
+    }
+}
+
 /// The result of a full solve. When `converged` is false, `q` is the configuration of the
-/// closest point found (within limits).
+/// closest point found (within limits) and `status` is [`IkStatus::Unreachable`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IkSolution {
     /// Joint angles (within limits).
@@ -281,14 +294,16 @@ impl Robot {
             geometric::sample_best(self, s, target, options.samples_per_branch.max(1), base);
         match best {
             Some((q, w)) => {
-                let err = (self.fk(&q) - target).norm();
+                let p = self.fk(&q);
+                let err = (p - target).norm();
+                let converged = err < options.tolerance_m;
                 Ok(IkSolution {
                     q,
                     position_error_m: err,
                     w,
                     iterations: evaluated,
-                    converged: err < options.tolerance_m,
-                    status: IkStatus::Converged,
+                    converged,
+                    status: IkStatus::of(converged, &p),
                 })
             }
             None => Ok(self.closest(target, options, evaluated)),
@@ -584,13 +599,7 @@ impl Robot {
             w: objective::w(self, &q),
             iterations,
             converged,
-            status: if converged {
-                IkStatus::Converged
-            } else {
-                IkStatus::Unreachable {
-                    closest_m: [p.x, p.y, p.z],
-                }
-            },
+            status: IkStatus::of(converged, &p),
         }
     }
 }
