@@ -346,6 +346,56 @@ impl ModeOfOperation {
     }
 }
 
+/// Bytes of the master's PDO1 in each direction (RPDO1: controlword and set-point; TPDO1:
+/// statusword and position actual value).
+pub const PDO1_LEN: usize = 6;
+
+/// TPDO1 as the master maps it at start-up: statusword (0x6041) and position actual value
+/// (0x6064), little endian.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StatusPdo {
+    /// The statusword.
+    pub statusword: u16,
+    /// The position actual value, counts.
+    pub position_counts: i32,
+}
+
+impl StatusPdo {
+    /// Decodes a TPDO1's data; `None` unless it is [`PDO1_LEN`] bytes long.
+    ///
+    /// # Examples
+    /// ```
+    /// use dragteach_canopen::cia402::StatusPdo;
+    /// let pdo = StatusPdo::decode(&[0x37, 0x12, 0x18, 0xFC, 0xFF, 0xFF]);
+    /// let expected = StatusPdo { statusword: 0x1237, position_counts: -1000 };
+    /// assert_eq!(pdo, Some(expected));
+    /// assert_eq!(StatusPdo::decode(&[0x37, 0x12]), None);
+    /// ```
+    pub fn decode(data: &[u8]) -> Option<Self> {
+        let &[s0, s1, p0, p1, p2, p3] = data else {
+            return None;
+        };
+        Some(Self {
+            statusword: u16::from_le_bytes([s0, s1]),
+            position_counts: i32::from_le_bytes([p0, p1, p2, p3]),
+        })
+    }
+}
+
+/// RPDO1's data as the master maps it at start-up: controlword (0x6040) and position
+/// set-point (0x607A or 0x60C1:01), little endian.
+///
+/// # Examples
+/// ```
+/// use dragteach_canopen::cia402::setpoint_pdo;
+/// assert_eq!(setpoint_pdo(0x000F, -1000), [0x0F, 0x00, 0x18, 0xFC, 0xFF, 0xFF]);
+/// ```
+pub fn setpoint_pdo(controlword: u16, target_counts: i32) -> [u8; PDO1_LEN] {
+    let c = controlword.to_le_bytes();
+    let t = target_counts.to_le_bytes();
+    [c[0], c[1], t[0], t[1], t[2], t[3]]
+}
+
 /// SCHUNK modules count position in 0.001°.
 pub const SCHUNK_DEG_PER_COUNT: f64 = 0.001;
 
