@@ -122,16 +122,34 @@ fn output(program: &str, args: &[&str]) -> Option<String> {
         .then(|| String::from_utf8_lossy(&out.stdout).into_owned())
 }
 
-/// The version of a package as resolved in Cargo.lock.
+/// The packages of Cargo.lock (what else it holds is not needed here).
+#[derive(serde::Deserialize)]
+struct CargoLock {
+    #[serde(default)]
+    package: Vec<LockedPackage>,
+}
+
+/// One package of Cargo.lock.
+#[derive(serde::Deserialize)]
+struct LockedPackage {
+    name: String,
+    version: String,
+}
+
+/// The version of a package as resolved in Cargo.lock (the first, should it hold several).
 fn locked_version(package: &str) -> Result<String> {
-    let lock = std::fs::read_to_string("Cargo.lock").context("reading Cargo.lock")?;
-    let needle = format!("name = \"{package}\"\nversion = \"");
-    let start = lock
-        .find(&needle)
-        .with_context(|| format!("{package} is not in Cargo.lock"))?
-        + needle.len();
-    let end = lock[start..].find('"').context("malformed Cargo.lock")?;
-    Ok(lock[start..start + end].to_string())
+    let text = std::fs::read_to_string("Cargo.lock").context("reading Cargo.lock")?;
+    version_in_lock(&text, package)
+}
+
+/// [`locked_version`] in the text of a Cargo.lock.
+fn version_in_lock(lock: &str, package: &str) -> Result<String> {
+    let lock: CargoLock = toml::from_str(lock).context("malformed Cargo.lock")?;
+    lock.package
+        .into_iter()
+        .find(|p| p.name == package)
+        .map(|p| p.version)
+        .with_context(|| format!("{package} is not in Cargo.lock"))
 }
 
 const APT_PACKAGES: &[(&str, &str)] = &[
@@ -254,4 +272,23 @@ fn run(extra: &[String]) -> Result<()> {
     args.extend(extra.iter().map(String::as_str));
     let binary = web::target_dir().join("release").join("dragteach");
     sh(&binary.to_string_lossy(), &args)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn versions_come_from_cargo_lock() -> Result<()> {
+        let lock = "version = 4\n\n[[package]]\nname = \"a\"\nversion = \"1.2.3\"\n\n\
+                    [[package]]\nname = \"wasm-bindgen\"\nversion = \"0.2.100\"\n\
+                    source = \"registry+https://github.com/rust-lang/crates.io-index\"\n\
+                    dependencies = [\"a\"]\n";
+        assert_eq!(version_in_lock(lock, "wasm-bindgen")?, "0.2.100");
+        assert!(version_in_lock(lock, "wasm").is_err());
+        assert!(version_in_lock("[[package]\n", "a").is_err());
+        let ours = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../Cargo.lock"))?;
+        assert!(!version_in_lock(&ours, "wasm-bindgen")?.is_empty());
+        Ok(())
+    }
 }
