@@ -99,22 +99,19 @@ impl DeviceSpec {
 }
 
 fn percent_decode(text: &str) -> Result<String> {
-    let bytes = text.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        if bytes[i] == b'%' {
-            let hex = text
-                .get(i + 1..i + 3)
-                .context("a % must be followed by two hex digits")?;
-            out.push(u8::from_str_radix(hex, 16).with_context(|| format!("bad escape %{hex}"))?);
-            i += 3;
-        } else {
-            out.push(bytes[i]);
-            i += 1;
+    // The crate leaves a malformed escape as it is; in a spec it is a mistake.
+    for (i, _) in text.match_indices('%') {
+        let hex = text
+            .get(i + 1..i + 3)
+            .context("a % must be followed by two hex digits")?;
+        if !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+            bail!("bad escape %{hex}");
         }
     }
-    String::from_utf8(out).context("not UTF-8 after decoding")
+    let decoded = percent_encoding::percent_decode_str(text)
+        .decode_utf8()
+        .context("not UTF-8 after decoding")?;
+    Ok(decoded.into_owned())
 }
 
 /// `2.5` (all three) or `1,2,3`.
@@ -203,6 +200,15 @@ mod tests {
         assert!(e.to_string().contains("rat"), "{e}");
         assert!(DeviceSpec::parse("sim?rate=1&rate=2").is_err());
         assert!(DeviceSpec::parse("sim?sep=%G1").is_err());
+    }
+
+    #[test]
+    fn escapes_decode_and_malformed_ones_are_errors() {
+        let s = DeviceSpec::parse("sim?a=%3b%3B%25&b=%C3%A9").unwrap();
+        assert_eq!((s.get("a"), s.get("b")), (Some(";;%"), Some("\u{e9}")));
+        for bad in ["%", "%4", "x%4", "%+1", "%-1", "%%41", "%\u{e9}", "%FF"] {
+            assert!(DeviceSpec::parse(&format!("sim?a={bad}")).is_err(), "{bad}");
+        }
     }
 
     #[test]

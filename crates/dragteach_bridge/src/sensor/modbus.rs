@@ -341,18 +341,9 @@ mod tests {
 
     /// Modbus CRC-16 for the fixture's responses (the driver's CRC is tokio-modbus's).
     fn crc(bytes: &[u8]) -> [u8; 2] {
-        let mut crc: u16 = 0xFFFF;
-        for &b in bytes {
-            crc ^= u16::from(b);
-            for _ in 0..8 {
-                crc = if crc & 1 != 0 {
-                    (crc >> 1) ^ 0xA001
-                } else {
-                    crc >> 1
-                };
-            }
-        }
-        crc.to_le_bytes()
+        crc::Crc::<u16>::new(&crc::CRC_16_MODBUS)
+            .checksum(bytes)
+            .to_le_bytes()
     }
 
     fn with_crc(mut frame: Vec<u8>) -> Vec<u8> {

@@ -339,18 +339,7 @@ pub fn interrupt(child: &Child) {
 /// Modbus CRC-16 for the emulated slave's frames (the bridge's own comes from tokio-modbus;
 /// this one is independent of it, so the test checks the wire format).
 pub fn modbus_crc(bytes: &[u8]) -> u16 {
-    let mut crc: u16 = 0xFFFF;
-    for &b in bytes {
-        crc ^= u16::from(b);
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 {
-                (crc >> 1) ^ 0xA001
-            } else {
-                crc >> 1
-            };
-        }
-    }
-    crc
+    crc::Crc::<u16>::new(&crc::CRC_16_MODBUS).checksum(bytes)
 }
 
 /// How the emulated Modbus slave answers.
