@@ -166,13 +166,7 @@ async fn set_params_past_a_ceiling_is_refused_naming_it_and_nothing_changes() {
     let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
     // hello carries the configuration as given.
     let expected = SafetyConfig::from_json(&std::fs::read_to_string(&config.0).unwrap()).unwrap();
-    let got = c
-        .hello
-        .safety
-        .clone()
-        .expect("hello.safety")
-        .validated()
-        .unwrap();
+    let got = SafetyConfig::try_from(c.hello.safety.clone().expect("hello.safety")).unwrap();
     assert_eq!(got, expected);
     let start = c.hello.params.clone();
     assert_eq!(start.speed_cap_m_per_s, 0.1);
@@ -246,7 +240,7 @@ async fn the_envelope_flags_reach_the_clients_and_the_commands_keep_the_zones() 
     let server = Server::start(&args);
     let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
     let mut o = Client::connect(&server.ws_url(None)).await;
-    let safety = o.hello.safety.clone().unwrap().validated().unwrap();
+    let safety = SafetyConfig::try_from(o.hello.safety.clone().unwrap()).unwrap();
     assert_eq!(safety.zone_specs().len(), 2);
     // Down onto the table (z = 0.05 m) and along it.
     let f = push([0.0, 20.0, -60.0]);

@@ -176,7 +176,7 @@ async fn a_client_without_the_token_only_observes() {
 }
 
 /// The next `params` announcement (skipping `control` changes).
-async fn next_params(c: &mut Client) -> dragteach_protocol::AdmittanceParams {
+async fn next_params(c: &mut Client) -> dragteach_protocol::Params {
     loop {
         match c.next_reply().await {
             ServerMessage::Params { params } => return params,

@@ -6,7 +6,8 @@ use dragteach_core::AdmittanceParams;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ProtocolError;
-use crate::{MAX_CLIENT_MESSAGE_BYTES, MAX_VIRTUAL_FORCE_N, PROTOCOL_VERSION};
+use crate::params::Params;
+use crate::{MAX_CLIENT_MESSAGE_BYTES, MAX_VIRTUAL_FORCE_N, PROTOCOL_VERSION, REPLAY_SPEED_RANGE};
 
 /// A message from the web page (or any client) to the bridge.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -26,7 +27,7 @@ pub enum ClientMessage {
     /// Rejected as a whole when any is invalid; otherwise blended in without a jump.
     SetParams {
         /// The full parameter set.
-        params: AdmittanceParams,
+        params: Params,
     },
     /// Emergency stop: latched until `reset`.
     Estop {},
@@ -58,6 +59,7 @@ pub enum ClientMessage {
 
 /// Teach commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum TeachAction {
@@ -149,22 +151,23 @@ impl ClientMessage {
                 }
                 Ok(())
             }
-            ClientMessage::SetParams { params } => {
-                params.validate().map_err(|e| ProtocolError::Invalid {
+            ClientMessage::SetParams { params } => AdmittanceParams::from(params)
+                .validate()
+                .map_err(|e| ProtocolError::Invalid {
                     type_name: "set_params".to_string(),
                     reason: e.to_string(),
-                })
-            }
+                }),
             ClientMessage::Teach {
                 speed: Some(speed), ..
             } => {
-                if !(speed.is_finite() && (0.25..=2.0).contains(speed)) {
+                let (min, max) = REPLAY_SPEED_RANGE;
+                if !(speed.is_finite() && (min..=max).contains(speed)) {
                     return Err(ProtocolError::OutOfRange {
                         type_name: "teach",
                         field: "speed",
                         value: *speed,
-                        min: 0.25,
-                        max: 2.0,
+                        min,
+                        max,
                     });
                 }
                 Ok(())

@@ -9,8 +9,15 @@
 //! The protocol is versioned by [`PROTOCOL_VERSION`], sent in `hello`; a client that does not
 //! know the version should not send commands.
 //!
+//! The types that cross the wire are this crate's own ([`Params`], [`RobotDescription`],
+//! [`Safety`], …), converted to and from the core's at the edge (`From`, and `TryFrom` where
+//! the core checks what it takes), so that renaming a field in the core cannot change
+//! protocol v1. Every message type of v1 has a checked-in example (`tests/v1/*.json`) that a
+//! test parses and writes back unchanged.
+//!
 //! This crate is plain data and serde: no I/O, no async runtime. It builds for the browser
-//! (`wasm32-unknown-unknown`) as well as natively.
+//! (`wasm32-unknown-unknown`) as well as natively. With the feature `ts` its types also
+//! derive TypeScript declarations (`tsify`), for the web page's typed contract.
 //!
 //! # Examples
 //! ```
@@ -26,10 +33,16 @@
 
 mod client;
 mod error;
+mod params;
+mod robot;
+mod safety;
 mod server;
 
 pub use client::{ClientMessage, TeachAction};
 pub use error::{ErrorCode, ProtocolError};
+pub use params::{IkMethod, Params};
+pub use robot::{DEFAULT_JOINT_VELOCITY_RAD_PER_S, Joint, RobotDescription, Tool};
+pub use safety::{Ceilings, Floors, Safety, Zone, ZoneKind};
 pub use server::{
     ClientId, ControlInfo, Hello, Limits, LoopStats, Mode, SensorStatus, ServerMessage, State,
     StateFaults, TeachState, TeachStatus, bound_names,
@@ -47,5 +60,5 @@ pub const MAX_CLIENT_MESSAGE_BYTES: usize = 16 * 1024;
 /// forces further (`saturation_n`); this only rejects values that cannot be meant.
 pub const MAX_VIRTUAL_FORCE_N: f64 = 1000.0;
 
-/// Re-exported so a client can build `set_params` without depending on the core crate.
-pub use dragteach_core::{AdmittanceParams, IkMethod, Preset, RobotDescription};
+/// The slowest and fastest replay a `teach` message may ask for (its `speed`).
+pub const REPLAY_SPEED_RANGE: (f64, f64) = (0.25, 2.0);

@@ -1,10 +1,13 @@
 //! Server → client messages.
 
 use dragteach_core::safety::Bound;
-use dragteach_core::{AdmittanceParams, ControlMode, Faults, RobotDescription, SafetyConfig};
+use dragteach_core::{ControlMode, Faults};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ErrorCode, ProtocolError};
+use crate::params::Params;
+use crate::robot::RobotDescription;
+use crate::safety::Safety;
 
 /// The number the server gives each connection, counting from 1.
 pub type ClientId = u64;
@@ -34,7 +37,7 @@ pub enum ServerMessage {
     /// every connection gets the full set.
     Params {
         /// The parameters now in force (blended in by the controller).
-        params: AdmittanceParams,
+        params: Params,
     },
     /// Answer to `ping`.
     Pong {
@@ -88,7 +91,7 @@ pub struct Hello {
     /// Joint limits, as the controller uses them.
     pub limits: Limits,
     /// The controller's parameters now.
-    pub params: AdmittanceParams,
+    pub params: Params,
     /// Control period, seconds (1 ms).
     pub period_s: f64,
     /// Rate at which `state` is sent.
@@ -104,7 +107,7 @@ pub struct Hello {
     /// The safety configuration the bridge started with: the ceilings and floors no
     /// `set_params` may pass, and the zones. Absent from servers that predate it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub safety: Option<SafetyConfig>,
+    pub safety: Option<Safety>,
 }
 
 /// Joint limits, one entry per joint.
@@ -123,6 +126,7 @@ pub struct Limits {
 
 /// Who controls the arm, as seen by one connection.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
 pub struct ControlInfo {
     /// True when this connection controls.
     pub you_control: bool,
@@ -134,6 +138,7 @@ pub struct ControlInfo {
 
 /// The controller's mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum Mode {
@@ -165,6 +170,7 @@ impl From<ControlMode> for Mode {
 
 /// Active faults. Any of them brings the arm to rest.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
 pub struct StateFaults {
     /// No force sample within the controller's timeout.
     pub stale_force: bool,
@@ -200,6 +206,7 @@ impl From<Faults> for StateFaults {
 
 /// The force sensor's status.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
 pub struct SensorStatus {
     /// Good samples per second, measured over the last second.
     pub rate_hz: f64,
@@ -216,6 +223,7 @@ pub struct SensorStatus {
 
 /// Timing of the control loop, over the last second (and since start for the maxima).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
 pub struct LoopStats {
     /// Ticks since start.
     pub cycles: u64,
@@ -241,6 +249,7 @@ pub struct LoopStats {
 
 /// The teach recorder.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
 #[serde(rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum TeachState {
@@ -254,6 +263,7 @@ pub enum TeachState {
 
 /// The teach recorder's status.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
 pub struct TeachStatus {
     /// What it does.
     pub state: TeachState,

@@ -4,8 +4,8 @@
 #![allow(clippy::unwrap_used)]
 
 use dragteach_protocol::{
-    AdmittanceParams, ClientMessage, ControlInfo, ErrorCode, MAX_CLIENT_MESSAGE_BYTES,
-    PROTOCOL_VERSION, ProtocolError, ServerMessage, TeachAction,
+    ClientMessage, ControlInfo, ErrorCode, MAX_CLIENT_MESSAGE_BYTES, PROTOCOL_VERSION, Params,
+    ProtocolError, ServerMessage, TeachAction,
 };
 
 #[test]
@@ -15,7 +15,7 @@ fn every_client_message_round_trips() {
             force_n: [1.5, -2.0, 0.0],
         },
         ClientMessage::SetParams {
-            params: AdmittanceParams::default(),
+            params: Params::default(),
         },
         ClientMessage::Estop {},
         ClientMessage::Reset {},
@@ -69,7 +69,7 @@ fn partial_params_take_the_defaults_and_unknown_params_are_refused() {
     assert_eq!(params.kd, 0.5);
     assert_eq!(
         params.admittance_m_per_n_s,
-        AdmittanceParams::default().admittance_m_per_n_s
+        Params::default().admittance_m_per_n_s
     );
 
     let e = ClientMessage::parse(r#"{"type":"set_params","params":{"kdd":0.5}}"#).unwrap_err();

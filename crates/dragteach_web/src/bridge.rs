@@ -5,8 +5,8 @@
 //! (`dragteach_protocol`), so both ends agree on every field.
 
 use dragteach_protocol::{
-    AdmittanceParams, ClientMessage, ControlInfo, Hello, LoopStats, MAX_VIRTUAL_FORCE_N,
-    PROTOCOL_VERSION, SensorStatus, ServerMessage, State as RemoteState, TeachAction,
+    ClientMessage, ControlInfo, Hello, LoopStats, MAX_VIRTUAL_FORCE_N, PROTOCOL_VERSION, Params,
+    SensorStatus, ServerMessage, State as RemoteState, TeachAction,
 };
 use serde::Serialize;
 
@@ -143,7 +143,7 @@ pub struct BridgeLink {
     sensor: Option<SensorStatus>,
     loop_stats: Option<LoopStats>,
     control: Option<ControlInfo>,
-    params: Option<AdmittanceParams>,
+    params: Option<Params>,
     outbox: Vec<String>,
     last_error: Option<String>,
     close_reason: Option<String>,
@@ -199,7 +199,7 @@ impl BridgeLink {
     }
 
     /// The parameters in force at the bridge: from `hello`, then from each `params`.
-    pub fn params(&self) -> Option<&AdmittanceParams> {
+    pub fn params(&self) -> Option<&Params> {
         self.params.as_ref()
     }
 
@@ -373,7 +373,7 @@ impl BridgeLink {
     }
 
     /// Sends the full parameter set (the bridge blends it in or refuses it as a whole).
-    pub fn set_params(&mut self, params: AdmittanceParams) -> Result<(), BridgeError> {
+    pub fn set_params(&mut self, params: Params) -> Result<(), BridgeError> {
         self.command(&ClientMessage::SetParams { params })
     }
 
@@ -452,21 +452,21 @@ mod tests {
             protocol_version: PROTOCOL_VERSION,
             server: "dragteach test".into(),
             client_id: 2,
-            robot: robot.description().clone(),
+            robot: robot.description().into(),
             limits: Limits {
                 min_rad: robot.min().as_slice()[..4].to_vec(),
                 max_rad: robot.max().as_slice()[..4].to_vec(),
                 max_velocity_rad_per_s: vec![1.0; 4],
                 max_acceleration_rad_per_s2: vec![5.0; 4],
             },
-            params: AdmittanceParams::default(),
+            params: Params::default(),
             period_s: 0.001,
             state_rate_hz: 200.0,
             deadman_s: 0.25,
             sensor: "sim".into(),
             arm: "sim".into(),
             control,
-            safety: Some(dragteach_core::SafetyConfig::default()),
+            safety: Some(dragteach_protocol::Safety::default()),
         };
         ServerMessage::Hello(Box::new(hello)).to_json()
     }
@@ -618,7 +618,7 @@ mod tests {
             "no force from an observer"
         );
         assert_eq!(
-            link.set_params(AdmittanceParams::default()),
+            link.set_params(Params::default()),
             Err(BridgeError::NoToken)
         );
         assert_eq!(link.command(&ClientMessage::Estop {}), Ok(()));
@@ -656,9 +656,9 @@ mod tests {
     #[test]
     fn bad_requests_and_unreadable_frames_change_nothing() {
         let mut link = connected(CONTROLLING);
-        let bad = AdmittanceParams {
+        let bad = Params {
             speed_cap_m_per_s: f64::NAN,
-            ..AdmittanceParams::default()
+            ..Params::default()
         };
         assert!(matches!(link.set_params(bad), Err(BridgeError::Invalid(_))));
         assert!(matches!(
@@ -682,9 +682,9 @@ mod tests {
         let newer = r#"{"type":"diagnostics","cpu":0.3}"#;
         assert_eq!(link.receive(newer, 11.5), Ok(Received::Ignored));
         assert!(link.is_connected());
-        let changed = AdmittanceParams {
+        let changed = Params {
             speed_cap_m_per_s: 0.1,
-            ..AdmittanceParams::default()
+            ..Params::default()
         };
         let announced = ServerMessage::Params {
             params: changed.clone(),

@@ -232,7 +232,7 @@ impl WebHandle {
             .check(&params)
             .map_err(js_err)?;
         if let Some(link) = self.connected_link() {
-            link.set_params(params.clone()).map_err(js_err)?;
+            link.set_params((&params).into()).map_err(js_err)?;
         }
         self.session.set_params(params).map_err(js_err)
     }
@@ -437,17 +437,21 @@ impl WebHandle {
         match received {
             Received::Hello => {
                 if let Some(hello) = link.hello() {
-                    let robot = Robot::from_description(hello.robot.clone()).map_err(js_err)?;
-                    let params = hello.params.clone();
+                    let robot =
+                        Robot::from_description(hello.robot.clone().into()).map_err(js_err)?;
+                    let params = AdmittanceParams::from(&hello.params);
                     // A bridge that predates safety configurations has today's defaults.
-                    let safety = hello.safety.clone().unwrap_or_default();
+                    let safety = match hello.safety.clone() {
+                        Some(safety) => SafetyConfig::try_from(safety).map_err(js_err)?,
+                        None => SafetyConfig::default(),
+                    };
                     self.adopt_robot(robot, params, safety)?;
                 }
             }
             Received::State(state) => self.session.follow_remote(*state),
             Received::Params => {
                 if let Some(params) = link.params() {
-                    self.session.set_params(params.clone()).map_err(js_err)?;
+                    self.session.set_params(params.into()).map_err(js_err)?;
                 }
             }
             _ => {}

@@ -176,6 +176,7 @@ fn handle(
             request,
         ),
         ClientMessage::SetParams { params } => {
+            let params = dragteach_core::AdmittanceParams::from(params);
             if params.period_s != app.period_s {
                 return Some(error(
                     ErrorCode::RejectedParams,
@@ -253,16 +254,16 @@ pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, auth
         protocol_version: PROTOCOL_VERSION,
         server: format!("dragteach {}", env!("CARGO_PKG_VERSION")),
         client_id: id,
-        robot: app.robot.description().clone(),
+        robot: app.robot.description().into(),
         limits: app.limits.clone(),
-        params,
+        params: params.into(),
         period_s: app.period_s,
         state_rate_hz: app.state_rate_hz,
         deadman_s: app.deadman_s,
         sensor: app.sensor_name.clone(),
         arm: app.arm_name.clone(),
         control: control_info(&app, id, authorized),
-        safety: Some(safety),
+        safety: Some((&safety).into()),
     }));
     if send(&mut socket, &hello).await {
         loop {
@@ -300,7 +301,7 @@ pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, auth
                     if changed.is_err() {
                         break;
                     }
-                    let params = params_rx.borrow_and_update().clone();
+                    let params = params_rx.borrow_and_update().clone().into();
                     if !send(&mut socket, &ServerMessage::Params { params }).await {
                         break;
                     }

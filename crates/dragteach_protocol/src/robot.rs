@@ -1,0 +1,159 @@
+//! The robot description as it crosses the wire (`hello.robot`): modified D-H rows, the
+//! tool, the home pose. Converted to and from the core's [`dragteach_core::RobotDescription`]
+//! at the edge; the core validates it when it builds a `Robot`.
+
+use dragteach_core::robot::{JointDescription, ToolDescription};
+use serde::{Deserialize, Serialize};
+
+/// The speed limit of a joint whose description leaves it out, rad/s (protocol v1).
+pub const DEFAULT_JOINT_VELOCITY_RAD_PER_S: f64 = 1.0;
+
+fn default_joint_velocity() -> f64 {
+    DEFAULT_JOINT_VELOCITY_RAD_PER_S
+}
+
+/// One revolute joint: a row of the modified D-H table and its limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
+pub struct Joint {
+    /// A display name.
+    #[serde(default)]
+    pub name: String,
+    /// a_{i-1}, metres.
+    pub a_m: f64,
+    /// α_{i-1}, radians.
+    pub alpha_rad: f64,
+    /// d_i, metres.
+    pub d_m: f64,
+    /// Added to the joint value to give the D-H θ, radians.
+    #[serde(default)]
+    pub theta_offset_rad: f64,
+    /// Lower limit, radians.
+    pub min_rad: f64,
+    /// Upper limit, radians.
+    pub max_rad: f64,
+    /// Speed limit, rad/s.
+    #[serde(default = "default_joint_velocity")]
+    pub max_velocity_rad_per_s: f64,
+    /// Acceleration limit, rad/s²; left out, the core derives one from the speed limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_acceleration_rad_per_s2: Option<f64>,
+}
+
+/// From the last joint's frame to the tool point.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
+pub struct Tool {
+    /// Along the last joint's x axis, metres.
+    pub a_m: f64,
+    /// About the last joint's x axis, radians.
+    #[serde(default)]
+    pub alpha_rad: f64,
+    /// Along the tool's z axis, metres.
+    #[serde(default)]
+    pub d_m: f64,
+    /// Fixed rotation about z, radians.
+    #[serde(default)]
+    pub theta_rad: f64,
+}
+
+/// A robot, as `assets/robots/*.json` writes it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
+pub struct RobotDescription {
+    /// A display name.
+    pub name: String,
+    /// Where the numbers come from.
+    #[serde(default)]
+    pub source: String,
+    /// `"modified_dh"`.
+    pub convention: String,
+    /// The joints, base first.
+    pub joints: Vec<Joint>,
+    /// From the last joint to the tool point.
+    #[serde(default)]
+    pub tool: Tool,
+    /// The home configuration, radians (the middle of each range when absent).
+    #[serde(default)]
+    pub home_rad: Option<Vec<f64>>,
+}
+
+impl From<&JointDescription> for Joint {
+    fn from(j: &JointDescription) -> Self {
+        Self {
+            name: j.name.clone(),
+            a_m: j.a_m,
+            alpha_rad: j.alpha_rad,
+            d_m: j.d_m,
+            theta_offset_rad: j.theta_offset_rad,
+            min_rad: j.min_rad,
+            max_rad: j.max_rad,
+            max_velocity_rad_per_s: j.max_velocity_rad_per_s,
+            max_acceleration_rad_per_s2: j.max_acceleration_rad_per_s2,
+        }
+    }
+}
+
+impl From<Joint> for JointDescription {
+    fn from(j: Joint) -> Self {
+        Self {
+            name: j.name,
+            a_m: j.a_m,
+            alpha_rad: j.alpha_rad,
+            d_m: j.d_m,
+            theta_offset_rad: j.theta_offset_rad,
+            min_rad: j.min_rad,
+            max_rad: j.max_rad,
+            max_velocity_rad_per_s: j.max_velocity_rad_per_s,
+            max_acceleration_rad_per_s2: j.max_acceleration_rad_per_s2,
+        }
+    }
+}
+
+impl From<&ToolDescription> for Tool {
+    fn from(t: &ToolDescription) -> Self {
+        Self {
+            a_m: t.a_m,
+            alpha_rad: t.alpha_rad,
+            d_m: t.d_m,
+            theta_rad: t.theta_rad,
+        }
+    }
+}
+
+impl From<Tool> for ToolDescription {
+    fn from(t: Tool) -> Self {
+        Self {
+            a_m: t.a_m,
+            alpha_rad: t.alpha_rad,
+            d_m: t.d_m,
+            theta_rad: t.theta_rad,
+        }
+    }
+}
+
+impl From<&dragteach_core::RobotDescription> for RobotDescription {
+    fn from(r: &dragteach_core::RobotDescription) -> Self {
+        Self {
+            name: r.name.clone(),
+            source: r.source.clone(),
+            convention: r.convention.clone(),
+            joints: r.joints.iter().map(Joint::from).collect(),
+            tool: (&r.tool).into(),
+            home_rad: r.home_rad.clone(),
+        }
+    }
+}
+
+impl From<RobotDescription> for dragteach_core::RobotDescription {
+    fn from(r: RobotDescription) -> Self {
+        Self {
+            name: r.name,
+            source: r.source,
+            convention: r.convention,
+            joints: r.joints.into_iter().map(JointDescription::from).collect(),
+            tool: r.tool.into(),
+            home_rad: r.home_rad,
+        }
+    }
+}
