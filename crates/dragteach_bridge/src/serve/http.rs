@@ -1,18 +1,19 @@
-//! HTTP: the static web page (or a built-in status page) and the WebSocket upgrade at `/ws`
+//! HTTP: the static web page (or a note on building it) and the WebSocket upgrade at `/ws`
 //! with its checks: Origin, Host (on loopback), token.
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
-use std::path::{Component, Path};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
 use axum::Router;
 use axum::extract::ws::WebSocketUpgrade;
 use axum::extract::{ConnectInfo, Query, State};
-use axum::http::{HeaderMap, StatusCode, Uri, header};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
+use tower_http::services::ServeDir;
+use tower_http::set_header::SetResponseHeader;
 
 use super::App;
 use super::session;
@@ -21,11 +22,22 @@ use super::session;
 /// answered with an `error`, is far lower).
 const MAX_FRAME_BYTES: usize = 1 << 20;
 
+/// `/ws`, and the web page's files (tower-http's `ServeDir`: paths that leave the
+/// directory are refused, MIME types by extension, `index.html` for a directory), sent with
+/// `Cache-Control: no-cache` so a rebuilt page is fetched afresh.
 pub(crate) fn router(app: Arc<App>) -> Router {
-    Router::new()
-        .route("/ws", get(ws_upgrade))
-        .fallback(static_file)
-        .with_state(app)
+    let router = Router::new().route("/ws", get(ws_upgrade));
+    let router = match &app.web_dir {
+        Some(dir) => router.fallback_service(SetResponseHeader::overriding(
+            ServeDir::new(dir),
+            header::CACHE_CONTROL,
+            HeaderValue::from_static("no-cache"),
+        )),
+        None => router
+            .route("/", get(Html(STATUS_PAGE)))
+            .route("/index.html", get(Html(STATUS_PAGE))),
+    };
+    router.with_state(app)
 }
 
 /// Compares in time independent of where the strings differ.
@@ -143,85 +155,18 @@ async fn ws_upgrade(
         .on_upgrade(move |socket| session::run(app, socket, id, authorized))
 }
 
-fn content_type(path: &Path) -> &'static str {
-    match path.extension().and_then(|e| e.to_str()).unwrap_or("") {
-        "html" | "htm" => "text/html; charset=utf-8",
-        "js" | "mjs" => "text/javascript; charset=utf-8",
-        "css" => "text/css; charset=utf-8",
-        "wasm" => "application/wasm",
-        "json" => "application/json",
-        "png" => "image/png",
-        "svg" => "image/svg+xml",
-        "ico" => "image/x-icon",
-        "txt" => "text/plain; charset=utf-8",
-        _ => "application/octet-stream",
-    }
-}
-
-async fn static_file(State(app): State<Arc<App>>, uri: Uri) -> Response {
-    let rel = uri.path().trim_start_matches('/');
-    let Some(dir) = &app.web_dir else {
-        return if rel.is_empty() || rel == "index.html" {
-            Html(STATUS_PAGE).into_response()
-        } else {
-            (StatusCode::NOT_FOUND, "not found").into_response()
-        };
-    };
-    let rel_path = Path::new(rel);
-    if rel.contains('\\')
-        || rel_path
-            .components()
-            .any(|c| !matches!(c, Component::Normal(_)))
-    {
-        return (StatusCode::BAD_REQUEST, "bad path").into_response();
-    }
-    let mut path = dir.join(rel_path);
-    if rel.is_empty() || path.is_dir() {
-        path = path.join("index.html");
-    }
-    match tokio::fs::read(&path).await {
-        Ok(bytes) => (
-            [
-                (header::CONTENT_TYPE, content_type(&path)),
-                (header::CACHE_CONTROL, "no-cache"),
-            ],
-            bytes,
-        )
-            .into_response(),
-        Err(_) => (StatusCode::NOT_FOUND, "not found").into_response(),
-    }
-}
-
-/// Shown when no web page has been built: the live state as text, and an e-stop.
+/// Shown at `/` when no web page has been built (no `--web-dir`, no `web/dist/`): how to get
+/// the console. The page itself is the only browser client of the WebSocket.
 const STATUS_PAGE: &str = r#"<!doctype html>
 <html><head><meta charset="utf-8"><title>dragteach bridge</title>
-<style>body{font:14px system-ui,sans-serif;margin:2em}pre{background:#f4f4f4;padding:1em}
-button{font-size:1.4em;background:#c00;color:#fff;border:0;padding:.4em 1em}</style></head>
+<style>body{font:14px system-ui,sans-serif;margin:2em;max-width:40em}</style></head>
 <body><h1>dragteach bridge</h1>
-<p>The web page has not been built; this is the bridge's status. <span id="link">connecting…</span></p>
-<button id="estop">EMERGENCY STOP</button> <button id="reset" style="background:#555">reset</button>
-<pre id="state"></pre>
-<script>
-const token = new URLSearchParams(location.search).get("token");
-const url = (location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws" +
-  (token ? "?token=" + encodeURIComponent(token) : "");
-const ws = new WebSocket(url);
-const link = document.getElementById("link"), out = document.getElementById("state");
-let last = 0;
-ws.onopen = () => link.textContent = "connected";
-ws.onclose = () => link.textContent = "disconnected";
-ws.onmessage = (e) => {
-  const m = JSON.parse(e.data);
-  if (m.type === "hello") link.textContent = "connected, " + (m.control.you_control ? "in control" : "observing");
-  if (m.type === "error") link.textContent = "error: " + m.message;
-  if (m.type === "state" && performance.now() - last > 100) {
-    last = performance.now();
-    out.textContent = JSON.stringify(m, null, 1);
-  }
-};
-document.getElementById("estop").onclick = () => ws.send('{"type":"estop"}');
-document.getElementById("reset").onclick = () => ws.send('{"type":"reset"}');
-</script></body></html>
+<p>The bridge runs, but the web page has not been built. Build it with
+<code>cargo xtask run</code> (it lands in <code>web/dist/</code>) or give the bridge a built
+page with <code>--web-dir DIR</code>, then open the URL the bridge printed at start.</p>
+<p>The WebSocket is at <code>/ws</code> (the protocol: <code>docs/protocol.md</code>).
+Ctrl-C where the bridge runs e-stops the arm and stops it.</p>
+</body></html>
 "#;
 
 #[cfg(test)]
