@@ -71,8 +71,9 @@ pub enum TeachAction {
     Replay,
 }
 
-/// The type names this version knows, for telling an unknown type from a malformed one.
-const CLIENT_TYPES: &[&str] = &[
+/// The client message types of this version (an unknown type is told apart from a
+/// malformed message by this list).
+pub const CLIENT_TYPES: &[&str] = &[
     "virtual_force",
     "set_params",
     "estop",

@@ -31,6 +31,24 @@
 //! # Ok::<(), ProtocolError>(())
 //! ```
 
+/// `From` both ways between a wire struct and the core's struct of the same fields: the
+/// fields listed first move as they are, those after `;` through their own `From`.
+macro_rules! convert_both_ways {
+    ($wire:ty, $core:ty, { $($same:ident),* $(,)? } $(; { $($into:ident),* $(,)? })?) => {
+        impl From<$core> for $wire {
+            fn from(c: $core) -> Self {
+                Self { $($same: c.$same,)* $($($into: c.$into.into(),)*)? }
+            }
+        }
+        impl From<$wire> for $core {
+            fn from(w: $wire) -> Self {
+                Self { $($same: w.$same,)* $($($into: w.$into.into(),)*)? }
+            }
+        }
+    };
+}
+pub(crate) use convert_both_ways;
+
 mod client;
 mod error;
 mod params;
@@ -38,7 +56,7 @@ mod robot;
 mod safety;
 mod server;
 
-pub use client::{ClientMessage, TeachAction};
+pub use client::{CLIENT_TYPES, ClientMessage, TeachAction};
 pub use error::{ErrorCode, ProtocolError};
 pub use params::{IkMethod, Params};
 pub use robot::{DEFAULT_JOINT_VELOCITY_RAD_PER_S, Joint, RobotDescription, Tool};

@@ -103,67 +103,17 @@ impl Default for Params {
     }
 }
 
-impl From<AdmittanceParams> for Params {
-    fn from(p: AdmittanceParams) -> Self {
-        Self {
-            period_s: p.period_s,
-            admittance_m_per_n_s: p.admittance_m_per_n_s,
-            kp_per_s: p.kp_per_s,
-            ki_per_s2: p.ki_per_s2,
-            kd: p.kd,
-            speed_cap_m_per_s: p.speed_cap_m_per_s,
-            acceleration_limit_m_per_s2: p.acceleration_limit_m_per_s2,
-            deadband_n: p.deadband_n,
-            saturation_n: p.saturation_n,
-            filter_time_constant_s: p.filter_time_constant_s,
-            axis_mask: p.axis_mask,
-            ik_method: p.ik_method.into(),
-            optimize: p.optimize,
-            null_space_gain_per_s: p.null_space_gain_per_s,
-            stale_force_timeout_s: p.stale_force_timeout_s,
-            joint_speed_fraction: p.joint_speed_fraction,
-            joint_limit_margin_rad: p.joint_limit_margin_rad,
-            max_reference_lead_m: p.max_reference_lead_m,
-            max_following_error_rad: p.max_following_error_rad,
-            tracking_gain_per_s: p.tracking_gain_per_s,
-            blend_time_s: p.blend_time_s,
-            replay_stop_force_n: p.replay_stop_force_n,
-        }
-    }
-}
+crate::convert_both_ways!(Params, AdmittanceParams, {
+    period_s, admittance_m_per_n_s, kp_per_s, ki_per_s2, kd, speed_cap_m_per_s,
+    acceleration_limit_m_per_s2, deadband_n, saturation_n, filter_time_constant_s, axis_mask,
+    optimize, null_space_gain_per_s, stale_force_timeout_s, joint_speed_fraction,
+    joint_limit_margin_rad, max_reference_lead_m, max_following_error_rad, tracking_gain_per_s,
+    blend_time_s, replay_stop_force_n,
+}; { ik_method });
 
 impl From<&AdmittanceParams> for Params {
     fn from(p: &AdmittanceParams) -> Self {
         p.clone().into()
-    }
-}
-
-impl From<Params> for AdmittanceParams {
-    fn from(p: Params) -> Self {
-        Self {
-            period_s: p.period_s,
-            admittance_m_per_n_s: p.admittance_m_per_n_s,
-            kp_per_s: p.kp_per_s,
-            ki_per_s2: p.ki_per_s2,
-            kd: p.kd,
-            speed_cap_m_per_s: p.speed_cap_m_per_s,
-            acceleration_limit_m_per_s2: p.acceleration_limit_m_per_s2,
-            deadband_n: p.deadband_n,
-            saturation_n: p.saturation_n,
-            filter_time_constant_s: p.filter_time_constant_s,
-            axis_mask: p.axis_mask,
-            ik_method: p.ik_method.into(),
-            optimize: p.optimize,
-            null_space_gain_per_s: p.null_space_gain_per_s,
-            stale_force_timeout_s: p.stale_force_timeout_s,
-            joint_speed_fraction: p.joint_speed_fraction,
-            joint_limit_margin_rad: p.joint_limit_margin_rad,
-            max_reference_lead_m: p.max_reference_lead_m,
-            max_following_error_rad: p.max_following_error_rad,
-            tracking_gain_per_s: p.tracking_gain_per_s,
-            blend_time_s: p.blend_time_s,
-            replay_stop_force_n: p.replay_stop_force_n,
-        }
     }
 }
 

@@ -78,59 +78,12 @@ pub struct RobotDescription {
     pub home_rad: Option<Vec<f64>>,
 }
 
-impl From<&JointDescription> for Joint {
-    fn from(j: &JointDescription) -> Self {
-        Self {
-            name: j.name.clone(),
-            a_m: j.a_m,
-            alpha_rad: j.alpha_rad,
-            d_m: j.d_m,
-            theta_offset_rad: j.theta_offset_rad,
-            min_rad: j.min_rad,
-            max_rad: j.max_rad,
-            max_velocity_rad_per_s: j.max_velocity_rad_per_s,
-            max_acceleration_rad_per_s2: j.max_acceleration_rad_per_s2,
-        }
-    }
-}
+crate::convert_both_ways!(Joint, JointDescription, {
+    name, a_m, alpha_rad, d_m, theta_offset_rad, min_rad, max_rad, max_velocity_rad_per_s,
+    max_acceleration_rad_per_s2,
+});
 
-impl From<Joint> for JointDescription {
-    fn from(j: Joint) -> Self {
-        Self {
-            name: j.name,
-            a_m: j.a_m,
-            alpha_rad: j.alpha_rad,
-            d_m: j.d_m,
-            theta_offset_rad: j.theta_offset_rad,
-            min_rad: j.min_rad,
-            max_rad: j.max_rad,
-            max_velocity_rad_per_s: j.max_velocity_rad_per_s,
-            max_acceleration_rad_per_s2: j.max_acceleration_rad_per_s2,
-        }
-    }
-}
-
-impl From<&ToolDescription> for Tool {
-    fn from(t: &ToolDescription) -> Self {
-        Self {
-            a_m: t.a_m,
-            alpha_rad: t.alpha_rad,
-            d_m: t.d_m,
-            theta_rad: t.theta_rad,
-        }
-    }
-}
-
-impl From<Tool> for ToolDescription {
-    fn from(t: Tool) -> Self {
-        Self {
-            a_m: t.a_m,
-            alpha_rad: t.alpha_rad,
-            d_m: t.d_m,
-            theta_rad: t.theta_rad,
-        }
-    }
-}
+crate::convert_both_ways!(Tool, ToolDescription, { a_m, alpha_rad, d_m, theta_rad });
 
 impl From<&dragteach_core::RobotDescription> for RobotDescription {
     fn from(r: &dragteach_core::RobotDescription) -> Self {
@@ -138,8 +91,8 @@ impl From<&dragteach_core::RobotDescription> for RobotDescription {
             name: r.name.clone(),
             source: r.source.clone(),
             convention: r.convention.clone(),
-            joints: r.joints.iter().map(Joint::from).collect(),
-            tool: (&r.tool).into(),
+            joints: r.joints.iter().cloned().map(Joint::from).collect(),
+            tool: r.tool.clone().into(),
             home_rad: r.home_rad.clone(),
         }
     }

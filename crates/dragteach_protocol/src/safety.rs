@@ -120,50 +120,23 @@ impl From<ZoneKind> for dragteach_core::safety::ZoneKind {
     }
 }
 
-impl From<&ZoneSpec> for Zone {
-    fn from(z: &ZoneSpec) -> Self {
-        Self {
-            name: z.name.clone(),
-            kind: z.kind.into(),
-            min_m: z.min_m,
-            max_m: z.max_m,
-            z_m: z.z_m,
-        }
-    }
-}
+crate::convert_both_ways!(Zone, ZoneSpec, { name, min_m, max_m, z_m }; { kind });
 
-impl From<Zone> for ZoneSpec {
-    fn from(z: Zone) -> Self {
-        Self {
-            name: z.name,
-            kind: z.kind.into(),
-            min_m: z.min_m,
-            max_m: z.max_m,
-            z_m: z.z_m,
-        }
-    }
-}
+crate::convert_both_ways!(Ceilings, dragteach_core::safety::Ceilings, {
+    speed_cap_m_per_s, saturation_n, stale_force_timeout_s, acceleration_limit_m_per_s2,
+    joint_speed_fraction, max_following_error_rad, admittance_m_per_n_s, replay_stop_force_n,
+});
+
+crate::convert_both_ways!(Floors, dragteach_core::safety::Floors, {
+    deadband_n, joint_limit_margin_rad,
+});
 
 impl From<&SafetyConfig> for Safety {
     fn from(s: &SafetyConfig) -> Self {
-        let c = &s.ceilings;
-        let f = &s.floors;
         Self {
-            ceilings: Ceilings {
-                speed_cap_m_per_s: c.speed_cap_m_per_s,
-                saturation_n: c.saturation_n,
-                stale_force_timeout_s: c.stale_force_timeout_s,
-                acceleration_limit_m_per_s2: c.acceleration_limit_m_per_s2,
-                joint_speed_fraction: c.joint_speed_fraction,
-                max_following_error_rad: c.max_following_error_rad,
-                admittance_m_per_n_s: c.admittance_m_per_n_s,
-                replay_stop_force_n: c.replay_stop_force_n,
-            },
-            floors: Floors {
-                deadband_n: f.deadband_n,
-                joint_limit_margin_rad: f.joint_limit_margin_rad,
-            },
-            zones: s.zone_specs().iter().map(Zone::from).collect(),
+            ceilings: s.ceilings.clone().into(),
+            floors: s.floors.clone().into(),
+            zones: s.zone_specs().iter().cloned().map(Zone::from).collect(),
         }
     }
 }
@@ -174,21 +147,8 @@ impl TryFrom<Safety> for SafetyConfig {
     /// The core's configuration, checked as `SafetyConfig::from_json` checks a file.
     fn try_from(s: Safety) -> Result<Self, SafetyError> {
         let mut config = SafetyConfig::default();
-        let c = s.ceilings;
-        config.ceilings = dragteach_core::safety::Ceilings {
-            speed_cap_m_per_s: c.speed_cap_m_per_s,
-            saturation_n: c.saturation_n,
-            stale_force_timeout_s: c.stale_force_timeout_s,
-            acceleration_limit_m_per_s2: c.acceleration_limit_m_per_s2,
-            joint_speed_fraction: c.joint_speed_fraction,
-            max_following_error_rad: c.max_following_error_rad,
-            admittance_m_per_n_s: c.admittance_m_per_n_s,
-            replay_stop_force_n: c.replay_stop_force_n,
-        };
-        config.floors = dragteach_core::safety::Floors {
-            deadband_n: s.floors.deadband_n,
-            joint_limit_margin_rad: s.floors.joint_limit_margin_rad,
-        };
+        config.ceilings = s.ceilings.into();
+        config.floors = s.floors.into();
         config.with_zones(s.zones.into_iter().map(ZoneSpec::from).collect())
     }
 }

@@ -63,18 +63,7 @@ fn every_example_parses_and_writes_back_as_the_same_json() {
 #[test]
 fn every_message_type_has_an_example() {
     let names: Vec<String> = examples().into_iter().map(|(n, _)| n).collect();
-    let client = [
-        "virtual_force",
-        "set_params",
-        "estop",
-        "reset",
-        "tare",
-        "teach",
-        "request_control",
-        "release_control",
-        "ping",
-    ];
-    for t in client {
+    for &t in dragteach_protocol::CLIENT_TYPES {
         let example = format!(r#"{{"type":"{t}"}}"#);
         // Each name is one the parser knows (a missing field is invalid, not unknown).
         assert!(
