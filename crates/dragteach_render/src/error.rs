@@ -22,6 +22,15 @@ pub enum RenderError {
         #[source]
         source: wgpu::RequestDeviceError,
     },
+    /// No surface could be made on the target (a browser without WebGPU or WebGL2).
+    #[error("no surface could be made on the target: {reason}")]
+    Surface {
+        /// What wgpu reported.
+        reason: String,
+    },
+    /// The surface offers no colour format.
+    #[error("the surface offers no colour format")]
+    NoSurfaceFormat,
     /// The image size is zero or beyond the device's texture limit.
     #[error("image size {width}x{height} is not between 1 and {max} in both directions")]
     InvalidSize {

@@ -10,9 +10,10 @@
 //!   [`Camera::world_to_pixel`] serve picking ([`ray_sphere_hit`] tests the handle).
 //! - [`Renderer`] owns the pipelines and draws a scene, lit, with a depth buffer and 4×
 //!   MSAA where the adapter allows. It asks nothing beyond WebGL2 downlevel limits.
-//! - [`render_to_image`] and [`OffscreenRenderer`] render into an [`image::RgbaImage`]
-//!   (native only: they block on the GPU). [`image_compare`] (native only) holds the
-//!   golden-image comparison and its tolerance.
+//! - [`SurfaceRenderer`] draws into a canvas's or a window's surface; [`render_to_image`]
+//!   and [`OffscreenRenderer`] render into an [`image::RgbaImage`]
+//!   (native only: they block on the GPU). Both open their device in [`device`].
+//!   [`image_compare`] (native only) holds the golden-image comparison and its tolerance.
 //!
 //! # Examples
 //! ```no_run
@@ -28,6 +29,7 @@
 
 mod arm_geometry;
 mod camera;
+pub mod device;
 mod draw_list;
 mod error;
 #[cfg(not(target_family = "wasm"))]
@@ -42,6 +44,7 @@ mod renderer;
 mod robot_scene;
 mod scene;
 pub mod shaders;
+mod surface;
 
 pub use camera::{Camera, ray_sphere_hit};
 pub use error::RenderError;
@@ -58,6 +61,7 @@ pub use scene::{
     ArmPose, ArmStyle, FloorPlane, ForceArrow, Ghost, GrabHandle, Grid, HandleState, JointPose,
     Scene, ZoneBox, ZoneStyle,
 };
+pub use surface::SurfaceRenderer;
 
 pub use glam;
 pub use image;

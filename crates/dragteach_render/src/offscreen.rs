@@ -2,10 +2,11 @@
 //!
 //! Picks the adapter the way wgpu's environment variables say (`WGPU_BACKEND`,
 //! `WGPU_ADAPTER_NAME`, `WGPU_POWER_PREF`), so CI can pin the CPU Vulkan driver (lavapipe)
-//! with `WGPU_BACKEND=vulkan`. The device is requested with WebGL2 downlevel limits, the
-//! same the browser gets, so nothing here relies on more than the web can do.
+//! with `WGPU_BACKEND=vulkan`. The device is the surface's ([`crate::device::open_device`]):
+//! WebGL2 downlevel limits, the same the browser gets.
 
 use crate::camera::Camera;
+use crate::device::open_device;
 use crate::error::RenderError;
 use crate::renderer::{Renderer, best_sample_count};
 use crate::scene::Scene;
@@ -99,19 +100,7 @@ impl OffscreenRenderer {
             reason: e.to_string(),
         })?;
         let adapter_info = adapter.get_info();
-        let (device, queue) = adapter
-            .request_device(&wgpu::DeviceDescriptor {
-                label: Some("dragteach off-screen"),
-                required_features: wgpu::Features::empty(),
-                required_limits: wgpu::Limits::downlevel_webgl2_defaults()
-                    .using_resolution(adapter.limits()),
-                ..Default::default()
-            })
-            .await
-            .map_err(|source| RenderError::RequestDevice {
-                adapter: adapter_info.name.clone(),
-                source,
-            })?;
+        let (device, queue) = open_device(&adapter, "dragteach off-screen").await?;
         let sample_count = best_sample_count(&adapter, format);
         let renderer = Renderer::new(&device, format, sample_count);
         Ok(Self {

@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 use dragteach_core::{AdmittanceParams, Preset, Robot, SafetyConfig};
 use dragteach_protocol::{ClientMessage, TeachAction};
 use dragteach_render::{
-    HandleState, Renderer, Scene, add_zones, best_sample_count, scene_for_robot,
+    HandleState, RenderError, Scene, SurfaceRenderer, add_zones, scene_for_robot,
 };
 use glam::Vec3;
 use wasm_bindgen::prelude::*;
@@ -20,17 +20,6 @@ use crate::view::View;
 /// End-effector positions kept for the drawn trail (one per frame: about 2 s at 60 fps).
 const TRAIL_LEN: usize = 120;
 
-/// The GPU side: surface, device and renderer.
-struct Gpu {
-    canvas: HtmlCanvasElement,
-    surface: wgpu::Surface<'static>,
-    device: wgpu::Device,
-    queue: wgpu::Queue,
-    config: wgpu::SurfaceConfiguration,
-    renderer: Renderer,
-    backend: String,
-}
-
 /// The page's handle on the simulation and the 3D view.
 ///
 /// Created with [`WebHandle::start`] on a canvas; the page calls [`WebHandle::frame`] every
@@ -42,7 +31,8 @@ struct Gpu {
 pub struct WebHandle {
     session: Session,
     view: View,
-    gpu: Gpu,
+    canvas: HtmlCanvasElement,
+    gpu: SurfaceRenderer,
     trail_m: VecDeque<Vec3>,
     last_frame_ms: Option<f64>,
     tick_us: f64,
@@ -115,10 +105,11 @@ impl WebHandle {
         let width_css = canvas.client_width().max(1) as f32;
         let height_css = canvas.client_height().max(1) as f32;
         let view = View::new(camera, width_css, height_css);
-        let gpu = Gpu::new(canvas).await?;
+        let gpu = open_canvas(&canvas).await?;
         Ok(WebHandle {
             session,
             view,
+            canvas,
             gpu,
             trail_m: VecDeque::with_capacity(TRAIL_LEN),
             last_frame_ms: None,
@@ -129,7 +120,7 @@ impl WebHandle {
 
     /// The graphics backend in use ("WebGPU" or "WebGL2") and the adapter's name.
     pub fn backend(&self) -> String {
-        self.gpu.backend.clone()
+        self.gpu.description().to_string()
     }
 
     /// One animation frame at `now_ms` (`performance.now()`): runs the ticks due, keeps the
@@ -164,7 +155,8 @@ impl WebHandle {
         self.trail_m.push_back(self.session.ee_m());
         if draw {
             let scene = self.scene();
-            self.gpu.draw(&scene, &self.view);
+            let (w, h) = (self.canvas.width(), self.canvas.height());
+            self.gpu.draw(&scene, &self.view.camera, w, h);
         }
         n
     }
@@ -588,117 +580,30 @@ impl WebHandle {
     }
 }
 
-impl Gpu {
-    async fn new(canvas: HtmlCanvasElement) -> Result<Self, JsError> {
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends = wgpu::Backends::BROWSER_WEBGPU | wgpu::Backends::GL;
-        let instance = wgpu::util::new_instance_with_webgpu_detection(desc).await;
-        let surface = instance
-            .create_surface(wgpu::SurfaceTarget::Canvas(canvas.clone()))
-            .map_err(|e| {
-                JsError::new(&format!(
-                    "this browser offers neither WebGPU nor WebGL2 ({e}); \
+/// Opens the renderer on the page's canvas: WebGPU where the browser has it, else WebGL2;
+/// what is missing is said in the page's words.
+async fn open_canvas(canvas: &HtmlCanvasElement) -> Result<SurfaceRenderer, JsError> {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = wgpu::Backends::BROWSER_WEBGPU | wgpu::Backends::GL;
+    let instance = wgpu::util::new_instance_with_webgpu_detection(desc).await;
+    let target = wgpu::SurfaceTarget::Canvas(canvas.clone());
+    SurfaceRenderer::new(&instance, target, canvas.width(), canvas.height())
+        .await
+        .map_err(|e| {
+            JsError::new(&match e {
+                RenderError::Surface { reason } => format!(
+                    "this browser offers neither WebGPU nor WebGL2 ({reason}); \
                      try a current Chrome, Edge or Firefox with hardware acceleration on"
-                ))
-            })?;
-        let adapter = instance
-            .request_adapter(&wgpu::RequestAdapterOptions {
-                power_preference: wgpu::PowerPreference::default(),
-                force_fallback_adapter: false,
-                compatible_surface: Some(&surface),
-                ..Default::default()
-            })
-            .await
-            .map_err(|e| {
-                JsError::new(&format!(
-                    "no graphics adapter for WebGPU or WebGL2 ({e}); \
+                ),
+                RenderError::NoAdapter { reason } => format!(
+                    "no graphics adapter for WebGPU or WebGL2 ({reason}); \
                      check that hardware acceleration is enabled"
-                ))
-            })?;
-        let info = adapter.get_info();
-        let backend = match info.backend {
-            wgpu::Backend::BrowserWebGpu => "WebGPU",
-            wgpu::Backend::Gl => "WebGL2",
-            _ => "other",
-        };
-        let (device, queue) = adapter
-            .request_device(&wgpu::DeviceDescriptor {
-                label: Some("dragteach web"),
-                required_features: wgpu::Features::empty(),
-                required_limits: wgpu::Limits::downlevel_webgl2_defaults()
-                    .using_resolution(adapter.limits()),
-                ..Default::default()
+                ),
+                RenderError::RequestDevice { source, .. } => {
+                    format!("the graphics device failed to start: {source}")
+                }
+                RenderError::NoSurfaceFormat => "the canvas offers no colour format".to_string(),
+                e => e.to_string(),
             })
-            .await
-            .map_err(|e| JsError::new(&format!("the graphics device failed to start: {e}")))?;
-        let caps = surface.get_capabilities(&adapter);
-        let format = caps
-            .formats
-            .iter()
-            .copied()
-            .find(wgpu::TextureFormat::is_srgb)
-            .or_else(|| caps.formats.first().copied())
-            .ok_or_else(|| JsError::new("the canvas offers no colour format"))?;
-        let config = wgpu::SurfaceConfiguration {
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            format,
-            width: canvas.width().max(1),
-            height: canvas.height().max(1),
-            present_mode: wgpu::PresentMode::Fifo,
-            desired_maximum_frame_latency: 2,
-            alpha_mode: caps
-                .alpha_modes
-                .first()
-                .copied()
-                .unwrap_or(wgpu::CompositeAlphaMode::Auto),
-            view_formats: vec![],
-            color_space: Default::default(),
-        };
-        surface.configure(&device, &config);
-        // A software rasterizer (SwiftShader, llvmpipe) spends most of a frame on 4× MSAA:
-        // draw single-sampled there, so the view keeps its frame rate.
-        let software = info.device_type == wgpu::DeviceType::Cpu
-            || ["SwiftShader", "llvmpipe"]
-                .iter()
-                .any(|name| info.name.contains(name));
-        let sample_count = if software {
-            1
-        } else {
-            best_sample_count(&adapter, format)
-        };
-        let renderer = Renderer::new(&device, format, sample_count);
-        Ok(Self {
-            canvas,
-            surface,
-            device,
-            queue,
-            config,
-            renderer,
-            backend: format!("{backend} ({}), {sample_count}× MSAA", info.name),
         })
-    }
-
-    fn draw(&mut self, scene: &Scene, view: &View) {
-        let (w, h) = (self.canvas.width().max(1), self.canvas.height().max(1));
-        if (w, h) != (self.config.width, self.config.height) {
-            self.config.width = w;
-            self.config.height = h;
-            self.surface.configure(&self.device, &self.config);
-        }
-        let frame = match self.surface.get_current_texture() {
-            wgpu::CurrentSurfaceTexture::Success(t)
-            | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
-            wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
-                self.surface.configure(&self.device, &self.config);
-                return;
-            }
-            _ => return,
-        };
-        let target = frame
-            .texture
-            .create_view(&wgpu::TextureViewDescriptor::default());
-        self.renderer
-            .render(&self.device, &self.queue, &target, scene, &view.camera);
-        self.queue.present(frame);
-    }
 }
