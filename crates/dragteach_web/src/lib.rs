@@ -11,15 +11,18 @@
 //! - [`limits`]: the parameter ranges under the safety configuration's ceilings and floors;
 //! - [`activity`]: which envelope limits bound, the self-motion, sliding, held for display;
 //! - [`teach`]: recording, trimming, JSON and CSV, replay as a moving target;
-//! - [`session`]: the loop tying them to the controller;
+//! - [`session`]: the arm shown (the page's own under the core controller, or a bridge's),
+//!   the hand that drags it, the recordings;
 //! - [`view`]: orbit, pan, zoom and grab from pointer events;
 //! - [`state`]: the snapshot the page's scripts read.
 //! - [`bench`]: the controller's cost per tick, natively and in the browser.
-//! - [`bridge`]: the page as a bridge's console, the protocol side of the WebSocket link.
+//! - [`bridge`]: the page as a bridge's console, the protocol side of the WebSocket link;
+//! - [`commands`]: the arm commands of the page's buttons, with a local and a remote side.
 
 pub mod activity;
 pub mod bench;
 pub mod bridge;
+pub mod commands;
 pub mod drag;
 pub mod limits;
 pub mod schedule;

@@ -1,7 +1,6 @@
 //! The snapshot the page's scripts read every frame (readouts, plots, tests).
 
-use dragteach_core::objective;
-use dragteach_protocol::{Mode, StateFaults, TeachState};
+use dragteach_protocol::{Mode, StateFaults};
 use serde::Serialize;
 
 use crate::bridge::{BridgeLink, LinkStatus};
@@ -93,30 +92,31 @@ pub struct State {
 
 impl State {
     /// The snapshot of a session seen through a view, with the bridge link if there is one.
+    /// The arm's figures are those of the arm shown (the page's own, or the bridge's).
     pub fn of(session: &Session, view: &View, link: Option<&BridgeLink>) -> Self {
         let robot = session.robot();
         let dof = robot.dof();
-        let out = session.output();
         let q = session.q();
-        let v3 = |v: &dragteach_core::Vec3| [v.x, v.y, v.z];
         let ee = session.ee_m();
-        let p = robot.fk(q);
-        let activity = session.activity();
+        let shown = session.shown();
+        let f = shown.figures();
+        let activity = shown.activity();
+        let recorded = shown.recorded_samples(session.takes());
         Self {
             t_s: session.time_s(),
             q_rad: q.as_slice()[..dof].to_vec(),
             q_min_rad: robot.min().as_slice()[..dof].to_vec(),
             q_max_rad: robot.max().as_slice()[..dof].to_vec(),
             home_rad: robot.home().as_slice()[..dof].to_vec(),
-            position_m: v3(&p),
-            reference_m: v3(&out.reference_m),
-            force_raw_n: v3(&out.force_raw_n),
-            force_n: v3(&out.force_n),
-            speed_m_per_s: out.velocity_m_per_s.norm(),
-            w: objective::w(robot, q),
-            mode: out.mode.into(),
-            faults: out.faults.into(),
-            estopped: session.controller().is_estopped(),
+            position_m: f.position_m,
+            reference_m: f.reference_m,
+            force_raw_n: f.force_raw_n,
+            force_n: f.force_n,
+            speed_m_per_s: f.speed_m_per_s,
+            w: f.w,
+            mode: f.mode,
+            faults: f.faults,
+            estopped: f.estopped,
             dragging: session.grab().is_some(),
             hover: view.hover(),
             homing: session.is_homing(),
@@ -127,48 +127,15 @@ impl State {
             ee_screen_px: view.to_px(ee).map(|v| v.to_array()),
             px_per_m: view.px_per_m_at(ee),
             camera_right: view.right().to_array(),
-            recording: session.is_recording(),
-            recorded_samples: session.recording_len(),
+            recording: recorded.is_some(),
+            recorded_samples: recorded.unwrap_or(0),
             recording_samples: session.recording().map_or(0, |r| r.samples.len()),
-            replay: session.replay().map(|(phase, time_s)| ReplayState {
-                phase,
-                time_s,
-                duration_s: session.recording().map_or(0.0, |r| r.duration_s()),
-            }),
+            replay: shown.replay(session.takes()),
             ticks_last_frame: session.ticks_last_frame(),
             dropped_s: session.schedule().dropped_s(),
             link: link.map(BridgeLink::status),
-            remote: false,
+            remote: session.remote().is_some(),
         }
-        .with_remote(session)
-    }
-
-    /// Replaces what the bridge knows better: its controller's figures and teach state.
-    fn with_remote(mut self, session: &Session) -> Self {
-        let Some(r) = session.remote() else {
-            return self;
-        };
-        self.remote = true;
-        self.position_m = r.position_m;
-        self.reference_m = r.reference_m;
-        self.force_raw_n = r.force_raw_n;
-        self.force_n = r.force_n;
-        self.speed_m_per_s = r.velocity_m_per_s.iter().map(|v| v * v).sum::<f64>().sqrt();
-        self.w = r.w;
-        self.mode = r.mode;
-        self.faults = r.faults;
-        self.estopped = r.mode == Mode::EStopped;
-        self.recording = r.teach.state == TeachState::Recording;
-        self.recorded_samples = if self.recording { r.teach.samples } else { 0 };
-        self.replay = (r.teach.state == TeachState::Replaying).then_some(ReplayState {
-            phase: ReplayPhase::Playing,
-            time_s: match session.remote_replay_s() {
-                Some(t) if r.teach.duration_s > 0.0 => t % r.teach.duration_s,
-                _ => 0.0,
-            },
-            duration_s: r.teach.duration_s,
-        });
-        self
     }
 }
 

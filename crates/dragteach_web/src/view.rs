@@ -163,9 +163,7 @@ impl View {
             Gesture::Pan => self.camera.pan(d.x, d.y, self.width_px, self.height_px),
             Gesture::Idle => {
                 let (origin, dir) = self.ray(x_px, y_px);
-                let radius = session.handle_radius_m() * crate::session::PICK_RADIUS_SCALE;
-                self.hover =
-                    dragteach_render::ray_sphere_hit(origin, dir, session.ee_m(), radius).is_some();
+                self.hover = session.picks(origin, dir);
             }
         }
     }

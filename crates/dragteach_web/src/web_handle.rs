@@ -3,7 +3,7 @@
 use std::collections::VecDeque;
 
 use dragteach_core::{AdmittanceParams, Preset, Robot, SafetyConfig};
-use dragteach_protocol::{ClientMessage, TeachAction};
+use dragteach_protocol::{ClientMessage, Params};
 use dragteach_render::{
     HandleState, RenderError, Scene, SurfaceRenderer, add_zones, scene_for_robot,
 };
@@ -12,6 +12,7 @@ use wasm_bindgen::prelude::*;
 use web_sys::HtmlCanvasElement;
 
 use crate::bridge::{BridgeLink, Received};
+use crate::commands::{ArmCommands, CommandError};
 use crate::drag::SpringParams;
 use crate::session::Session;
 use crate::state::State;
@@ -199,16 +200,16 @@ impl WebHandle {
         self.view.pinch(factor);
     }
 
-    /// The controller parameters in force (an object with the core's field names).
+    /// The controller parameters in force (the protocol's `Params`, as a bridge sends them).
     pub fn params(&self) -> Result<JsValue, JsError> {
-        to_js(self.session.controller().params())
+        to_js(&Params::from(self.session.controller().params()))
     }
 
     /// The parameters of a named preset ("default" or "paper").
     pub fn preset(name: &str) -> Result<JsValue, JsError> {
         let preset = Preset::from_name(name)
             .ok_or_else(|| JsError::new(&format!("unknown preset {name:?}")))?;
-        to_js(&preset.params())
+        to_js(&Params::from(preset.params()))
     }
 
     /// Replaces the controller parameters (missing fields take their defaults; unknown
@@ -216,17 +217,14 @@ impl WebHandle {
     /// past a ceiling or floor of the safety configuration (the error names the field and
     /// the bound). Following a bridge, a set refused here is not sent.
     pub fn set_params(&mut self, params: JsValue) -> Result<(), JsError> {
-        let params: AdmittanceParams = from_js(params)?;
+        let params: AdmittanceParams = from_js::<Params>(params)?.into();
         params.validate().map_err(js_err)?;
         self.session
             .controller()
             .safety()
             .check(&params)
             .map_err(js_err)?;
-        if let Some(link) = self.connected_link() {
-            link.set_params((&params).into()).map_err(js_err)?;
-        }
-        self.session.set_params(params).map_err(js_err)
+        self.commands().set_params(params).map_err(js_err)
     }
 
     /// The range of every continuous parameter (`{name, min, max, ceiling, floor}`, in the
@@ -251,14 +249,12 @@ impl WebHandle {
     /// follows a bridge: the bridge's configuration is in force there.
     pub fn set_safety(&mut self, json: &str) -> Result<Vec<String>, JsError> {
         if self.session.remote().is_some() {
-            return Err(JsError::new(
-                "the bridge's safety configuration is in force: it is set where the bridge starts",
-            ));
+            return Err(js_err(CommandError::BridgeSafety));
         }
         let safety = SafetyConfig::from_json(json).map_err(js_err)?;
         crate::limits::no_looser_than(&safety, &SafetyConfig::default()).map_err(js_err)?;
         self.view.pointer_up(&mut self.session);
-        let changed = self.session.set_safety(safety).map_err(js_err)?;
+        let changed = self.commands().set_safety(safety).map_err(js_err)?;
         Ok(changed.into_iter().map(str::to_string).collect())
     }
 
@@ -285,35 +281,20 @@ impl WebHandle {
     /// goes to the bridge; an error says when it could not be sent.
     pub fn estop(&mut self) -> Result<(), JsError> {
         self.view.pointer_up(&mut self.session);
-        self.session.estop();
-        match self.remote_link() {
-            Some(link) => link.command(&ClientMessage::Estop {}).map_err(js_err),
-            None => Ok(()),
-        }
+        self.commands().estop().map_err(js_err)
     }
 
     /// Clears the e-stop and faults (the bridge's, when following one).
     pub fn reset(&mut self) -> Result<(), JsError> {
         self.view.pointer_up(&mut self.session);
-        match self.remote_link() {
-            Some(link) => link.command(&ClientMessage::Reset {}).map_err(js_err),
-            None => {
-                self.session.reset();
-                Ok(())
-            }
-        }
+        self.commands().reset().map_err(js_err)
     }
 
     /// Drives the simulated arm home: the controller's joint move, through its safety
-    /// envelope. A bridge's arm has no home command: drag it there.
+    /// envelope. Refused while following a bridge.
     pub fn home(&mut self) -> Result<(), JsError> {
-        if self.session.remote().is_some() {
-            return Err(JsError::new(
-                "the bridge's arm has no home command: drag it, or replay a recording",
-            ));
-        }
         self.view.pointer_up(&mut self.session);
-        self.session.home().map_err(js_err)
+        self.commands().home().map_err(js_err)
     }
 
     /// Everything the page shows, as a plain object (see the crate's `State`).
@@ -324,23 +305,12 @@ impl WebHandle {
     /// Starts recording (the bridge records too when following one; the page keeps its
     /// own copy of the path for saving).
     pub fn record_start(&mut self) -> Result<(), JsError> {
-        if let Some(link) = self.remote_link() {
-            link.teach(TeachAction::Record, None, false)
-                .map_err(js_err)?;
-        }
-        self.session.record_start();
-        Ok(())
+        self.commands().record_start().map_err(js_err)
     }
 
     /// Stops recording; returns the recording as JSON.
     pub fn record_stop(&mut self, name: String) -> Result<String, JsError> {
-        if let Some(link) = self.remote_link() {
-            link.teach(TeachAction::Stop, None, false).map_err(js_err)?;
-        }
-        self.session
-            .record_stop(name)
-            .map(|r| r.to_json())
-            .map_err(js_err)
+        self.commands().record_stop(name).map_err(js_err)
     }
 
     /// Makes a saved recording (JSON) the current one, after checking it.
@@ -373,31 +343,19 @@ impl WebHandle {
     /// Following a bridge, the bridge replays its last recording.
     pub fn replay_start(&mut self, speed: f64, looping: bool) -> Result<(), JsError> {
         self.view.pointer_up(&mut self.session);
-        if let Some(link) = self.remote_link() {
-            return link
-                .teach(TeachAction::Replay, Some(speed), looping)
-                .map_err(js_err);
-        }
-        self.session.replay_start(speed, looping).map_err(js_err)
+        self.commands().replay_start(speed, looping).map_err(js_err)
     }
 
     /// Changes the speed or looping of the replay in progress.
     pub fn replay_adjust(&mut self, speed: f64, looping: bool) -> Result<(), JsError> {
-        if self.session.remote().is_some() {
-            return Err(JsError::new(
-                "the bridge's replay keeps the speed it started with: stop and replay again",
-            ));
-        }
-        self.session.replay_adjust(speed, looping).map_err(js_err)
+        self.commands()
+            .replay_adjust(speed, looping)
+            .map_err(js_err)
     }
 
     /// Stops the replay.
     pub fn replay_stop(&mut self) -> Result<(), JsError> {
-        if let Some(link) = self.remote_link() {
-            return link.teach(TeachAction::Stop, None, false).map_err(js_err);
-        }
-        self.session.stop_replay();
-        Ok(())
+        self.commands().replay_stop().map_err(js_err)
     }
 
     /// A WebSocket to the bridge at `url` (shown without its token) is opening: the page's
@@ -417,15 +375,7 @@ impl WebHandle {
             .as_mut()
             .ok_or_else(|| JsError::new("no bridge link is open"))?;
         let received = link.receive(text, now_ms()).map_err(js_err)?;
-        let kind = match &received {
-            Received::Hello => "hello",
-            Received::State(_) => "state",
-            Received::Control => "control",
-            Received::Error(_) => "error",
-            Received::Params => "params",
-            Received::Pong => "pong",
-            Received::Ignored => "ignored",
-        };
+        let kind = received.kind();
         match received {
             Received::Hello => {
                 if let Some(hello) = link.hello() {
@@ -505,14 +455,9 @@ impl WebHandle {
 }
 
 impl WebHandle {
-    /// The link while the page follows a bridge (connected or not: a command to a link
-    /// that is down is refused with a message rather than applied locally).
-    fn remote_link(&mut self) -> Option<&mut BridgeLink> {
-        if self.session.remote().is_some() {
-            self.link.as_mut()
-        } else {
-            None
-        }
+    /// The side that commands the arm shown (see [`crate::commands::side`]).
+    fn commands(&mut self) -> Box<dyn ArmCommands + '_> {
+        crate::commands::side(&mut self.session, self.link.as_mut())
     }
 
     /// The link while it is up.

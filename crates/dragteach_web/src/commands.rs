@@ -1,0 +1,309 @@
+//! What the page's buttons do to the arm shown, as one interface ([`ArmCommands`]) with two
+//! sides: the page's own arm ([`LocalSide`]) and a bridge's ([`RemoteSide`], through the
+//! link, with the page keeping its copy of what the bridge records). The page picks the side
+//! once ([`side`]); no command asks again which arm it drives.
+
+use dragteach_core::{AdmittanceParams, SafetyConfig};
+use dragteach_protocol::{ClientMessage, TeachAction};
+
+use crate::bridge::{BridgeError, BridgeLink};
+use crate::session::{Session, SessionError};
+
+/// Why a command was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CommandError {
+    /// The page's session refused it.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    /// The link refused to send it.
+    #[error(transparent)]
+    Bridge(#[from] BridgeError),
+    /// Home asked of a bridge's arm.
+    #[error("the bridge's arm has no home command: drag it, or replay a recording")]
+    NoHome,
+    /// A running replay's speed changed on a bridge.
+    #[error("the bridge's replay keeps the speed it started with: stop and replay again")]
+    ReplayFixed,
+    /// A safety configuration loaded while a bridge's is in force.
+    #[error("the bridge's safety configuration is in force: it is set where the bridge starts")]
+    BridgeSafety,
+}
+
+/// The arm commands of the page's buttons.
+pub trait ArmCommands {
+    /// Emergency stop (latched until reset).
+    fn estop(&mut self) -> Result<(), CommandError>;
+    /// Clears the e-stop and faults.
+    fn reset(&mut self) -> Result<(), CommandError>;
+    /// Drives the arm home.
+    fn home(&mut self) -> Result<(), CommandError>;
+    /// Replaces the controller parameters (already checked against the safety
+    /// configuration in force).
+    fn set_params(&mut self, params: AdmittanceParams) -> Result<(), CommandError>;
+    /// Replaces the safety configuration; returns the parameters it changed.
+    fn set_safety(&mut self, safety: SafetyConfig) -> Result<Vec<&'static str>, CommandError>;
+    /// Starts recording.
+    fn record_start(&mut self) -> Result<(), CommandError>;
+    /// Stops recording; returns the recording as JSON.
+    fn record_stop(&mut self, name: String) -> Result<String, CommandError>;
+    /// Replays the current recording at `speed`, looping or not.
+    fn replay_start(&mut self, speed: f64, looping: bool) -> Result<(), CommandError>;
+    /// Changes the speed or looping of the replay in progress.
+    fn replay_adjust(&mut self, speed: f64, looping: bool) -> Result<(), CommandError>;
+    /// Stops the replay.
+    fn replay_stop(&mut self) -> Result<(), CommandError>;
+}
+
+/// The page's own arm.
+pub struct LocalSide<'a> {
+    /// The session it commands.
+    pub session: &'a mut Session,
+}
+
+/// A bridge's arm, through the link.
+pub struct RemoteSide<'a> {
+    /// The session showing the bridge's arm.
+    pub session: &'a mut Session,
+    /// The link to the bridge.
+    pub link: &'a mut BridgeLink,
+}
+
+/// The side that commands the arm shown: the bridge's while the page follows it or the link
+/// is up (a command to a link that went down is refused, not applied locally), else the
+/// page's own.
+pub fn side<'a>(
+    session: &'a mut Session,
+    link: Option<&'a mut BridgeLink>,
+) -> Box<dyn ArmCommands + 'a> {
+    match link {
+        Some(link) if session.remote().is_some() || link.is_connected() => {
+            Box::new(RemoteSide { session, link })
+        }
+        _ => Box::new(LocalSide { session }),
+    }
+}
+
+impl ArmCommands for LocalSide<'_> {
+    fn estop(&mut self) -> Result<(), CommandError> {
+        self.session.estop();
+        Ok(())
+    }
+
+    fn reset(&mut self) -> Result<(), CommandError> {
+        self.session.reset();
+        Ok(())
+    }
+
+    fn home(&mut self) -> Result<(), CommandError> {
+        Ok(self.session.home()?)
+    }
+
+    fn set_params(&mut self, params: AdmittanceParams) -> Result<(), CommandError> {
+        Ok(self.session.set_params(params)?)
+    }
+
+    fn set_safety(&mut self, safety: SafetyConfig) -> Result<Vec<&'static str>, CommandError> {
+        Ok(self.session.set_safety(safety)?)
+    }
+
+    fn record_start(&mut self) -> Result<(), CommandError> {
+        self.session.record_start();
+        Ok(())
+    }
+
+    fn record_stop(&mut self, name: String) -> Result<String, CommandError> {
+        Ok(self.session.record_stop(name)?.to_json())
+    }
+
+    fn replay_start(&mut self, speed: f64, looping: bool) -> Result<(), CommandError> {
+        Ok(self.session.replay_start(speed, looping)?)
+    }
+
+    fn replay_adjust(&mut self, speed: f64, looping: bool) -> Result<(), CommandError> {
+        Ok(self.session.replay_adjust(speed, looping)?)
+    }
+
+    fn replay_stop(&mut self) -> Result<(), CommandError> {
+        self.session.stop_replay();
+        Ok(())
+    }
+}
+
+impl ArmCommands for RemoteSide<'_> {
+    /// The page latches its own copy too, so nothing it shows moves on.
+    fn estop(&mut self) -> Result<(), CommandError> {
+        self.session.estop();
+        Ok(self.link.command(&ClientMessage::Estop {})?)
+    }
+
+    fn reset(&mut self) -> Result<(), CommandError> {
+        Ok(self.link.command(&ClientMessage::Reset {})?)
+    }
+
+    fn home(&mut self) -> Result<(), CommandError> {
+        Err(CommandError::NoHome)
+    }
+
+    /// Sent while the link is up; the page's copy takes the set too.
+    fn set_params(&mut self, params: AdmittanceParams) -> Result<(), CommandError> {
+        if self.link.is_connected() {
+            self.link.set_params((&params).into())?;
+        }
+        Ok(self.session.set_params(params)?)
+    }
+
+    fn set_safety(&mut self, _safety: SafetyConfig) -> Result<Vec<&'static str>, CommandError> {
+        Err(CommandError::BridgeSafety)
+    }
+
+    /// The bridge records; the page keeps its own copy of the path for saving.
+    fn record_start(&mut self) -> Result<(), CommandError> {
+        self.link.teach(TeachAction::Record, None, false)?;
+        self.session.record_start();
+        Ok(())
+    }
+
+    fn record_stop(&mut self, name: String) -> Result<String, CommandError> {
+        self.link.teach(TeachAction::Stop, None, false)?;
+        Ok(self.session.record_stop(name)?.to_json())
+    }
+
+    /// The bridge replays its last recording.
+    fn replay_start(&mut self, speed: f64, looping: bool) -> Result<(), CommandError> {
+        Ok(self.link.teach(TeachAction::Replay, Some(speed), looping)?)
+    }
+
+    fn replay_adjust(&mut self, _speed: f64, _looping: bool) -> Result<(), CommandError> {
+        Err(CommandError::ReplayFixed)
+    }
+
+    fn replay_stop(&mut self) -> Result<(), CommandError> {
+        Ok(self.link.teach(TeachAction::Stop, None, false)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[cfg(target_family = "wasm")]
+    use wasm_bindgen_test::wasm_bindgen_test as test;
+
+    use super::*;
+    use dragteach_core::Robot;
+    use dragteach_protocol::{ControlInfo, Hello, Limits, PROTOCOL_VERSION, ServerMessage};
+
+    fn session() -> Session {
+        Session::new(Robot::paper_arm(), AdmittanceParams::default()).expect("defaults")
+    }
+
+    fn connected_link() -> BridgeLink {
+        let robot = Robot::paper_arm();
+        let hello = Hello {
+            protocol_version: PROTOCOL_VERSION,
+            server: "dragteach test".into(),
+            client_id: 1,
+            robot: robot.description().into(),
+            limits: Limits {
+                min_rad: robot.to_vec(robot.min()),
+                max_rad: robot.to_vec(robot.max()),
+                max_velocity_rad_per_s: robot.to_vec(robot.max_velocity()),
+                max_acceleration_rad_per_s2: robot.to_vec(robot.max_acceleration()),
+            },
+            params: dragteach_protocol::Params::default(),
+            period_s: 0.001,
+            state_rate_hz: 200.0,
+            deadman_s: 0.25,
+            sensor: "sim".into(),
+            arm: "sim".into(),
+            control: ControlInfo {
+                you_control: true,
+                can_control: true,
+                controller: Some(1),
+            },
+            safety: None,
+        };
+        let mut link = BridgeLink::new("ws://127.0.0.1:8080/ws");
+        let text = ServerMessage::Hello(Box::new(hello)).to_json();
+        link.receive(&text, 0.0).expect("hello");
+        link
+    }
+
+    #[test]
+    fn without_a_link_the_page_commands_its_own_arm() {
+        let mut s = session();
+        side(&mut s, None).estop().expect("local");
+        assert!(s.controller().is_estopped());
+        assert_eq!(
+            side(&mut s, None).home(),
+            Err(CommandError::Session(SessionError::EStopped))
+        );
+        side(&mut s, None).reset().expect("local");
+        assert!(!s.controller().is_estopped());
+        side(&mut s, None).home().expect("home runs");
+        assert!(s.is_homing());
+    }
+
+    #[test]
+    fn with_a_bridge_the_commands_go_out_and_what_it_has_not_is_refused_saying_why() {
+        let mut s = session();
+        let mut link = connected_link();
+        side(&mut s, Some(&mut link)).estop().expect("sent");
+        assert!(s.controller().is_estopped(), "the page's copy latches too");
+        side(&mut s, Some(&mut link)).reset().expect("sent");
+        assert!(
+            s.controller().is_estopped(),
+            "the bridge resets, not the page's copy"
+        );
+        let sent: Vec<_> = link
+            .take_outbox()
+            .iter()
+            .map(|m| ClientMessage::parse(m).expect("the bridge reads it"))
+            .collect();
+        assert_eq!(sent, [ClientMessage::Estop {}, ClientMessage::Reset {}]);
+        let e = side(&mut s, Some(&mut link)).home().expect_err("no home");
+        assert!(e.to_string().contains("no home command"), "{e}");
+        assert_eq!(
+            side(&mut s, Some(&mut link)).replay_adjust(1.0, false),
+            Err(CommandError::ReplayFixed)
+        );
+        assert_eq!(
+            side(&mut s, Some(&mut link)).set_safety(SafetyConfig::default()),
+            Err(CommandError::BridgeSafety)
+        );
+        side(&mut s, Some(&mut link))
+            .replay_start(0.5, true)
+            .expect("sent");
+        let sent = link.take_outbox();
+        assert_eq!(
+            ClientMessage::parse(&sent[0]),
+            Ok(ClientMessage::Teach {
+                action: TeachAction::Replay,
+                speed: Some(0.5),
+                repeat: true
+            })
+        );
+        // A link that went down refuses; nothing is applied on the page instead.
+        link.closed("gone");
+        let mut s = session();
+        s.follow_remote(serde_json::from_str(&remote_state_json()).expect("state"));
+        assert_eq!(
+            side(&mut s, Some(&mut link)).record_start(),
+            Err(CommandError::Bridge(BridgeError::NotConnected))
+        );
+        assert!(!s.is_recording());
+    }
+
+    fn remote_state_json() -> String {
+        r#"{"t_s":1.0,"tick":1,"q_rad":[0.0,0.8,-0.5,-1.2],"q_command_rad":[0.0,0.8,-0.5,-1.2],
+            "position_m":[0.6,0,0.4],"reference_m":[0.6,0,0.4],"velocity_m_per_s":[0,0,0],
+            "force_n":[0,0,0],"force_raw_n":[0,0,0],"virtual_force_n":[0,0,0],"w":1.0,
+            "mode":"guiding","faults":{"stale_force":false,"non_finite_force":false,
+            "bad_joint_measurement":false,"sensor":false,"watchdog":false,"arm":false},
+            "sensor":{"rate_hz":40,"samples":1,"errors":0,"fault":null,"force_n":[0,0,0]},
+            "loop_stats":{"cycles":1,"jitter_p50_us":0,"jitter_p99_us":0,"jitter_max_us":0,
+            "jitter_max_total_us":0,"missed_cycles":0,"overruns_2ms":0,"tick_cost_p50_us":0,
+            "tick_cost_p99_us":0,"tick_cost_max_us":0},
+            "teach":{"state":"idle","samples":0,"duration_s":0},"controller":1}"#
+            .to_string()
+    }
+}

@@ -1,0 +1,451 @@
+//! The page's session, free of browser code: the arm shown (the page's own, [`LocalArm`],
+//! or a bridge's, [`RemoteArm`], both read through [`ShownArm`]), the [`Hand`] that drags
+//! it, and the recordings ([`Takes`]).
+//!
+//! Connected to a bridge, the session *follows* it ([`Session::follow_remote`]): the arm
+//! shown is the bridge's, no local tick runs, and the hand's pull is what the page sends as
+//! the virtual force. Leaving it, the page's own arm takes over where the bridge's was.
+
+mod hand;
+mod local_arm;
+mod remote_arm;
+mod takes;
+#[cfg(test)]
+mod tests;
+
+use dragteach_core::{
+    AdmittanceParams, ControlOutput, Controller, MoveError, ParamError, Robot, SafetyConfig,
+};
+use dragteach_protocol::{Mode, State as BridgeState, StateFaults};
+use glam::{DVec3, Vec3};
+
+pub use hand::{Hand, PICK_RADIUS_SCALE};
+pub use local_arm::{LocalArm, MAX_FRAME_TIME_S, MAX_TICKS_PER_FRAME};
+pub use remote_arm::RemoteArm;
+pub use takes::{RECORD_INTERVAL_S, Takes};
+
+use crate::activity::ActivityNow;
+use crate::drag::{Grab, SpringError, SpringParams};
+use crate::state::ReplayState;
+use crate::teach::{Recording, ReplayPhase, TeachError};
+
+/// Why the session refused a request.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SessionError {
+    /// Controller parameters refused by the core.
+    #[error(transparent)]
+    Params(#[from] ParamError),
+    /// Spring parameters out of range.
+    #[error(transparent)]
+    Spring(#[from] SpringError),
+    /// A recording or replay request refused.
+    #[error(transparent)]
+    Teach(#[from] TeachError),
+    /// Replay asked for with nothing recorded or loaded.
+    #[error("nothing to replay: record or load a recording first")]
+    NothingToReplay,
+    /// Stop asked for while not recording.
+    #[error("not recording")]
+    NotRecording,
+    /// A request that the e-stop forbids.
+    #[error("the emergency stop is latched: reset first")]
+    EStopped,
+    /// A joint move (Home) refused by the controller.
+    #[error(transparent)]
+    Move(MoveError),
+}
+
+impl From<MoveError> for SessionError {
+    fn from(e: MoveError) -> Self {
+        match e {
+            MoveError::EStopped => SessionError::EStopped,
+            e => SessionError::Move(e),
+        }
+    }
+}
+
+/// The figures the page shows of an arm, at one instant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmFigures {
+    /// The end effector, base frame, metres.
+    pub position_m: [f64; 3],
+    /// The controller's reference point, metres.
+    pub reference_m: [f64; 3],
+    /// The force the controller was given, newtons.
+    pub force_raw_n: [f64; 3],
+    /// The force it acted on, newtons.
+    pub force_n: [f64; 3],
+    /// The end effector's commanded speed, m/s.
+    pub speed_m_per_s: f64,
+    /// W(q).
+    pub w: f64,
+    /// The controller's mode.
+    pub mode: Mode,
+    /// Active faults.
+    pub faults: StateFaults,
+    /// True while the e-stop is latched.
+    pub estopped: bool,
+}
+
+/// What the page reads of the arm it shows, whether its own simulation runs it or a
+/// bridge does.
+pub trait ShownArm {
+    /// The arm's clock, seconds (the page's simulated time, or the bridge's).
+    fn clock_s(&self) -> f64;
+    /// What the safety envelope has been doing, held a moment.
+    fn activity(&self) -> ActivityNow;
+    /// The figures of the arm now.
+    fn figures(&self) -> ArmFigures;
+    /// Samples recorded so far, while recording.
+    fn recorded_samples(&self, takes: &Takes) -> Option<usize>;
+    /// The replay in progress.
+    fn replay(&self, takes: &Takes) -> Option<ReplayState>;
+}
+
+/// The arm shown, the hand on it and the recordings.
+#[derive(Debug, Clone)]
+pub struct Session {
+    local: LocalArm,
+    remote: Option<RemoteArm>,
+    hand: Hand,
+    takes: Takes,
+}
+
+impl Session {
+    /// A session for `robot` at its home pose with the given controller parameters, under
+    /// the default safety configuration (the same ceilings as the bridge's default).
+    pub fn new(robot: Robot, params: AdmittanceParams) -> Result<Self, SessionError> {
+        Self::with_safety(robot, params, SafetyConfig::default())
+    }
+
+    /// A session under a safety configuration (a bridge's, from its `hello`): `params`
+    /// must lie within its ceilings and floors.
+    pub fn with_safety(
+        robot: Robot,
+        params: AdmittanceParams,
+        safety: SafetyConfig,
+    ) -> Result<Self, SessionError> {
+        // The renderer decides how big it draws the handle; pick with the same size.
+        let handle_radius_m = dragteach_render::scene_for_robot(&robot, &robot.home(), None)
+            .handle
+            .map_or(0.03, |h| h.radius_m);
+        Ok(Self {
+            local: LocalArm::new(robot, params, safety)?,
+            remote: None,
+            hand: Hand::new(handle_radius_m),
+            takes: Takes::default(),
+        })
+    }
+
+    /// The arm shown: the bridge's while following one, else the page's own.
+    pub fn shown(&self) -> &dyn ShownArm {
+        match &self.remote {
+            Some(remote) => remote,
+            None => &self.local,
+        }
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &Robot {
+        self.local.controller().robot()
+    }
+
+    /// The page's controller (read only): its parameters and safety configuration are the
+    /// bridge's while following one.
+    pub fn controller(&self) -> &Controller {
+        self.local.controller()
+    }
+
+    /// The page's controller's last output.
+    pub fn output(&self) -> &ControlOutput {
+        self.local.output()
+    }
+
+    /// The joints shown.
+    pub fn q(&self) -> &dragteach_core::JointVector {
+        self.local.q()
+    }
+
+    /// The page's simulated time, seconds.
+    pub fn time_s(&self) -> f64 {
+        self.local.time_s()
+    }
+
+    /// Ticks run by the last [`Session::advance`].
+    pub fn ticks_last_frame(&self) -> u32 {
+        self.local.ticks_last_frame()
+    }
+
+    /// The tick schedule.
+    pub fn schedule(&self) -> &crate::schedule::TickSchedule {
+        self.local.schedule()
+    }
+
+    /// The end effector where the arm is shown, world (base) frame.
+    pub fn ee_m(&self) -> Vec3 {
+        let p = self.robot().fk(self.q());
+        Vec3::new(p.x as f32, p.y as f32, p.z as f32)
+    }
+
+    /// The hand.
+    pub fn hand(&self) -> &Hand {
+        &self.hand
+    }
+
+    /// The recordings.
+    pub fn takes(&self) -> &Takes {
+        &self.takes
+    }
+
+    /// The drawn radius of the grab handle.
+    pub fn handle_radius_m(&self) -> f32 {
+        self.hand.handle_radius_m()
+    }
+
+    /// The hand's force in the last tick (or frame, following a bridge), newtons.
+    pub fn hand_force_n(&self) -> DVec3 {
+        self.hand.force_n()
+    }
+
+    /// The drag in progress.
+    pub fn grab(&self) -> Option<&Grab> {
+        self.hand.grabbed()
+    }
+
+    /// True when a cursor ray (unit `dir`) meets the grab handle.
+    pub fn picks(&self, origin: Vec3, dir: Vec3) -> bool {
+        self.hand.pick(origin, dir, self.ee_m()).is_some()
+    }
+
+    /// Runs as many ticks as `elapsed_s` of wall time requires (capped); returns how many.
+    /// Following a bridge, no tick runs: only the hand's pull is updated.
+    pub fn advance(&mut self, elapsed_s: f64) -> u32 {
+        if self.remote.is_some() {
+            self.local.idle(elapsed_s);
+            let ee = self.ee_m().as_dvec3();
+            self.hand.pull(ee);
+            return 0;
+        }
+        self.local
+            .advance(elapsed_s, &mut self.hand, &mut self.takes)
+    }
+
+    /// Runs exactly `n` ticks, whatever the wall clock (tests and benchmarks).
+    pub fn run_ticks(&mut self, n: u32) {
+        self.local.run_ticks(n, &mut self.hand, &mut self.takes);
+    }
+
+    /// Follows a bridge's arm: shows its joints (when they fit this robot and are finite),
+    /// stops the local loop, and records the bridge's path when recording, on the bridge's
+    /// clock (every state is offered, however seldom the page draws). A replay or home move
+    /// in progress locally ends, and so does a local recording's clock.
+    pub fn follow_remote(&mut self, state: BridgeState) {
+        if self.remote.is_none() {
+            self.local.stop_motion();
+            self.takes.restart_clock(state.t_s);
+        }
+        let dof = self.robot().dof();
+        let finite = state.q_rad.iter().all(|v| v.is_finite());
+        if let Ok(q) = self.robot().joints_from_slice(&state.q_rad)
+            && finite
+        {
+            self.local.place(q);
+        }
+        if finite && state.q_rad.len() == dof {
+            self.takes
+                .offer(state.t_s, &state.q_rad, state.position_m, state.force_n);
+        }
+        match &mut self.remote {
+            Some(remote) => remote.follow(state),
+            None => self.remote = Some(RemoteArm::new(state)),
+        }
+    }
+
+    /// Seconds since the bridge's replay started, while it runs.
+    pub fn remote_replay_s(&self) -> Option<f64> {
+        self.remote.as_ref().and_then(RemoteArm::replay_s)
+    }
+
+    /// The bridge's latest state while following one.
+    pub fn remote(&self) -> Option<&BridgeState> {
+        self.remote.as_ref().map(RemoteArm::state)
+    }
+
+    /// Stops following the bridge: the local loop takes over where the bridge's arm was,
+    /// at rest.
+    pub fn leave_remote(&mut self) {
+        if self.remote.take().is_some() {
+            self.hand.release_now();
+            self.local.resume();
+        }
+    }
+
+    /// Tries to grab the end effector with a cursor ray (unit `dir`); `view_dir` is the
+    /// camera's viewing direction. Returns whether the ray hit the handle. Grabbing stops a
+    /// replay and a joint move: the hand takes over.
+    pub fn grab_start(&mut self, origin: Vec3, dir: Vec3, view_dir: Vec3) -> bool {
+        let ee = self.ee_m();
+        if !self.hand.grab(origin, dir, ee, view_dir) {
+            return false;
+        }
+        self.local.stop_replay();
+        self.local.stop_move();
+        true
+    }
+
+    /// Moves the hand along a new cursor ray.
+    pub fn grab_move(&mut self, origin: Vec3, dir: Vec3) {
+        self.hand.move_to(origin, dir);
+    }
+
+    /// Moves the drag plane by `steps` wheel steps away from the camera (negative: closer).
+    pub fn grab_depth(&mut self, steps: f32) {
+        self.hand.push_depth(steps);
+    }
+
+    /// Lets go: the force drops to zero on the next tick and the arm comes to rest.
+    pub fn grab_end(&mut self) {
+        self.hand.release();
+    }
+
+    /// Replaces the controller parameters (blended in by the controller). Refused as a
+    /// whole, also past a ceiling or floor of the safety configuration. The local loop ticks
+    /// at the new `period_s` from the next frame on.
+    pub fn set_params(&mut self, params: AdmittanceParams) -> Result<(), SessionError> {
+        self.local.set_params(params)
+    }
+
+    /// Replaces the safety configuration: the controller is rebuilt under it, at rest where
+    /// the arm is, with the parameters brought within its ceilings and floors (the names of
+    /// those it changed are returned). A drag, a replay or a move in progress ends; a latched
+    /// e-stop stays latched.
+    pub fn set_safety(&mut self, safety: SafetyConfig) -> Result<Vec<&'static str>, SessionError> {
+        let changed = self.local.set_safety(safety)?;
+        self.hand.release();
+        Ok(changed)
+    }
+
+    /// What the envelope has been doing (the bridge's, while following one): the limits that
+    /// bound, the self-motion, sliding along a wall, each held a moment.
+    pub fn activity(&self) -> ActivityNow {
+        self.shown().activity()
+    }
+
+    /// Replaces the spring parameters.
+    pub fn set_spring(&mut self, spring: SpringParams) -> Result<(), SessionError> {
+        Ok(self.hand.set_spring(spring)?)
+    }
+
+    /// The spring parameters.
+    pub fn spring(&self) -> &SpringParams {
+        self.hand.spring()
+    }
+
+    /// Emergency stop: the controller latches it; the drag and any replay end.
+    pub fn estop(&mut self) {
+        self.local.estop();
+        self.hand.release();
+    }
+
+    /// Clears the e-stop and faults; the controller re-synchronizes to the arm.
+    pub fn reset(&mut self) {
+        self.hand.release();
+        self.local.reset();
+    }
+
+    /// Drives the simulated arm home: the controller's joint move (a minimum-jerk profile
+    /// within half the joint velocity and acceleration limits) through the same safety
+    /// envelope as every other command. A grab, a replay, a push or the e-stop interrupts
+    /// it; refused while the e-stop is latched.
+    pub fn home(&mut self) -> Result<(), SessionError> {
+        if self.local.controller().is_estopped() {
+            return Err(SessionError::EStopped);
+        }
+        self.hand.release();
+        self.local.home()
+    }
+
+    /// True while the arm is driven home.
+    pub fn is_homing(&self) -> bool {
+        self.local.is_homing()
+    }
+
+    /// Starts recording (replaces a recording in progress): on this page's clock, or on the
+    /// bridge's while following one.
+    pub fn record_start(&mut self) {
+        let now_s = self.shown().clock_s();
+        self.takes.start(now_s);
+    }
+
+    /// True while recording.
+    pub fn is_recording(&self) -> bool {
+        self.takes.is_recording()
+    }
+
+    /// Samples in the recording in progress.
+    pub fn recording_len(&self) -> usize {
+        self.takes.len()
+    }
+
+    /// Stops recording; the result becomes the current recording when it is valid.
+    pub fn record_stop(&mut self, name: String) -> Result<&Recording, SessionError> {
+        let dof = self.robot().dof();
+        match self.takes.stop(name, dof) {
+            None => Err(SessionError::NotRecording),
+            Some(done) => Ok(done?),
+        }
+    }
+
+    /// The current recording.
+    pub fn recording(&self) -> Option<&Recording> {
+        self.takes.current()
+    }
+
+    /// Makes `json` the current recording, after checking it.
+    pub fn load_recording(&mut self, json: &str) -> Result<&Recording, SessionError> {
+        let dof = self.robot().dof();
+        Ok(self.takes.load(json, dof)?)
+    }
+
+    /// Trims the idle time off the current recording.
+    pub fn trim_recording(&mut self) -> Result<&Recording, SessionError> {
+        let dof = self.robot().dof();
+        match self.takes.trim(dof) {
+            None => Err(SessionError::NothingToReplay),
+            Some(done) => Ok(done?),
+        }
+    }
+
+    /// Replays the current recording through the controller's tracking target, at `speed`
+    /// (0.25 to 2), looping or not. Ends a drag and a recording in progress.
+    pub fn replay_start(&mut self, speed: f64, looping: bool) -> Result<(), SessionError> {
+        if self.local.controller().is_estopped() {
+            return Err(SessionError::EStopped);
+        }
+        let rec = self
+            .takes
+            .current()
+            .cloned()
+            .ok_or(SessionError::NothingToReplay)?;
+        self.local.start_replay(rec, speed, looping)?;
+        self.hand.release();
+        self.takes.cancel();
+        Ok(())
+    }
+
+    /// Changes the speed or looping of the replay in progress.
+    pub fn replay_adjust(&mut self, speed: f64, looping: bool) -> Result<(), SessionError> {
+        self.local.adjust_replay(speed, looping)
+    }
+
+    /// Stops a replay; the arm stays where it is and guiding resumes.
+    pub fn stop_replay(&mut self) {
+        self.local.stop_replay();
+    }
+
+    /// The local replay's phase and time in the recording, when one runs.
+    pub fn replay(&self) -> Option<(ReplayPhase, f64)> {
+        self.local.replay_progress()
+    }
+}
