@@ -3,15 +3,16 @@
 use std::collections::VecDeque;
 
 use dragteach_core::{AdmittanceParams, Preset, Robot, SafetyConfig};
-use dragteach_protocol::{ClientMessage, TeachAction};
+use dragteach_protocol::{ClientMessage, Params};
 use dragteach_render::{
-    HandleState, Renderer, Scene, add_zones, best_sample_count, scene_for_robot,
+    HandleState, RenderError, Scene, SurfaceRenderer, add_zones, scene_for_robot,
 };
 use glam::Vec3;
 use wasm_bindgen::prelude::*;
 use web_sys::HtmlCanvasElement;
 
 use crate::bridge::{BridgeLink, Received};
+use crate::commands::{ArmCommands, CommandError};
 use crate::drag::SpringParams;
 use crate::session::Session;
 use crate::state::State;
@@ -19,17 +20,6 @@ use crate::view::View;
 
 /// End-effector positions kept for the drawn trail (one per frame: about 2 s at 60 fps).
 const TRAIL_LEN: usize = 120;
-
-/// The GPU side: surface, device and renderer.
-struct Gpu {
-    canvas: HtmlCanvasElement,
-    surface: wgpu::Surface<'static>,
-    device: wgpu::Device,
-    queue: wgpu::Queue,
-    config: wgpu::SurfaceConfiguration,
-    renderer: Renderer,
-    backend: String,
-}
 
 /// The page's handle on the simulation and the 3D view.
 ///
@@ -42,7 +32,8 @@ struct Gpu {
 pub struct WebHandle {
     session: Session,
     view: View,
-    gpu: Gpu,
+    canvas: HtmlCanvasElement,
+    gpu: SurfaceRenderer,
     trail_m: VecDeque<Vec3>,
     last_frame_ms: Option<f64>,
     tick_us: f64,
@@ -115,10 +106,11 @@ impl WebHandle {
         let width_css = canvas.client_width().max(1) as f32;
         let height_css = canvas.client_height().max(1) as f32;
         let view = View::new(camera, width_css, height_css);
-        let gpu = Gpu::new(canvas).await?;
+        let gpu = open_canvas(&canvas).await?;
         Ok(WebHandle {
             session,
             view,
+            canvas,
             gpu,
             trail_m: VecDeque::with_capacity(TRAIL_LEN),
             last_frame_ms: None,
@@ -129,7 +121,7 @@ impl WebHandle {
 
     /// The graphics backend in use ("WebGPU" or "WebGL2") and the adapter's name.
     pub fn backend(&self) -> String {
-        self.gpu.backend.clone()
+        self.gpu.description().to_string()
     }
 
     /// One animation frame at `now_ms` (`performance.now()`): runs the ticks due, keeps the
@@ -164,7 +156,8 @@ impl WebHandle {
         self.trail_m.push_back(self.session.ee_m());
         if draw {
             let scene = self.scene();
-            self.gpu.draw(&scene, &self.view);
+            let (w, h) = (self.canvas.width(), self.canvas.height());
+            self.gpu.draw(&scene, &self.view.camera, w, h);
         }
         n
     }
@@ -207,16 +200,16 @@ impl WebHandle {
         self.view.pinch(factor);
     }
 
-    /// The controller parameters in force (an object with the core's field names).
+    /// The controller parameters in force (the protocol's `Params`, as a bridge sends them).
     pub fn params(&self) -> Result<JsValue, JsError> {
-        to_js(self.session.controller().params())
+        to_js(&Params::from(self.session.controller().params()))
     }
 
     /// The parameters of a named preset ("default" or "paper").
     pub fn preset(name: &str) -> Result<JsValue, JsError> {
         let preset = Preset::from_name(name)
             .ok_or_else(|| JsError::new(&format!("unknown preset {name:?}")))?;
-        to_js(&preset.params())
+        to_js(&Params::from(preset.params()))
     }
 
     /// Replaces the controller parameters (missing fields take their defaults; unknown
@@ -224,17 +217,14 @@ impl WebHandle {
     /// past a ceiling or floor of the safety configuration (the error names the field and
     /// the bound). Following a bridge, a set refused here is not sent.
     pub fn set_params(&mut self, params: JsValue) -> Result<(), JsError> {
-        let params: AdmittanceParams = from_js(params)?;
+        let params: AdmittanceParams = from_js::<Params>(params)?.into();
         params.validate().map_err(js_err)?;
         self.session
             .controller()
             .safety()
             .check(&params)
             .map_err(js_err)?;
-        if let Some(link) = self.connected_link() {
-            link.set_params(params.clone()).map_err(js_err)?;
-        }
-        self.session.set_params(params).map_err(js_err)
+        self.commands().set_params(params).map_err(js_err)
     }
 
     /// The range of every continuous parameter (`{name, min, max, ceiling, floor}`, in the
@@ -259,14 +249,12 @@ impl WebHandle {
     /// follows a bridge: the bridge's configuration is in force there.
     pub fn set_safety(&mut self, json: &str) -> Result<Vec<String>, JsError> {
         if self.session.remote().is_some() {
-            return Err(JsError::new(
-                "the bridge's safety configuration is in force: it is set where the bridge starts",
-            ));
+            return Err(js_err(CommandError::BridgeSafety));
         }
         let safety = SafetyConfig::from_json(json).map_err(js_err)?;
         crate::limits::no_looser_than(&safety, &SafetyConfig::default()).map_err(js_err)?;
         self.view.pointer_up(&mut self.session);
-        let changed = self.session.set_safety(safety).map_err(js_err)?;
+        let changed = self.commands().set_safety(safety).map_err(js_err)?;
         Ok(changed.into_iter().map(str::to_string).collect())
     }
 
@@ -293,35 +281,20 @@ impl WebHandle {
     /// goes to the bridge; an error says when it could not be sent.
     pub fn estop(&mut self) -> Result<(), JsError> {
         self.view.pointer_up(&mut self.session);
-        self.session.estop();
-        match self.remote_link() {
-            Some(link) => link.command(&ClientMessage::Estop {}).map_err(js_err),
-            None => Ok(()),
-        }
+        self.commands().estop().map_err(js_err)
     }
 
     /// Clears the e-stop and faults (the bridge's, when following one).
     pub fn reset(&mut self) -> Result<(), JsError> {
         self.view.pointer_up(&mut self.session);
-        match self.remote_link() {
-            Some(link) => link.command(&ClientMessage::Reset {}).map_err(js_err),
-            None => {
-                self.session.reset();
-                Ok(())
-            }
-        }
+        self.commands().reset().map_err(js_err)
     }
 
     /// Drives the simulated arm home: the controller's joint move, through its safety
-    /// envelope. A bridge's arm has no home command: drag it there.
+    /// envelope. Refused while following a bridge.
     pub fn home(&mut self) -> Result<(), JsError> {
-        if self.session.remote().is_some() {
-            return Err(JsError::new(
-                "the bridge's arm has no home command: drag it, or replay a recording",
-            ));
-        }
         self.view.pointer_up(&mut self.session);
-        self.session.home().map_err(js_err)
+        self.commands().home().map_err(js_err)
     }
 
     /// Everything the page shows, as a plain object (see the crate's `State`).
@@ -332,23 +305,12 @@ impl WebHandle {
     /// Starts recording (the bridge records too when following one; the page keeps its
     /// own copy of the path for saving).
     pub fn record_start(&mut self) -> Result<(), JsError> {
-        if let Some(link) = self.remote_link() {
-            link.teach(TeachAction::Record, None, false)
-                .map_err(js_err)?;
-        }
-        self.session.record_start();
-        Ok(())
+        self.commands().record_start().map_err(js_err)
     }
 
     /// Stops recording; returns the recording as JSON.
     pub fn record_stop(&mut self, name: String) -> Result<String, JsError> {
-        if let Some(link) = self.remote_link() {
-            link.teach(TeachAction::Stop, None, false).map_err(js_err)?;
-        }
-        self.session
-            .record_stop(name)
-            .map(|r| r.to_json())
-            .map_err(js_err)
+        self.commands().record_stop(name).map_err(js_err)
     }
 
     /// Makes a saved recording (JSON) the current one, after checking it.
@@ -381,31 +343,19 @@ impl WebHandle {
     /// Following a bridge, the bridge replays its last recording.
     pub fn replay_start(&mut self, speed: f64, looping: bool) -> Result<(), JsError> {
         self.view.pointer_up(&mut self.session);
-        if let Some(link) = self.remote_link() {
-            return link
-                .teach(TeachAction::Replay, Some(speed), looping)
-                .map_err(js_err);
-        }
-        self.session.replay_start(speed, looping).map_err(js_err)
+        self.commands().replay_start(speed, looping).map_err(js_err)
     }
 
     /// Changes the speed or looping of the replay in progress.
     pub fn replay_adjust(&mut self, speed: f64, looping: bool) -> Result<(), JsError> {
-        if self.session.remote().is_some() {
-            return Err(JsError::new(
-                "the bridge's replay keeps the speed it started with: stop and replay again",
-            ));
-        }
-        self.session.replay_adjust(speed, looping).map_err(js_err)
+        self.commands()
+            .replay_adjust(speed, looping)
+            .map_err(js_err)
     }
 
     /// Stops the replay.
     pub fn replay_stop(&mut self) -> Result<(), JsError> {
-        if let Some(link) = self.remote_link() {
-            return link.teach(TeachAction::Stop, None, false).map_err(js_err);
-        }
-        self.session.stop_replay();
-        Ok(())
+        self.commands().replay_stop().map_err(js_err)
     }
 
     /// A WebSocket to the bridge at `url` (shown without its token) is opening: the page's
@@ -425,29 +375,25 @@ impl WebHandle {
             .as_mut()
             .ok_or_else(|| JsError::new("no bridge link is open"))?;
         let received = link.receive(text, now_ms()).map_err(js_err)?;
-        let kind = match &received {
-            Received::Hello => "hello",
-            Received::State(_) => "state",
-            Received::Control => "control",
-            Received::Error(_) => "error",
-            Received::Params => "params",
-            Received::Pong => "pong",
-            Received::Ignored => "ignored",
-        };
+        let kind = received.kind();
         match received {
             Received::Hello => {
                 if let Some(hello) = link.hello() {
-                    let robot = Robot::from_description(hello.robot.clone()).map_err(js_err)?;
-                    let params = hello.params.clone();
+                    let robot =
+                        Robot::from_description(hello.robot.clone().into()).map_err(js_err)?;
+                    let params = AdmittanceParams::from(&hello.params);
                     // A bridge that predates safety configurations has today's defaults.
-                    let safety = hello.safety.clone().unwrap_or_default();
+                    let safety = match hello.safety.clone() {
+                        Some(safety) => SafetyConfig::try_from(safety).map_err(js_err)?,
+                        None => SafetyConfig::default(),
+                    };
                     self.adopt_robot(robot, params, safety)?;
                 }
             }
             Received::State(state) => self.session.follow_remote(*state),
             Received::Params => {
                 if let Some(params) = link.params() {
-                    self.session.set_params(params.clone()).map_err(js_err)?;
+                    self.session.set_params(params.into()).map_err(js_err)?;
                 }
             }
             _ => {}
@@ -509,14 +455,9 @@ impl WebHandle {
 }
 
 impl WebHandle {
-    /// The link while the page follows a bridge (connected or not: a command to a link
-    /// that is down is refused with a message rather than applied locally).
-    fn remote_link(&mut self) -> Option<&mut BridgeLink> {
-        if self.session.remote().is_some() {
-            self.link.as_mut()
-        } else {
-            None
-        }
+    /// The side that commands the arm shown (see [`crate::commands::side`]).
+    fn commands(&mut self) -> Box<dyn ArmCommands + '_> {
+        crate::commands::side(&mut self.session, self.link.as_mut())
     }
 
     /// The link while it is up.
@@ -584,117 +525,30 @@ impl WebHandle {
     }
 }
 
-impl Gpu {
-    async fn new(canvas: HtmlCanvasElement) -> Result<Self, JsError> {
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends = wgpu::Backends::BROWSER_WEBGPU | wgpu::Backends::GL;
-        let instance = wgpu::util::new_instance_with_webgpu_detection(desc).await;
-        let surface = instance
-            .create_surface(wgpu::SurfaceTarget::Canvas(canvas.clone()))
-            .map_err(|e| {
-                JsError::new(&format!(
-                    "this browser offers neither WebGPU nor WebGL2 ({e}); \
+/// Opens the renderer on the page's canvas: WebGPU where the browser has it, else WebGL2;
+/// what is missing is said in the page's words.
+async fn open_canvas(canvas: &HtmlCanvasElement) -> Result<SurfaceRenderer, JsError> {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = wgpu::Backends::BROWSER_WEBGPU | wgpu::Backends::GL;
+    let instance = wgpu::util::new_instance_with_webgpu_detection(desc).await;
+    let target = wgpu::SurfaceTarget::Canvas(canvas.clone());
+    SurfaceRenderer::new(&instance, target, canvas.width(), canvas.height())
+        .await
+        .map_err(|e| {
+            JsError::new(&match e {
+                RenderError::Surface { reason } => format!(
+                    "this browser offers neither WebGPU nor WebGL2 ({reason}); \
                      try a current Chrome, Edge or Firefox with hardware acceleration on"
-                ))
-            })?;
-        let adapter = instance
-            .request_adapter(&wgpu::RequestAdapterOptions {
-                power_preference: wgpu::PowerPreference::default(),
-                force_fallback_adapter: false,
-                compatible_surface: Some(&surface),
-                ..Default::default()
-            })
-            .await
-            .map_err(|e| {
-                JsError::new(&format!(
-                    "no graphics adapter for WebGPU or WebGL2 ({e}); \
+                ),
+                RenderError::NoAdapter { reason } => format!(
+                    "no graphics adapter for WebGPU or WebGL2 ({reason}); \
                      check that hardware acceleration is enabled"
-                ))
-            })?;
-        let info = adapter.get_info();
-        let backend = match info.backend {
-            wgpu::Backend::BrowserWebGpu => "WebGPU",
-            wgpu::Backend::Gl => "WebGL2",
-            _ => "other",
-        };
-        let (device, queue) = adapter
-            .request_device(&wgpu::DeviceDescriptor {
-                label: Some("dragteach web"),
-                required_features: wgpu::Features::empty(),
-                required_limits: wgpu::Limits::downlevel_webgl2_defaults()
-                    .using_resolution(adapter.limits()),
-                ..Default::default()
+                ),
+                RenderError::RequestDevice { source, .. } => {
+                    format!("the graphics device failed to start: {source}")
+                }
+                RenderError::NoSurfaceFormat => "the canvas offers no colour format".to_string(),
+                e => e.to_string(),
             })
-            .await
-            .map_err(|e| JsError::new(&format!("the graphics device failed to start: {e}")))?;
-        let caps = surface.get_capabilities(&adapter);
-        let format = caps
-            .formats
-            .iter()
-            .copied()
-            .find(wgpu::TextureFormat::is_srgb)
-            .or_else(|| caps.formats.first().copied())
-            .ok_or_else(|| JsError::new("the canvas offers no colour format"))?;
-        let config = wgpu::SurfaceConfiguration {
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            format,
-            width: canvas.width().max(1),
-            height: canvas.height().max(1),
-            present_mode: wgpu::PresentMode::Fifo,
-            desired_maximum_frame_latency: 2,
-            alpha_mode: caps
-                .alpha_modes
-                .first()
-                .copied()
-                .unwrap_or(wgpu::CompositeAlphaMode::Auto),
-            view_formats: vec![],
-            color_space: Default::default(),
-        };
-        surface.configure(&device, &config);
-        // A software rasterizer (SwiftShader, llvmpipe) spends most of a frame on 4× MSAA:
-        // draw single-sampled there, so the view keeps its frame rate.
-        let software = info.device_type == wgpu::DeviceType::Cpu
-            || ["SwiftShader", "llvmpipe"]
-                .iter()
-                .any(|name| info.name.contains(name));
-        let sample_count = if software {
-            1
-        } else {
-            best_sample_count(&adapter, format)
-        };
-        let renderer = Renderer::new(&device, format, sample_count);
-        Ok(Self {
-            canvas,
-            surface,
-            device,
-            queue,
-            config,
-            renderer,
-            backend: format!("{backend} ({}), {sample_count}× MSAA", info.name),
         })
-    }
-
-    fn draw(&mut self, scene: &Scene, view: &View) {
-        let (w, h) = (self.canvas.width().max(1), self.canvas.height().max(1));
-        if (w, h) != (self.config.width, self.config.height) {
-            self.config.width = w;
-            self.config.height = h;
-            self.surface.configure(&self.device, &self.config);
-        }
-        let frame = match self.surface.get_current_texture() {
-            wgpu::CurrentSurfaceTexture::Success(t)
-            | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
-            wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
-                self.surface.configure(&self.device, &self.config);
-                return;
-            }
-            _ => return,
-        };
-        let target = frame
-            .texture
-            .create_view(&wgpu::TextureViewDescriptor::default());
-        self.renderer
-            .render(&self.device, &self.queue, &target, scene, &view.camera);
-        self.queue.present(frame);
-    }
 }
