@@ -10,6 +10,7 @@ use crate::robot::RobotDescription;
 use crate::safety::Safety;
 
 /// The number the server gives each connection, counting from 1.
+#[cfg_attr(feature = "ts", tsify::declare)]
 pub type ClientId = u64;
 
 /// A message from the bridge to a client.

@@ -116,6 +116,11 @@ fn the_core_types_convert_to_the_wire_and_back_unchanged() {
     let wire = Safety::from(&config);
     assert_eq!(wire.zones.len(), 2);
     assert_eq!(serde_json::to_value(&wire).unwrap(), value(example));
+    // The same JSON as the core's own form (the page's `safety()` gives the wire form).
+    assert_eq!(
+        serde_json::to_value(&wire).unwrap(),
+        serde_json::to_value(&config).unwrap()
+    );
     let back = SafetyConfig::try_from(wire.clone()).unwrap();
     assert_eq!(back, config);
     assert_eq!(

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 /// The spring between the cursor and the end effector.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
 #[serde(default, deny_unknown_fields)]
 pub struct SpringParams {
     /// Stiffness, newtons per metre of stretch.
@@ -50,24 +51,36 @@ pub enum SpringError {
     },
 }
 
+/// The range of every spring parameter, `(name, min, max)`.
+const SPRING_RANGES: [(&str, f64, f64); 3] = [
+    ("stiffness_n_per_m", 0.0, 10_000.0),
+    ("max_force_n", 0.0, 500.0),
+    ("depth_step_m", 0.0, 1.0),
+];
+
 impl SpringParams {
+    /// The range `[min, max]` of a spring parameter, by name.
+    pub fn range_of(name: &str) -> Option<(f64, f64)> {
+        SPRING_RANGES
+            .iter()
+            .find(|(n, _, _)| *n == name)
+            .map(|&(_, min, max)| (min, max))
+    }
+
     /// Checks every field.
     pub fn validate(&self) -> Result<(), SpringError> {
-        let check = |name, value: f64, min, max| {
-            if value.is_finite() && (min..=max).contains(&value) {
-                Ok(())
-            } else {
-                Err(SpringError::OutOfRange {
+        let values = [self.stiffness_n_per_m, self.max_force_n, self.depth_step_m];
+        for ((name, min, max), value) in SPRING_RANGES.into_iter().zip(values) {
+            if !(value.is_finite() && (min..=max).contains(&value)) {
+                return Err(SpringError::OutOfRange {
                     name,
                     value,
                     min,
                     max,
-                })
+                });
             }
-        };
-        check("stiffness_n_per_m", self.stiffness_n_per_m, 0.0, 10_000.0)?;
-        check("max_force_n", self.max_force_n, 0.0, 500.0)?;
-        check("depth_step_m", self.depth_step_m, 0.0, 1.0)
+        }
+        Ok(())
     }
 }
 

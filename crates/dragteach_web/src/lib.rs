@@ -9,6 +9,8 @@
 //! - [`drag`]: the mouse as a force sensor, a capped spring on a camera-facing plane;
 //! - [`schedule`]: how many ticks (of the controller's period) an animation frame runs;
 //! - [`limits`]: the parameter ranges under the safety configuration's ceilings and floors;
+//! - [`panel`]: what the page's panel offers (sliders, IK methods, replay speeds, joints),
+//!   so the page's scripts repeat nothing Rust knows;
 //! - [`activity`]: which envelope limits bound, the self-motion, sliding, held for display;
 //! - [`teach`]: recording, trimming, JSON and CSV, replay as a moving target;
 //! - [`session`]: the arm shown (the page's own under the core controller, or a bridge's),
@@ -25,6 +27,7 @@ pub mod bridge;
 pub mod commands;
 pub mod drag;
 pub mod limits;
+pub mod panel;
 pub mod schedule;
 pub mod session;
 pub mod state;

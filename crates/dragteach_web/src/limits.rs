@@ -14,6 +14,7 @@ use serde_json::{Map, Value};
 
 /// The values one continuous parameter may take here.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
 pub struct ParamRange {
     /// The parameter's name (a field of `AdmittanceParams`).
     pub name: &'static str,

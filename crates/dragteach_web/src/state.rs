@@ -10,6 +10,7 @@ use crate::view::View;
 
 /// The replay in progress.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
 pub struct ReplayState {
     /// Approaching the start, playing, or done.
     pub phase: ReplayPhase,
@@ -21,6 +22,7 @@ pub struct ReplayState {
 
 /// Everything the page shows, at one instant.
 #[derive(Debug, Clone, PartialEq, Serialize)]
+#[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
 pub struct State {
     /// Simulated time, seconds.
     pub t_s: f64,

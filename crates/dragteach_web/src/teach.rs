@@ -5,8 +5,9 @@ use serde::{Deserialize, Serialize};
 
 /// The format version written into every saved recording.
 pub const RECORDING_VERSION: u32 = 1;
-/// The slowest and fastest replay speeds.
-pub const SPEED_RANGE: (f64, f64) = (0.25, 2.0);
+/// The slowest and fastest replay speeds: the protocol's, so a bridge's replay and the
+/// page's take the same.
+pub const SPEED_RANGE: (f64, f64) = dragteach_protocol::REPLAY_SPEED_RANGE;
 /// A replay starts once the end effector is this close to the first recorded point, metres.
 pub const START_TOLERANCE_M: f64 = 0.005;
 
@@ -304,6 +305,7 @@ impl Recorder {
 
 /// Where a replay is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
 #[serde(rename_all = "snake_case")]
 pub enum ReplayPhase {
     /// Moving to the first recorded point.

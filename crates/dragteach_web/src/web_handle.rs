@@ -3,17 +3,19 @@
 use std::collections::VecDeque;
 
 use dragteach_core::{AdmittanceParams, Preset, Robot, SafetyConfig};
-use dragteach_protocol::{ClientMessage, Params};
+use dragteach_protocol::{ClientMessage, Params, Safety};
 use dragteach_render::{
     HandleState, RenderError, Scene, SurfaceRenderer, add_zones, scene_for_robot,
 };
 use glam::Vec3;
+use tsify::{Ts, Tsify};
 use wasm_bindgen::prelude::*;
 use web_sys::HtmlCanvasElement;
 
-use crate::bridge::{BridgeLink, Received};
+use crate::bridge::{BridgeLink, Received, ReceivedKind};
 use crate::commands::{ArmCommands, CommandError};
 use crate::drag::SpringParams;
+use crate::panel::Panel;
 use crate::session::Session;
 use crate::state::State;
 use crate::view::View;
@@ -48,6 +50,11 @@ fn to_js<T: serde::Serialize>(value: &T) -> Result<JsValue, JsError> {
     value
         .serialize(&serde_wasm_bindgen::Serializer::json_compatible())
         .map_err(js_err)
+}
+
+/// `value` for the page, typed in the module's declarations by its Rust type.
+fn to_ts<T: serde::Serialize + Tsify>(value: &T) -> Result<Ts<T>, JsError> {
+    to_js(value).map(Ts::new_unchecked)
 }
 
 /// Reads a parameter object from the page, refusing fields `T` does not have by name
@@ -200,12 +207,15 @@ impl WebHandle {
         self.view.pinch(factor);
     }
 
-    /// The controller parameters in force (the protocol's `Params`, as a bridge sends them).
+    /// The controller parameters in force (the protocol's `Params`, as a bridge sends them;
+    /// every field present).
+    #[wasm_bindgen(unchecked_return_type = "Required<Params>")]
     pub fn params(&self) -> Result<JsValue, JsError> {
         to_js(&Params::from(self.session.controller().params()))
     }
 
-    /// The parameters of a named preset ("default" or "paper").
+    /// The parameters of a named preset ("default" or "paper"; every field present).
+    #[wasm_bindgen(unchecked_return_type = "Required<Params>")]
     pub fn preset(name: &str) -> Result<JsValue, JsError> {
         let preset = Preset::from_name(name)
             .ok_or_else(|| JsError::new(&format!("unknown preset {name:?}")))?;
@@ -216,8 +226,8 @@ impl WebHandle {
     /// ones are refused). The controller blends them in; refused as a whole when invalid or
     /// past a ceiling or floor of the safety configuration (the error names the field and
     /// the bound). Following a bridge, a set refused here is not sent.
-    pub fn set_params(&mut self, params: JsValue) -> Result<(), JsError> {
-        let params: AdmittanceParams = from_js::<Params>(params)?.into();
+    pub fn set_params(&mut self, params: Ts<Params>) -> Result<(), JsError> {
+        let params: AdmittanceParams = from_js::<Params>(params.js_value())?.into();
         params.validate().map_err(js_err)?;
         self.session
             .controller()
@@ -231,15 +241,26 @@ impl WebHandle {
     /// core's order): the core's ranges narrowed by the ceilings and floors of the safety
     /// configuration in force (the default one, or the bridge's). The page's sliders stop
     /// there.
+    #[wasm_bindgen(unchecked_return_type = "ParamRange[]")]
     pub fn param_ranges(&self) -> Result<JsValue, JsError> {
         to_js(&crate::limits::param_ranges(
             self.session.controller().safety(),
         ))
     }
 
-    /// The safety configuration in force (ceilings, floors, zones), as its JSON form.
+    /// The safety configuration in force (ceilings, floors, zones), as its JSON form (the
+    /// protocol's `Safety`, every field present).
+    #[wasm_bindgen(unchecked_return_type = "Required<Safety>")]
     pub fn safety(&self) -> Result<JsValue, JsError> {
-        to_js(self.session.controller().safety())
+        to_js(&Safety::from(self.session.controller().safety()))
+    }
+
+    /// What the page's panel offers under the safety configuration in force and for the
+    /// robot shown: the sliders (parameter, label, unit, step, ends), the IK methods, the
+    /// replay speeds, the joints' names. The page builds its controls and plots from it.
+    pub fn panel(&self) -> Result<Ts<Panel>, JsError> {
+        let s = &self.session;
+        to_ts(&crate::panel::panel(s.robot(), s.controller().safety()))
     }
 
     /// Loads a safety configuration (JSON, as `dragteach serve --safety` reads) into the
@@ -266,14 +287,15 @@ impl WebHandle {
             .map(|p| p.to_array().to_vec())
     }
 
-    /// The drag spring's parameters.
+    /// The drag spring's parameters (every field present).
+    #[wasm_bindgen(unchecked_return_type = "Required<SpringParams>")]
     pub fn spring(&self) -> Result<JsValue, JsError> {
         to_js(self.session.spring())
     }
 
     /// Replaces the drag spring's parameters.
-    pub fn set_spring(&mut self, spring: JsValue) -> Result<(), JsError> {
-        let spring: SpringParams = from_js(spring)?;
+    pub fn set_spring(&mut self, spring: Ts<SpringParams>) -> Result<(), JsError> {
+        let spring: SpringParams = from_js(spring.js_value())?;
         self.session.set_spring(spring).map_err(js_err)
     }
 
@@ -298,8 +320,8 @@ impl WebHandle {
     }
 
     /// Everything the page shows, as a plain object (see the crate's `State`).
-    pub fn state(&self) -> Result<JsValue, JsError> {
-        to_js(&State::of(&self.session, &self.view, self.link.as_ref()))
+    pub fn state(&self) -> Result<Ts<State>, JsError> {
+        to_ts(&State::of(&self.session, &self.view, self.link.as_ref()))
     }
 
     /// Starts recording (the bridge records too when following one; the page keeps its
@@ -369,7 +391,7 @@ impl WebHandle {
     /// page's. Returns what the frame was (`hello`, `state`, `control`, `error`, `params`,
     /// `pong`, `ignored`). A frame the page cannot read is
     /// refused with an error and changes nothing.
-    pub fn bridge_message(&mut self, text: &str) -> Result<String, JsError> {
+    pub fn bridge_message(&mut self, text: &str) -> Result<Ts<ReceivedKind>, JsError> {
         let link = self
             .link
             .as_mut()
@@ -398,7 +420,7 @@ impl WebHandle {
             }
             _ => {}
         }
-        Ok(kind.to_string())
+        to_ts(&kind)
     }
 
     /// The bridge's socket closed for `reason`. The page keeps showing the bridge's arm as

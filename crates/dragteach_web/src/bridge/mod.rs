@@ -61,18 +61,39 @@ pub enum Received {
     Ignored,
 }
 
+/// What a received frame was, as the page's script is told (by its snake-case name:
+/// `"hello"`, `"state"`, `"control"`, `"error"`, `"params"`, `"pong"` or `"ignored"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
+#[serde(rename_all = "snake_case")]
+pub enum ReceivedKind {
+    /// See [`Received::Hello`].
+    Hello,
+    /// See [`Received::State`].
+    State,
+    /// See [`Received::Control`].
+    Control,
+    /// See [`Received::Error`].
+    Error,
+    /// See [`Received::Params`].
+    Params,
+    /// See [`Received::Pong`].
+    Pong,
+    /// See [`Received::Ignored`].
+    Ignored,
+}
+
 impl Received {
-    /// What the frame was, as the page's script is told: `hello`, `state`, `control`,
-    /// `error`, `params`, `pong` or `ignored`.
-    pub fn kind(&self) -> &'static str {
+    /// What the frame was, as the page's script is told.
+    pub fn kind(&self) -> ReceivedKind {
         match self {
-            Received::Hello => "hello",
-            Received::State(_) => "state",
-            Received::Control => "control",
-            Received::Error(_) => "error",
-            Received::Params => "params",
-            Received::Pong => "pong",
-            Received::Ignored => "ignored",
+            Received::Hello => ReceivedKind::Hello,
+            Received::State(_) => ReceivedKind::State,
+            Received::Control => ReceivedKind::Control,
+            Received::Error(_) => ReceivedKind::Error,
+            Received::Params => ReceivedKind::Params,
+            Received::Pong => ReceivedKind::Pong,
+            Received::Ignored => ReceivedKind::Ignored,
         }
     }
 }

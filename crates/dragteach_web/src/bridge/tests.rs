@@ -264,6 +264,29 @@ fn bad_requests_and_unreadable_frames_change_nothing() {
 }
 
 #[test]
+fn the_page_is_told_each_frame_by_the_name_its_script_compares() {
+    let mut link = connected(ControlInfo {
+        you_control: false,
+        can_control: false,
+        controller: None,
+    });
+    let a_state = link.receive(&state(1.0, [0.0; 3]), 1.0).expect("a state");
+    let told = [
+        (Received::Hello, "hello"),
+        (a_state, "state"),
+        (Received::Control, "control"),
+        (Received::Error("no".into()), "error"),
+        (Received::Params, "params"),
+        (Received::Pong, "pong"),
+        (Received::Ignored, "ignored"),
+    ];
+    for (received, name) in told {
+        let json = serde_json::to_value(received.kind()).expect("json");
+        assert_eq!(json, name, "{received:?}");
+    }
+}
+
+#[test]
 fn another_protocol_version_only_observes_and_a_closed_link_sends_nothing() {
     let mut text = hello(CONTROLLING);
     text = text.replace(
