@@ -2,13 +2,17 @@
 // bridge's simulated) arm. This file owns the WebSocket; the wasm module reads and writes
 // the protocol's messages. The URL comes from the field or from the page's own URL:
 //   ?bridge=ws://HOST:PORT/ws&token=TOKEN     (`?bridge` alone: this page's own server)
-const $ = (id) => document.getElementById(id);
+import { $, messageOf } from './page.js';
 
 // Reconnection after the link drops: first try soon, then back off.
 const RETRY_FIRST_MS = 500;
 const RETRY_MAX_MS = 5000;
 
-/** The WebSocket URL for `base` (ws://, http:// or a path) with `token` added. */
+/**
+ * The WebSocket URL for `base` (ws://, http:// or a path) with `token` added.
+ * @param {string | null} base
+ * @param {string | null} token
+ */
 export function socketUrl(base, token) {
   const url = new URL(base || '/ws', window.location.href);
   if (url.protocol === 'http:') url.protocol = 'ws:';
@@ -18,28 +22,40 @@ export function socketUrl(base, token) {
   return url;
 }
 
-/** The URL as shown: the token left out. */
+/**
+ * The URL as shown: the token left out.
+ * @param {string | URL} url
+ */
 function shown(url) {
   const copy = new URL(url);
   copy.searchParams.delete('token');
   return copy.toString();
 }
 
+/**
+ * The WebSocket to a bridge: the wasm module reads and writes its messages.
+ * @param {import('./pkg/dragteach_web.js').WebHandle} handle
+ * @param {{ onHello: () => void, onParams: () => void, onConnectionChange: () => void, onError: (message: string) => void }} events
+ */
 export function setupBridge(handle, { onHello, onParams, onConnectionChange, onError }) {
+  /** @type {WebSocket | null} */
   let ws = null;
-  let wanted = null; // { url } while the user wants the link up
+  /** @type {{ url: string } | null} while the user wants the link up */
+  let wanted = null;
   let retryMs = RETRY_FIRST_MS;
+  /** @type {ReturnType<typeof setTimeout> | null} */
   let retryTimer = null;
-  const field = $('bridge-url');
+  const field = /** @type {HTMLInputElement} */ ($('bridge-url'));
   const button = $('bridge-connect');
 
   const flush = () => {
     const messages = handle.bridge_outbox();
-    if (ws?.readyState === WebSocket.OPEN) messages.forEach((m) => ws.send(m));
+    const socket = ws;
+    if (socket?.readyState === WebSocket.OPEN) messages.forEach((m) => socket.send(m));
   };
 
-  function open() {
-    const url = wanted.url;
+  /** @param {{ url: string }} link */
+  function open({ url }) {
     handle.bridge_connect(shown(url));
     const socket = new WebSocket(url);
     ws = socket;
@@ -55,7 +71,7 @@ export function setupBridge(handle, { onHello, onParams, onConnectionChange, onE
           onParams();
         }
       } catch (err) {
-        onError(err?.message ?? String(err));
+        onError(messageOf(err));
       }
       flush();
     });
@@ -65,7 +81,7 @@ export function setupBridge(handle, { onHello, onParams, onConnectionChange, onE
       handle.bridge_closed(why);
       ws = null;
       if (wanted) {
-        retryTimer = setTimeout(() => { retryTimer = null; if (wanted) open(); }, retryMs);
+        retryTimer = setTimeout(() => { retryTimer = null; if (wanted) open(wanted); }, retryMs);
         retryMs = Math.min(RETRY_MAX_MS, retryMs * 2);
       }
       onConnectionChange();
@@ -73,6 +89,10 @@ export function setupBridge(handle, { onHello, onParams, onConnectionChange, onE
     onConnectionChange();
   }
 
+  /**
+   * @param {string | null} base
+   * @param {string | null} token
+   */
   function connect(base, token) {
     disconnect();
     let url;
@@ -85,7 +105,7 @@ export function setupBridge(handle, { onHello, onParams, onConnectionChange, onE
     wanted = { url: url.toString() };
     field.value = shown(url);
     retryMs = RETRY_FIRST_MS;
-    open();
+    open(wanted);
   }
 
   function disconnect() {
@@ -124,23 +144,33 @@ export function setupBridge(handle, { onHello, onParams, onConnectionChange, onE
   };
 }
 
+/**
+ * @param {number | null | undefined} v
+ * @param {number} [digits]
+ * @param {string} [unit]
+ */
 const fmt = (v, digits = 1, unit = '') => (v === null || v === undefined ? '–' : `${v.toFixed(digits)}${unit}`);
 
-/** The link's status line and buttons, from `state().link`. */
+/**
+ * The link's status line and buttons, from `state().link`.
+ * @param {import('./pkg/dragteach_web.js').State} st
+ * @param {boolean} active
+ */
 export function showLink(st, active) {
   const link = st.link;
   $('bridge-connect').textContent = active ? 'Disconnect' : 'Connect';
   $('bridge-panel').classList.toggle('connected', link?.phase === 'connected');
-  const take = $('bridge-take');
+  const take = /** @type {HTMLButtonElement} */ ($('bridge-take'));
   const tare = $('bridge-tare');
+  const home = /** @type {HTMLButtonElement} */ ($('home'));
   if (!link) {
     $('bridge-status').textContent = 'not connected: the page runs its own simulated arm';
     take.hidden = true;
     tare.hidden = true;
-    $('home').disabled = false;
+    home.disabled = false;
     return;
   }
-  $('home').disabled = st.remote;
+  home.disabled = st.remote;
   let who;
   if (link.you_control) who = 'you control the arm';
   else if (!link.can_control) who = 'observing (no token)';

@@ -1,69 +1,58 @@
 // Controller and spring parameters. Every change sends the whole parameter set; the
 // controller checks it as a whole (ranges, and the ceilings and floors of the safety
-// configuration) and blends it in, so nothing jumps.
-const $ = (id) => document.getElementById(id);
+// configuration) and blends it in, so nothing jumps. The sliders, their ends and the IK
+// methods are what Rust says (`handle.panel()`).
+import { $, messageOf } from './page.js';
 
-// The span each slider offers. Where the safety configuration in force has a ceiling or a
-// floor (handle.param_ranges(), from the core: the default one, or the bridge's), the slider
-// stops there instead, so those ends are not written here.
-const SLIDERS = [
-  { key: 'admittance_m_per_n_s', label: 'admittance Ka', min: 0, step: 0.0005, unit: 'm/(N·s)', digits: 4 },
-  { key: 'kp_per_s', label: 'Kp', min: 0, max: 50, step: 0.5, unit: '1/s', digits: 1 },
-  { key: 'ki_per_s2', label: 'Ki', min: 0, max: 20, step: 0.5, unit: '1/s²', digits: 1 },
-  { key: 'kd', label: 'Kd', min: 0, max: 3, step: 0.05, unit: '', digits: 2 },
-  { key: 'speed_cap_m_per_s', label: 'speed cap', min: 0.01, step: 0.01, unit: 'm/s', digits: 2 },
-  { key: 'deadband_n', label: 'deadband', max: 10, step: 0.5, unit: 'N', digits: 1 },
-  { key: 'filter_time_constant_s', label: 'force filter τ', min: 0, max: 0.2, step: 0.005, unit: 's', digits: 3 },
-  { key: 'null_space_gain_per_s', label: 'null-space gain', min: 0, max: 20, step: 0.5, unit: '1/s', digits: 1 },
-];
-const SPRING = [
-  { key: 'stiffness_n_per_m', label: 'mouse spring k', min: 20, max: 1000, step: 10, unit: 'N/m', digits: 0 },
-  { key: 'max_force_n', label: 'mouse force cap', min: 1, max: 100, step: 1, unit: 'N', digits: 0 },
-];
-const METHODS = [
-  ['augmented', 'augmented Jacobian (paper)'],
-  ['projection', 'gradient projection'],
-  ['dls', 'damped least squares'],
-  ['sampling', 'geometric, ε sampled (paper)'],
-];
-
+/**
+ * One slider, built from what Rust says of it: the field it sets, its label, unit, step
+ * and ends.
+ * @param {Slider} spec
+ * @param {(key: string, value: number) => void} onInput
+ */
 function slider(spec, onInput) {
   const label = document.createElement('label');
   label.className = 'slider';
-  label.innerHTML = `<span>${spec.label}</span><input type="range" min="${spec.min ?? 0}" max="${spec.max ?? 1}" step="${spec.step}"><output></output>`;
-  const input = label.querySelector('input');
-  const out = label.querySelector('output');
-  input.dataset.key = spec.key;
+  label.innerHTML = `<span>${spec.label}</span><input type="range" min="${spec.min}" max="${spec.max}" step="${spec.step}"><output></output>`;
+  const input = /** @type {HTMLInputElement} */ (label.querySelector('input'));
+  const out = /** @type {HTMLOutputElement} */ (label.querySelector('output'));
+  input.dataset.key = spec.name;
   const show = () => { out.textContent = `${Number(input.value).toFixed(spec.digits)} ${spec.unit}`; };
-  input.addEventListener('input', () => { show(); onInput(spec.key, Number(input.value)); });
+  input.addEventListener('input', () => { show(); onInput(spec.name, Number(input.value)); });
   return {
     label,
+    /** @param {number} v */
     // An announcement from a bridge must not move the thumb under the user's pointer.
-    set(v) { if (document.activeElement !== input) { input.value = v; show(); } },
-    // The ends: the safety configuration's ceiling or floor where it has one, else the
-    // slider's own span within the core's range.
-    limit(range) {
-      if (!range) return;
-      const min = range.floor ?? Math.max(spec.min ?? range.min, range.min);
-      const max = range.ceiling ?? Math.min(spec.max ?? range.max, range.max);
-      input.min = String(min);
-      input.max = String(max);
+    set(v) { if (document.activeElement !== input) { input.value = String(v); show(); } },
+    /**
+     * The ends under the safety configuration in force: its ceiling or floor where it has
+     * one (named in the tooltip), else the slider's own span within the parameter's range.
+     * @param {Slider} now this slider as `handle.panel()` gives it now
+     */
+    limit(now) {
+      input.min = String(now.min);
+      input.max = String(now.max);
       const bounds = [
-        range.floor != null ? `floor ${range.floor} ${spec.unit}` : null,
-        range.ceiling != null ? `ceiling ${range.ceiling} ${spec.unit}` : null,
+        now.floor != null ? `floor ${now.floor} ${spec.unit}` : null,
+        now.ceiling != null ? `ceiling ${now.ceiling} ${spec.unit}` : null,
       ].filter(Boolean);
-      input.dataset.ceiling = range.ceiling ?? '';
-      input.dataset.floor = range.floor ?? '';
-      label.title = bounds.length ? `${spec.key}: ${bounds.join(', ')} (safety configuration)` : spec.key;
+      input.dataset.ceiling = String(now.ceiling ?? '');
+      input.dataset.floor = String(now.floor ?? '');
+      label.title = bounds.length ? `${spec.name}: ${bounds.join(', ')} (safety configuration)` : spec.name;
     },
   };
 }
 
-// One line on the safety configuration in force.
+/**
+ * One line on the safety configuration in force.
+ * @param {Required<Safety>} safety
+ */
 function safetySummary(safety) {
   const zones = safety.zones ?? [];
-  const kinds = ['keep_in', 'keep_out', 'floor']
-    .map((k) => [k, zones.filter((z) => z.kind === k).length])
+  /** @type {ZoneKind[]} */
+  const order = ['keep_in', 'keep_out', 'floor'];
+  const kinds = order
+    .map((k) => /** @type {[ZoneKind, number]} */ ([k, zones.filter((z) => z.kind === k).length]))
     .filter(([, n]) => n > 0)
     .map(([k, n]) => `${n} ${k.replaceAll('_', '-')}`);
   const c = safety.ceilings;
@@ -71,12 +60,28 @@ function safetySummary(safety) {
     (kinds.length ? `zones: ${kinds.join(', ')}` : 'no zones');
 }
 
+/**
+ * @typedef {import('./pkg/dragteach_web.js').Params} Params
+ * @typedef {import('./pkg/dragteach_web.js').Safety} Safety
+ * @typedef {import('./pkg/dragteach_web.js').Slider} Slider
+ * @typedef {import('./pkg/dragteach_web.js').SpringParams} SpringParams
+ * @typedef {import('./pkg/dragteach_web.js').ZoneKind} ZoneKind
+ */
+
+/**
+ * The controller's and the spring's controls, the presets and the page's own safety
+ * configuration.
+ * @param {import('./pkg/dragteach_web.js').WebHandle} handle
+ * @param {typeof import('./pkg/dragteach_web.js').WebHandle} WebHandle
+ */
 export function setupControls(handle, WebHandle) {
   const box = $('controls');
   const err = $('params-error');
-  const fail = (e) => { err.textContent = e?.message ?? String(e); err.hidden = false; };
+  /** @param {unknown} e */
+  const fail = (e) => { err.textContent = messageOf(e); err.hidden = false; };
   const ok = () => { err.hidden = true; };
 
+  /** @param {Partial<Params>} change */
   const apply = (change) => {
     try {
       const params = { ...handle.params(), ...change };
@@ -87,6 +92,7 @@ export function setupControls(handle, WebHandle) {
       refresh();
     }
   };
+  /** @param {Partial<SpringParams>} change */
   const applySpring = (change) => {
     try {
       handle.set_spring({ ...handle.spring(), ...change });
@@ -97,8 +103,9 @@ export function setupControls(handle, WebHandle) {
     }
   };
 
-  const sliders = SLIDERS.map((s) => slider(s, (key, v) => apply({ [key]: v })));
-  const springs = SPRING.map((s) => slider(s, (key, v) => applySpring({ [key]: v })));
+  const panel = handle.panel();
+  const sliders = panel.sliders.map((s) => slider(s, (key, v) => apply({ [key]: v })));
+  const springs = panel.spring.map((s) => slider(s, (key, v) => applySpring({ [key]: v })));
   sliders.forEach((s) => box.appendChild(s.label));
 
   const axes = document.createElement('div');
@@ -107,20 +114,22 @@ export function setupControls(handle, WebHandle) {
     ['x', 'y', 'z'].map((a, i) => `<label><input type="checkbox" data-axis="${i}"> ${a}</label>`).join('');
   box.appendChild(axes);
   const axisBoxes = [...axes.querySelectorAll('input')];
-  axisBoxes.forEach((cb) => cb.addEventListener('change', () => apply({ axis_mask: axisBoxes.map((b) => b.checked) })));
+  /** @returns {[boolean, boolean, boolean]} */
+  const axisMask = () => [axisBoxes[0].checked, axisBoxes[1].checked, axisBoxes[2].checked];
+  axisBoxes.forEach((cb) => cb.addEventListener('change', () => apply({ axis_mask: axisMask() })));
 
   const methodRow = document.createElement('label');
   methodRow.className = 'row';
   methodRow.innerHTML = '<span class="muted">IK method</span><select id="ik-method"></select>';
-  const select = methodRow.querySelector('select');
-  METHODS.forEach(([v, t]) => select.add(new Option(t, v)));
-  select.addEventListener('change', () => apply({ ik_method: select.value }));
+  const select = /** @type {HTMLSelectElement} */ (methodRow.querySelector('select'));
+  panel.ik_methods.forEach((m) => select.add(new Option(m.label, m.name)));
+  select.addEventListener('change', () => apply({ ik_method: /** @type {Params['ik_method']} */ (select.value) }));
   box.appendChild(methodRow);
 
   const optRow = document.createElement('label');
   optRow.className = 'row';
   optRow.innerHTML = '<input id="optimize" type="checkbox"> configuration optimization (lower W(q))';
-  const optimize = optRow.querySelector('input');
+  const optimize = /** @type {HTMLInputElement} */ (optRow.querySelector('input'));
   optimize.addEventListener('change', () => apply({ optimize: optimize.checked }));
   box.appendChild(optRow);
   springs.forEach((s) => box.appendChild(s.label));
@@ -128,18 +137,21 @@ export function setupControls(handle, WebHandle) {
   const safetyStatus = $('safety-status');
   function refresh() {
     const p = handle.params();
-    const ranges = new Map(handle.param_ranges().map((r) => [r.name, r]));
-    SLIDERS.forEach((s, i) => {
-      sliders[i].limit(ranges.get(s.key));
-      sliders[i].set(p[s.key]);
+    // The ends under the safety configuration in force (the page's, or the bridge's). Each
+    // slider's name is a field of the parameters (Rust's panel tests say so).
+    const now = handle.panel();
+    now.sliders.forEach((s, i) => {
+      sliders[i].limit(s);
+      sliders[i].set(Number(p[/** @type {keyof Params} */ (s.name)]));
     });
     if (safetyStatus) safetyStatus.textContent = safetySummary(handle.safety());
     axisBoxes.forEach((b, i) => { b.checked = p.axis_mask[i]; });
     select.value = p.ik_method;
     optimize.checked = p.optimize;
     const sp = handle.spring();
-    SPRING.forEach((s, i) => springs[i].set(sp[s.key]));
+    now.spring.forEach((s, i) => springs[i].set(Number(sp[/** @type {keyof SpringParams} */ (s.name)])));
   }
+  /** @param {string} name */
   const preset = (name) => {
     try {
       handle.set_params(WebHandle.preset(name));
@@ -153,6 +165,7 @@ export function setupControls(handle, WebHandle) {
   $('preset-paper').addEventListener('click', () => preset('paper'));
 
   // A safety configuration for the page's own simulation (zones, tighter limits).
+  /** @param {string} text */
   const loadSafety = (text) => {
     try {
       const fitted = handle.set_safety(text);
@@ -165,9 +178,10 @@ export function setupControls(handle, WebHandle) {
     }
   };
   $('load-safety')?.addEventListener('change', async (e) => {
-    const file = e.target.files?.[0];
+    const target = /** @type {HTMLInputElement} */ (e.target);
+    const file = target.files?.[0];
     if (file) loadSafety(await file.text());
-    e.target.value = '';
+    target.value = '';
   });
   refresh();
   return { apply, applySpring, refresh, preset, loadSafety };

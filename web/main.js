@@ -6,24 +6,41 @@ import { setupReadouts } from './readouts.js';
 import { Plots } from './plots.js';
 import { setupTeach } from './teach.js';
 import { setupBridge, showLink } from './bridge.js';
+import { $, messageOf } from './page.js';
 
-const $ = (id) => document.getElementById(id);
+/** @typedef {import('./pkg/dragteach_web.js').State} State */
 
 // Frame statistics over the last ~2 s, for the page and for tests.
 const FRAME_WINDOW = 120;
+/** @type {{ intervalsMs: number[], workMs: number[], ticks: number[] }} */
 const frameStats = { intervalsMs: [], workMs: [], ticks: [] };
+/**
+ * @param {number[]} list
+ * @param {number} v
+ */
 function pushStat(list, v) {
   list.push(v);
   if (list.length > FRAME_WINDOW) list.shift();
 }
+/** @param {number[]} xs */
 const mean = (xs) => (xs.length ? xs.reduce((a, b) => a + b, 0) / xs.length : 0);
 
 const api = {
   ready: false,
+  /** @type {string | null} */
   error: null,
+  /** @type {WebHandle | null} */
   handle: null,
+  /** @type {string | null} */
   backend: null,
+  /** @type {State | null} */
   lastState: null,
+  /** @type {ReturnType<typeof setupControls> | undefined} */
+  controls: undefined,
+  /** @type {ReturnType<typeof setupTeach> | undefined} */
+  teach: undefined,
+  /** @type {ReturnType<typeof setupBridge> | undefined} */
+  bridge: undefined,
   /**
    * Joint angles, end effector, force, W and the end effector's screen position: as they
    * are now (a command given since the last frame shows), not as the last frame drew them.
@@ -61,6 +78,7 @@ const api = {
 };
 window.dragteach = api;
 
+/** @param {unknown} message */
 function showError(message) {
   // A Rust panic leaves its message here before the module aborts.
   api.error = window.dragteachPanic ? `${window.dragteachPanic}\n(${message})` : String(message);
@@ -71,15 +89,21 @@ function showError(message) {
   $('status').textContent = 'error';
 }
 window.addEventListener('error', (e) => showError(e.message || e.error));
-window.addEventListener('unhandledrejection', (e) => showError(e.reason?.message ?? e.reason));
+window.addEventListener('unhandledrejection', (e) => showError(messageOf(e.reason)));
 
-// Runs `fn`; an exception becomes a message on the page instead of a silent console line.
+/**
+ * Runs `fn`; an exception becomes a message on the page instead of a silent console line.
+ * @template {unknown[]} A
+ * @template R
+ * @param {(...args: A) => R} fn
+ * @returns {(...args: A) => R | undefined}
+ */
 function guarded(fn) {
   return (...args) => {
     try {
       return fn(...args);
     } catch (e) {
-      showError(e?.message ?? e);
+      showError(messageOf(e));
       return undefined;
     }
   };
@@ -95,7 +119,7 @@ function guarded(fn) {
 // device pixels, then to 30, 15 and 10 drawn frames a second); when they came within the
 // period and 2 ms, a step back up.
 const pacing = {
-  scale: 1, drawIntervalMs: 0, since: 0, afterDraw: [], shortest: Infinity, lastDrawMs: -Infinity, drewLast: false,
+  scale: 1, drawIntervalMs: 0, since: 0, afterDraw: /** @type {number[]} */ ([]), shortest: Infinity, lastDrawMs: -Infinity, drewLast: false,
 };
 const RESOLUTION_STEPS = [1, 0.75, 0.5];
 const DRAW_INTERVAL_STEPS_MS = [0, 33, 66, 100];
@@ -103,12 +127,21 @@ const DRAW_INTERVAL_STEPS_MS = [0, 33, 66, 100];
 // the bridge drops a virtual force not refreshed within its deadman (0.25 s).
 const PUMP_MS = 50;
 
-/** Whether this frame draws: the first, and then at most one per `drawIntervalMs`. */
+/**
+ * Whether this frame draws: the first, and then at most one per `drawIntervalMs`.
+ * @param {number} now
+ */
 function shouldDraw(now) {
   // Half a 60 Hz frame of slack: a 33 ms interval draws every second frame, not every third.
   return now - pacing.lastDrawMs >= pacing.drawIntervalMs - 8;
 }
 
+/**
+ * @param {number} now
+ * @param {number} intervalMs
+ * @param {HTMLCanvasElement} canvas
+ * @param {WebHandle} handle
+ */
 function adaptPacing(now, intervalMs, canvas, handle) {
   if (pacing.drewLast) pacing.afterDraw.push(intervalMs);
   else pacing.shortest = Math.min(pacing.shortest, Math.max(4, intervalMs));
@@ -136,6 +169,10 @@ function adaptPacing(now, intervalMs, canvas, handle) {
   }
 }
 
+/**
+ * @param {HTMLCanvasElement} canvas
+ * @param {WebHandle | null} handle
+ */
 function fitCanvas(canvas, handle) {
   const dpr = (window.devicePixelRatio || 1) * pacing.scale;
   const w = Math.max(1, Math.round(canvas.clientWidth * dpr));
@@ -147,9 +184,16 @@ function fitCanvas(canvas, handle) {
   handle?.resize(canvas.clientWidth, canvas.clientHeight);
 }
 
+/**
+ * @param {HTMLCanvasElement} canvas
+ * @param {WebHandle} handle
+ */
 function wirePointer(canvas, handle) {
+  /** @type {Map<number, [number, number]>} */
   const touches = new Map();
+  /** @type {number | null} */
   let pinchDistance = null;
+  /** @param {PointerEvent} e */
   const local = (e) => {
     const r = canvas.getBoundingClientRect();
     return [e.clientX - r.left, e.clientY - r.top];
@@ -158,7 +202,7 @@ function wirePointer(canvas, handle) {
     const [a, b] = [...touches.values()];
     return Math.hypot(a[0] - b[0], a[1] - b[1]);
   };
-  canvas.addEventListener('pointerdown', guarded((e) => {
+  canvas.addEventListener('pointerdown', guarded((/** @type {PointerEvent} */ e) => {
     if (e.pointerType === 'touch') {
       touches.set(e.pointerId, [e.clientX, e.clientY]);
       if (touches.size === 2) {
@@ -174,7 +218,7 @@ function wirePointer(canvas, handle) {
     canvas.setPointerCapture(e.pointerId);
     e.preventDefault();
   }));
-  canvas.addEventListener('pointermove', guarded((e) => {
+  canvas.addEventListener('pointermove', guarded((/** @type {PointerEvent} */ e) => {
     if (e.pointerType === 'touch' && touches.has(e.pointerId)) {
       touches.set(e.pointerId, [e.clientX, e.clientY]);
       if (touches.size === 2 && pinchDistance) {
@@ -187,7 +231,7 @@ function wirePointer(canvas, handle) {
     const [x, y] = local(e);
     handle.pointer_move(x, y, e.shiftKey);
   }));
-  const end = guarded((e) => {
+  const end = guarded((/** @type {PointerEvent} */ e) => {
     touches.delete(e.pointerId);
     if (touches.size < 2) pinchDistance = null;
     handle.pointer_up();
@@ -195,7 +239,7 @@ function wirePointer(canvas, handle) {
   canvas.addEventListener('pointerup', end);
   canvas.addEventListener('pointercancel', end);
   canvas.addEventListener('lostpointercapture', end);
-  canvas.addEventListener('wheel', guarded((e) => {
+  canvas.addEventListener('wheel', guarded((/** @type {WheelEvent} */ e) => {
     e.preventDefault();
     const scale = e.deltaMode === 1 ? 33 : e.deltaMode === 2 ? 400 : 1;
     handle.wheel(e.deltaY * scale);
@@ -210,13 +254,14 @@ function wirePointer(canvas, handle) {
 
 async function main() {
   await init();
-  const canvas = $('canvas');
+  const canvas = /** @type {HTMLCanvasElement} */ ($('canvas'));
   fitCanvas(canvas, null);
+  /** @type {WebHandle} */
   let handle;
   try {
     handle = await WebHandle.start(canvas);
   } catch (e) {
-    showError(`The 3D view could not start: ${e?.message ?? e}`);
+    showError(`The 3D view could not start: ${messageOf(e)}`);
     return;
   }
   api.handle = handle;
@@ -227,10 +272,12 @@ async function main() {
   wirePointer(canvas, handle);
 
   const controls = setupControls(handle, WebHandle);
-  const readouts = setupReadouts();
-  const plots = new Plots($('plots'));
+  const { joints } = handle.panel();
+  const readouts = setupReadouts(joints);
+  const plots = new Plots($('plots'), joints);
   const teach = setupTeach(handle);
-  const notice = (box) => (message) => {
+  /** @param {HTMLElement} box */
+  const notice = (box) => (/** @type {string} */ message) => {
     box.textContent = message;
     box.hidden = !message;
   };
@@ -239,7 +286,10 @@ async function main() {
     onHello: () => {
       bridgeError('');
       controls.refresh();
-      readouts.reset();
+      // The arm shown is the bridge's robot now: its joints' rows and plot series.
+      const { joints } = handle.panel();
+      readouts.reset(joints);
+      plots.setJoints(joints);
     },
     onParams: () => controls.refresh(),
     onConnectionChange: () => controls.refresh(),
@@ -252,12 +302,13 @@ async function main() {
   // Arm commands: a refusal (say, the bridge's link is down) is shown beside the buttons;
   // what could be sent goes out at once, not at the next frame.
   const armError = notice($('arm-error'));
+  /** @param {() => void} fn */
   const command = (fn) => () => {
     try {
       fn();
       armError('');
     } catch (e) {
-      armError(e?.message ?? String(e));
+      armError(messageOf(e));
     }
     bridge.flush();
   };
@@ -274,10 +325,11 @@ async function main() {
   $('bridge-take').addEventListener('click', command(() => handle.bridge_control(!api.lastState?.link?.you_control)));
   $('bridge-tare').addEventListener('click', command(() => handle.bridge_tare()));
 
+  /** @type {number | null} */
   let lastNow = null;
   let lastFrameMs = -Infinity;
   let pumpedTicks = 0;
-  const frame = guarded((now) => {
+  const frame = guarded((/** @type {number} */ now) => {
     const t0 = performance.now();
     const draw = shouldDraw(now);
     // The timer may have run after this frame's timestamp: time only goes forward.
@@ -327,4 +379,4 @@ async function main() {
   });
 }
 
-main().catch((e) => showError(`Starting failed: ${e?.message ?? e}`));
+main().catch((e) => showError(`Starting failed: ${messageOf(e)}`));

@@ -1,7 +1,11 @@
 // Teach: record, replay, trim, and the list of recordings kept in localStorage.
-const $ = (id) => document.getElementById(id);
+import { $, messageOf } from './page.js';
+
 const STORE_KEY = 'dragteach.recordings.v1';
 
+/** @typedef {{ name: string, json: string }} Kept a recording kept in localStorage */
+
+/** @returns {Kept[]} */
 function loadStore() {
   try {
     const list = JSON.parse(localStorage.getItem(STORE_KEY) ?? '[]');
@@ -11,6 +15,11 @@ function loadStore() {
   }
 }
 
+/**
+ * @param {string} name
+ * @param {string} text
+ * @param {string} type
+ */
 function download(name, text, type) {
   const url = URL.createObjectURL(new Blob([text], { type }));
   const a = document.createElement('a');
@@ -20,21 +29,44 @@ function download(name, text, type) {
   setTimeout(() => URL.revokeObjectURL(url), 1000);
 }
 
+/** @typedef {import('./pkg/dragteach_web.js').State} State */
+
+/**
+ * Record, replay, trim, and the list of recordings.
+ * @param {import('./pkg/dragteach_web.js').WebHandle} handle
+ */
 export function setupTeach(handle) {
   let list = loadStore();
-  let current = null; // index in list
+  /** @type {number | null} index in list */
+  let current = null;
   const err = $('teach-error');
-  const fail = (e) => { err.textContent = e?.message ?? String(e); err.hidden = false; };
+  /** @param {unknown} e */
+  const fail = (e) => { err.textContent = messageOf(e); err.hidden = false; };
+  /**
+   * `fn`, its exceptions shown beside the teach buttons.
+   * @template {unknown[]} A
+   * @template R
+   * @param {(...a: A) => R} fn
+   * @returns {(...a: A) => R | undefined}
+   */
   const guard = (fn) => (...a) => { try { err.hidden = true; return fn(...a); } catch (e) { fail(e); return undefined; } };
   const save = () => {
     try {
       localStorage.setItem(STORE_KEY, JSON.stringify(list));
     } catch (e) {
-      fail(`Could not keep the recordings in this browser (${e.message}); save them as JSON.`);
+      fail(`Could not keep the recordings in this browser (${messageOf(e)}); save them as JSON.`);
     }
   };
-  const speed = () => Number($('replay-speed').value);
-  const looping = () => $('replay-loop').checked;
+  const speedInput = /** @type {HTMLInputElement} */ ($('replay-speed'));
+  const loopInput = /** @type {HTMLInputElement} */ ($('replay-loop'));
+  // The speeds a replay may have, from Rust (the protocol's range).
+  const speeds = handle.panel().replay_speed;
+  speedInput.min = String(speeds.min);
+  speedInput.max = String(speeds.max);
+  speedInput.step = String(speeds.step);
+  speedInput.value = '1';
+  const speed = () => Number(speedInput.value);
+  const looping = () => loopInput.checked;
 
   function render() {
     const ul = $('recordings');
@@ -59,11 +91,16 @@ export function setupTeach(handle) {
       return li;
     }));
   }
+  /** @param {number} i */
   function select(i) {
     handle.load_recording(list[i].json);
     current = i;
     render();
   }
+  /**
+   * @param {string} name
+   * @param {string} json
+   */
   function add(name, json) {
     list.push({ name, json });
     current = list.length - 1;
@@ -77,7 +114,7 @@ export function setupTeach(handle) {
       const name = `take ${new Date().toLocaleTimeString()}`;
       add(name, handle.record_stop(name));
     }),
-    replayStart: guard((s = speed(), l = looping()) => handle.replay_start(s, l)),
+    replayStart: guard((/** @type {number} */ s = speed(), /** @type {boolean} */ l = looping()) => handle.replay_start(s, l)),
     replayStop: guard(() => handle.replay_stop()),
     trim: guard(() => {
       const json = handle.trim_recording();
@@ -86,11 +123,12 @@ export function setupTeach(handle) {
         save();
       }
     }),
-    load: guard((text, name = 'loaded') => {
+    load: guard((/** @type {string} */ text, /** @type {string} */ name = 'loaded') => {
       handle.load_recording(text);
       add(name, text);
     }),
     recordings: () => list.map((r) => r.name),
+    /** @param {State} st */
     update(st) {
       $('record').textContent = st.recording ? '■ Stop recording' : '● Record';
       $('record').classList.toggle('active', st.recording);
@@ -104,6 +142,7 @@ export function setupTeach(handle) {
       $('teach-status').textContent = text;
       this.lastState = st;
     },
+    /** @type {State | null} */
     lastState: null,
   };
 
@@ -127,9 +166,10 @@ export function setupTeach(handle) {
     download('dragteach-recording.csv', csv, 'text/csv');
   }));
   $('load-json').addEventListener('change', async (e) => {
-    const file = e.target.files?.[0];
+    const target = /** @type {HTMLInputElement} */ (e.target);
+    const file = target.files?.[0];
     if (file) api.load(await file.text(), file.name.replace(/\.json$/, ''));
-    e.target.value = '';
+    target.value = '';
   });
   render();
   return api;

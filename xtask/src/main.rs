@@ -13,9 +13,11 @@ const USAGE: &str = "usage: cargo xtask <setup | test | run>
   setup   install what the tests need and is missing (wasm32 target, wasm-bindgen-cli at
           the version in Cargo.lock, Chromium and ChromeDriver, the software Vulkan driver)
   test    setup, then every test: native (unit, property, golden images, end-to-end), the
-          wasm tests in headless Chromium, and the browser end-to-end tests; prints the time
-          of each step at the end. `test web` only the web page's tests (wasm and browser),
-          `test e2e` only the browser end-to-end tests (the page alone, and with the bridge)
+          wasm tests in headless Chromium, the page's JS checked against the wasm module's
+          TypeScript declarations, and the browser end-to-end tests; prints the time of each
+          step at the end. `test web` only the web page's tests (wasm, types and browser),
+          `test e2e` only the page's types and the browser end-to-end tests (the page alone,
+          and with the bridge)
   run     build the web page and serve it on http://127.0.0.1:8080 (simulated arm);
           `run sim [args]` runs the command-line closed-loop simulation instead";
 

@@ -12,8 +12,13 @@ pub const ADDRESS: &str = "127.0.0.1:8080";
 const DIST: &str = "web/dist";
 /// The page's own files, copied as they are.
 const STATIC_EXTENSIONS: &[&str] = &["html", "css", "js"];
-/// Files vendored from `web/node_modules` into `web/dist/vendor/`.
-const VENDORED: &[&str] = &["uplot/dist/uPlot.esm.js", "uplot/dist/uPlot.min.css"];
+/// Files vendored from `web/node_modules` into `web/dist/vendor/`, and the name each takes
+/// there (uPlot's declarations beside the module they describe, for the type check).
+const VENDORED: &[(&str, &str)] = &[
+    ("uplot/dist/uPlot.esm.js", "uPlot.esm.js"),
+    ("uplot/dist/uPlot.min.css", "uPlot.min.css"),
+    ("uplot/dist/uPlot.d.ts", "uPlot.esm.d.ts"),
+];
 
 /// The cargo target directory: `CARGO_TARGET_DIR` when set, else `target`.
 pub(crate) fn target_dir() -> PathBuf {
@@ -98,9 +103,8 @@ pub fn build_bundle() -> Result<PathBuf> {
     }
     let vendor = dist.join("vendor");
     std::fs::create_dir_all(&vendor)?;
-    for file in VENDORED {
+    for (file, name) in VENDORED {
         let from = Path::new("web/node_modules").join(file);
-        let name = from.file_name().context("a file name")?;
         std::fs::copy(&from, vendor.join(name))
             .with_context(|| format!("vendoring {}", from.display()))?;
     }
@@ -118,8 +122,9 @@ pub fn build_bundle() -> Result<PathBuf> {
 }
 
 /// wasm-bindgen's and wasm-opt's output for cargo's module `wasm`, in
-/// `target/web-bundle/pkg`: made afresh when `wasm` differs from the copy kept beside it
-/// (`input.wasm`, written last, so an interrupted run is redone).
+/// `target/web-bundle/pkg`, with the module's TypeScript declarations written from the Rust
+/// types (the page's JS is checked against them): made afresh when `wasm` differs from the
+/// copy kept beside it (`input.wasm`, written last, so an interrupted run is redone).
 fn bound_module(wasm: &Path) -> Result<PathBuf> {
     let cache = target_dir().join("web-bundle");
     let pkg = cache.join("pkg");
@@ -127,7 +132,8 @@ fn bound_module(wasm: &Path) -> Result<PathBuf> {
     let module = std::fs::read(wasm).with_context(|| format!("reading {}", wasm.display()))?;
     let unchanged = std::fs::read(&input).is_ok_and(|kept| kept == module)
         && pkg.join("dragteach_web_bg.wasm").is_file()
-        && pkg.join("dragteach_web.js").is_file();
+        && pkg.join("dragteach_web.js").is_file()
+        && pkg.join("dragteach_web.d.ts").is_file();
     if unchanged {
         eprintln!("xtask: the wasm module is unchanged: wasm-bindgen and wasm-opt skipped");
         return Ok(pkg);
@@ -140,14 +146,7 @@ fn bound_module(wasm: &Path) -> Result<PathBuf> {
     let pkg_arg = pkg.to_string_lossy().into_owned();
     crate::sh(
         "wasm-bindgen",
-        &[
-            "--target",
-            "web",
-            "--no-typescript",
-            "--out-dir",
-            &pkg_arg,
-            &wasm_arg,
-        ],
+        &["--target", "web", "--out-dir", &pkg_arg, &wasm_arg],
     )?;
     optimize(&pkg.join("dragteach_web_bg.wasm"))?;
     std::fs::write(&input, module).context("keeping the module's copy")?;
@@ -308,8 +307,9 @@ pub fn test(steps: &mut crate::Steps) -> Result<()> {
     e2e(steps)
 }
 
-/// The browser end-to-end tests alone: build the bundle, serve it on a free port and drive
-/// the page with playwright-core, then the page against `dragteach serve`.
+/// The browser end-to-end tests alone: build the bundle, check the page's JS against the
+/// module's declarations, serve it on a free port and drive the page with playwright-core,
+/// then the page against `dragteach serve`.
 pub fn e2e(steps: &mut crate::Steps) -> Result<()> {
     check_node()?;
     let mut dist = PathBuf::new();
@@ -317,11 +317,23 @@ pub fn e2e(steps: &mut crate::Steps) -> Result<()> {
         dist = build_bundle()?;
         Ok(())
     })?;
+    steps.run("page types", type_check)?;
     steps.run("browser tests", || {
         npm_install("tests/e2e", "playwright-core/package.json")?;
         page_e2e(&dist)?;
         bridge_e2e(&dist)
     })
+}
+
+/// TypeScript's checker (npm's typescript, in `web/node_modules`) on the page's JS with its
+/// JSDoc types (`web/tsconfig.json`: `checkJs`, `strict`, no output), against the
+/// declarations of the wasm module that wasm-bindgen and tsify wrote from the Rust types
+/// into the bundle: a field, a method, an argument or an enum's string the Rust side does
+/// not have fails here.
+fn type_check() -> Result<()> {
+    npm_install("web", "typescript/package.json")?;
+    let tsc = Path::new("web/node_modules/.bin/tsc");
+    crate::sh(&tsc.to_string_lossy(), &["-p", "web/tsconfig.json"])
 }
 
 /// The page alone, served on a free port.
