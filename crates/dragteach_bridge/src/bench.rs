@@ -568,4 +568,19 @@ mod tests {
         );
         assert!(v["tick"]["median_us"].as_f64().unwrap() > 0.0);
     }
+
+    /// Found on a seed the envelope was not tuned on: a tool point that started outside a
+    /// keep-in cell came back toward it while the hand pulled, then its braking path curved
+    /// out again past its record; braking could no longer keep the record, and the stop broke
+    /// the acceleration limit 30 times over. The look-ahead now walks such braking paths.
+    #[test]
+    fn a_point_that_started_past_a_wall_brakes_within_the_acceleration_limits() {
+        let robot = Robot::paper_arm();
+        let v = safety_section(&robot, 10, 2.0, 7).unwrap();
+        assert_eq!(v["clean"], true, "{v:#}");
+        let r = v["by_method"]["projection"]["worst_joint_acceleration_ratio"]
+            .as_f64()
+            .unwrap();
+        assert!(r > 0.05 && r <= 1.0 + 1e-6, "{r}");
+    }
 }

@@ -31,7 +31,7 @@
 
 use serde::Serialize;
 
-use super::{Allowance, WatchedPoints, ZoneSet};
+use super::{Allowance, STARTED_INSIDE_TOLERANCE_M, WatchedPoints, ZoneSet};
 use crate::kinematics::Chain;
 use crate::robot::{JointVector, Robot};
 
@@ -49,6 +49,10 @@ const SLACK: f64 = 1e-9;
 /// second derivative is at most `2·reach·|u|₁²` and the path stays within `reach·|u|₁²/4` of
 /// the chord.
 const BULGE_FACTOR: f64 = 0.25;
+
+/// The most pieces a braking path is walked in for a point that started past a wall (see
+/// `Tick::braking_keeps_records`): a bound on the tick's time.
+const MAX_RECORD_PIECES: usize = 16;
 
 /// The limits in force for one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -237,6 +241,10 @@ impl Tick<'_> {
                         v.zone = true;
                     }
                 }
+                // Walked last, and only for a step that breaks nothing else (the costly part).
+                if v.ok() && self.started_past_a_wall(count) {
+                    v.zone = !self.braking_keeps_records(&q_next, &u, &next, &end, bulge);
+                }
             }
         }
         Candidate {
@@ -244,6 +252,84 @@ impl Tick<'_> {
             chain,
             verdict: v,
         }
+    }
+
+    /// True when one of the first `count` watched points started past a wall: its allowance
+    /// there is its shallowest record plus the tolerance, which tightens as it comes back.
+    fn started_past_a_wall(&self, count: usize) -> bool {
+        let n = self.zones.len();
+        self.allowed[..count]
+            .iter()
+            .any(|a| a[..n].iter().any(|a| *a > 0.5 * STARTED_INSIDE_TOLERANCE_M))
+    }
+
+    /// For a point that started past a wall, the allowance follows its shallowest record: a
+    /// braking path that comes back and then turns deeper again (the path curves in Cartesian
+    /// space) may be allowed from where the point is and not from where it will have been.
+    /// Walks the braking path `q_next + s·u`, s ∈ [0, 1], in `m` pieces. A piece whose chord
+    /// is `c` and whose bow is at most `h` is at most `c + 4h` long (its tangent strays from
+    /// the chord by at most half the second derivative's bound, `4h`), and a violation is
+    /// 1-Lipschitz: between samples `a` and `b` it lies within `(a + b)/2 ± (c + 4h)/2`. The
+    /// path keeps the records when the highest bound of every piece is within the tolerance
+    /// of the lowest bound of every piece before it (and of the record so far); pieces are at
+    /// most half the tolerance long (what can happen inside one). At most
+    /// [`MAX_RECORD_PIECES`] pieces: a longer braking path is refused, so the motion slows
+    /// until it can be checked.
+    fn braking_keeps_records(
+        &self,
+        q_next: &JointVector,
+        u: &JointVector,
+        next: &WatchedPoints,
+        end: &WatchedPoints,
+        bulge: f64,
+    ) -> bool {
+        let n = self.zones.len();
+        let mut length: f64 = 0.0;
+        for k in 0..next.count {
+            length = length.max((end.points[k] - next.points[k]).norm() + 4.0 * bulge);
+        }
+        let pieces = (length / (0.5 * STARTED_INSIDE_TOLERANCE_M))
+            .ceil()
+            .max(1.0);
+        if pieces > MAX_RECORD_PIECES as f64 {
+            return false;
+        }
+        let m = pieces as usize;
+        let bow = bulge / (pieces * pieces);
+        let mut floor = [[f64::INFINITY; super::MAX_ZONES]; crate::MAX_JOINTS + 1];
+        let mut prev = [[0.0; super::MAX_ZONES]; crate::MAX_JOINTS + 1];
+        for k in 0..next.count {
+            let v = self.zones.violations(&next.points[k]);
+            for z in 0..n {
+                floor[k][z] = (self.allowed[k][z] - STARTED_INSIDE_TOLERANCE_M).min(v[z]);
+                prev[k][z] = v[z];
+            }
+        }
+        let mut before = *next;
+        for j in 1..=m {
+            let points = if j == m {
+                *end
+            } else {
+                WatchedPoints::of(&self.robot.chain(&(q_next + u * (j as f64 / pieces))))
+            };
+            for k in 0..points.count {
+                let v = self.zones.violations(&points.points[k]);
+                let half = 0.5 * ((points.points[k] - before.points[k]).norm() + 4.0 * bow);
+                for z in 0..n {
+                    if self.allowed[k][z] <= 0.5 * STARTED_INSIDE_TOLERANCE_M {
+                        continue;
+                    }
+                    let mid = 0.5 * (prev[k][z] + v[z]);
+                    if mid + half > floor[k][z] + STARTED_INSIDE_TOLERANCE_M {
+                        return false;
+                    }
+                    floor[k][z] = floor[k][z].min(mid - half);
+                    prev[k][z] = v[z];
+                }
+            }
+            before = points;
+        }
+        true
     }
 
     /// A step that goes no further into trouble than the command already is: within the
