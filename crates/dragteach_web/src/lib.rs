@@ -12,9 +12,8 @@
 //! - [`panel`]: what the page's panel offers (sliders, IK methods, replay speeds, joints),
 //!   so the page's scripts repeat nothing Rust knows;
 //! - [`activity`]: which envelope limits bound, the self-motion, sliding, held for display;
-//! - [`teach`]: recording, trimming, JSON and CSV, replay as a moving target;
 //! - [`session`]: the arm shown (the page's own under the core controller, or a bridge's),
-//!   the hand that drags it, the recordings;
+//!   the hand that drags it, the recordings (kept and replayed by `dragteach_teach`);
 //! - [`view`]: orbit, pan, zoom and grab from pointer events;
 //! - [`state`]: the snapshot the page's scripts read.
 //! - [`bench`]: the controller's cost per tick, natively and in the browser.
@@ -31,7 +30,6 @@ pub mod panel;
 pub mod schedule;
 pub mod session;
 pub mod state;
-pub mod teach;
 pub mod view;
 
 #[cfg(target_family = "wasm")]

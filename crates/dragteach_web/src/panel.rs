@@ -324,9 +324,14 @@ mod tests {
         }
         assert_eq!(
             (p.replay_speed.min, p.replay_speed.max),
-            crate::teach::SPEED_RANGE
+            dragteach_teach::SPEED_RANGE
         );
         assert_eq!(p.joints, ["q1", "q2", "q3", "q4"]);
         assert_eq!(p.joints.len(), robot.dof());
+    }
+
+    #[test]
+    fn the_page_replays_at_the_protocols_speeds() {
+        assert_eq!(dragteach_teach::SPEED_RANGE, REPLAY_SPEED_RANGE);
     }
 }

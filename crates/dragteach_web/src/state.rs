@@ -5,8 +5,8 @@ use serde::Serialize;
 
 use crate::bridge::{BridgeLink, LinkStatus};
 use crate::session::Session;
-use crate::teach::ReplayPhase;
 use crate::view::View;
+use dragteach_teach::ReplayPhase;
 
 /// The replay in progress.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -16,7 +16,7 @@ use super::{ArmFigures, SessionError, ShownArm};
 use crate::activity::{Activity, ActivityNow};
 use crate::schedule::TickSchedule;
 use crate::state::ReplayState;
-use crate::teach::{Player, Recording, ReplayPhase};
+use dragteach_teach::{Player, Recording, ReplayPhase};
 
 /// At most this much simulated time per animation frame, seconds: 100 ticks of 1 ms.
 pub const MAX_FRAME_TIME_S: f64 = 0.1;

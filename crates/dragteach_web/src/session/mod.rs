@@ -27,7 +27,7 @@ pub use takes::{RECORD_INTERVAL_S, Takes};
 use crate::activity::ActivityNow;
 use crate::drag::{Grab, SpringError, SpringParams};
 use crate::state::ReplayState;
-use crate::teach::{Recording, ReplayPhase, TeachError};
+use dragteach_teach::{Recording, ReplayPhase, TeachError};
 
 /// Why the session refused a request.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -7,7 +7,7 @@ use super::takes::Takes;
 use super::{ArmFigures, ShownArm};
 use crate::activity::{Activity, ActivityNow};
 use crate::state::ReplayState;
-use crate::teach::ReplayPhase;
+use dragteach_teach::ReplayPhase;
 
 /// The bridge's arm as it last reported itself.
 #[derive(Debug, Clone)]

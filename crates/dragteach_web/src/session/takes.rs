@@ -1,7 +1,7 @@
 //! The recordings of a session: the one being recorded (on the clock of the arm shown) and
 //! the current one, finished or loaded, that a replay plays.
 
-use crate::teach::{Recorder, Recording, TeachError};
+use dragteach_teach::{Recorder, Recording, TeachError};
 
 /// Teach samples are kept this often, seconds.
 pub const RECORD_INTERVAL_S: f64 = 0.01;

@@ -1,15 +1,12 @@
-//! Teach: record the arm while it is dragged, trim the idle time, save and load the
-//! recording as JSON (or export CSV), and replay it as a moving target for the controller.
+//! Recordings: the arm sampled while it is dragged, trimmed of idle time, saved and loaded
+//! as JSON (or exported as CSV).
 
 use serde::{Deserialize, Serialize};
 
+use crate::TeachError;
+
 /// The format version written into every saved recording.
 pub const RECORDING_VERSION: u32 = 1;
-/// The slowest and fastest replay speeds: the protocol's, so a bridge's replay and the
-/// page's take the same.
-pub const SPEED_RANGE: (f64, f64) = dragteach_protocol::REPLAY_SPEED_RANGE;
-/// A replay starts once the end effector is this close to the first recorded point, metres.
-pub const START_TOLERANCE_M: f64 = 0.005;
 
 /// One recorded instant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -35,50 +32,6 @@ pub struct Recording {
     pub name: String,
     /// The samples, in time order.
     pub samples: Vec<Sample>,
-}
-
-/// Why a recording was refused.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum TeachError {
-    /// The text is not a recording.
-    #[error("not a recording: {reason}")]
-    Parse {
-        /// What the parser said.
-        reason: String,
-    },
-    /// A version this page does not read.
-    #[error("recording version {found} is not supported (this page reads {supported})")]
-    Version {
-        /// The version in the file.
-        found: u32,
-        /// The version read here.
-        supported: u32,
-    },
-    /// Fewer than two samples.
-    #[error("a recording needs at least two samples, this one has {count}")]
-    TooShort {
-        /// How many there are.
-        count: usize,
-    },
-    /// A sample with a number that is not finite, times out of order, or the wrong joint count.
-    #[error("sample {index} is invalid: {reason}")]
-    BadSample {
-        /// Which sample.
-        index: usize,
-        /// What is wrong.
-        reason: &'static str,
-    },
-    /// A replay speed outside [`SPEED_RANGE`].
-    #[error("replay speed {speed} is outside {min}..={max}")]
-    Speed {
-        /// The speed asked for.
-        speed: f64,
-        /// Slowest.
-        min: f64,
-        /// Fastest.
-        max: f64,
-    },
 }
 
 impl Recording {
@@ -232,7 +185,7 @@ impl Recording {
     }
 }
 
-fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+pub(crate) fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
@@ -300,117 +253,6 @@ impl Recorder {
             name,
             samples: self.samples,
         }
-    }
-}
-
-/// Where a replay is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
-#[serde(rename_all = "snake_case")]
-pub enum ReplayPhase {
-    /// Moving to the first recorded point.
-    Approaching,
-    /// Following the recording.
-    Playing,
-    /// At the end (and not looping).
-    Done,
-}
-
-/// Plays a recording back as a moving target.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Player {
-    recording: Recording,
-    speed: f64,
-    looping: bool,
-    t_s: f64,
-    phase: ReplayPhase,
-}
-
-impl Player {
-    /// A replay of a checked recording at `speed` (within [`SPEED_RANGE`]).
-    pub fn new(recording: Recording, speed: f64, looping: bool) -> Result<Self, TeachError> {
-        check_speed(speed)?;
-        if recording.samples.len() < 2 {
-            return Err(TeachError::TooShort {
-                count: recording.samples.len(),
-            });
-        }
-        Ok(Self {
-            recording,
-            speed,
-            looping,
-            t_s: 0.0,
-            phase: ReplayPhase::Approaching,
-        })
-    }
-
-    /// Changes the speed during the replay.
-    pub fn set_speed(&mut self, speed: f64) -> Result<(), TeachError> {
-        check_speed(speed)?;
-        self.speed = speed;
-        Ok(())
-    }
-
-    /// Turns looping on or off.
-    pub fn set_looping(&mut self, looping: bool) {
-        self.looping = looping;
-    }
-
-    /// The phase.
-    pub fn phase(&self) -> ReplayPhase {
-        self.phase
-    }
-
-    /// Time in the recording, seconds.
-    pub fn time_s(&self) -> f64 {
-        self.t_s
-    }
-
-    /// The recording played.
-    pub fn recording(&self) -> &Recording {
-        &self.recording
-    }
-
-    /// Advances by `dt_s` of wall time with the end effector at `position_m` and returns
-    /// the target to track, or `None` once done. While approaching, the target is the first
-    /// point and the clock waits until the end effector is within [`START_TOLERANCE_M`].
-    pub fn advance(&mut self, dt_s: f64, position_m: [f64; 3]) -> Option<[f64; 3]> {
-        let first = self.recording.samples.first()?.position_m;
-        match self.phase {
-            ReplayPhase::Done => return None,
-            ReplayPhase::Approaching => {
-                if dist(&first, &position_m) <= START_TOLERANCE_M {
-                    self.phase = ReplayPhase::Playing;
-                    self.t_s = 0.0;
-                }
-                return Some(first);
-            }
-            ReplayPhase::Playing => {}
-        }
-        if dt_s.is_finite() && dt_s > 0.0 {
-            self.t_s += dt_s * self.speed;
-        }
-        let duration = self.recording.duration_s();
-        if self.t_s >= duration {
-            if self.looping {
-                // Back to the start through the approach: the end may be far from it.
-                self.phase = ReplayPhase::Approaching;
-                self.t_s = 0.0;
-                return Some(first);
-            }
-            self.phase = ReplayPhase::Done;
-            return self.recording.samples.last().map(|s| s.position_m);
-        }
-        self.recording.position_at(self.t_s)
-    }
-}
-
-fn check_speed(speed: f64) -> Result<(), TeachError> {
-    let (min, max) = SPEED_RANGE;
-    if speed.is_finite() && (min..=max).contains(&speed) {
-        Ok(())
-    } else {
-        Err(TeachError::Speed { speed, min, max })
     }
 }
 
@@ -524,29 +366,5 @@ mod tests {
         assert!(trimmed.samples.first().map(|s| s.position_m[0]) < Some(0.002));
         let end = trimmed.samples.last().map_or(0.0, |s| s.position_m[0]);
         assert!((end - x).abs() < 1e-9);
-    }
-
-    #[test]
-    fn a_replay_approaches_then_plays_at_its_speed_and_loops() {
-        let rec = line(101, 0.01); // 1 s, x from 0 to 0.1 m
-        let mut p = Player::new(rec.clone(), 2.0, false).expect("valid");
-        // Far from the start: the target is the start and the clock waits.
-        assert_eq!(p.advance(0.1, [0.5, 0.5, 0.5]), Some([0.0, 0.0, 0.5]));
-        assert_eq!(p.phase(), ReplayPhase::Approaching);
-        p.advance(0.001, [0.0, 0.0, 0.5]);
-        assert_eq!(p.phase(), ReplayPhase::Playing);
-        let t = p.advance(0.25, [0.0, 0.0, 0.5]).expect("playing");
-        assert!((t[0] - 0.05).abs() < 1e-9, "twice as fast: {t:?}");
-        p.advance(0.3, [0.0; 3]);
-        assert_eq!(p.phase(), ReplayPhase::Done);
-        assert_eq!(p.advance(0.1, [0.0; 3]), None);
-
-        let mut p = Player::new(rec, 1.0, true).expect("valid");
-        p.advance(0.0, [0.0, 0.0, 0.5]);
-        p.advance(1.5, [0.0, 0.0, 0.5]);
-        assert_eq!(p.phase(), ReplayPhase::Approaching, "looped back");
-        assert!(p.set_speed(3.0).is_err());
-        assert!(p.set_speed(f64::NAN).is_err());
-        assert!(Player::new(line(1, 0.01), 1.0, false).is_err());
     }
 }
