@@ -38,7 +38,8 @@ pub enum ControlMode {
     Guiding,
     /// Following a target point (teach replay), force watched for a push.
     Tracking,
-    /// A joint-space move (to home, say), force watched for a push.
+    /// A joint-space move (to home, say) or a stream of joint setpoints (a teach program),
+    /// force watched for a push.
     Moving,
     /// At rest because of a fault; resumes when the fault clears.
     Holding,
@@ -58,7 +59,7 @@ pub enum Fault {
     BadJointMeasurement,
     /// Something outside the controller (a sensor driver, an arm driver) reports a fault.
     External,
-    /// A push past `replay_stop_force_n` stopped a replay or a joint move.
+    /// A push past `replay_stop_force_n` stopped a replay, a joint move or a joint stream.
     Pushed,
 }
 
@@ -73,8 +74,8 @@ pub struct Faults {
     pub bad_joint_measurement: bool,
     /// See [`Fault::External`].
     pub external: bool,
-    /// See [`Fault::Pushed`]: latched until the tracking target is cleared (the player
-    /// stops) or [`Controller::reset`].
+    /// See [`Fault::Pushed`]: latched until the tracking target or the joint setpoint is
+    /// cleared (the player stops) or [`Controller::reset`].
     pub pushed: bool,
 }
 
@@ -277,6 +278,8 @@ pub struct Controller {
     e_int: Vec3,
     track_target: Option<Vec3>,
     joint_move: Option<MinimumJerk>,
+    /// The latest setpoint of a joint stream (a teach program's player).
+    joint_setpoint: Option<JointVector>,
     estopped: bool,
     synced: bool,
     faults: Faults,
@@ -352,6 +355,7 @@ impl Controller {
             e_int: Vec3::zeros(),
             track_target: None,
             joint_move: None,
+            joint_setpoint: None,
             estopped: false,
             synced: false,
             faults: Faults::default(),
@@ -453,6 +457,7 @@ impl Controller {
         self.robot
             .clamp_to_limits(&mut target, self.params.joint_limit_margin_rad);
         self.track_target = None;
+        self.joint_setpoint = None;
         self.faults.pushed = false;
         self.joint_move = Some(MinimumJerk::new(
             &self.robot,
@@ -462,6 +467,41 @@ impl Controller {
             MOVE_MIN_DURATION_S,
         ));
         Ok(())
+    }
+
+    /// Follows a stream of joint setpoints (a teach program's player gives one each tick),
+    /// in [`ControlMode::Moving`] and through the same envelope as everything else; `None`
+    /// ends the stream, returns to guiding and clears a push stop. A push past
+    /// `replay_stop_force_n`, a fault or the e-stop ends the stream (the command brakes
+    /// within the envelope); while a push stop is latched, or the e-stop, new setpoints are
+    /// ignored, as are setpoints that are not finite. A joint move in progress ends.
+    pub fn set_joint_setpoint(&mut self, q: Option<&JointVector>) {
+        match q {
+            None => {
+                self.joint_setpoint = None;
+                self.faults.pushed = false;
+            }
+            Some(_) if self.faults.pushed || self.estopped => {}
+            Some(q) => {
+                let n = self.robot.dof();
+                if (0..n).all(|i| q[i].is_finite()) {
+                    let mut q = *q;
+                    for i in n..crate::MAX_JOINTS {
+                        q[i] = 0.0;
+                    }
+                    if self.joint_move.take().is_some() {
+                        self.resync_reference();
+                    }
+                    self.track_target = None;
+                    self.joint_setpoint = Some(q);
+                }
+            }
+        }
+    }
+
+    /// The setpoint of the joint stream being followed.
+    pub fn joint_setpoint(&self) -> Option<&JointVector> {
+        self.joint_setpoint.as_ref()
     }
 
     /// Ends a joint move where it is (the command brakes within the envelope).
@@ -482,6 +522,7 @@ impl Controller {
         self.estopped = true;
         self.v_ref = Vec3::zeros();
         self.joint_move = None;
+        self.joint_setpoint = None;
     }
 
     /// True while the e-stop is latched.
@@ -495,6 +536,7 @@ impl Controller {
         self.faults = Faults::default();
         self.track_target = None;
         self.joint_move = None;
+        self.joint_setpoint = None;
         self.force_time_s = None;
         self.force_raw = Vec3::zeros();
         self.synced = false;
@@ -519,6 +561,16 @@ impl Controller {
         self.active.optimize_weight = 0.0;
         self.synced = true;
         self.out.q_command = self.q_cmd;
+    }
+
+    /// Ends a joint move or a joint stream; the reference restarts at the command when one
+    /// ran.
+    fn end_joint_motion(&mut self) {
+        let moved = self.joint_move.take().is_some();
+        let streamed = self.joint_setpoint.take().is_some();
+        if moved || streamed {
+            self.resync_reference();
+        }
     }
 
     /// The admittance reference restarts at the command, at rest.
@@ -596,16 +648,17 @@ impl Controller {
             None => true,
         };
         let fresh_force = !(self.faults.stale_force || self.faults.non_finite_force);
-        // A push (a hand, an obstacle) stops a replay or a joint move, and the arm holds.
-        if (self.track_target.is_some() || self.joint_move.is_some())
+        // A push (a hand, an obstacle) stops a replay, a joint move or a joint stream, and
+        // the arm holds.
+        if (self.track_target.is_some()
+            || self.joint_move.is_some()
+            || self.joint_setpoint.is_some())
             && fresh_force
             && self.force_raw.norm() > self.params.replay_stop_force_n
         {
             self.faults.pushed = true;
             self.track_target = None;
-            if self.joint_move.take().is_some() {
-                self.resync_reference();
-            }
+            self.end_joint_motion();
         }
         let faulted = self.faults.non_finite_force
             || self.faults.external
@@ -616,15 +669,15 @@ impl Controller {
             ControlMode::EStopped
         } else if faulted {
             ControlMode::Holding
-        } else if self.joint_move.is_some() {
+        } else if self.joint_move.is_some() || self.joint_setpoint.is_some() {
             ControlMode::Moving
         } else if self.track_target.is_some() {
             ControlMode::Tracking
         } else {
             ControlMode::Guiding
         };
-        if mode == ControlMode::Holding && self.joint_move.take().is_some() {
-            self.resync_reference();
+        if mode == ControlMode::Holding {
+            self.end_joint_motion();
         }
 
         let raw = if fresh_force {
@@ -725,12 +778,13 @@ impl Controller {
         }
     }
 
-    /// The next point of the joint move; the admittance reference follows the command so
-    /// guiding resumes without a jump.
+    /// The next point of the joint move, or the joint stream's setpoint; the admittance
+    /// reference follows the command so guiding resumes without a jump.
     fn follow_move(&mut self, dt: f64) -> Proposal {
-        let q = match &mut self.joint_move {
-            Some(m) => m.advance(dt),
-            None => self.q_cmd,
+        let q = match (&mut self.joint_move, &self.joint_setpoint) {
+            (Some(m), _) => m.advance(dt),
+            (None, Some(q)) => *q,
+            (None, None) => self.q_cmd,
         };
         self.resync_reference();
         Proposal {

@@ -65,6 +65,14 @@ pub enum RobotError {
         /// The value found.
         value: f64,
     },
+    /// A joint's jerk limit is not positive.
+    #[error("joint {joint}: max_jerk_rad_per_s3 = {value} must be > 0")]
+    Jerk {
+        /// The joint's index.
+        joint: usize,
+        /// The value found.
+        value: f64,
+    },
     /// The home pose has the wrong number of joints.
     #[error("home pose has {got} values for {expected} joints")]
     HomeLength {

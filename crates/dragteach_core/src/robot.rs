@@ -43,6 +43,11 @@ pub struct JointDescription {
     /// [`DEFAULT_ACCELERATION_TIME_S`] (5 × the velocity limit per second).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_acceleration_rad_per_s2: Option<f64>,
+    /// Joint jerk limit, rad/s³: what a planned motion (a teach program) keeps to; the
+    /// controller's envelope does not limit jerk. When left out: the acceleration limit
+    /// reached in [`DEFAULT_JERK_TIME_S`] (10 × the acceleration limit per second).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_jerk_rad_per_s3: Option<f64>,
 }
 
 fn default_joint_velocity() -> f64 {
@@ -52,6 +57,10 @@ fn default_joint_velocity() -> f64 {
 /// A joint without an acceleration limit of its own reaches its velocity limit from rest in
 /// this long, seconds: `max_acceleration = max_velocity / 0.2 s`.
 pub const DEFAULT_ACCELERATION_TIME_S: f64 = 0.2;
+
+/// A joint without a jerk limit of its own reaches its acceleration limit from zero in this
+/// long, seconds: `max_jerk = max_acceleration / 0.1 s` (100 rad/s³ for the paper's arm).
+pub const DEFAULT_JERK_TIME_S: f64 = 0.1;
 
 /// The fixed last row of the table, from the last joint's frame to the tool point.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -141,6 +150,7 @@ pub struct Robot {
     max: JointVector,
     max_velocity: JointVector,
     max_acceleration: JointVector,
+    max_jerk: JointVector,
     home: JointVector,
     planar: Option<PlanarStructure>,
     /// The planar structure holds to rounding (not only to [`ANGLE_TOL`]): the closed-form
@@ -200,6 +210,7 @@ impl Robot {
         let mut max = JointVector::zeros();
         let mut max_velocity = JointVector::zeros();
         let mut max_acceleration = JointVector::zeros();
+        let mut max_jerk = JointVector::zeros();
         for (i, j) in description.joints.iter().enumerate() {
             for (field, value) in [
                 ("a_m", j.a_m),
@@ -242,11 +253,27 @@ impl Robot {
                     value: acceleration,
                 });
             }
+            let jerk = j
+                .max_jerk_rad_per_s3
+                .unwrap_or(acceleration / DEFAULT_JERK_TIME_S);
+            if !jerk.is_finite() {
+                return Err(RobotError::NonFinite {
+                    joint: i,
+                    field: "max_jerk_rad_per_s3",
+                });
+            }
+            if jerk <= 0.0 {
+                return Err(RobotError::Jerk {
+                    joint: i,
+                    value: jerk,
+                });
+            }
             rows.push(DhRow::new(j.a_m, j.alpha_rad, j.d_m, j.theta_offset_rad));
             min[i] = j.min_rad;
             max[i] = j.max_rad;
             max_velocity[i] = j.max_velocity_rad_per_s;
             max_acceleration[i] = acceleration;
+            max_jerk[i] = jerk;
         }
         let t = &description.tool;
         for (field, value) in [
@@ -272,6 +299,7 @@ impl Robot {
             max,
             max_velocity,
             max_acceleration,
+            max_jerk,
             home: JointVector::zeros(),
             planar: None,
             planar_exact: false,
@@ -362,6 +390,11 @@ impl Robot {
     /// Joint acceleration limits, rad/s² (zero past [`Robot::dof`]).
     pub fn max_acceleration(&self) -> &JointVector {
         &self.max_acceleration
+    }
+
+    /// Joint jerk limits, rad/s³ (zero past [`Robot::dof`]): what planned motions keep to.
+    pub fn max_jerk(&self) -> &JointVector {
+        &self.max_jerk
     }
 
     /// The home configuration.
@@ -470,6 +503,34 @@ mod tests {
         assert_eq!((s.l1, s.l2, s.l3, s.l4), (0.3, 0.3, 0.3, 0.2));
         assert!((robot.max()[1] - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
         assert!((robot.min()[0] + std::f64::consts::PI).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_jerk_limit_defaults_to_the_acceleration_limit_reached_in_a_tenth_of_a_second() {
+        let robot = Robot::paper_arm();
+        for i in 0..robot.dof() {
+            let expected = robot.max_acceleration()[i] / DEFAULT_JERK_TIME_S;
+            assert!((robot.max_jerk()[i] - expected).abs() < 1e-9);
+        }
+        assert!(robot.description().joints[0].max_jerk_rad_per_s3.is_none());
+        let mut d = robot.description().clone();
+        d.joints[1].max_jerk_rad_per_s3 = Some(40.0);
+        let r = Robot::from_description(d.clone()).expect("valid");
+        assert_eq!(r.max_jerk()[1], 40.0);
+        assert_eq!(r.max_jerk()[0], robot.max_jerk()[0]);
+        d.joints[1].max_jerk_rad_per_s3 = Some(0.0);
+        assert!(matches!(
+            Robot::from_description(d.clone()),
+            Err(RobotError::Jerk { joint: 1, .. })
+        ));
+        d.joints[1].max_jerk_rad_per_s3 = Some(f64::INFINITY);
+        assert!(matches!(
+            Robot::from_description(d),
+            Err(RobotError::NonFinite {
+                joint: 1,
+                field: "max_jerk_rad_per_s3"
+            })
+        ));
     }
 
     #[test]

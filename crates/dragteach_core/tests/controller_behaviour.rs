@@ -384,3 +384,46 @@ fn a_joint_move_ends_at_a_target_in_the_margin_band_and_short_of_a_wall() {
     c.set_force([0.0; 3], t + DT).expect("finite");
     assert_eq!(c.tick(t + DT, arm.q()).mode, ControlMode::Guiding);
 }
+
+#[test]
+fn a_joint_stream_is_followed_through_the_envelope_and_a_push_or_the_estop_ends_it() {
+    let mut rig = Rig::new(AdmittanceParams::default());
+    rig.push([0.0; 3], 5);
+    let start = rig.c.output().q_command;
+    let mut target = start;
+    target[0] += 0.3;
+    // A setpoint far away at once: the envelope takes the command there within its limits.
+    rig.c.set_joint_setpoint(Some(&target));
+    assert!(rig.c.joint_setpoint().is_some());
+    let mut prev = rig.c.output().q_command;
+    let mut fastest: f64 = 0.0;
+    for _ in 0..2000 {
+        rig.push([0.0; 3], 1);
+        assert_eq!(rig.c.output().mode, ControlMode::Moving);
+        let q = rig.c.output().q_command;
+        fastest = fastest.max((q[0] - prev[0]).abs() / DT);
+        prev = q;
+    }
+    let limit = rig.c.robot().max_velocity()[0];
+    assert!(fastest <= limit * (1.0 + 1e-9), "{fastest} rad/s");
+    assert!((rig.c.output().q_command[0] - target[0]).abs() < 1e-6);
+    // A push ends the stream and latches until the stream is cleared.
+    target[0] -= 0.2;
+    rig.c.set_joint_setpoint(Some(&target));
+    rig.push([50.0, 0.0, 0.0], 1);
+    assert!(rig.c.output().faults.pushed);
+    assert!(rig.c.joint_setpoint().is_none());
+    rig.c.set_joint_setpoint(Some(&target));
+    assert!(rig.c.joint_setpoint().is_none(), "ignored while pushed");
+    rig.c.set_joint_setpoint(None);
+    rig.push([0.0; 3], 1);
+    assert!(!rig.c.output().faults.pushed);
+    assert_eq!(rig.c.output().mode, ControlMode::Guiding);
+    // The e-stop ends it too.
+    rig.c.set_joint_setpoint(Some(&target));
+    rig.push([0.0; 3], 10);
+    rig.c.estop();
+    assert!(rig.c.joint_setpoint().is_none());
+    rig.c.set_joint_setpoint(Some(&target));
+    assert!(rig.c.joint_setpoint().is_none(), "ignored while e-stopped");
+}

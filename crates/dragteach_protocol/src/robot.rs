@@ -38,6 +38,10 @@ pub struct Joint {
     /// Acceleration limit, rad/s²; left out, the core derives one from the speed limit.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_acceleration_rad_per_s2: Option<f64>,
+    /// Jerk limit, rad/s³, what planned motions keep to; left out, the core derives one
+    /// from the acceleration limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_jerk_rad_per_s3: Option<f64>,
 }
 
 /// From the last joint's frame to the tool point.
@@ -80,7 +84,7 @@ pub struct RobotDescription {
 
 crate::convert_both_ways!(Joint, JointDescription, {
     name, a_m, alpha_rad, d_m, theta_offset_rad, min_rad, max_rad, max_velocity_rad_per_s,
-    max_acceleration_rad_per_s2,
+    max_acceleration_rad_per_s2, max_jerk_rad_per_s3,
 });
 
 crate::convert_both_ways!(Tool, ToolDescription, { a_m, alpha_rad, d_m, theta_rad });
