@@ -282,7 +282,7 @@ fn check_node() -> Result<()> {
     Ok(())
 }
 
-/// The wasm tests of the core and the web crate, in headless Chromium (Debian's chromium and
+/// The wasm tests of the core, the teach and the web crate, in headless Chromium (Debian's chromium and
 /// chromium-driver): `cargo test` for wasm32 with wasm-bindgen-test-runner as the runner
 /// (see `.cargo/config.toml`), in the bundle's profile, so the crates compiled for them are
 /// the bundle's too.
@@ -290,7 +290,13 @@ pub(crate) fn wasm_tests() -> Result<()> {
     eprintln!("+ CHROMEDRIVER=/usr/bin/chromedriver cargo test --target {WASM_TARGET} ...");
     let status = Command::new("cargo")
         .args(["test", "--profile", WASM_PROFILE, "--target", WASM_TARGET])
-        .args(["--package", "dragteach_core", "--package", "dragteach_web"])
+        .args([
+            "--package",
+            "dragteach_core",
+            "--package",
+            "dragteach_teach",
+        ])
+        .args(["--package", "dragteach_web"])
         .args(["--lib", "--tests"])
         .env("CHROMEDRIVER", "/usr/bin/chromedriver")
         .status()

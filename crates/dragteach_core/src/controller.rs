@@ -24,7 +24,7 @@ use crate::admittance::{AdmittanceParams, ForceConditioner};
 use crate::error::ParamError;
 use crate::ik::IkMethod;
 use crate::ik::step::{self, Linearization, StepKind};
-use crate::kinematics::{Chain, jacobian_of};
+use crate::kinematics::{Chain, fastest_point_speed, jacobian_of};
 use crate::objective;
 use crate::robot::{JointVector, Robot};
 use crate::safety::{Bound, Envelope, EnvelopeLimits, SafetyConfig};
@@ -959,20 +959,7 @@ const PROPOSAL_CAP_FRACTION: f64 = 0.99;
 /// Scales a joint step as a whole so that no joint origin and not the tool point moves more
 /// than `max_m` to first order (`Σ_{i<k} z_i × (p_k − o_i) Δq_i` for point k); the factor.
 fn scale_to_point_speed(chain: &Chain, dq: &mut JointVector, max_m: f64) -> f64 {
-    let n = chain.dof;
-    let mut fastest: f64 = 0.0;
-    for k in 1..=n {
-        let p = if k == n {
-            chain.tool_position
-        } else {
-            chain.origins[k]
-        };
-        let mut v = Vec3::zeros();
-        for i in 0..k {
-            v += chain.axes[i].cross(&(p - chain.origins[i])) * dq[i];
-        }
-        fastest = fastest.max(v.norm());
-    }
+    let fastest = fastest_point_speed(chain, dq);
     if fastest > max_m && fastest > 0.0 {
         let f = max_m / fastest;
         *dq *= f;

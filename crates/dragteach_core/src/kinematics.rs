@@ -128,6 +128,27 @@ impl Robot {
     }
 }
 
+/// How fast the fastest watched point moves (every joint origin past the first, and the tool
+/// point) for the joint motion `dq`, to first order: `|Σ_{i<k} z_i × (p_k − o_i) dq_i|` for
+/// point k. Per second for a joint velocity, per step for a joint step.
+pub fn fastest_point_speed(chain: &Chain, dq: &JointVector) -> f64 {
+    let n = chain.dof;
+    let mut fastest: f64 = 0.0;
+    for k in 1..=n {
+        let p = if k == n {
+            chain.tool_position
+        } else {
+            chain.origins[k]
+        };
+        let mut v = Vec3::zeros();
+        for i in 0..k {
+            v += chain.axes[i].cross(&(p - chain.origins[i])) * dq[i];
+        }
+        fastest = fastest.max(v.norm());
+    }
+    fastest
+}
+
 /// The position Jacobian of a walked chain.
 pub fn jacobian_of(chain: &Chain) -> Jacobian {
     let mut j = Jacobian::zeros();
