@@ -1,7 +1,7 @@
 //! Teaching a dragteach arm, free of I/O: what the page and the bridge both use.
 //!
 //! - [`recording`]: the arm sampled while a hand drags it ([`Recorder`]), the idle time
-//!   trimmed, saved and loaded as JSON, exported as CSV;
+//!   trimmed, the hand's tremor smoothed out, saved and loaded as JSON, exported as CSV;
 //! - [`replay`]: a recording played back as a moving target for the controller, after an
 //!   approach to its first point ([`Player`]);
 //! - [`program`]: waypoints taught by guiding, each with the pose and the joints it was

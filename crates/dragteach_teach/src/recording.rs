@@ -1,5 +1,5 @@
-//! Recordings: the arm sampled while it is dragged, trimmed of idle time, saved and loaded
-//! as JSON (or exported as CSV).
+//! Recordings: the arm sampled while it is dragged, trimmed of idle time, smoothed, saved and
+//! loaded as JSON (or exported as CSV).
 
 use serde::{Deserialize, Serialize};
 
@@ -131,6 +131,54 @@ impl Recording {
         Some(std::array::from_fn(|k| {
             a.position_m[k] + u * (b.position_m[k] - a.position_m[k])
         }))
+    }
+
+    /// A copy with the hand's tremor smoothed out: every position, joint and force is the
+    /// mean over the samples within `window_s / 2` of it (fewer at the ends, where the
+    /// window is cut, so the first and the last sample stay where they were). The times
+    /// are kept. A window that is not positive gives the recording unchanged.
+    pub fn smoothed(&self, window_s: f64) -> Recording {
+        let n = self.samples.len();
+        if !(window_s.is_finite() && window_s > 0.0) || n < 3 {
+            return self.clone();
+        }
+        let half = 0.5 * window_s;
+        let mut samples = Vec::with_capacity(n);
+        let (mut lo, mut hi) = (0, 0);
+        for (i, s) in self.samples.iter().enumerate() {
+            // A symmetric window: as far back as forward, so the ends stay put.
+            let reach = half
+                .min(s.t_s - self.samples[0].t_s)
+                .min(self.samples[n - 1].t_s - s.t_s);
+            while self.samples[lo].t_s < s.t_s - reach - 1e-12 {
+                lo += 1;
+            }
+            hi = hi.max(i);
+            while hi + 1 < n && self.samples[hi + 1].t_s <= s.t_s + reach + 1e-12 {
+                hi += 1;
+            }
+            while hi > i && self.samples[hi].t_s > s.t_s + reach + 1e-12 {
+                hi -= 1;
+            }
+            let window = &self.samples[lo..=hi];
+            let k = window.len() as f64;
+            let mean3 = |f: fn(&Sample) -> [f64; 3]| -> [f64; 3] {
+                std::array::from_fn(|c| window.iter().map(|w| f(w)[c]).sum::<f64>() / k)
+            };
+            samples.push(Sample {
+                t_s: s.t_s,
+                q_rad: (0..s.q_rad.len())
+                    .map(|j| window.iter().map(|w| w.q_rad[j]).sum::<f64>() / k)
+                    .collect(),
+                position_m: mean3(|w| w.position_m),
+                force_n: mean3(|w| w.force_n),
+            });
+        }
+        Recording {
+            version: RECORDING_VERSION,
+            name: self.name.clone(),
+            samples,
+        }
     }
 
     /// A copy without the idle time: the still start and end are cut, and every pause in
@@ -366,5 +414,34 @@ mod tests {
         assert!(trimmed.samples.first().map(|s| s.position_m[0]) < Some(0.002));
         let end = trimmed.samples.last().map_or(0.0, |s| s.position_m[0]);
         assert!((end - x).abs() < 1e-9);
+    }
+
+    #[test]
+    fn smoothing_takes_out_a_tremor_and_keeps_the_ends_and_the_times() {
+        let mut r = Recorder::start(0.0, 0.01);
+        for i in 0..200 {
+            let t = i as f64 * 0.01;
+            // A slow line with a 25 Hz, 2 mm tremor on it.
+            let tremor = 0.002 * (2.0 * std::f64::consts::PI * 25.0 * t).sin();
+            r.offer(t, &[t; 4], [0.1 * t + tremor, 0.0, 0.5], [t, 0.0, 0.0]);
+        }
+        let rec = r.finish("tremor".into());
+        let smooth = rec.smoothed(0.08);
+        assert!(smooth.validate(4).is_ok());
+        assert_eq!(smooth.samples.len(), rec.samples.len());
+        assert_eq!(smooth.samples[0], rec.samples[0]);
+        assert_eq!(smooth.samples.last(), rec.samples.last());
+        let worst = |r: &Recording| {
+            r.samples[20..180]
+                .iter()
+                .map(|s| (s.position_m[0] - 0.1 * s.t_s).abs())
+                .fold(0.0, f64::max)
+        };
+        assert!(worst(&rec) > 0.0019);
+        assert!(worst(&smooth) < 0.0003, "{}", worst(&smooth));
+        // A linear motion is left as it is.
+        let q = smooth.samples[100].q_rad[0];
+        assert!((q - smooth.samples[100].t_s).abs() < 1e-9);
+        assert_eq!(rec.smoothed(0.0), rec);
     }
 }
