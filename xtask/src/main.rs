@@ -266,7 +266,7 @@ fn run(extra: &[String]) -> Result<()> {
     // by a force profile, its path printed as CSV.
     sh(
         "cargo",
-        &["build", "--release", "--package", "dragteach_bridge"],
+        &["build", "--release", "--package", "dragteach_cli"],
     )?;
     let mut args = vec!["sim", "--force-csv", "assets/demo/drag.csv"];
     args.extend(extra.iter().map(String::as_str));

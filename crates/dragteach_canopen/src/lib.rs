@@ -4,7 +4,8 @@
 //! [`CanTransport`], and (feature `emulator`) an emulated CiA 402 drive for tests.
 //!
 //! Pure Rust, no threads and no I/O of its own: the transport is the caller's, and the
-//! master is driven by calls that never block.
+//! master is driven by calls that never block. The one exception is opt-in: feature
+//! `socketcan` adds a non-blocking transport on a Linux SocketCAN interface.
 
 pub mod bus_load;
 mod error;
@@ -22,6 +23,9 @@ pub mod transport;
 pub use master::{Identity, Master, MasterConfig, Phase, Want};
 pub use transport::{CanTransport, SlcanTransport};
 
+#[cfg(all(feature = "socketcan", target_os = "linux"))]
+pub mod socketcan;
+
 #[cfg(any(test, feature = "emulator"))]
 pub mod emulator;
 #[cfg(any(test, feature = "emulator"))]
@@ -29,6 +33,3 @@ pub mod standard_drive;
 
 #[cfg(test)]
 mod master_tests;
-
-#[cfg(test)]
-mod alloc_count;

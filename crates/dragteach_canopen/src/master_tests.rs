@@ -625,19 +625,19 @@ fn the_cycle_allocates_nothing_even_through_faults_and_bad_frames() {
             r.bus.inject_fault(5, EMCY_FOLLOWING_ERROR);
         }
         if k == 1_500 {
-            let ((), n) = crate::alloc_count::counting(|| {
+            total += allocation_counter::measure(|| {
                 r.master.quick_stop();
                 r.master.enable().unwrap();
-            });
-            total += n;
+            })
+            .count_total;
         }
         let now = r.now;
         let master = &mut r.master;
-        let ((), n) = crate::alloc_count::counting(|| {
+        total += allocation_counter::measure(|| {
             master.poll(now);
             let _ = master.cycle(now, Some(&targets));
-        });
-        total += n;
+        })
+        .count_total;
         r.bus.step(r.now);
     }
     assert!(r.master.syncs() > 2_000);

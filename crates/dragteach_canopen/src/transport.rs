@@ -263,8 +263,8 @@ mod tests {
         });
         let sync = crate::cia301::sync();
         let rpdo = CanFrame::new(0x203, &[0x0F, 0, 0xE8, 0x03, 0, 0]).unwrap();
-        let ((frames, errors), n) = crate::alloc_count::counting(|| {
-            let (mut frames, mut errors) = (0, 0);
+        let (mut frames, mut errors) = (0, 0);
+        let n = allocation_counter::measure(|| {
             for _ in 0..2_000 {
                 t.send(&rpdo).unwrap();
                 t.send(&sync).unwrap();
@@ -276,8 +276,8 @@ mod tests {
                     }
                 }
             }
-            (frames, errors)
-        });
+        })
+        .count_total;
         assert_eq!(n, 0, "allocations in send/try_recv");
         assert!(frames > 1_000 && errors > 1_000, "{frames} {errors}");
     }

@@ -27,8 +27,8 @@ use dragteach_protocol::{LoopStats, Mode, StateFaults};
 
 use super::stats::LoopTimer;
 use super::stops::{QuickStopWatch, ReplayGuard, ReplayStop};
-use crate::arm::ArmDriver;
-use crate::sensor::{ForceFrame, SensorEvent, SensorFault};
+use dragteach_drivers::arm::ArmDriver;
+use dragteach_drivers::sensor::{ForceFrame, SensorEvent, SensorFault};
 
 /// Commands from the async side to the loop. Plain data, no heap.
 #[derive(Debug, Clone)]
@@ -140,42 +140,6 @@ pub struct LoopSummary {
 
 fn v3(v: &dragteach_core::Vec3) -> [f64; 3] {
     [v.x, v.y, v.z]
-}
-
-/// Puts the calling thread under SCHED_FIFO at `priority` (1-99).
-pub fn raise_priority(priority: u8) -> Result<(), String> {
-    use thread_priority::{
-        RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
-    };
-    let value = ThreadPriorityValue::try_from(priority).map_err(|e| e.to_string())?;
-    thread_priority::set_thread_priority_and_policy(
-        thread_priority::thread_native_id(),
-        ThreadPriority::Crossplatform(value),
-        ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
-    )
-    .map_err(|e| format!("{e:?}"))
-}
-
-/// Locks the process's memory in RAM, now and for what it maps later, as real-time programs
-/// do: a page fault on the control thread can cost milliseconds. Only where that cannot
-/// starve the process of memory: as root, or with an unlimited `RLIMIT_MEMLOCK`.
-#[cfg(target_os = "linux")]
-pub fn lock_memory() -> Result<(), String> {
-    use nix::sys::mman::{MlockAllFlags, mlockall};
-    use nix::sys::resource::{RLIM_INFINITY, Resource, getrlimit};
-    let (soft, _) = getrlimit(Resource::RLIMIT_MEMLOCK).map_err(|e| e.to_string())?;
-    if !nix::unistd::geteuid().is_root() && soft != RLIM_INFINITY {
-        return Err(format!(
-            "the memory lock limit is {soft} bytes (ulimit -l), not unlimited"
-        ));
-    }
-    mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE).map_err(|e| e.to_string())
-}
-
-/// Memory locking is Linux-only here.
-#[cfg(not(target_os = "linux"))]
-pub fn lock_memory() -> Result<(), String> {
-    Err("not supported on this system".into())
 }
 
 /// The loop's inputs and outputs.
@@ -515,53 +479,14 @@ pub fn run(
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     #![allow(clippy::unwrap_used)]
-    use std::alloc::{GlobalAlloc, Layout, System};
-    use std::cell::Cell;
     use std::sync::mpsc;
 
     use dragteach_core::{Preset, Robot};
 
     use super::*;
-    use crate::spec::DeviceSpec;
-
-    struct Counting;
-
-    thread_local! {
-        static COUNT_HERE: Cell<bool> = const { Cell::new(false) };
-        static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-    }
-
-    #[allow(
-        unsafe_code,
-        reason = "a global allocator is unsafe by nature; this one only forwards and counts"
-    )]
-    unsafe impl GlobalAlloc for Counting {
-        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-            if COUNT_HERE.with(Cell::get) {
-                ALLOCATIONS.with(|a| a.set(a.get() + 1));
-            }
-            // SAFETY: forwarded unchanged to the system allocator.
-            unsafe { System.alloc(layout) }
-        }
-        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-            // SAFETY: forwarded unchanged to the system allocator.
-            unsafe { System.dealloc(ptr, layout) }
-        }
-    }
-
-    #[global_allocator]
-    static ALLOCATOR: Counting = Counting;
-
-    /// Runs `f`, counting the allocations this thread makes in it.
-    pub(crate) fn count_allocations<R>(f: impl FnOnce() -> R) -> (R, u64) {
-        let before = ALLOCATIONS.with(Cell::get);
-        COUNT_HERE.with(|c| c.set(true));
-        let r = f();
-        COUNT_HERE.with(|c| c.set(false));
-        (r, ALLOCATIONS.with(Cell::get) - before)
-    }
+    use dragteach_drivers::spec::DeviceSpec;
 
     /// A loop on the paper's arm and the simulated arm, its channels and its stop flag.
     struct Fixture {
@@ -579,7 +504,7 @@ pub(crate) mod tests {
     fn fixture(sensor_frame: ForceFrame) -> Fixture {
         let robot = Robot::paper_arm();
         let controller = Controller::new(robot.clone(), Preset::Default.params()).unwrap();
-        let arm = crate::arm::open(&DeviceSpec::parse("sim").unwrap(), &robot).unwrap();
+        let arm = dragteach_drivers::arm::open(&DeviceSpec::parse("sim").unwrap(), &robot).unwrap();
         let (cmd_tx, cmd_rx) = mpsc::sync_channel(64);
         let (sensor_tx, sensor_rx) = mpsc::sync_channel(64);
         let (snap_tx, snap_rx) = mpsc::sync_channel(16);
@@ -693,9 +618,11 @@ pub(crate) mod tests {
         } = fixture(ForceFrame::Base);
         let clock = Instant::now();
         let looped = std::thread::spawn(move || {
-            COUNT_HERE.with(|c| c.set(true));
-            let summary = run(controller, arm, &config, clock, &io);
-            (ALLOCATIONS.with(Cell::get), summary)
+            let mut summary = None;
+            let counted = allocation_counter::measure(|| {
+                summary = Some(run(controller, arm, &config, clock, &io));
+            });
+            (counted.count_total, summary.unwrap())
         });
         let drain = {
             let stop = stop.clone();
@@ -787,29 +714,35 @@ pub(crate) mod tests {
     }
 
     impl ArmDriver for BadStopArm {
-        fn enable(&mut self) -> Result<(), crate::arm::ArmError> {
+        fn enable(&mut self) -> Result<(), dragteach_drivers::arm::ArmError> {
             self.enabled = true;
             Ok(())
         }
-        fn disable(&mut self) -> Result<(), crate::arm::ArmError> {
+        fn disable(&mut self) -> Result<(), dragteach_drivers::arm::ArmError> {
             self.enabled = false;
             let mut at = self.disabled_at.lock().unwrap();
             at.get_or_insert_with(Instant::now);
             Ok(())
         }
-        fn quick_stop(&mut self) -> Result<(), crate::arm::ArmError> {
+        fn quick_stop(&mut self) -> Result<(), dragteach_drivers::arm::ArmError> {
             self.stopped = true;
             match self.behaviour {
-                StopBehaviour::Refuses => Err(crate::arm::ArmError::NoResponse { joint: 2 }),
+                StopBehaviour::Refuses => {
+                    Err(dragteach_drivers::arm::ArmError::NoResponse { joint: 2 })
+                }
                 StopBehaviour::RunsOn => Ok(()),
             }
         }
-        fn actual(&mut self) -> Result<JointVector, crate::arm::ArmError> {
+        fn actual(&mut self) -> Result<JointVector, dragteach_drivers::arm::ArmError> {
             Ok(*self.arm.q())
         }
-        fn cycle(&mut self, target: &JointVector, dt_s: f64) -> Result<(), crate::arm::ArmError> {
+        fn cycle(
+            &mut self,
+            target: &JointVector,
+            dt_s: f64,
+        ) -> Result<(), dragteach_drivers::arm::ArmError> {
             if !self.enabled {
-                return Err(crate::arm::ArmError::NotEnabled);
+                return Err(dragteach_drivers::arm::ArmError::NotEnabled);
             }
             if self.stopped {
                 let mut q = *self.arm.q();
@@ -820,8 +753,8 @@ pub(crate) mod tests {
             }
             Ok(())
         }
-        fn status(&self) -> crate::arm::ArmStatus {
-            crate::arm::ArmStatus {
+        fn status(&self) -> dragteach_drivers::arm::ArmStatus {
+            dragteach_drivers::arm::ArmStatus {
                 enabled: self.enabled,
                 faulted: false,
             }

@@ -2,7 +2,7 @@
 //! 1 kHz control loop and the arm.
 //!
 //! Threads: the control loop (its own thread, see [`control_loop`]), the sensor reader (its
-//! own thread, see [`crate::sensor::run`]), a forwarder that moves the loop's state copies
+//! own thread, see [`dragteach_drivers::sensor::run`]), a forwarder that moves the loop's state copies
 //! into a `tokio::sync::watch`, and a single-threaded tokio runtime for HTTP and WebSocket
 //! sessions. Commands reach the loop through a bounded channel the loop drains with
 //! `try_recv`; the e-stop through an atomic counter the loop reads every tick, so that no
@@ -17,84 +17,55 @@ mod teach;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use axum::serve::ListenerExt;
-use clap::Args;
 use dragteach_core::{AdmittanceParams, Controller, Preset, Robot};
 use dragteach_protocol::{ClientId, Limits, LoopStats};
 use tokio::sync::watch;
 
 use self::control_loop::{LoopCommand, LoopConfig, LoopIo, Snapshot};
-use crate::sensor::{self, SensorCommand};
-use crate::spec::DeviceSpec;
+use dragteach_drivers::sensor::{self, SensorCommand};
+use dragteach_drivers::spec::DeviceSpec;
 
-/// Arguments of `dragteach serve`.
-#[derive(Debug, Args)]
-pub struct ServeArgs {
+/// How `dragteach serve` runs: the command line's options, checked by [`run`].
+#[derive(Debug, Clone)]
+pub struct ServeOptions {
     /// Address to listen on. A non-loopback address requires the token for everything.
-    #[arg(long, default_value = "127.0.0.1:8080", value_name = "ADDR:PORT")]
-    listen: SocketAddr,
-    /// Force sensor: `sim`, `ascii:/dev/ttyUSB0?baud=9600`, `modbus:/dev/ttyUSB0?unit=1`
-    /// (see docs/protocol.md and the driver docs for the options).
-    #[arg(long, default_value = "sim", value_name = "SPEC")]
-    sensor: String,
-    /// Arm: `sim`, `slcan:/dev/ttyACM0?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0`,
-    /// `canopen:can0?nodes=…` (see docs/canopen.md).
-    #[arg(long, default_value = "sim", value_name = "SPEC")]
-    arm: String,
-    /// The control period, ms: the loop's and the arm's. A CANopen arm may give it instead
-    /// (`period_ms` in its spec; both must agree) or take the shortest its bus carries.
-    #[arg(long, value_name = "MS")]
-    period_ms: Option<f64>,
-    /// Print what the arm's modules report (identity, supported modes) and exit, enabling
-    /// nothing.
-    #[arg(long)]
-    probe: bool,
-    /// The token clients must give to command; a random one is printed when omitted.
-    #[arg(long, value_name = "T")]
-    token: Option<String>,
-    /// Directory of the built web page; `web/dist` when it exists, else a built-in status page.
-    #[arg(long, value_name = "DIR")]
-    web_dir: Option<PathBuf>,
-    /// Print loop timing every second, and a summary at exit.
-    #[arg(long)]
-    stats: bool,
-    /// Another origin allowed to open the WebSocket (e.g. where the page is hosted).
-    #[arg(long, value_name = "ORIGIN")]
-    allow_origin: Vec<String>,
-    /// Parameter preset at start.
-    #[arg(long, value_parser = ["default", "paper"], default_value = "default")]
-    preset: String,
-    /// Safety configuration (JSON: the ceilings and floors no client may pass, keep-in and
-    /// keep-out zones; see docs/safety.md). The defaults when omitted. The starting
-    /// parameters are lowered (or raised) to fit it.
-    #[arg(long, value_name = "FILE")]
-    safety: Option<PathBuf>,
+    pub listen: SocketAddr,
+    /// The force sensor's device spec.
+    pub sensor: String,
+    /// The arm's device spec.
+    pub arm: String,
+    /// The control period, ms, if the command line gives one.
+    pub period_ms: Option<f64>,
+    /// Print what the arm's modules report and return, enabling nothing.
+    pub probe: bool,
+    /// The token clients must give to command; a random one (printed) when `None`.
+    pub token: Option<String>,
+    /// Directory of the built web page; `web/dist` when it exists, else a status page.
+    pub web_dir: Option<PathBuf>,
+    /// Print loop timing every second, and a summary at the end.
+    pub stats: bool,
+    /// Other origins allowed to open the WebSocket.
+    pub allow_origin: Vec<String>,
+    /// Parameter preset at start (`default`, `paper`).
+    pub preset: String,
+    /// The safety configuration's file, if any.
+    pub safety: Option<PathBuf>,
     /// The loop sleeps until this long before each deadline, then yields until it, µs.
-    #[arg(long, default_value_t = 200, value_name = "US")]
-    spin_us: u64,
-    /// Run the control thread under SCHED_FIFO at this priority (1-99; needs root or
-    /// CAP_SYS_NICE, else a warning and normal priority), with the memory locked (mlockall,
-    /// as root or with an unlimited `ulimit -l`). 0: normal scheduling, nothing locked.
-    #[arg(long, default_value_t = 80, value_name = "P")]
-    rt_priority: u8,
-    /// No real-time measures: the control thread at normal priority, memory not locked, and
-    /// no yielding before each deadline (it sleeps to it). For a machine shared with other
-    /// work (a desktop, tests beside a browser), where ticks may then be late by
-    /// milliseconds. The same as `--rt-priority 0 --spin-us 0`.
-    #[arg(long, conflicts_with_all = ["rt_priority", "spin_us"])]
-    no_rt: bool,
+    pub spin_us: u64,
+    /// SCHED_FIFO priority of the control thread (0: normal scheduling, nothing locked).
+    pub rt_priority: u8,
+    /// No real-time measures (the same as `rt_priority` 0 and `spin_us` 0).
+    pub no_rt: bool,
     /// Rate of `state` messages, Hz.
-    #[arg(long, default_value_t = 200.0, value_name = "HZ")]
-    state_rate_hz: f64,
+    pub state_rate_hz: f64,
     /// A virtual force not refreshed for this long is dropped (deadman), seconds.
-    #[arg(long, default_value_t = 0.25, value_name = "S")]
-    deadman_s: f64,
+    pub deadman_s: f64,
 }
 
 /// What the sessions share.
@@ -139,7 +110,7 @@ fn random_token() -> Result<String> {
 }
 
 /// Runs `dragteach serve` until Ctrl-C (or SIGTERM).
-pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
+pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
     if !(args.state_rate_hz >= 1.0 && args.state_rate_hz <= 1000.0) {
         bail!("--state-rate-hz must be in [1, 1000]");
     }
@@ -174,14 +145,15 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
     };
     // The arm's spec, period and bus load are checked before anything is opened or sent.
     let arm_spec = DeviceSpec::parse(&args.arm).context("--arm")?;
-    let mut arm_plan = crate::arm::plan(&arm_spec, robot, cli_period).context("--arm")?;
+    let mut arm_plan =
+        dragteach_drivers::arm::plan(&arm_spec, robot, cli_period).context("--arm")?;
     // The arm's I/O threads carry its SYNCs: as real-time as the loop, just below it.
     arm_plan.set_io_priority(args.rt_priority.saturating_sub(1));
     if args.probe {
         for line in arm_plan.probe().context("--arm")? {
             println!("dragteach serve: {line}");
         }
-        return Ok(ExitCode::SUCCESS);
+        return Ok(());
     }
     let preset = Preset::from_name(&args.preset).unwrap_or(Preset::Default);
     let mut params = preset.params();
@@ -239,7 +211,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
     if args.no_rt {
         println!("dragteach serve: --no-rt: normal priority, memory not locked, no spin");
     } else if rt_priority > 0 {
-        match control_loop::lock_memory() {
+        match dragteach_drivers::realtime::lock_memory() {
             Ok(()) => println!("dragteach serve: memory locked (no page faults in the loop)"),
             Err(e) => eprintln!("dragteach: memory not locked ({e})"),
         }
@@ -257,7 +229,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
             .name("control".into())
             .spawn(move || {
                 if rt_priority > 0 {
-                    match control_loop::raise_priority(rt_priority) {
+                    match dragteach_drivers::realtime::raise_priority(rt_priority) {
                         Ok(()) => println!(
                             "dragteach serve: control thread runs under SCHED_FIFO {rt_priority}"
                         ),
@@ -343,8 +315,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
             summary.max_lateness_us
         );
     }
-    served?;
-    Ok(ExitCode::SUCCESS)
+    served
 }
 
 fn stats_line(s: &LoopStats) -> String {
@@ -364,7 +335,7 @@ fn stats_line(s: &LoopStats) -> String {
 
 async fn serve(
     app: Arc<App>,
-    args: &ServeArgs,
+    args: &ServeOptions,
     token: &str,
     generated: bool,
     safety_notes: &[String],

@@ -13,7 +13,7 @@ use dragteach_protocol::{
 
 use super::App;
 use super::control_loop::{LoopCommand, Snapshot};
-use crate::sensor::SensorCommand;
+use dragteach_drivers::sensor::SensorCommand;
 
 fn error(code: ErrorCode, message: impl Into<String>, request: &str) -> ServerMessage {
     ServerMessage::Error {

@@ -22,8 +22,6 @@ use crate::spec::DeviceSpec;
 /// What an arm driver reports as wrong.
 #[derive(Debug, thiserror::Error, Clone, Copy, PartialEq, Eq)]
 #[non_exhaustive]
-// Drive faults and timeouts come from bus drivers; the simulation has neither.
-#[allow(dead_code)]
 pub enum ArmError {
     /// The drive is not enabled; motion commands are refused.
     #[error("arm is not enabled")]
@@ -135,8 +133,7 @@ impl ArmPlan {
     }
 }
 
-/// Checks and opens the arm a spec names.
-#[cfg(test)]
+/// Checks and opens the arm a spec names, with no control period of the command line's.
 pub fn open(spec: &DeviceSpec, robot: &Robot) -> Result<Box<dyn ArmDriver>> {
     plan(spec, robot, None)?.open()
 }

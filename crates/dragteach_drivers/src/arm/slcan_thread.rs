@@ -135,7 +135,7 @@ impl ThreadedSlcan {
 fn raise(priority: u8) {
     // The control thread says whether real-time scheduling is to be had.
     if priority > 0 {
-        let _ = crate::serve::control_loop::raise_priority(priority);
+        let _ = crate::realtime::raise_priority(priority);
     }
 }
 
@@ -447,8 +447,8 @@ mod tests {
         let _ = read_until(&mut adapter, 50 * 18);
         adapter.write_all(b"t1836370200E80300\r").unwrap();
         std::thread::sleep(Duration::from_millis(50));
-        let ((sent, received), n) = crate::serve::control_loop::tests::count_allocations(|| {
-            let (mut sent, mut received) = (0, 0);
+        let (mut sent, mut received) = (0, 0);
+        let n = allocation_counter::measure(|| {
             for _ in 0..1_000 {
                 if t.send(&f).is_ok() {
                     sent += 1;
@@ -457,8 +457,8 @@ mod tests {
                     received += 1;
                 }
             }
-            (sent, received)
-        });
+        })
+        .count_total;
         assert_eq!(n, 0, "allocations on the caller's thread");
         assert!(sent > 0 && received == 1, "{sent} {received}");
     }

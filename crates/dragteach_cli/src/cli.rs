@@ -185,7 +185,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         }
         Command::Sim(args) => crate::sim::run(&robot, &args),
         Command::Bench(args) => crate::bench::run(&robot, &args),
-        Command::Serve(args) => crate::serve::run(&robot, &args),
+        Command::Serve(args) => crate::serve::run(&robot, args),
         Command::Render(args) => crate::render::run(&robot, &args),
     }
 }

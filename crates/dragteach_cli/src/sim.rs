@@ -91,7 +91,7 @@ pub fn run(robot: &Robot, args: &SimArgs) -> Result<ExitCode> {
     let text = std::fs::read_to_string(&args.force_csv)
         .with_context(|| format!("reading {}", args.force_csv.display()))?;
     let rows = parse_force_csv(&text)?;
-    let safety = crate::safety::load(args.safety.as_deref())?;
+    let safety = dragteach_bridge::safety::load(args.safety.as_deref())?;
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     simulate(robot, args, &rows, safety, &mut out)?;
     out.flush()?;
@@ -117,7 +117,7 @@ fn simulate(
     if let Some(m) = args.method {
         params.ik_method = m.into();
     }
-    for line in crate::safety::fit(&safety, &mut params) {
+    for line in dragteach_bridge::safety::fit(&safety, &mut params) {
         eprintln!("dragteach sim: safety: {line}");
     }
     let dt = params.period_s;

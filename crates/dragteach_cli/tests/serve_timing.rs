@@ -2,7 +2,7 @@
 //! arm back and forth (virtual force at 60 Hz, state at 200 Hz) and an observer.
 //!
 //! Slow, and only meaningful on an optimized build, so it is ignored by default:
-//! `cargo test --release -p dragteach_bridge --test serve_timing -- --ignored --nocapture`.
+//! `cargo test --release -p dragteach_cli --test serve_timing -- --ignored --nocapture`.
 //! `DRAGTEACH_TIMING_S` shortens it; `DRAGTEACH_RT_PRIORITY` runs the loop under SCHED_FIFO.
 
 #![allow(clippy::unwrap_used)] // a test fails loudly on a surprise
