@@ -1,43 +1,9 @@
 //! `Controller::tick` and the augmented IK solve allocate nothing: counted, per thread (the
-//! tests run side by side), with a global allocator that tallies calls.
+//! tests run side by side), by allocation-counter's global allocator.
 #![cfg(not(target_family = "wasm"))]
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
 use dragteach_core::ik::{IkMethod, IkOptions};
 use dragteach_core::{AdmittanceParams, Controller, JointVector, Robot, SimArm};
-
-struct Counting;
-
-thread_local! {
-    // Const-initialised: reading it never allocates.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-#[allow(
-    unsafe_code,
-    reason = "a global allocator is unsafe by nature; it only forwards and counts"
-)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|n| n.set(n.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 #[test]
 fn tick_allocates_nothing_for_any_method() {
@@ -51,29 +17,25 @@ fn tick_allocates_nothing_for_any_method() {
             };
             let mut c = Controller::new(robot.clone(), params).expect("valid");
             let mut arm = SimArm::new(&robot, robot.home());
-            let before = allocations();
-            for k in 0..3000 {
-                let t = k as f64 * 1e-3;
-                let f = if k < 1500 {
-                    [15.0, 5.0, -5.0]
-                } else {
-                    [-5.0, -15.0, 10.0]
-                };
-                let _ = c.set_force(f, t);
-                let q = c.tick(t, arm.q()).q_command;
-                arm.step(&q, 1e-3);
-                if k == 1000 {
-                    // NaN samples and e-stop paths too.
-                    let _ = c.set_force([f64::NAN; 3], t);
+            let n = allocation_counter::measure(|| {
+                for k in 0..3000 {
+                    let t = k as f64 * 1e-3;
+                    let f = if k < 1500 {
+                        [15.0, 5.0, -5.0]
+                    } else {
+                        [-5.0, -15.0, 10.0]
+                    };
+                    let _ = c.set_force(f, t);
+                    let q = c.tick(t, arm.q()).q_command;
+                    arm.step(&q, 1e-3);
+                    if k == 1000 {
+                        // NaN samples and e-stop paths too.
+                        let _ = c.set_force([f64::NAN; 3], t);
+                    }
                 }
-            }
-            let after = allocations();
-            assert_eq!(
-                after - before,
-                0,
-                "{method} optimize={optimize}: {} allocations",
-                after - before
-            );
+            })
+            .count_total;
+            assert_eq!(n, 0, "{method} optimize={optimize}: {n} allocations");
         }
     }
 }
@@ -93,10 +55,12 @@ fn augmented_solve_allocates_nothing() {
             robot.fk(&q)
         })
         .collect();
-    let before = allocations();
-    for target in &targets {
-        let s = robot.solve_ik(target, &options).expect("finite");
-        assert!(s.converged);
-    }
-    assert_eq!(allocations() - before, 0, "allocations in solve_ik");
+    let n = allocation_counter::measure(|| {
+        for target in &targets {
+            let s = robot.solve_ik(target, &options).expect("finite");
+            assert!(s.converged);
+        }
+    })
+    .count_total;
+    assert_eq!(n, 0, "allocations in solve_ik");
 }
