@@ -216,32 +216,22 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
             Err(e) => eprintln!("dragteach: memory not locked ({e})"),
         }
     }
-    let loop_thread = {
-        let io = LoopIo {
-            commands: cmd_rx,
-            sensor: sensor_rx,
-            snapshots: snap_tx,
-            stop: stop.clone(),
-            estop: estop.clone(),
-        };
-        let config = config.clone();
-        std::thread::Builder::new()
-            .name("control".into())
-            .spawn(move || {
-                if rt_priority > 0 {
-                    match dragteach_drivers::realtime::raise_priority(rt_priority) {
-                        Ok(()) => println!(
-                            "dragteach serve: control thread runs under SCHED_FIFO {rt_priority}"
-                        ),
-                        Err(e) => {
-                            eprintln!("dragteach: control thread stays at normal priority ({e})")
-                        }
-                    }
-                }
-                control_loop::run(controller, arm, &config, clock_start, &io)
-            })
-            .context("starting the control thread")?
+    let io = LoopIo {
+        commands: cmd_rx,
+        sensor: sensor_rx,
+        snapshots: snap_tx,
+        stop: stop.clone(),
+        estop: estop.clone(),
     };
+    let loop_thread = control_loop::spawn(
+        controller,
+        arm,
+        config.clone(),
+        clock_start,
+        io,
+        rt_priority,
+    )
+    .context("starting the control thread")?;
     // The forwarder ends when the loop drops its sender.
     let forwarder = std::thread::Builder::new()
         .name("state".into())
