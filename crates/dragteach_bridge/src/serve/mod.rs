@@ -4,7 +4,7 @@
 //! Threads: the control loop (its own thread, see [`control_loop`]), the sensor reader (its
 //! own thread, see [`dragteach_drivers::sensor::run`]), a forwarder that moves the loop's state copies
 //! into a `tokio::sync::watch`, and a single-threaded tokio runtime for HTTP and WebSocket
-//! sessions. Commands reach the loop through a bounded channel the loop drains with
+//! sessions (and a sensor's async I/O: the Modbus driver's task). Commands reach the loop through a bounded channel the loop drains with
 //! `try_recv`; the e-stop through an atomic counter the loop reads every tick, so that no
 //! backlog in the queue can delay or refuse it. The loop never waits for the async side.
 
@@ -177,7 +177,12 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
         .context("controller parameters")?;
 
     let sensor_spec = DeviceSpec::parse(&args.sensor).context("--sensor")?;
-    let opened = sensor::open(&sensor_spec).context("--sensor")?;
+    // The runtime of the HTTP and WebSocket sessions; a sensor doing async I/O runs there.
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    let opened = sensor::open(&sensor_spec, runtime.handle()).context("--sensor")?;
     let sensor_frame = opened.frame;
     let arm = arm_plan.open().context("--arm")?;
 
@@ -271,14 +276,11 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
         teach: teach::Teach::default(),
     });
 
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("starting the async runtime")?;
     let served = runtime.block_on(serve(app.clone(), args, &token, generated, &notes));
+    // The loop brings the arm to rest and the sensor thread ends while the runtime stops.
+    stop.store(true, Ordering::Relaxed);
     runtime.shutdown_timeout(Duration::from_millis(200));
 
-    stop.store(true, Ordering::Relaxed);
     let summary = loop_thread
         .join()
         .map_err(|_| anyhow::anyhow!("the control thread panicked"))?;

@@ -239,12 +239,13 @@ pub enum ForceFrame {
     Tool,
 }
 
-/// Opens the sensor a spec names.
-pub fn open(spec: &DeviceSpec) -> Result<OpenedSensor> {
+/// Opens the sensor a spec names; a driver that does async I/O (Modbus) runs it on
+/// `runtime`.
+pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<OpenedSensor> {
     let driver: Box<dyn ForceSensor> = match spec.kind.as_str() {
         "sim" => Box::new(sim::SimSensor::from_spec(spec)?),
         "ascii" => Box::new(ascii::AsciiSensor::open(spec)?),
-        "modbus" => Box::new(modbus::ModbusSensor::open(spec)?),
+        "modbus" => Box::new(modbus::ModbusSensor::open(spec, runtime)?),
         other => bail!("unknown sensor kind {other:?} (sim, ascii:PATH, modbus:PATH)"),
     };
     let mut calibration = Calibration::default();

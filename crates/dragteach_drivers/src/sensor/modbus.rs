@@ -5,17 +5,19 @@
 //! Spec: `modbus:PATH?baud=9600&unit=1&register=0&scale=0.01&gap_ms=20`. A response is
 //! complete at its expected length; silence of `gap_ms` inside one makes it a partial frame.
 //!
-//! The Modbus master is `tokio-modbus` (RTU client) on a `tokio-serial` port. The sensor
-//! trait is blocking and the driver runs on the sensor thread, so the driver owns a
-//! current-thread runtime and `block_on`s one request at a time; every request is bounded by
-//! `tokio::time::timeout`. tokio-modbus resynchronises on a bad CRC by dropping bytes and
-//! waiting for more, so a broken response would look like silence: a thin wrapper around the
-//! port notes the bytes that arrive during a request, which tells a garbled or cut-short
+//! The Modbus master is `tokio-modbus` (RTU client) on a `tokio-serial` port, run as a task
+//! on the bridge's tokio runtime (the port registers with that runtime's reactor). The sensor
+//! trait is blocking and is read on the sensor thread: each `read_frame` asks the task for
+//! one request and waits for its answer, so requests go out one at a time, as the sensor
+//! thread reads; every request is bounded by `tokio::time::timeout`, and the wait on the
+//! sensor thread by a little more. tokio-modbus resynchronises on a bad CRC by dropping bytes
+//! and waiting for more, so a broken response would look like silence: a thin wrapper around
+//! the port notes the bytes that arrive during a request, which tells a garbled or cut-short
 //! response (a fault) from no response at all.
 
 use std::io;
 use std::pin::Pin;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, mpsc};
 use std::task::{Context as TaskContext, Poll};
 use std::time::Duration;
 
@@ -129,10 +131,22 @@ impl<T: AsyncWrite + Unpin> AsyncWrite for Watched<T> {
     }
 }
 
-/// A Modbus RTU master polling one slave.
+/// A Modbus RTU master polling one slave: the sensor thread's end of the task that talks to
+/// it.
 pub struct ModbusSensor {
-    /// The sensor thread's own runtime: the port is registered with its reactor.
-    runtime: tokio::runtime::Runtime,
+    /// Asks the task for one request (at most one waits).
+    requests: tokio::sync::mpsc::Sender<()>,
+    /// The task's answers, one a request.
+    answers: mpsc::Receiver<Result<[f64; 3], FrameError>>,
+    /// A request was asked for and its answer has not come yet.
+    pending: bool,
+    /// How long the sensor thread waits for an answer: the request's own bound, and slack
+    /// for a runtime busy with other tasks.
+    answer_timeout: Duration,
+}
+
+/// The task's side: the client on the watched port and the timing of a request.
+struct Link {
     client: ModbusContext,
     received: Arc<Mutex<Received>>,
     register: u16,
@@ -144,9 +158,12 @@ pub struct ModbusSensor {
     request_timeout: Duration,
 }
 
+/// Slack on a request's bound for the runtime to run the task and hand back its answer.
+const ANSWER_SLACK: Duration = Duration::from_millis(100);
+
 impl ModbusSensor {
-    /// Opens the serial port a spec names.
-    pub fn open(spec: &DeviceSpec) -> Result<Self> {
+    /// Opens the serial port a spec names and starts its task on `runtime`.
+    pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<Self> {
         if spec.path.is_empty() {
             bail!("modbus sensor needs a port: modbus:/dev/ttyUSB0?baud=9600&unit=1");
         }
@@ -177,11 +194,6 @@ impl ModbusSensor {
         let request_timeout = response_timeout
             + Duration::from_secs_f64(RESPONSE_LEN as f64 * char_time_s)
             + frame_gap;
-        let runtime = tokio::runtime::Builder::new_current_thread()
-            .enable_io()
-            .enable_time()
-            .build()
-            .context("starting the modbus sensor's runtime")?;
         // The port registers with the reactor of the runtime it is opened in.
         let port = {
             let _entered = runtime.enter();
@@ -194,20 +206,86 @@ impl ModbusSensor {
             inner: port,
             received: received.clone(),
         };
-        let client = tokio_modbus::client::rtu::attach_slave(transport, Slave(unit as u8));
-        Ok(Self {
-            runtime,
-            client,
+        let link = Link {
+            client: tokio_modbus::client::rtu::attach_slave(transport, Slave(unit as u8)),
             received,
             register: register as u16,
             frame_gap,
             response_timeout,
             request_timeout,
+        };
+        let (requests, asked) = tokio::sync::mpsc::channel(1);
+        let (answer, answers) = mpsc::channel();
+        runtime.spawn(link.serve(asked, answer));
+        Ok(Self {
+            requests,
+            answers,
+            pending: false,
+            answer_timeout: request_timeout + ANSWER_SLACK,
         })
     }
+}
 
-    fn received(&self) -> Received {
-        self.received.lock().map(|r| *r).unwrap_or_default()
+impl Link {
+    /// Answers each request until the sensor is dropped (or the runtime stops).
+    async fn serve(
+        mut self,
+        mut asked: tokio::sync::mpsc::Receiver<()>,
+        answer: mpsc::Sender<Result<[f64; 3], FrameError>>,
+    ) {
+        while asked.recv().await.is_some() {
+            if answer.send(self.request().await).is_err() {
+                break;
+            }
+        }
+    }
+
+    /// One read of the three registers.
+    async fn request(&mut self) -> Result<[f64; 3], FrameError> {
+        if let Ok(mut r) = self.received.lock() {
+            *r = Received::default();
+        }
+        let start = Instant::now();
+        let deadline = start + self.request_timeout;
+        let (frame_gap, response_timeout) = (self.frame_gap, self.response_timeout);
+        let received = self.received.clone();
+        let seen = move || received.lock().map(|r| *r).unwrap_or_default();
+        let call = self.client.read_holding_registers(self.register, 3);
+        tokio::pin!(call);
+        // The whole request is bounded; within it, a response that stops short (or that
+        // never starts) ends the wait early.
+        let outcome: Option<tokio_modbus::Result<Vec<u16>>> =
+            tokio::time::timeout_at(deadline, async {
+                loop {
+                    let r = seen();
+                    let wake = match r.last {
+                        None => start + response_timeout,
+                        Some(last) => last + frame_gap,
+                    };
+                    if let Ok(response) = tokio::time::timeout_at(wake, &mut call).await {
+                        return Some(response);
+                    }
+                    let r = seen();
+                    let quiet_since = r.last.unwrap_or(start);
+                    let limit = if r.last.is_some() {
+                        frame_gap
+                    } else {
+                        response_timeout
+                    };
+                    if Instant::now().duration_since(quiet_since) >= limit {
+                        return None;
+                    }
+                }
+            })
+            .await
+            .ok()
+            .flatten();
+        let regs = match outcome {
+            Some(response) => registers(response)?,
+            None => return Err(seen().error()),
+        };
+        // The register counts; `scale` (newtons per count) is applied by the calibration.
+        Ok(regs.map(f64::from))
     }
 }
 
@@ -243,54 +321,24 @@ fn exception(code: ExceptionCode) -> FrameError {
 }
 
 impl ForceSensor for ModbusSensor {
-    fn read_frame(&mut self, _timeout: Duration) -> Result<[f64; 3], FrameError> {
-        if let Ok(mut r) = self.received.lock() {
-            *r = Received::default();
+    fn read_frame(&mut self, timeout: Duration) -> Result<[f64; 3], FrameError> {
+        if !self.pending {
+            // The channel holds one request: a full one is a request already waiting.
+            let _ = self.requests.try_send(());
+            self.pending = true;
         }
-        let start = Instant::now();
-        let deadline = start + self.request_timeout;
-        let (frame_gap, response_timeout) = (self.frame_gap, self.response_timeout);
-        let received = self.received.clone();
-        let seen = move || received.lock().map(|r| *r).unwrap_or_default();
-        let client = &mut self.client;
-        let register = self.register;
-        let outcome = self.runtime.block_on(async move {
-            let call = client.read_holding_registers(register, 3);
-            tokio::pin!(call);
-            // The whole request is bounded; within it, a response that stops short (or that
-            // never starts) ends the wait early.
-            tokio::time::timeout_at(deadline, async {
-                loop {
-                    let r = seen();
-                    let wake = match r.last {
-                        None => start + response_timeout,
-                        Some(last) => last + frame_gap,
-                    };
-                    if let Ok(response) = tokio::time::timeout_at(wake, &mut call).await {
-                        return Some(response);
-                    }
-                    let r = seen();
-                    let quiet_since = r.last.unwrap_or(start);
-                    let limit = if r.last.is_some() {
-                        frame_gap
-                    } else {
-                        response_timeout
-                    };
-                    if Instant::now().duration_since(quiet_since) >= limit {
-                        return None;
-                    }
-                }
-            })
-            .await
-            .ok()
-            .flatten()
-        });
-        let regs = match outcome {
-            Some(response) => registers(response)?,
-            None => return Err(self.received().error()),
-        };
-        // The register counts; `scale` (newtons per count) is applied by the calibration.
-        Ok(regs.map(f64::from))
+        match self.answers.recv_timeout(self.answer_timeout) {
+            Ok(answer) => {
+                self.pending = false;
+                answer
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => Err(FrameError::Timeout),
+            // The runtime has stopped (the bridge is ending): nothing more will come.
+            Err(mpsc::RecvTimeoutError::Disconnected) => {
+                std::thread::sleep(timeout);
+                Err(FrameError::Timeout)
+            }
+        }
     }
 }
 
@@ -365,7 +413,13 @@ mod tests {
             slave.name().unwrap()
         ))
         .unwrap();
-        let mut sensor = ModbusSensor::open(&spec).unwrap();
+        // The bridge's runtime, as `serve` runs it beside the sensor thread.
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()
+            .unwrap();
+        let mut sensor = ModbusSensor::open(&spec, runtime.handle()).unwrap();
         let good = with_crc(vec![1, 3, 6, 0x00, 0x64, 0xFF, 0x9C, 0x00, 0x00]);
         let mut bad_crc = good.clone();
         bad_crc[10] ^= 0x55;
