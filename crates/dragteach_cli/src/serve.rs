@@ -125,3 +125,33 @@ pub fn run(robot: &Robot, args: ServeArgs) -> Result<ExitCode> {
     dragteach_bridge::serve::run(robot, &args.into())?;
     Ok(ExitCode::SUCCESS)
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// The help of `--sensor` and `--arm`: every kind the drivers open, with an example spec.
+    #[test]
+    fn serve_help_lists_every_sensor_and_arm_spec() {
+        let mut cli = crate::cli::Cli::command();
+        let serve = cli.find_subcommand_mut("serve").expect("a serve command");
+        let help = serve.render_long_help().to_string();
+        let section = |from: &str, to: &str| {
+            let start = help.find(from).expect(from);
+            let end = start + help[start..].find(to).expect(to);
+            help[start..end].to_string()
+        };
+        let sensor = section("--sensor <SPEC>", "--arm <SPEC>");
+        let arm = section("--arm <SPEC>", "--period-ms");
+        for kind in dragteach_drivers::sensor::KINDS {
+            assert!(
+                sensor.contains(&format!("- `{kind}")),
+                "sensor {kind}:\n{sensor}"
+            );
+        }
+        for kind in dragteach_drivers::arm::KINDS {
+            assert!(arm.contains(&format!("- `{kind}")), "arm {kind}:\n{arm}");
+        }
+        assert!(sensor.contains("frame=base|tool") && arm.contains("watchdog_ms"));
+    }
+}

@@ -80,6 +80,9 @@ pub enum ArmPlan {
     Canopen(canopen::Plan),
 }
 
+/// The arm kinds [`plan`] knows, as a spec names them.
+pub const KINDS: [&str; 3] = ["sim", "slcan", "canopen"];
+
 /// Checks the spec of an arm for `robot` before anything is opened: every option (an
 /// unknown one is an error, so a typo sends nothing on the bus), and for a CANopen arm the
 /// control period (`period` is `serve --period-ms`) and the bus load.

@@ -239,6 +239,9 @@ pub enum ForceFrame {
     Tool,
 }
 
+/// The sensor kinds [`open`] knows, as a spec names them.
+pub const KINDS: [&str; 3] = ["sim", "ascii", "modbus"];
+
 /// Opens the sensor a spec names; a driver that does async I/O (Modbus) runs it on
 /// `runtime`.
 pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<OpenedSensor> {
