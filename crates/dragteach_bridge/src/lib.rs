@@ -7,5 +7,8 @@
 //! starting parameters to it. The `dragteach` binary (`dragteach_cli`) parses the command line
 //! and calls in here.
 
+mod error;
 pub mod safety;
 pub mod serve;
+
+pub use error::Error;

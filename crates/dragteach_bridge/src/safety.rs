@@ -4,18 +4,24 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
 use dragteach_core::{AdmittanceParams, SafetyConfig};
+
+use crate::Error;
 
 /// Reads and validates the safety configuration at `path`; the defaults (the default
 /// parameters as ceilings and floors, no zones) when there is none.
-pub fn load(path: Option<&Path>) -> Result<SafetyConfig> {
+pub fn load(path: Option<&Path>) -> Result<SafetyConfig, Error> {
     let Some(path) = path else {
         return Ok(SafetyConfig::default());
     };
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    SafetyConfig::from_json(&text).with_context(|| format!("--safety {}", path.display()))
+    let text = std::fs::read_to_string(path).map_err(|source| Error::ReadSafety {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    SafetyConfig::from_json(&text).map_err(|source| Error::Safety {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Brings the starting parameters within the ceilings and floors of `safety`; one line for

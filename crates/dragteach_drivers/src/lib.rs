@@ -5,6 +5,9 @@
 //! ([`realtime`]). No server and no control loop: the bridge crate runs those.
 
 pub mod arm;
+mod error;
 pub mod realtime;
 pub mod sensor;
 pub mod spec;
+
+pub use error::{Error, EscapeError, RealtimeError, ValueError};

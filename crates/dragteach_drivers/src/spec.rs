@@ -4,7 +4,7 @@
 use std::cell::RefCell;
 use std::collections::BTreeSet;
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Error, EscapeError, ValueError};
 
 /// A parsed device spec. Every key must be used by the driver it names: an unknown key is
 /// an error, so a typo does not pass silently.
@@ -22,7 +22,7 @@ pub struct DeviceSpec {
 
 impl DeviceSpec {
     /// Parses a spec.
-    pub fn parse(text: &str) -> Result<Self> {
+    pub fn parse(text: &str) -> Result<Self, Error> {
         let (head, query) = match text.split_once('?') {
             Some((h, q)) => (h, Some(q)),
             None => (text, None),
@@ -32,14 +32,23 @@ impl DeviceSpec {
             None => (head, ""),
         };
         if kind.is_empty() {
-            bail!("device spec {text:?} has no kind");
+            return Err(Error::NoKind {
+                spec: text.to_string(),
+            });
         }
         let mut options = Vec::new();
         for pair in query.unwrap_or("").split('&').filter(|p| !p.is_empty()) {
             let (k, v) = pair.split_once('=').unwrap_or((pair, ""));
-            let v = percent_decode(v).with_context(|| format!("option {k} of {text:?}"))?;
+            let v = percent_decode(v).map_err(|source| Error::BadEscape {
+                key: k.to_string(),
+                spec: text.to_string(),
+                source,
+            })?;
             if options.iter().any(|(ok, _): &(String, String)| ok == k) {
-                bail!("option {k} given twice in {text:?}");
+                return Err(Error::RepeatedOption {
+                    key: k.to_string(),
+                    spec: text.to_string(),
+                });
             }
             options.push((k.to_string(), v));
         }
@@ -62,16 +71,20 @@ impl DeviceSpec {
     }
 
     /// A finite number option.
-    pub fn get_f64(&self, key: &str) -> Result<Option<f64>> {
+    pub fn get_f64(&self, key: &str) -> Result<Option<f64>, Error> {
         match self.get(key) {
             None => Ok(None),
             Some(v) => {
-                let x: f64 = v
-                    .trim()
-                    .parse()
-                    .with_context(|| format!("option {key}={v:?} is not a number"))?;
+                let x: f64 = v.trim().parse().map_err(|source| Error::OptionNotANumber {
+                    key: key.to_string(),
+                    value: v.to_string(),
+                    source,
+                })?;
                 if !x.is_finite() {
-                    bail!("option {key}={v:?} is not finite");
+                    return Err(Error::OptionNotFinite {
+                        key: key.to_string(),
+                        value: v.to_string(),
+                    });
                 }
                 Ok(Some(x))
             }
@@ -79,69 +92,73 @@ impl DeviceSpec {
     }
 
     /// Fails on options no driver asked for.
-    pub fn check_all_used(&self) -> Result<()> {
+    pub fn check_all_used(&self) -> Result<(), Error> {
         let used = self.used.borrow();
-        let unknown: Vec<&str> = self
+        let unknown: Vec<String> = self
             .options
             .iter()
-            .map(|(k, _)| k.as_str())
+            .map(|(k, _)| k)
             .filter(|k| !used.contains(*k))
+            .cloned()
             .collect();
         if !unknown.is_empty() {
-            bail!(
-                "unknown option(s) {} in {:?}",
-                unknown.join(", "),
-                self.text
-            );
+            return Err(Error::UnknownOptions {
+                keys: unknown,
+                spec: self.text.clone(),
+            });
         }
         Ok(())
     }
 }
 
-fn percent_decode(text: &str) -> Result<String> {
+fn percent_decode(text: &str) -> Result<String, EscapeError> {
     // The crate leaves a malformed escape as it is; in a spec it is a mistake.
     for (i, _) in text.match_indices('%') {
-        let hex = text
-            .get(i + 1..i + 3)
-            .context("a % must be followed by two hex digits")?;
+        let hex = text.get(i + 1..i + 3).ok_or(EscapeError::Truncated)?;
         if !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
-            bail!("bad escape %{hex}");
+            return Err(EscapeError::NotHex {
+                hex: hex.to_string(),
+            });
         }
     }
     let decoded = percent_encoding::percent_decode_str(text)
         .decode_utf8()
-        .context("not UTF-8 after decoding")?;
+        .map_err(EscapeError::NotUtf8)?;
     Ok(decoded.into_owned())
 }
 
 /// `2.5` (all three) or `1,2,3`.
-pub fn parse_one_or_three(text: &str) -> Result<[f64; 3]> {
+pub fn parse_one_or_three(text: &str) -> Result<[f64; 3], ValueError> {
     let values: Vec<f64> = text
         .split(',')
         .map(|s| {
-            let v: f64 = s
-                .trim()
-                .parse()
-                .with_context(|| format!("{s:?} is not a number"))?;
+            let v: f64 = s.trim().parse().map_err(|source| ValueError::NotANumber {
+                text: s.to_string(),
+                source,
+            })?;
             if v.is_finite() {
                 Ok(v)
             } else {
-                bail!("{s:?} is not finite")
+                Err(ValueError::NotFinite {
+                    text: s.to_string(),
+                })
             }
         })
-        .collect::<Result<_>>()?;
+        .collect::<Result<_, _>>()?;
     match values.as_slice() {
         [v] => Ok([*v; 3]),
         [a, b, c] => Ok([*a, *b, *c]),
-        _ => bail!("expected one or three numbers, got {}", values.len()),
+        _ => Err(ValueError::OneOrThree { got: values.len() }),
     }
 }
 
 /// `x,y,z` with optional signs, e.g. `-y,x,z`: tool axis i is the named sensor axis.
-pub fn parse_axis_map(text: &str) -> Result<([usize; 3], [f64; 3])> {
+pub fn parse_axis_map(text: &str) -> Result<([usize; 3], [f64; 3]), ValueError> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     if parts.len() != 3 {
-        bail!("expected three axes like x,y,z or -y,x,z, got {text:?}");
+        return Err(ValueError::AxisCount {
+            text: text.to_string(),
+        });
     }
     let mut map = [0; 3];
     let mut sign = [1.0; 3];
@@ -154,24 +171,32 @@ pub fn parse_axis_map(text: &str) -> Result<([usize; 3], [f64; 3])> {
             "x" => 0,
             "y" => 1,
             "z" => 2,
-            _ => bail!("axis {p:?} is not x, y or z"),
+            _ => {
+                return Err(ValueError::Axis {
+                    axis: p.to_string(),
+                });
+            }
         };
         sign[i] = s;
     }
     let mut seen = map;
     seen.sort_unstable();
     if seen != [0, 1, 2] {
-        bail!("axis map {text:?} must use each of x, y, z once");
+        return Err(ValueError::AxisRepeated {
+            text: text.to_string(),
+        });
     }
     Ok((map, sign))
 }
 
 /// `1/0/true/false/yes/no/on/off`.
-pub fn parse_bool(text: &str) -> Result<bool> {
+pub fn parse_bool(text: &str) -> Result<bool, ValueError> {
     match text {
         "1" | "true" | "yes" | "on" => Ok(true),
         "0" | "false" | "no" | "off" => Ok(false),
-        _ => bail!("{text:?} is not a boolean (1/0, true/false)"),
+        _ => Err(ValueError::NotBool {
+            text: text.to_string(),
+        }),
     }
 }
 

@@ -10,6 +10,7 @@
 
 pub mod control_loop;
 mod http;
+mod options;
 mod session;
 pub mod stats;
 pub mod stops;
@@ -19,54 +20,21 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
 use axum::serve::ListenerExt;
 use dragteach_core::{AdmittanceParams, Controller, Preset, Robot};
+use dragteach_drivers::arm::ArmDriver;
+use dragteach_drivers::sensor::{self, OpenedSensor, SensorCommand};
+use dragteach_drivers::spec::DeviceSpec;
 use dragteach_protocol::{ClientId, Limits, LoopStats};
 use tokio::sync::watch;
 
-use self::control_loop::{LoopCommand, LoopConfig, LoopIo, Snapshot};
-use dragteach_drivers::sensor::{self, SensorCommand};
-use dragteach_drivers::spec::DeviceSpec;
-
-/// How `dragteach serve` runs: the command line's options, checked by [`run`].
-#[derive(Debug, Clone)]
-pub struct ServeOptions {
-    /// Address to listen on. A non-loopback address requires the token for everything.
-    pub listen: SocketAddr,
-    /// The force sensor's device spec.
-    pub sensor: String,
-    /// The arm's device spec.
-    pub arm: String,
-    /// The control period, ms, if the command line gives one.
-    pub period_ms: Option<f64>,
-    /// Print what the arm's modules report and return, enabling nothing.
-    pub probe: bool,
-    /// The token clients must give to command; a random one (printed) when `None`.
-    pub token: Option<String>,
-    /// Directory of the built web page; `web/dist` when it exists, else a status page.
-    pub web_dir: Option<PathBuf>,
-    /// Print loop timing every second, and a summary at the end.
-    pub stats: bool,
-    /// Other origins allowed to open the WebSocket.
-    pub allow_origin: Vec<String>,
-    /// Parameter preset at start (`default`, `paper`).
-    pub preset: String,
-    /// The safety configuration's file, if any.
-    pub safety: Option<PathBuf>,
-    /// The loop sleeps until this long before each deadline, then yields until it, µs.
-    pub spin_us: u64,
-    /// SCHED_FIFO priority of the control thread (0: normal scheduling, nothing locked).
-    pub rt_priority: u8,
-    /// No real-time measures (the same as `rt_priority` 0 and `spin_us` 0).
-    pub no_rt: bool,
-    /// Rate of `state` messages, Hz.
-    pub state_rate_hz: f64,
-    /// A virtual force not refreshed for this long is dropped (deadman), seconds.
-    pub deadman_s: f64,
-}
+use self::control_loop::{LoopCommand, LoopConfig, LoopIo, LoopSummary, Snapshot};
+use self::options::Checked;
+pub use self::options::ServeOptions;
+use crate::Error;
 
 /// What the sessions share.
 pub(crate) struct App {
@@ -103,66 +71,71 @@ impl App {
     }
 }
 
-fn random_token() -> Result<String> {
-    let mut bytes = [0u8; 16];
-    getrandom::fill(&mut bytes).map_err(|e| anyhow::anyhow!("no randomness for a token: {e}"))?;
-    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
-}
-
-/// Runs `dragteach serve` until Ctrl-C (or SIGTERM).
-pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
-    if !(args.state_rate_hz >= 1.0 && args.state_rate_hz <= 1000.0) {
-        bail!("--state-rate-hz must be in [1, 1000]");
-    }
-    if !(args.deadman_s > 0.0 && args.deadman_s <= 5.0) {
-        bail!("--deadman-s must be in (0, 5]");
-    }
-    if args.rt_priority > 99 {
-        bail!("--rt-priority must be in [0, 99]");
-    }
-    if args.spin_us > 900 {
-        bail!("--spin-us must be at most 900");
-    }
-    let (rt_priority, spin_us) = if args.no_rt {
-        (0, 0)
-    } else {
-        (args.rt_priority, args.spin_us)
-    };
-    let (token, generated) = match &args.token {
-        Some(t) if t.trim().is_empty() => bail!("--token must not be empty"),
-        Some(t) => (t.clone(), false),
-        None => (random_token()?, true),
-    };
-    let web_dir = match &args.web_dir {
-        Some(d) if !d.is_dir() => bail!("--web-dir {} is not a directory", d.display()),
-        Some(d) => Some(d.clone()),
-        None => Some(PathBuf::from("web/dist")).filter(|d| d.is_dir()),
-    };
-    let cli_period = match args.period_ms {
-        Some(ms) if !(0.1..=100.0).contains(&ms) => bail!("--period-ms must be in [0.1, 100]"),
-        Some(ms) => Some(Duration::from_micros((ms * 1000.0).round() as u64)),
-        None => None,
-    };
+/// Runs `dragteach serve` until Ctrl-C (or SIGTERM); with `probe`, only says what the arm's
+/// modules report.
+pub fn run(robot: &Robot, args: &ServeOptions) -> Result<(), Error> {
+    let checked = Checked::of(args)?;
     // The arm's spec, period and bus load are checked before anything is opened or sent.
-    let arm_spec = DeviceSpec::parse(&args.arm).context("--arm")?;
-    let mut arm_plan =
-        dragteach_drivers::arm::plan(&arm_spec, robot, cli_period).context("--arm")?;
+    let arm_spec = device("--arm", DeviceSpec::parse(&args.arm))?;
+    let mut arm_plan = device(
+        "--arm",
+        dragteach_drivers::arm::plan(&arm_spec, robot, checked.period),
+    )?;
     // The arm's I/O threads carry its SYNCs: as real-time as the loop, just below it.
     arm_plan.set_io_priority(args.rt_priority.saturating_sub(1));
     if args.probe {
-        for line in arm_plan.probe().context("--arm")? {
+        for line in device("--arm", arm_plan.probe())? {
             println!("dragteach serve: {line}");
         }
         return Ok(());
     }
+    // One source of truth for the period: the arm's, else --period-ms, else the preset's.
+    let period = arm_plan.period().or(checked.period);
+    let (controller, notes) = starting_controller(robot, args, period)?;
+    let sensor_spec = device("--sensor", DeviceSpec::parse(&args.sensor))?;
+    // The runtime of the HTTP and WebSocket sessions; a sensor doing async I/O runs there.
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(start_error("async runtime"))?;
+    let sensor = device("--sensor", sensor::open(&sensor_spec, runtime.handle()))?;
+    let arm = device("--arm", arm_plan.open())?;
+
+    let (threads, app) = start(robot, args, &checked, controller, sensor, arm)?;
+    let served = runtime.block_on(serve(app, args, &checked, &notes));
+    // The loop brings the arm to rest and the sensor thread ends while the runtime stops.
+    threads.stop.store(true, Ordering::Relaxed);
+    runtime.shutdown_timeout(Duration::from_millis(200));
+    let summary = threads.join()?;
+    report_end(&summary, args.stats);
+    served
+}
+
+/// What a device's spec or driver refused, said under its option.
+fn device<T>(
+    option: &'static str,
+    result: Result<T, dragteach_drivers::Error>,
+) -> Result<T, Error> {
+    result.map_err(|source| Error::Device { option, source })
+}
+
+fn start_error(what: &'static str) -> impl FnOnce(std::io::Error) -> Error {
+    move |source| Error::Start { what, source }
+}
+
+/// The controller at start: the preset's parameters at the loop's period, fitted to the
+/// safety configuration; and what serve says about the configuration once it listens.
+fn starting_controller(
+    robot: &Robot,
+    args: &ServeOptions,
+    period: Option<Duration>,
+) -> Result<(Controller, Vec<String>), Error> {
     let preset = Preset::from_name(&args.preset).unwrap_or(Preset::Default);
     let mut params = preset.params();
-    // One source of truth for the period: the arm's, else --period-ms, else the preset's.
-    if let Some(p) = arm_plan.period().or(cli_period) {
+    if let Some(p) = period {
         params.period_s = p.as_secs_f64();
     }
     let safety = crate::safety::load(args.safety.as_deref())?;
-    // Said once the server listens, with the rest of what it tells at start.
     let mut notes = Vec::new();
     if let Some(path) = &args.safety {
         notes.push(format!(
@@ -173,19 +146,40 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
         ));
     }
     notes.extend(crate::safety::fit(&safety, &mut params));
-    let controller = Controller::with_safety(robot.clone(), params.clone(), safety)
-        .context("controller parameters")?;
+    let controller =
+        Controller::with_safety(robot.clone(), params, safety).map_err(Error::Controller)?;
+    Ok((controller, notes))
+}
 
-    let sensor_spec = DeviceSpec::parse(&args.sensor).context("--sensor")?;
-    // The runtime of the HTTP and WebSocket sessions; a sensor doing async I/O runs there.
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("starting the async runtime")?;
-    let opened = sensor::open(&sensor_spec, runtime.handle()).context("--sensor")?;
-    let sensor_frame = opened.frame;
-    let arm = arm_plan.open().context("--arm")?;
+/// The threads beside the async side: the sensor reader, the control loop and the
+/// forwarder of its state copies; `stop` ends them.
+struct Threads {
+    stop: Arc<AtomicBool>,
+    sensor: JoinHandle<()>,
+    control: JoinHandle<LoopSummary>,
+    forwarder: JoinHandle<()>,
+}
 
+impl Threads {
+    /// Waits for the threads (set `stop` first); what the loop reports.
+    fn join(self) -> Result<LoopSummary, Error> {
+        let summary = self.control.join().map_err(|_| Error::LoopPanicked)?;
+        let _ = self.sensor.join();
+        let _ = self.forwarder.join();
+        Ok(summary)
+    }
+}
+
+/// Starts the sensor thread, the control thread (after the real-time set-up of the process)
+/// and the forwarder; what the sessions share.
+fn start(
+    robot: &Robot,
+    args: &ServeOptions,
+    checked: &Checked,
+    controller: Controller,
+    sensor: OpenedSensor,
+    arm: Box<dyn ArmDriver>,
+) -> Result<(Threads, Arc<App>), Error> {
     let clock_start = Instant::now();
     let stop = Arc::new(AtomicBool::new(false));
     let estop = Arc::new(AtomicU64::new(0));
@@ -195,17 +189,18 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
     let (snap_tx, snap_rx) = mpsc::sync_channel::<Snapshot>(16);
     let (state_tx, state_rx) = watch::channel(None);
 
+    let sensor_frame = sensor.frame;
     let sensor_thread = {
         let stop = stop.clone();
         std::thread::Builder::new()
             .name("sensor".into())
-            .spawn(move || sensor::run(opened, clock_start, sensor_tx, sensor_cmd_rx, stop))
-            .context("starting the sensor thread")?
+            .spawn(move || sensor::run(sensor, clock_start, sensor_tx, sensor_cmd_rx, stop))
+            .map_err(start_error("sensor thread"))?
     };
-    let period = Duration::from_secs_f64(params.period_s);
+    let params = controller.params().clone();
     let config = LoopConfig {
-        period,
-        spin: Duration::from_micros(spin_us),
+        period: Duration::from_secs_f64(params.period_s),
+        spin: Duration::from_micros(checked.spin_us),
         publish_every: ((1.0 / params.period_s) / args.state_rate_hz)
             .round()
             .max(1.0) as u32,
@@ -215,7 +210,7 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
     let validator = Mutex::new(controller.clone());
     if args.no_rt {
         println!("dragteach serve: --no-rt: normal priority, memory not locked, no spin");
-    } else if rt_priority > 0 {
+    } else if checked.rt_priority > 0 {
         match dragteach_drivers::realtime::lock_memory() {
             Ok(()) => println!("dragteach serve: memory locked (no page faults in the loop)"),
             Err(e) => eprintln!("dragteach: memory not locked ({e})"),
@@ -228,15 +223,15 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
         stop: stop.clone(),
         estop: estop.clone(),
     };
-    let loop_thread = control_loop::spawn(
+    let control = control_loop::spawn(
         controller,
         arm,
         config.clone(),
         clock_start,
         io,
-        rt_priority,
+        checked.rt_priority,
     )
-    .context("starting the control thread")?;
+    .map_err(start_error("control thread"))?;
     // The forwarder ends when the loop drops its sender.
     let forwarder = std::thread::Builder::new()
         .name("state".into())
@@ -245,14 +240,14 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
                 state_tx.send_replace(Some(snap));
             }
         })
-        .context("starting the state thread")?;
+        .map_err(start_error("state thread"))?;
 
     let app = Arc::new(App {
         clock_start,
-        token: token.clone(),
+        token: checked.token.clone(),
         loopback: args.listen.ip().is_loopback(),
         allow_origins: args.allow_origin.clone(),
-        web_dir,
+        web_dir: checked.web_dir.clone(),
         commands: cmd_tx,
         estop,
         sensor_commands: sensor_cmd_tx,
@@ -275,17 +270,17 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
         arm_name: args.arm.clone(),
         teach: teach::Teach::default(),
     });
+    let threads = Threads {
+        stop,
+        sensor: sensor_thread,
+        control,
+        forwarder,
+    };
+    Ok((threads, app))
+}
 
-    let served = runtime.block_on(serve(app.clone(), args, &token, generated, &notes));
-    // The loop brings the arm to rest and the sensor thread ends while the runtime stops.
-    stop.store(true, Ordering::Relaxed);
-    runtime.shutdown_timeout(Duration::from_millis(200));
-
-    let summary = loop_thread
-        .join()
-        .map_err(|_| anyhow::anyhow!("the control thread panicked"))?;
-    let _ = sensor_thread.join();
-    let _ = forwarder.join();
+/// What serve says at the end: how the arm stopped, and with `--stats` the loop's figures.
+fn report_end(summary: &LoopSummary, stats: bool) {
     println!(
         "dragteach serve: arm {} and {}",
         if summary.rested {
@@ -299,7 +294,7 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
             "could NOT be disabled"
         }
     );
-    if args.stats {
+    if stats {
         println!(
             "stats total: duration_s={:.1} {} max_lateness_us={:.0}",
             summary.duration_s,
@@ -307,7 +302,6 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<()> {
             summary.max_lateness_us
         );
     }
-    served
 }
 
 fn stats_line(s: &LoopStats) -> String {
@@ -328,17 +322,20 @@ fn stats_line(s: &LoopStats) -> String {
 async fn serve(
     app: Arc<App>,
     args: &ServeOptions,
-    token: &str,
-    generated: bool,
+    checked: &Checked,
     safety_notes: &[String],
-) -> Result<()> {
+) -> Result<(), Error> {
     let listener = tokio::net::TcpListener::bind(args.listen)
         .await
-        .with_context(|| format!("listening on {}", args.listen))?;
-    let addr = listener.local_addr()?;
+        .map_err(|source| Error::Listen {
+            addr: args.listen,
+            source,
+        })?;
+    let addr = listener.local_addr().map_err(Error::LocalAddr)?;
+    let token = &checked.token;
     println!("dragteach serve: listening on http://{addr}/");
     // The page connects to the bridge named by `bridge=` and commands with `token=`.
-    if generated {
+    if checked.generated {
         println!("dragteach serve: open http://{addr}/?bridge=ws://{addr}/ws&token={token}");
         println!("dragteach serve: WebSocket ws://{addr}/ws?token={token}");
     } else {
@@ -387,18 +384,19 @@ async fn serve(
         router.into_make_service_with_connect_info::<SocketAddr>(),
     );
     tokio::select! {
-        r = server => r.context("HTTP server")?,
+        r = server => r.map_err(Error::Http)?,
         r = shutdown_signal() => r?,
     }
     println!("dragteach serve: stopping");
     Ok(())
 }
 
-async fn shutdown_signal() -> Result<()> {
+async fn shutdown_signal() -> Result<(), Error> {
+    let signal_error = |signal| move |source| Error::Signal { signal, source };
     let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        .context("SIGTERM handler")?;
+        .map_err(signal_error("SIGTERM"))?;
     tokio::select! {
-        r = tokio::signal::ctrl_c() => r.context("Ctrl-C handler")?,
+        r = tokio::signal::ctrl_c() => r.map_err(signal_error("Ctrl-C"))?,
         _ = term.recv() => {}
     }
     Ok(())

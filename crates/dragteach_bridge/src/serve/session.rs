@@ -225,7 +225,7 @@ fn handle(
             .teach
             .command(app, action, speed.unwrap_or(1.0), repeat)
             .err()
-            .map(|why| error(ErrorCode::Invalid, why, request)),
+            .map(|why| error(ErrorCode::Invalid, why.to_string(), request)),
         _ => None,
     }
 }

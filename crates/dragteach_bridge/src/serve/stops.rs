@@ -106,7 +106,7 @@ const STOP_SLACK_S: f64 = 0.2;
 
 /// Watches a quick stop: the arm must come to rest (and leave "operation enabled") within
 /// twice the time the robot needs to stop from full speed at its acceleration limits, plus
-/// [`STOP_SLACK_S`]. Otherwise the quick stop failed and the loop escalates.
+/// `STOP_SLACK_S` (0.2 s). Otherwise the quick stop failed and the loop escalates.
 #[derive(Debug, Clone, Copy)]
 pub struct QuickStopWatch {
     dof: usize,

@@ -24,6 +24,21 @@ struct Inner {
     replay: Option<tokio::task::JoinHandle<()>>,
 }
 
+/// Why a teach command was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum TeachError {
+    /// A replay with fewer than two samples recorded.
+    #[error("nothing recorded to replay")]
+    NothingRecorded,
+    /// An action of the protocol this bridge does not carry out.
+    #[error("teach action {action:?} is not supported")]
+    Unsupported {
+        /// The action.
+        action: TeachAction,
+    },
+}
+
 /// The recorder and player.
 #[derive(Debug)]
 pub(crate) struct Teach {
@@ -78,7 +93,7 @@ impl Teach {
         action: TeachAction,
         speed: f64,
         repeat: bool,
-    ) -> Result<(), String> {
+    ) -> Result<(), TeachError> {
         match action {
             TeachAction::Stop => {
                 self.stop(app);
@@ -95,14 +110,14 @@ impl Teach {
                 self.stop(app);
                 let mut inner = self.lock();
                 if inner.samples.len() < 2 {
-                    return Err("nothing recorded to replay".to_string());
+                    return Err(TeachError::NothingRecorded);
                 }
                 let path = inner.samples.clone();
                 inner.state = TeachState::Replaying;
                 inner.replay = Some(tokio::spawn(replay(app.clone(), path, speed, repeat)));
                 Ok(())
             }
-            _ => Err(format!("teach action {action:?} is not supported")),
+            _ => Err(TeachError::Unsupported { action }),
         }
     }
 }

@@ -14,9 +14,9 @@ pub mod slcan_thread;
 
 use std::time::Duration;
 
-use anyhow::{Result, bail};
 use dragteach_core::{JointVector, Robot};
 
+use crate::Error;
 use crate::spec::DeviceSpec;
 
 /// What an arm driver reports as wrong.
@@ -86,11 +86,15 @@ pub const KINDS: [&str; 3] = ["sim", "slcan", "canopen"];
 /// Checks the spec of an arm for `robot` before anything is opened: every option (an
 /// unknown one is an error, so a typo sends nothing on the bus), and for a CANopen arm the
 /// control period (`period` is `serve --period-ms`) and the bus load.
-pub fn plan(spec: &DeviceSpec, robot: &Robot, period: Option<Duration>) -> Result<ArmPlan> {
+pub fn plan(spec: &DeviceSpec, robot: &Robot, period: Option<Duration>) -> Result<ArmPlan, Error> {
     let plan = match spec.kind.as_str() {
         "sim" => ArmPlan::Sim(sim::SimArmDriver::from_spec(spec, robot)?),
         "slcan" | "canopen" => ArmPlan::Canopen(canopen::plan(spec, robot, period)?),
-        other => bail!("unknown arm kind {other:?} (sim, slcan, canopen)"),
+        other => {
+            return Err(Error::UnknownArm {
+                kind: other.to_string(),
+            });
+        }
     };
     spec.check_all_used()?;
     Ok(plan)
@@ -113,7 +117,7 @@ impl ArmPlan {
     }
 
     /// Opens the arm (a CANopen arm runs its start-up here).
-    pub fn open(self) -> Result<Box<dyn ArmDriver>> {
+    pub fn open(self) -> Result<Box<dyn ArmDriver>, Error> {
         Ok(match self {
             Self::Sim(arm) => Box::new(arm),
             Self::Canopen(p) => Box::new(p.open()?),
@@ -121,7 +125,7 @@ impl ArmPlan {
     }
 
     /// What the arm's modules say about themselves, one line each; enables nothing.
-    pub fn probe(self) -> Result<Vec<String>> {
+    pub fn probe(self) -> Result<Vec<String>, Error> {
         match self {
             Self::Sim(_) => Ok(vec!["sim: a simulated arm, nothing to probe".to_string()]),
             Self::Canopen(p) => {
@@ -137,6 +141,6 @@ impl ArmPlan {
 }
 
 /// Checks and opens the arm a spec names, with no control period of the command line's.
-pub fn open(spec: &DeviceSpec, robot: &Robot) -> Result<Box<dyn ArmDriver>> {
+pub fn open(spec: &DeviceSpec, robot: &Robot) -> Result<Box<dyn ArmDriver>, Error> {
     plan(spec, robot, None)?.open()
 }

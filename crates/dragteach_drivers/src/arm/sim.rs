@@ -2,10 +2,10 @@
 //!
 //! Spec: `sim?time_constant_ms=15`.
 
-use anyhow::{Result, bail};
 use dragteach_core::{JointVector, Robot, SimArm};
 
 use super::{ArmDriver, ArmError, ArmStatus};
+use crate::Error;
 use crate::spec::DeviceSpec;
 
 /// A simulated arm.
@@ -18,11 +18,16 @@ pub struct SimArmDriver {
 
 impl SimArmDriver {
     /// At the robot's home pose, disabled.
-    pub fn from_spec(spec: &DeviceSpec, robot: &Robot) -> Result<Self> {
+    pub fn from_spec(spec: &DeviceSpec, robot: &Robot) -> Result<Self, Error> {
         let mut arm = SimArm::new(robot, robot.home());
         if let Some(ms) = spec.get_f64("time_constant_ms")? {
             if !(0.0..=1000.0).contains(&ms) {
-                bail!("time_constant_ms {ms} must be in [0, 1000]");
+                return Err(Error::OutOfRange {
+                    option: "time_constant_ms",
+                    value: ms,
+                    unit: "",
+                    allowed: "in [0, 1000]".into(),
+                });
             }
             arm.time_constant_s = ms / 1000.0;
         }

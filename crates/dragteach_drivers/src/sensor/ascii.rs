@@ -16,9 +16,8 @@ use std::collections::VecDeque;
 use std::io::Read;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
-
 use super::{ForceSensor, FrameError};
+use crate::Error;
 use crate::spec::DeviceSpec;
 
 /// Longest line accepted, bytes.
@@ -64,11 +63,11 @@ impl Default for LineFormat {
 
 impl LineFormat {
     /// Reads the format options of a spec.
-    pub fn from_spec(spec: &DeviceSpec) -> Result<Self> {
+    pub fn from_spec(spec: &DeviceSpec) -> Result<Self, Error> {
         let mut f = Self::default();
         if let Some(sep) = spec.get("sep") {
             if sep.is_empty() {
-                bail!("sep must name at least one character");
+                return Err(Error::NoSeparators);
             }
             f.separators = sep.to_string();
         }
@@ -79,20 +78,28 @@ impl LineFormat {
             let v: Vec<usize> = fields
                 .split(',')
                 .map(|s| {
-                    s.trim()
-                        .parse()
-                        .with_context(|| format!("field index {s:?}"))
+                    s.trim().parse().map_err(|source| Error::NotAnInteger {
+                        what: format!("field index {s:?}"),
+                        source,
+                    })
                 })
-                .collect::<Result<_>>()?;
+                .collect::<Result<_, _>>()?;
             let [a, b, c] = v.as_slice() else {
-                bail!("fields must name three indices, like 0,1,2");
+                return Err(Error::FieldCount);
             };
             f.fields = [*a, *b, *c];
         }
         let needed = f.fields.iter().max().map_or(3, |m| m + 1);
         f.count = match spec.get_f64("count")? {
             Some(c) if c >= needed as f64 && c <= 64.0 => c as usize,
-            Some(c) => bail!("count {c} must be between {needed} and 64"),
+            Some(c) => {
+                return Err(Error::OutOfRange {
+                    option: "count",
+                    value: c,
+                    unit: "",
+                    allowed: format!("between {needed} and 64"),
+                });
+            }
             None => needed,
         };
         if let Some(n) = spec.get("newline") {
@@ -100,7 +107,13 @@ impl LineFormat {
                 "lf" => Newline::Lf,
                 "cr" => Newline::Cr,
                 "any" | "crlf" => Newline::Any,
-                _ => bail!("newline {n:?} is not lf, cr or any"),
+                _ => {
+                    return Err(Error::NotOneOf {
+                        option: "newline",
+                        value: n.to_string(),
+                        allowed: "lf, cr or any",
+                    });
+                }
             };
         }
         Ok(f)
@@ -165,6 +178,16 @@ impl LineFormat {
     }
 }
 
+/// A `gap_ms` outside (0, 10000).
+pub(crate) fn gap_out_of_range(ms: f64) -> Error {
+    Error::OutOfRange {
+        option: "gap_ms",
+        value: ms,
+        unit: "",
+        allowed: "in (0, 10000)".into(),
+    }
+}
+
 /// A line-per-sample sensor on any byte stream (a serial port, or a test's pipe).
 pub struct AsciiSensor<R> {
     port: R,
@@ -178,25 +201,33 @@ pub struct AsciiSensor<R> {
 
 impl AsciiSensor<Box<dyn serialport::SerialPort>> {
     /// Opens the serial port a spec names.
-    pub fn open(spec: &DeviceSpec) -> Result<Self> {
+    pub fn open(spec: &DeviceSpec) -> Result<Self, Error> {
         if spec.path.is_empty() {
-            bail!("ascii sensor needs a port: ascii:/dev/ttyUSB0?baud=9600");
+            return Err(Error::NoPath {
+                device: "ascii sensor",
+                needs: "a port",
+                example: "ascii:/dev/ttyUSB0?baud=9600",
+            });
         }
         let baud = spec.get_f64("baud")?.unwrap_or(9600.0);
         if !(50.0..=4_000_000.0).contains(&baud) {
-            bail!("baud {baud} is out of range");
+            return Err(Error::Baud { baud });
         }
         let format = LineFormat::from_spec(spec)?;
         let byte_time_s = 10.0 / baud;
         let gap = match spec.get_f64("gap_ms")? {
             Some(ms) if ms > 0.0 && ms < 10_000.0 => Duration::from_secs_f64(ms / 1000.0),
-            Some(ms) => bail!("gap_ms {ms} must be in (0, 10000)"),
+            Some(ms) => return Err(gap_out_of_range(ms)),
             None => Duration::from_secs_f64((40.0 * byte_time_s).max(0.03)),
         };
         let port = serialport::new(&spec.path, baud as u32)
             .timeout(Duration::from_millis(5))
             .open()
-            .with_context(|| format!("opening sensor port {}", spec.path))?;
+            .map_err(|source| Error::OpenPort {
+                device: "sensor",
+                path: spec.path.clone(),
+                source,
+            })?;
         Ok(Self::new(port, format, gap))
     }
 }

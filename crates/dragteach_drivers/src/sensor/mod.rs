@@ -16,8 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
-
+use crate::Error;
 use crate::spec::{self, DeviceSpec};
 
 /// Why a frame was refused, or why none came.
@@ -244,33 +243,46 @@ pub const KINDS: [&str; 3] = ["sim", "ascii", "modbus"];
 
 /// Opens the sensor a spec names; a driver that does async I/O (Modbus) runs it on
 /// `runtime`.
-pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<OpenedSensor> {
+pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<OpenedSensor, Error> {
     let driver: Box<dyn ForceSensor> = match spec.kind.as_str() {
         "sim" => Box::new(sim::SimSensor::from_spec(spec)?),
         "ascii" => Box::new(ascii::AsciiSensor::open(spec)?),
         "modbus" => Box::new(modbus::ModbusSensor::open(spec, runtime)?),
-        other => bail!("unknown sensor kind {other:?} (sim, ascii:PATH, modbus:PATH)"),
+        other => {
+            return Err(Error::UnknownSensor {
+                kind: other.to_string(),
+            });
+        }
     };
     let mut calibration = Calibration::default();
     if let Some(v) = spec.get("scale") {
-        calibration.scale = spec::parse_one_or_three(v).context("sensor scale")?;
+        calibration.scale = spec::parse_one_or_three(v).map_err(option("sensor scale"))?;
     }
     if let Some(v) = spec.get("bias") {
-        calibration.bias_n = spec::parse_one_or_three(v).context("sensor bias")?;
+        calibration.bias_n = spec::parse_one_or_three(v).map_err(option("sensor bias"))?;
     }
     if let Some(v) = spec.get("map") {
-        (calibration.map, calibration.sign) = spec::parse_axis_map(v).context("sensor map")?;
+        (calibration.map, calibration.sign) =
+            spec::parse_axis_map(v).map_err(option("sensor map"))?;
     }
     if let Some(v) = spec.get_f64("range")? {
         if v <= 0.0 {
-            bail!("sensor range must be positive, got {v}");
+            return Err(Error::SensorOutOfRange {
+                option: "range",
+                allowed: "positive",
+                value: v,
+            });
         }
         calibration.range_n = v;
     }
     let mut supervision = Supervision::default();
     if let Some(v) = spec.get_f64("silence_ms")? {
         if !(v > 0.0 && v < 60_000.0) {
-            bail!("sensor silence_ms must be in (0, 60000), got {v}");
+            return Err(Error::SensorOutOfRange {
+                option: "silence_ms",
+                allowed: "in (0, 60000)",
+                value: v,
+            });
         }
         supervision.silence = Duration::from_secs_f64(v / 1000.0);
     }
@@ -278,12 +290,16 @@ pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<Opene
         supervision.recover_frames = (v.clamp(1.0, 1000.0)) as u32;
     }
     if let Some(v) = spec.get("tare") {
-        supervision.tare_at_start = spec::parse_bool(v).context("sensor tare")?;
+        supervision.tare_at_start = spec::parse_bool(v).map_err(option("sensor tare"))?;
     }
     let frame = match spec.get("frame") {
         None | Some("base") => ForceFrame::Base,
         Some("tool") => ForceFrame::Tool,
-        Some(other) => bail!("sensor frame must be base or tool, got {other:?}"),
+        Some(other) => {
+            return Err(Error::SensorFrame {
+                frame: other.to_string(),
+            });
+        }
     };
     spec.check_all_used()?;
     Ok(OpenedSensor {
@@ -292,6 +308,11 @@ pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<Opene
         supervision,
         frame,
     })
+}
+
+/// Names the option a value that does not parse belongs to.
+fn option(option: &'static str) -> impl Fn(crate::ValueError) -> Error {
+    move |source| Error::OptionValue { option, source }
 }
 
 /// Runs the sensor until `stop`: reads frames, calibrates and supervises them, and sends

@@ -21,7 +21,6 @@ use std::sync::{Arc, Mutex, mpsc};
 use std::task::{Context as TaskContext, Poll};
 use std::time::Duration;
 
-use anyhow::{Context, Result, bail};
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::time::Instant;
 use tokio_modbus::client::{Context as ModbusContext, Reader};
@@ -29,6 +28,7 @@ use tokio_modbus::{ExceptionCode, Slave};
 use tokio_serial::SerialPortBuilderExt;
 
 use super::{ForceSensor, FrameError};
+use crate::Error;
 use crate::spec::DeviceSpec;
 
 /// Bytes in a complete response to the three-register read: unit, function, byte count, six
@@ -163,26 +163,40 @@ const ANSWER_SLACK: Duration = Duration::from_millis(100);
 
 impl ModbusSensor {
     /// Opens the serial port a spec names and starts its task on `runtime`.
-    pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<Self> {
+    pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<Self, Error> {
         if spec.path.is_empty() {
-            bail!("modbus sensor needs a port: modbus:/dev/ttyUSB0?baud=9600&unit=1");
+            return Err(Error::NoPath {
+                device: "modbus sensor",
+                needs: "a port",
+                example: "modbus:/dev/ttyUSB0?baud=9600&unit=1",
+            });
         }
         let baud = spec.get_f64("baud")?.unwrap_or(9600.0);
         if !(300.0..=4_000_000.0).contains(&baud) {
-            bail!("baud {baud} is out of range");
+            return Err(Error::Baud { baud });
         }
         let unit = spec.get_f64("unit")?.unwrap_or(1.0);
         if !(1.0..=247.0).contains(&unit) || unit.fract() != 0.0 {
-            bail!("modbus unit {unit} must be an integer in [1, 247]");
+            return Err(Error::OutOfRange {
+                option: "modbus unit",
+                value: unit,
+                unit: "",
+                allowed: "an integer in [1, 247]".into(),
+            });
         }
         let register = spec.get_f64("register")?.unwrap_or(0.0);
         if !(0.0..=65533.0).contains(&register) || register.fract() != 0.0 {
-            bail!("modbus register {register} must be an integer in [0, 65533]");
+            return Err(Error::OutOfRange {
+                option: "modbus register",
+                value: register,
+                unit: "",
+                allowed: "an integer in [0, 65533]".into(),
+            });
         }
         let char_time_s = 11.0 / baud;
         let frame_gap = match spec.get_f64("gap_ms")? {
             Some(ms) if ms > 0.0 && ms < 10_000.0 => Duration::from_secs_f64(ms / 1000.0),
-            Some(ms) => bail!("gap_ms {ms} must be in (0, 10000)"),
+            Some(ms) => return Err(super::ascii::gap_out_of_range(ms)),
             // 3.5 characters is the standard's gap; USB adapters need more.
             None => Duration::from_secs_f64((3.5 * char_time_s).max(0.02)),
         };
@@ -199,7 +213,11 @@ impl ModbusSensor {
             let _entered = runtime.enter();
             tokio_serial::new(&spec.path, baud as u32)
                 .open_native_async()
-                .with_context(|| format!("opening sensor port {}", spec.path))?
+                .map_err(|source| Error::OpenPort {
+                    device: "sensor",
+                    path: spec.path.clone(),
+                    source,
+                })?
         };
         let received = Arc::new(Mutex::new(Received::default()));
         let transport = Watched {

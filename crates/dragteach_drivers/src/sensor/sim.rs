@@ -5,9 +5,8 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::{Result, bail};
-
 use super::{ForceSensor, FrameError};
+use crate::Error;
 use crate::spec::{self, DeviceSpec};
 
 /// A sensor that reads a constant force.
@@ -20,10 +19,15 @@ pub struct SimSensor {
 
 impl SimSensor {
     /// From `sim?rate=HZ&force=X,Y,Z`.
-    pub fn from_spec(spec: &DeviceSpec) -> Result<Self> {
+    pub fn from_spec(spec: &DeviceSpec) -> Result<Self, Error> {
         let rate_hz = spec.get_f64("rate")?.unwrap_or(100.0);
         if !(1.0..=1000.0).contains(&rate_hz) {
-            bail!("sim sensor rate {rate_hz} Hz must be in [1, 1000]");
+            return Err(Error::OutOfRange {
+                option: "sim sensor rate",
+                value: rate_hz,
+                unit: " Hz",
+                allowed: "in [1, 1000]".into(),
+            });
         }
         let force_n = match spec.get("force") {
             Some(v) => spec::parse_one_or_three(v)?,

@@ -34,12 +34,12 @@ mod tests;
 
 use std::time::{Duration, Instant};
 
-use anyhow::{Result, bail};
 use dragteach_canopen::{CanTransport, Error, Master, MasterConfig, Phase};
 use dragteach_core::{JointVector, MAX_JOINTS};
 
 pub use self::plan::{JointMap, PeriodSource, Plan, plan};
 use super::{ArmDriver, ArmError, ArmStatus};
+use crate::Error as SpecError;
 
 /// A CAN transport that may move to the control thread.
 pub type BoxedTransport = Box<dyn CanTransport + Send>;
@@ -89,7 +89,7 @@ impl CanopenArmDriver {
         dof: usize,
         map: JointMap,
         enable_on_start: bool,
-    ) -> Result<Self> {
+    ) -> Result<Self, SpecError> {
         let period = config.period;
         let mut master = Master::new(transport, config)?;
         let epoch = Instant::now();
@@ -110,22 +110,19 @@ impl CanopenArmDriver {
                     master.cycle(now, None)?;
                 }
                 Phase::Failed => {
-                    let e = master.fault();
+                    let cause = master.fault();
                     master.shutdown();
-                    bail!(
-                        "CANopen start-up failed: {}",
-                        e.map_or("unknown".to_string(), |e| e.to_string())
-                    );
+                    return Err(SpecError::StartupFailed { cause });
                 }
                 _ => {}
             }
             if Instant::now() > deadline {
                 let phase = master.phase();
                 master.shutdown();
-                bail!(
-                    "CANopen start-up did not finish within {} s ({phase:?})",
-                    (deadline - epoch).as_secs()
-                );
+                return Err(SpecError::StartupTimeout {
+                    seconds: (deadline - epoch).as_secs(),
+                    phase,
+                });
             }
         }
         for id in master.node_ids().collect::<Vec<_>>() {

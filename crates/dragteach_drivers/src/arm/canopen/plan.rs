@@ -5,13 +5,13 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
 use dragteach_canopen::cia402::{ModeOfOperation, counts_from_rad, rad_from_counts};
 use dragteach_canopen::slcan::Bitrate;
 use dragteach_canopen::{Identity, Master, MasterConfig, Phase};
 use dragteach_core::{MAX_JOINTS, Robot};
 
 use super::{BoxedTransport, CanopenArmDriver, STARTUP_TIMEOUT};
+use crate::Error;
 use crate::arm::slcan_thread::ThreadedSlcan;
 use crate::spec::DeviceSpec;
 
@@ -34,9 +34,9 @@ impl JointMap {
     }
 
     /// `sign` and `offset_deg` of a spec, `dof` values each.
-    fn from_spec(spec: &DeviceSpec, dof: usize) -> Result<Self> {
+    fn from_spec(spec: &DeviceSpec, dof: usize) -> Result<Self, Error> {
         let mut map = Self::identity();
-        let list = |key: &str| -> Result<Option<Vec<f64>>> {
+        let list = |key: &'static str| -> Result<Option<Vec<f64>>, Error> {
             let Some(text) = spec.get(key) else {
                 return Ok(None);
             };
@@ -47,18 +47,25 @@ impl JointMap {
                         .parse::<f64>()
                         .ok()
                         .filter(|x| x.is_finite())
-                        .with_context(|| format!("{key}: {x:?} is not a number"))
+                        .ok_or_else(|| Error::JointValue {
+                            key,
+                            text: x.to_string(),
+                        })
                 })
-                .collect::<Result<_>>()?;
+                .collect::<Result<_, _>>()?;
             if v.len() != dof {
-                bail!("{key} needs {dof} values, got {}", v.len());
+                return Err(Error::JointCount {
+                    key,
+                    expected: dof,
+                    got: v.len(),
+                });
             }
             Ok(Some(v))
         };
         if let Some(v) = list("sign")? {
             for (i, s) in v.into_iter().enumerate() {
                 if s != 1.0 && s != -1.0 {
-                    bail!("sign of joint {i} is {s}; it must be 1 or -1");
+                    return Err(Error::Sign { joint: i, sign: s });
                 }
                 map.sign[i] = s;
             }
@@ -66,7 +73,10 @@ impl JointMap {
         if let Some(v) = list("offset_deg")? {
             for (i, d) in v.into_iter().enumerate() {
                 if d.abs() > 360.0 {
-                    bail!("offset_deg of joint {i} is {d}; it must be within ±360");
+                    return Err(Error::Offset {
+                        joint: i,
+                        offset_deg: d,
+                    });
                 }
                 map.offset_rad[i] = d.to_radians();
             }
@@ -124,16 +134,20 @@ pub struct Plan {
 }
 
 /// Checks a `slcan:` or `canopen:` spec for `robot`; `period` is the command line's.
-pub fn plan(spec: &DeviceSpec, robot: &Robot, period: Option<Duration>) -> Result<Plan> {
+pub fn plan(spec: &DeviceSpec, robot: &Robot, period: Option<Duration>) -> Result<Plan, Error> {
     let link = match spec.kind.as_str() {
         "slcan" => {
             if spec.path.is_empty() {
-                bail!("slcan arm needs a port: slcan:/dev/ttyACM0?bitrate=500000&nodes=3,4,5,6");
+                return Err(Error::NoPath {
+                    device: "slcan arm",
+                    needs: "a port",
+                    example: "slcan:/dev/ttyACM0?bitrate=500000&nodes=3,4,5,6",
+                });
             }
             let bitrate = spec.get_f64("bitrate")?.unwrap_or(500_000.0);
             let baud = spec.get_f64("serial_baud")?.unwrap_or(115_200.0);
             if !(300.0..=12_000_000.0).contains(&baud) {
-                bail!("serial_baud={baud} is not a serial line's rate");
+                return Err(Error::SerialBaud { baud });
             }
             Link::Slcan {
                 path: spec.path.clone(),
@@ -143,13 +157,21 @@ pub fn plan(spec: &DeviceSpec, robot: &Robot, period: Option<Duration>) -> Resul
         }
         "canopen" => {
             if spec.path.is_empty() {
-                bail!("canopen arm needs an interface: canopen:can0?nodes=3,4,5,6");
+                return Err(Error::NoPath {
+                    device: "canopen arm",
+                    needs: "an interface",
+                    example: "canopen:can0?nodes=3,4,5,6",
+                });
             }
             Link::SocketCan {
                 interface: spec.path.clone(),
             }
         }
-        other => bail!("{other:?} is not a CANopen arm kind"),
+        other => {
+            return Err(Error::UnknownArm {
+                kind: other.to_string(),
+            });
+        }
     };
     let bit_per_s = match &link {
         Link::Slcan { bitrate, .. } => bitrate.bit_per_s(),
@@ -161,7 +183,10 @@ pub fn plan(spec: &DeviceSpec, robot: &Robot, period: Option<Duration>) -> Resul
     };
     let (config, source) = master_config(spec, robot, bit_per_s, period)?;
     let enable_on_start = match spec.get("enable_on_start") {
-        Some(v) => crate::spec::parse_bool(v).context("enable_on_start")?,
+        Some(v) => crate::spec::parse_bool(v).map_err(|source| Error::OptionValue {
+            option: "enable_on_start",
+            source,
+        })?,
         None => false,
     };
     let map = JointMap::from_spec(spec, robot.dof())?;
@@ -208,7 +233,7 @@ impl Plan {
         )
     }
 
-    fn transport(&self) -> Result<BoxedTransport> {
+    fn transport(&self) -> Result<BoxedTransport, Error> {
         match &self.link {
             Link::Slcan {
                 path,
@@ -220,7 +245,7 @@ impl Plan {
     }
 
     /// Opens the transport and runs the start-up (the first frames go out here).
-    pub fn open(self) -> Result<CanopenArmDriver> {
+    pub fn open(self) -> Result<CanopenArmDriver, Error> {
         println!("dragteach serve: CANopen: {}", self.summary());
         let transport = self.transport()?;
         CanopenArmDriver::start(
@@ -235,7 +260,7 @@ impl Plan {
     /// Resets each module's communication, waits for its boot-up and reads its identity
     /// and supported modes; writes and enables nothing. The modules are left
     /// pre-operational.
-    pub fn probe(self) -> Result<Vec<(u8, Identity)>> {
+    pub fn probe(self) -> Result<Vec<(u8, Identity)>, Error> {
         let transport = self.transport()?;
         let mut master = Master::new(transport, self.config)?;
         let epoch = Instant::now();
@@ -259,48 +284,64 @@ impl Plan {
         master.shutdown();
         match phase {
             Phase::Probed => Ok(found),
-            _ => bail!(
-                "CANopen probe did not finish ({phase:?}): {}",
-                fault.map_or("no answer".to_string(), |e| e.to_string())
-            ),
+            _ => Err(Error::ProbeUnfinished { phase, fault }),
         }
     }
 }
 
-fn open_slcan(path: &str, bitrate: Bitrate, baud: u32, priority: u8) -> Result<BoxedTransport> {
+fn open_slcan(
+    path: &str,
+    bitrate: Bitrate,
+    baud: u32,
+    priority: u8,
+) -> Result<BoxedTransport, Error> {
     // The reader's timeout bounds how long its thread takes to see the end.
     let port = serialport::new(path, baud)
         .timeout(Duration::from_millis(20))
         .open_native()
-        .with_context(|| format!("opening SLCAN port {path}"))?;
+        .map_err(|source| Error::OpenPort {
+            device: "SLCAN",
+            path: path.to_string(),
+            source,
+        })?;
     let reader = port
         .try_clone_native()
-        .with_context(|| format!("a second handle on {path}"))?;
-    let t = ThreadedSlcan::start(reader, port, bitrate, priority)
-        .context("starting the SLCAN threads")?;
+        .map_err(|source| Error::CloneHandle {
+            path: path.to_string(),
+            source,
+        })?;
+    let t = ThreadedSlcan::start(reader, port, bitrate, priority).map_err(Error::SlcanThreads)?;
     Ok(Box::new(t))
 }
 
 #[cfg(target_os = "linux")]
-fn open_socketcan(interface: &str) -> Result<BoxedTransport> {
-    let t = dragteach_canopen::socketcan::SocketCanTransport::open(interface)
-        .with_context(|| format!("opening CAN interface {interface:?}"))?;
+fn open_socketcan(interface: &str) -> Result<BoxedTransport, Error> {
+    let t =
+        dragteach_canopen::socketcan::SocketCanTransport::open(interface).map_err(|source| {
+            Error::CanInterface {
+                interface: interface.to_string(),
+                source,
+            }
+        })?;
     Ok(Box::new(t))
 }
 
 #[cfg(not(target_os = "linux"))]
-fn open_socketcan(_interface: &str) -> Result<BoxedTransport> {
-    bail!("SocketCAN is only on Linux; use slcan:")
+fn open_socketcan(_interface: &str) -> Result<BoxedTransport, Error> {
+    Err(Error::NoSocketCan)
 }
 
 /// A number in decimal or `0x` hex.
-fn parse_u32(key: &str, text: &str) -> Result<u32> {
+fn parse_u32(key: &str, text: &str) -> Result<u32, Error> {
     let t = text.trim();
     let v = match t.strip_prefix("0x").or_else(|| t.strip_prefix("0X")) {
         Some(hex) => u32::from_str_radix(hex, 16),
         None => t.parse(),
     };
-    v.with_context(|| format!("{key}: {t:?} is not a number (decimal or 0x hex)"))
+    v.map_err(|source| Error::NotAnInteger {
+        what: format!("{key}: {t:?} is not a number (decimal or 0x hex)"),
+        source,
+    })
 }
 
 fn master_config(
@@ -308,40 +349,42 @@ fn master_config(
     robot: &Robot,
     bit_per_s: u32,
     cli_period: Option<Duration>,
-) -> Result<(MasterConfig, PeriodSource)> {
+) -> Result<(MasterConfig, PeriodSource), Error> {
     let nodes: Vec<u8> = spec
         .get("nodes")
-        .context("a CANopen arm needs nodes=ID,ID,… (one a joint, base first)")?
+        .ok_or(Error::NoNodes)?
         .split(',')
         .map(|s| {
             s.trim()
                 .parse::<u8>()
-                .with_context(|| format!("node id {s:?}"))
+                .map_err(|source| Error::NotAnInteger {
+                    what: format!("node id {s:?}"),
+                    source,
+                })
         })
-        .collect::<Result<_>>()?;
+        .collect::<Result<_, _>>()?;
     if nodes.len() != robot.dof() {
-        bail!(
-            "{} node ids for a robot of {} joints",
-            nodes.len(),
-            robot.dof()
-        );
+        return Err(Error::NodeCount {
+            nodes: nodes.len(),
+            joints: robot.dof(),
+        });
     }
     let mut locked = Vec::new();
     if let Some(text) = spec.get("locked").filter(|t| !t.is_empty()) {
         for part in text.split(',') {
-            let (node, deg) = part
-                .split_once(':')
-                .with_context(|| format!("locked {part:?}: expected NODE:DEGREES"))?;
-            let node: u8 = node
-                .trim()
-                .parse()
-                .with_context(|| format!("locked node {node:?}"))?;
-            let deg: f64 = deg
-                .trim()
-                .parse()
-                .with_context(|| format!("locked position {deg:?}"))?;
+            let (node, deg) = part.split_once(':').ok_or_else(|| Error::LockedSyntax {
+                part: part.to_string(),
+            })?;
+            let node: u8 = node.trim().parse().map_err(|source| Error::NotAnInteger {
+                what: format!("locked node {node:?}"),
+                source,
+            })?;
+            let deg: f64 = deg.trim().parse().map_err(|source| Error::NotANumber {
+                what: format!("locked position {deg:?}"),
+                source,
+            })?;
             if !deg.is_finite() || deg.abs() > 360.0 {
-                bail!("locked position {deg}° of node {node} must be within ±360°");
+                return Err(Error::LockedPosition { node, deg });
             }
             locked.push((node, counts_from_rad(deg.to_radians())));
         }
@@ -351,19 +394,33 @@ fn master_config(
     c.mode = match spec.get("mode").unwrap_or("csp") {
         "csp" => ModeOfOperation::CyclicSynchronousPosition,
         "ip" => ModeOfOperation::InterpolatedPosition,
-        m => bail!("mode {m:?} is not csp or ip"),
+        m => {
+            return Err(Error::NotOneOf {
+                option: "mode",
+                value: m.to_string(),
+                allowed: "csp or ip",
+            });
+        }
     };
-    let positive = |key: &str, default: f64, max: f64| -> Result<f64> {
+    let positive = |key: &str, default: f64, max: f64| -> Result<f64, Error> {
         let v = spec.get_f64(key)?.unwrap_or(default);
         if !(v > 0.0 && v <= max) {
-            bail!("{key}={v} must be in (0, {max}]");
+            return Err(Error::OptionOutOfRange {
+                key: key.to_string(),
+                value: v,
+                allowed: format!("in (0, {max}]"),
+            });
         }
         Ok(v)
     };
-    let ms = |key: &str, default: f64, min: f64, max: f64| -> Result<u16> {
+    let ms = |key: &str, default: f64, min: f64, max: f64| -> Result<u16, Error> {
         let v = spec.get_f64(key)?.unwrap_or(default);
         if !(min..=max).contains(&v) || v.fract() != 0.0 {
-            bail!("{key}={v} must be a whole number in [{min}, {max}]");
+            return Err(Error::OptionOutOfRange {
+                key: key.to_string(),
+                value: v,
+                allowed: format!("a whole number in [{min}, {max}]"),
+            });
         }
         Ok(v as u16)
     };
@@ -386,24 +443,29 @@ fn master_config(
         c.expect_products = v
             .split(',')
             .map(|p| parse_u32("product", p))
-            .collect::<Result<_>>()?;
+            .collect::<Result<_, _>>()?;
     }
     let spec_period = match spec.get_f64("period_ms")? {
         Some(ms) => {
             let us = ms * 1000.0;
             if !(100.0..=100_000.0).contains(&us) || (us - us.round()).abs() > 1e-6 {
-                bail!("period_ms={ms} must be 0.1-100 ms in whole µs");
+                return Err(Error::OptionOutOfRange {
+                    key: "period_ms".into(),
+                    value: ms,
+                    allowed: "0.1-100 ms in whole µs".into(),
+                });
             }
             Some(Duration::from_micros(us.round() as u64))
         }
         None => None,
     };
     let source = match (spec_period, cli_period) {
-        (Some(a), Some(b)) if a != b => bail!(
-            "the period is given twice: period_ms={} in --arm and --period-ms {}; give one",
-            a.as_secs_f64() * 1e3,
-            b.as_secs_f64() * 1e3
-        ),
+        (Some(a), Some(b)) if a != b => {
+            return Err(Error::PeriodTwice {
+                spec_ms: a.as_secs_f64() * 1e3,
+                command_line_ms: b.as_secs_f64() * 1e3,
+            });
+        }
         (Some(p), _) => {
             c.period = p;
             PeriodSource::Spec
@@ -431,7 +493,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
 
-    fn config_of(text: &str) -> Result<MasterConfig> {
+    fn config_of(text: &str) -> Result<MasterConfig, Error> {
         master_config(
             &DeviceSpec::parse(text).unwrap(),
             &Robot::paper_arm(),
