@@ -1,7 +1,7 @@
 //! The messages between `dragteach serve` (the bridge) and the web page.
 //!
 //! Every message is one JSON text frame, an object tagged by `"type"`. The server sends
-//! [`ServerMessage`]s (`hello`, `state`, `control`, `error`, `pong`), the client sends
+//! [`ServerMessage`]s (`hello`, `state`, `control`, `params`, `error`, `pong`), the client sends
 //! [`ClientMessage`]s (`virtual_force`, `set_params`, `estop`, `reset`, `tare`, `teach`,
 //! `request_control`, `release_control`, `ping`). The full description, with examples, is in
 //! `docs/protocol.md`.

@@ -2,9 +2,10 @@
 //! 1 kHz control loop and the arm.
 //!
 //! Threads: the control loop (its own thread, see [`control_loop`]), the sensor reader (its
-//! own thread, see [`dragteach_drivers::sensor::run`]), a forwarder that moves the loop's state copies
-//! into a `tokio::sync::watch`, and a single-threaded tokio runtime for HTTP and WebSocket
-//! sessions (and a sensor's async I/O: the Modbus driver's task). Commands reach the loop through a bounded channel the loop drains with
+//! own thread, see [`dragteach_drivers::sensor::run`]), a forwarder that moves the loop's
+//! state copies into a `tokio::sync::watch`, and a single-threaded tokio runtime on the
+//! calling thread for HTTP, the WebSocket sessions and a sensor's async I/O (the Modbus
+//! driver's task). Commands reach the loop through a bounded channel the loop drains with
 //! `try_recv`; the e-stop through an atomic counter the loop reads every tick, so that no
 //! backlog in the queue can delay or refuse it. The loop never waits for the async side.
 
