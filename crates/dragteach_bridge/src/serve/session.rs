@@ -104,6 +104,38 @@ fn send_to_loop(app: &App, command: LoopCommand, request: &str) -> Option<Server
     }
 }
 
+/// A client's parameter set: checked on a copy of the loop's controller (the period is the
+/// loop's), then sent to the loop and announced to every connection.
+fn set_params(
+    app: &App,
+    params: dragteach_core::AdmittanceParams,
+    request: &str,
+) -> Option<ServerMessage> {
+    if params.period_s != app.period_s {
+        return Some(error(
+            ErrorCode::RejectedParams,
+            format!(
+                "period_s is fixed by the bridge's loop at {} s",
+                app.period_s
+            ),
+            request,
+        ));
+    }
+    let Ok(mut validator) = app.validator.lock() else {
+        return Some(error(ErrorCode::Unavailable, "validator poisoned", request));
+    };
+    // Check on a copy; the validator takes the set only once the loop has it.
+    if let Err(e) = validator.clone().set_params(params.clone()) {
+        return Some(error(ErrorCode::RejectedParams, e.to_string(), request));
+    }
+    if let Some(refused) = send_to_loop(app, LoopCommand::SetParams(params.clone()), request) {
+        return Some(refused);
+    }
+    let _ = validator.set_params(params.clone());
+    app.params.send_replace(params);
+    None
+}
+
 /// Carries out one parsed message; the answer to send, if any.
 fn handle(
     app: &Arc<App>,
@@ -175,34 +207,7 @@ fn handle(
             },
             request,
         ),
-        ClientMessage::SetParams { params } => {
-            let params = dragteach_core::AdmittanceParams::from(params);
-            if params.period_s != app.period_s {
-                return Some(error(
-                    ErrorCode::RejectedParams,
-                    format!(
-                        "period_s is fixed by the bridge's loop at {} s",
-                        app.period_s
-                    ),
-                    request,
-                ));
-            }
-            let Ok(mut validator) = app.validator.lock() else {
-                return Some(error(ErrorCode::Unavailable, "validator poisoned", request));
-            };
-            // Check on a copy; the validator takes the set only once the loop has it.
-            if let Err(e) = validator.clone().set_params(params.clone()) {
-                return Some(error(ErrorCode::RejectedParams, e.to_string(), request));
-            }
-            if let Some(refused) =
-                send_to_loop(app, LoopCommand::SetParams(params.clone()), request)
-            {
-                return Some(refused);
-            }
-            let _ = validator.set_params(params.clone());
-            app.params.send_replace(params);
-            None
-        }
+        ClientMessage::SetParams { params } => set_params(app, params.into(), request),
         ClientMessage::Reset {} => {
             app.teach.stop(app);
             // Clears the e-stops pressed until now, not one pressed while this is queued.

@@ -119,7 +119,7 @@ impl<T: CanTransport> Master<T> {
 
     /// One control cycle: checks that every node answered the last SYNC, then sends each
     /// node its RPDO (controlword and target) and a SYNC. `targets` are the driven nodes'
-    /// positions in counts, in [`MasterConfig::nodes`] order; `None` holds. Targets move
+    /// positions in counts, in [`MasterConfig::nodes`](crate::MasterConfig::nodes) order; `None` holds. Targets move
     /// the drives only while they follow, and by at most `max_step_counts` a cycle. A cycle
     /// less than half a period after the last SYNC sends nothing.
     pub fn cycle(&mut self, now: Duration, targets: Option<&[i32]>) -> Result<(), Error> {

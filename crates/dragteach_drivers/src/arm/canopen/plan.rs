@@ -344,52 +344,15 @@ fn parse_u32(key: &str, text: &str) -> Result<u32, Error> {
     })
 }
 
+/// The master's configuration from a spec's options, in the order they are checked, and
+/// where its period came from.
 fn master_config(
     spec: &DeviceSpec,
     robot: &Robot,
     bit_per_s: u32,
     cli_period: Option<Duration>,
 ) -> Result<(MasterConfig, PeriodSource), Error> {
-    let nodes: Vec<u8> = spec
-        .get("nodes")
-        .ok_or(Error::NoNodes)?
-        .split(',')
-        .map(|s| {
-            s.trim()
-                .parse::<u8>()
-                .map_err(|source| Error::NotAnInteger {
-                    what: format!("node id {s:?}"),
-                    source,
-                })
-        })
-        .collect::<Result<_, _>>()?;
-    if nodes.len() != robot.dof() {
-        return Err(Error::NodeCount {
-            nodes: nodes.len(),
-            joints: robot.dof(),
-        });
-    }
-    let mut locked = Vec::new();
-    if let Some(text) = spec.get("locked").filter(|t| !t.is_empty()) {
-        for part in text.split(',') {
-            let (node, deg) = part.split_once(':').ok_or_else(|| Error::LockedSyntax {
-                part: part.to_string(),
-            })?;
-            let node: u8 = node.trim().parse().map_err(|source| Error::NotAnInteger {
-                what: format!("locked node {node:?}"),
-                source,
-            })?;
-            let deg: f64 = deg.trim().parse().map_err(|source| Error::NotANumber {
-                what: format!("locked position {deg:?}"),
-                source,
-            })?;
-            if !deg.is_finite() || deg.abs() > 360.0 {
-                return Err(Error::LockedPosition { node, deg });
-            }
-            locked.push((node, counts_from_rad(deg.to_radians())));
-        }
-    }
-    let mut c = MasterConfig::new(nodes, locked);
+    let mut c = MasterConfig::new(nodes(spec, robot)?, locked(spec)?);
     c.bit_per_s = bit_per_s;
     c.mode = match spec.get("mode").unwrap_or("csp") {
         "csp" => ModeOfOperation::CyclicSynchronousPosition,
@@ -402,40 +365,17 @@ fn master_config(
             });
         }
     };
-    let positive = |key: &str, default: f64, max: f64| -> Result<f64, Error> {
-        let v = spec.get_f64(key)?.unwrap_or(default);
-        if !(v > 0.0 && v <= max) {
-            return Err(Error::OptionOutOfRange {
-                key: key.to_string(),
-                value: v,
-                allowed: format!("in (0, {max}]"),
-            });
-        }
-        Ok(v)
-    };
-    let ms = |key: &str, default: f64, min: f64, max: f64| -> Result<u16, Error> {
-        let v = spec.get_f64(key)?.unwrap_or(default);
-        if !(min..=max).contains(&v) || v.fract() != 0.0 {
-            return Err(Error::OptionOutOfRange {
-                key: key.to_string(),
-                value: v,
-                allowed: format!("a whole number in [{min}, {max}]"),
-            });
-        }
-        Ok(v as u16)
-    };
-    c.max_missed_tpdo = positive("missed", 3.0, 1000.0)? as u32;
-    c.heartbeat_ms = ms("heartbeat_ms", 100.0, 0.0, 10_000.0)?;
-    c.heartbeat_timeout =
-        Duration::from_secs_f64(positive("heartbeat_timeout_ms", 350.0, 60_000.0)? / 1000.0);
-    c.sdo_timeout = Duration::from_secs_f64(positive("sdo_timeout_ms", 100.0, 10_000.0)? / 1000.0);
-    c.sdo_retries = ms("sdo_retries", 2.0, 0.0, 10.0)?.into();
-    c.boot_timeout =
-        Duration::from_secs_f64(positive("boot_timeout_ms", 3_000.0, 60_000.0)? / 1000.0);
-    c.sync_window = Duration::from_secs_f64(positive("sync_window_ms", 20.0, 10_000.0)? / 1000.0);
-    c.master_node = ms("master_node", 127.0, 1.0, 127.0)? as u8;
-    c.master_heartbeat_ms = ms("master_heartbeat_ms", 20.0, 1.0, 1_000.0)?;
-    c.watchdog_ms = ms("watchdog_ms", 100.0, 0.0, 60_000.0)?;
+    let seconds = |ms: f64| Duration::from_secs_f64(ms / 1000.0);
+    c.max_missed_tpdo = positive(spec, "missed", 3.0, 1000.0)? as u32;
+    c.heartbeat_ms = whole(spec, "heartbeat_ms", 100.0, 0.0, 10_000.0)?;
+    c.heartbeat_timeout = seconds(positive(spec, "heartbeat_timeout_ms", 350.0, 60_000.0)?);
+    c.sdo_timeout = seconds(positive(spec, "sdo_timeout_ms", 100.0, 10_000.0)?);
+    c.sdo_retries = whole(spec, "sdo_retries", 2.0, 0.0, 10.0)?.into();
+    c.boot_timeout = seconds(positive(spec, "boot_timeout_ms", 3_000.0, 60_000.0)?);
+    c.sync_window = seconds(positive(spec, "sync_window_ms", 20.0, 10_000.0)?);
+    c.master_node = whole(spec, "master_node", 127.0, 1.0, 127.0)? as u8;
+    c.master_heartbeat_ms = whole(spec, "master_heartbeat_ms", 20.0, 1.0, 1_000.0)?;
+    c.watchdog_ms = whole(spec, "watchdog_ms", 100.0, 0.0, 60_000.0)?;
     if let Some(v) = spec.get("vendor") {
         c.expect_vendor = Some(parse_u32("vendor", v)?);
     }
@@ -445,21 +385,7 @@ fn master_config(
             .map(|p| parse_u32("product", p))
             .collect::<Result<_, _>>()?;
     }
-    let spec_period = match spec.get_f64("period_ms")? {
-        Some(ms) => {
-            let us = ms * 1000.0;
-            if !(100.0..=100_000.0).contains(&us) || (us - us.round()).abs() > 1e-6 {
-                return Err(Error::OptionOutOfRange {
-                    key: "period_ms".into(),
-                    value: ms,
-                    allowed: "0.1-100 ms in whole µs".into(),
-                });
-            }
-            Some(Duration::from_micros(us.round() as u64))
-        }
-        None => None,
-    };
-    let source = match (spec_period, cli_period) {
+    let source = match (spec_period(spec)?, cli_period) {
         (Some(a), Some(b)) if a != b => {
             return Err(Error::PeriodTwice {
                 spec_ms: a.as_secs_f64() * 1e3,
@@ -481,11 +407,102 @@ fn master_config(
         }
     };
     let period_s = c.period.as_secs_f64();
-    let following_deg = positive("following_deg", 5.0, 90.0)?;
+    let following_deg = positive(spec, "following_deg", 5.0, 90.0)?;
     c.following_error_limit_counts = i64::from(counts_from_rad(following_deg.to_radians()));
-    let speed = positive("max_speed_deg_s", 100.0, 720.0)?;
+    let speed = positive(spec, "max_speed_deg_s", 100.0, 720.0)?;
     c.max_step_counts = counts_from_rad((speed * period_s).to_radians()).max(1);
     Ok((c, source))
+}
+
+/// `nodes`: one node id a joint, base first.
+fn nodes(spec: &DeviceSpec, robot: &Robot) -> Result<Vec<u8>, Error> {
+    let nodes: Vec<u8> = spec
+        .get("nodes")
+        .ok_or(Error::NoNodes)?
+        .split(',')
+        .map(|s| {
+            s.trim()
+                .parse::<u8>()
+                .map_err(|source| Error::NotAnInteger {
+                    what: format!("node id {s:?}"),
+                    source,
+                })
+        })
+        .collect::<Result<_, _>>()?;
+    if nodes.len() != robot.dof() {
+        return Err(Error::NodeCount {
+            nodes: nodes.len(),
+            joints: robot.dof(),
+        });
+    }
+    Ok(nodes)
+}
+
+/// `locked=NODE:DEG,…`: the modules held still, each at its position in counts.
+fn locked(spec: &DeviceSpec) -> Result<Vec<(u8, i32)>, Error> {
+    let mut locked = Vec::new();
+    if let Some(text) = spec.get("locked").filter(|t| !t.is_empty()) {
+        for part in text.split(',') {
+            let (node, deg) = part.split_once(':').ok_or_else(|| Error::LockedSyntax {
+                part: part.to_string(),
+            })?;
+            let node: u8 = node.trim().parse().map_err(|source| Error::NotAnInteger {
+                what: format!("locked node {node:?}"),
+                source,
+            })?;
+            let deg: f64 = deg.trim().parse().map_err(|source| Error::NotANumber {
+                what: format!("locked position {deg:?}"),
+                source,
+            })?;
+            if !deg.is_finite() || deg.abs() > 360.0 {
+                return Err(Error::LockedPosition { node, deg });
+            }
+            locked.push((node, counts_from_rad(deg.to_radians())));
+        }
+    }
+    Ok(locked)
+}
+
+/// A number option in (0, `max`], `default` when absent.
+fn positive(spec: &DeviceSpec, key: &str, default: f64, max: f64) -> Result<f64, Error> {
+    let v = spec.get_f64(key)?.unwrap_or(default);
+    if !(v > 0.0 && v <= max) {
+        return Err(Error::OptionOutOfRange {
+            key: key.to_string(),
+            value: v,
+            allowed: format!("in (0, {max}]"),
+        });
+    }
+    Ok(v)
+}
+
+/// A whole-number option in `[min, max]`, `default` when absent.
+fn whole(spec: &DeviceSpec, key: &str, default: f64, min: f64, max: f64) -> Result<u16, Error> {
+    let v = spec.get_f64(key)?.unwrap_or(default);
+    if !(min..=max).contains(&v) || v.fract() != 0.0 {
+        return Err(Error::OptionOutOfRange {
+            key: key.to_string(),
+            value: v,
+            allowed: format!("a whole number in [{min}, {max}]"),
+        });
+    }
+    Ok(v as u16)
+}
+
+/// `period_ms`, if given: 0.1-100 ms in whole µs.
+fn spec_period(spec: &DeviceSpec) -> Result<Option<Duration>, Error> {
+    let Some(ms) = spec.get_f64("period_ms")? else {
+        return Ok(None);
+    };
+    let us = ms * 1000.0;
+    if !(100.0..=100_000.0).contains(&us) || (us - us.round()).abs() > 1e-6 {
+        return Err(Error::OptionOutOfRange {
+            key: "period_ms".into(),
+            value: ms,
+            allowed: "0.1-100 ms in whole µs".into(),
+        });
+    }
+    Ok(Some(Duration::from_micros(us.round() as u64)))
 }
 
 #[cfg(test)]
