@@ -903,7 +903,8 @@ impl Controller {
 const PROPOSAL_CAP_FRACTION: f64 = 0.99;
 
 /// Scales a joint step as a whole so that no joint origin and not the tool point moves more
-/// than `max_m` to first order (`Σ_{i<k} z_i × (p_k − o_i) Δq_i` for point k); the factor.
+/// than `max_m` to first order (`Σ_{i<k} z_i × (p_k − o_i) Δq_i` for point k, `z_i Δq_i` for
+/// a prismatic joint); the factor.
 fn scale_to_point_speed(chain: &Chain, dq: &mut JointVector, max_m: f64) -> f64 {
     let n = chain.dof;
     let mut fastest: f64 = 0.0;
@@ -915,7 +916,7 @@ fn scale_to_point_speed(chain: &Chain, dq: &mut JointVector, max_m: f64) -> f64 
         };
         let mut v = Vec3::zeros();
         for i in 0..k {
-            v += chain.axes[i].cross(&(p - chain.origins[i])) * dq[i];
+            v += chain.point_velocity(i, &p) * dq[i];
         }
         fastest = fastest.max(v.norm());
     }

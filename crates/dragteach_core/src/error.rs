@@ -37,9 +37,9 @@ pub enum RobotError {
         /// The field's name.
         field: &'static str,
     },
-    /// A joint's limits are empty, reversed or wider than a full turn.
+    /// A joint's limits are empty, reversed or (a rotation's) wider than two turns.
     #[error(
-        "joint {joint}: limits [{min_rad}, {max_rad}] rad must satisfy min < max and max - min <= 2π"
+        "joint {joint}: limits [{min_rad}, {max_rad}] must satisfy min < max and, for a revolute joint, max - min <= 4π"
     )]
     Limits {
         /// The joint's index.
@@ -60,6 +60,14 @@ pub enum RobotError {
     /// A joint's acceleration limit is not positive.
     #[error("joint {joint}: max_acceleration_rad_per_s2 = {value} must be > 0")]
     Acceleration {
+        /// The joint's index.
+        joint: usize,
+        /// The value found.
+        value: f64,
+    },
+    /// A joint's effort limit is given but not a positive number.
+    #[error("joint {joint}: max_effort = {value} must be > 0")]
+    Effort {
         /// The joint's index.
         joint: usize,
         /// The value found.

@@ -1,10 +1,10 @@
-//! Forward kinematics (eq. 1-3) and the analytic position Jacobian, for any serial revolute
-//! chain in modified D-H form.
+//! Forward kinematics (eq. 1-3 for the paper's arm) and the analytic position Jacobian, for
+//! any serial chain of revolute and prismatic joints ([`crate::robot::model`]).
 
 use nalgebra::{Isometry3, Matrix3, SMatrix, Translation3, UnitQuaternion, Vector3};
 
 use crate::Vec3;
-use crate::robot::{DhRow, JointVector, MAX_JOINTS, Robot};
+use crate::robot::{JointVector, MAX_JOINTS, Robot};
 
 /// The position Jacobian ∂p/∂q, padded with zero columns past the robot's joint count.
 pub type Jacobian = SMatrix<f64, 3, MAX_JOINTS>;
@@ -16,40 +16,66 @@ pub type Jacobian = SMatrix<f64, 3, MAX_JOINTS>;
 pub struct Chain {
     /// Number of joints.
     pub dof: usize,
-    /// Unit z axis of each joint frame.
+    /// Unit z axis of each joint frame: the axis it turns about or slides along.
     pub axes: [Vec3; MAX_JOINTS],
-    /// Origin of each joint frame.
+    /// Origin of each joint frame (moved by the joint).
     pub origins: [Vec3; MAX_JOINTS],
+    /// True for a prismatic joint.
+    pub prismatic: [bool; MAX_JOINTS],
     /// Tool point.
     pub tool_position: Vec3,
 }
 
-/// `Rot_x(alpha) · Rot_z(theta)`, the rotation part of eq. (1).
-#[inline]
-fn row_rotation(row: &DhRow, theta: f64) -> Matrix3<f64> {
-    let (s, c) = theta.sin_cos();
-    let (ca, sa) = (row.cos_alpha, row.sin_alpha);
-    Matrix3::new(c, -s, 0.0, s * ca, c * ca, -sa, s * sa, c * sa, ca)
+impl Chain {
+    /// How point `p` moves per unit of joint i: `z_i × (p − o_i)` for a rotation, `z_i`
+    /// for a slide.
+    #[inline]
+    pub fn point_velocity(&self, i: usize, p: &Vec3) -> Vec3 {
+        if self.prismatic[i] {
+            self.axes[i]
+        } else {
+            self.axes[i].cross(&(p - self.origins[i]))
+        }
+    }
+
+    /// The axis joint i turns the chain beyond it about: `z_i`, or zero for a slide (which
+    /// turns nothing).
+    #[inline]
+    pub fn turning_axis(&self, i: usize) -> Vec3 {
+        if self.prismatic[i] {
+            Vec3::zeros()
+        } else {
+            self.axes[i]
+        }
+    }
 }
 
 impl Robot {
-    /// Walks the chain, calling `visit(i, rotation, origin)` for each joint frame and once
-    /// more (with `i == dof`) for the tool frame.
+    /// Walks the chain, calling `visit(i, rotation, origin)` for each joint frame (moved by
+    /// its joint) and once more (with `i == dof`) for the tool frame.
     #[inline]
     fn walk(&self, q: &JointVector, mut visit: impl FnMut(usize, &Matrix3<f64>, &Vec3)) {
         let mut r = Matrix3::identity();
         let mut p = Vec3::zeros();
-        for (i, row) in self.rows().iter().enumerate() {
-            // p_i = p_{i-1} + R_{i-1} (a, 0, 0) + R_i (0, 0, d)
-            p += r.column(0) * row.a;
-            r *= row_rotation(row, q[i] + row.theta_offset);
-            p += r.column(2) * row.d;
+        let prismatic = self.prismatic_mask();
+        for (i, link) in self.links().iter().enumerate() {
+            p += r * link.translation;
+            r *= link.rotation;
+            if prismatic[i] {
+                p += r.column(2) * q[i];
+            } else {
+                // r · Rot_z(q): the x and y columns turn, z stays.
+                let (s, c) = q[i].sin_cos();
+                let x: Vec3 = r.column(0).into_owned();
+                let y: Vec3 = r.column(1).into_owned();
+                r.set_column(0, &(x * c + y * s));
+                r.set_column(1, &(y * c - x * s));
+            }
             visit(i, &r, &p);
         }
-        let (tool, tool_rotation) = self.tool_row();
-        p += r.column(0) * tool.a;
-        r *= tool_rotation;
-        p += r.column(2) * tool.d;
+        let tool = self.tool_link();
+        p += r * tool.translation;
+        r *= tool.rotation;
         visit(self.dof(), &r, &p);
     }
 
@@ -59,6 +85,7 @@ impl Robot {
             dof: self.dof(),
             axes: [Vec3::zeros(); MAX_JOINTS],
             origins: [Vec3::zeros(); MAX_JOINTS],
+            prismatic: *self.prismatic_mask(),
             tool_position: Vec3::zeros(),
         };
         let dof = self.dof();
@@ -109,7 +136,8 @@ impl Robot {
         tool
     }
 
-    /// The analytic position Jacobian: column i is `z_i × (p_tool − o_i)`.
+    /// The analytic position Jacobian: column i is `z_i × (p_tool − o_i)` (`z_i` for a
+    /// prismatic joint).
     pub fn jacobian(&self, q: &JointVector) -> Jacobian {
         jacobian_of(&self.chain(q))
     }
@@ -132,23 +160,24 @@ impl Robot {
 pub fn jacobian_of(chain: &Chain) -> Jacobian {
     let mut j = Jacobian::zeros();
     for i in 0..chain.dof {
-        let col = chain.axes[i].cross(&(chain.tool_position - chain.origins[i]));
-        j.set_column(i, &col);
+        j.set_column(i, &chain.point_velocity(i, &chain.tool_position));
     }
     j
 }
 
-/// The derivative of the Jacobian along joint k: `∂J_i/∂q_k = z_k × J_i` for k ≤ i and
-/// `z_i × J_k` for k > i.
+/// The derivative of the Jacobian along joint k: `∂J_i/∂q_k = w_k × J_i` for k ≤ i and
+/// `w_i × J_k` for k > i, with `w` the turning axes ([`Chain::turning_axis`]: a prismatic
+/// joint turns nothing, and a slide's column, its axis, moves only with the joints before
+/// it).
 pub fn jacobian_derivative(chain: &Chain, j: &Jacobian, k: usize) -> Jacobian {
     let mut dj = Jacobian::zeros();
     let jk: Vector3<f64> = j.column(k).into_owned();
     for i in 0..chain.dof {
         let ji: Vector3<f64> = j.column(i).into_owned();
         let col = if k <= i {
-            chain.axes[k].cross(&ji)
+            chain.turning_axis(k).cross(&ji)
         } else {
-            chain.axes[i].cross(&jk)
+            chain.turning_axis(i).cross(&jk)
         };
         dj.set_column(i, &col);
     }
@@ -156,16 +185,18 @@ pub fn jacobian_derivative(chain: &Chain, j: &Jacobian, k: usize) -> Jacobian {
 }
 
 /// The derivative of the Jacobian along a joint-space direction v, `Σ_k v_k ∂J/∂q_k`:
-/// column i is `(Σ_{k≤i} v_k z_k) × J_i + z_i × (Σ_{k>i} v_k J_k)`. O(n) cross products.
+/// column i is `(Σ_{k≤i} v_k w_k) × J_i + w_i × (Σ_{k>i} v_k J_k)`, `w` the turning axes.
+/// O(n) cross products.
 pub fn jacobian_directional_derivative(chain: &Chain, j: &Jacobian, v: &JointVector) -> Jacobian {
     let mut dj = Jacobian::zeros();
     let mut prefix = Vec3::zeros();
     let mut suffix: Vec3 = j * v;
     for i in 0..chain.dof {
         let ji: Vec3 = j.column(i).into_owned();
-        prefix += chain.axes[i] * v[i];
+        let w = chain.turning_axis(i);
+        prefix += w * v[i];
         suffix -= ji * v[i];
-        dj.set_column(i, &(prefix.cross(&ji) + chain.axes[i].cross(&suffix)));
+        dj.set_column(i, &(prefix.cross(&ji) + w.cross(&suffix)));
     }
     dj
 }

@@ -47,7 +47,8 @@ const SLACK: f64 = 1e-9;
 /// point with respect to two revolute joints, `(z_j × z_i) × (p − o_i) + z_i × (z_j × (p −
 /// o_i))`, is at most `2·|p − o_i| ≤ 2·reach`, so along a joint-space segment `u` the point's
 /// second derivative is at most `2·reach·|u|₁²` and the path stays within `reach·|u|₁²/4` of
-/// the chord.
+/// the chord. (With a prismatic joint after a revolute one, that pair's is `z_j × z_i`, at
+/// most 1: the reach gives way to [`crate::Robot::second_derivative_bound_m`].)
 const BULGE_FACTOR: f64 = 0.25;
 
 /// The limits in force for one tick.
@@ -226,7 +227,7 @@ impl Tick<'_> {
                 let u = d * (0.5 * brake);
                 let end = WatchedPoints::of(&self.robot.chain(&(q_next + u)));
                 let span: f64 = (0..n).map(|i| u[i].abs()).sum();
-                let bulge = BULGE_FACTOR * self.robot.reach_m() * span * span;
+                let bulge = BULGE_FACTOR * self.robot.second_derivative_bound_m() * span * span;
                 for k in 0..count {
                     if self.zones.braking_enters(
                         &self.allowed[k],
