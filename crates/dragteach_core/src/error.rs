@@ -73,6 +73,9 @@ pub enum RobotError {
         /// The value found.
         value: f64,
     },
+    /// The URDF cannot be read as a serial chain.
+    #[error("URDF: {0}")]
+    Urdf(#[from] UrdfError),
     /// The home pose has the wrong number of joints.
     #[error("home pose has {got} values for {expected} joints")]
     HomeLength {
@@ -107,6 +110,165 @@ pub enum RobotError {
         /// The joint's index.
         joint: usize,
     },
+}
+
+/// A URDF that cannot be read as a serial chain; each variant names the element.
+#[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum UrdfError {
+    /// Not well-formed XML, or not URDF (the parser's message).
+    #[error("not a valid URDF document: {message}")]
+    Parse {
+        /// What the parser said.
+        message: String,
+    },
+    /// Two links, or two joints, have the same name.
+    #[error("two {element}s are named {name:?}")]
+    Duplicate {
+        /// `link` or `joint`.
+        element: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// A joint names a link the file does not have.
+    #[error("joint {joint:?}: {role} link {link:?} is not defined")]
+    UnknownLink {
+        /// The joint.
+        joint: String,
+        /// `parent` or `child`.
+        role: &'static str,
+        /// The link it names.
+        link: String,
+    },
+    /// A link is the child of more than one joint: a closed loop, which a serial chain
+    /// (and URDF's tree) cannot hold.
+    #[error(
+        "link {link:?} is the child of joints {joints:?}: a closed loop (URDF describes a tree)"
+    )]
+    Loop {
+        /// The link.
+        link: String,
+        /// The joints that name it as their child.
+        joints: Vec<String>,
+    },
+    /// Following parents from a link comes back to it.
+    #[error("the joints form a cycle through link {link:?}")]
+    Cycle {
+        /// A link on the cycle.
+        link: String,
+    },
+    /// No link, or more than one, is no joint's child, and no base link was named.
+    #[error("{} (name the base link)", roots_message(.roots))]
+    Roots {
+        /// The links that are no joint's child.
+        roots: Vec<String>,
+    },
+    /// The base or tip link named is not in the file.
+    #[error("{role} link {link:?} is not defined")]
+    UnknownEnd {
+        /// `base`, `tip` or `tool`.
+        role: &'static str,
+        /// The link named.
+        link: String,
+    },
+    /// Nothing hangs below the base: there is no tip.
+    #[error("no tip: link {base:?} has no joints below it")]
+    NoTip {
+        /// The base link.
+        base: String,
+    },
+    /// Several leaves below the base, and no tip was named.
+    #[error("several leaf links below {base:?}: {leaves:?} (name the tip link)")]
+    Leaves {
+        /// The base link.
+        base: String,
+        /// The leaves.
+        leaves: Vec<String>,
+    },
+    /// The tip is not below the base.
+    #[error("tip link {tip:?} is not below base link {base:?}")]
+    NotBelow {
+        /// The tip link.
+        tip: String,
+        /// The base link.
+        base: String,
+    },
+    /// A joint on the chain of a type a serial arm cannot have (floating, planar,
+    /// spherical).
+    #[error(
+        "joint {joint:?}: type {kind} is not supported on the chain (revolute, continuous, prismatic and fixed are)"
+    )]
+    UnsupportedJoint {
+        /// The joint.
+        joint: String,
+        /// Its type.
+        kind: String,
+    },
+    /// A joint on the chain that follows another (`<mimic>`): its value is not free, which
+    /// the chain's joint vector cannot say.
+    #[error("joint {joint:?}: <mimic> joints are not supported on the chain")]
+    Mimic {
+        /// The joint.
+        joint: String,
+    },
+    /// A number is NaN or infinite.
+    #[error("{element}: {attribute} is not finite")]
+    NonFinite {
+        /// Where: `joint "j2" <origin>`, `link "l1" <visual> <box>`, ...
+        element: String,
+        /// The attribute.
+        attribute: &'static str,
+    },
+    /// A joint's axis is the zero vector.
+    #[error("joint {joint:?}: <axis xyz> is zero")]
+    ZeroAxis {
+        /// The joint.
+        joint: String,
+    },
+    /// A revolute or prismatic joint without `<limit>`.
+    #[error("joint {joint:?}: a {kind} joint needs <limit lower=.. upper=.. velocity=..>")]
+    MissingLimit {
+        /// The joint.
+        joint: String,
+        /// Its type.
+        kind: &'static str,
+    },
+    /// A `<limit>` attribute out of range.
+    #[error("joint {joint:?}: <limit {attribute}=\"{value}\"> {requirement}")]
+    BadLimit {
+        /// The joint.
+        joint: String,
+        /// The attribute.
+        attribute: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        requirement: &'static str,
+    },
+    /// A dragteach extension element that cannot be used.
+    #[error("<dragteach:{element}>: {message}")]
+    Extension {
+        /// The element's local name.
+        element: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The tool's link is not fixed to the last moving body of the chain.
+    #[error(
+        "<dragteach:tool link={link:?}>: the link must be on the chain at or after the last moving joint"
+    )]
+    ToolLink {
+        /// The link named.
+        link: String,
+    },
+}
+
+fn roots_message(roots: &[String]) -> String {
+    if roots.is_empty() {
+        "every link is some joint's child: no root".to_owned()
+    } else {
+        format!("several root links: {roots:?}")
+    }
 }
 
 /// An inverse-kinematics request that cannot be attempted. (A target that cannot be reached

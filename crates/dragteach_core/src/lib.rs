@@ -38,10 +38,11 @@ pub mod sim_arm;
 mod test_rng;
 pub mod trajectory;
 mod trig;
+pub mod urdf;
 
 pub use admittance::{AdmittanceParams, Preset};
 pub use controller::{ControlMode, ControlOutput, Controller, Fault, Faults, MoveError};
-pub use error::{IkError, ParamError, RobotError};
+pub use error::{IkError, ParamError, RobotError, UrdfError};
 pub use ik::{IkMethod, IkOptions, IkSolution, IkStatus};
 pub use robot::{JointVector, MAX_JOINTS, Robot, RobotDescription};
 pub use safety::SafetyConfig;

@@ -27,6 +27,15 @@ pub type JointVector = SVector<f64, MAX_JOINTS>;
 /// The paper's arm, as shipped in `assets/robots/schunk_4dof.json`.
 pub const PAPER_ARM_JSON: &str = include_str!("../../../../assets/robots/schunk_4dof.json");
 
+/// Every robot shipped in `assets/robots/`: its file name and text (JSON or URDF).
+pub const SHIPPED_ROBOTS: [(&str, &str); 2] = [
+    ("schunk_4dof.json", PAPER_ARM_JSON),
+    (
+        "schunk_4dof.urdf",
+        include_str!("../../../../assets/robots/schunk_4dof.urdf"),
+    ),
+];
+
 /// A joint without an acceleration limit of its own reaches its velocity limit from rest in
 /// this long, seconds: `max_acceleration = max_velocity / 0.2 s`.
 pub const DEFAULT_ACCELERATION_TIME_S: f64 = 0.2;
