@@ -39,6 +39,27 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// Three seconds of a drag that turns half-way, with a NaN sample at 1 s (its fault path
+/// too); `check` sees every command.
+fn drag(c: &mut Controller, arm: &mut SimArm, mut check: impl FnMut(&JointVector)) {
+    for k in 0..3000 {
+        let t = k as f64 * 1e-3;
+        let f = if k < 1500 {
+            [15.0, 5.0, -5.0]
+        } else {
+            [-5.0, -15.0, 10.0]
+        };
+        let _ = c.set_force(f, t);
+        let q = c.tick(t, arm.q()).q_command;
+        check(&q);
+        arm.step(&q, 1e-3);
+        if k == 1000 {
+            // NaN samples and e-stop paths too.
+            let _ = c.set_force([f64::NAN; 3], t);
+        }
+    }
+}
+
 #[test]
 fn tick_allocates_nothing_for_any_method() {
     let robot = Robot::paper_arm();
@@ -52,21 +73,7 @@ fn tick_allocates_nothing_for_any_method() {
             let mut c = Controller::new(robot.clone(), params).expect("valid");
             let mut arm = SimArm::new(&robot, robot.home());
             let before = allocations();
-            for k in 0..3000 {
-                let t = k as f64 * 1e-3;
-                let f = if k < 1500 {
-                    [15.0, 5.0, -5.0]
-                } else {
-                    [-5.0, -15.0, 10.0]
-                };
-                let _ = c.set_force(f, t);
-                let q = c.tick(t, arm.q()).q_command;
-                arm.step(&q, 1e-3);
-                if k == 1000 {
-                    // NaN samples and e-stop paths too.
-                    let _ = c.set_force([f64::NAN; 3], t);
-                }
-            }
+            drag(&mut c, &mut arm, |_| {});
             let after = allocations();
             assert_eq!(
                 after - before,
@@ -99,4 +106,27 @@ fn augmented_solve_allocates_nothing() {
         assert!(s.converged);
     }
     assert_eq!(allocations() - before, 0, "allocations in solve_ik");
+}
+
+#[test]
+fn tick_allocates_nothing_for_the_seven_joint_arm() {
+    let text = dragteach_core::robot::SHIPPED_ROBOTS
+        .iter()
+        .find(|(file, _)| *file == "panda.urdf")
+        .map(|(_, text)| *text)
+        .expect("shipped");
+    let robot = Robot::from_urdf(text, None, None).expect("valid");
+    for method in [IkMethod::Augmented, IkMethod::Projection, IkMethod::Dls] {
+        let params = AdmittanceParams {
+            ik_method: method,
+            ..Default::default()
+        };
+        let mut c = Controller::new(robot.clone(), params).expect("valid");
+        let mut arm = SimArm::new(&robot, robot.home());
+        let before = allocations();
+        let mut inside = true;
+        drag(&mut c, &mut arm, |q| inside &= robot.within_limits(q));
+        assert!(inside, "{method}: a command outside the limits");
+        assert_eq!(allocations() - before, 0, "{method}: allocations per tick");
+    }
 }

@@ -1,6 +1,7 @@
 //! The robots shipped as URDF: their kinematics against an independent product of the
 //! file's own transforms, the paper's arm as URDF against its JSON, writing and reading back,
-//! Jacobians against finite differences. They run natively and in a browser.
+//! Jacobians against finite differences, and the IK on the 6- and 7-joint arms. They run
+//! natively and in a browser.
 
 #[cfg(target_family = "wasm")]
 use wasm_bindgen_test::wasm_bindgen_test as test;
@@ -37,7 +38,12 @@ fn load(file: &str) -> Robot {
 }
 
 /// The shipped URDFs with the link that carries their tool point.
-const URDFS: [(&str, &str); 1] = [("schunk_4dof.urdf", "tool")];
+const URDFS: [(&str, &str); 4] = [
+    ("schunk_4dof.urdf", "tool"),
+    ("schunk_6dof.urdf", "tool"),
+    ("ur5e.urdf", "tool0"),
+    ("panda.urdf", "panda_link8"),
+];
 
 /// The angle between two rotations, accurate near zero (from the sine of the skew part and
 /// the cosine of the trace, not an arc cosine alone).
@@ -242,6 +248,39 @@ fn every_robot_reads_back_from_the_urdf_it_writes() {
     }
 }
 
+#[test]
+fn the_six_joint_schunk_locked_at_joints_4_and_6_is_the_papers_arm() {
+    let paper = Robot::paper_arm();
+    let six = load("schunk_6dof.urdf");
+    assert_eq!(six.dof(), 6);
+    assert!(six.planar_structure().is_none());
+    let mut rng = Rng(4);
+    for _ in 0..1000 {
+        let q4 = rng.configuration(&paper);
+        let q6 = six
+            .joints_from_slice(&[q4[0], q4[1], q4[2], 0.0, q4[3], 0.0])
+            .expect("six joints");
+        assert!((six.fk(&q6) - paper.fk(&q4)).norm() < 1e-12);
+        let (j4, j6) = (paper.jacobian(&q4), six.jacobian(&q6));
+        for (a, b) in [(0, 0), (1, 1), (2, 2), (3, 4)] {
+            assert!((j4.column(a) - j6.column(b)).norm() < 1e-12);
+        }
+    }
+    let home: Vec<f64> = six.to_vec(&six.home());
+    let paper_home = paper.to_vec(&paper.home());
+    assert_eq!(
+        home,
+        [
+            paper_home[0],
+            paper_home[1],
+            paper_home[2],
+            0.0,
+            paper_home[3],
+            0.0
+        ]
+    );
+}
+
 /// A chain with every joint kind and axes off z: a continuous base, a prismatic lift, fixed
 /// joints between, and a tool offset by the extension element.
 const MIXED: &str = r#"<?xml version="1.0"?>
@@ -358,6 +397,40 @@ fn jacobians_match_finite_differences_on_every_arm() {
             }
             let along = jacobian_directional_derivative(&chain, &j, &v);
             assert!((along - directional).amax() < 1e-12, "{name}");
+        }
+    }
+}
+
+#[test]
+fn position_ik_round_trips_on_the_six_and_seven_joint_arms() {
+    for file in ["schunk_6dof.urdf", "ur5e.urdf", "panda.urdf"] {
+        let robot = load(file);
+        for method in [IkMethod::Dls, IkMethod::Projection, IkMethod::Augmented] {
+            let options = IkOptions::new(method);
+            let mut rng = Rng(31);
+            let targets = 200;
+            let mut reached = 0;
+            for _ in 0..targets {
+                let target = robot.fk(&rng.configuration(&robot));
+                let s = robot.solve_ik(&target, &options).expect("finite target");
+                assert!(
+                    robot.within_limits(&s.q),
+                    "{file} {method}: outside the limits"
+                );
+                if s.converged {
+                    assert!((robot.fk(&s.q) - target).norm() < 1e-6);
+                    reached += 1;
+                }
+            }
+            // Past four joints the augmented step is gradient projection with the augmented
+            // iteration's early stall test: a seed that has not closed in after 8 steps is
+            // left, and the generic seeds sometimes all are.
+            let needed = if method == IkMethod::Augmented {
+                targets * 98 / 100
+            } else {
+                targets
+            };
+            assert!(reached >= needed, "{file} {method}: {reached} of {targets}");
         }
     }
 }

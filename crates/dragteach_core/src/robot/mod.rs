@@ -28,11 +28,23 @@ pub type JointVector = SVector<f64, MAX_JOINTS>;
 pub const PAPER_ARM_JSON: &str = include_str!("../../../../assets/robots/schunk_4dof.json");
 
 /// Every robot shipped in `assets/robots/`: its file name and text (JSON or URDF).
-pub const SHIPPED_ROBOTS: [(&str, &str); 2] = [
+pub const SHIPPED_ROBOTS: [(&str, &str); 5] = [
     ("schunk_4dof.json", PAPER_ARM_JSON),
     (
         "schunk_4dof.urdf",
         include_str!("../../../../assets/robots/schunk_4dof.urdf"),
+    ),
+    (
+        "schunk_6dof.urdf",
+        include_str!("../../../../assets/robots/schunk_6dof.urdf"),
+    ),
+    (
+        "ur5e.urdf",
+        include_str!("../../../../assets/robots/ur5e.urdf"),
+    ),
+    (
+        "panda.urdf",
+        include_str!("../../../../assets/robots/panda.urdf"),
     ),
 ];
 
