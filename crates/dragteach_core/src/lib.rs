@@ -8,6 +8,10 @@
 //! an augmented Jacobian that keeps the joints away from their limits, and a position-based
 //! admittance controller ticking every millisecond.
 //!
+//! The robot is any serial chain of 3 to 8 revolute, continuous or prismatic joints
+//! ([`robot::KinematicModel`]), built from the paper's modified D-H table in JSON or from
+//! URDF ([`urdf`]); the paper's arm keeps its closed-form paths whichever file it comes from.
+//!
 //! Everything here is pure computation: no I/O, no clocks, no platform code. The same
 //! [`Controller`] runs in the browser and in the native bridge.
 //!
