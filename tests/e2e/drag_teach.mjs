@@ -325,17 +325,24 @@ const tests = [
   }],
 
   ['the page ticks at the period its parameters set', async () => {
-    // Ticks per wall second over 2 s of frames, counted from each frame's state.
+    // Ticks per wall second over 2 s of frames, counted from each frame's state. A frame
+    // later than the 100 ms a frame may run drops the time past it (the simulation then runs
+    // slower than the wall clock, by design): that time, which the state counts, is not
+    // wall time the ticks owed.
     const rate = () => page.evaluate(() => new Promise((resolve) => {
       let ticks = 0;
       let frames = 0;
       const t0 = performance.now();
+      const dropped0 = window.dragteach.lastState.dropped_s;
       const step = () => {
         ticks += window.dragteach.lastState.ticks_last_frame;
         frames += 1;
         const wall = performance.now() - t0;
         if (wall < 2000) requestAnimationFrame(step);
-        else resolve({ ticks_per_s: (1000 * ticks) / wall, frame_ms: wall / frames });
+        else {
+          const dropped_ms = 1000 * (window.dragteach.lastState.dropped_s - dropped0);
+          resolve({ ticks_per_s: (1000 * ticks) / (wall - dropped_ms), frame_ms: wall / frames, dropped_ms });
+        }
       };
       requestAnimationFrame(step);
     }));
@@ -347,6 +354,7 @@ const tests = [
     const fast = await rate();
     figures.ticks_per_s_at_5ms = slow.ticks_per_s;
     figures.ticks_per_s_at_1ms = fast.ticks_per_s;
+    figures.tick_rate_dropped_ms = [slow.dropped_ms, fast.dropped_ms];
     // Frames shorter than the 100 ms a frame may run: the tick rate is 1 / period_s.
     assert(slow.frame_ms < 90 && fast.frame_ms < 90, `frames of ${slow.frame_ms.toFixed(0)} / ${fast.frame_ms.toFixed(0)} ms`);
     assert(Math.abs(slow.ticks_per_s / 200 - 1) < 0.1, `at 5 ms: ${slow.ticks_per_s.toFixed(0)} ticks/s (want 200)`);
