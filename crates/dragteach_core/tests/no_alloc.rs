@@ -1,43 +1,33 @@
 //! `Controller::tick` and the augmented IK solve allocate nothing: counted, per thread (the
-//! tests run side by side), with a global allocator that tallies calls.
+//! tests run side by side), by allocation-counter's global allocator.
 #![cfg(not(target_family = "wasm"))]
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
 use dragteach_core::ik::{IkMethod, IkOptions};
 use dragteach_core::{AdmittanceParams, Controller, JointVector, Robot, SimArm};
 
-struct Counting;
-
-thread_local! {
-    // Const-initialised: reading it never allocates.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+/// Three seconds of a drag that turns half-way, with a NaN sample at 1 s (its fault path
+/// too); `check` sees every command. Returns the allocations it made.
+fn drag(c: &mut Controller, arm: &mut SimArm, mut check: impl FnMut(&JointVector)) -> u64 {
+    allocation_counter::measure(|| {
+        for k in 0..3000 {
+            let t = k as f64 * 1e-3;
+            let f = if k < 1500 {
+                [15.0, 5.0, -5.0]
+            } else {
+                [-5.0, -15.0, 10.0]
+            };
+            let _ = c.set_force(f, t);
+            let q = c.tick(t, arm.q()).q_command;
+            check(&q);
+            arm.step(&q, 1e-3);
+            if k == 1000 {
+                // NaN samples and e-stop paths too.
+                let _ = c.set_force([f64::NAN; 3], t);
+            }
+        }
+    })
+    .count_total
 }
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-#[allow(
-    unsafe_code,
-    reason = "a global allocator is unsafe by nature; it only forwards and counts"
-)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|n| n.set(n.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 #[test]
 fn tick_allocates_nothing_for_any_method() {
@@ -51,29 +41,8 @@ fn tick_allocates_nothing_for_any_method() {
             };
             let mut c = Controller::new(robot.clone(), params).expect("valid");
             let mut arm = SimArm::new(&robot, robot.home());
-            let before = allocations();
-            for k in 0..3000 {
-                let t = k as f64 * 1e-3;
-                let f = if k < 1500 {
-                    [15.0, 5.0, -5.0]
-                } else {
-                    [-5.0, -15.0, 10.0]
-                };
-                let _ = c.set_force(f, t);
-                let q = c.tick(t, arm.q()).q_command;
-                arm.step(&q, 1e-3);
-                if k == 1000 {
-                    // NaN samples and e-stop paths too.
-                    let _ = c.set_force([f64::NAN; 3], t);
-                }
-            }
-            let after = allocations();
-            assert_eq!(
-                after - before,
-                0,
-                "{method} optimize={optimize}: {} allocations",
-                after - before
-            );
+            let n = drag(&mut c, &mut arm, |_| {});
+            assert_eq!(n, 0, "{method} optimize={optimize}: {n} allocations");
         }
     }
 }
@@ -93,10 +62,34 @@ fn augmented_solve_allocates_nothing() {
             robot.fk(&q)
         })
         .collect();
-    let before = allocations();
-    for target in &targets {
-        let s = robot.solve_ik(target, &options).expect("finite");
-        assert!(s.converged);
+    let n = allocation_counter::measure(|| {
+        for target in &targets {
+            let s = robot.solve_ik(target, &options).expect("finite");
+            assert!(s.converged);
+        }
+    })
+    .count_total;
+    assert_eq!(n, 0, "allocations in solve_ik");
+}
+
+#[test]
+fn tick_allocates_nothing_for_the_seven_joint_arm() {
+    let text = dragteach_core::robot::SHIPPED_ROBOTS
+        .iter()
+        .find(|(file, _)| *file == "panda.urdf")
+        .map(|(_, text)| *text)
+        .expect("shipped");
+    let robot = Robot::from_urdf(text, None, None).expect("valid");
+    for method in [IkMethod::Augmented, IkMethod::Projection, IkMethod::Dls] {
+        let params = AdmittanceParams {
+            ik_method: method,
+            ..Default::default()
+        };
+        let mut c = Controller::new(robot.clone(), params).expect("valid");
+        let mut arm = SimArm::new(&robot, robot.home());
+        let mut inside = true;
+        let n = drag(&mut c, &mut arm, |q| inside &= robot.within_limits(q));
+        assert!(inside, "{method}: a command outside the limits");
+        assert_eq!(n, 0, "{method}: {n} allocations per tick");
     }
-    assert_eq!(allocations() - before, 0, "allocations in solve_ik");
 }

@@ -2,14 +2,16 @@
 //! 1 kHz control loop and the arm.
 //!
 //! Threads: the control loop (its own thread, see [`control_loop`]), the sensor reader (its
-//! own thread, see [`crate::sensor::run`]), a forwarder that moves the loop's state copies
-//! into a `tokio::sync::watch`, and a single-threaded tokio runtime for HTTP and WebSocket
-//! sessions. Commands reach the loop through a bounded channel the loop drains with
+//! own thread, see [`dragteach_drivers::sensor::run`]), a forwarder that moves the loop's
+//! state copies into a `tokio::sync::watch`, and a single-threaded tokio runtime on the
+//! calling thread for HTTP, the WebSocket sessions and a sensor's async I/O (the Modbus
+//! driver's task). Commands reach the loop through a bounded channel the loop drains with
 //! `try_recv`; the e-stop through an atomic counter the loop reads every tick, so that no
 //! backlog in the queue can delay or refuse it. The loop never waits for the async side.
 
 pub mod control_loop;
 mod http;
+mod options;
 mod session;
 pub mod stats;
 pub mod stops;
@@ -17,85 +19,23 @@ mod teach;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
 use axum::serve::ListenerExt;
-use clap::Args;
 use dragteach_core::{AdmittanceParams, Controller, Preset, Robot};
+use dragteach_drivers::arm::ArmDriver;
+use dragteach_drivers::sensor::{self, OpenedSensor, SensorCommand};
+use dragteach_drivers::spec::DeviceSpec;
 use dragteach_protocol::{ClientId, Limits, LoopStats};
 use tokio::sync::watch;
 
-use self::control_loop::{LoopCommand, LoopConfig, LoopIo, Snapshot};
-use crate::sensor::{self, SensorCommand};
-use crate::spec::DeviceSpec;
-
-/// Arguments of `dragteach serve`.
-#[derive(Debug, Args)]
-pub struct ServeArgs {
-    /// Address to listen on. A non-loopback address requires the token for everything.
-    #[arg(long, default_value = "127.0.0.1:8080", value_name = "ADDR:PORT")]
-    listen: SocketAddr,
-    /// Force sensor: `sim`, `ascii:/dev/ttyUSB0?baud=9600`, `modbus:/dev/ttyUSB0?unit=1`
-    /// (see docs/protocol.md and the driver docs for the options).
-    #[arg(long, default_value = "sim", value_name = "SPEC")]
-    sensor: String,
-    /// Arm: `sim`, `slcan:/dev/ttyACM0?bitrate=1000000&nodes=3,4,5,6&locked=7:0,8:0`,
-    /// `canopen:can0?nodes=…` (see docs/canopen.md).
-    #[arg(long, default_value = "sim", value_name = "SPEC")]
-    arm: String,
-    /// The control period, ms: the loop's and the arm's. A CANopen arm may give it instead
-    /// (`period_ms` in its spec; both must agree) or take the shortest its bus carries.
-    #[arg(long, value_name = "MS")]
-    period_ms: Option<f64>,
-    /// Print what the arm's modules report (identity, supported modes) and exit, enabling
-    /// nothing.
-    #[arg(long)]
-    probe: bool,
-    /// The token clients must give to command; a random one is printed when omitted.
-    #[arg(long, value_name = "T")]
-    token: Option<String>,
-    /// Directory of the built web page; `web/dist` when it exists, else a built-in status page.
-    #[arg(long, value_name = "DIR")]
-    web_dir: Option<PathBuf>,
-    /// Print loop timing every second, and a summary at exit.
-    #[arg(long)]
-    stats: bool,
-    /// Another origin allowed to open the WebSocket (e.g. where the page is hosted).
-    #[arg(long, value_name = "ORIGIN")]
-    allow_origin: Vec<String>,
-    /// Parameter preset at start.
-    #[arg(long, value_parser = ["default", "paper"], default_value = "default")]
-    preset: String,
-    /// Safety configuration (JSON: the ceilings and floors no client may pass, keep-in and
-    /// keep-out zones; see docs/safety.md). The defaults when omitted. The starting
-    /// parameters are lowered (or raised) to fit it.
-    #[arg(long, value_name = "FILE")]
-    safety: Option<PathBuf>,
-    /// The loop sleeps until this long before each deadline, then yields until it, µs.
-    #[arg(long, default_value_t = 200, value_name = "US")]
-    spin_us: u64,
-    /// Run the control thread under SCHED_FIFO at this priority (1-99; needs root or
-    /// CAP_SYS_NICE, else a warning and normal priority), with the memory locked (mlockall,
-    /// as root or with an unlimited `ulimit -l`). 0: normal scheduling, nothing locked.
-    #[arg(long, default_value_t = 80, value_name = "P")]
-    rt_priority: u8,
-    /// No real-time measures: the control thread at normal priority, memory not locked, and
-    /// no yielding before each deadline (it sleeps to it). For a machine shared with other
-    /// work (a desktop, tests beside a browser), where ticks may then be late by
-    /// milliseconds. The same as `--rt-priority 0 --spin-us 0`.
-    #[arg(long, conflicts_with_all = ["rt_priority", "spin_us"])]
-    no_rt: bool,
-    /// Rate of `state` messages, Hz.
-    #[arg(long, default_value_t = 200.0, value_name = "HZ")]
-    state_rate_hz: f64,
-    /// A virtual force not refreshed for this long is dropped (deadman), seconds.
-    #[arg(long, default_value_t = 0.25, value_name = "S")]
-    deadman_s: f64,
-}
+use self::control_loop::{LoopCommand, LoopConfig, LoopIo, LoopSummary, Snapshot};
+use self::options::Checked;
+pub use self::options::ServeOptions;
+use crate::Error;
 
 /// What the sessions share.
 pub(crate) struct App {
@@ -132,65 +72,71 @@ impl App {
     }
 }
 
-fn random_token() -> Result<String> {
-    let mut bytes = [0u8; 16];
-    getrandom::fill(&mut bytes).map_err(|e| anyhow::anyhow!("no randomness for a token: {e}"))?;
-    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
-}
-
-/// Runs `dragteach serve` until Ctrl-C (or SIGTERM).
-pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
-    if !(args.state_rate_hz >= 1.0 && args.state_rate_hz <= 1000.0) {
-        bail!("--state-rate-hz must be in [1, 1000]");
-    }
-    if !(args.deadman_s > 0.0 && args.deadman_s <= 5.0) {
-        bail!("--deadman-s must be in (0, 5]");
-    }
-    if args.rt_priority > 99 {
-        bail!("--rt-priority must be in [0, 99]");
-    }
-    if args.spin_us > 900 {
-        bail!("--spin-us must be at most 900");
-    }
-    let (rt_priority, spin_us) = if args.no_rt {
-        (0, 0)
-    } else {
-        (args.rt_priority, args.spin_us)
-    };
-    let (token, generated) = match &args.token {
-        Some(t) if t.trim().is_empty() => bail!("--token must not be empty"),
-        Some(t) => (t.clone(), false),
-        None => (random_token()?, true),
-    };
-    let web_dir = match &args.web_dir {
-        Some(d) if !d.is_dir() => bail!("--web-dir {} is not a directory", d.display()),
-        Some(d) => Some(d.clone()),
-        None => Some(PathBuf::from("web/dist")).filter(|d| d.is_dir()),
-    };
-    let cli_period = match args.period_ms {
-        Some(ms) if !(0.1..=100.0).contains(&ms) => bail!("--period-ms must be in [0.1, 100]"),
-        Some(ms) => Some(Duration::from_micros((ms * 1000.0).round() as u64)),
-        None => None,
-    };
+/// Runs `dragteach serve` until Ctrl-C (or SIGTERM); with `probe`, only says what the arm's
+/// modules report.
+pub fn run(robot: &Robot, args: &ServeOptions) -> Result<(), Error> {
+    let checked = Checked::of(args)?;
     // The arm's spec, period and bus load are checked before anything is opened or sent.
-    let arm_spec = DeviceSpec::parse(&args.arm).context("--arm")?;
-    let mut arm_plan = crate::arm::plan(&arm_spec, robot, cli_period).context("--arm")?;
+    let arm_spec = device("--arm", DeviceSpec::parse(&args.arm))?;
+    let mut arm_plan = device(
+        "--arm",
+        dragteach_drivers::arm::plan(&arm_spec, robot, checked.period),
+    )?;
     // The arm's I/O threads carry its SYNCs: as real-time as the loop, just below it.
     arm_plan.set_io_priority(args.rt_priority.saturating_sub(1));
     if args.probe {
-        for line in arm_plan.probe().context("--arm")? {
+        for line in device("--arm", arm_plan.probe())? {
             println!("dragteach serve: {line}");
         }
-        return Ok(ExitCode::SUCCESS);
+        return Ok(());
     }
+    // One source of truth for the period: the arm's, else --period-ms, else the preset's.
+    let period = arm_plan.period().or(checked.period);
+    let (controller, notes) = starting_controller(robot, args, period)?;
+    let sensor_spec = device("--sensor", DeviceSpec::parse(&args.sensor))?;
+    // The runtime of the HTTP and WebSocket sessions; a sensor doing async I/O runs there.
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(start_error("async runtime"))?;
+    let sensor = device("--sensor", sensor::open(&sensor_spec, runtime.handle()))?;
+    let arm = device("--arm", arm_plan.open())?;
+
+    let (threads, app) = start(robot, args, &checked, controller, sensor, arm)?;
+    let served = runtime.block_on(serve(app, args, &checked, &notes));
+    // The loop brings the arm to rest and the sensor thread ends while the runtime stops.
+    threads.stop.store(true, Ordering::Relaxed);
+    runtime.shutdown_timeout(Duration::from_millis(200));
+    let summary = threads.join()?;
+    report_end(&summary, args.stats);
+    served
+}
+
+/// What a device's spec or driver refused, said under its option.
+fn device<T>(
+    option: &'static str,
+    result: Result<T, dragteach_drivers::Error>,
+) -> Result<T, Error> {
+    result.map_err(|source| Error::Device { option, source })
+}
+
+fn start_error(what: &'static str) -> impl FnOnce(std::io::Error) -> Error {
+    move |source| Error::Start { what, source }
+}
+
+/// The controller at start: the preset's parameters at the loop's period, fitted to the
+/// safety configuration; and what serve says about the configuration once it listens.
+fn starting_controller(
+    robot: &Robot,
+    args: &ServeOptions,
+    period: Option<Duration>,
+) -> Result<(Controller, Vec<String>), Error> {
     let preset = Preset::from_name(&args.preset).unwrap_or(Preset::Default);
     let mut params = preset.params();
-    // One source of truth for the period: the arm's, else --period-ms, else the preset's.
-    if let Some(p) = arm_plan.period().or(cli_period) {
+    if let Some(p) = period {
         params.period_s = p.as_secs_f64();
     }
     let safety = crate::safety::load(args.safety.as_deref())?;
-    // Said once the server listens, with the rest of what it tells at start.
     let mut notes = Vec::new();
     if let Some(path) = &args.safety {
         notes.push(format!(
@@ -201,14 +147,40 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
         ));
     }
     notes.extend(crate::safety::fit(&safety, &mut params));
-    let controller = Controller::with_safety(robot.clone(), params.clone(), safety)
-        .context("controller parameters")?;
+    let controller =
+        Controller::with_safety(robot.clone(), params, safety).map_err(Error::Controller)?;
+    Ok((controller, notes))
+}
 
-    let sensor_spec = DeviceSpec::parse(&args.sensor).context("--sensor")?;
-    let opened = sensor::open(&sensor_spec).context("--sensor")?;
-    let sensor_frame = opened.frame;
-    let arm = arm_plan.open().context("--arm")?;
+/// The threads beside the async side: the sensor reader, the control loop and the
+/// forwarder of its state copies; `stop` ends them.
+struct Threads {
+    stop: Arc<AtomicBool>,
+    sensor: JoinHandle<()>,
+    control: JoinHandle<LoopSummary>,
+    forwarder: JoinHandle<()>,
+}
 
+impl Threads {
+    /// Waits for the threads (set `stop` first); what the loop reports.
+    fn join(self) -> Result<LoopSummary, Error> {
+        let summary = self.control.join().map_err(|_| Error::LoopPanicked)?;
+        let _ = self.sensor.join();
+        let _ = self.forwarder.join();
+        Ok(summary)
+    }
+}
+
+/// Starts the sensor thread, the control thread (after the real-time set-up of the process)
+/// and the forwarder; what the sessions share.
+fn start(
+    robot: &Robot,
+    args: &ServeOptions,
+    checked: &Checked,
+    controller: Controller,
+    sensor: OpenedSensor,
+    arm: Box<dyn ArmDriver>,
+) -> Result<(Threads, Arc<App>), Error> {
     let clock_start = Instant::now();
     let stop = Arc::new(AtomicBool::new(false));
     let estop = Arc::new(AtomicU64::new(0));
@@ -218,17 +190,18 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
     let (snap_tx, snap_rx) = mpsc::sync_channel::<Snapshot>(16);
     let (state_tx, state_rx) = watch::channel(None);
 
+    let sensor_frame = sensor.frame;
     let sensor_thread = {
         let stop = stop.clone();
         std::thread::Builder::new()
             .name("sensor".into())
-            .spawn(move || sensor::run(opened, clock_start, sensor_tx, sensor_cmd_rx, stop))
-            .context("starting the sensor thread")?
+            .spawn(move || sensor::run(sensor, clock_start, sensor_tx, sensor_cmd_rx, stop))
+            .map_err(start_error("sensor thread"))?
     };
-    let period = Duration::from_secs_f64(params.period_s);
+    let params = controller.params().clone();
     let config = LoopConfig {
-        period,
-        spin: Duration::from_micros(spin_us),
+        period: Duration::from_secs_f64(params.period_s),
+        spin: Duration::from_micros(checked.spin_us),
         publish_every: ((1.0 / params.period_s) / args.state_rate_hz)
             .round()
             .max(1.0) as u32,
@@ -238,38 +211,28 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
     let validator = Mutex::new(controller.clone());
     if args.no_rt {
         println!("dragteach serve: --no-rt: normal priority, memory not locked, no spin");
-    } else if rt_priority > 0 {
-        match control_loop::lock_memory() {
+    } else if checked.rt_priority > 0 {
+        match dragteach_drivers::realtime::lock_memory() {
             Ok(()) => println!("dragteach serve: memory locked (no page faults in the loop)"),
             Err(e) => eprintln!("dragteach: memory not locked ({e})"),
         }
     }
-    let loop_thread = {
-        let io = LoopIo {
-            commands: cmd_rx,
-            sensor: sensor_rx,
-            snapshots: snap_tx,
-            stop: stop.clone(),
-            estop: estop.clone(),
-        };
-        let config = config.clone();
-        std::thread::Builder::new()
-            .name("control".into())
-            .spawn(move || {
-                if rt_priority > 0 {
-                    match control_loop::raise_priority(rt_priority) {
-                        Ok(()) => println!(
-                            "dragteach serve: control thread runs under SCHED_FIFO {rt_priority}"
-                        ),
-                        Err(e) => {
-                            eprintln!("dragteach: control thread stays at normal priority ({e})")
-                        }
-                    }
-                }
-                control_loop::run(controller, arm, &config, clock_start, &io)
-            })
-            .context("starting the control thread")?
+    let io = LoopIo {
+        commands: cmd_rx,
+        sensor: sensor_rx,
+        snapshots: snap_tx,
+        stop: stop.clone(),
+        estop: estop.clone(),
     };
+    let control = control_loop::spawn(
+        controller,
+        arm,
+        config.clone(),
+        clock_start,
+        io,
+        checked.rt_priority,
+    )
+    .map_err(start_error("control thread"))?;
     // The forwarder ends when the loop drops its sender.
     let forwarder = std::thread::Builder::new()
         .name("state".into())
@@ -278,14 +241,14 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
                 state_tx.send_replace(Some(snap));
             }
         })
-        .context("starting the state thread")?;
+        .map_err(start_error("state thread"))?;
 
     let app = Arc::new(App {
         clock_start,
-        token: token.clone(),
+        token: checked.token.clone(),
         loopback: args.listen.ip().is_loopback(),
         allow_origins: args.allow_origin.clone(),
-        web_dir,
+        web_dir: checked.web_dir.clone(),
         commands: cmd_tx,
         estop,
         sensor_commands: sensor_cmd_tx,
@@ -308,20 +271,17 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
         arm_name: args.arm.clone(),
         teach: teach::Teach::default(),
     });
+    let threads = Threads {
+        stop,
+        sensor: sensor_thread,
+        control,
+        forwarder,
+    };
+    Ok((threads, app))
+}
 
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("starting the async runtime")?;
-    let served = runtime.block_on(serve(app.clone(), args, &token, generated, &notes));
-    runtime.shutdown_timeout(Duration::from_millis(200));
-
-    stop.store(true, Ordering::Relaxed);
-    let summary = loop_thread
-        .join()
-        .map_err(|_| anyhow::anyhow!("the control thread panicked"))?;
-    let _ = sensor_thread.join();
-    let _ = forwarder.join();
+/// What serve says at the end: how the arm stopped, and with `--stats` the loop's figures.
+fn report_end(summary: &LoopSummary, stats: bool) {
     println!(
         "dragteach serve: arm {} and {}",
         if summary.rested {
@@ -335,7 +295,7 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
             "could NOT be disabled"
         }
     );
-    if args.stats {
+    if stats {
         println!(
             "stats total: duration_s={:.1} {} max_lateness_us={:.0}",
             summary.duration_s,
@@ -343,8 +303,6 @@ pub fn run(robot: &Robot, args: &ServeArgs) -> Result<ExitCode> {
             summary.max_lateness_us
         );
     }
-    served?;
-    Ok(ExitCode::SUCCESS)
 }
 
 fn stats_line(s: &LoopStats) -> String {
@@ -364,18 +322,21 @@ fn stats_line(s: &LoopStats) -> String {
 
 async fn serve(
     app: Arc<App>,
-    args: &ServeArgs,
-    token: &str,
-    generated: bool,
+    args: &ServeOptions,
+    checked: &Checked,
     safety_notes: &[String],
-) -> Result<()> {
+) -> Result<(), Error> {
     let listener = tokio::net::TcpListener::bind(args.listen)
         .await
-        .with_context(|| format!("listening on {}", args.listen))?;
-    let addr = listener.local_addr()?;
+        .map_err(|source| Error::Listen {
+            addr: args.listen,
+            source,
+        })?;
+    let addr = listener.local_addr().map_err(Error::LocalAddr)?;
+    let token = &checked.token;
     println!("dragteach serve: listening on http://{addr}/");
     // The page connects to the bridge named by `bridge=` and commands with `token=`.
-    if generated {
+    if checked.generated {
         println!("dragteach serve: open http://{addr}/?bridge=ws://{addr}/ws&token={token}");
         println!("dragteach serve: WebSocket ws://{addr}/ws?token={token}");
     } else {
@@ -424,18 +385,19 @@ async fn serve(
         router.into_make_service_with_connect_info::<SocketAddr>(),
     );
     tokio::select! {
-        r = server => r.context("HTTP server")?,
+        r = server => r.map_err(Error::Http)?,
         r = shutdown_signal() => r?,
     }
     println!("dragteach serve: stopping");
     Ok(())
 }
 
-async fn shutdown_signal() -> Result<()> {
+async fn shutdown_signal() -> Result<(), Error> {
+    let signal_error = |signal| move |source| Error::Signal { signal, source };
     let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        .context("SIGTERM handler")?;
+        .map_err(signal_error("SIGTERM"))?;
     tokio::select! {
-        r = tokio::signal::ctrl_c() => r.context("Ctrl-C handler")?,
+        r = tokio::signal::ctrl_c() => r.map_err(signal_error("Ctrl-C"))?,
         _ = term.recv() => {}
     }
     Ok(())
