@@ -426,7 +426,9 @@ impl Controller {
     }
 
     /// Follows a point instead of the force (teach replay); `None` returns to guiding and
-    /// clears a push stop. While a push stop is latched new targets are ignored.
+    /// clears a push stop. While a push stop is latched new targets are ignored. A target
+    /// ends a joint stream ([`Controller::set_joint_setpoint`]), as a setpoint ends tracking:
+    /// the latest of the two is followed.
     pub fn set_tracking_target(&mut self, target_m: Option<[f64; 3]>) {
         match target_m {
             None => {
@@ -439,6 +441,9 @@ impl Controller {
                     .iter()
                     .all(|v| v.is_finite())
                     .then(|| Vec3::new(t[0], t[1], t[2]));
+                if self.track_target.is_some() && self.joint_setpoint.take().is_some() {
+                    self.resync_reference();
+                }
             }
         }
     }
@@ -474,7 +479,8 @@ impl Controller {
     /// ends the stream, returns to guiding and clears a push stop. A push past
     /// `replay_stop_force_n`, a fault or the e-stop ends the stream (the command brakes
     /// within the envelope); while a push stop is latched, or the e-stop, new setpoints are
-    /// ignored, as are setpoints that are not finite. A joint move in progress ends.
+    /// ignored, as are setpoints that are not finite. A joint move or tracking in progress
+    /// ends; a later tracking target or joint move ends the stream in turn.
     pub fn set_joint_setpoint(&mut self, q: Option<&JointVector>) {
         match q {
             None => {

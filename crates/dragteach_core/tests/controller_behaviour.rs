@@ -427,3 +427,34 @@ fn a_joint_stream_is_followed_through_the_envelope_and_a_push_or_the_estop_ends_
     rig.c.set_joint_setpoint(Some(&target));
     assert!(rig.c.joint_setpoint().is_none(), "ignored while e-stopped");
 }
+
+#[test]
+fn a_tracking_target_takes_over_from_a_joint_stream() {
+    // The latest command is followed: a replay started while a program's setpoint stream is
+    // still set tracks its target instead of holding the stream's last setpoint.
+    let mut rig = Rig::new(AdmittanceParams::default());
+    rig.push([0.0; 3], 5);
+    let held = rig.c.output().q_command;
+    rig.c.set_joint_setpoint(Some(&held));
+    rig.push([0.0; 3], 10);
+    assert_eq!(rig.c.output().mode, ControlMode::Moving);
+    let start = rig.c.output().position_m;
+    let target = start + Vec3::new(-0.03, 0.02, 0.0);
+    rig.c
+        .set_tracking_target(Some([target.x, target.y, target.z]));
+    assert!(rig.c.joint_setpoint().is_none(), "the stream ended");
+    rig.push([0.0; 3], 1500);
+    assert_eq!(rig.c.output().mode, ControlMode::Tracking);
+    let at = rig.c.output().position_m;
+    assert!(
+        (at - target).norm() < 1e-3,
+        "{:?} from {:?}",
+        at - target,
+        start
+    );
+    // A target that is not finite leaves a stream alone.
+    rig.c.set_tracking_target(None);
+    rig.c.set_joint_setpoint(Some(&held));
+    rig.c.set_tracking_target(Some([f64::NAN, 0.0, 0.0]));
+    assert!(rig.c.joint_setpoint().is_some());
+}
