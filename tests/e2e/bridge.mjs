@@ -20,10 +20,12 @@ const token = randomBytes(12).toString('hex');
 // The bridge, on a free port; its first line names the address. It runs beside Chromium's
 // software renderer on a small machine and this test measures no real-time figures: no
 // real-time priority, locked memory or busy wait (`--no-rt`), as a user would run it on a
-// desktop. The loop's timing is measured on its own (`tests/serve_timing.rs`).
+// desktop. The loop's timing is measured on its own (`tests/serve_timing.rs`). The deadman
+// is the default, named here because the replay test reads it.
+const DEADMAN_S = 0.25;
 const serve = spawn(bin, [
   'serve', '--listen', '127.0.0.1:0', '--web-dir', webDir, '--token', token,
-  '--sensor', 'sim', '--arm', 'sim', '--no-rt',
+  '--sensor', 'sim', '--arm', 'sim', '--no-rt', '--deadman-s', String(DEADMAN_S),
 ], { stdio: ['ignore', 'pipe', 'inherit'] });
 const serveExit = new Promise((resolve) => serve.on('exit', (code, signal) => resolve({ code, signal })));
 const addr = await new Promise((resolve, reject) => {
@@ -46,6 +48,17 @@ const consoleErrors = [];
 async function openPage(url, viewport) {
   const page = await browser.newPage({ viewport });
   page.setDefaultTimeout(CALL_MS);
+  // When the page sent each `virtual_force`, its keep-alive of the bridge's deadman (and of
+  // a replay): a page whose main thread stalls past the deadman has its replay stopped.
+  await page.addInitScript(() => {
+    const sentMs = [];
+    window.keepAlivesSentMs = sentMs;
+    const send = WebSocket.prototype.send;
+    WebSocket.prototype.send = function (data) {
+      if (typeof data === 'string' && data.includes('"type":"virtual_force"')) sentMs.push(performance.now());
+      return send.call(this, data);
+    };
+  });
   page.on('console', (m) => { if (m.type() === 'error') consoleErrors.push(m.text()); });
   page.on('pageerror', (e) => consoleErrors.push(String(e)));
   await page.goto(url, { waitUntil: 'domcontentloaded', timeout: 60_000 });
@@ -196,24 +209,49 @@ const tests = [
     await until(console_, (s) => !s.recording, 'the bridge did not stop recording');
     const rec = JSON.parse(await evaluate(console_, () => window.dragteach.handle.recording_json()));
     assert(rec.samples.length > 100, `${rec.samples.length} samples kept by the page`);
-    await drag(console_, [[0.06, 0]], { holdMs: 1000 }); // somewhere else first
-    await console_.click('#replay');
-    const started = await until(console_, (s) => s.replay && s.mode === 'tracking', 'the bridge replays');
-    // The bridge's replay lasts as long as its recording (speed 1), then settles 0.5 s.
-    const lastsMs = (started.replay.duration_s + 0.5) * 1000;
-    const deadline = Date.now() + lastsMs + 10_000;
-    const visited = [];
-    for (;;) {
-      const st = await stateOf(console_);
-      visited.push(st.position_m);
-      assert(withinLimits(st), 'a joint left its limits during the replay');
-      if (!st.replay && st.mode !== 'tracking') break;
-      assert(Date.now() < deadline, `the replay of ${started.replay.duration_s.toFixed(1)} s did not end within ${((lastsMs + 10_000) / 1000).toFixed(1)} s: last seen ${brief(st)}`);
-      await sleep(30);
+    // The bridge's deadman stops a replay whose page is not heard from for DEADMAN_S, as it
+    // should. On a loaded machine the page's main thread (Chromium's software renderer
+    // beside the bridge on two cores) can stall that long: such a replay is played again,
+    // a few times at most. A replay is taken to be the deadman's when the page's keep-alives
+    // came more than half the deadman apart (the trip to the bridge, as slow, adds the
+    // rest; unloaded they come at most about 100 ms apart); one cut short while they came
+    // in time fails.
+    const attempts = 3;
+    let worst = Infinity;
+    for (let attempt = 1; ; attempt += 1) {
+      await drag(console_, [[0.06, 0]], { holdMs: 1000 }); // somewhere else first
+      const sentFrom = await evaluate(console_, () => window.keepAlivesSentMs.length);
+      await console_.click('#replay');
+      const started = await until(console_, (s) => s.replay && s.mode === 'tracking', 'the bridge replays');
+      const startedMs = Date.now();
+      // The bridge's replay lasts as long as its recording (speed 1), then settles 0.5 s.
+      const lastsMs = (started.replay.duration_s + 0.5) * 1000;
+      const deadline = startedMs + lastsMs + 10_000;
+      const visited = [];
+      for (;;) {
+        const st = await stateOf(console_);
+        visited.push(st.position_m);
+        assert(withinLimits(st), 'a joint left its limits during the replay');
+        if (!st.replay && st.mode !== 'tracking') break;
+        assert(Date.now() < deadline, `the replay of ${started.replay.duration_s.toFixed(1)} s did not end within ${((lastsMs + 10_000) / 1000).toFixed(1)} s: last seen ${brief(st)}`);
+        await sleep(30);
+      }
+      const playedMs = Date.now() - startedMs;
+      figures.bridge_replay_duration_s = started.replay.duration_s;
+      worst = worstMiss(rec.samples, visited);
+      figures.bridge_replay_worst_miss_m = worst;
+      figures.bridge_replay_attempts = attempt;
+      const sent = await evaluate(console_, (from) => window.keepAlivesSentMs.slice(from), sentFrom);
+      const longestGapMs = Math.max(0, ...sent.slice(1).map((t, i) => t - sent[i]));
+      figures.bridge_replay_longest_keep_alive_gap_ms = longestGapMs;
+      const cutShort = playedMs < started.replay.duration_s * 1000;
+      if (!cutShort || worst < 0.02) break;
+      assert(longestGapMs > DEADMAN_S * 1000 / 2,
+        `the replay of ${started.replay.duration_s.toFixed(1)} s ended after ${(playedMs / 1000).toFixed(1)} s, missing a recorded point by ${(worst * 100).toFixed(1)} cm, while the page kept it alive (longest gap ${longestGapMs.toFixed(0)} ms)`);
+      assert(attempt < attempts,
+        `the bridge's deadman cut the replay short ${attempts} times: the page's keep-alive came ${longestGapMs.toFixed(0)} ms apart (deadman ${DEADMAN_S * 1000} ms); the machine is too loaded for this test`);
+      console.log(`     the page's keep-alives came ${longestGapMs.toFixed(0)} ms apart: the deadman stopped the replay after ${(playedMs / 1000).toFixed(1)} s; again`);
     }
-    figures.bridge_replay_duration_s = started.replay.duration_s;
-    const worst = worstMiss(rec.samples, visited);
-    figures.bridge_replay_worst_miss_m = worst;
     assert(worst < 0.02, `the replay missed a recorded point by ${(worst * 100).toFixed(1)} cm`);
   }],
 
