@@ -1,10 +1,10 @@
 //! Forward kinematics (eq. 1-3 for the paper's arm) and the analytic position Jacobian, for
 //! any serial chain of revolute and prismatic joints ([`crate::robot::model`]).
 
-use nalgebra::{Isometry3, Matrix3, SMatrix, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Rotation3, SMatrix, Translation3, UnitQuaternion, Vector3};
 
 use crate::Vec3;
-use crate::robot::{JointVector, MAX_JOINTS, Robot};
+use crate::robot::{JointVector, MAX_JOINTS, Robot, Transform};
 
 /// The position Jacobian ∂p/∂q, padded with zero columns past the robot's joint count.
 pub type Jacobian = SMatrix<f64, 3, MAX_JOINTS>;
@@ -24,6 +24,8 @@ pub struct Chain {
     pub prismatic: [bool; MAX_JOINTS],
     /// Tool point.
     pub tool_position: Vec3,
+    /// The tool frame's orientation, `base_from_tool`.
+    pub tool_rotation: Matrix3<f64>,
 }
 
 impl Chain {
@@ -87,6 +89,7 @@ impl Robot {
             origins: [Vec3::zeros(); MAX_JOINTS],
             prismatic: *self.prismatic_mask(),
             tool_position: Vec3::zeros(),
+            tool_rotation: Matrix3::identity(),
         };
         let dof = self.dof();
         self.walk(q, |i, r, p| {
@@ -95,6 +98,7 @@ impl Robot {
                 chain.origins[i] = *p;
             } else {
                 chain.tool_position = *p;
+                chain.tool_rotation = *r;
             }
         });
         chain
@@ -134,6 +138,15 @@ impl Robot {
             }
         });
         tool
+    }
+
+    /// The tool frame in the base frame, `base_from_tool`. Allocation-free.
+    pub fn tool_pose(&self, q: &JointVector) -> Transform {
+        let chain = self.chain(q);
+        Transform::from_parts(
+            Translation3::from(chain.tool_position),
+            Rotation3::from_matrix_unchecked(chain.tool_rotation),
+        )
     }
 
     /// The analytic position Jacobian: column i is `z_i × (p_tool − o_i)` (`z_i` for a
