@@ -61,8 +61,12 @@ impl Robot {
         let mut p = Vec3::zeros();
         let prismatic = self.prismatic_mask();
         for (i, link) in self.links().iter().enumerate() {
-            p += r * link.translation;
-            r *= link.rotation;
+            if link.shifts {
+                p += r * link.translation;
+            }
+            if link.turns {
+                r *= link.rotation;
+            }
             if prismatic[i] {
                 p += r.column(2) * q[i];
             } else {
@@ -76,8 +80,12 @@ impl Robot {
             visit(i, &r, &p);
         }
         let tool = self.tool_link();
-        p += r * tool.translation;
-        r *= tool.rotation;
+        if tool.shifts {
+            p += r * tool.translation;
+        }
+        if tool.turns {
+            r *= tool.rotation;
+        }
         visit(self.dof(), &r, &p);
     }
 

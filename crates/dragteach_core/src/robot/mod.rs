@@ -55,18 +55,28 @@ pub const DEFAULT_ACCELERATION_TIME_S: f64 = 0.2;
 /// The widest range of a revolute joint, radians: two turns (±2π, as many arms allow).
 pub const MAX_REVOLUTE_RANGE_RAD: f64 = 2.0 * std::f64::consts::TAU;
 
-/// One fixed transform of the chain as the walk uses it.
+/// One fixed transform of the chain as the walk uses it. Many have no rotation (D-H rows
+/// with α = 0 and no offset) or no translation: the walk skips those products, which would
+/// leave its numbers as they are anyway.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct FixedLink {
     pub rotation: Matrix3<f64>,
     pub translation: Vector3<f64>,
+    /// The rotation is not exactly the identity.
+    pub turns: bool,
+    /// The translation is not exactly zero.
+    pub shifts: bool,
 }
 
 impl FixedLink {
     fn of(t: &Transform) -> Self {
+        let rotation = *t.rotation.matrix();
+        let translation = t.translation.vector;
         Self {
-            rotation: *t.rotation.matrix(),
-            translation: t.translation.vector,
+            rotation,
+            translation,
+            turns: rotation != Matrix3::identity(),
+            shifts: translation != Vector3::zeros(),
         }
     }
 }
