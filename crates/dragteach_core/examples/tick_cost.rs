@@ -1,8 +1,9 @@
 //! The time of one `Controller::tick` in the closed loop with the simulated arm, under a drag
 //! that changes direction every 2 s (the same drag as `dragteach bench`): median, p99 and
-//! max over the run, microseconds.
+//! max over the run, microseconds. The paper's arm, or another shipped robot by its file name
+//! (`ur5e.urdf`, `panda.urdf`, ...; see `dragteach_core::robot::SHIPPED_ROBOTS`).
 //!
-//! `cargo run --release -p dragteach_core --example tick_cost [ticks]`
+//! `cargo run --release -p dragteach_core --example tick_cost [ticks] [robot]`
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -15,7 +16,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|s| s.parse())
         .transpose()?
         .unwrap_or(200_000);
-    let robot = Robot::paper_arm();
+    let robot = match std::env::args().nth(2) {
+        None => Robot::paper_arm(),
+        Some(file) => {
+            let (_, text) = dragteach_core::robot::SHIPPED_ROBOTS
+                .iter()
+                .find(|(name, _)| *name == file)
+                .ok_or_else(|| format!("{file} is not a shipped robot"))?;
+            if file.ends_with(".json") {
+                Robot::from_json(text)?
+            } else {
+                Robot::from_urdf(text, None, None)?
+            }
+        }
+    };
     let mut c = Controller::new(robot.clone(), AdmittanceParams::default())?;
     let mut arm = SimArm::new(&robot, robot.home());
     let mut times = Vec::with_capacity(ticks);
