@@ -7,7 +7,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ProtocolError;
 use crate::params::Params;
-use crate::{MAX_CLIENT_MESSAGE_BYTES, MAX_VIRTUAL_FORCE_N, PROTOCOL_VERSION, REPLAY_SPEED_RANGE};
+use crate::program::{Program, ProgramAction};
+use crate::{
+    MAX_CLIENT_MESSAGE_BYTES, MAX_PROGRAM_MESSAGE_BYTES, MAX_VIRTUAL_FORCE_N, PROTOCOL_VERSION,
+    REPLAY_SPEED_RANGE, SPEED_OVERRIDE_RANGE,
+};
 
 /// A message from the web page (or any client) to the bridge.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -46,6 +50,22 @@ pub enum ClientMessage {
         #[serde(default, skip_serializing_if = "std::ops::Not::not")]
         repeat: bool,
     },
+    /// Uploads a teach program, replacing the one held once the bridge has checked it
+    /// against its robot, its parameters in force and its safety configuration; a program
+    /// that fails the check is refused with every issue and the one held stays.
+    UploadProgram {
+        /// The program, in the form of a saved one (`docs/teach.md`).
+        program: Program,
+    },
+    /// Runs, pauses, resumes, steps or stops the uploaded program, or sets its speed
+    /// override.
+    Program {
+        /// What to do.
+        action: ProgramAction,
+        /// The speed override, 0.1 to 1 (`run`: 1 when left out; `set_override`: needed).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        speed_override: Option<f64>,
+    },
     /// Asks to become the controlling client (refused while another controls).
     RequestControl {},
     /// Gives control up; the client goes on observing.
@@ -80,6 +100,8 @@ pub const CLIENT_TYPES: &[&str] = &[
     "reset",
     "tare",
     "teach",
+    "upload_program",
+    "program",
     "request_control",
     "release_control",
     "ping",
@@ -101,25 +123,33 @@ impl ClientMessage {
             ClientMessage::Reset {} => "reset",
             ClientMessage::Tare {} => "tare",
             ClientMessage::Teach { .. } => "teach",
+            ClientMessage::UploadProgram { .. } => "upload_program",
+            ClientMessage::Program { .. } => "program",
             ClientMessage::RequestControl {} => "request_control",
             ClientMessage::ReleaseControl {} => "release_control",
             ClientMessage::Ping { .. } => "ping",
         }
     }
 
-    /// Parses and checks one text frame. Oversized text is refused before parsing; an
-    /// unknown `"type"` is told apart from malformed JSON; numbers are checked for range.
+    /// Parses and checks one text frame. Oversized text is refused before parsing (an
+    /// `upload_program` may be larger than the rest: its type is read first); an unknown
+    /// `"type"` is told apart from malformed JSON; numbers are checked for range.
     pub fn parse(text: &str) -> Result<Self, ProtocolError> {
-        if text.len() > MAX_CLIENT_MESSAGE_BYTES {
-            return Err(ProtocolError::Oversized {
-                len_bytes: text.len(),
-                max_bytes: MAX_CLIENT_MESSAGE_BYTES,
-            });
+        let oversized = |max_bytes| ProtocolError::Oversized {
+            len_bytes: text.len(),
+            max_bytes,
+        };
+        if text.len() > MAX_PROGRAM_MESSAGE_BYTES {
+            return Err(oversized(MAX_PROGRAM_MESSAGE_BYTES));
         }
-        let tag: TypeTag<'_> =
-            serde_json::from_str(text).map_err(|e| ProtocolError::Malformed {
-                reason: e.to_string(),
-            })?;
+        let tag: Result<TypeTag<'_>, _> = serde_json::from_str(text);
+        let large = text.len() > MAX_CLIENT_MESSAGE_BYTES;
+        if large && !matches!(&tag, Ok(t) if t.type_name == "upload_program") {
+            return Err(oversized(MAX_CLIENT_MESSAGE_BYTES));
+        }
+        let tag = tag.map_err(|e| ProtocolError::Malformed {
+            reason: e.to_string(),
+        })?;
         if !CLIENT_TYPES.contains(&tag.type_name.as_ref()) {
             return Err(ProtocolError::UnknownType {
                 type_name: tag.type_name.into_owned(),
@@ -172,6 +202,28 @@ impl ClientMessage {
                     });
                 }
                 Ok(())
+            }
+            ClientMessage::Program {
+                action,
+                speed_override,
+            } => {
+                let (min, max) = SPEED_OVERRIDE_RANGE;
+                match speed_override {
+                    Some(v) if !(v.is_finite() && (min..=max).contains(v)) => {
+                        Err(ProtocolError::OutOfRange {
+                            type_name: "program",
+                            field: "speed_override",
+                            value: *v,
+                            min,
+                            max,
+                        })
+                    }
+                    None if *action == ProgramAction::SetOverride => Err(ProtocolError::Invalid {
+                        type_name: "program".to_string(),
+                        reason: "set_override needs a speed_override".to_string(),
+                    }),
+                    _ => Ok(()),
+                }
             }
             _ => Ok(()),
         }

@@ -88,6 +88,9 @@ pub enum ErrorCode {
     NotController,
     /// The controller refused the parameters (nothing of them was applied).
     RejectedParams,
+    /// The bridge's check refused the uploaded program (the message lists every issue, by
+    /// waypoint and segment); the program held before stays.
+    RejectedProgram,
     /// The command could not be carried out now (e.g. the control loop is busy).
     Unavailable,
 }

@@ -3,7 +3,7 @@
 //! Every message is one JSON text frame, an object tagged by `"type"`. The server sends
 //! [`ServerMessage`]s (`hello`, `state`, `control`, `params`, `error`, `pong`), the client sends
 //! [`ClientMessage`]s (`virtual_force`, `set_params`, `estop`, `reset`, `tare`, `teach`,
-//! `request_control`, `release_control`, `ping`). The full description, with examples, is in
+//! `upload_program`, `program`, `request_control`, `release_control`, `ping`). The full description, with examples, is in
 //! `docs/protocol.md`.
 //!
 //! The protocol is versioned by [`PROTOCOL_VERSION`], sent in `hello`; a client that does not
@@ -52,6 +52,7 @@ pub(crate) use convert_both_ways;
 mod client;
 mod error;
 mod params;
+mod program;
 mod robot;
 mod safety;
 mod server;
@@ -59,6 +60,10 @@ mod server;
 pub use client::{CLIENT_TYPES, ClientMessage, TeachAction};
 pub use error::{ErrorCode, ProtocolError};
 pub use params::{IkMethod, Params};
+pub use program::{
+    Motion, Program, ProgramAction, ProgramPhase, ProgramRunStatus, ProgramStatus, ProgramStop,
+    Waypoint,
+};
 pub use robot::{DEFAULT_JOINT_VELOCITY_RAD_PER_S, Joint, RobotDescription, Tool};
 pub use safety::{Ceilings, Floors, Safety, Zone, ZoneKind};
 pub use server::{
@@ -73,6 +78,14 @@ pub const PROTOCOL_VERSION: u32 = 1;
 /// The largest client message the server accepts, in bytes of JSON text. Larger ones get an
 /// `error` with [`ErrorCode::Oversized`] and are not parsed.
 pub const MAX_CLIENT_MESSAGE_BYTES: usize = 16 * 1024;
+
+/// The largest `upload_program` the server accepts, in bytes of JSON text (a program of a
+/// thousand waypoints with their joints fits).
+pub const MAX_PROGRAM_MESSAGE_BYTES: usize = 512 * 1024;
+
+/// The lowest and highest speed override of a program's run (the teach crate's, which the
+/// bridge's run takes).
+pub const SPEED_OVERRIDE_RANGE: (f64, f64) = dragteach_teach::OVERRIDE_RANGE;
 
 /// The largest force magnitude a `virtual_force` may carry, newtons. The controller saturates
 /// forces further (`saturation_n`); this only rejects values that cannot be meant.

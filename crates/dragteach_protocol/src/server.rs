@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ErrorCode, ProtocolError};
 use crate::params::Params;
+use crate::program::ProgramStatus;
 use crate::robot::RobotDescription;
 use crate::safety::Safety;
 
@@ -323,6 +324,9 @@ pub struct State {
     /// True while a zone wall turns the tool's motion along it.
     #[serde(default)]
     pub sliding: bool,
+    /// The uploaded teach program and its run; left out while none was uploaded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub program: Option<ProgramStatus>,
 }
 
 /// The names of the limits that bound, for [`State::bound`].

@@ -179,3 +179,81 @@ fn control_message_round_trips() {
     assert!(text.starts_with(r#"{"type":"control""#), "{text}");
     assert_eq!(ServerMessage::parse(&text).unwrap(), m);
 }
+
+/// A program of `n` waypoints as an `upload_program` text.
+fn upload_of(n: usize) -> String {
+    let robot = dragteach_core::Robot::paper_arm();
+    let mut program = dragteach_teach::Program::new("many".into());
+    let mut q = robot.home();
+    for k in 0..n {
+        q[0] = -1.0 + 2.0 * k as f64 / n as f64;
+        program.waypoints.push(dragteach_teach::Waypoint::taught(
+            &robot,
+            &q,
+            format!("P{k}"),
+        ));
+    }
+    ClientMessage::UploadProgram {
+        program: program.into(),
+    }
+    .to_json()
+}
+
+#[test]
+fn a_program_upload_may_be_larger_than_other_messages_but_not_without_bound() {
+    let text = upload_of(300);
+    assert!(
+        text.len() > MAX_CLIENT_MESSAGE_BYTES,
+        "{} bytes",
+        text.len()
+    );
+    let ClientMessage::UploadProgram { program } = ClientMessage::parse(&text).unwrap() else {
+        panic!("not an upload");
+    };
+    // The wire form converts to the teach crate's program and back unchanged.
+    let teach: dragteach_teach::Program = program.clone().into();
+    assert_eq!(teach.waypoints.len(), 300);
+    assert_eq!(dragteach_protocol::Program::from(teach), program);
+    let huge = upload_of(4000);
+    let e = ClientMessage::parse(&huge).unwrap_err();
+    assert_eq!(e.code(), ErrorCode::Oversized, "{e}");
+    // A large message of another type is still refused by the smaller limit.
+    let pad = "x".repeat(2 * MAX_CLIENT_MESSAGE_BYTES);
+    let e = ClientMessage::parse(&format!(r#"{{"type":"ping","id":1,"pad":"{pad}"}}"#));
+    assert!(
+        e.unwrap_err()
+            .to_string()
+            .contains(&MAX_CLIENT_MESSAGE_BYTES.to_string())
+    );
+}
+
+#[test]
+fn program_commands_check_the_speed_override() {
+    for (text, ok) in [
+        (r#"{"type":"program","action":"run"}"#, true),
+        (
+            r#"{"type":"program","action":"run","speed_override":0.1}"#,
+            true,
+        ),
+        (
+            r#"{"type":"program","action":"run","speed_override":0.05}"#,
+            false,
+        ),
+        (
+            r#"{"type":"program","action":"step","speed_override":1.5}"#,
+            false,
+        ),
+        (r#"{"type":"program","action":"set_override"}"#, false),
+        (r#"{"type":"program","action":"rewind"}"#, false),
+    ] {
+        let parsed = ClientMessage::parse(text);
+        assert_eq!(parsed.is_ok(), ok, "{text}: {parsed:?}");
+        if let Err(e) = parsed {
+            assert_eq!(e.code(), ErrorCode::Invalid, "{text}");
+        }
+    }
+    assert_eq!(
+        dragteach_protocol::SPEED_OVERRIDE_RANGE,
+        dragteach_teach::OVERRIDE_RANGE
+    );
+}

@@ -16,11 +16,19 @@ use crate::timing::ClockLimits;
 #[derive(Debug, Clone)]
 pub struct Clock {
     limits: ClockLimits,
-    /// The profile in force and the wall time into it.
-    profile: Option<Trajectory<1>>,
+    /// The profile in force (when `active`) and the wall time into it.
+    profile: Trajectory<1>,
+    active: bool,
+    /// Where the next profile is worked out; swapped with `profile` once it is good. Both
+    /// are made with the clock: a new one allocates, and a pause, a step or an override is
+    /// a command of the 1 kHz loop.
+    spare: Trajectory<1>,
     elapsed_s: f64,
     /// The state at the profile's start, or the state held when there is none.
     base: ClockState,
+    /// Ruckig for one degree of freedom (the clock's `τ`), its errors returned; made once
+    /// with the clock for the same reason.
+    generator: Ruckig<1, ThrowErrorHandler>,
 }
 
 /// Where the clock is: `τ`, its rate and the rate's change.
@@ -39,9 +47,12 @@ impl Clock {
     pub fn new(limits: ClockLimits) -> Self {
         Self {
             limits,
-            profile: None,
+            profile: Trajectory::new(None),
+            active: false,
+            spare: Trajectory::new(None),
             elapsed_s: 0.0,
             base: ClockState::default(),
+            generator: Ruckig::new(None, 0.001),
         }
     }
 
@@ -51,13 +62,14 @@ impl Clock {
     }
 
     fn state_at(&self, elapsed_s: f64) -> ClockState {
-        let Some(profile) = &self.profile else {
+        if !self.active {
             return ClockState {
                 tau_s: self.base.tau_s + self.base.rate * elapsed_s,
                 rate: self.base.rate,
                 rate_change_per_s: 0.0,
             };
         };
+        let profile = &self.profile;
         let d = profile.get_duration();
         let t = elapsed_s.min(d);
         let mut p = DataArrayOrVec::<f64, 1>::new(None, 0.0);
@@ -97,9 +109,7 @@ impl Clock {
 
     /// True while the rate is changing or a stop is under way.
     pub fn is_changing(&self) -> bool {
-        self.profile
-            .as_ref()
-            .is_some_and(|p| self.elapsed_s < p.get_duration())
+        self.active && self.elapsed_s < self.profile.get_duration()
     }
 
     /// Changes the rate to `rate` (0 pauses), from the state now, as fast as the limits
@@ -123,9 +133,8 @@ impl Clock {
         let mut input = self.input(&now, most_rate.max(now.rate).max(1e-3));
         input.target_position[0] = tau_s;
         input.target_velocity[0] = 0.0;
-        let mut trajectory = Trajectory::new(None);
-        if generator().calculate(&input, &mut trajectory).is_err()
-            || trajectory.get_duration() <= 0.0
+        let trajectory = &mut self.spare;
+        if self.generator.calculate(&input, trajectory).is_err() || trajectory.get_duration() <= 0.0
         {
             return false;
         }
@@ -149,7 +158,8 @@ impl Clock {
         }
         self.base = now;
         self.elapsed_s = 0.0;
-        self.profile = Some(trajectory);
+        std::mem::swap(&mut self.profile, &mut self.spare);
+        self.active = true;
         true
     }
 
@@ -162,7 +172,7 @@ impl Clock {
             rate: 0.0,
             rate_change_per_s: 0.0,
         };
-        self.profile = None;
+        self.active = false;
         self.elapsed_s = 0.0;
     }
 
@@ -178,12 +188,12 @@ impl Clock {
     }
 
     fn start(&mut self, now: ClockState, input: &InputParameter<1>) {
-        let mut trajectory = Trajectory::new(None);
-        match generator().calculate(input, &mut trajectory) {
+        match self.generator.calculate(input, &mut self.spare) {
             Ok(_) => {
                 self.base = now;
                 self.elapsed_s = 0.0;
-                self.profile = Some(trajectory);
+                std::mem::swap(&mut self.profile, &mut self.spare);
+                self.active = true;
             }
             Err(_) => {
                 // The generator refused (it should not for a change of rate): hold.
@@ -191,11 +201,6 @@ impl Clock {
             }
         }
     }
-}
-
-/// Ruckig for one degree of freedom (the clock's `τ`), its errors returned.
-fn generator() -> Ruckig<1, ThrowErrorHandler> {
-    Ruckig::new(None, 0.001)
 }
 
 #[cfg(test)]

@@ -289,6 +289,11 @@ impl Recorder {
         self.samples.len()
     }
 
+    /// The time of the last sample since the start, seconds (0 before the first).
+    pub fn duration_s(&self) -> f64 {
+        self.samples.last().map_or(0.0, |s| s.t_s)
+    }
+
     /// True before the first sample.
     pub fn is_empty(&self) -> bool {
         self.samples.is_empty()

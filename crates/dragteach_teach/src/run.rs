@@ -202,16 +202,10 @@ impl ProgramRun {
             return;
         }
         let now = self.clock.state().tau_s;
-        let next: Vec<f64> = self
-            .path
-            .arrivals_s()
-            .iter()
-            .copied()
-            .filter(|a| *a > now + 1e-6)
-            .collect();
         self.paused = true;
-        for a in next {
-            if self.clock.stop_at(a, self.speed_override) {
+        // No list of the arrivals ahead: a step is a command of the 1 kHz loop.
+        for &a in self.path.arrivals_s() {
+            if a > now + 1e-6 && self.clock.stop_at(a, self.speed_override) {
                 return;
             }
         }

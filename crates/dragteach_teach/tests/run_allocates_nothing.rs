@@ -1,6 +1,6 @@
-//! A program run's tick (`ProgramRun::advance`, what the 1 kHz loop calls) allocates nothing,
-//! through pauses, steps and blends: counted per thread with a global allocator that tallies
-//! calls.
+//! A program run's tick (`ProgramRun::advance`, what the 1 kHz loop calls) and its commands
+//! (pause, resume, step, the override) allocate nothing, through pauses, steps and blends:
+//! counted per thread with a global allocator that tallies calls.
 #![cfg(not(target_family = "wasm"))]
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -68,15 +68,20 @@ fn a_runs_tick_allocates_nothing() {
     let mut run = ProgramRun::start(&plan, &robot, &c.output().q_command, 1.0).expect("runs");
     let mut counted = 0;
     for k in 0..30_000 {
-        // Commands are not the tick's: they may allocate.
+        let t = k as f64 * 1e-3;
+        let before = ALLOCATIONS.with(Cell::get);
+        // The commands too: the bridge's loop carries them out between its ticks (a pause
+        // while the clock still ramps up, at 20 ms, once worked out a new profile's storage).
         match k {
+            20 => run.pause(),
+            200 => run.resume(),
             3000 => run.pause(),
             5000 => run.step(),
             9000 => run.resume(),
+            9500 => run.set_override(0.5).expect("in range"),
+            10500 => run.set_override(1.0).expect("in range"),
             _ => {}
         }
-        let t = k as f64 * 1e-3;
-        let before = ALLOCATIONS.with(Cell::get);
         let sp = run.advance(1e-3, c.output());
         counted += ALLOCATIONS.with(Cell::get) - before;
         c.set_joint_setpoint(sp.as_ref());
@@ -88,5 +93,5 @@ fn a_runs_tick_allocates_nothing() {
         }
     }
     assert_eq!(run.status().phase, RunPhase::Done);
-    assert_eq!(counted, 0, "allocations in the run's ticks");
+    assert_eq!(counted, 0, "allocations in the run's ticks and commands");
 }

@@ -12,6 +12,7 @@
 pub mod control_loop;
 mod http;
 mod options;
+mod program;
 mod session;
 pub mod stats;
 pub mod stops;
@@ -63,6 +64,7 @@ pub(crate) struct App {
     pub sensor_name: String,
     pub arm_name: String,
     pub teach: teach::Teach,
+    pub programs: program::Programs,
 }
 
 impl App {
@@ -188,6 +190,7 @@ fn start(
     let (sensor_tx, sensor_rx) = mpsc::sync_channel(64);
     let (sensor_cmd_tx, sensor_cmd_rx) = mpsc::sync_channel(4);
     let (snap_tx, snap_rx) = mpsc::sync_channel::<Snapshot>(16);
+    let (retired_tx, retired_rx) = mpsc::sync_channel(4);
     let (state_tx, state_rx) = watch::channel(None);
 
     let sensor_frame = sensor.frame;
@@ -221,6 +224,7 @@ fn start(
         commands: cmd_rx,
         sensor: sensor_rx,
         snapshots: snap_tx,
+        retired: retired_tx,
         stop: stop.clone(),
         estop: estop.clone(),
     };
@@ -239,6 +243,8 @@ fn start(
         .spawn(move || {
             for snap in snap_rx {
                 state_tx.send_replace(Some(snap));
+                // The program runs the loop has done with are freed here, not in the loop.
+                while retired_rx.try_recv().is_ok() {}
             }
         })
         .map_err(start_error("state thread"))?;
@@ -269,7 +275,9 @@ fn start(
         deadman_s: args.deadman_s,
         sensor_name: args.sensor.clone(),
         arm_name: args.arm.clone(),
-        teach: teach::Teach::default(),
+        // Every state message is a sample: at most one per half a state period.
+        programs: program::Programs::default(),
+        teach: teach::Teach::new(0.5 * params.period_s * f64::from(config.publish_every)),
     });
     let threads = Threads {
         stop,

@@ -85,6 +85,7 @@ pub(crate) fn state_message(app: &App, s: &Snapshot) -> ServerMessage {
         bound: dragteach_protocol::bound_names(&s.bound),
         optimizing: s.optimizing,
         sliding: s.sliding,
+        program: app.programs.status(s.program),
     }))
 }
 
@@ -231,8 +232,31 @@ fn handle(
             .command(app, action, speed.unwrap_or(1.0), repeat)
             .err()
             .map(|why| error(ErrorCode::Invalid, why.to_string(), request)),
+        ClientMessage::UploadProgram { program } => app
+            .programs
+            .upload(app, program)
+            .err()
+            .map(|why| program_error(&why, request)),
+        ClientMessage::Program {
+            action,
+            speed_override,
+        } => app
+            .programs
+            .command(app, action, speed_override)
+            .err()
+            .map(|why| program_error(&why, request)),
         _ => None,
     }
+}
+
+fn program_error(why: &super::program::ProgramError, request: &str) -> ServerMessage {
+    use super::program::ProgramError as E;
+    let code = match why {
+        E::Version { .. } | E::Refused(_) => ErrorCode::RejectedProgram,
+        E::NoState | E::Busy => ErrorCode::Unavailable,
+        _ => ErrorCode::Invalid,
+    };
+    error(code, why.to_string(), request)
 }
 
 async fn send(socket: &mut WebSocket, message: &ServerMessage) -> bool {

@@ -17,7 +17,8 @@ pub enum ReplayStop {
     EStop,
 }
 
-/// The loop's watch over a replay (the tracking targets the teach player sends).
+/// The loop's watch over a replay (the tracking targets the teach player sends), and over a
+/// program's run (which the loop plays itself: it begins with [`ReplayGuard::begin`]).
 ///
 /// A replay starts with its first target after a `Track(None)`; from then on the controlling
 /// client must keep it alive within the deadman, and the sensor must stay good. When the
@@ -44,12 +45,19 @@ impl ReplayGuard {
             Some(_) if self.stopped.is_some() => false,
             Some(_) => {
                 if !self.active {
-                    self.active = true;
-                    self.started_s = t_s;
+                    self.begin(t_s);
                 }
                 true
             }
         }
+    }
+
+    /// Starts watching a motion at `t_s` (a program's run: it has no targets to admit); a
+    /// stop latched before is cleared.
+    pub fn begin(&mut self, t_s: f64) {
+        self.active = true;
+        self.started_s = t_s;
+        self.stopped = None;
     }
 
     /// Checks a running replay at `t_s`: the client's last keep-alive arrived at

@@ -1,5 +1,7 @@
-//! Teach: record the end-effector path from the state stream, replay it through the
-//! controller as a tracking target. Runs on the async side; the loop only sees targets.
+//! Teach on the bridge: record the arm from the state stream (`dragteach_teach`'s
+//! [`Recorder`]), replay the recording through the controller as a tracking target (its
+//! [`Player`]: an approach to the first point, then the recording at its speed). Runs on the
+//! async side; the loop only sees targets.
 //!
 //! The loop may end a replay on its own (the controlling client stopped keeping it alive,
 //! the sensor faulted, a push, the e-stop: see [`super::stops::ReplayGuard`]); the player
@@ -10,27 +12,47 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use dragteach_protocol::{TeachAction, TeachState, TeachStatus};
+use dragteach_teach::{Player, Recorder, Recording, ReplayPhase};
 
 use super::App;
-use super::control_loop::{LoopCommand, Snapshot};
+use super::control_loop::LoopCommand;
 
 /// At most this many samples are kept (10 minutes at 200 Hz).
 const MAX_SAMPLES: usize = 120_000;
+/// After the last point of a replay the arm settles this long before guiding again, s.
+const SETTLE_S: f64 = 0.5;
 
 #[derive(Debug)]
 struct Inner {
     state: TeachState,
-    samples: Vec<(f64, [f64; 3])>,
+    /// While recording.
+    recorder: Option<Recorder>,
+    /// The last recording made.
+    recording: Option<Recording>,
     replay: Option<tokio::task::JoinHandle<()>>,
 }
 
+impl Default for Inner {
+    fn default() -> Self {
+        Self {
+            state: TeachState::Idle,
+            recorder: None,
+            recording: None,
+            replay: None,
+        }
+    }
+}
+
 /// Why a teach command was refused.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum TeachError {
     /// A replay with fewer than two samples recorded.
     #[error("nothing recorded to replay")]
     NothingRecorded,
+    /// The teach crate refused the replay (its speed, say).
+    #[error(transparent)]
+    Replay(#[from] dragteach_teach::TeachError),
     /// An action of the protocol this bridge does not carry out.
     #[error("teach action {action:?} is not supported")]
     Unsupported {
@@ -43,21 +65,19 @@ pub enum TeachError {
 #[derive(Debug)]
 pub(crate) struct Teach {
     inner: Mutex<Inner>,
-}
-
-impl Default for Teach {
-    fn default() -> Self {
-        Self {
-            inner: Mutex::new(Inner {
-                state: TeachState::Idle,
-                samples: Vec::new(),
-                replay: None,
-            }),
-        }
-    }
+    /// One sample per state message at most.
+    interval_s: f64,
 }
 
 impl Teach {
+    /// Records at most one sample every `interval_s`.
+    pub fn new(interval_s: f64) -> Self {
+        Self {
+            inner: Mutex::new(Inner::default()),
+            interval_s,
+        }
+    }
+
     fn lock(&self) -> MutexGuard<'_, Inner> {
         // A panic while holding the lock leaves plain data; go on with it.
         self.inner.lock().unwrap_or_else(|p| p.into_inner())
@@ -66,22 +86,31 @@ impl Teach {
     /// The status for `state` messages.
     pub fn status(&self) -> TeachStatus {
         let inner = self.lock();
+        let (samples, duration_s) = match (&inner.recorder, &inner.recording) {
+            (Some(r), _) => (r.len(), r.duration_s()),
+            (None, Some(r)) => (r.samples.len(), r.duration_s()),
+            (None, None) => (0, 0.0),
+        };
         TeachStatus {
             state: inner.state,
-            samples: inner.samples.len(),
-            duration_s: match (inner.samples.first(), inner.samples.last()) {
-                (Some(a), Some(b)) => b.0 - a.0,
-                _ => 0.0,
-            },
+            samples,
+            duration_s,
         }
     }
 
-    /// Stops recording or replaying.
+    /// Stops recording (keeping what was recorded) or replaying.
     pub fn stop(&self, app: &App) {
         let mut inner = self.lock();
+        Self::stop_locked(&mut inner, app);
+    }
+
+    fn stop_locked(inner: &mut Inner, app: &App) {
         if let Some(h) = inner.replay.take() {
             h.abort();
             end_tracking(app);
+        }
+        if let Some(r) = inner.recorder.take() {
+            inner.recording = Some(r.finish("bridge".into()));
         }
         inner.state = TeachState::Idle;
     }
@@ -94,27 +123,28 @@ impl Teach {
         speed: f64,
         repeat: bool,
     ) -> Result<(), TeachError> {
+        let mut inner = self.lock();
         match action {
             TeachAction::Stop => {
-                self.stop(app);
+                Self::stop_locked(&mut inner, app);
                 Ok(())
             }
             TeachAction::Record => {
-                self.stop(app);
-                let mut inner = self.lock();
-                inner.samples.clear();
+                Self::stop_locked(&mut inner, app);
+                inner.recording = None;
+                inner.recorder = Some(Recorder::start(app.now_s(), self.interval_s));
                 inner.state = TeachState::Recording;
                 Ok(())
             }
             TeachAction::Replay => {
-                self.stop(app);
-                let mut inner = self.lock();
-                if inner.samples.len() < 2 {
-                    return Err(TeachError::NothingRecorded);
-                }
-                let path = inner.samples.clone();
+                Self::stop_locked(&mut inner, app);
+                let recording = match &inner.recording {
+                    Some(r) if r.samples.len() >= 2 => r.clone(),
+                    _ => return Err(TeachError::NothingRecorded),
+                };
+                let player = Player::new(recording, speed, repeat)?;
                 inner.state = TeachState::Replaying;
-                inner.replay = Some(tokio::spawn(replay(app.clone(), path, speed, repeat)));
+                inner.replay = Some(tokio::spawn(replay(app.clone(), player)));
                 Ok(())
             }
             _ => Err(TeachError::Unsupported { action }),
@@ -122,63 +152,38 @@ impl Teach {
     }
 }
 
-/// The loop's word on a replay, read from the state stream.
-struct LoopStops {
-    state: tokio::sync::watch::Receiver<Option<Snapshot>>,
-    /// A state without a stop was seen: the loop has taken this replay's start (a stop still
-    /// shown before that is the previous replay's).
-    armed: bool,
-}
-
-impl LoopStops {
-    fn new(app: &App) -> Self {
-        Self {
-            state: app.state.clone(),
-            armed: false,
-        }
-    }
-
-    /// Waits until `at`; true when the loop stopped the replay first (or has stopped).
-    async fn stopped_before(&mut self, at: tokio::time::Instant) -> bool {
-        loop {
-            tokio::select! {
-                () = tokio::time::sleep_until(at) => return false,
-                changed = self.state.changed() => {
-                    if changed.is_err() {
-                        return true;
-                    }
-                    let snap = *self.state.borrow_and_update();
-                    if let Some(s) = snap {
-                        if s.replay_stop.is_none() && !s.faults.pushed {
-                            self.armed = true;
-                        } else if self.armed {
-                            return true;
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
-
-async fn replay(app: Arc<App>, path: Vec<(f64, [f64; 3])>, speed: f64, repeat: bool) {
-    let t0 = path.first().map_or(0.0, |p| p.0);
-    let mut stops = LoopStops::new(&app);
-    'play: loop {
-        let start = tokio::time::Instant::now();
-        for (t, p) in &path {
-            let at = start + Duration::from_secs_f64(((t - t0) / speed).max(0.0));
-            if stops.stopped_before(at).await {
-                break 'play;
-            }
-            // A full queue drops this target; the next one supersedes it.
-            let _ = app.commands.try_send(LoopCommand::Track(Some(*p)));
-        }
-        if !repeat {
-            // Let the arm settle on the last point, then hand back to guiding.
-            let settled = tokio::time::Instant::now() + Duration::from_millis(500);
-            let _ = stops.stopped_before(settled).await;
+/// Plays the recording: on each state, the player's target for where the arm is. Ends at
+/// the recording's end (after the arm settled on its last point), or when the loop stopped
+/// the replay.
+async fn replay(app: Arc<App>, mut player: Player) {
+    let mut state = app.state.clone();
+    // A state without a stop was seen: the loop has taken this replay's start (a stop still
+    // shown before that is the previous replay's).
+    let mut armed = false;
+    let mut last_t_s = None;
+    let mut settle_until_s = None;
+    while state.changed().await.is_ok() {
+        let snap = *state.borrow_and_update();
+        let Some(s) = snap else { continue };
+        if s.replay_stop.is_none() && !s.faults.pushed {
+            armed = true;
+        } else if armed {
             break;
+        }
+        let dt_s = last_t_s.map_or(0.0, |t| s.t_s - t);
+        last_t_s = Some(s.t_s);
+        if let Some(until) = settle_until_s {
+            if s.t_s >= until {
+                break;
+            }
+            continue;
+        }
+        if let Some(target) = player.advance(dt_s, s.position_m) {
+            // A full queue drops this target; the next one supersedes it.
+            let _ = app.commands.try_send(LoopCommand::Track(Some(target)));
+        }
+        if player.phase() == ReplayPhase::Done {
+            settle_until_s = Some(s.t_s + SETTLE_S);
         }
     }
     // Also the acknowledgement of a stop by the loop: it takes targets again after this.
@@ -193,7 +198,13 @@ async fn replay(app: Arc<App>, path: Vec<(f64, [f64; 3])>, speed: f64, repeat: b
 /// against the hand: when the loop's queue is full it is sent again each millisecond, the
 /// time the loop takes to drain the queue, until the loop takes it or has stopped.
 fn end_tracking(app: &App) {
-    if let Err(TrySendError::Full(command)) = app.commands.try_send(LoopCommand::Track(None)) {
+    send_until_taken(app, LoopCommand::Track(None));
+}
+
+/// Sends `command` to the loop; when its queue is full, again each millisecond until the
+/// loop takes it or has stopped.
+pub(crate) fn send_until_taken(app: &App, command: LoopCommand) {
+    if let Err(TrySendError::Full(command)) = app.commands.try_send(command) {
         let commands = app.commands.clone();
         tokio::spawn(async move {
             let mut command = command;
@@ -208,19 +219,21 @@ fn end_tracking(app: &App) {
     }
 }
 
-/// Appends the measured end-effector position of every state while recording.
+/// Offers every state to the recorder while recording.
 pub(crate) async fn record_task(app: Arc<App>) {
     let mut state = app.state.clone();
     while state.changed().await.is_ok() {
         let snap = *state.borrow_and_update();
         let Some(s) = snap else { continue };
         let mut inner = app.teach.lock();
-        if inner.state == TeachState::Recording {
-            if inner.samples.len() >= MAX_SAMPLES {
-                inner.state = TeachState::Idle;
-            } else {
-                inner.samples.push((s.t_s, s.position_m));
-            }
+        let Some(recorder) = inner.recorder.as_mut() else {
+            continue;
+        };
+        if recorder.len() < MAX_SAMPLES {
+            recorder.offer(s.t_s, &s.q_rad[..s.dof], s.position_m, s.force_n);
+        } else if let Some(full) = inner.recorder.take() {
+            inner.recording = Some(full.finish("bridge".into()));
+            inner.state = TeachState::Idle;
         }
     }
 }

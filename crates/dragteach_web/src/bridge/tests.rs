@@ -67,6 +67,7 @@ fn state(t_s: f64, virtual_force_n: [f64; 3]) -> String {
         bound: Vec::new(),
         optimizing: false,
         sliding: false,
+        program: None,
     };
     ServerMessage::State(Box::new(s)).to_json()
 }

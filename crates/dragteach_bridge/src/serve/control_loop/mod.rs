@@ -8,9 +8,15 @@
 //! copy, the loop never waits). Nothing here allocates, locks or does blocking I/O once the
 //! loop runs.
 //!
+//! A teach program's run ([`dragteach_teach::ProgramRun`], planned and started on the async
+//! side) is played here: each tick its `advance` gives the controller a joint setpoint
+//! (`Controller::set_joint_setpoint`), so that it goes through the safety envelope like
+//! everything else; it allocates nothing. A run that ends, or is replaced, goes back to the
+//! async side to be freed (`LoopIo::retired`).
+//!
 //! A replay is under the deadman too ([`ReplayGuard`]): the controlling client keeps it
 //! alive with `virtual_force` messages; without one for the deadman, or when the sensor
-//! faults, the loop stops the replay and the arm comes to rest. A quick stop the arm does
+//! faults, the loop stops the replay (or the program's run) and the arm comes to rest. A quick stop the arm does
 //! not carry out ([`QuickStopWatch`]) is escalated to disabling the drives and reported as
 //! an arm fault.
 //!
@@ -30,7 +36,8 @@ use std::time::{Duration, Instant};
 use dragteach_core::{
     AdmittanceParams, ControlMode, ControlOutput, Controller, JointVector, MAX_JOINTS, Vec3,
 };
-use dragteach_protocol::{LoopStats, Mode, StateFaults};
+use dragteach_protocol::{LoopStats, Mode, ProgramRunStatus, ProgramStop, StateFaults};
+use dragteach_teach::{ProgramRun, RunStatus};
 
 use self::clock::Clock;
 use super::stats::LoopTimer;
@@ -38,7 +45,8 @@ use super::stops::{QuickStopWatch, ReplayGuard, ReplayStop};
 use dragteach_drivers::arm::ArmDriver;
 use dragteach_drivers::sensor::{ForceFrame, SensorEvent, SensorFault};
 
-/// Commands from the async side to the loop. Plain data, no heap.
+/// Commands from the async side to the loop. Plain data; the one on the heap (a program's
+/// run) is allocated by the sender, and the loop hands it back to be freed.
 #[derive(Debug, Clone)]
 pub enum LoopCommand {
     /// The controlling client's virtual force, stamped on arrival.
@@ -60,6 +68,26 @@ pub enum LoopCommand {
     },
     /// Replay target, or `None` to go back to guiding.
     Track(Option<[f64; 3]>),
+    /// Run this program (started from the arm's latest command, planned within the
+    /// parameters in force), replacing a run in progress.
+    RunProgram(Box<ProgramRun>),
+    /// A command to the program's run.
+    Program(ProgramCommand),
+}
+
+/// What the async side tells a program's run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ProgramCommand {
+    /// Slow to rest on the path.
+    Pause,
+    /// Go on at the speed override.
+    Resume,
+    /// Run on to the next waypoint and pause there.
+    Step,
+    /// End the run: the arm brakes within the envelope and goes back to guiding.
+    Stop,
+    /// A new speed override (checked by the protocol).
+    SetOverride(f64),
 }
 
 /// How the loop runs.
@@ -129,6 +157,8 @@ pub struct Snapshot {
     pub sliding: bool,
     /// The loop stopped the replay, and why (until the player acknowledges).
     pub replay_stop: Option<ReplayStop>,
+    /// The program's run in progress, or the last one's end.
+    pub program: Option<ProgramRunStatus>,
 }
 
 /// What the loop reports when it ends.
@@ -144,6 +174,18 @@ pub struct LoopSummary {
     pub rested: bool,
     /// The arm was disabled.
     pub disabled: bool,
+}
+
+/// A run's status on the wire (plain data: nothing allocates).
+fn run_status(s: &RunStatus) -> ProgramRunStatus {
+    ProgramRunStatus {
+        phase: s.phase.into(),
+        stopped: s.stopped.map(Into::into),
+        time_s: s.time_s,
+        duration_s: s.duration_s,
+        waypoint: s.waypoint,
+        speed_override: s.speed_override,
+    }
 }
 
 fn v3(v: &dragteach_core::Vec3) -> [f64; 3] {
@@ -163,6 +205,9 @@ pub struct LoopIo {
     /// E-stops pressed: every increment e-stops the controller and quick-stops the arm at
     /// the next tick, whatever waits in the command queue.
     pub estop: Arc<AtomicU64>,
+    /// Program runs that ended or were replaced, for the async side to free (`try_send`;
+    /// when full the loop frees one itself).
+    pub retired: SyncSender<Box<ProgramRun>>,
 }
 
 /// The control thread: named `control`, under SCHED_FIFO at `rt_priority` where it may (0:
@@ -213,6 +258,7 @@ pub fn run(
         let virtual_force = control.deadman(t_s);
         control.read_arm(t_s);
         control.set_force(virtual_force);
+        control.advance_program(wake.dt_s);
         let out = control.tick(t_s, wake.dt_s);
 
         timer.record(wake.jitter_ns, wake.lateness_ns, wake.cost_ns());
@@ -267,6 +313,11 @@ struct Control<'a> {
     /// E-stops pressed, as the loop last read the counter.
     estops: u64,
     replay: ReplayGuard,
+    /// The program's run in progress, its deadman watch, and its status (kept after it
+    /// ended, with the loop's reason when the loop ended it).
+    program: Option<Box<ProgramRun>>,
+    program_guard: ReplayGuard,
+    program_status: Option<ProgramRunStatus>,
     quick_stop: QuickStopWatch,
     /// The quick stop failed and the drives were disabled: an arm fault until reset.
     stop_escalated: bool,
@@ -306,6 +357,9 @@ impl<'a> Control<'a> {
             arm_fault: false,
             estops: io.estop.load(Ordering::Acquire),
             replay: ReplayGuard::default(),
+            program: None,
+            program_guard: ReplayGuard::default(),
+            program_status: None,
             quick_stop,
             stop_escalated: false,
         }
@@ -315,6 +369,40 @@ impl<'a> Control<'a> {
     fn stop_replay(&mut self, why: ReplayStop) {
         if self.replay.stop(why) {
             self.controller.set_tracking_target(None);
+        }
+    }
+
+    /// Ends the program's run (when one runs) for `why`: the controller's joint stream ends
+    /// (the command brakes within the envelope and guiding takes over), and the run goes back
+    /// to be freed.
+    fn end_program(&mut self, why: ProgramStop) {
+        let Some(run) = self.program.take() else {
+            return;
+        };
+        self.program_guard.stop(ReplayStop::Deadman);
+        self.controller.set_joint_setpoint(None);
+        let mut status = run_status(&run.status());
+        if !run.is_over() {
+            status.phase = dragteach_protocol::ProgramPhase::Stopped;
+            status.stopped = Some(why);
+        }
+        self.program_status = Some(status);
+        // Full: freed here, once; the async side drains the queue at the state rate.
+        let _ = self.io.retired.try_send(run);
+    }
+
+    /// The program's setpoint for this tick, to the controller; a run that has ended is
+    /// handed back.
+    fn advance_program(&mut self, dt_s: f64) {
+        let Some(run) = self.program.as_mut() else {
+            return;
+        };
+        let setpoint = run.advance(dt_s, self.controller.output());
+        self.program_status = Some(run_status(&run.status()));
+        match setpoint {
+            Some(q) => self.controller.set_joint_setpoint(Some(&q)),
+            // Ended by itself (done, a push, a fault, the e-stop): its status says why.
+            None => self.end_program(ProgramStop::Fault),
         }
     }
 
@@ -363,8 +451,9 @@ impl<'a> Control<'a> {
                 }
                 self.virtual_force = [0.0; 3];
                 self.virtual_t_s = f64::NEG_INFINITY;
-                // Nobody keeps a replay alive any more.
+                // Nobody keeps a replay or a run alive any more.
                 self.stop_replay(ReplayStop::Deadman);
+                self.end_program(ProgramStop::Deadman);
             }
             LoopCommand::SetParams(p) => {
                 // Cannot fail: checked by the async side against a copy of this
@@ -374,6 +463,7 @@ impl<'a> Control<'a> {
             // An e-stop pressed after this reset was sent stays latched.
             LoopCommand::Reset { presses } if presses < self.estops => {}
             LoopCommand::Reset { .. } => {
+                self.end_program(ProgramStop::Client);
                 self.controller.reset();
                 self.watchdog = false;
                 self.replay = ReplayGuard::default();
@@ -389,6 +479,33 @@ impl<'a> Control<'a> {
                     self.controller.set_tracking_target(target);
                 }
             }
+            LoopCommand::RunProgram(run) => {
+                self.end_program(ProgramStop::Client);
+                self.program_status = Some(run_status(&run.status()));
+                self.program = Some(run);
+                self.program_guard.begin(t_s);
+            }
+            LoopCommand::Program(command) => self.program_command(command),
+        }
+    }
+
+    fn program_command(&mut self, command: ProgramCommand) {
+        if command == ProgramCommand::Stop {
+            self.end_program(ProgramStop::Client);
+            return;
+        }
+        let Some(run) = self.program.as_mut() else {
+            return;
+        };
+        match command {
+            ProgramCommand::Pause => run.pause(),
+            ProgramCommand::Resume => run.resume(),
+            ProgramCommand::Step => run.step(),
+            // In range: the protocol checked it.
+            ProgramCommand::SetOverride(v) => {
+                let _ = run.set_override(v);
+            }
+            ProgramCommand::Stop => {}
         }
     }
 
@@ -435,6 +552,16 @@ impl<'a> Control<'a> {
         {
             self.controller.set_tracking_target(None);
             self.watchdog |= why == ReplayStop::Deadman;
+        }
+        if let Some(why) = self
+            .program_guard
+            .check(t_s, self.virtual_t_s, deadman_s, sensor_ok)
+        {
+            self.watchdog |= why == ReplayStop::Deadman;
+            self.end_program(match why {
+                ReplayStop::Sensor => ProgramStop::Sensor,
+                _ => ProgramStop::Deadman,
+            });
         }
         if fresh { self.virtual_force } else { [0.0; 3] }
     }
@@ -561,6 +688,7 @@ impl<'a> Control<'a> {
             optimizing: out.optimizing,
             sliding: out.sliding,
             replay_stop: self.replay.stopped(),
+            program: self.program_status,
         }
     }
 

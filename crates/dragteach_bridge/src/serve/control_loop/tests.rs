@@ -17,6 +17,7 @@ struct Fixture {
     cmd_tx: mpsc::SyncSender<LoopCommand>,
     sensor_tx: mpsc::SyncSender<SensorEvent>,
     snap_rx: mpsc::Receiver<Snapshot>,
+    retired_rx: mpsc::Receiver<Box<ProgramRun>>,
     stop: Arc<AtomicBool>,
     estop: Arc<AtomicU64>,
 }
@@ -28,12 +29,14 @@ fn fixture(sensor_frame: ForceFrame) -> Fixture {
     let (cmd_tx, cmd_rx) = mpsc::sync_channel(64);
     let (sensor_tx, sensor_rx) = mpsc::sync_channel(64);
     let (snap_tx, snap_rx) = mpsc::sync_channel(16);
+    let (retired_tx, retired_rx) = mpsc::sync_channel(4);
     let stop = Arc::new(AtomicBool::new(false));
     let estop = Arc::new(AtomicU64::new(0));
     let io = LoopIo {
         commands: cmd_rx,
         sensor: sensor_rx,
         snapshots: snap_tx,
+        retired: retired_tx,
         stop: stop.clone(),
         estop: estop.clone(),
     };
@@ -52,6 +55,7 @@ fn fixture(sensor_frame: ForceFrame) -> Fixture {
         cmd_tx,
         sensor_tx,
         snap_rx,
+        retired_rx,
         stop,
         estop,
     }
@@ -122,6 +126,30 @@ fn a_tool_frame_sensor_pushes_along_the_tool_axes() {
     );
 }
 
+/// A run of a two-waypoint program near home, from home (planned on the test's thread: a
+/// run is allocated by the loop's sender).
+fn program_run(controller: &Controller) -> ProgramRun {
+    use dragteach_teach::{CheckContext, Program, Waypoint, plan};
+    let robot = controller.robot();
+    let mut program = Program::new("near home".into());
+    for dq in [[0.2, 0.0, 0.0, 0.0], [0.2, -0.1, 0.1, 0.0]] {
+        let mut q = robot.home();
+        for (i, d) in dq.iter().enumerate() {
+            q[i] += d;
+        }
+        program
+            .waypoints
+            .push(Waypoint::taught(robot, &q, String::new()));
+    }
+    let cx = CheckContext {
+        robot,
+        params: controller.params(),
+        safety: controller.safety(),
+    };
+    let plan = plan(&program, &cx).unwrap();
+    ProgramRun::start(&plan, robot, &robot.home(), 1.0).unwrap()
+}
+
 /// Runs the loop for `ticks` ticks with commands and samples coming in; the allocations
 /// the loop thread made.
 fn allocations_over(ticks: u64) -> (u64, LoopSummary) {
@@ -133,9 +161,11 @@ fn allocations_over(ticks: u64) -> (u64, LoopSummary) {
         cmd_tx,
         sensor_tx,
         snap_rx,
+        retired_rx,
         stop,
         estop,
     } = fixture(ForceFrame::Base);
+    let run_template = program_run(&controller);
     let clock = Instant::now();
     let looped = std::thread::spawn(move || {
         let mut summary = None;
@@ -147,14 +177,20 @@ fn allocations_over(ticks: u64) -> (u64, LoopSummary) {
     let drain = {
         let stop = stop.clone();
         std::thread::spawn(move || {
-            let mut seen = 0;
+            let (mut seen, mut running) = (0, 0);
             for snap in snap_rx {
                 seen += 1;
+                if snap
+                    .program
+                    .is_some_and(|p| p.phase != dragteach_protocol::ProgramPhase::Stopped)
+                {
+                    running += 1;
+                }
                 if snap.tick >= ticks {
                     stop.store(true, Ordering::Relaxed);
                 }
             }
-            seen
+            (seen, running)
         })
     };
     let mut i = 0u32;
@@ -188,15 +224,42 @@ fn allocations_over(ticks: u64) -> (u64, LoopSummary) {
                 let presses = estop.load(Ordering::Acquire);
                 let _ = cmd_tx.try_send(LoopCommand::Reset { presses });
             }
+            // A program's run and every command to it.
+            21 => {
+                let run = Box::new(run_template.clone());
+                let _ = cmd_tx.try_send(LoopCommand::RunProgram(run));
+            }
+            23 => {
+                let _ = cmd_tx.try_send(LoopCommand::Program(ProgramCommand::Pause));
+            }
+            24 => {
+                let _ = cmd_tx.try_send(LoopCommand::Program(ProgramCommand::Step));
+            }
+            26 => {
+                let _ = cmd_tx.try_send(LoopCommand::Program(ProgramCommand::Resume));
+            }
+            27 => {
+                let _ = cmd_tx.try_send(LoopCommand::Program(ProgramCommand::SetOverride(0.5)));
+            }
+            29 => {
+                let _ = cmd_tx.try_send(LoopCommand::Program(ProgramCommand::Stop));
+            }
             _ => {}
         }
+        // The runs the loop is done with are freed here, as the bridge's forwarder does.
+        while retired_rx.try_recv().is_ok() {}
         i += 1;
         std::thread::sleep(Duration::from_millis(10));
     }
     stop.store(true, Ordering::Relaxed);
     let result = looped.join().unwrap();
     assert!(result.1.stats.cycles >= ticks, "{:?}", result.1);
-    assert!(drain.join().unwrap() > 0);
+    let (seen, running) = drain.join().unwrap();
+    assert!(seen > 0);
+    // The long count covers runs of the program (the short one may end before the first).
+    if ticks > 1000 {
+        assert!(running > 0, "no state showed the program running");
+    }
     result
 }
 
