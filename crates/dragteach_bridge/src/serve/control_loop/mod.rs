@@ -258,7 +258,9 @@ pub fn run(
         let virtual_force = control.deadman(t_s);
         control.read_arm(t_s);
         control.set_force(virtual_force);
-        control.advance_program(wake.dt_s);
+        // The program's clock runs on the controller's time: a tick covers at most a period
+        // (see `Controller::tick`), so a late tick must not run the program ahead of the arm.
+        control.advance_program(wake.dt_s.min(config.period.as_secs_f64()));
         let out = control.tick(t_s, wake.dt_s);
 
         timer.record(wake.jitter_ns, wake.lateness_ns, wake.cost_ns());
