@@ -11,7 +11,8 @@ use std::time::Instant;
 use anyhow::Result;
 use clap::Args;
 use dragteach_core::ik::{IkMethod, IkOptions};
-use dragteach_core::safety::{JudgeLimits, JudgeReport, StreamJudge, ZoneKind, ZoneSpec};
+use dragteach_core::random::{SplitMix, random_zones};
+use dragteach_core::safety::{JudgeLimits, JudgeReport, StreamJudge};
 use dragteach_core::{
     AdmittanceParams, Controller, JointVector, Robot, SafetyConfig, SimArm, Vec3,
 };
@@ -37,37 +38,12 @@ pub struct BenchArgs {
     safety_drag_s: f64,
 }
 
-/// SplitMix64: a few lines, good enough to draw benchmark targets.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next_f64()
-    }
-
-    fn chance(&mut self, p: f64) -> bool {
-        self.next_f64() < p
-    }
-}
-
 /// Targets reachable within limits: FK of configurations drawn uniformly in the joint box.
 pub fn random_targets(robot: &Robot, n: usize, seed: u64) -> Vec<Vec3> {
     let mut rng = SplitMix(seed);
     (0..n)
         .map(|_| {
-            let mut q = JointVector::zeros();
-            for i in 0..robot.dof() {
-                q[i] = robot.min()[i] + (robot.max()[i] - robot.min()[i]) * rng.next_f64();
-            }
+            let q = rng.configuration(robot);
             robot.fk(&q)
         })
         .collect()
@@ -364,47 +340,6 @@ fn random_params(rng: &mut SplitMix, safety: &SafetyConfig, method: IkMethod) ->
     }
 }
 
-/// A floor, and often a keep-out box and a keep-in cell, placed at random around the arm.
-fn random_zones(rng: &mut SplitMix) -> Vec<ZoneSpec> {
-    let mut zones = vec![ZoneSpec {
-        name: "floor".into(),
-        kind: ZoneKind::Floor,
-        min_m: None,
-        max_m: None,
-        z_m: Some(rng.range(-0.3, 0.15)),
-    }];
-    if rng.chance(0.7) {
-        let c = [
-            rng.range(-0.5, 0.5),
-            rng.range(-0.5, 0.5),
-            rng.range(0.0, 0.7),
-        ];
-        let h = [
-            rng.range(0.05, 0.2),
-            rng.range(0.05, 0.2),
-            rng.range(0.05, 0.2),
-        ];
-        zones.push(ZoneSpec {
-            name: "fixture".into(),
-            kind: ZoneKind::KeepOut,
-            min_m: Some([c[0] - h[0], c[1] - h[1], c[2] - h[2]]),
-            max_m: Some([c[0] + h[0], c[1] + h[1], c[2] + h[2]]),
-            z_m: None,
-        });
-    }
-    if rng.chance(0.5) {
-        let r = rng.range(0.5, 0.9);
-        zones.push(ZoneSpec {
-            name: "cell".into(),
-            kind: ZoneKind::KeepIn,
-            min_m: Some([-r, -r, -0.4]),
-            max_m: Some([r, r, rng.range(0.6, 1.2)]),
-            z_m: None,
-        });
-    }
-    zones
-}
-
 /// One random drag on the simulated arm, its command stream judged; the tick times (µs) are
 /// appended to `times`.
 fn judged_drag(
@@ -415,7 +350,7 @@ fn judged_drag(
     times: &mut Vec<f64>,
 ) -> Result<JudgeReport> {
     let mut rng = SplitMix(seed);
-    let safety = SafetyConfig::default().with_zones(random_zones(&mut rng))?;
+    let safety = SafetyConfig::default().with_zones(random_zones(&mut || rng.next_f64()))?;
     let mut params = random_params(&mut rng, &safety, method);
     let mut c = Controller::with_safety(robot.clone(), params.clone(), safety.clone())?;
     // A random start within the limits, or at them.

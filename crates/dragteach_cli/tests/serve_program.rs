@@ -67,6 +67,16 @@ fn refusal(m: &ServerMessage) -> (ErrorCode, String) {
     }
 }
 
+/// Uploads `program` and expects the check's refusal, its message naming each of `reasons`.
+async fn refused(c: &mut Client, program: Program, reasons: &[&str]) {
+    c.send(&upload(program)).await;
+    let (code, message) = refusal(&c.next_reply().await);
+    assert_eq!(code, ErrorCode::RejectedProgram, "{message}");
+    for r in reasons {
+        assert!(message.contains(r), "{r:?} not in: {message}");
+    }
+}
+
 fn command(robot: &Robot, s: &State) -> JointVector {
     robot.joints_from_slice(&s.q_command_rad).unwrap()
 }
@@ -196,13 +206,7 @@ async fn a_bad_program_is_refused_with_its_reasons_and_the_one_held_stays() {
     far.name = "far".into();
     far.waypoints[1].q_rad = None;
     far.waypoints[1].position_m = [2.0, 0.0, 0.3];
-    c.send(&upload(far)).await;
-    let (code, message) = refusal(&c.next_reply().await);
-    assert_eq!(code, ErrorCode::RejectedProgram, "{message}");
-    assert!(
-        message.contains("waypoint 2") && message.contains("out of reach"),
-        "{message}"
-    );
+    refused(&mut c, far, &["waypoint 2", "out of reach"]).await;
 
     // Past a joint limit: joint 2 beyond its +π/2, the point where those joints put the tool.
     let mut past = three_waypoints(&robot);
@@ -211,13 +215,12 @@ async fn a_bad_program_is_refused_with_its_reasons_and_the_one_held_stays() {
     let p = robot.fk(&q);
     past.waypoints[2].q_rad = Some(robot.to_vec(&q));
     past.waypoints[2].position_m = [p.x, p.y, p.z];
-    c.send(&upload(past)).await;
-    let (code, message) = refusal(&c.next_reply().await);
-    assert_eq!(code, ErrorCode::RejectedProgram, "{message}");
-    assert!(
-        message.contains("waypoint 3") && message.contains("joint 1 at 1.900 rad is outside"),
-        "{message}"
-    );
+    refused(
+        &mut c,
+        past,
+        &["waypoint 3", "joint 1 at 1.900 rad is outside"],
+    )
+    .await;
 
     // Not a number: JSON has none, so the message itself is refused, saying where.
     let nan = upload(three_waypoints(&robot)).to_json().replacen(

@@ -35,6 +35,7 @@ pub mod ik;
 pub mod kinematics;
 pub mod objective;
 mod planar_kinematics;
+pub mod random;
 pub mod robot;
 pub mod safety;
 pub mod sim_arm;

@@ -6,6 +6,7 @@
 #![cfg(not(target_family = "wasm"))]
 
 use dragteach_core::ik::IkMethod;
+use dragteach_core::random::random_zones;
 use dragteach_core::safety::{JudgeLimits, JudgeReport, StreamJudge, ZoneKind, ZoneSpec};
 use dragteach_core::{
     AdmittanceParams, ControlMode, Controller, JointVector, Robot, SafetyConfig, Vec3,
@@ -129,53 +130,13 @@ fn random_params(rng: &mut Rng, robot: &Robot) -> AdmittanceParams {
     }
 }
 
-fn random_zones(rng: &mut Rng) -> Vec<ZoneSpec> {
-    let mut zones = vec![ZoneSpec {
-        name: "floor".into(),
-        kind: ZoneKind::Floor,
-        min_m: None,
-        max_m: None,
-        z_m: Some(rng.range(-0.3, 0.15)),
-    }];
-    if rng.chance(0.7) {
-        let c = [
-            rng.range(-0.5, 0.5),
-            rng.range(-0.5, 0.5),
-            rng.range(0.0, 0.7),
-        ];
-        let h = [
-            rng.range(0.05, 0.2),
-            rng.range(0.05, 0.2),
-            rng.range(0.05, 0.2),
-        ];
-        zones.push(ZoneSpec {
-            name: "fixture".into(),
-            kind: ZoneKind::KeepOut,
-            min_m: Some([c[0] - h[0], c[1] - h[1], c[2] - h[2]]),
-            max_m: Some([c[0] + h[0], c[1] + h[1], c[2] + h[2]]),
-            z_m: None,
-        });
-    }
-    if rng.chance(0.5) {
-        let r = rng.range(0.5, 0.9);
-        zones.push(ZoneSpec {
-            name: "cell".into(),
-            kind: ZoneKind::KeepIn,
-            min_m: Some([-r, -r, -0.4]),
-            max_m: Some([r, r, rng.range(0.6, 1.2)]),
-            z_m: None,
-        });
-    }
-    zones
-}
-
 /// One random session of `seconds`, judged; the report.
 fn session(seed: u64, start: Start, with_zones: bool, seconds: f64) -> JudgeReport {
     let mut rng = Rng(seed ^ 0x9e37_79b9_7f4a_7c15);
     let robot = Robot::paper_arm();
     let safety = if with_zones {
         SafetyConfig::default()
-            .with_zones(random_zones(&mut rng))
+            .with_zones(random_zones(&mut || rng.next()))
             .expect("valid zones")
     } else {
         SafetyConfig::default()

@@ -20,13 +20,11 @@ pub(super) struct Proposal {
     pub(super) sliding: bool,
 }
 
-impl Controller {
-    /// Stay where the command is: the envelope brakes to it.
-    pub(super) fn hold(&mut self) -> Proposal {
-        self.v_ref = Vec3::zeros();
-        self.v_cmd = Vec3::zeros();
-        Proposal {
-            q: self.q_cmd,
+impl Proposal {
+    /// The command `q`, exact, at no Cartesian velocity, nothing limited.
+    fn at(q: JointVector) -> Self {
+        Self {
+            q,
             velocity: Vec3::zeros(),
             step_kind: StepKind::Exact,
             joint_speed_limited: false,
@@ -34,6 +32,15 @@ impl Controller {
             optimizing: false,
             sliding: false,
         }
+    }
+}
+
+impl Controller {
+    /// Stay where the command is: the envelope brakes to it.
+    pub(super) fn hold(&mut self) -> Proposal {
+        self.v_ref = Vec3::zeros();
+        self.v_cmd = Vec3::zeros();
+        Proposal::at(self.q_cmd)
     }
 
     /// The next point of the joint move, or the joint stream's setpoint; the admittance
@@ -45,15 +52,7 @@ impl Controller {
             (None, None) => self.q_cmd,
         };
         self.resync_reference();
-        Proposal {
-            q,
-            velocity: Vec3::zeros(),
-            step_kind: StepKind::Exact,
-            joint_speed_limited: false,
-            speed_capped: false,
-            optimizing: false,
-            sliding: false,
-        }
+        Proposal::at(q)
     }
 
     /// Guiding, tracking and holding: admittance → reference → PID → IK step → joint
