@@ -28,6 +28,27 @@ pub enum CommandError {
     /// A safety configuration loaded while a bridge's is in force.
     #[error("the bridge's safety configuration is in force: it is set where the bridge starts")]
     BridgeSafety,
+    /// A program run asked of a bridge's arm: the page runs programs on its own arm only,
+    /// until the bridge takes uploaded programs.
+    #[error(
+        "programs run on the page's own arm for now: disconnect from the bridge to run this one"
+    )]
+    ProgramOnBridge,
+}
+
+/// A command to a program's run in progress.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RunControl {
+    /// Slow to rest on the path.
+    Pause,
+    /// Go on at the speed override.
+    Resume,
+    /// Run on to the next waypoint and pause there.
+    Step,
+    /// Change the speed override (0.1 to 1).
+    Override(f64),
+    /// End the run where it is.
+    Stop,
 }
 
 /// The arm commands of the page's buttons.
@@ -53,6 +74,12 @@ pub trait ArmCommands {
     fn replay_adjust(&mut self, speed: f64, looping: bool) -> Result<(), CommandError>;
     /// Stops the replay.
     fn replay_stop(&mut self) -> Result<(), CommandError>;
+    /// Checks the session's program and runs it at `speed_override` (0.1 to 1). The one
+    /// place a run starts: a bridge's side uploads the program here once the bridge takes
+    /// programs.
+    fn run_program(&mut self, speed_override: f64) -> Result<(), CommandError>;
+    /// Pauses, resumes, steps, changes the override of or stops the run in progress.
+    fn control_run(&mut self, control: RunControl) -> Result<(), CommandError>;
 }
 
 /// The page's own arm.
@@ -128,6 +155,26 @@ impl ArmCommands for LocalSide<'_> {
         self.session.stop_replay();
         Ok(())
     }
+
+    fn run_program(&mut self, speed_override: f64) -> Result<(), CommandError> {
+        Ok(self.session.run_program(speed_override)?)
+    }
+
+    fn control_run(&mut self, control: RunControl) -> Result<(), CommandError> {
+        if control == RunControl::Stop {
+            self.session.stop_program();
+            return Ok(());
+        }
+        let run = self.session.program_run()?;
+        match control {
+            RunControl::Pause => run.pause(),
+            RunControl::Resume => run.resume(),
+            RunControl::Step => run.step(),
+            RunControl::Override(v) => run.set_override(v).map_err(SessionError::from)?,
+            RunControl::Stop => {}
+        }
+        Ok(())
+    }
 }
 
 impl ArmCommands for RemoteSide<'_> {
@@ -180,6 +227,14 @@ impl ArmCommands for RemoteSide<'_> {
 
     fn replay_stop(&mut self) -> Result<(), CommandError> {
         Ok(self.link.teach(TeachAction::Stop, None, false)?)
+    }
+
+    fn run_program(&mut self, _speed_override: f64) -> Result<(), CommandError> {
+        Err(CommandError::ProgramOnBridge)
+    }
+
+    fn control_run(&mut self, _control: RunControl) -> Result<(), CommandError> {
+        Err(CommandError::ProgramOnBridge)
     }
 }
 

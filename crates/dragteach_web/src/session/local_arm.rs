@@ -16,7 +16,7 @@ use super::{ArmFigures, SessionError, ShownArm};
 use crate::activity::{Activity, ActivityNow};
 use crate::schedule::TickSchedule;
 use crate::state::ReplayState;
-use dragteach_teach::{Player, Recording, ReplayPhase};
+use dragteach_teach::{Player, ProgramRun, Recording, ReplayPhase, RunStatus};
 
 /// At most this much simulated time per animation frame, seconds: 100 ticks of 1 ms.
 pub const MAX_FRAME_TIME_S: f64 = 0.1;
@@ -44,6 +44,8 @@ pub struct LocalArm {
     schedule: TickSchedule,
     t_s: f64,
     player: Option<Player>,
+    run: Option<ProgramRun>,
+    run_status: Option<RunStatus>,
     ticks_last_frame: u32,
     activity: Activity,
 }
@@ -67,6 +69,8 @@ impl LocalArm {
             schedule: TickSchedule::new(period_s, ticks_per_frame(period_s)),
             t_s: 0.0,
             player: None,
+            run: None,
+            run_status: None,
             ticks_last_frame: 0,
             activity: Activity::default(),
         })
@@ -129,6 +133,14 @@ impl LocalArm {
         let dt = self.schedule.period_s();
         self.t_s += dt;
         let measured = self.output().position_m;
+        if let Some(run) = &mut self.run {
+            let setpoint = run.advance(dt, self.controller.output());
+            self.controller.set_joint_setpoint(setpoint.as_ref());
+            self.run_status = Some(run.status());
+            if setpoint.is_none() {
+                self.run = None;
+            }
+        }
         if let Some(player) = &mut self.player {
             let target = player.advance(dt, [measured.x, measured.y, measured.z]);
             self.controller.set_tracking_target(target);
@@ -173,6 +185,7 @@ impl LocalArm {
     /// Ends a replay and a joint move in progress (another arm takes over the view).
     pub fn stop_motion(&mut self) {
         self.player = None;
+        self.stop_program();
         self.controller.stop_move();
         self.controller.set_tracking_target(None);
         self.activity.clear();
@@ -209,6 +222,7 @@ impl LocalArm {
             controller.estop();
         }
         self.player = None;
+        self.run = None;
         self.controller = controller;
         let period_s = self.controller.params().period_s;
         self.schedule
@@ -216,7 +230,8 @@ impl LocalArm {
         Ok(changed)
     }
 
-    /// Emergency stop: the controller latches it; a replay ends.
+    /// Emergency stop: the controller latches it; a replay ends, and so does a program's run
+    /// (on the controller's e-stop, at the next tick).
     pub fn estop(&mut self) {
         self.controller.estop();
         self.stop_replay();
@@ -225,6 +240,7 @@ impl LocalArm {
     /// Clears the e-stop and faults; the controller re-synchronizes to the arm.
     pub fn reset(&mut self) {
         self.stop_replay();
+        self.stop_program();
         self.controller.reset();
         self.controller.sync_to(self.arm.q());
     }
@@ -236,6 +252,7 @@ impl LocalArm {
             return Err(SessionError::EStopped);
         }
         self.stop_replay();
+        self.stop_program();
         let home = self.controller.robot().home();
         self.controller.move_to(&home)?;
         Ok(())
@@ -251,6 +268,43 @@ impl LocalArm {
         self.controller.is_moving()
     }
 
+    /// Runs a program: `run` feeds the controller a joint setpoint a tick (a replay and a
+    /// joint move in progress end; the controller follows the stream in its `moving` mode,
+    /// through the envelope, until the run ends or a push, a fault or the e-stop ends it).
+    pub fn start_program(&mut self, run: ProgramRun) -> Result<(), SessionError> {
+        if self.controller.is_estopped() {
+            return Err(SessionError::EStopped);
+        }
+        self.stop_replay();
+        self.controller.stop_move();
+        self.run_status = Some(run.status());
+        self.run = Some(run);
+        Ok(())
+    }
+
+    /// The program's run in progress.
+    pub fn program_run(&mut self) -> Option<&mut ProgramRun> {
+        self.run.as_mut()
+    }
+
+    /// The last run's progress (in progress, or how it ended).
+    pub fn run_status(&self) -> Option<&RunStatus> {
+        self.run_status.as_ref()
+    }
+
+    /// True while a program runs.
+    pub fn is_running_program(&self) -> bool {
+        self.run.is_some()
+    }
+
+    /// Ends a program's run where it is: the controller's stream ends and the command
+    /// brakes within the envelope; guiding resumes.
+    pub fn stop_program(&mut self) {
+        if self.run.take().is_some() {
+            self.controller.set_joint_setpoint(None);
+        }
+    }
+
     /// Replays `recording` through the controller's tracking target.
     pub fn start_replay(
         &mut self,
@@ -262,6 +316,7 @@ impl LocalArm {
             return Err(SessionError::EStopped);
         }
         let player = Player::new(recording, speed, looping)?;
+        self.stop_program();
         self.controller.stop_move();
         self.player = Some(player);
         Ok(())

@@ -8,6 +8,9 @@
 
 mod hand;
 mod local_arm;
+mod program;
+#[cfg(test)]
+mod program_tests;
 mod remote_arm;
 mod takes;
 #[cfg(test)]
@@ -21,13 +24,17 @@ use glam::{DVec3, Vec3};
 
 pub use hand::{Hand, PICK_RADIUS_SCALE};
 pub use local_arm::{LocalArm, MAX_FRAME_TIME_S, MAX_TICKS_PER_FRAME};
+pub use program::{Checked, ProgramEditError, ProgramEditor, SegmentSettings};
 pub use remote_arm::RemoteArm;
 pub use takes::{RECORD_INTERVAL_S, Takes};
 
 use crate::activity::ActivityNow;
 use crate::drag::{Grab, SpringError, SpringParams};
 use crate::state::ReplayState;
-use dragteach_teach::{Recording, ReplayPhase, TeachError};
+use dragteach_teach::{
+    CheckContext, ProgramReport, ProgramRun, Recording, ReplayPhase, RunError, RunStatus,
+    TeachError,
+};
 
 /// Why the session refused a request.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -54,6 +61,18 @@ pub enum SessionError {
     /// A joint move (Home) refused by the controller.
     #[error(transparent)]
     Move(MoveError),
+    /// An edit of the program refused (the program is unchanged).
+    #[error(transparent)]
+    Program(#[from] ProgramEditError),
+    /// The program did not pass its check.
+    #[error(transparent)]
+    Refused(#[from] ProgramReport),
+    /// A run refused, or a command to it.
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// A run command with no program running.
+    #[error("no program is running")]
+    NotRunning,
 }
 
 impl From<MoveError> for SessionError {
@@ -110,6 +129,7 @@ pub struct Session {
     remote: Option<RemoteArm>,
     hand: Hand,
     takes: Takes,
+    program: ProgramEditor,
 }
 
 impl Session {
@@ -135,6 +155,7 @@ impl Session {
             remote: None,
             hand: Hand::new(handle_radius_m),
             takes: Takes::default(),
+            program: ProgramEditor::default(),
         })
     }
 
@@ -447,5 +468,84 @@ impl Session {
     /// The local replay's phase and time in the recording, when one runs.
     pub fn replay(&self) -> Option<(ReplayPhase, f64)> {
         self.local.replay_progress()
+    }
+
+    /// The program being taught.
+    pub fn program(&self) -> &ProgramEditor {
+        &self.program
+    }
+
+    /// The program, to edit (a run in progress plays what was checked when it started).
+    pub fn program_mut(&mut self) -> &mut ProgramEditor {
+        &mut self.program
+    }
+
+    /// Adds the arm's pose as it is shown (its joints: the elbow as taught) as a waypoint
+    /// after the selected one; returns its index.
+    pub fn add_waypoint(&mut self) -> Result<usize, SessionError> {
+        let q = *self.q();
+        let robot = self.local.controller().robot().clone();
+        Ok(self.program.add(&robot, &q)?)
+    }
+
+    /// Checks and times the program against the robot, the controller's parameters in force
+    /// and the safety configuration.
+    pub fn check_program(&mut self) -> &Checked {
+        let c = self.local.controller();
+        let cx = CheckContext {
+            robot: c.robot(),
+            params: c.params(),
+            safety: c.safety(),
+        };
+        self.program.check(&cx)
+    }
+
+    /// Checks the program and runs it on the page's arm at `speed_override` (0.1 to 1): a
+    /// soft approach from the arm's command, then the plan, one joint setpoint a tick through
+    /// the controller. A drag, a replay and a move in progress end. Refused with every issue
+    /// when the check fails, and while the e-stop is latched.
+    pub fn run_program(&mut self, speed_override: f64) -> Result<(), SessionError> {
+        if self.local.controller().is_estopped() {
+            return Err(SessionError::EStopped);
+        }
+        let plan = match self.check_program() {
+            Checked::Planned(plan) => plan.clone(),
+            Checked::Refused(issues) => {
+                return Err(SessionError::Refused(ProgramReport {
+                    issues: issues.clone(),
+                }));
+            }
+            // A check always leaves an outcome; an empty report says nothing ran.
+            Checked::Stale => {
+                return Err(SessionError::Refused(ProgramReport { issues: Vec::new() }));
+            }
+        };
+        let c = self.local.controller();
+        let from = c.output().q_command;
+        let run = ProgramRun::start(&plan, c.robot(), &from, speed_override)?;
+        self.hand.release_now();
+        self.local.start_program(run)?;
+        self.takes.cancel();
+        Ok(())
+    }
+
+    /// The program's run in progress, to pause, resume, step or change its override.
+    pub fn program_run(&mut self) -> Result<&mut ProgramRun, SessionError> {
+        self.local.program_run().ok_or(SessionError::NotRunning)
+    }
+
+    /// Ends the program's run where it is (the arm brakes within the envelope).
+    pub fn stop_program(&mut self) {
+        self.local.stop_program();
+    }
+
+    /// The last run's progress: in progress, or how it ended.
+    pub fn run_status(&self) -> Option<&RunStatus> {
+        self.local.run_status()
+    }
+
+    /// True while a program runs on the page's arm.
+    pub fn is_running_program(&self) -> bool {
+        self.local.is_running_program()
     }
 }

@@ -1,0 +1,231 @@
+//! The program on the page: waypoints taught by dragging the page's arm, edited, checked and
+//! run on the simulated arm through the controller; judged on the arm's own state (its
+//! joints and the tool point by forward kinematics), never on what the planner caps.
+
+#[cfg(target_family = "wasm")]
+use wasm_bindgen_test::wasm_bindgen_test as test;
+
+use super::*;
+use dragteach_core::{AdmittanceParams, ControlMode, Robot};
+use dragteach_teach::{Motion, RunPhase};
+use glam::Vec3;
+
+fn session() -> Session {
+    Session::new(Robot::paper_arm(), AdmittanceParams::default()).expect("defaults")
+}
+
+/// Drags the end effector by `offset_m` (seen from in front of the arm) for a second, lets
+/// go and lets it settle.
+fn drag_by(s: &mut Session, offset_m: Vec3) {
+    let ee = s.ee_m();
+    let eye = ee + Vec3::new(0.0, -2.0, 0.0);
+    let view = (ee - eye).normalize();
+    assert!(s.grab_start(eye, view, view), "the handle is grabbed");
+    let hand = ee + offset_m;
+    s.grab_move(eye, (hand - eye).normalize());
+    for _ in 0..60 {
+        s.advance(1.0 / 60.0);
+    }
+    s.grab_end();
+    for _ in 0..30 {
+        s.advance(1.0 / 60.0);
+    }
+}
+
+/// Four waypoints taught by dragging: home, then three drags; the third arrives on a line.
+fn taught() -> Session {
+    let mut s = session();
+    s.add_waypoint().expect("home");
+    for offset in [
+        Vec3::new(0.12, 0.0, 0.05),
+        Vec3::new(0.0, 0.0, -0.12),
+        Vec3::new(-0.1, 0.0, 0.04),
+    ] {
+        drag_by(&mut s, offset);
+        s.add_waypoint().expect("added");
+    }
+    s
+}
+
+fn distance(a: [f64; 3], b: &dragteach_core::Vec3) -> f64 {
+    ((a[0] - b.x).powi(2) + (a[1] - b.y).powi(2) + (a[2] - b.z).powi(2)).sqrt()
+}
+
+#[test]
+fn a_program_taught_by_dragging_runs_through_every_waypoint_on_the_simulated_arm() {
+    let mut s = taught();
+    assert_eq!(s.program().program().waypoints.len(), 4);
+    s.program_mut()
+        .set_settings(
+            2,
+            SegmentSettings {
+                motion: Motion::Line,
+                speed: 0.8,
+                blend_radius_m: 0.0,
+                dwell_s: 0.2,
+            },
+        )
+        .expect("valid settings");
+    // Away from the last waypoint, so the run's approach has somewhere to go.
+    drag_by(&mut s, Vec3::new(0.0, 0.1, 0.0));
+    s.run_program(1.0).expect("the program passes its check");
+    let program = s.program().program().clone();
+    let robot = s.robot().clone();
+    let mut closest = vec![(f64::INFINITY, f64::INFINITY); program.waypoints.len()];
+    let mut saw_moving = false;
+    for _ in 0..60 * 60 {
+        s.advance(1.0 / 60.0);
+        saw_moving |= s.output().mode == ControlMode::Moving;
+        let q = *s.q();
+        let p = robot.fk(&q);
+        for (k, w) in program.waypoints.iter().enumerate() {
+            let d = distance(w.position_m, &p);
+            if d < closest[k].0 {
+                let taught = w.q_rad.as_ref().expect("taught joints");
+                let dq = (0..4).map(|i| (q[i] - taught[i]).abs()).fold(0.0, f64::max);
+                closest[k] = (d, dq);
+            }
+        }
+        if !s.is_running_program() {
+            break;
+        }
+    }
+    let status = s.run_status().expect("a run");
+    eprintln!("{status:?}");
+    assert!(
+        saw_moving,
+        "the controller followed the run in its moving mode"
+    );
+    assert_eq!(status.phase, RunPhase::Done, "{status:?}");
+    for (k, (d, dq)) in closest.iter().enumerate() {
+        eprintln!("waypoint {}: {:.3} mm, {dq:.5} rad", k + 1, d * 1e3);
+        assert!(*d < 1e-3, "waypoint {}: the tool passed {d} m away", k + 1);
+        assert!(*dq < 0.01, "waypoint {}: joints {dq} rad off", k + 1);
+    }
+    // Handed back: guiding again.
+    s.advance(1.0 / 60.0);
+    assert_eq!(s.output().mode, ControlMode::Guiding);
+}
+
+#[test]
+fn edits_reorder_duplicate_rename_and_delete_and_bad_values_change_nothing() {
+    let mut s = taught();
+    let names = |s: &Session| -> Vec<String> {
+        s.program()
+            .program()
+            .waypoints
+            .iter()
+            .map(|w| w.name.clone())
+            .collect()
+    };
+    assert_eq!(names(&s), ["P1", "P2", "P3", "P4"]);
+    let e = s.program_mut();
+    e.reorder(3, 0).expect("reorder");
+    assert_eq!(e.selected(), Some(0));
+    e.duplicate(0).expect("duplicate");
+    e.rename(2, "corner".into()).expect("rename");
+    assert_eq!(names(&s), ["P4", "P5", "corner", "P2", "P3"]);
+    let e = s.program_mut();
+    e.select(Some(1)).expect("select");
+    e.remove(1).expect("remove");
+    assert_eq!(e.selected(), Some(0));
+    assert_eq!(names(&s), ["P4", "corner", "P2", "P3"]);
+
+    let before = s.program().program().clone();
+    let e = s.program_mut();
+    let nan = SegmentSettings {
+        motion: Motion::Joint,
+        speed: f64::NAN,
+        blend_radius_m: 0.0,
+        dwell_s: 0.0,
+    };
+    let err = e.set_settings(1, nan).expect_err("NaN refused");
+    assert!(err.to_string().contains("speed"), "{err}");
+    let far = SegmentSettings {
+        speed: 0.5,
+        blend_radius_m: 3.0,
+        ..nan
+    };
+    assert!(matches!(
+        e.set_settings(1, far),
+        Err(ProgramEditError::Setting {
+            field: "blend_radius_m",
+            ..
+        })
+    ));
+    assert!(matches!(
+        e.remove(9),
+        Err(ProgramEditError::NoWaypoint { index: 9, count: 4 })
+    ));
+    let broken = before.to_json().replacen('}', "", 1);
+    assert!(matches!(
+        e.load_json(&broken, 4),
+        Err(ProgramEditError::File(_))
+    ));
+    let three_joints = r#"{"version":1,"waypoints":[{"q_rad":[0,0,0],"position_m":[0.5,0,0.4]}]}"#;
+    assert!(matches!(
+        e.load_json(three_joints, 4),
+        Err(ProgramEditError::JointCount {
+            waypoint: 1,
+            got: 3,
+            expected: 4
+        })
+    ));
+    assert_eq!(s.program().program(), &before, "nothing was lost");
+
+    // What is saved loads back the same.
+    let json = before.to_json();
+    s.program_mut().clear();
+    s.program_mut()
+        .load_json(&json, 4)
+        .expect("a saved program");
+    assert_eq!(s.program().program(), &before);
+}
+
+#[test]
+fn a_program_with_an_unreachable_waypoint_is_refused_with_the_reason_and_nothing_runs() {
+    let mut s = taught();
+    let mut p = s.program().program().clone();
+    p.waypoints[2].q_rad = None;
+    p.waypoints[2].position_m = [2.0, 0.0, 0.4];
+    s.program_mut().load_json(&p.to_json(), 4).expect("loads");
+    let e = s.run_program(1.0).expect_err("refused");
+    let SessionError::Refused(report) = &e else {
+        panic!("{e}");
+    };
+    assert!(
+        report.issues.iter().any(|i| i.waypoint == 2
+            && matches!(i.problem, dragteach_teach::Problem::Unreachable { .. })),
+        "{e}"
+    );
+    assert!(e.to_string().contains("out of reach"), "{e}");
+    assert!(!s.is_running_program());
+    assert!(matches!(s.program().checked(), Checked::Refused(_)));
+}
+
+#[test]
+fn a_push_stops_a_run_and_guiding_resumes() {
+    let mut s = taught();
+    s.run_program(1.0).expect("runs");
+    for _ in 0..30 {
+        s.advance(1.0 / 60.0);
+    }
+    assert_eq!(s.output().mode, ControlMode::Moving);
+    // A hand grabbing the moving arm and holding still: the pull grows past the stop force.
+    let ee = s.ee_m();
+    let eye = ee + Vec3::new(0.0, -2.0, 0.0);
+    let view = (ee - eye).normalize();
+    assert!(s.grab_start(eye, view, view));
+    s.grab_move(eye, ((ee + Vec3::new(0.0, 0.0, 0.15)) - eye).normalize());
+    for _ in 0..120 {
+        s.advance(1.0 / 60.0);
+        if !s.is_running_program() {
+            break;
+        }
+    }
+    let status = s.run_status().expect("a run");
+    assert_eq!(status.phase, RunPhase::Stopped, "{status:?}");
+    assert_eq!(status.stopped, Some(dragteach_teach::StopReason::Pushed));
+    s.advance(1.0 / 60.0);
+    assert_eq!(s.output().mode, ControlMode::Guiding);
+}
