@@ -74,7 +74,7 @@ impl DrawList {
         if let Some(arm) = &scene.arm {
             push_arm(arm, ArmPaint::Solid, &mut self.opaque);
         }
-        if let Some(ghost) = &scene.ghost {
+        for ghost in scene.ghost.iter().chain(&scene.ghosts) {
             let mut c = palette::GHOST;
             c[3] = ghost.opacity.clamp(0.0, 1.0);
             push_arm(&ghost.arm, ArmPaint::Ghost(c), &mut self.translucent);
@@ -113,6 +113,16 @@ impl DrawList {
                 palette::PATH,
             );
             self.line(pair[0], pair[1], palette::PATH);
+        }
+        for stretch in &scene.tool_path {
+            let c = if stretch.refused {
+                palette::TOOL_PATH_REFUSED
+            } else {
+                palette::TOOL_PATH
+            };
+            for pair in stretch.points_m.windows(2) {
+                self.solid(Shape::Tube, along(pair[0], pair[1], PATH_RADIUS_M), c);
+            }
         }
         for &w in &scene.waypoints_m {
             self.solid(

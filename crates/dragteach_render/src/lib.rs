@@ -3,9 +3,11 @@
 //!
 //! - [`Scene`] is plain data: the arm's joint frames with their limit tints, the grab
 //!   handle, the hand force, the target, the trail, recorded waypoints and path, the ground
-//!   grid and world axes, an optional translucent ghost arm, and the safety configuration's
-//!   zones (translucent boxes and floor planes, none by default). [`scene_for_robot`] makes
-//!   one from the core robot model, [`add_zones`] adds a safety configuration's zones.
+//!   grid and world axes, translucent ghost arms (a second configuration, a program's
+//!   waypoints), a program's tool path (the stretches its check refused in red), and the
+//!   safety configuration's zones (translucent boxes and floor planes, none by default).
+//!   [`scene_for_robot`] makes one from the core robot model, [`add_zones`] adds a safety
+//!   configuration's zones.
 //! - [`Camera`] orbits, pans and zooms as data; [`Camera::pixel_to_ray`] and
 //!   [`Camera::world_to_pixel`] serve picking ([`ray_sphere_hit`] tests the handle).
 //! - [`Renderer`] owns the pipelines and draws a scene, lit, with a depth buffer and 4×
@@ -59,7 +61,7 @@ pub use robot_scene::{
 };
 pub use scene::{
     ArmPose, ArmStyle, FloorPlane, ForceArrow, Ghost, GrabHandle, Grid, HandleState, JointPose,
-    Scene, ZoneBox, ZoneStyle,
+    Scene, ToolPath, ZoneBox, ZoneStyle,
 };
 pub use surface::SurfaceRenderer;
 

@@ -47,6 +47,10 @@ pub const AXIS_Y: Rgba = [0.1, 0.7, 0.15, 1.0];
 pub const AXIS_Z: Rgba = [0.1, 0.25, 0.9, 1.0];
 /// Ghost arm colour (its alpha comes from the scene).
 pub const GHOST: Rgba = [0.45, 0.7, 1.0, 1.0];
+/// A program's tool path.
+pub const TOOL_PATH: Rgba = [0.05, 0.6, 0.55, 1.0];
+/// A stretch of a program's tool path that its check refused.
+pub const TOOL_PATH_REFUSED: Rgba = [0.9, 0.1, 0.08, 1.0];
 /// A keep-out zone's faces (translucent red).
 pub const ZONE_KEEP_OUT: Rgba = [0.9, 0.08, 0.05, 0.22];
 /// A keep-out zone's edges.

@@ -138,6 +138,15 @@ pub struct Ghost {
     pub opacity: f32,
 }
 
+/// A stretch of a program's tool path, drawn as a line of tubes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ToolPath {
+    /// The tool's points along it, in order, world frame.
+    pub points_m: Vec<Vec3>,
+    /// True where the program's check refused this stretch (drawn red).
+    pub refused: bool,
+}
+
 /// What a zone box does, which sets its colour.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ZoneStyle {
@@ -176,6 +185,10 @@ pub struct Scene {
     pub arm: Option<ArmPose>,
     /// A translucent second configuration.
     pub ghost: Option<Ghost>,
+    /// More translucent arms: a program's waypoints, drawn like `ghost`.
+    pub ghosts: Vec<Ghost>,
+    /// A program's tool path, stretch by stretch.
+    pub tool_path: Vec<ToolPath>,
     /// The grab handle at the end effector.
     pub handle: Option<GrabHandle>,
     /// The force applied by the hand.
@@ -216,6 +229,8 @@ impl Default for Scene {
         Self {
             arm: None,
             ghost: None,
+            ghosts: Vec::new(),
+            tool_path: Vec::new(),
             handle: None,
             force: None,
             target_m: None,

@@ -15,7 +15,7 @@ use std::sync::{Mutex, OnceLock};
 use dragteach_core::{JointVector, Robot};
 use dragteach_render::image_compare::{compare, difference_image};
 use dragteach_render::{
-    AdapterChoice, Camera, Ghost, OffscreenRenderer, Scene, ZoneBox, add_zones, arm_pose,
+    AdapterChoice, Camera, Ghost, OffscreenRenderer, Scene, ToolPath, ZoneBox, add_zones, arm_pose,
     camera_for_robot, scene_for_robot, vec3_from,
 };
 use glam::Vec3;
@@ -185,6 +185,84 @@ fn teach_scene_with_ghost_waypoints_and_target() {
     ];
     scene.path_m = scene.waypoints_m.clone();
     check_golden("teach", &render(&scene, &camera));
+}
+
+/// A program in the view: ghost arms at its three waypoints (the selected one more opaque)
+/// and its tool path, the stretch its check refused in red.
+fn program_scene(ghosts: bool, path: bool) -> (Scene, Camera) {
+    let (mut scene, camera) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
+    let (robot, _) = paper_arm_at(&[0.0, 0.8, -0.5, -1.2]);
+    let waypoints = [
+        [0.5, 0.6, -0.8, -0.8],
+        [0.0, 0.3, 0.6, -1.3],
+        [-0.5, 0.9, -0.6, -1.0],
+    ];
+    let tool = |q: &[f64]| {
+        let q = robot.joints_from_slice(q).expect("four joints");
+        vec3_from(&robot.fk(&q))
+    };
+    if ghosts {
+        scene.ghosts = waypoints
+            .iter()
+            .enumerate()
+            .map(|(k, q)| Ghost {
+                arm: arm_pose(&robot, &robot.joints_from_slice(q).expect("four joints")),
+                opacity: if k == 1 { 0.55 } else { 0.25 },
+            })
+            .collect();
+    }
+    if path {
+        // Each stretch sampled in joint space, as the page samples a plan.
+        scene.tool_path = waypoints
+            .windows(2)
+            .enumerate()
+            .map(|(k, pair)| ToolPath {
+                points_m: (0..=20)
+                    .map(|i| {
+                        let u = i as f64 / 20.0;
+                        let q: Vec<f64> = (0..4)
+                            .map(|j| pair[0][j] + u * (pair[1][j] - pair[0][j]))
+                            .collect();
+                        tool(&q)
+                    })
+                    .collect(),
+                refused: k == 1,
+            })
+            .collect();
+    }
+    (scene, camera)
+}
+
+#[test]
+fn program_with_ghosts_and_tool_path() {
+    let (scene, camera) = program_scene(true, true);
+    check_golden("program", &render(&scene, &camera));
+}
+
+/// The program's reference catches each of its features: the picture without the ghosts, and
+/// the one without the tool path, each fail against it (committed and freshly rendered).
+#[test]
+fn a_program_picture_without_its_ghosts_or_its_path_fails_against_the_reference() {
+    let (full, camera) = program_scene(true, true);
+    let mut references = vec![("a fresh render", render(&full, &camera))];
+    if std::env::var_os("UPDATE_GOLDEN").is_none() {
+        let committed = image::open(golden_dir().join("program.png"))
+            .expect("tests/golden/program.png (written by program_with_ghosts_and_tool_path under UPDATE_GOLDEN=1)")
+            .to_rgba8();
+        references.push(("program.png", committed));
+    }
+    for (missing, ghosts, path) in [("the ghosts", false, true), ("the tool path", true, false)] {
+        let (scene, _) = program_scene(ghosts, path);
+        let image = render(&scene, &camera);
+        for (what, reference) in &references {
+            let c = compare(&image, reference);
+            eprintln!("without {missing} against {what}: {c}");
+            assert!(
+                !c.passes(),
+                "the picture without {missing} passed against {what}: {c}"
+            );
+        }
+    }
 }
 
 /// The comparison can fail: a different pose does not pass against the home pose, neither
