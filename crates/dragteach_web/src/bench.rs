@@ -1,9 +1,11 @@
 //! The controller's cost per tick, measured the same way natively and in the browser: the
 //! session is dragged by a steady spring (so the IK works every tick) and batches of ticks
 //! are timed with a clock the caller supplies (`std::time::Instant` natively,
-//! `performance.now()` in the browser).
+//! `performance.now()` in the browser). And the time to check and time a program of many
+//! waypoints, the same program as `dragteach_teach`'s example `program_figures`.
 
-use dragteach_core::{AdmittanceParams, Robot};
+use dragteach_core::{AdmittanceParams, JointVector, Robot, SafetyConfig};
+use dragteach_teach::{CheckContext, Motion, Program, ProgramReport, Waypoint};
 use glam::Vec3;
 
 use crate::session::{Session, SessionError};
@@ -38,6 +40,59 @@ pub fn controller_tick_median_us(
     Ok(per_tick_us[per_tick_us.len() / 2])
 }
 
+/// `n` waypoints on the paper arm, all on one elbow: every third segment a straight line,
+/// every other waypoint blended, at full speed (`dragteach_teach`'s `program_figures`).
+pub fn many_waypoints(robot: &Robot, n: usize) -> Program {
+    let mut p = Program::new(format!("{n} waypoints"));
+    for k in 0..n {
+        let x = k as f64;
+        let mut q = JointVector::zeros();
+        q.as_mut_slice()[..4].copy_from_slice(&[
+            0.8 * (0.7 * x).sin(),
+            0.7 + 0.15 * (1.3 * x).sin(),
+            -0.7 + 0.2 * (0.9 * x).cos(),
+            -0.9 + 0.3 * (0.5 * x).sin(),
+        ]);
+        let mut w = Waypoint::taught(robot, &q, format!("P{}", k + 1));
+        w.motion = if k % 3 == 0 {
+            Motion::Line
+        } else {
+            Motion::Joint
+        };
+        w.speed = 1.0;
+        w.blend_radius_m = if k % 2 == 0 { 0.02 } else { 0.0 };
+        p.waypoints.push(w);
+    }
+    p
+}
+
+/// The median of `repeats` checks and timings of [`many_waypoints`]`(n)` on the paper arm
+/// under the default parameters and safety configuration, in milliseconds (`now_ms` as for
+/// [`controller_tick_median_us`]); the check's report if it refuses the program.
+pub fn plan_median_ms(
+    n: usize,
+    repeats: u32,
+    mut now_ms: impl FnMut() -> f64,
+) -> Result<f64, ProgramReport> {
+    let robot = Robot::paper_arm();
+    let params = AdmittanceParams::default();
+    let safety = SafetyConfig::default();
+    let cx = CheckContext {
+        robot: &robot,
+        params: &params,
+        safety: &safety,
+    };
+    let program = many_waypoints(&robot, n);
+    let mut ms = Vec::new();
+    for _ in 0..repeats.max(1) {
+        let t0 = now_ms();
+        dragteach_teach::plan(&program, &cx)?;
+        ms.push(now_ms() - t0);
+    }
+    ms.sort_by(f64::total_cmp);
+    Ok(ms[ms.len() / 2])
+}
+
 #[cfg(all(test, not(target_family = "wasm")))]
 mod tests {
     use super::*;
@@ -50,5 +105,15 @@ mod tests {
         // Printed for the figures: `cargo test -p dragteach_web --release bench -- --nocapture`.
         println!("native controller_tick median_us {us:.3}");
         assert!(us > 0.0 && us < 1000.0, "{us}");
+    }
+
+    #[test]
+    fn the_hundred_waypoint_program_passes_its_check_and_is_timed() {
+        let start = std::time::Instant::now();
+        let ms = plan_median_ms(100, 3, || start.elapsed().as_secs_f64() * 1000.0)
+            .expect("the program passes its check");
+        // Printed for the figures: `cargo test -p dragteach_web --release bench -- --nocapture`.
+        println!("native plan 100 waypoints median_ms {ms:.3}");
+        assert!(ms > 0.0, "{ms}");
     }
 }

@@ -11,6 +11,10 @@
 //! - [`limits`]: the parameter ranges under the safety configuration's ceilings and floors;
 //! - [`panel`]: what the page's panel offers (sliders, IK methods, replay speeds, joints),
 //!   so the page's scripts repeat nothing Rust knows;
+//! - [`program_view`]: the teach program as the panel lists it and the view draws it (ghost
+//!   arms at the waypoints, the tool path);
+//! - [`self_motion`]: W along the self-motion through a configuration (the redundancy a
+//!   person picks a waypoint's elbow on);
 //! - [`activity`]: which envelope limits bound, the self-motion, sliding, held for display;
 //! - [`session`]: the arm shown (the page's own under the core controller, or a bridge's),
 //!   the hand that drags it, the recordings (kept and replayed by `dragteach_teach`);
@@ -27,7 +31,9 @@ pub mod commands;
 pub mod drag;
 pub mod limits;
 pub mod panel;
+pub mod program_view;
 pub mod schedule;
+pub mod self_motion;
 pub mod session;
 pub mod state;
 pub mod view;

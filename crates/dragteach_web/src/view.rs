@@ -1,5 +1,6 @@
 //! The 3D view's pointer handling: a press on the end effector drags it (through the
-//! [`Session`]'s spring), a press elsewhere orbits (left button) or pans (right or middle
+//! [`Session`]'s spring), a press on the selected waypoint's tool moves that waypoint (its
+//! elbow kept), a press elsewhere orbits (left button) or pans (right or middle
 //! button, or Shift); the wheel zooms, or moves a drag in depth. Pixels are CSS pixels from
 //! the canvas's top-left corner.
 
@@ -24,6 +25,8 @@ pub enum Gesture {
     Orbit,
     /// Moving the camera's target.
     Pan,
+    /// Dragging the selected waypoint's ghost by its tool.
+    Waypoint,
 }
 
 /// The camera, the canvas size and the gesture in progress.
@@ -36,6 +39,8 @@ pub struct View {
     gesture: Gesture,
     last_px: Vec2,
     hover: bool,
+    /// The waypoint dragged and a point of the camera-facing plane its tool moves on.
+    waypoint_drag: Option<(usize, Vec3)>,
 }
 
 impl View {
@@ -48,6 +53,7 @@ impl View {
             gesture: Gesture::Idle,
             last_px: Vec2::ZERO,
             hover: false,
+            waypoint_drag: None,
         };
         view.set_size(width_px, height_px);
         view
@@ -125,6 +131,12 @@ impl View {
                 self.gesture = Gesture::Grab;
                 return true;
             }
+            if let Some(k) = session.picks_waypoint(origin, dir) {
+                let p = session.program().program().waypoints[k].position_m;
+                self.waypoint_drag = Some((k, Vec3::from_array(p.map(|v| v as f32))));
+                self.gesture = Gesture::Waypoint;
+                return true;
+            }
         }
         self.gesture = if button == 0 && !shift {
             Gesture::Orbit
@@ -157,13 +169,26 @@ impl View {
                 let (origin, dir) = self.ray(x_px, y_px);
                 session.grab_move(origin, dir);
             }
+            Gesture::Waypoint => {
+                let (origin, dir) = self.ray(x_px, y_px);
+                let normal = self.view_dir();
+                if let Some((k, on_plane)) = self.waypoint_drag {
+                    let along = dir.dot(normal);
+                    if along.abs() > 1e-6 {
+                        let t = (on_plane - origin).dot(normal) / along;
+                        // Out of reach with its elbow: the waypoint stays where it last was.
+                        let _ = session.drag_waypoint(k, origin + dir * t);
+                    }
+                }
+            }
             Gesture::Orbit => self
                 .camera
                 .orbit(-d.x * ORBIT_RAD_PER_PX, d.y * ORBIT_RAD_PER_PX),
             Gesture::Pan => self.camera.pan(d.x, d.y, self.width_px, self.height_px),
             Gesture::Idle => {
                 let (origin, dir) = self.ray(x_px, y_px);
-                self.hover = session.picks(origin, dir);
+                self.hover =
+                    session.picks(origin, dir) || session.picks_waypoint(origin, dir).is_some();
             }
         }
     }
@@ -173,6 +198,7 @@ impl View {
         if self.gesture == Gesture::Grab {
             session.grab_end();
         }
+        self.waypoint_drag = None;
         self.gesture = Gesture::Idle;
     }
 

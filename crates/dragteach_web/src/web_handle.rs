@@ -13,10 +13,12 @@ use wasm_bindgen::prelude::*;
 use web_sys::HtmlCanvasElement;
 
 use crate::bridge::{BridgeLink, Received, ReceivedKind};
-use crate::commands::{ArmCommands, CommandError};
+use crate::commands::{ArmCommands, CommandError, RunControl};
 use crate::drag::SpringParams;
 use crate::panel::Panel;
-use crate::session::Session;
+use crate::program_view::{ProgramView, program_drawing};
+use crate::self_motion::SelfMotion;
+use crate::session::{SegmentSettings, Session};
 use crate::state::State;
 use crate::view::View;
 
@@ -40,6 +42,18 @@ pub struct WebHandle {
     last_frame_ms: Option<f64>,
     tick_us: f64,
     link: Option<BridgeLink>,
+    /// How long the last check of the program took here, ms.
+    plan_ms: Option<f64>,
+    /// The program's ghosts and tool path, drawn for the revision they were made of.
+    program_drawing: Option<(
+        u32,
+        Vec<dragteach_render::Ghost>,
+        Vec<dragteach_render::ToolPath>,
+    )>,
+    /// The plan's pose at a time the timeline was scrubbed to, drawn as a ghost.
+    preview_s: Option<f64>,
+    /// Faint ghosts along the self-motion shown in the panel.
+    self_motion_ghosts: Vec<dragteach_render::Ghost>,
 }
 
 fn js_err(e: impl std::fmt::Display) -> JsError {
@@ -123,6 +137,10 @@ impl WebHandle {
             last_frame_ms: None,
             tick_us: 0.0,
             link: None,
+            plan_ms: None,
+            program_drawing: None,
+            preview_s: None,
+            self_motion_ghosts: Vec::new(),
         })
     }
 
@@ -469,6 +487,213 @@ impl WebHandle {
         link.command(&ClientMessage::Tare {}).map_err(js_err)
     }
 
+    /// Adds the arm's pose as it is shown (the joints as taught) as a waypoint after the
+    /// selected one, and selects it; returns its index.
+    pub fn add_waypoint(&mut self) -> Result<u32, JsError> {
+        let k = self.session.add_waypoint().map_err(js_err)?;
+        Ok(u32::try_from(k).unwrap_or(u32::MAX))
+    }
+
+    /// The program as the panel lists it, with the last check's outcome and issues.
+    pub fn program(&self) -> Result<Ts<ProgramView>, JsError> {
+        to_ts(&ProgramView::of(self.session.program(), self.plan_ms))
+    }
+
+    /// Selects a waypoint (`undefined`: none).
+    pub fn program_select(&mut self, index: Option<u32>) -> Result<(), JsError> {
+        let e = self.session.program_mut();
+        e.select(index.map(|i| i as usize)).map_err(js_err)
+    }
+
+    /// Deletes a waypoint.
+    pub fn program_remove(&mut self, index: u32) -> Result<(), JsError> {
+        let e = self.session.program_mut();
+        e.remove(index as usize).map_err(js_err)
+    }
+
+    /// Copies a waypoint to just after itself.
+    pub fn program_duplicate(&mut self, index: u32) -> Result<(), JsError> {
+        let e = self.session.program_mut();
+        e.duplicate(index as usize).map(|_| ()).map_err(js_err)
+    }
+
+    /// Moves a waypoint from one place in the list to another.
+    pub fn program_reorder(&mut self, from: u32, to: u32) -> Result<(), JsError> {
+        let e = self.session.program_mut();
+        e.reorder(from as usize, to as usize).map_err(js_err)
+    }
+
+    /// Renames a waypoint.
+    pub fn program_rename(&mut self, index: u32, name: String) -> Result<(), JsError> {
+        let e = self.session.program_mut();
+        e.rename(index as usize, name).map_err(js_err)
+    }
+
+    /// Sets the segment arriving at a waypoint: motion, speed, blend radius, dwell (each
+    /// checked; a value out of range or not finite is refused and nothing changes).
+    pub fn program_set_segment(
+        &mut self,
+        index: u32,
+        settings: Ts<SegmentSettings>,
+    ) -> Result<(), JsError> {
+        let settings: SegmentSettings = from_js(settings.js_value())?;
+        let e = self.session.program_mut();
+        e.set_settings(index as usize, settings).map_err(js_err)
+    }
+
+    /// Empties the program.
+    pub fn program_clear(&mut self) {
+        self.session.program_mut().clear();
+    }
+
+    /// Checks and times the program against the robot, the parameters in force and the
+    /// safety configuration (timing how long it takes here); returns the program's view,
+    /// with every issue when it is refused.
+    pub fn program_check(&mut self) -> Result<Ts<ProgramView>, JsError> {
+        let t0 = now_ms();
+        self.session.check_program();
+        self.plan_ms = Some(now_ms() - t0);
+        self.program()
+    }
+
+    /// The program as JSON (docs/teach.md).
+    pub fn program_json(&self) -> String {
+        self.session.program().program().to_json()
+    }
+
+    /// The program as CSV, one row a waypoint.
+    pub fn program_csv(&self) -> String {
+        let dof = self.session.robot().dof();
+        self.session.program().program().to_csv(dof)
+    }
+
+    /// The checked program's motion as a ROS `trajectory_msgs/JointTrajectory` in JSON
+    /// (checks the program first; refused with every issue).
+    pub fn program_joint_trajectory(&mut self) -> Result<String, JsError> {
+        self.session.check_program();
+        let names =
+            crate::panel::panel(self.session.robot(), self.session.controller().safety()).joints;
+        match self.session.program().plan() {
+            Some(plan) => Ok(dragteach_teach::JointTrajectory::of(plan, &names).to_json()),
+            None => Err(JsError::new(
+                "the program did not pass its check: see its issues",
+            )),
+        }
+    }
+
+    /// Replaces the program by a saved one (JSON). A file that cannot be read, or one for a
+    /// robot of other joints, is refused with the reason and the program stays as it was.
+    pub fn program_load(&mut self, json: &str) -> Result<(), JsError> {
+        let dof = self.session.robot().dof();
+        let e = self.session.program_mut();
+        e.load_json(json, dof).map_err(js_err)
+    }
+
+    /// Checks the program and runs it on the page's arm at `speed_override` (0.1 to 1): a
+    /// soft approach, then the plan, through the controller's envelope. Refused with every
+    /// issue when the check fails; refused while following a bridge (programs run on the
+    /// page's own arm for now).
+    pub fn program_run(&mut self, speed_override: f64) -> Result<(), JsError> {
+        self.view.pointer_up(&mut self.session);
+        self.preview_s = None;
+        let t0 = now_ms();
+        let result = self.commands().run_program(speed_override).map_err(js_err);
+        self.plan_ms = Some(now_ms() - t0);
+        result
+    }
+
+    /// Slows the run to rest on its path.
+    pub fn program_pause(&mut self) -> Result<(), JsError> {
+        self.commands()
+            .control_run(RunControl::Pause)
+            .map_err(js_err)
+    }
+
+    /// Resumes the run at its speed override.
+    pub fn program_resume(&mut self) -> Result<(), JsError> {
+        self.commands()
+            .control_run(RunControl::Resume)
+            .map_err(js_err)
+    }
+
+    /// Runs on to the next waypoint and pauses there.
+    pub fn program_step(&mut self) -> Result<(), JsError> {
+        self.commands()
+            .control_run(RunControl::Step)
+            .map_err(js_err)
+    }
+
+    /// Changes the run's speed override (0.1 to 1), jerk-limited.
+    pub fn program_override(&mut self, speed_override: f64) -> Result<(), JsError> {
+        self.commands()
+            .control_run(RunControl::Override(speed_override))
+            .map_err(js_err)
+    }
+
+    /// Ends the run where it is; guiding resumes.
+    pub fn program_stop(&mut self) -> Result<(), JsError> {
+        self.commands()
+            .control_run(RunControl::Stop)
+            .map_err(js_err)
+    }
+
+    /// Shows the checked program's pose at `t_s` on its clock as a ghost (the timeline
+    /// scrubbed); `undefined` hides it.
+    pub fn program_preview(&mut self, t_s: Option<f64>) {
+        self.preview_s = t_s.filter(|t| t.is_finite());
+    }
+
+    /// W along the self-motion through a waypoint's configuration (`undefined`: the arm's as
+    /// shown): the configurations that keep its tool point, by joint-space arc length, with
+    /// the current one and the least W marked. Faint ghosts along it are drawn until
+    /// [`WebHandle::self_motion_hide`].
+    pub fn self_motion(&mut self, index: Option<u32>) -> Result<Ts<SelfMotion>, JsError> {
+        let robot = self.session.robot();
+        let q = match index {
+            Some(i) => self
+                .session
+                .program()
+                .joints(robot, i as usize)
+                .ok_or_else(|| {
+                    JsError::new("that waypoint has no joints yet: check the program")
+                })?,
+            None => *self.session.q(),
+        };
+        let m = crate::self_motion::self_motion(robot, &q);
+        let every = (m.points.len() / 8).max(1);
+        self.self_motion_ghosts = m
+            .points
+            .iter()
+            .step_by(every)
+            .filter_map(|p| robot.joints_from_slice(&p.q_rad).ok())
+            .map(|q| dragteach_render::Ghost {
+                arm: dragteach_render::arm_pose(robot, &q),
+                opacity: 0.08,
+            })
+            .collect();
+        to_ts(&m)
+    }
+
+    /// Stops drawing the self-motion's ghosts.
+    pub fn self_motion_hide(&mut self) {
+        self.self_motion_ghosts.clear();
+    }
+
+    /// Gives a waypoint the configuration `q_rad` (one picked on its self-motion: the tool
+    /// point follows the joints). Joints that are not finite or not this robot's are refused.
+    pub fn program_set_joints(&mut self, index: u32, q_rad: Vec<f64>) -> Result<(), JsError> {
+        let robot = self.session.robot().clone();
+        let q = robot.joints_from_slice(&q_rad).map_err(js_err)?;
+        let e = self.session.program_mut();
+        e.set_joints(&robot, index as usize, &q).map_err(js_err)
+    }
+
+    /// Times checking and timing an `n`-waypoint program (`repeats` times) in this browser;
+    /// the median, ms.
+    pub fn bench_plan(n: u32, repeats: u32) -> Result<f64, JsError> {
+        crate::bench::plan_median_ms(n as usize, repeats, now_ms).map_err(js_err)
+    }
+
     /// Times about `n` controller ticks in this browser; returns the median microseconds
     /// per tick (see the crate's `bench` module).
     pub fn bench_controller(n: u32) -> Result<f64, JsError> {
@@ -511,7 +736,7 @@ impl WebHandle {
         Ok(())
     }
 
-    fn scene(&self) -> Scene {
+    fn scene(&mut self) -> Scene {
         let s = &self.session;
         let f = s.hand_force_n();
         let force = (f.length() > 1e-3).then(|| f.as_vec3());
@@ -535,6 +760,28 @@ impl WebHandle {
         };
         scene.target_m = Some(Vec3::from_array(r.map(|v| v as f32)));
         scene.trail_m = self.trail_m.iter().copied().collect();
+        let revision = s.program().revision();
+        if self
+            .program_drawing
+            .as_ref()
+            .is_none_or(|d| d.0 != revision)
+        {
+            let (ghosts, path) = program_drawing(s.robot(), s.program());
+            self.program_drawing = Some((revision, ghosts, path));
+        }
+        if let Some((_, ghosts, path)) = &self.program_drawing {
+            scene.ghosts = ghosts.clone();
+            scene.tool_path = path.clone();
+        }
+        scene.ghosts.extend(self.self_motion_ghosts.iter().cloned());
+        if let (Some(t_s), Some(plan)) = (self.preview_s, s.program().plan()) {
+            let t_s = t_s.clamp(0.0, plan.path.duration_s());
+            let q = plan.path.state_at(t_s, &mut 0).q;
+            scene.ghost = Some(dragteach_render::Ghost {
+                arm: dragteach_render::arm_pose(s.robot(), &q),
+                opacity: 0.6,
+            });
+        }
         if let Some(rec) = s.recording() {
             scene.path_m = rec
                 .samples

@@ -17,7 +17,8 @@ mod takes;
 mod tests;
 
 use dragteach_core::{
-    AdmittanceParams, ControlOutput, Controller, MoveError, ParamError, Robot, SafetyConfig,
+    AdmittanceParams, ControlOutput, Controller, IkMethod, IkOptions, MoveError, ParamError, Robot,
+    SafetyConfig,
 };
 use dragteach_protocol::{Mode, State as BridgeState, StateFaults};
 use glam::{DVec3, Vec3};
@@ -527,6 +528,39 @@ impl Session {
         self.local.start_program(run)?;
         self.takes.cancel();
         Ok(())
+    }
+
+    /// The selected waypoint when a cursor ray (unit `dir`) meets its tool (a sphere the grab
+    /// handle's size).
+    pub fn picks_waypoint(&self, origin: Vec3, dir: Vec3) -> Option<usize> {
+        let k = self.program.selected()?;
+        let p = self.program.program().waypoints.get(k)?.position_m;
+        let centre = Vec3::from_array(p.map(|v| v as f32));
+        let r = self.hand.handle_radius_m();
+        dragteach_render::ray_sphere_hit(origin, dir, centre, r).map(|_| k)
+    }
+
+    /// Moves a waypoint's tool to `target_m`, keeping its elbow: the joints nearest its own
+    /// that reach there (damped least squares from them). A point out of reach leaves the
+    /// waypoint as it was.
+    pub fn drag_waypoint(&mut self, index: usize, target_m: Vec3) -> Result<(), SessionError> {
+        let robot = self.local.controller().robot().clone();
+        let from = self
+            .program
+            .joints(&robot, index)
+            .ok_or(ProgramEditError::Joints)?;
+        let target = dragteach_core::Vec3::new(
+            f64::from(target_m.x),
+            f64::from(target_m.y),
+            f64::from(target_m.z),
+        );
+        let options = IkOptions::new(IkMethod::Dls).from_configuration(from);
+        match robot.solve_ik(&target, &options) {
+            Ok(solution) if solution.converged => {
+                Ok(self.program.set_joints(&robot, index, &solution.q)?)
+            }
+            _ => Err(SessionError::Program(ProgramEditError::Unreachable)),
+        }
     }
 
     /// The program's run in progress, to pause, resume, step or change its override.

@@ -41,9 +41,12 @@ pub enum ProgramEditError {
         /// The most.
         max: usize,
     },
-    /// Joints that are not finite or not this robot's.
+    /// Joints that are not finite or not this robot's (or not known yet).
     #[error("the joints are not a configuration of this robot")]
     Joints,
+    /// A waypoint dragged where the arm cannot reach with its elbow.
+    #[error("the arm cannot reach there keeping the waypoint's elbow")]
+    Unreachable,
     /// A program file that could not be read (the program in the page is unchanged).
     #[error(transparent)]
     File(#[from] ProgramFileError),
@@ -62,7 +65,6 @@ pub enum ProgramEditError {
 /// The settings of the segment arriving at a waypoint, as the panel edits them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
-#[cfg_attr(target_family = "wasm", tsify(from_wasm_abi))]
 #[serde(deny_unknown_fields)]
 pub struct SegmentSettings {
     /// Joint or straight-line motion.
@@ -73,6 +75,18 @@ pub struct SegmentSettings {
     pub blend_radius_m: f64,
     /// How long the arm rests at the waypoint, seconds.
     pub dwell_s: f64,
+}
+
+impl Default for SegmentSettings {
+    /// A taught waypoint's: a joint motion at half speed, stopping there.
+    fn default() -> Self {
+        Self {
+            motion: Motion::Joint,
+            speed: 0.5,
+            blend_radius_m: 0.0,
+            dwell_s: 0.0,
+        }
+    }
 }
 
 impl SegmentSettings {

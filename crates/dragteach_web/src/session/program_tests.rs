@@ -229,3 +229,53 @@ fn a_push_stops_a_run_and_guiding_resumes() {
     s.advance(1.0 / 60.0);
     assert_eq!(s.output().mode, ControlMode::Guiding);
 }
+
+#[test]
+fn dragging_a_waypoint_moves_its_tool_and_keeps_its_elbow_and_out_of_reach_changes_nothing() {
+    let mut s = taught();
+    s.program_mut().select(Some(1)).expect("select");
+    let robot = s.robot().clone();
+    let before = s.program().program().waypoints[1].clone();
+    let q0 = robot
+        .joints_from_slice(before.q_rad.as_ref().expect("taught"))
+        .expect("joints");
+    let p = before.position_m;
+    // The ray from in front of the arm through the waypoint's tool picks it.
+    let tool = Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32);
+    let eye = tool + Vec3::new(0.0, -2.0, 0.0);
+    assert_eq!(s.picks_waypoint(eye, (tool - eye).normalize()), Some(1));
+    assert_eq!(
+        s.picks_waypoint(eye, (tool + Vec3::Z * 0.2 - eye).normalize()),
+        None
+    );
+    let target = tool + Vec3::new(0.03, 0.0, -0.02);
+    s.drag_waypoint(1, target).expect("reachable");
+    let after = s.program().program().waypoints[1].clone();
+    let q1 = robot
+        .joints_from_slice(after.q_rad.as_ref().expect("joints"))
+        .expect("joints");
+    let reached = robot.fk(&q1);
+    assert!(
+        ((reached.x - f64::from(target.x)).powi(2)
+            + (reached.y - f64::from(target.y)).powi(2)
+            + (reached.z - f64::from(target.z)).powi(2))
+        .sqrt()
+            < 1e-5
+    );
+    assert!(
+        distance(after.position_m, &reached) < 1e-9,
+        "the point follows the joints"
+    );
+    // The same elbow (the planar chain's middle joint keeps its sign), a small change.
+    assert_eq!(q1[2].signum(), q0[2].signum(), "the elbow flipped");
+    assert!(
+        (q1 - q0).norm() < 0.5,
+        "the joints jumped: {}",
+        (q1 - q0).norm()
+    );
+    let e = s
+        .drag_waypoint(1, Vec3::new(3.0, 0.0, 0.4))
+        .expect_err("out of reach");
+    assert!(e.to_string().contains("cannot reach"), "{e}");
+    assert_eq!(s.program().program().waypoints[1], after);
+}
