@@ -5,6 +5,7 @@ import { setupControls } from './controls.js';
 import { setupReadouts } from './readouts.js';
 import { Plots } from './plots.js';
 import { setupTeach } from './teach.js';
+import { setupProgram } from './program.js';
 import { setupBridge, showLink } from './bridge.js';
 import { $, messageOf } from './page.js';
 
@@ -41,6 +42,8 @@ const api = {
   teach: undefined,
   /** @type {ReturnType<typeof setupBridge> | undefined} */
   bridge: undefined,
+  /** @type {ReturnType<typeof setupProgram> | undefined} */
+  program: undefined,
   /**
    * Joint angles, end effector, force, W and the end effector's screen position: as they
    * are now (a command given since the last frame shows), not as the last frame drew them.
@@ -74,6 +77,10 @@ const api = {
   /** Median microseconds per controller tick over about n ticks, in this browser. */
   benchController(n = 2000) {
     return WebHandle.bench_controller(n);
+  },
+  /** Median milliseconds to check and time an n-waypoint program, in this browser. */
+  benchPlan(n = 100, repeats = 9) {
+    return WebHandle.bench_plan(n, repeats);
   },
 };
 window.dragteach = api;
@@ -295,9 +302,11 @@ async function main() {
     onConnectionChange: () => controls.refresh(),
     onError: bridgeError,
   });
+  const program = setupProgram(handle, () => bridge.flush());
   api.controls = controls;
   api.teach = teach;
   api.bridge = bridge;
+  api.program = program;
 
   // Arm commands: a refusal (say, the bridge's link is down) is shown beside the buttons;
   // what could be sent goes out at once, not at the next frame.
@@ -342,6 +351,7 @@ async function main() {
     readouts.update(st);
     plots.push(st);
     teach.update(st);
+    program.update(st);
     canvas.classList.toggle('hover', st.hover);
     canvas.classList.toggle('dragging', st.dragging);
     $('estop').classList.toggle('latched', st.estopped);

@@ -342,20 +342,26 @@ fn type_check() -> Result<()> {
     crate::sh(&tsc.to_string_lossy(), &["-p", "web/tsconfig.json"])
 }
 
-/// The page alone, served on a free port.
+/// The page's own tests, each against the page alone: dragging, teach and the envelope, then
+/// the teach program.
+const PAGE_TESTS: &[&str] = &["tests/e2e/drag_teach.mjs", "tests/e2e/program.mjs"];
+
+/// The page alone, served on a free port, under each of [`PAGE_TESTS`] (a fresh browser each).
 fn page_e2e(dist: &Path) -> Result<()> {
     let served = serve(dist.to_path_buf(), "127.0.0.1:0")?;
     let url = format!("http://{}/", served.addr);
-    eprintln!("+ node tests/e2e/drag_teach.mjs {url}");
-    let status = Command::new("node")
-        .arg("tests/e2e/drag_teach.mjs")
-        .arg(&url)
-        .status()
-        .context("starting node")?;
-    drop(served);
-    if !status.success() {
-        bail!("the end-to-end test failed: {status}");
+    for test in PAGE_TESTS {
+        eprintln!("+ node {test} {url}");
+        let status = Command::new("node")
+            .arg(test)
+            .arg(&url)
+            .status()
+            .context("starting node")?;
+        if !status.success() {
+            bail!("the end-to-end test {test} failed: {status}");
+        }
     }
+    drop(served);
     Ok(())
 }
 
