@@ -16,6 +16,21 @@ const SAMPLES_PER_STRETCH: usize = 24;
 const GHOST_OPACITY_SELECTED: f32 = 0.55;
 const GHOST_OPACITY: f32 = 0.18;
 
+/// Points of the timeline's profile of a planned program.
+const TIMELINE_POINTS: usize = 200;
+
+/// The planned motion at one time, for the timeline's plot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
+pub struct TimelinePoint {
+    /// Time on the program's clock, s.
+    pub t_s: f64,
+    /// The tool's planned speed, m/s.
+    pub speed_m_per_s: f64,
+    /// W at the planned joints.
+    pub w: f64,
+}
+
 /// Where the last check left the program.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
@@ -47,13 +62,15 @@ pub struct ProgramView {
     pub duration_s: Option<f64>,
     /// How long the last check and timing took on this page, ms.
     pub plan_ms: Option<f64>,
+    /// The planned tool speed and W along the program's clock (once planned).
+    pub timeline: Vec<TimelinePoint>,
     /// Counts changes (see [`ProgramEditor::revision`]).
     pub revision: u32,
 }
 
 impl ProgramView {
     /// The view of the session's program; `plan_ms` as the page timed the last check.
-    pub fn of(editor: &ProgramEditor, plan_ms: Option<f64>) -> Self {
+    pub fn of(robot: &Robot, editor: &ProgramEditor, plan_ms: Option<f64>) -> Self {
         let (outcome, issues) = match editor.checked() {
             Checked::Stale => (CheckOutcome::Unchecked, Vec::new()),
             Checked::Refused(issues) => (CheckOutcome::Refused, issues.clone()),
@@ -68,9 +85,28 @@ impl ProgramView {
             arrivals_s: plan.map_or_else(Vec::new, |p| p.arrivals_s().to_vec()),
             duration_s: plan.map(|p| p.path.duration_s()),
             plan_ms,
+            timeline: plan.map_or_else(Vec::new, |p| timeline(robot, p)),
             revision: editor.revision(),
         }
     }
+}
+
+/// The plan's tool speed (`|J(q) q̇|`) and W at [`TIMELINE_POINTS`] times over its length.
+fn timeline(robot: &Robot, plan: &dragteach_teach::Plan) -> Vec<TimelinePoint> {
+    let duration_s = plan.path.duration_s();
+    let mut cursor = 0;
+    (0..=TIMELINE_POINTS)
+        .map(|i| {
+            let t_s = duration_s * i as f64 / TIMELINE_POINTS as f64;
+            let state = plan.path.state_at(t_s, &mut cursor);
+            let v = robot.jacobian(&state.q) * state.dq;
+            TimelinePoint {
+                t_s,
+                speed_m_per_s: v.norm(),
+                w: dragteach_core::objective::w(robot, &state.q),
+            }
+        })
+        .collect()
 }
 
 /// The program's figures every frame carries.
@@ -226,6 +262,18 @@ mod tests {
             assert_eq!(selected, 2);
             assert!(ghosts[2].opacity > ghosts[0].opacity);
         }
+        // The timeline of the plan: from rest to rest, moving between, under the cap.
+        let view = ProgramView::of(&robot, s.program(), None);
+        let tl = &view.timeline;
+        assert_eq!(tl.len(), TIMELINE_POINTS + 1);
+        assert!(tl[0].speed_m_per_s < 1e-6 && tl[tl.len() - 1].speed_m_per_s < 1e-6);
+        let fastest = tl.iter().map(|p| p.speed_m_per_s).fold(0.0, f64::max);
+        let cap = s.controller().params().speed_cap_m_per_s;
+        assert!(
+            fastest > 0.01 && fastest <= cap * 1.001,
+            "{fastest} against {cap}"
+        );
+        assert!(tl.iter().all(|p| p.w.is_finite()));
         // An unreachable waypoint: the stretch to it is red, the other not.
         let mut p = s.program().program().clone();
         p.waypoints[2].q_rad = None;

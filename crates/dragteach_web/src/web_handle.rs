@@ -496,7 +496,8 @@ impl WebHandle {
 
     /// The program as the panel lists it, with the last check's outcome and issues.
     pub fn program(&self) -> Result<Ts<ProgramView>, JsError> {
-        to_ts(&ProgramView::of(self.session.program(), self.plan_ms))
+        let s = &self.session;
+        to_ts(&ProgramView::of(s.robot(), s.program(), self.plan_ms))
     }
 
     /// Selects a waypoint (`undefined`: none).
