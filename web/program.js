@@ -136,7 +136,7 @@ export function setupProgram(handle, flush) {
       name,
       button('↑', 'move up', () => { if (i > 0) handle.program_reorder(i, i - 1); }),
       button('↓', 'move down', () => { if (i < n - 1) handle.program_reorder(i, i + 1); }),
-      button('⧉', 'duplicate', () => handle.program_duplicate(i)),
+      button('dup', 'duplicate', () => handle.program_duplicate(i)),
       button('✕', 'delete', () => handle.program_remove(i)),
     ]);
     const second = el('div', { className: 'wp-row wp-segment' }, [
@@ -150,6 +150,57 @@ export function setupProgram(handle, flush) {
       if (e.target === li || e.target === first || /** @type {HTMLElement} */ (e.target).classList.contains('wp-index')) guard(() => handle.program_select(i))();
     });
     return li;
+  }
+
+  // Under the timeline, the planned tool speed (teal) and W (blue) along the program's clock,
+  // each scaled to its own range, and the time the run (or the scrub) is at.
+  const profileCanvas = /** @type {HTMLCanvasElement} */ ($('program-profile'));
+  /**
+   * @param {ProgramView | null} v
+   * @param {number | null} atS
+   */
+  function drawTimeline(v, atS) {
+    const ctx = profileCanvas.getContext('2d');
+    if (!ctx || !v) return;
+    const { width: w, height: h } = profileCanvas;
+    ctx.clearRect(0, 0, w, h);
+    const pts = v.timeline;
+    if (pts.length < 2) return;
+    const end = pts[pts.length - 1].t_s || 1;
+    /**
+     * @param {(p: import('./pkg/dragteach_web.js').TimelinePoint) => number} f
+     * @param {string} colour
+     */
+    const series = (f, colour) => {
+      const ys = pts.map(f);
+      const lo = Math.min(...ys);
+      const hi = Math.max(...ys);
+      ctx.strokeStyle = colour;
+      ctx.beginPath();
+      pts.forEach((p, i) => {
+        const x = (p.t_s / end) * w;
+        const y = h - 3 - ((ys[i] - lo) / (hi - lo || 1)) * (h - 6);
+        if (i) ctx.lineTo(x, y);
+        else ctx.moveTo(x, y);
+      });
+      ctx.stroke();
+    };
+    series((p) => p.speed_m_per_s, '#46c2a8');
+    series((p) => p.w, '#4a9eff');
+    ctx.strokeStyle = '#8a93a3';
+    for (const a of v.arrivals_s) {
+      ctx.beginPath();
+      ctx.moveTo((a / end) * w, 0);
+      ctx.lineTo((a / end) * w, 4);
+      ctx.stroke();
+    }
+    if (atS !== null) {
+      ctx.strokeStyle = '#ffd60a';
+      ctx.beginPath();
+      ctx.moveTo((atS / end) * w, 0);
+      ctx.lineTo((atS / end) * w, h);
+      ctx.stroke();
+    }
   }
 
   let shownKey = '';
@@ -169,6 +220,7 @@ export function setupProgram(handle, flush) {
       li.classList.toggle('selected', Number(/** @type {HTMLElement} */ (li).dataset.index) === v.selected);
     }
     const duration = v.duration_s ?? 0;
+    drawTimeline(v, null);
     timeline.max = String(duration);
     timeline.disabled = v.outcome !== 'planned';
     let text = `${v.program.waypoints.length} waypoints`;
@@ -312,7 +364,10 @@ export function setupProgram(handle, flush) {
       let status = '';
       if (run) {
         status = `run ${run.phase}${run.stopped ? ` (${run.stopped})` : ''}: ${run.time_s.toFixed(2)} / ${run.duration_s.toFixed(2)} s, to waypoint ${run.waypoint + 1}, ${Math.round(run.speed_override * 100)} %`;
-        if (p.running) timeline.value = String(run.time_s);
+        if (p.running) {
+          timeline.value = String(run.time_s);
+          drawTimeline(view, run.time_s);
+        }
       }
       setText('program-timeline-out', `${Number(timeline.value).toFixed(1)} s`);
       setText('program-status', status);
@@ -347,7 +402,9 @@ export function setupProgram(handle, flush) {
   }));
   // Scrubbing shows the plan's pose at that time as a ghost; letting go hides it.
   timeline.addEventListener('input', () => {
-    if (!api.lastState?.program.running) handle.program_preview(Number(timeline.value));
+    if (api.lastState?.program.running) return;
+    handle.program_preview(Number(timeline.value));
+    drawTimeline(view, Number(timeline.value));
   });
   timeline.addEventListener('change', () => handle.program_preview(undefined));
   $('program-clear').addEventListener('click', guard(() => handle.program_clear()));

@@ -185,6 +185,11 @@ const tests = [
     }
     assert(v.outcome === 'planned', `refused: ${JSON.stringify(v.issues)}`);
     figures.duration_s = v.duration_s;
+    // The timeline's profile: from rest, moving, under the tool speed cap.
+    const speeds = v.timeline.map((p) => p.speed_m_per_s);
+    const cap = (await evaluate(page, () => window.dragteach.handle.params())).speed_cap_m_per_s;
+    assert(speeds.length > 100 && speeds[0] < 1e-6 && Math.max(...speeds) > 0.01, 'the timeline has no motion');
+    assert(Math.max(...speeds) <= cap * 1.001, `the planned tool speed ${Math.max(...speeds)} passes the cap ${cap}`);
     await page.click('#program-run');
     const samples = [];
     let st = await state();
