@@ -8,26 +8,34 @@
 
 mod hand;
 mod local_arm;
+mod program;
+#[cfg(test)]
+mod program_tests;
 mod remote_arm;
 mod takes;
 #[cfg(test)]
 mod tests;
 
 use dragteach_core::{
-    AdmittanceParams, ControlOutput, Controller, MoveError, ParamError, Robot, SafetyConfig,
+    AdmittanceParams, ControlOutput, Controller, IkMethod, IkOptions, MoveError, ParamError, Robot,
+    SafetyConfig,
 };
 use dragteach_protocol::{Mode, State as BridgeState, StateFaults};
 use glam::{DVec3, Vec3};
 
 pub use hand::{Hand, PICK_RADIUS_SCALE};
 pub use local_arm::{LocalArm, MAX_FRAME_TIME_S, MAX_TICKS_PER_FRAME};
+pub use program::{Checked, ProgramEditError, ProgramEditor, SegmentSettings};
 pub use remote_arm::RemoteArm;
 pub use takes::{RECORD_INTERVAL_S, Takes};
 
 use crate::activity::ActivityNow;
 use crate::drag::{Grab, SpringError, SpringParams};
 use crate::state::ReplayState;
-use dragteach_teach::{Recording, ReplayPhase, TeachError};
+use dragteach_teach::{
+    CheckContext, ProgramReport, ProgramRun, Recording, ReplayPhase, RunError, RunStatus,
+    TeachError,
+};
 
 /// Why the session refused a request.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -54,6 +62,18 @@ pub enum SessionError {
     /// A joint move (Home) refused by the controller.
     #[error(transparent)]
     Move(MoveError),
+    /// An edit of the program refused (the program is unchanged).
+    #[error(transparent)]
+    Program(#[from] ProgramEditError),
+    /// The program did not pass its check.
+    #[error(transparent)]
+    Refused(#[from] ProgramReport),
+    /// A run refused, or a command to it.
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// A run command with no program running.
+    #[error("no program is running")]
+    NotRunning,
 }
 
 impl From<MoveError> for SessionError {
@@ -110,6 +130,7 @@ pub struct Session {
     remote: Option<RemoteArm>,
     hand: Hand,
     takes: Takes,
+    program: ProgramEditor,
 }
 
 impl Session {
@@ -135,6 +156,7 @@ impl Session {
             remote: None,
             hand: Hand::new(handle_radius_m),
             takes: Takes::default(),
+            program: ProgramEditor::default(),
         })
     }
 
@@ -447,5 +469,117 @@ impl Session {
     /// The local replay's phase and time in the recording, when one runs.
     pub fn replay(&self) -> Option<(ReplayPhase, f64)> {
         self.local.replay_progress()
+    }
+
+    /// The program being taught.
+    pub fn program(&self) -> &ProgramEditor {
+        &self.program
+    }
+
+    /// The program, to edit (a run in progress plays what was checked when it started).
+    pub fn program_mut(&mut self) -> &mut ProgramEditor {
+        &mut self.program
+    }
+
+    /// Adds the arm's pose as it is shown (its joints: the elbow as taught) as a waypoint
+    /// after the selected one; returns its index.
+    pub fn add_waypoint(&mut self) -> Result<usize, SessionError> {
+        let q = *self.q();
+        let robot = self.local.controller().robot().clone();
+        Ok(self.program.add(&robot, &q)?)
+    }
+
+    /// Checks and times the program against the robot, the controller's parameters in force
+    /// and the safety configuration.
+    pub fn check_program(&mut self) -> &Checked {
+        let c = self.local.controller();
+        let cx = CheckContext {
+            robot: c.robot(),
+            params: c.params(),
+            safety: c.safety(),
+        };
+        self.program.check(&cx)
+    }
+
+    /// Checks the program and runs it on the page's arm at `speed_override` (0.1 to 1): a
+    /// soft approach from the arm's command, then the plan, one joint setpoint a tick through
+    /// the controller. A drag, a replay and a move in progress end. Refused with every issue
+    /// when the check fails, and while the e-stop is latched.
+    pub fn run_program(&mut self, speed_override: f64) -> Result<(), SessionError> {
+        if self.local.controller().is_estopped() {
+            return Err(SessionError::EStopped);
+        }
+        let plan = match self.check_program() {
+            Checked::Planned(plan) => plan.clone(),
+            Checked::Refused(issues) => {
+                return Err(SessionError::Refused(ProgramReport {
+                    issues: issues.clone(),
+                }));
+            }
+            // A check always leaves an outcome; an empty report says nothing ran.
+            Checked::Stale => {
+                return Err(SessionError::Refused(ProgramReport { issues: Vec::new() }));
+            }
+        };
+        let c = self.local.controller();
+        let from = c.output().q_command;
+        let run = ProgramRun::start(&plan, c.robot(), &from, speed_override)?;
+        self.hand.release_now();
+        self.local.start_program(run)?;
+        self.takes.cancel();
+        Ok(())
+    }
+
+    /// The selected waypoint when a cursor ray (unit `dir`) meets its tool (a sphere the grab
+    /// handle's size).
+    pub fn picks_waypoint(&self, origin: Vec3, dir: Vec3) -> Option<usize> {
+        let k = self.program.selected()?;
+        let p = self.program.program().waypoints.get(k)?.position_m;
+        let centre = Vec3::from_array(p.map(|v| v as f32));
+        let r = self.hand.handle_radius_m();
+        dragteach_render::ray_sphere_hit(origin, dir, centre, r).map(|_| k)
+    }
+
+    /// Moves a waypoint's tool to `target_m`, keeping its elbow: the joints nearest its own
+    /// that reach there (damped least squares from them). A point out of reach leaves the
+    /// waypoint as it was.
+    pub fn drag_waypoint(&mut self, index: usize, target_m: Vec3) -> Result<(), SessionError> {
+        let robot = self.local.controller().robot().clone();
+        let from = self
+            .program
+            .joints(&robot, index)
+            .ok_or(ProgramEditError::Joints)?;
+        let target = dragteach_core::Vec3::new(
+            f64::from(target_m.x),
+            f64::from(target_m.y),
+            f64::from(target_m.z),
+        );
+        let options = IkOptions::new(IkMethod::Dls).from_configuration(from);
+        match robot.solve_ik(&target, &options) {
+            Ok(solution) if solution.converged => {
+                Ok(self.program.set_joints(&robot, index, &solution.q)?)
+            }
+            _ => Err(SessionError::Program(ProgramEditError::Unreachable)),
+        }
+    }
+
+    /// The program's run in progress, to pause, resume, step or change its override.
+    pub fn program_run(&mut self) -> Result<&mut ProgramRun, SessionError> {
+        self.local.program_run().ok_or(SessionError::NotRunning)
+    }
+
+    /// Ends the program's run where it is (the arm brakes within the envelope).
+    pub fn stop_program(&mut self) {
+        self.local.stop_program();
+    }
+
+    /// The last run's progress: in progress, or how it ended.
+    pub fn run_status(&self) -> Option<&RunStatus> {
+        self.local.run_status()
+    }
+
+    /// True while a program runs on the page's arm.
+    pub fn is_running_program(&self) -> bool {
+        self.local.is_running_program()
     }
 }
