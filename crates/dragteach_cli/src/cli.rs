@@ -14,9 +14,17 @@ use serde_json::json;
 #[derive(Debug, Parser)]
 #[command(name = "dragteach", version, about)]
 pub struct Cli {
-    /// Robot description (JSON, modified D-H); the paper's arm when omitted.
+    /// Robot description: URDF (`.urdf`, `.xml`, or text that opens with `<`) or a modified
+    /// D-H table (JSON); the paper's arm when omitted.
     #[arg(long, global = true, value_name = "FILE")]
     robot: Option<PathBuf>,
+    /// The URDF link the chain starts from: the root when omitted.
+    #[arg(long, global = true, value_name = "LINK")]
+    base: Option<String>,
+    /// The URDF link the chain ends at: the link of `<dragteach:tool>` or the only leaf below
+    /// the base when omitted (several leaves are an error that names them).
+    #[arg(long, global = true, value_name = "LINK")]
+    tip: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -78,18 +86,9 @@ enum Command {
     Serve(crate::serve::ServeArgs),
     /// Renders the arm at a configuration into a PNG, off-screen; prints JSON.
     Render(crate::render::RenderArgs),
-}
-
-/// Loads the robot named by `--robot`, or the paper's arm.
-pub fn load_robot(path: Option<&PathBuf>) -> Result<Robot> {
-    match path {
-        None => Ok(Robot::paper_arm()),
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            Robot::from_json(&text).with_context(|| format!("loading robot {}", path.display()))
-        }
-    }
+    /// Writes the robot (`--robot`, or the paper's arm) as URDF with dragteach's elements, or
+    /// with `--check` prints what it is as JSON.
+    Urdf(crate::robot_file::UrdfArgs),
 }
 
 /// Parses `a,b,c` into a joint vector of the robot's length.
@@ -149,7 +148,8 @@ pub fn run() -> ExitCode {
 }
 
 fn dispatch(cli: Cli) -> Result<ExitCode> {
-    let robot = load_robot(cli.robot.as_ref())?;
+    let robot =
+        crate::robot_file::load_robot(cli.robot.as_ref(), cli.base.as_deref(), cli.tip.as_deref())?;
     let stdout = std::io::stdout();
     match cli.command {
         Command::Fk { q } => {
@@ -187,6 +187,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         Command::Bench(args) => crate::bench::run(&robot, &args),
         Command::Serve(args) => crate::serve::run(&robot, args),
         Command::Render(args) => crate::render::run(&robot, &args),
+        Command::Urdf(args) => crate::robot_file::run(&robot, &args),
     }
 }
 

@@ -81,9 +81,10 @@ pub enum RobotError {
         /// The value found.
         value: f64,
     },
-    /// The URDF cannot be read as a serial chain.
+    /// The URDF cannot be read as a serial chain. Its message is this one's, not its source
+    /// (so that a chain of causes, as `anyhow` prints it, says it once).
     #[error("URDF: {0}")]
-    Urdf(#[from] UrdfError),
+    Urdf(UrdfError),
     /// The home pose has the wrong number of joints.
     #[error("home pose has {got} values for {expected} joints")]
     HomeLength {
@@ -118,6 +119,12 @@ pub enum RobotError {
         /// The joint's index.
         joint: usize,
     },
+}
+
+impl From<UrdfError> for RobotError {
+    fn from(e: UrdfError) -> Self {
+        RobotError::Urdf(e)
+    }
 }
 
 /// A URDF that cannot be read as a serial chain; each variant names the element.
