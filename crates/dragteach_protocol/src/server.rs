@@ -1,7 +1,7 @@
 //! Server → client messages.
 
 use dragteach_core::safety::Bound;
-use dragteach_core::{ControlMode, Faults};
+use dragteach_core::{ControlMode, Faults, Robot, RobotError};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ErrorCode, ProtocolError};
@@ -87,8 +87,14 @@ pub struct Hello {
     pub server: String,
     /// This connection's id.
     pub client_id: ClientId,
-    /// The robot.
+    /// The robot as a modified D-H table. A chain without the D-H form has its name and
+    /// source only here (convention `"none"`, no joints): `robot_urdf` describes it.
     pub robot: RobotDescription,
+    /// The robot as URDF with dragteach's elements (`Robot::to_urdf`): any serial chain, D-H
+    /// or not, with its link names, tool frame, home and visuals. Absent from servers that
+    /// predate it. [`Hello::build_robot`] builds the robot from it where it is given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot_urdf: Option<String>,
     /// Joint limits, as the controller uses them.
     pub limits: Limits,
     /// The controller's parameters now.
@@ -109,6 +115,20 @@ pub struct Hello {
     /// `set_params` may pass, and the zones. Absent from servers that predate it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub safety: Option<Safety>,
+}
+
+impl Hello {
+    /// The bridge's robot: read from `robot_urdf` where the server gave it, else built from
+    /// the D-H table `robot` (servers that predate `robot_urdf`).
+    ///
+    /// # Errors
+    /// The core's, where the URDF or the table does not describe a valid robot.
+    pub fn build_robot(&self) -> Result<Robot, RobotError> {
+        match &self.robot_urdf {
+            Some(text) => Robot::from_urdf(text, None, None),
+            None => Robot::from_description(self.robot.clone().into()),
+        }
+    }
 }
 
 /// Joint limits, one entry per joint.

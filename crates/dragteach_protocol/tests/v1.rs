@@ -134,3 +134,53 @@ fn the_core_types_convert_to_the_wire_and_back_unchanged() {
     assert!(SafetyConfig::try_from(bad).is_err());
     assert_eq!(Safety::default(), Safety::from(&SafetyConfig::default()));
 }
+
+#[test]
+fn a_hello_carries_any_chain_as_urdf() {
+    let (_, text) = examples()
+        .into_iter()
+        .find(|(n, _)| n == "server_hello_urdf")
+        .unwrap();
+    let ServerMessage::Hello(hello) = ServerMessage::parse(&text).unwrap() else {
+        panic!("a hello");
+    };
+    // The UR5e's chain has no D-H form: the table has its name only, the URDF the rest.
+    assert_eq!(hello.robot.convention, "none");
+    assert!(hello.robot.joints.is_empty());
+    let robot = hello.build_robot().unwrap();
+    let (_, shipped) = dragteach_core::robot::SHIPPED_ROBOTS
+        .into_iter()
+        .find(|(n, _)| *n == "ur5e.urdf")
+        .unwrap();
+    let shipped = Robot::from_urdf(shipped, None, None).unwrap();
+    assert_eq!(robot.dof(), 6);
+    assert_eq!(hello.limits.min_rad, shipped.to_vec(shipped.min()));
+    assert_eq!(RobotDescription::from(robot.description()), hello.robot);
+    assert_eq!(
+        hello.robot_urdf.as_deref(),
+        Some(shipped.to_urdf().as_str())
+    );
+    let q = shipped
+        .joints_from_slice(&[0.4, -1.1, 1.7, -0.3, 2.2, -0.8])
+        .unwrap();
+    assert!(
+        (robot.tool_pose(&q).translation.vector - shipped.tool_pose(&q).translation.vector).norm()
+            < 1e-12
+    );
+    // Without `robot_urdf` (a server that predates it) the table is the robot.
+    let mut old = (*hello).clone();
+    old.robot_urdf = None;
+    assert!(old.build_robot().is_err(), "a table of no joints");
+    let (_, text) = examples()
+        .into_iter()
+        .find(|(n, _)| n == "server_hello_minimal")
+        .unwrap();
+    let ServerMessage::Hello(paper) = ServerMessage::parse(&text).unwrap() else {
+        panic!("a hello");
+    };
+    assert!(paper.robot_urdf.is_none());
+    let robot = paper.build_robot().unwrap();
+    assert!(robot.planar_structure().is_some());
+    let q = robot.home();
+    assert!((robot.fk(&q) - Robot::paper_arm().fk(&q)).norm() < 1e-15);
+}

@@ -203,6 +203,8 @@ mod tests {
             server: "dragteach test".into(),
             client_id: 1,
             robot: robot.description().into(),
+            // A bridge that predates `robot_urdf`: the table describes the robot.
+            robot_urdf: None,
             limits: Limits {
                 min_rad: robot.to_vec(robot.min()),
                 max_rad: robot.to_vec(robot.max()),

@@ -3,6 +3,7 @@
 //! button, or Shift); the wheel zooms, or moves a drag in depth. Pixels are CSS pixels from
 //! the canvas's top-left corner.
 
+use dragteach_core::Robot;
 use dragteach_render::Camera;
 use glam::{Vec2, Vec3};
 
@@ -197,6 +198,19 @@ impl View {
     }
 }
 
+/// Whether a bridge's robot is the arm the view already frames, so the view is kept: the
+/// same name, joints, limits and home, and the tool at home within a micrometre. The paper's
+/// arm from its JSON and from a bridge's URDF are the same arm.
+pub fn same_arm(a: &Robot, b: &Robot) -> bool {
+    let tool_at_home = |r: &Robot| r.tool_pose(&r.home()).translation.vector;
+    a.name() == b.name()
+        && a.dof() == b.dof()
+        && a.min() == b.min()
+        && a.max() == b.max()
+        && a.home() == b.home()
+        && (tool_at_home(a) - tool_at_home(b)).norm() < 1e-6
+}
+
 #[cfg(test)]
 mod tests {
     #[cfg(target_family = "wasm")]
@@ -277,5 +291,19 @@ mod tests {
         assert_eq!(view.gesture(), Gesture::Idle);
         view.set_size(0.0, f32::NAN);
         assert_eq!(view.size_px(), (800.0, 600.0));
+    }
+
+    #[test]
+    fn the_papers_arm_from_a_bridges_urdf_is_the_arm_shown() {
+        let paper = Robot::paper_arm();
+        let from_urdf = Robot::from_urdf(&paper.to_urdf(), None, None).expect("its URDF");
+        assert!(same_arm(&paper, &from_urdf));
+        let (_, ur5e) = dragteach_core::robot::SHIPPED_ROBOTS[3];
+        let ur5e = Robot::from_urdf(ur5e, None, None).expect("shipped");
+        assert!(!same_arm(&paper, &ur5e));
+        let mut d = paper.description().clone();
+        d.joints[2].a_m += 0.01;
+        let longer = Robot::from_description(d).expect("valid");
+        assert!(!same_arm(&paper, &longer), "a longer link is another arm");
     }
 }

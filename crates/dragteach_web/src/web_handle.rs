@@ -401,8 +401,7 @@ impl WebHandle {
         match received {
             Received::Hello => {
                 if let Some(hello) = link.hello() {
-                    let robot =
-                        Robot::from_description(hello.robot.clone().into()).map_err(js_err)?;
+                    let robot = hello.build_robot().map_err(js_err)?;
                     let params = AdmittanceParams::from(&hello.params);
                     // A bridge that predates safety configurations has today's defaults.
                     let safety = match hello.safety.clone() {
@@ -495,7 +494,7 @@ impl WebHandle {
         mut params: AdmittanceParams,
         safety: SafetyConfig,
     ) -> Result<(), JsError> {
-        let same_robot = self.session.robot().description() == robot.description();
+        let same_robot = crate::view::same_arm(self.session.robot(), &robot);
         let spring = *self.session.spring();
         if !same_robot {
             let (w, h) = self.view.size_px();

@@ -260,6 +260,7 @@ pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, auth
         server: format!("dragteach {}", env!("CARGO_PKG_VERSION")),
         client_id: id,
         robot: app.robot.description().into(),
+        robot_urdf: Some(app.robot.to_urdf()),
         limits: app.limits.clone(),
         params: params.into(),
         period_s: app.period_s,

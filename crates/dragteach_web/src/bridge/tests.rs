@@ -17,6 +17,7 @@ fn hello(control: ControlInfo) -> String {
         server: "dragteach test".into(),
         client_id: 2,
         robot: robot.description().into(),
+        robot_urdf: Some(robot.to_urdf()),
         limits: Limits {
             min_rad: robot.min().as_slice()[..4].to_vec(),
             max_rad: robot.max().as_slice()[..4].to_vec(),
