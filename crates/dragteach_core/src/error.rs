@@ -301,6 +301,9 @@ pub enum IkError {
         /// z in metres.
         z: f64,
     },
+    /// A task's target (a position or a pose) has a NaN or infinite number.
+    #[error("the task's target is not finite")]
+    NonFiniteTask,
     /// The starting configuration is unusable.
     #[error("starting configuration: {0}")]
     Seed(#[from] RobotError),

@@ -16,6 +16,7 @@
 pub mod geometric;
 pub mod linalg;
 mod planar_step;
+pub mod pose;
 pub mod step;
 pub mod task;
 
