@@ -564,8 +564,13 @@ async fn kill_9_mid_drag_in_ip_mode_and_the_drives_stop_by_themselves() {
                 "node {}",
                 d.node
             );
+            // Its consumer counts from the master's last heartbeat, which came up to one
+            // heartbeat period (20 ms) before the kill, and a few ms more when the master's
+            // thread ran late on a loaded machine (979 ms seen against a 1000 ms watchdog);
+            // anything else that stops a drive (a lost SYNC, a fault) acts within a few
+            // SYNC periods, far below this.
             assert!(
-                stopped - killed >= Duration::from_millis(watchdog_ms - 20),
+                stopped - killed >= Duration::from_millis(watchdog_ms - 50),
                 "node {}: {:?}",
                 d.node,
                 stopped - killed

@@ -61,8 +61,8 @@ pub use client::{CLIENT_TYPES, ClientMessage, TeachAction};
 pub use error::{ErrorCode, ProtocolError};
 pub use params::{IkMethod, Params};
 pub use program::{
-    Motion, Program, ProgramAction, ProgramPhase, ProgramRunStatus, ProgramStatus, ProgramStop,
-    Waypoint,
+    Program, ProgramAction, ProgramMotion, ProgramPhase, ProgramRunStatus, ProgramStatus,
+    ProgramStop, Waypoint,
 };
 pub use robot::{DEFAULT_JOINT_VELOCITY_RAD_PER_S, Joint, RobotDescription, Tool};
 pub use safety::{Ceilings, Floors, Safety, Zone, ZoneKind};

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[cfg_attr(feature = "ts", derive(tsify::Tsify))]
 #[serde(rename_all = "snake_case")]
-pub enum Motion {
+pub enum ProgramMotion {
     /// Every joint moves in proportion (a straight line in joint space).
     #[default]
     Joint,
@@ -17,20 +17,20 @@ pub enum Motion {
     Line,
 }
 
-impl From<dragteach_teach::Motion> for Motion {
+impl From<dragteach_teach::Motion> for ProgramMotion {
     fn from(m: dragteach_teach::Motion) -> Self {
         match m {
-            dragteach_teach::Motion::Joint => Motion::Joint,
-            dragteach_teach::Motion::Line => Motion::Line,
+            dragteach_teach::Motion::Joint => ProgramMotion::Joint,
+            dragteach_teach::Motion::Line => ProgramMotion::Line,
         }
     }
 }
 
-impl From<Motion> for dragteach_teach::Motion {
-    fn from(m: Motion) -> Self {
+impl From<ProgramMotion> for dragteach_teach::Motion {
+    fn from(m: ProgramMotion) -> Self {
         match m {
-            Motion::Joint => dragteach_teach::Motion::Joint,
-            Motion::Line => dragteach_teach::Motion::Line,
+            ProgramMotion::Joint => dragteach_teach::Motion::Joint,
+            ProgramMotion::Line => dragteach_teach::Motion::Line,
         }
     }
 }
@@ -54,7 +54,7 @@ pub struct Waypoint {
     pub position_m: [f64; 3],
     /// How the segment arriving here moves.
     #[serde(default)]
-    pub motion: Motion,
+    pub motion: ProgramMotion,
     /// The segment's speed, a fraction of the joint speed limits and the tool speed cap.
     #[serde(default = "default_speed")]
     pub speed: f64,

@@ -1,5 +1,5 @@
 //! The program as the page shows it: the list the panel draws ([`ProgramView`]), the short
-//! status every frame carries ([`ProgramStatus`]), and what the 3D view draws of it (ghost
+//! status every frame carries ([`PageProgramStatus`]), and what the 3D view draws of it (ghost
 //! arms at the waypoints and the tool path, [`program_drawing`]).
 
 use dragteach_core::Robot;
@@ -112,7 +112,7 @@ fn timeline(robot: &Robot, plan: &dragteach_teach::Plan) -> Vec<TimelinePoint> {
 /// The program's figures every frame carries.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
-pub struct ProgramStatus {
+pub struct PageProgramStatus {
     /// How many waypoints.
     pub waypoints: usize,
     /// The waypoint selected.
@@ -127,7 +127,7 @@ pub struct ProgramStatus {
     pub run: Option<RunStatus>,
 }
 
-impl ProgramStatus {
+impl PageProgramStatus {
     /// The status of the session's program and run.
     pub fn of(session: &Session) -> Self {
         let e = session.program();

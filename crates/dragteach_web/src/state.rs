@@ -4,7 +4,7 @@ use dragteach_protocol::{Mode, StateFaults};
 use serde::Serialize;
 
 use crate::bridge::{BridgeLink, LinkStatus};
-use crate::program_view::ProgramStatus;
+use crate::program_view::PageProgramStatus;
 use crate::session::Session;
 use crate::view::View;
 use dragteach_teach::ReplayPhase;
@@ -84,7 +84,7 @@ pub struct State {
     /// The replay in progress.
     pub replay: Option<ReplayState>,
     /// The teach program and its run.
-    pub program: ProgramStatus,
+    pub program: PageProgramStatus,
     /// Ticks run in the last frame.
     pub ticks_last_frame: u32,
     /// Wall time dropped because frames came too late, seconds.
@@ -136,7 +136,7 @@ impl State {
             recorded_samples: recorded.unwrap_or(0),
             recording_samples: session.recording().map_or(0, |r| r.samples.len()),
             replay: shown.replay(session.takes()),
-            program: ProgramStatus::of(session),
+            program: PageProgramStatus::of(session),
             ticks_last_frame: session.ticks_last_frame(),
             dropped_s: session.schedule().dropped_s(),
             link: link.map(BridgeLink::status),
