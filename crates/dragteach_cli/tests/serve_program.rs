@@ -10,7 +10,8 @@ mod support;
 
 use dragteach_core::{AdmittanceParams, JointVector, Robot, SafetyConfig, Vec3};
 use dragteach_protocol::{
-    ClientMessage, ErrorCode, Mode, ProgramAction, ProgramPhase, ProgramStop, ServerMessage, State,
+    BridgeState, ClientMessage, ErrorCode, Mode, ProgramAction, ProgramPhase, ProgramStop,
+    ServerMessage,
 };
 use dragteach_teach::{CheckContext, Motion, Program, Waypoint, plan};
 use support::{Client, Server, TOKEN};
@@ -77,7 +78,7 @@ async fn refused(c: &mut Client, program: Program, reasons: &[&str]) {
     }
 }
 
-fn command(robot: &Robot, s: &State) -> JointVector {
+fn command(robot: &Robot, s: &BridgeState) -> JointVector {
     robot.joints_from_slice(&s.q_command_rad).unwrap()
 }
 

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use dragteach_core::safety::WatchedPoints;
 use dragteach_core::{JointVector, Robot, SafetyConfig};
 use dragteach_protocol::{
-    ClientMessage, ErrorCode, Mode, ServerMessage, State, TeachAction, TeachState,
+    BridgeState, ClientMessage, ErrorCode, Mode, ServerMessage, TeachAction, TeachState,
 };
 use futures_util::{SinkExt, StreamExt};
 use support::{Client, Emit, SensorEmulator, Server, TOKEN, norm, sub};
@@ -35,7 +35,7 @@ fn teach(action: TeachAction, repeat: bool) -> ClientMessage {
     }
 }
 
-fn q_of(s: &State) -> JointVector {
+fn q_of(s: &BridgeState) -> JointVector {
     let mut q = JointVector::zeros();
     for (i, v) in s.q_rad.iter().enumerate() {
         q[i] = *v;
@@ -43,7 +43,7 @@ fn q_of(s: &State) -> JointVector {
     q
 }
 
-fn q_command_of(s: &State) -> JointVector {
+fn q_command_of(s: &BridgeState) -> JointVector {
     let mut q = JointVector::zeros();
     for (i, v) in s.q_command_rad.iter().enumerate() {
         q[i] = *v;
@@ -52,7 +52,7 @@ fn q_command_of(s: &State) -> JointVector {
 }
 
 /// The tool point the command asks for.
-fn commanded_tool(robot: &Robot, s: &State) -> [f64; 3] {
+fn commanded_tool(robot: &Robot, s: &BridgeState) -> [f64; 3] {
     let p = robot.fk(&q_command_of(s));
     [p.x, p.y, p.z]
 }
@@ -93,7 +93,11 @@ async fn server_now(c: &mut Client, id: u64) -> f64 {
 
 /// States from now until `seconds` of bridge time have passed, resending `keep` every
 /// 50 ms when given.
-async fn states_for(c: &mut Client, seconds: f64, keep: Option<&ClientMessage>) -> Vec<State> {
+async fn states_for(
+    c: &mut Client,
+    seconds: f64,
+    keep: Option<&ClientMessage>,
+) -> Vec<BridgeState> {
     let first = c.state().await;
     let end = first.t_s + seconds;
     let mut out = vec![first];
@@ -120,7 +124,7 @@ async fn messages_for(c: &mut Client, seconds: f64) -> Vec<ServerMessage> {
 }
 
 /// The first state from which the measured joints never change again.
-fn first_frozen(states: &[State]) -> usize {
+fn first_frozen(states: &[BridgeState]) -> usize {
     let last = q_of(states.last().unwrap());
     let mut k = states.len() - 1;
     while k > 0 && q_of(&states[k - 1]) == last {
@@ -130,7 +134,7 @@ fn first_frozen(states: &[State]) -> usize {
 }
 
 /// The farthest the measured tool point went from the first state's, m.
-fn travel(states: &[State]) -> f64 {
+fn travel(states: &[BridgeState]) -> f64 {
     let p0 = states[0].position_m;
     states
         .iter()
@@ -502,7 +506,7 @@ async fn replay_moving(c: &mut Client) {
 
 /// After a stop: the replay ends, and then over a second the arm stays at rest (while the
 /// client keeps sending `keep`, if any).
-async fn comes_to_rest(c: &mut Client, what: &str, keep: Option<&ClientMessage>) -> State {
+async fn comes_to_rest(c: &mut Client, what: &str, keep: Option<&ClientMessage>) -> BridgeState {
     let ended = c
         .wait_state(what, keep, |s| {
             s.teach.state == TeachState::Idle && s.mode != Mode::Tracking

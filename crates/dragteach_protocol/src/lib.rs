@@ -67,8 +67,8 @@ pub use program::{
 pub use robot::{DEFAULT_JOINT_VELOCITY_RAD_PER_S, Joint, RobotDescription, Tool};
 pub use safety::{Ceilings, Floors, Safety, Zone, ZoneKind};
 pub use server::{
-    ClientId, ControlInfo, Hello, Limits, LoopStats, Mode, SensorStatus, ServerMessage, State,
-    StateFaults, TeachState, TeachStatus, bound_names,
+    BridgeState, ClientId, ControlInfo, Hello, Limits, LoopStats, Mode, SensorStatus,
+    ServerMessage, StateFaults, TeachState, TeachStatus, bound_names,
 };
 
 /// The version of this protocol. Raised on any change a peer of the old version would

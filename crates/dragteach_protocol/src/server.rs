@@ -22,7 +22,7 @@ pub enum ServerMessage {
     /// The first message on every connection.
     Hello(Box<Hello>),
     /// The arm, the force, the controller and the loop, sent at `state_rate_hz`.
-    State(Box<State>),
+    State(Box<BridgeState>),
     /// Who controls changed (also sent in `hello`).
     Control(ControlInfo),
     /// A message was refused or a command failed; nothing of it was applied.
@@ -277,7 +277,7 @@ pub struct TeachStatus {
 
 /// The arm and everything around it, at one tick.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct State {
+pub struct BridgeState {
     /// Server time, seconds since start.
     pub t_s: f64,
     /// The controller tick.
@@ -329,7 +329,7 @@ pub struct State {
     pub program: Option<ProgramStatus>,
 }
 
-/// The names of the limits that bound, for [`State::bound`].
+/// The names of the limits that bound, for [`BridgeState::bound`].
 pub fn bound_names(bound: &Bound) -> Vec<String> {
     bound.names().map(str::to_string).collect()
 }

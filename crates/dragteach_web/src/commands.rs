@@ -6,7 +6,7 @@
 use dragteach_core::{AdmittanceParams, SafetyConfig};
 use dragteach_protocol::{ClientMessage, TeachAction};
 
-use crate::bridge::{BridgeError, BridgeLink};
+use crate::bridge_link::{BridgeError, BridgeLink};
 use crate::session::{Session, SessionError};
 
 /// Why a command was refused.

@@ -17,12 +17,12 @@
 //! - [`view`]: orbit, pan, zoom and grab from pointer events;
 //! - [`state`]: the snapshot the page's scripts read.
 //! - [`bench`]: the controller's cost per tick, natively and in the browser.
-//! - [`bridge`]: the page as a bridge's console, the protocol side of the WebSocket link;
+//! - [`bridge_link`]: the page as a bridge's console, the protocol side of the WebSocket link;
 //! - [`commands`]: the arm commands of the page's buttons, with a local and a remote side.
 
 pub mod activity;
 pub mod bench;
-pub mod bridge;
+pub mod bridge_link;
 pub mod commands;
 pub mod drag;
 pub mod limits;

@@ -3,7 +3,7 @@
 use dragteach_protocol::{Mode, StateFaults};
 use serde::Serialize;
 
-use crate::bridge::{BridgeLink, LinkStatus};
+use crate::bridge_link::{BridgeLink, LinkStatus};
 use crate::session::Session;
 use crate::view::View;
 use dragteach_teach::ReplayPhase;

@@ -12,7 +12,7 @@ use tsify::{Ts, Tsify};
 use wasm_bindgen::prelude::*;
 use web_sys::HtmlCanvasElement;
 
-use crate::bridge::{BridgeLink, Received, ReceivedKind};
+use crate::bridge_link::{BridgeLink, Received, ReceivedKind};
 use crate::commands::{ArmCommands, CommandError};
 use crate::drag::SpringParams;
 use crate::panel::Panel;

@@ -16,7 +16,7 @@ use tower_http::services::ServeDir;
 use tower_http::set_header::SetResponseHeader;
 
 use super::App;
-use super::session;
+use super::connection;
 
 /// The WebSocket frames larger than this close the connection (the protocol's own limit,
 /// answered with an `error`, is far lower).
@@ -152,7 +152,7 @@ async fn ws_upgrade(
     );
     ws.max_message_size(MAX_FRAME_BYTES)
         .max_frame_size(MAX_FRAME_BYTES)
-        .on_upgrade(move |socket| session::run(app, socket, id, authorized))
+        .on_upgrade(move |socket| connection::run(app, socket, id, authorized))
 }
 
 /// Shown at `/` when no web page has been built (no `--web-dir`, no `web/dist/`): how to get

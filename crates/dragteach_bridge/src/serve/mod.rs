@@ -4,19 +4,19 @@
 //! Threads: the control loop (its own thread, see [`control_loop`]), the sensor reader (its
 //! own thread, see [`dragteach_drivers::sensor::run`]), a forwarder that moves the loop's
 //! state copies into a `tokio::sync::watch`, and a single-threaded tokio runtime on the
-//! calling thread for HTTP, the WebSocket sessions and a sensor's async I/O (the Modbus
+//! calling thread for HTTP, the WebSocket connections and a sensor's async I/O (the Modbus
 //! driver's task). Commands reach the loop through a bounded channel the loop drains with
 //! `try_recv`; the e-stop through an atomic counter the loop reads every tick, so that no
 //! backlog in the queue can delay or refuse it. The loop never waits for the async side.
 
+mod connection;
 pub mod control_loop;
 mod http;
 mod options;
-mod program;
-mod session;
+mod programs;
+mod recordings;
 pub mod stats;
 pub mod stops;
-mod teach;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -38,7 +38,7 @@ use self::options::Checked;
 pub use self::options::ServeOptions;
 use crate::Error;
 
-/// What the sessions share.
+/// What the connections share.
 pub(crate) struct App {
     pub clock_start: Instant,
     pub token: String,
@@ -63,8 +63,8 @@ pub(crate) struct App {
     pub deadman_s: f64,
     pub sensor_name: String,
     pub arm_name: String,
-    pub teach: teach::Teach,
-    pub programs: program::Programs,
+    pub recordings: recordings::Recordings,
+    pub programs: programs::Programs,
 }
 
 impl App {
@@ -96,7 +96,7 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<(), Error> {
     let period = arm_plan.period().or(checked.period);
     let (controller, notes) = starting_controller(robot, args, period)?;
     let sensor_spec = device("--sensor", DeviceSpec::parse(&args.sensor))?;
-    // The runtime of the HTTP and WebSocket sessions; a sensor doing async I/O runs there.
+    // The runtime of the HTTP and WebSocket connections; a sensor doing async I/O runs there.
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -174,7 +174,7 @@ impl Threads {
 }
 
 /// Starts the sensor thread, the control thread (after the real-time set-up of the process)
-/// and the forwarder; what the sessions share.
+/// and the forwarder; what the connections share.
 fn start(
     robot: &Robot,
     args: &ServeOptions,
@@ -276,8 +276,10 @@ fn start(
         sensor_name: args.sensor.clone(),
         arm_name: args.arm.clone(),
         // Every state message is a sample: at most one per half a state period.
-        programs: program::Programs::default(),
-        teach: teach::Teach::new(0.5 * params.period_s * f64::from(config.publish_every)),
+        programs: programs::Programs::default(),
+        recordings: recordings::Recordings::new(
+            0.5 * params.period_s * f64::from(config.publish_every),
+        ),
     });
     let threads = Threads {
         stop,
@@ -382,7 +384,7 @@ async fn serve(
             }
         });
     }
-    tokio::spawn(teach::record_task(app.clone()));
+    tokio::spawn(recordings::record_task(app.clone()));
     let router = http::router(app);
     // Small frames at 200 Hz: send each at once instead of waiting for the peer's ACK.
     let listener = listener.tap_io(|tcp| {

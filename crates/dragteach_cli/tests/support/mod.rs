@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 
-use dragteach_protocol::{ClientMessage, Hello, ServerMessage, State};
+use dragteach_protocol::{BridgeState, ClientMessage, Hello, ServerMessage};
 use futures_util::{SinkExt, StreamExt};
 use serialport::{SerialPort, TTYPort};
 use tokio::net::TcpStream;
@@ -202,7 +202,7 @@ impl Drop for SensorEmulator {
 pub struct Client {
     pub ws: WebSocketStream<MaybeTlsStream<TcpStream>>,
     pub hello: Hello,
-    pub last_state: Option<State>,
+    pub last_state: Option<BridgeState>,
 }
 
 impl Client {
@@ -265,7 +265,7 @@ impl Client {
     }
 
     /// The next `state`.
-    pub async fn state(&mut self) -> State {
+    pub async fn state(&mut self) -> BridgeState {
         loop {
             if let ServerMessage::State(s) = self.next().await {
                 return *s;
@@ -288,8 +288,8 @@ impl Client {
         &mut self,
         what: &str,
         keep: Option<&ClientMessage>,
-        pred: impl Fn(&State) -> bool,
-    ) -> State {
+        pred: impl Fn(&BridgeState) -> bool,
+    ) -> BridgeState {
         let deadline = Instant::now() + WAIT;
         let mut last_keep = None;
         loop {
@@ -315,11 +315,11 @@ impl Client {
         &mut self,
         what: &str,
         keep: Option<&ClientMessage>,
-        pred: impl Fn(&State) -> bool,
-    ) -> State {
+        pred: impl Fn(&BridgeState) -> bool,
+    ) -> BridgeState {
         let deadline = Instant::now() + WAIT;
         let mut last_keep = None;
-        let mut still_since: Option<State> = None;
+        let mut still_since: Option<BridgeState> = None;
         loop {
             self.keep_alive(keep, &mut last_keep).await;
             let s = self.state().await;

@@ -9,7 +9,7 @@
 //! non-blocking sockets and reports a missing response as a fault, not by waiting.
 
 pub mod canopen;
-pub mod sim;
+pub mod simulated;
 pub mod slcan_thread;
 
 use std::time::Duration;
@@ -75,7 +75,7 @@ pub trait ArmDriver: Send {
 #[derive(Debug)]
 pub enum ArmPlan {
     /// The simulated arm (built: it touches nothing).
-    Sim(sim::SimArmDriver),
+    Sim(simulated::SimArmDriver),
     /// A CANopen arm.
     Canopen(canopen::Plan),
 }
@@ -88,7 +88,7 @@ pub const KINDS: [&str; 3] = ["sim", "slcan", "canopen"];
 /// control period (`period` is `serve --period-ms`) and the bus load.
 pub fn plan(spec: &DeviceSpec, robot: &Robot, period: Option<Duration>) -> Result<ArmPlan, Error> {
     let plan = match spec.kind.as_str() {
-        "sim" => ArmPlan::Sim(sim::SimArmDriver::from_spec(spec, robot)?),
+        "sim" => ArmPlan::Sim(simulated::SimArmDriver::from_spec(spec, robot)?),
         "slcan" | "canopen" => ArmPlan::Canopen(canopen::plan(spec, robot, period)?),
         other => {
             return Err(Error::UnknownArm {

@@ -9,7 +9,7 @@
 
 pub mod ascii;
 pub mod modbus;
-pub mod sim;
+pub mod simulated;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -245,7 +245,7 @@ pub const KINDS: [&str; 3] = ["sim", "ascii", "modbus"];
 /// `runtime`.
 pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<OpenedSensor, Error> {
     let driver: Box<dyn ForceSensor> = match spec.kind.as_str() {
-        "sim" => Box::new(sim::SimSensor::from_spec(spec)?),
+        "sim" => Box::new(simulated::SimSensor::from_spec(spec)?),
         "ascii" => Box::new(ascii::AsciiSensor::open(spec)?),
         "modbus" => Box::new(modbus::ModbusSensor::open(spec, runtime)?),
         other => {

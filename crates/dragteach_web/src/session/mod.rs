@@ -16,7 +16,7 @@ mod tests;
 use dragteach_core::{
     AdmittanceParams, ControlOutput, Controller, MoveError, ParamError, Robot, SafetyConfig,
 };
-use dragteach_protocol::{Mode, State as BridgeState, StateFaults};
+use dragteach_protocol::{BridgeState, Mode, StateFaults};
 use glam::{DVec3, Vec3};
 
 pub use hand::{Hand, PICK_RADIUS_SCALE};

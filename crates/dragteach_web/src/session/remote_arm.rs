@@ -1,7 +1,7 @@
 //! A bridge's arm, followed: its latest `state`, the envelope's activity it reports, the
 //! start of its replay on its clock. No tick runs on the page while it is shown.
 
-use dragteach_protocol::{Mode, State as BridgeState, TeachState};
+use dragteach_protocol::{BridgeState, Mode, TeachState};
 
 use super::takes::Takes;
 use super::{ArmFigures, ShownArm};

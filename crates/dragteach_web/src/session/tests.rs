@@ -5,7 +5,7 @@ use wasm_bindgen_test::wasm_bindgen_test as test;
 
 use super::*;
 use dragteach_core::{AdmittanceParams, ParamError, Robot, SafetyConfig};
-use dragteach_protocol::State as RemoteState;
+use dragteach_protocol::BridgeState as RemoteState;
 use glam::{DVec3, Vec3};
 
 use crate::drag::SpringParams;

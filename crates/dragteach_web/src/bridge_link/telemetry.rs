@@ -1,7 +1,7 @@
 //! What the link measures and shows of the bridge: the ping's round trip, the rate of
 //! `state` messages, the sensor and the control loop's figures.
 
-use dragteach_protocol::{LoopStats, SensorStatus, State as BridgeState};
+use dragteach_protocol::{BridgeState, LoopStats, SensorStatus};
 
 /// A `ping` goes out this often, milliseconds (the round trip is the link's latency).
 pub const PING_INTERVAL_MS: f64 = 1000.0;

@@ -7,8 +7,8 @@ use std::sync::mpsc::TrySendError;
 
 use axum::extract::ws::{Message, WebSocket};
 use dragteach_protocol::{
-    ClientId, ClientMessage, ControlInfo, ErrorCode, Hello, PROTOCOL_VERSION, ProtocolError,
-    SensorStatus, ServerMessage, State,
+    BridgeState, ClientId, ClientMessage, ControlInfo, ErrorCode, Hello, PROTOCOL_VERSION,
+    ProtocolError, SensorStatus, ServerMessage,
 };
 
 use super::App;
@@ -58,7 +58,7 @@ fn release_control(app: &App, id: ClientId) -> bool {
 }
 
 pub(crate) fn state_message(app: &App, s: &Snapshot) -> ServerMessage {
-    ServerMessage::State(Box::new(State {
+    ServerMessage::State(Box::new(BridgeState {
         t_s: s.t_s,
         tick: s.tick,
         q_rad: s.q_rad[..s.dof].to_vec(),
@@ -80,7 +80,7 @@ pub(crate) fn state_message(app: &App, s: &Snapshot) -> ServerMessage {
             force_n: s.sensor_force_n,
         },
         loop_stats: s.loop_stats,
-        teach: app.teach.status(),
+        teach: app.recordings.status(),
         controller: *app.controller_id.borrow(),
         bound: dragteach_protocol::bound_names(&s.bound),
         optimizing: s.optimizing,
@@ -210,7 +210,7 @@ fn handle(
         ),
         ClientMessage::SetParams { params } => set_params(app, params.into(), request),
         ClientMessage::Reset {} => {
-            app.teach.stop(app);
+            app.recordings.stop(app);
             // Clears the e-stops pressed until now, not one pressed while this is queued.
             let presses = app.estop.load(Ordering::Acquire);
             send_to_loop(app, LoopCommand::Reset { presses }, request)
@@ -228,7 +228,7 @@ fn handle(
             speed,
             repeat,
         } => app
-            .teach
+            .recordings
             .command(app, action, speed.unwrap_or(1.0), repeat)
             .err()
             .map(|why| error(ErrorCode::Invalid, why.to_string(), request)),
@@ -249,8 +249,8 @@ fn handle(
     }
 }
 
-fn program_error(why: &super::program::ProgramError, request: &str) -> ServerMessage {
-    use super::program::ProgramError as E;
+fn program_error(why: &super::programs::ProgramError, request: &str) -> ServerMessage {
+    use super::programs::ProgramError as E;
     let code = match why {
         E::Version { .. } | E::Refused(_) => ErrorCode::RejectedProgram,
         E::NoState | E::Busy => ErrorCode::Unavailable,
@@ -351,7 +351,7 @@ pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, auth
     if release_control(&app, id) {
         // The controller is gone mid-drag or not: its virtual force goes with it.
         let _ = app.commands.try_send(LoopCommand::ClearVirtual);
-        app.teach.stop(&app);
+        app.recordings.stop(&app);
     }
     eprintln!("dragteach: client {id} disconnected");
 }

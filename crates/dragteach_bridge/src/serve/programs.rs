@@ -13,7 +13,7 @@ use dragteach_teach::{CheckContext, PROGRAM_VERSION, Plan, ProgramReport, Progra
 
 use super::App;
 use super::control_loop::{LoopCommand, ProgramCommand};
-use super::teach::send_until_taken;
+use super::recordings::send_until_taken;
 
 /// Why a program or a command to it was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -128,7 +128,7 @@ impl Programs {
             ProgramRun::start(&h.plan, &app.robot, &from, speed_override)?
         };
         // A replay in progress ends first (its end goes ahead of the run in the queue).
-        app.teach.stop(app);
+        app.recordings.stop(app);
         app.commands
             .try_send(LoopCommand::RunProgram(Box::new(run)))
             .map_err(|_| ProgramError::Busy)

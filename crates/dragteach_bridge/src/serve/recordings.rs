@@ -46,7 +46,7 @@ impl Default for Inner {
 /// Why a teach command was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
-pub enum TeachError {
+pub enum TeachCommandError {
     /// A replay with fewer than two samples recorded.
     #[error("nothing recorded to replay")]
     NothingRecorded,
@@ -63,13 +63,13 @@ pub enum TeachError {
 
 /// The recorder and player.
 #[derive(Debug)]
-pub(crate) struct Teach {
+pub(crate) struct Recordings {
     inner: Mutex<Inner>,
     /// One sample per state message at most.
     interval_s: f64,
 }
 
-impl Teach {
+impl Recordings {
     /// Records at most one sample every `interval_s`.
     pub fn new(interval_s: f64) -> Self {
         Self {
@@ -122,7 +122,7 @@ impl Teach {
         action: TeachAction,
         speed: f64,
         repeat: bool,
-    ) -> Result<(), TeachError> {
+    ) -> Result<(), TeachCommandError> {
         let mut inner = self.lock();
         match action {
             TeachAction::Stop => {
@@ -140,14 +140,14 @@ impl Teach {
                 Self::stop_locked(&mut inner, app);
                 let recording = match &inner.recording {
                     Some(r) if r.samples.len() >= 2 => r.clone(),
-                    _ => return Err(TeachError::NothingRecorded),
+                    _ => return Err(TeachCommandError::NothingRecorded),
                 };
                 let player = Player::new(recording, speed, repeat)?;
                 inner.state = TeachState::Replaying;
                 inner.replay = Some(tokio::spawn(replay(app.clone(), player)));
                 Ok(())
             }
-            _ => Err(TeachError::Unsupported { action }),
+            _ => Err(TeachCommandError::Unsupported { action }),
         }
     }
 }
@@ -188,7 +188,7 @@ async fn replay(app: Arc<App>, mut player: Player) {
     }
     // Also the acknowledgement of a stop by the loop: it takes targets again after this.
     end_tracking(&app);
-    let mut inner = app.teach.lock();
+    let mut inner = app.recordings.lock();
     inner.state = TeachState::Idle;
     inner.replay = None;
 }
@@ -225,7 +225,7 @@ pub(crate) async fn record_task(app: Arc<App>) {
     while state.changed().await.is_ok() {
         let snap = *state.borrow_and_update();
         let Some(s) = snap else { continue };
-        let mut inner = app.teach.lock();
+        let mut inner = app.recordings.lock();
         let Some(recorder) = inner.recorder.as_mut() else {
             continue;
         };

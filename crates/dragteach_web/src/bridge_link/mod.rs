@@ -15,8 +15,7 @@ pub mod telemetry;
 mod tests;
 
 use dragteach_protocol::{
-    ClientMessage, ControlInfo, Hello, LoopStats, Params, ServerMessage, State as BridgeState,
-    TeachAction,
+    BridgeState, ClientMessage, ControlInfo, Hello, LoopStats, Params, ServerMessage, TeachAction,
 };
 use serde::Serialize;
 
