@@ -62,19 +62,29 @@ enum Command {
         #[arg(required = true, value_name = "Q")]
         q: Vec<f64>,
     },
-    /// Inverse kinematics of a point; exit 0 when converged, 1 when not, 2 on bad input.
+    /// Inverse kinematics of a point, or with `--rpy` or `--quat` of the tool frame's full
+    /// pose (arms of six joints or more); exit 0 when converged, 1 when not, 2 on bad input.
     #[command(allow_negative_numbers = true)]
     Ik {
         /// Target x, y, z in metres (omit with --batch).
         #[arg(value_name = "XYZ", num_args = 3, required_unless_present = "batch")]
         target: Vec<f64>,
+        /// The tool frame's orientation as roll, pitch, yaw about the base's fixed x, y, z
+        /// axes (URDF's `rpy`), radians: the full pose is solved.
+        #[arg(long, num_args = 3, value_names = ["R", "P", "Y"], conflicts_with_all = ["quat", "batch"])]
+        rpy: Option<Vec<f64>>,
+        /// The tool frame's orientation as a quaternion w, x, y, z (normalized): the full pose
+        /// is solved.
+        #[arg(long, num_args = 4, value_names = ["W", "X", "Y", "Z"], conflicts_with = "batch")]
+        quat: Option<Vec<f64>>,
         /// Method.
         #[arg(long, value_enum, default_value = "augmented")]
         method: MethodArg,
         /// Start from this configuration (comma-separated radians).
         #[arg(long, value_name = "Q1,Q2,..", allow_hyphen_values = true)]
         from: Option<String>,
-        /// Read `x,y,z` lines on stdin and write one JSON line per input line.
+        /// Read lines on stdin and write one JSON line per input line: `x,y,z` a point,
+        /// `x,y,z,roll,pitch,yaw` or `x,y,z,w,qx,qy,qz` a full pose.
         #[arg(long, conflicts_with = "target")]
         batch: bool,
     },
@@ -161,6 +171,8 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         }
         Command::Ik {
             target,
+            rpy,
+            quat,
             method,
             from,
             batch,
@@ -172,7 +184,22 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
                 options = options.from_configuration(q);
             }
             if batch {
-                return run_batch(&robot, &options);
+                return run_batch(&robot, &options, method);
+            }
+            if rpy.is_some() || quat.is_some() {
+                let pose = crate::pose_ik::pose_of(
+                    [target[0], target[1], target[2]],
+                    rpy.as_deref(),
+                    quat.as_deref(),
+                )?;
+                let pose_options = crate::pose_ik::options(method, options.from)?;
+                let (line, converged) = crate::pose_ik::solve(&robot, &pose, &pose_options)?;
+                writeln!(stdout.lock(), "{line}")?;
+                return Ok(if converged {
+                    ExitCode::SUCCESS
+                } else {
+                    ExitCode::from(1)
+                });
             }
             let p = Vec3::new(target[0], target[1], target[2]);
             let solution = robot.solve_ik(&p, &options)?;
@@ -191,17 +218,26 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
     }
 }
 
-fn run_batch(robot: &Robot, options: &IkOptions) -> Result<ExitCode> {
+fn run_batch(robot: &Robot, options: &IkOptions, method: MethodArg) -> Result<ExitCode> {
     let stdin = std::io::stdin();
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     let mut all_converged = true;
     for line in stdin.lock().lines() {
         let line = line.context("reading stdin")?;
-        let result = parse_point(&line).and_then(|p| Ok(robot.solve_ik(&p, options)?));
+        let result = crate::pose_ik::parse_pose_line(&line).and_then(|pose| match pose {
+            Some(pose) => {
+                let pose_options = crate::pose_ik::options(method, options.from)?;
+                crate::pose_ik::solve(robot, &pose, &pose_options)
+            }
+            None => {
+                let s = parse_point(&line).and_then(|p| Ok(robot.solve_ik(&p, options)?))?;
+                Ok((solution_json(robot, &s), s.converged))
+            }
+        });
         match result {
-            Ok(s) => {
-                all_converged &= s.converged;
-                writeln!(out, "{}", solution_json(robot, &s))?;
+            Ok((json, converged)) => {
+                all_converged &= converged;
+                writeln!(out, "{json}")?;
             }
             Err(e) => {
                 all_converged = false;

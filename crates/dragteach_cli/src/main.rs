@@ -7,6 +7,7 @@
 
 mod bench;
 mod cli;
+mod pose_ik;
 mod render;
 mod robot_file;
 mod serve;

@@ -255,3 +255,75 @@ fn sim_and_bench_take_a_urdf_robot() {
     ]));
     assert_eq!(v["robot"], "Franka Emika Panda");
 }
+
+#[test]
+fn ik_solves_a_full_pose_given_as_rpy_or_quaternion_and_in_batch() {
+    let panda = asset("panda.urdf");
+    // The tool pointing straight down (a half turn about x) in front of the Panda.
+    let out = dragteach(&[
+        "ik",
+        "--robot",
+        &panda,
+        "0.45",
+        "0.1",
+        "0.4",
+        "--rpy",
+        "3.141592653589793",
+        "0",
+        "0",
+    ]);
+    let v = stdout_json(&out);
+    assert_eq!(v["converged"], true, "{v}");
+    let q: Vec<String> = v["q_rad"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap().to_string())
+        .collect();
+    assert_eq!(q.len(), 7);
+    // Judged by the FK of the answer.
+    let robot =
+        dragteach_core::Robot::from_urdf(&std::fs::read_to_string(&panda).unwrap(), None, None)
+            .unwrap();
+    let qv: Vec<f64> = q.iter().map(|s| s.parse().unwrap()).collect();
+    let pose = robot.tool_pose(&robot.joints_from_slice(&qv).unwrap());
+    assert!((pose.translation.vector - nalgebra::Vector3::new(0.45, 0.1, 0.4)).norm() < 1e-6);
+    let down = pose.rotation.matrix() * nalgebra::Vector3::z();
+    assert!((down + nalgebra::Vector3::z()).norm() < 1e-6, "{down}");
+    // The same as a quaternion (w x y z), and in a batch with a point and an unreachable pose.
+    let out = dragteach(&[
+        "ik", "--robot", &panda, "0.45", "0.1", "0.4", "--quat", "0", "1", "0", "0",
+    ]);
+    assert_eq!(stdout_json(&out)["converged"], true);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dragteach"))
+        .args(["ik", "--robot", &panda, "--batch"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    use std::io::Write;
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(b"0.45,0.1,0.4,0,1,0,0\n0.5,0,0.4\n3,0,0,0,0,0\n0.4,0,0.4,0,0,nan\n")
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let lines: Vec<serde_json::Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 4);
+    assert_eq!(lines[0]["converged"], true);
+    assert_eq!(lines[1]["converged"], true);
+    assert!(lines[1].get("orientation_error_rad").is_none(), "a point");
+    assert_eq!(lines[2]["converged"], false);
+    assert!(lines[2]["position_error_m"].as_f64().unwrap() > 1.0);
+    assert!(lines[3]["error"].as_str().unwrap().contains("not finite"));
+    // The paper's arm has four joints: no full pose.
+    let out = dragteach(&["ik", "0.4", "0", "0.4", "--rpy", "0", "0", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("six joints"));
+}
