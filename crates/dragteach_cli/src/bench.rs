@@ -1,5 +1,5 @@
 //! `dragteach bench`: success rate and time per solve of every IK method on random reachable
-//! targets, W against the paper's dense sampling (also on and near the base axis), the
+//! targets, of the full-pose IK on arms of six joints or more, W against the paper's dense sampling (also on and near the base axis), the
 //! cost of `Controller::tick`, and the safety envelope judged on the command streams of
 //! random drags.
 
@@ -10,6 +10,8 @@ use std::time::Instant;
 
 use anyhow::Result;
 use clap::Args;
+use dragteach_core::ik::pose::PoseOptions;
+use dragteach_core::ik::task::{Task, rotation_error};
 use dragteach_core::ik::{IkMethod, IkOptions};
 use dragteach_core::safety::{JudgeLimits, JudgeReport, StreamJudge, ZoneKind, ZoneSpec};
 use dragteach_core::{
@@ -155,6 +157,7 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
         }
     }
 
+    let full_pose = full_pose(robot, args.n, args.seed);
     let dense = versus_dense_sampling(robot, &targets[..targets.len().min(DENSE_TARGETS)]);
     let axis = base_axis(robot, args.seed);
     let tick = bench_tick(robot, args.ticks)?;
@@ -166,6 +169,7 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
         "robot": robot.name(),
         "targets": targets.len(),
         "methods": methods,
+        "full_pose": full_pose,
         "versus_sampling": comparison,
         "versus_dense_sampling": dense,
         "base_axis": axis,
@@ -178,6 +182,41 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
         serde_json::to_string_pretty(&report)?
     )?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// The full-pose IK (`Robot::solve_task_ik`) on the tool poses of joints drawn uniformly
+/// within the limits: the share solved (by the FK of the answer: within 1e-6 m and 1e-6 rad,
+/// within the limits), the time per solve and the starts it took. Arms of six joints or more.
+fn full_pose(robot: &Robot, n: usize, seed: u64) -> serde_json::Value {
+    if robot.dof() < 6 {
+        return json!({"available": false, "reason": "a full pose needs six joints or more"});
+    }
+    let mut rng = SplitMix(seed ^ 0xF011_905E);
+    let options = PoseOptions::default();
+    let (mut ok, mut starts) = (0usize, 0usize);
+    let mut times = Vec::with_capacity(n);
+    for _ in 0..n {
+        let mut q = JointVector::zeros();
+        for i in 0..robot.dof() {
+            q[i] = rng.range(robot.min()[i], robot.max()[i]);
+        }
+        let target = robot.tool_pose(&q);
+        let task = Task::Pose(target);
+        let start = Instant::now();
+        let solution = robot.solve_task_ik(black_box(&task), &options);
+        times.push(start.elapsed().as_secs_f64() * 1e6);
+        if let Ok(s) = solution {
+            let reached = robot.tool_pose(&s.q);
+            let dp = (reached.translation.vector - target.translation.vector).norm();
+            let dr = rotation_error(target.rotation.matrix(), reached.rotation.matrix()).norm();
+            ok += usize::from(s.converged && dp <= 1e-6 && dr <= 1e-6 && robot.within_limits(&s.q));
+            starts += s.starts;
+        }
+    }
+    let mut entry = summary(times);
+    entry["success_rate"] = json!(ok as f64 / n.max(1) as f64);
+    entry["starts_mean"] = json!(starts as f64 / n.max(1) as f64);
+    entry
 }
 
 /// Targets compared with the densest sampling (it takes about a millisecond per target).

@@ -254,6 +254,9 @@ fn sim_and_bench_take_a_urdf_robot() {
         "0.2",
     ]));
     assert_eq!(v["robot"], "Franka Emika Panda");
+    let pose = &v["full_pose"];
+    assert!(pose["success_rate"].as_f64().unwrap() >= 0.96, "{pose}");
+    assert!(pose["median_us"].as_f64().unwrap() > 0.0, "{pose}");
 }
 
 #[test]

@@ -118,8 +118,8 @@ impl Default for PoseOptions {
             from: None,
             tolerance_m: 1e-6,
             tolerance_rad: 1e-6,
-            max_iterations: 60,
-            max_starts: 128,
+            max_iterations: 100,
+            max_starts: 256,
             optimize: true,
             seed: 0x5EED,
         }
