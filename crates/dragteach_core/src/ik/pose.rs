@@ -328,12 +328,14 @@ fn augmented_step(
         for k in 0..n {
             let mut qk = *q;
             qk[k] += DIFFERENCE_STEP_RAD;
-            let moved = Point::at(robot, task, &qk, Some(&dependent));
-            if !moved.split_ok {
+            // Only Nᵀ∇W is needed there: the chain and the Jacobian, not the task's error.
+            let jacobian = task.jacobian(&robot.chain(&qk));
+            let (moved, ok) = null_gradient(robot, &jacobian, &qk, m, &dependent);
+            if !ok {
                 return None;
             }
             for b in 0..r {
-                a[(m + b, k)] = (moved.h[b] - point.h[b]) / DIFFERENCE_STEP_RAD;
+                a[(m + b, k)] = (moved[b] - point.h[b]) / DIFFERENCE_STEP_RAD;
             }
         }
         for b in 0..r {
