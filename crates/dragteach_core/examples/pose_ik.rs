@@ -8,6 +8,9 @@
 //! the tenth of ten times as many uniform draws whose task Jacobian has the smallest
 //! singular value (`near singular`).
 //!
+//! Then W against the best of 200 single starts from random joints (the same solver, one
+//! start each) on the first 200 uniform targets: the share within 5 % of it.
+//!
 //! `cargo run --release -p dragteach_core --example pose_ik [targets] [seed]`
 
 use std::hint::black_box;
@@ -61,6 +64,45 @@ fn smallest_singular_value(robot: &Robot, task: &Task, q: &JointVector) -> f64 {
     let m = task.dimension();
     let jm = j.rows(0, m).columns(0, robot.dof()).into_owned();
     jm.singular_values().min()
+}
+
+/// W of the solve against the best W of 200 single starts from random joints.
+fn w_against_restarts(
+    robot: &Robot,
+    task_of: &dyn Fn(&JointVector) -> Task,
+    qs: &[JointVector],
+    seed: u64,
+) {
+    let mut rng = Rng(seed ^ 0xBE57);
+    let (mut within, mut compared) = (0usize, 0usize);
+    for q in qs {
+        let task = task_of(q);
+        let Ok(s) = robot.solve_task_ik(&task, &PoseOptions::default()) else {
+            continue;
+        };
+        let mut best = f64::INFINITY;
+        for _ in 0..200 {
+            let single = PoseOptions {
+                from: Some(rng.uniform(robot)),
+                max_starts: 1,
+                ..PoseOptions::default()
+            };
+            if let Ok(r) = robot.solve_task_ik(&task, &single)
+                && r.converged
+            {
+                best = best.min(r.w);
+            }
+        }
+        if s.converged && best.is_finite() {
+            compared += 1;
+            within += usize::from(s.w <= 1.05 * best);
+        }
+    }
+    println!(
+        "{:18} W within 5 % of the best of 200 restarts on {:.1} % of {compared} targets",
+        robot.name(),
+        100.0 * within as f64 / compared.max(1) as f64
+    );
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -134,6 +176,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     starts += s.starts;
                 }
                 times.sort_by(f64::total_cmp);
+                if set == "uniform" {
+                    w_against_restarts(&robot, &task_of, &qs[..qs.len().min(200)], seed);
+                }
                 println!(
                     "{file:18} {:8} {set:13} solved {:7.3} %  median {:7.1} µs  p99 {:8.1} µs  \
                      iterations {:5.1}  starts {:4.2}",
