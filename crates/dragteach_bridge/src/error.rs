@@ -64,6 +64,9 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+    /// Recording or the live view would not start.
+    #[error("recording")]
+    Record(#[source] crate::record::RecordError),
     /// The control thread panicked (the arm's state is unknown).
     #[error("the control thread panicked")]
     LoopPanicked,

@@ -8,6 +8,7 @@
 //! and calls in here.
 
 mod error;
+pub mod record;
 pub mod safety;
 pub mod serve;
 

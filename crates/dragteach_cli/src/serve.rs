@@ -95,6 +95,21 @@ pub struct ServeArgs {
     /// A virtual force not refreshed for this long is dropped (deadman), seconds.
     #[arg(long, default_value_t = 0.25, value_name = "S")]
     deadman_s: f64,
+    /// Record each session as MCAP into this folder (created if missing): the state at the
+    /// loop's full rate, the transforms and the URDF for Foxglove, and the audit trail (every
+    /// command, who sent it and whether it was carried out, faults, parameter changes,
+    /// handovers). See docs/interop.md.
+    #[arg(long, default_value = "recordings", value_name = "DIR")]
+    record: PathBuf,
+    /// Do not record the session.
+    #[arg(long, conflicts_with = "record")]
+    no_record: bool,
+    /// A recording's file that reaches this many MiB is ended and the next begun.
+    #[arg(long, default_value_t = 512, value_name = "MB")]
+    record_rotate_mb: u64,
+    /// A recording's file that covers this many minutes is ended and the next begun.
+    #[arg(long, default_value_t = 60.0, value_name = "MIN")]
+    record_rotate_min: f64,
 }
 
 impl From<ServeArgs> for ServeOptions {
@@ -116,6 +131,9 @@ impl From<ServeArgs> for ServeOptions {
             no_rt: a.no_rt,
             state_rate_hz: a.state_rate_hz,
             deadman_s: a.deadman_s,
+            record: (!a.no_record).then_some(a.record),
+            record_rotate_mb: a.record_rotate_mb,
+            record_rotate_min: a.record_rotate_min,
         }
     }
 }

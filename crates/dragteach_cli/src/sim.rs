@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use dragteach_bridge::record::{FileRecording, simulated_snapshot, unix_now_ns};
 use dragteach_core::{Controller, Preset, Robot, SafetyConfig, SimArm, objective};
 
 use crate::cli::MethodArg;
@@ -36,6 +37,10 @@ pub struct SimArgs {
     /// Append the joint commands the arm was sent, `qc1_rad,…,qcN_rad`, to each row.
     #[arg(long)]
     command_columns: bool,
+    /// Also write the run as MCAP, the channels of a recorded `serve` session (the state
+    /// every tick, the transforms and the URDF for Foxglove); see docs/interop.md.
+    #[arg(long, value_name = "OUT.mcap")]
+    mcap: Option<PathBuf>,
 }
 
 /// One row of the force profile.
@@ -121,6 +126,13 @@ fn simulate(
         eprintln!("dragteach sim: safety: {line}");
     }
     let dt = params.period_s;
+    let mut mcap = match &args.mcap {
+        Some(path) => Some(
+            FileRecording::create(path, robot, &params, unix_now_ns())
+                .with_context(|| format!("--mcap {}", path.display()))?,
+        ),
+        None => None,
+    };
     let mut controller = Controller::with_safety(robot.clone(), params, safety)?;
     let mut arm = SimArm::new(robot, robot.home());
     // For the paper's arm: t_s,q1_rad,q2_rad,q3_rad,q4_rad,x_m,y_m,z_m,fx_n,fy_n,fz_n,w
@@ -146,8 +158,13 @@ fn simulate(
             next_row += 1;
         }
         controller.set_force(force, t)?;
-        let q_cmd = controller.tick(t, arm.q()).q_command;
+        let output = *controller.tick(t, arm.q());
+        let q_cmd = output.q_command;
         let q = *arm.q();
+        if let Some(m) = &mut mcap {
+            m.tick(&simulated_snapshot(t, &output, &q, robot.dof()))
+                .context("writing --mcap")?;
+        }
         let p = robot.fk(&q);
         write!(out, "{t:.3}")?;
         for i in 0..robot.dof() {
@@ -171,6 +188,9 @@ fn simulate(
         }
         writeln!(out)?;
         arm.step(&q_cmd, dt);
+    }
+    if let Some(m) = mcap {
+        m.finish().context("ending --mcap")?;
     }
     Ok(())
 }
@@ -199,6 +219,7 @@ mod tests {
             method: None,
             safety: None,
             command_columns,
+            mcap: None,
         }
     }
 
@@ -276,6 +297,47 @@ mod tests {
         t.windows(2)
             .map(|w| (tool(&w[1]) - tool(&w[0])).norm() / (w[1][0] - w[0][0]))
             .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn mcap_holds_every_tick_of_the_simulation_and_its_rows_agree() {
+        let robot = Robot::paper_arm();
+        let rows = parse_force_csv("0,15,5,-3\n0.3,-25,10,0\n").unwrap();
+        let path = std::env::temp_dir().join(format!("dragteach-sim-{}.mcap", std::process::id()));
+        let mut a = args(false);
+        a.mcap = Some(path.clone());
+        let mut out = Vec::new();
+        simulate(&robot, &a, &rows, SafetyConfig::default(), &mut out).unwrap();
+        let csv = table(&String::from_utf8(out).unwrap());
+        let bytes = std::fs::read(&path).unwrap();
+        let _ = std::fs::remove_file(&path);
+        let mut states = Vec::new();
+        let mut topics = std::collections::BTreeSet::new();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            topics.insert(m.channel.topic.clone());
+            if m.channel.topic == "/dragteach/state" {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                states.push(v);
+            }
+        }
+        for t in [
+            "/robot_description",
+            "/tf",
+            "/dragteach/tool_pose",
+            "/dragteach/force",
+        ] {
+            assert!(topics.contains(t), "{t}: {topics:?}");
+        }
+        // One state a row (a tick), and the joints of each are the row's.
+        assert_eq!(states.len(), csv.len());
+        for (s, row) in states.iter().zip(&csv) {
+            assert!((s["t_s"].as_f64().unwrap() - row[0]).abs() < 1e-9);
+            for i in 0..4 {
+                let q = s["q_rad"][i].as_f64().unwrap();
+                assert!((q - row[1 + i]).abs() < 1e-8, "{q} vs {}", row[1 + i]);
+            }
+        }
     }
 
     #[test]

@@ -41,7 +41,7 @@ pub(crate) fn router(app: Arc<App>) -> Router {
 }
 
 /// Compares in time independent of where the strings differ.
-fn token_matches(given: &str, expected: &str) -> bool {
+pub(crate) fn token_matches(given: &str, expected: &str) -> bool {
     let (a, b) = (given.as_bytes(), expected.as_bytes());
     let mut diff = a.len() ^ b.len();
     for (i, &x) in b.iter().enumerate() {
@@ -50,7 +50,10 @@ fn token_matches(given: &str, expected: &str) -> bool {
     diff == 0
 }
 
-fn given_token<'a>(query: &'a HashMap<String, String>, headers: &'a HeaderMap) -> Option<&'a str> {
+pub(crate) fn given_token<'a>(
+    query: &'a HashMap<String, String>,
+    headers: &'a HeaderMap,
+) -> Option<&'a str> {
     if let Some(t) = query.get("token") {
         return Some(t.as_str());
     }
@@ -78,11 +81,21 @@ fn is_loopback_name(name: &str) -> bool {
 
 /// Why a WebSocket upgrade is refused, if it is.
 fn check_origin(app: &App, headers: &HeaderMap) -> Result<(), (StatusCode, String)> {
+    check_origin_on(app.loopback, &app.allow_origins, headers)
+}
+
+/// Why an upgrade to a server listening on loopback (or not) is refused, if it is: on
+/// loopback a Host that is not a loopback name; an Origin not its own nor in `allow_origins`.
+pub(crate) fn check_origin_on(
+    loopback: bool,
+    allow_origins: &[String],
+    headers: &HeaderMap,
+) -> Result<(), (StatusCode, String)> {
     let host = headers
         .get(header::HOST)
         .and_then(|v| v.to_str().ok())
         .unwrap_or("");
-    if app.loopback && !is_loopback_name(host_name(host)) {
+    if loopback && !is_loopback_name(host_name(host)) {
         return Err((
             StatusCode::FORBIDDEN,
             format!("Host {host:?} is not a loopback name"),
@@ -94,7 +107,7 @@ fn check_origin(app: &App, headers: &HeaderMap) -> Result<(), (StatusCode, Strin
     };
     let origin = origin.to_str().unwrap_or("");
     let same = origin == format!("http://{host}") || origin == format!("https://{host}");
-    if same || app.allow_origins.iter().any(|o| o == origin) {
+    if same || allow_origins.iter().any(|o| o == origin) {
         Ok(())
     } else {
         Err((
@@ -106,7 +119,7 @@ fn check_origin(app: &App, headers: &HeaderMap) -> Result<(), (StatusCode, Strin
 
 /// What a connection may do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Access {
+pub(crate) enum Access {
     /// Refused (HTTP 401).
     Refused,
     /// Receives state; every command gets `unauthorized`.
@@ -116,7 +129,7 @@ enum Access {
 }
 
 /// On loopback a connection without the token observes; elsewhere it is refused.
-fn access(loopback: bool, token_ok: bool) -> Access {
+pub(crate) fn access(loopback: bool, token_ok: bool) -> Access {
     match (token_ok, loopback) {
         (true, _) => Access::Command,
         (false, true) => Access::Observe,

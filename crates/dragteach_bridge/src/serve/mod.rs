@@ -36,6 +36,9 @@ use self::control_loop::{LoopCommand, LoopConfig, LoopIo, LoopSummary, Snapshot}
 use self::options::Checked;
 pub use self::options::ServeOptions;
 use crate::Error;
+use crate::record::{
+    self, AuditEntry, AuditKind, AuditQueue, RecordOptions, RecordStart, RecordSummary, Recorder,
+};
 
 /// What the sessions share.
 pub(crate) struct App {
@@ -63,12 +66,42 @@ pub(crate) struct App {
     pub sensor_name: String,
     pub arm_name: String,
     pub teach: teach::Teach,
+    /// The audit trail's queue, while a session is recorded.
+    pub audit: Option<AuditQueue>,
 }
 
 impl App {
     /// Seconds on the bridge clock.
     pub fn now_s(&self) -> f64 {
         self.clock_start.elapsed().as_secs_f64()
+    }
+
+    /// Adds an entry to the audit trail, stamped now (without waiting: a full queue drops
+    /// and counts it).
+    pub fn audit(
+        &self,
+        kind: AuditKind,
+        client: Option<ClientId>,
+        what: &str,
+        outcome: Option<Result<(), String>>,
+        detail: Option<serde_json::Value>,
+    ) {
+        if let Some(queue) = &self.audit {
+            let (accepted, why) = match outcome {
+                Some(Ok(())) => (Some(true), None),
+                Some(Err(why)) => (Some(false), Some(why)),
+                None => (None, None),
+            };
+            queue.push(AuditEntry {
+                t_s: self.now_s(),
+                kind,
+                client,
+                what: what.to_owned(),
+                accepted,
+                why,
+                detail,
+            });
+        }
     }
 }
 
@@ -107,8 +140,11 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<(), Error> {
     // The loop brings the arm to rest and the sensor thread ends while the runtime stops.
     threads.stop.store(true, Ordering::Relaxed);
     runtime.shutdown_timeout(Duration::from_millis(200));
-    let summary = threads.join()?;
+    let (summary, recorded) = threads.join()?;
     report_end(&summary, args.stats);
+    if let Some(r) = recorded {
+        report_recording(&r);
+    }
     served
 }
 
@@ -159,16 +195,97 @@ struct Threads {
     sensor: JoinHandle<()>,
     control: JoinHandle<LoopSummary>,
     forwarder: JoinHandle<()>,
+    recorder: Option<Recorder>,
 }
 
 impl Threads {
-    /// Waits for the threads (set `stop` first); what the loop reports.
-    fn join(self) -> Result<LoopSummary, Error> {
+    /// Waits for the threads (set `stop` first); what the loop and the recording report.
+    fn join(self) -> Result<(LoopSummary, Option<RecordSummary>), Error> {
         let summary = self.control.join().map_err(|_| Error::LoopPanicked)?;
         let _ = self.sensor.join();
         let _ = self.forwarder.join();
-        Ok(summary)
+        // It ends once the loop's queue is gone, after the last file is ended.
+        let recorded = self.recorder.map(Recorder::join);
+        Ok((summary, recorded))
     }
+}
+
+/// What serve says of the recording at the end.
+fn report_recording(r: &RecordSummary) {
+    for f in &r.files {
+        println!("dragteach serve: recorded {}", f.display());
+    }
+    if !r.files.is_empty() || r.fault.is_some() {
+        println!(
+            "dragteach serve: recording: {} ticks, {} audit entries, {} bytes, {} dropped",
+            r.ticks, r.audit, r.bytes, r.dropped
+        );
+    }
+    if let Some(fault) = &r.fault {
+        println!("dragteach serve: FAULT: {fault}");
+    }
+}
+
+/// The recording thread, and the loop's and the sessions' ends of its queues.
+struct Recording {
+    recorder: Recorder,
+    ticks: record::TickQueue,
+    audit: AuditQueue,
+}
+
+/// The recording of a session recorded (`--record`); `None` when it is not.
+fn start_recording(
+    robot: &Robot,
+    args: &ServeOptions,
+    params: &AdmittanceParams,
+    clock_start: Instant,
+) -> Result<Option<Recording>, Error> {
+    if args.record.is_none() {
+        return Ok(None);
+    }
+    let start_unix_ns =
+        record::unix_now_ns().saturating_sub(clock_start.elapsed().as_nanos() as u64);
+    let files = match &args.record {
+        Some(dir) => Some(
+            record::session_files(
+                &RecordOptions {
+                    dir: dir.clone(),
+                    max_file_bytes: args.record_rotate_mb.saturating_mul(1 << 20),
+                    max_file_s: args.record_rotate_min * 60.0,
+                },
+                start_unix_ns,
+            )
+            .map_err(Error::Record)?,
+        ),
+        None => None,
+    };
+    let (ticks, tick_rx) = record::tick_queue(record::TICK_QUEUE);
+    let (audit, audit_rx) = record::audit_queue(record::AUDIT_QUEUE);
+    let preamble = vec![AuditEntry {
+        t_s: 0.0,
+        kind: AuditKind::Params,
+        client: None,
+        what: "start".to_owned(),
+        accepted: None,
+        why: None,
+        detail: serde_json::to_value(dragteach_protocol::Params::from(params.clone())).ok(),
+    }];
+    let recorder = record::spawn(RecordStart {
+        encoder: record::topics::Encoder::new(robot, start_unix_ns).map_err(Error::Record)?,
+        files,
+        live: None,
+        ticks_dropped: ticks.counter(),
+        ticks: tick_rx,
+        audit_dropped: audit.counter(),
+        audit: audit_rx,
+        preamble,
+    })
+    .map_err(Error::Record)?;
+    Ok(Some(Recording {
+        recorder,
+        ticks,
+        audit,
+    }))
 }
 
 /// Starts the sensor thread, the control thread (after the real-time set-up of the process)
@@ -209,6 +326,11 @@ fn start(
         sensor_frame,
     };
     let validator = Mutex::new(controller.clone());
+    let (recorder, record_ticks, audit) = match start_recording(robot, args, &params, clock_start)?
+    {
+        Some(r) => (Some(r.recorder), Some(r.ticks), Some(r.audit)),
+        None => (None, None, None),
+    };
     if args.no_rt {
         println!("dragteach serve: --no-rt: normal priority, memory not locked, no spin");
     } else if checked.rt_priority > 0 {
@@ -223,6 +345,7 @@ fn start(
         snapshots: snap_tx,
         stop: stop.clone(),
         estop: estop.clone(),
+        record: record_ticks,
     };
     let control = control_loop::spawn(
         controller,
@@ -270,12 +393,14 @@ fn start(
         sensor_name: args.sensor.clone(),
         arm_name: args.arm.clone(),
         teach: teach::Teach::default(),
+        audit,
     });
     let threads = Threads {
         stop,
         sensor: sensor_thread,
         control,
         forwarder,
+        recorder,
     };
     Ok((threads, app))
 }
@@ -350,6 +475,10 @@ async fn serve(
     }
     for note in safety_notes {
         println!("dragteach serve: safety: {note}");
+    }
+    match &args.record {
+        Some(dir) => println!("dragteach serve: recording MCAP into {}", dir.display()),
+        None => println!("dragteach serve: not recording (--no-record)"),
     }
     match &app.web_dir {
         Some(d) => println!("dragteach serve: web page from {}", d.display()),

@@ -41,6 +41,12 @@ pub struct ServeOptions {
     pub state_rate_hz: f64,
     /// A virtual force not refreshed for this long is dropped (deadman), seconds.
     pub deadman_s: f64,
+    /// The folder each session is recorded into as MCAP; `None`: not recorded.
+    pub record: Option<PathBuf>,
+    /// A recording's file that reaches this many MiB is ended and the next begun.
+    pub record_rotate_mb: u64,
+    /// A recording's file that covers this many minutes is ended and the next begun.
+    pub record_rotate_min: f64,
 }
 
 /// The options as `serve` uses them, checked.
@@ -91,6 +97,12 @@ impl Checked {
             Some(d) => Some(d.clone()),
             None => Some(PathBuf::from("web/dist")).filter(|d| d.is_dir()),
         };
+        if args.record_rotate_mb == 0 {
+            return bad("--record-rotate-mb", "be at least 1");
+        }
+        if !(args.record_rotate_min > 0.0 && args.record_rotate_min <= 24.0 * 60.0) {
+            return bad("--record-rotate-min", "be in (0, 1440]");
+        }
         let period = match args.period_ms {
             Some(ms) if !(0.1..=100.0).contains(&ms) => {
                 return bad("--period-ms", "be in [0.1, 100]");

@@ -13,6 +13,7 @@ use dragteach_protocol::{
 
 use super::App;
 use super::control_loop::{LoopCommand, Snapshot};
+use crate::record::AuditKind;
 use dragteach_drivers::sensor::SensorCommand;
 
 fn error(code: ErrorCode, message: impl Into<String>, request: &str) -> ServerMessage {
@@ -34,7 +35,7 @@ fn control_info(app: &App, id: ClientId, authorized: bool) -> ControlInfo {
 
 /// Takes control when nobody has it; true when `id` controls afterwards.
 fn take_control(app: &App, id: ClientId) -> bool {
-    app.controller_id.send_if_modified(|c| {
+    let taken = app.controller_id.send_if_modified(|c| {
         if c.is_none() {
             *c = Some(id);
             true
@@ -42,19 +43,62 @@ fn take_control(app: &App, id: ClientId) -> bool {
             false
         }
     });
+    if taken {
+        app.audit(AuditKind::Control, Some(id), "take", None, None);
+    }
     *app.controller_id.borrow() == Some(id)
 }
 
 /// Gives control up if `id` has it; true when it had.
 fn release_control(app: &App, id: ClientId) -> bool {
-    app.controller_id.send_if_modified(|c| {
+    let released = app.controller_id.send_if_modified(|c| {
         if *c == Some(id) {
             *c = None;
             true
         } else {
             false
         }
-    })
+    });
+    if released {
+        app.audit(AuditKind::Control, Some(id), "release", None, None);
+    }
+    released
+}
+
+/// Carries out one parsed message and enters it in the audit trail: who sent it, what, and
+/// whether it was carried out or why not. Pings are no commands and are left out.
+fn handle_audited(
+    app: &Arc<App>,
+    id: ClientId,
+    authorized: bool,
+    message: ClientMessage,
+) -> Option<ServerMessage> {
+    if matches!(message, ClientMessage::Ping { .. }) || app.audit.is_none() {
+        return handle(app, id, authorized, message);
+    }
+    let what = message.type_name();
+    let detail = serde_json::to_value(&message).ok();
+    let reply = handle(app, id, authorized, message);
+    let outcome = match &reply {
+        Some(ServerMessage::Error { message, .. }) => Err(message.clone()),
+        _ => Ok(()),
+    };
+    app.audit(AuditKind::Command, Some(id), what, Some(outcome), detail);
+    reply
+}
+
+/// Enters a message that did not parse in the audit trail, with the start of its text.
+fn audit_unparsed(app: &App, id: ClientId, text: &str, why: &ProtocolError) {
+    if app.audit.is_some() {
+        let start: String = text.chars().take(200).collect();
+        app.audit(
+            AuditKind::Command,
+            Some(id),
+            "unparsed",
+            Some(Err(why.to_string())),
+            Some(serde_json::Value::String(start)),
+        );
+    }
 }
 
 pub(crate) fn state_message(app: &App, s: &Snapshot) -> ServerMessage {
@@ -132,6 +176,10 @@ fn set_params(
         return Some(refused);
     }
     let _ = validator.set_params(params.clone());
+    if app.audit.is_some() {
+        let detail = serde_json::to_value(dragteach_protocol::Params::from(params.clone())).ok();
+        app.audit(AuditKind::Params, None, "set_params", None, detail);
+    }
     app.params.send_replace(params);
     None
 }
@@ -247,6 +295,13 @@ pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, auth
     let mut control_rx = app.controller_id.subscribe();
     let mut params_rx = app.params.subscribe();
     let mut state_rx = app.state.clone();
+    app.audit(
+        AuditKind::Control,
+        Some(id),
+        "connect",
+        None,
+        Some(serde_json::json!({ "token": authorized })),
+    );
     if authorized {
         take_control(&app, id);
     }
@@ -277,10 +332,14 @@ pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, auth
                     let reply = match incoming {
                         None | Some(Err(_)) | Some(Ok(Message::Close(_))) => break,
                         Some(Ok(Message::Text(text))) => match ClientMessage::parse(text.as_str()) {
-                            Ok(m) => handle(&app, id, authorized, m),
-                            Err(e) => Some(ServerMessage::from_error(&e)),
+                            Ok(m) => handle_audited(&app, id, authorized, m),
+                            Err(e) => {
+                                audit_unparsed(&app, id, text.as_str(), &e);
+                                Some(ServerMessage::from_error(&e))
+                            }
                         },
                         Some(Ok(Message::Binary(_))) => {
+                            audit_unparsed(&app, id, "", &ProtocolError::Binary);
                             Some(ServerMessage::from_error(&ProtocolError::Binary))
                         }
                         Some(Ok(_)) => None, // ping and pong frames
@@ -329,5 +388,6 @@ pub(crate) async fn run(app: Arc<App>, mut socket: WebSocket, id: ClientId, auth
         let _ = app.commands.try_send(LoopCommand::ClearVirtual);
         app.teach.stop(&app);
     }
+    app.audit(AuditKind::Control, Some(id), "disconnect", None, None);
     eprintln!("dragteach: client {id} disconnected");
 }

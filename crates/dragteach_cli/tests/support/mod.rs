@@ -38,10 +38,20 @@ impl Server {
         Self::start_with(&args)
     }
 
-    /// Starts the server on an ephemeral loopback port with exactly these arguments.
+    /// Starts the server on an ephemeral loopback port with exactly these arguments (and
+    /// `--no-record` unless they say where to record: a test writes no files beside the
+    /// sources).
     pub fn start_with(extra: &[&str]) -> Self {
+        let records = extra
+            .iter()
+            .any(|a| *a == "--record" || *a == "--no-record");
         let mut child = Command::new(env!("CARGO_BIN_EXE_dragteach"))
             .args(["serve", "--listen", "127.0.0.1:0"])
+            .args(if records {
+                &[][..]
+            } else {
+                &["--no-record"][..]
+            })
             .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())

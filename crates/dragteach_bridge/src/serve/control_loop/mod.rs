@@ -5,7 +5,8 @@
 //! `try_recv`), read the arm's actual joints, give the controller the held force sample
 //! (plus the virtual force while its deadman holds), tick it, write the target to the arm,
 //! and every few ticks hand a copy of the state out (`try_send`: a full queue drops the
-//! copy, the loop never waits). Nothing here allocates, locks or does blocking I/O once the
+//! copy, the loop never waits), and, while a session is recorded, hand a copy every tick to
+//! the recording's queue the same way. Nothing here allocates, locks or does blocking I/O once the
 //! loop runs.
 //!
 //! A replay is under the deadman too ([`ReplayGuard`]): the controlling client keeps it
@@ -163,6 +164,9 @@ pub struct LoopIo {
     /// E-stops pressed: every increment e-stops the controller and quick-stops the arm at
     /// the next tick, whatever waits in the command queue.
     pub estop: Arc<AtomicU64>,
+    /// The recording, if one runs: a state copy every tick (`try_send`; a full queue drops
+    /// and counts it).
+    pub record: Option<crate::record::TickQueue>,
 }
 
 /// The control thread: named `control`, under SCHED_FIFO at `rt_priority` where it may (0:
@@ -222,11 +226,17 @@ pub fn run(
             timer.roll();
         }
         publish_count += 1;
-        if publish_count >= config.publish_every {
-            publish_count = 0;
+        let publish = publish_count >= config.publish_every;
+        if publish || io.record.is_some() {
             let snap = control.snapshot(t_s, &out, virtual_force, timer.published());
-            // A full queue: the reader is behind; this copy is dropped, the next one goes.
-            let _ = io.snapshots.try_send(snap);
+            if let Some(record) = &io.record {
+                record.push(snap);
+            }
+            if publish {
+                publish_count = 0;
+                // A full queue: the reader is behind; this copy is dropped, the next one goes.
+                let _ = io.snapshots.try_send(snap);
+            }
         }
         clock.advance(&wake, &mut timer);
     }

@@ -36,6 +36,7 @@ fn fixture(sensor_frame: ForceFrame) -> Fixture {
         snapshots: snap_tx,
         stop: stop.clone(),
         estop: estop.clone(),
+        record: None,
     };
     let config = LoopConfig {
         period: Duration::from_millis(1),
@@ -125,10 +126,18 @@ fn a_tool_frame_sensor_pushes_along_the_tool_axes() {
 /// Runs the loop for `ticks` ticks with commands and samples coming in; the allocations
 /// the loop thread made.
 fn allocations_over(ticks: u64) -> (u64, LoopSummary) {
+    allocations_recorded(ticks, None)
+}
+
+/// [`allocations_over`], the loop handing its state to `record` every tick.
+fn allocations_recorded(
+    ticks: u64,
+    record: Option<crate::record::TickQueue>,
+) -> (u64, LoopSummary) {
     let Fixture {
         controller,
         arm,
-        io,
+        mut io,
         config,
         cmd_tx,
         sensor_tx,
@@ -136,6 +145,7 @@ fn allocations_over(ticks: u64) -> (u64, LoopSummary) {
         stop,
         estop,
     } = fixture(ForceFrame::Base);
+    io.record = record;
     let clock = Instant::now();
     let looped = std::thread::spawn(move || {
         let mut summary = None;
@@ -212,6 +222,23 @@ fn the_loop_allocates_nothing_per_tick() {
         s1.stats.cycles, s2.stats.cycles
     );
     assert!(s2.rested && s2.disabled);
+}
+
+#[test]
+fn a_full_recording_queue_drops_and_counts_and_the_loop_keeps_time_without_allocating() {
+    // A queue nobody drains: it fills after 64 ticks, and every tick after drops its copy.
+    let (queue, rx) = crate::record::tick_queue(64);
+    let (short, _) = allocations_recorded(300, Some(queue.clone()));
+    let dropped_short = queue.dropped();
+    let (queue2, rx2) = crate::record::tick_queue(64);
+    let (long, s2) = allocations_recorded(1500, Some(queue2.clone()));
+    assert_eq!(short, long, "allocations grew with the ticks recorded");
+    assert!(dropped_short + 64 >= 300, "dropped {dropped_short}");
+    // Every tick past the queue's 64 was dropped and counted, none waited for.
+    assert_eq!(queue2.dropped() + 64, s2.stats.cycles, "{:?}", s2.stats);
+    assert!(s2.rested && s2.disabled);
+    assert_eq!(rx.try_iter().count(), 64);
+    assert_eq!(rx2.try_iter().count(), 64);
 }
 
 /// How a test arm answers a quick stop.
