@@ -110,6 +110,11 @@ pub struct ServeArgs {
     /// A recording's file that covers this many minutes is ended and the next begun.
     #[arg(long, default_value_t = 60.0, value_name = "MIN")]
     record_rotate_min: f64,
+    /// Also run a Foxglove WebSocket server here (the live view: the arm in the 3D panel,
+    /// its figures in plots). Observation only; the token rule of `/ws` (on loopback anyone
+    /// may watch, elsewhere the token is required).
+    #[arg(long, value_name = "ADDR:PORT")]
+    foxglove: Option<SocketAddr>,
 }
 
 impl From<ServeArgs> for ServeOptions {
@@ -134,6 +139,7 @@ impl From<ServeArgs> for ServeOptions {
             record: (!a.no_record).then_some(a.record),
             record_rotate_mb: a.record_rotate_mb,
             record_rotate_min: a.record_rotate_min,
+            foxglove: a.foxglove,
         }
     }
 }

@@ -10,6 +10,7 @@
 //! backlog in the queue can delay or refuse it. The loop never waits for the async side.
 
 pub mod control_loop;
+mod foxglove;
 mod http;
 mod options;
 mod session;
@@ -66,8 +67,10 @@ pub(crate) struct App {
     pub sensor_name: String,
     pub arm_name: String,
     pub teach: teach::Teach,
-    /// The audit trail's queue, while a session is recorded.
+    /// The audit trail's queue, while a session is recorded or viewed live.
     pub audit: Option<AuditQueue>,
+    /// The live view's channels, until `serve` starts its server.
+    pub foxglove: Option<Arc<::foxglove::Context>>,
 }
 
 impl App {
@@ -226,21 +229,25 @@ fn report_recording(r: &RecordSummary) {
     }
 }
 
-/// The recording thread, and the loop's and the sessions' ends of its queues.
+/// The recording thread, the loop's and the sessions' ends of its queues, and the live
+/// view's channels.
 struct Recording {
     recorder: Recorder,
     ticks: record::TickQueue,
     audit: AuditQueue,
+    foxglove: Option<Arc<::foxglove::Context>>,
 }
 
-/// The recording of a session recorded (`--record`); `None` when it is not.
+/// The recording of a session recorded (`--record`) or viewed live (`--foxglove`); `None`
+/// for neither.
 fn start_recording(
     robot: &Robot,
     args: &ServeOptions,
     params: &AdmittanceParams,
     clock_start: Instant,
+    live_every: u32,
 ) -> Result<Option<Recording>, Error> {
-    if args.record.is_none() {
+    if args.record.is_none() && args.foxglove.is_none() {
         return Ok(None);
     }
     let start_unix_ns =
@@ -259,6 +266,13 @@ fn start_recording(
         ),
         None => None,
     };
+    let context = args.foxglove.map(|_| ::foxglove::Context::new());
+    let live = match &context {
+        Some(c) => Some(Box::new(
+            foxglove::Live::new(c, u64::from(live_every)).map_err(Error::Record)?,
+        ) as Box<dyn record::LiveSink>),
+        None => None,
+    };
     let (ticks, tick_rx) = record::tick_queue(record::TICK_QUEUE);
     let (audit, audit_rx) = record::audit_queue(record::AUDIT_QUEUE);
     let preamble = vec![AuditEntry {
@@ -273,7 +287,7 @@ fn start_recording(
     let recorder = record::spawn(RecordStart {
         encoder: record::topics::Encoder::new(robot, start_unix_ns).map_err(Error::Record)?,
         files,
-        live: None,
+        live,
         ticks_dropped: ticks.counter(),
         ticks: tick_rx,
         audit_dropped: audit.counter(),
@@ -285,6 +299,7 @@ fn start_recording(
         recorder,
         ticks,
         audit,
+        foxglove: context,
     }))
 }
 
@@ -326,11 +341,11 @@ fn start(
         sensor_frame,
     };
     let validator = Mutex::new(controller.clone());
-    let (recorder, record_ticks, audit) = match start_recording(robot, args, &params, clock_start)?
-    {
-        Some(r) => (Some(r.recorder), Some(r.ticks), Some(r.audit)),
-        None => (None, None, None),
-    };
+    let (recorder, record_ticks, audit, foxglove_context) =
+        match start_recording(robot, args, &params, clock_start, config.publish_every)? {
+            Some(r) => (Some(r.recorder), Some(r.ticks), Some(r.audit), r.foxglove),
+            None => (None, None, None, None),
+        };
     if args.no_rt {
         println!("dragteach serve: --no-rt: normal priority, memory not locked, no spin");
     } else if checked.rt_priority > 0 {
@@ -394,6 +409,7 @@ fn start(
         arm_name: args.arm.clone(),
         teach: teach::Teach::default(),
         audit,
+        foxglove: foxglove_context,
     });
     let threads = Threads {
         stop,
@@ -475,6 +491,22 @@ async fn serve(
     }
     for note in safety_notes {
         println!("dragteach serve: safety: {note}");
+    }
+    if let (Some(fox), Some(context)) = (args.foxglove, app.foxglove.clone()) {
+        let at = foxglove::start(app.clone(), fox, context).await?;
+        // Off loopback the token is part of the URL: print it only where it was made here.
+        let ws = if fox.ip().is_loopback() {
+            format!("ws://{at}")
+        } else if checked.generated {
+            format!("ws://{at}/?token={token}")
+        } else {
+            format!("ws://{at}/?token=… (the --token)")
+        };
+        println!("dragteach serve: Foxglove {ws}");
+        println!(
+            "dragteach serve: open in Foxglove {}",
+            foxglove::app_url(&ws)
+        );
     }
     match &args.record {
         Some(dir) => println!("dragteach serve: recording MCAP into {}", dir.display()),

@@ -47,6 +47,8 @@ pub struct ServeOptions {
     pub record_rotate_mb: u64,
     /// A recording's file that covers this many minutes is ended and the next begun.
     pub record_rotate_min: f64,
+    /// Where the Foxglove WebSocket server listens, if it runs.
+    pub foxglove: Option<SocketAddr>,
 }
 
 /// The options as `serve` uses them, checked.
@@ -102,6 +104,13 @@ impl Checked {
         }
         if !(args.record_rotate_min > 0.0 && args.record_rotate_min <= 24.0 * 60.0) {
             return bad("--record-rotate-min", "be in (0, 1440]");
+        }
+        if let Some(f) = args.foxglove
+            && f.ip() == args.listen.ip()
+            && f.port() != 0
+            && f.port() == args.listen.port()
+        {
+            return bad("--foxglove", "listen on another port than --listen");
         }
         let period = match args.period_ms {
             Some(ms) if !(0.1..=100.0).contains(&ms) => {
