@@ -220,9 +220,9 @@ pub struct RecordOptions {
 /// Where the messages go besides the files: the live Foxglove view (see
 /// [`crate::serve::foxglove`]).
 pub trait LiveSink: Send {
-    /// Whether the state copy at `tick` goes to the live view (it may take fewer than the
-    /// files).
-    fn wants(&self, tick: u64) -> bool;
+    /// Whether the state copy at bridge time `t_s` goes to the live view (it may take fewer
+    /// than the files).
+    fn wants(&mut self, t_s: f64) -> bool;
     /// One message on `topic` at `log_time_ns`.
     fn log(&mut self, topic: Topic, log_time_ns: u64, data: &[u8]);
     /// Once a second: what a viewer connecting late must still get (the URDF).
@@ -438,7 +438,7 @@ impl Writer {
             self.start.audit_dropped.load(Ordering::Relaxed),
         );
         let ns = self.start.encoder.unix_ns(snap.t_s);
-        let live_wants = self.start.live.as_ref().is_some_and(|l| l.wants(snap.tick));
+        let live_wants = self.start.live.as_mut().is_some_and(|l| l.wants(snap.t_s));
         let (encoder, files, live) = (
             &mut self.start.encoder,
             &mut self.start.files,

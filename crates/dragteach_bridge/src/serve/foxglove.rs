@@ -30,12 +30,14 @@ const MAX_REQUEST_BYTES: usize = 16 * 1024;
 /// The live channels, logged by the recording thread.
 pub(crate) struct Live {
     channels: Vec<Arc<RawChannel>>,
-    every: u64,
+    period_s: f64,
+    next_s: f64,
 }
 
 impl Live {
-    /// The channels in `context`; the state copies go out every `every` ticks.
-    pub fn new(context: &Arc<Context>, every: u64) -> Result<Self, RecordError> {
+    /// The channels in `context`; a state copy goes out every `period_s` of bridge time (by
+    /// time, not ticks: a loaded machine that skips deadlines keeps the view's rate).
+    pub fn new(context: &Arc<Context>, period_s: f64) -> Result<Self, RecordError> {
         let mut channels = Vec::new();
         for spec in channel_specs()? {
             let channel = ChannelBuilder::new(spec.topic)
@@ -52,14 +54,20 @@ impl Live {
         }
         Ok(Self {
             channels,
-            every: every.max(1),
+            period_s,
+            next_s: f64::NEG_INFINITY,
         })
     }
 }
 
 impl LiveSink for Live {
-    fn wants(&self, tick: u64) -> bool {
-        tick.is_multiple_of(self.every)
+    fn wants(&mut self, t_s: f64) -> bool {
+        if t_s < self.next_s {
+            return false;
+        }
+        // The next one period on, or now if the copies came further apart.
+        self.next_s = (self.next_s + self.period_s).max(t_s);
+        true
     }
 
     fn log(&mut self, topic: Topic, log_time_ns: u64, data: &[u8]) {

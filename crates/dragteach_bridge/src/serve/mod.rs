@@ -245,7 +245,7 @@ fn start_recording(
     args: &ServeOptions,
     params: &AdmittanceParams,
     clock_start: Instant,
-    live_every: u32,
+    live_period_s: f64,
 ) -> Result<Option<Recording>, Error> {
     if args.record.is_none() && args.foxglove.is_none() {
         return Ok(None);
@@ -268,9 +268,10 @@ fn start_recording(
     };
     let context = args.foxglove.map(|_| ::foxglove::Context::new());
     let live = match &context {
-        Some(c) => Some(Box::new(
-            foxglove::Live::new(c, u64::from(live_every)).map_err(Error::Record)?,
-        ) as Box<dyn record::LiveSink>),
+        Some(c) => Some(
+            Box::new(foxglove::Live::new(c, live_period_s).map_err(Error::Record)?)
+                as Box<dyn record::LiveSink>,
+        ),
         None => None,
     };
     let (ticks, tick_rx) = record::tick_queue(record::TICK_QUEUE);
@@ -342,7 +343,7 @@ fn start(
     };
     let validator = Mutex::new(controller.clone());
     let (recorder, record_ticks, audit, foxglove_context) =
-        match start_recording(robot, args, &params, clock_start, config.publish_every)? {
+        match start_recording(robot, args, &params, clock_start, 1.0 / args.state_rate_hz)? {
             Some(r) => (Some(r.recorder), Some(r.ticks), Some(r.audit), r.foxglove),
             None => (None, None, None, None),
         };
