@@ -26,6 +26,8 @@ const DEADMAN_S = 0.25;
 const serve = spawn(bin, [
   'serve', '--listen', '127.0.0.1:0', '--web-dir', webDir, '--token', token,
   '--sensor', 'sim', '--arm', 'sim', '--no-rt', '--deadman-s', String(DEADMAN_S),
+  // No MCAP files left in the tree; the recording has tests of its own (serve_record.rs).
+  '--no-record',
 ], { stdio: ['ignore', 'pipe', 'inherit'] });
 const serveExit = new Promise((resolve) => serve.on('exit', (code, signal) => resolve({ code, signal })));
 const addr = await new Promise((resolve, reject) => {
