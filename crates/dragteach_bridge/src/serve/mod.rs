@@ -11,6 +11,7 @@
 
 mod connection;
 pub mod control_loop;
+mod foxglove;
 mod http;
 mod options;
 mod programs;
@@ -37,6 +38,9 @@ use self::control_loop::{LoopCommand, LoopConfig, LoopIo, LoopSummary, Snapshot}
 use self::options::Checked;
 pub use self::options::ServeOptions;
 use crate::Error;
+use crate::record::{
+    self, AuditEntry, AuditKind, AuditQueue, RecordOptions, RecordStart, RecordSummary, Recorder,
+};
 
 /// What the connections share.
 pub(crate) struct App {
@@ -65,12 +69,44 @@ pub(crate) struct App {
     pub arm_name: String,
     pub recordings: recordings::Recordings,
     pub programs: programs::Programs,
+    /// The audit trail's queue, while a session is recorded or viewed live.
+    pub audit: Option<AuditQueue>,
+    /// The live view's channels, until `serve` starts its server.
+    pub foxglove: Option<Arc<::foxglove::Context>>,
 }
 
 impl App {
     /// Seconds on the bridge clock.
     pub fn now_s(&self) -> f64 {
         self.clock_start.elapsed().as_secs_f64()
+    }
+
+    /// Adds an entry to the audit trail, stamped now (without waiting: a full queue drops
+    /// and counts it).
+    pub fn audit(
+        &self,
+        kind: AuditKind,
+        client: Option<ClientId>,
+        what: &str,
+        outcome: Option<Result<(), String>>,
+        detail: Option<serde_json::Value>,
+    ) {
+        if let Some(queue) = &self.audit {
+            let (accepted, why) = match outcome {
+                Some(Ok(())) => (Some(true), None),
+                Some(Err(why)) => (Some(false), Some(why)),
+                None => (None, None),
+            };
+            queue.push(AuditEntry {
+                t_s: self.now_s(),
+                kind,
+                client,
+                what: what.to_owned(),
+                accepted,
+                why,
+                detail,
+            });
+        }
     }
 }
 
@@ -109,8 +145,11 @@ pub fn run(robot: &Robot, args: &ServeOptions) -> Result<(), Error> {
     // The loop brings the arm to rest and the sensor thread ends while the runtime stops.
     threads.stop.store(true, Ordering::Relaxed);
     runtime.shutdown_timeout(Duration::from_millis(200));
-    let summary = threads.join()?;
+    let (summary, recorded) = threads.join()?;
     report_end(&summary, args.stats);
+    if let Some(r) = recorded {
+        report_recording(&r);
+    }
     served
 }
 
@@ -161,16 +200,110 @@ struct Threads {
     sensor: JoinHandle<()>,
     control: JoinHandle<LoopSummary>,
     forwarder: JoinHandle<()>,
+    recorder: Option<Recorder>,
 }
 
 impl Threads {
-    /// Waits for the threads (set `stop` first); what the loop reports.
-    fn join(self) -> Result<LoopSummary, Error> {
+    /// Waits for the threads (set `stop` first); what the loop and the recording report.
+    fn join(self) -> Result<(LoopSummary, Option<RecordSummary>), Error> {
         let summary = self.control.join().map_err(|_| Error::LoopPanicked)?;
         let _ = self.sensor.join();
         let _ = self.forwarder.join();
-        Ok(summary)
+        // It ends once the loop's queue is gone, after the last file is ended.
+        let recorded = self.recorder.map(Recorder::join);
+        Ok((summary, recorded))
     }
+}
+
+/// What serve says of the recording at the end.
+fn report_recording(r: &RecordSummary) {
+    for f in &r.files {
+        println!("dragteach serve: recorded {}", f.display());
+    }
+    if !r.files.is_empty() || r.fault.is_some() {
+        println!(
+            "dragteach serve: recording: {} ticks, {} audit entries, {} bytes, {} dropped",
+            r.ticks, r.audit, r.bytes, r.dropped
+        );
+    }
+    if let Some(fault) = &r.fault {
+        println!("dragteach serve: FAULT: {fault}");
+    }
+}
+
+/// The recording thread, the loop's and the sessions' ends of its queues, and the live
+/// view's channels.
+struct Recording {
+    recorder: Recorder,
+    ticks: record::TickQueue,
+    audit: AuditQueue,
+    foxglove: Option<Arc<::foxglove::Context>>,
+}
+
+/// The recording of a session recorded (`--record`) or viewed live (`--foxglove`); `None`
+/// for neither.
+fn start_recording(
+    robot: &Robot,
+    args: &ServeOptions,
+    params: &AdmittanceParams,
+    clock_start: Instant,
+    live_period_s: f64,
+) -> Result<Option<Recording>, Error> {
+    if args.record.is_none() && args.foxglove.is_none() {
+        return Ok(None);
+    }
+    let start_unix_ns =
+        record::unix_now_ns().saturating_sub(clock_start.elapsed().as_nanos() as u64);
+    let files = match &args.record {
+        Some(dir) => Some(
+            record::session_files(
+                &RecordOptions {
+                    dir: dir.clone(),
+                    max_file_bytes: args.record_rotate_mb.saturating_mul(1 << 20),
+                    max_file_s: args.record_rotate_min * 60.0,
+                },
+                start_unix_ns,
+            )
+            .map_err(Error::Record)?,
+        ),
+        None => None,
+    };
+    let context = args.foxglove.map(|_| ::foxglove::Context::new());
+    let live = match &context {
+        Some(c) => Some(
+            Box::new(foxglove::Live::new(c, live_period_s).map_err(Error::Record)?)
+                as Box<dyn record::LiveSink>,
+        ),
+        None => None,
+    };
+    let (ticks, tick_rx) = record::tick_queue(record::TICK_QUEUE);
+    let (audit, audit_rx) = record::audit_queue(record::AUDIT_QUEUE);
+    let preamble = vec![AuditEntry {
+        t_s: 0.0,
+        kind: AuditKind::Params,
+        client: None,
+        what: "start".to_owned(),
+        accepted: None,
+        why: None,
+        detail: serde_json::to_value(dragteach_protocol::Params::from(params.clone())).ok(),
+    }];
+    let recorder = record::spawn(RecordStart {
+        encoder: record::topics::Encoder::new(robot, start_unix_ns).map_err(Error::Record)?,
+        files,
+        live,
+        ticks_dropped: ticks.counter(),
+        ticks: tick_rx,
+        audit_dropped: audit.counter(),
+        audit: audit_rx,
+        preamble,
+    })
+    .map_err(Error::Record)?;
+    Ok(Some(Recording {
+        recorder,
+        ticks,
+        audit,
+        foxglove: context,
+    }))
 }
 
 /// Starts the sensor thread, the control thread (after the real-time set-up of the process)
@@ -212,6 +345,11 @@ fn start(
         sensor_frame,
     };
     let validator = Mutex::new(controller.clone());
+    let (recorder, record_ticks, audit, foxglove_context) =
+        match start_recording(robot, args, &params, clock_start, 1.0 / args.state_rate_hz)? {
+            Some(r) => (Some(r.recorder), Some(r.ticks), Some(r.audit), r.foxglove),
+            None => (None, None, None, None),
+        };
     if args.no_rt {
         println!("dragteach serve: --no-rt: normal priority, memory not locked, no spin");
     } else if checked.rt_priority > 0 {
@@ -227,6 +365,7 @@ fn start(
         retired: retired_tx,
         stop: stop.clone(),
         estop: estop.clone(),
+        record: record_ticks,
     };
     let control = control_loop::spawn(
         controller,
@@ -280,12 +419,15 @@ fn start(
         recordings: recordings::Recordings::new(
             0.5 * params.period_s * f64::from(config.publish_every),
         ),
+        audit,
+        foxglove: foxglove_context,
     });
     let threads = Threads {
         stop,
         sensor: sensor_thread,
         control,
         forwarder,
+        recorder,
     };
     Ok((threads, app))
 }
@@ -360,6 +502,26 @@ async fn serve(
     }
     for note in safety_notes {
         println!("dragteach serve: safety: {note}");
+    }
+    if let (Some(fox), Some(context)) = (args.foxglove, app.foxglove.clone()) {
+        let at = foxglove::start(app.clone(), fox, context).await?;
+        // Off loopback the token is part of the URL: print it only where it was made here.
+        let ws = if fox.ip().is_loopback() {
+            format!("ws://{at}")
+        } else if checked.generated {
+            format!("ws://{at}/?token={token}")
+        } else {
+            format!("ws://{at}/?token=… (the --token)")
+        };
+        println!("dragteach serve: Foxglove {ws}");
+        println!(
+            "dragteach serve: open in Foxglove {}",
+            foxglove::app_url(&ws)
+        );
+    }
+    match &args.record {
+        Some(dir) => println!("dragteach serve: recording MCAP into {}", dir.display()),
+        None => println!("dragteach serve: not recording (--no-record)"),
     }
     match &app.web_dir {
         Some(d) => println!("dragteach serve: web page from {}", d.display()),

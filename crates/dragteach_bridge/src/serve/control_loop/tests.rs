@@ -39,6 +39,7 @@ fn fixture(sensor_frame: ForceFrame) -> Fixture {
         retired: retired_tx,
         stop: stop.clone(),
         estop: estop.clone(),
+        record: None,
     };
     let config = LoopConfig {
         period: Duration::from_millis(1),
@@ -153,10 +154,18 @@ fn program_run(controller: &Controller) -> ProgramRun {
 /// Runs the loop for `ticks` ticks with commands and samples coming in; the allocations
 /// the loop thread made.
 fn allocations_over(ticks: u64) -> (u64, LoopSummary) {
+    allocations_recorded(ticks, None)
+}
+
+/// [`allocations_over`], the loop handing its state to `record` every tick.
+fn allocations_recorded(
+    ticks: u64,
+    record: Option<crate::record::TickQueue>,
+) -> (u64, LoopSummary) {
     let Fixture {
         controller,
         arm,
-        io,
+        mut io,
         config,
         cmd_tx,
         sensor_tx,
@@ -166,6 +175,7 @@ fn allocations_over(ticks: u64) -> (u64, LoopSummary) {
         estop,
     } = fixture(ForceFrame::Base);
     let run_template = program_run(&controller);
+    io.record = record;
     let clock = Instant::now();
     let looped = std::thread::spawn(move || {
         let mut summary = None;
@@ -275,6 +285,23 @@ fn the_loop_allocates_nothing_per_tick() {
         s1.stats.cycles, s2.stats.cycles
     );
     assert!(s2.rested && s2.disabled);
+}
+
+#[test]
+fn a_full_recording_queue_drops_and_counts_and_the_loop_keeps_time_without_allocating() {
+    // A queue nobody drains: it fills after 64 ticks, and every tick after drops its copy.
+    let (queue, rx) = crate::record::tick_queue(64);
+    let (short, _) = allocations_recorded(300, Some(queue.clone()));
+    let dropped_short = queue.dropped();
+    let (queue2, rx2) = crate::record::tick_queue(64);
+    let (long, s2) = allocations_recorded(1500, Some(queue2.clone()));
+    assert_eq!(short, long, "allocations grew with the ticks recorded");
+    assert!(dropped_short + 64 >= 300, "dropped {dropped_short}");
+    // Every tick past the queue's 64 was dropped and counted, none waited for.
+    assert_eq!(queue2.dropped() + 64, s2.stats.cycles, "{:?}", s2.stats);
+    assert!(s2.rested && s2.disabled);
+    assert_eq!(rx.try_iter().count(), 64);
+    assert_eq!(rx2.try_iter().count(), 64);
 }
 
 /// How a test arm answers a quick stop.
