@@ -374,7 +374,10 @@ async fn teach_records_a_drag_and_replays_it_through_the_controller() {
         speed: Some(2.0),
         repeat: false,
     };
-    let server = Server::start(QUIET);
+    // A second's deadman: a loaded machine stalls this client for more than the default
+    // quarter second now and then, which stops the replay short of the recording's end (as
+    // it should); the deadman under a replay is serve_safety's test, not this one's.
+    let server = Server::start(&["--no-rt", "--deadman-s", "1.0"]);
     let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
     let start = c
         .wait_state("guiding", None, |s| s.mode == Mode::Guiding)

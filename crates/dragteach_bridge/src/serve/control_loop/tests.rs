@@ -425,7 +425,13 @@ fn a_refused_quick_stop_disables_the_drives_at_once_and_is_an_arm_fault() {
     let (disabled, after) = estop_on_a_bad_arm(StopBehaviour::Refuses);
     let d = disabled.expect("the drives were disabled");
     assert!(d < 0.05, "disabled {d} s after the press");
-    assert!(after.len() > 50);
+    // States over more than a second after the press (on a loaded machine fewer come than
+    // the loop's rate would give: the queue drops what this thread is too late to take).
+    assert!(
+        after.len() > 10 && after[after.len() - 1].t_s - after[0].t_s > 1.0,
+        "{} states after the press",
+        after.len()
+    );
     // The arm stands still from then on and every state says why.
     let last = after.last().unwrap().q_rad;
     for s in after.iter().skip(5) {
