@@ -594,38 +594,5 @@ pub fn simulated_snapshot(
     q: &dragteach_core::JointVector,
     dof: usize,
 ) -> Snapshot {
-    let mut q_rad = [0.0; dragteach_core::MAX_JOINTS];
-    let mut q_command_rad = [0.0; dragteach_core::MAX_JOINTS];
-    for i in 0..dof {
-        q_rad[i] = q[i];
-        q_command_rad[i] = out.q_command[i];
-    }
-    let v3 = |v: &dragteach_core::Vec3| [v.x, v.y, v.z];
-    Snapshot {
-        t_s,
-        tick: out.tick,
-        dof,
-        q_rad,
-        q_command_rad,
-        position_m: v3(&out.position_m),
-        reference_m: v3(&out.reference_m),
-        velocity_m_per_s: v3(&out.velocity_m_per_s),
-        force_n: v3(&out.force_n),
-        force_raw_n: v3(&out.force_raw_n),
-        virtual_force_n: [0.0; 3],
-        w: out.w,
-        mode: dragteach_protocol::Mode::from(out.mode),
-        faults: dragteach_protocol::StateFaults::from(out.faults),
-        sensor_fault: None,
-        sensor_rate_hz: 0.0,
-        sensor_samples: 0,
-        sensor_errors: 0,
-        sensor_force_n: v3(&out.force_raw_n),
-        loop_stats: dragteach_protocol::LoopStats::default(),
-        bound: out.bound,
-        optimizing: out.optimizing,
-        sliding: out.sliding,
-        replay_stop: None,
-        program: None,
-    }
+    Snapshot::of_output(t_s, out, q, dof)
 }

@@ -162,6 +162,48 @@ pub struct Snapshot {
     pub program: Option<ProgramRunStatus>,
 }
 
+impl Snapshot {
+    /// The state copy of the controller's output `out` on the measured joints `q` (the
+    /// first `dof`) at `t_s`: the mode and faults the controller reports, and nothing of the
+    /// devices (no sensor, no replay or program, no loop figures), as a loop without devices
+    /// has it. The loop fills in its own on top.
+    pub fn of_output(t_s: f64, out: &ControlOutput, q: &JointVector, dof: usize) -> Self {
+        let mut q_rad = [0.0; MAX_JOINTS];
+        let mut q_command_rad = [0.0; MAX_JOINTS];
+        for i in 0..dof {
+            q_rad[i] = q[i];
+            q_command_rad[i] = out.q_command[i];
+        }
+        Snapshot {
+            t_s,
+            tick: out.tick,
+            dof,
+            q_rad,
+            q_command_rad,
+            position_m: v3(&out.position_m),
+            reference_m: v3(&out.reference_m),
+            velocity_m_per_s: v3(&out.velocity_m_per_s),
+            force_n: v3(&out.force_n),
+            force_raw_n: v3(&out.force_raw_n),
+            virtual_force_n: [0.0; 3],
+            w: out.w,
+            mode: Mode::from(out.mode),
+            faults: StateFaults::from(out.faults),
+            sensor_fault: None,
+            sensor_rate_hz: 0.0,
+            sensor_samples: 0,
+            sensor_errors: 0,
+            sensor_force_n: v3(&out.force_raw_n),
+            loop_stats: LoopStats::default(),
+            bound: out.bound,
+            optimizing: out.optimizing,
+            sliding: out.sliding,
+            replay_stop: None,
+            program: None,
+        }
+    }
+}
+
 /// What the loop reports when it ends.
 #[derive(Debug, Clone, Copy)]
 pub struct LoopSummary {
@@ -658,27 +700,10 @@ impl<'a> Control<'a> {
         virtual_force: [f64; 3],
         loop_stats: LoopStats,
     ) -> Snapshot {
-        let dof = self.controller.robot().dof();
-        let mut q_rad = [0.0; MAX_JOINTS];
-        let mut q_command_rad = [0.0; MAX_JOINTS];
-        for i in 0..dof {
-            // The last good measurement: a NaN would not survive JSON.
-            q_rad[i] = self.q[i];
-            q_command_rad[i] = out.q_command[i];
-        }
+        // The last good measurement: a NaN would not survive JSON.
+        let base = Snapshot::of_output(t_s, out, &self.q, self.controller.robot().dof());
         Snapshot {
-            t_s,
-            tick: out.tick,
-            dof,
-            q_rad,
-            q_command_rad,
-            position_m: v3(&out.position_m),
-            reference_m: v3(&out.reference_m),
-            velocity_m_per_s: v3(&out.velocity_m_per_s),
-            force_n: v3(&out.force_n),
-            force_raw_n: v3(&out.force_raw_n),
             virtual_force_n: virtual_force,
-            w: out.w,
             mode: if self.enabled || out.mode == ControlMode::EStopped {
                 Mode::from(out.mode)
             } else {
@@ -688,7 +713,7 @@ impl<'a> Control<'a> {
                 sensor: self.sensor_fault.is_some(),
                 watchdog: self.watchdog,
                 arm: self.arm_fault,
-                ..StateFaults::from(out.faults)
+                ..base.faults
             },
             sensor_fault: self.sensor_fault,
             sensor_rate_hz: self.sensor_rate_hz,
@@ -696,11 +721,9 @@ impl<'a> Control<'a> {
             sensor_errors: self.sensor_errors,
             sensor_force_n: self.sample.map_or([0.0; 3], |s| s.0),
             loop_stats,
-            bound: out.bound,
-            optimizing: out.optimizing,
-            sliding: out.sliding,
             replay_stop: self.replay.stopped(),
             program: self.program_status,
+            ..base
         }
     }
 
