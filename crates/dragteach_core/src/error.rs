@@ -304,9 +304,10 @@ pub enum IkError {
     /// A task's target (a position or a pose) has a NaN or infinite number.
     #[error("the task's target is not finite")]
     NonFiniteTask,
-    /// The starting configuration is unusable.
+    /// The starting configuration is unusable. Its message is this one's, not its source
+    /// (so that a chain of causes, as `anyhow` prints it, says it once).
     #[error("starting configuration: {0}")]
-    Seed(#[from] RobotError),
+    Seed(RobotError),
     /// The method needs a kinematic structure this robot does not have.
     #[error("IK method {method} is not available for this robot: {reason}")]
     Unsupported {
@@ -315,6 +316,12 @@ pub enum IkError {
         /// Why it does not apply.
         reason: &'static str,
     },
+}
+
+impl From<RobotError> for IkError {
+    fn from(e: RobotError) -> Self {
+        IkError::Seed(e)
+    }
 }
 
 /// A controller parameter set that is rejected as a whole (nothing of it is applied).
