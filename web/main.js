@@ -7,6 +7,7 @@ import { Plots } from './plots.js';
 import { setupTeach } from './teach.js';
 import { setupProgram } from './program.js';
 import { setupBridge, showLink } from './bridge.js';
+import { setupRobots } from './robots.js';
 import { $, messageOf } from './page.js';
 
 /** @typedef {import('./pkg/dragteach_web.js').State} State */
@@ -44,6 +45,8 @@ const api = {
   bridge: undefined,
   /** @type {ReturnType<typeof setupProgram> | undefined} */
   program: undefined,
+  /** @type {ReturnType<typeof setupRobots> | undefined} */
+  robots: undefined,
   /**
    * Joint angles, end effector, force, W and the end effector's screen position: as they
    * are now (a command given since the last frame shows), not as the last frame drew them.
@@ -297,12 +300,20 @@ async function main() {
       const { joints } = handle.panel();
       readouts.reset(joints);
       plots.setJoints(joints);
+      api.robots?.refresh();
     },
     onParams: () => controls.refresh(),
     onConnectionChange: () => controls.refresh(),
     onError: bridgeError,
   });
   const program = setupProgram(handle, () => bridge.flush());
+  api.robots = setupRobots(handle, () => {
+    // Another robot of the page's own: its sliders' ranges, joints' rows and plot series.
+    controls.refresh();
+    const { joints } = handle.panel();
+    readouts.reset(joints);
+    plots.setJoints(joints);
+  });
   api.controls = controls;
   api.teach = teach;
   api.bridge = bridge;

@@ -42,12 +42,16 @@ export function setupReadouts(jointNames) {
     update(st) {
       if (!rows || rows.length !== st.q_rad.length) {
         joints.replaceChildren();
+        // The names' column as wide as the longest name (a URDF's are long), within reason.
+        const longest = Math.max(2, ...names.map((n) => n.length));
+        joints.style.setProperty('--joint-name-width', `${Math.min(9, 0.6 * longest + 0.4).toFixed(1)}em`);
         rows = st.q_rad.map((_, i) => {
           const row = document.createElement('div');
           row.className = 'joint';
           row.innerHTML = '<span></span><div class="bar"><i></i></div><span></span>';
           const [name, bar, text] = /** @type {HTMLElement[]} */ ([...row.children]);
           name.textContent = names[i] ?? '';
+          name.title = names[i] ?? '';
           joints.appendChild(row);
           return { bar, mark: /** @type {HTMLElement} */ (bar.firstElementChild), text };
         });

@@ -343,8 +343,12 @@ fn type_check() -> Result<()> {
 }
 
 /// The page's own tests, each against the page alone: dragging, teach and the envelope, then
-/// the teach program.
-const PAGE_TESTS: &[&str] = &["tests/e2e/drag_teach.mjs", "tests/e2e/program.mjs"];
+/// the teach program, then the robot chooser on a 6- and a 7-joint arm.
+const PAGE_TESTS: &[&str] = &[
+    "tests/e2e/drag_teach.mjs",
+    "tests/e2e/program.mjs",
+    "tests/e2e/robots.mjs",
+];
 
 /// The page alone, served on a free port, under each of [`PAGE_TESTS`] (a fresh browser each).
 fn page_e2e(dist: &Path) -> Result<()> {

@@ -13,6 +13,7 @@
 //!   so the page's scripts repeat nothing Rust knows;
 //! - [`program_view`]: the teach program as the panel lists it and the view draws it (ghost
 //!   arms at the waypoints, the tool path);
+//! - [`robot_choice`]: the robots the page offers, shipped or opened (URDF or D-H JSON);
 //! - [`self_motion`]: W along the self-motion through a configuration (the redundancy a
 //!   person picks a waypoint's elbow on);
 //! - [`activity`]: which envelope limits bound, the self-motion, sliding, held for display;
@@ -32,6 +33,7 @@ pub mod drag;
 pub mod limits;
 pub mod panel;
 pub mod program_view;
+pub mod robot_choice;
 pub mod schedule;
 pub mod self_motion;
 pub mod session;

@@ -17,6 +17,7 @@ use crate::commands::{ArmCommands, CommandError, RunControl};
 use crate::drag::SpringParams;
 use crate::panel::Panel;
 use crate::program_view::{ProgramView, program_drawing};
+use crate::robot_choice::RobotChoices;
 use crate::self_motion::SelfMotion;
 use crate::session::{SegmentSettings, Session};
 use crate::state::State;
@@ -271,6 +272,31 @@ impl WebHandle {
     #[wasm_bindgen(unchecked_return_type = "Required<Safety>")]
     pub fn safety(&self) -> Result<JsValue, JsError> {
         to_js(&Safety::from(self.session.controller().safety()))
+    }
+
+    /// The robots the page offers (the shipped arms, the paper's first) and the one shown.
+    pub fn robots(&self) -> Result<Ts<RobotChoices>, JsError> {
+        to_ts(&RobotChoices {
+            shipped: crate::robot_choice::choices(),
+            shown: self.session.robot().name().to_owned(),
+        })
+    }
+
+    /// Makes the page's simulated arm the shipped robot of this file name (see
+    /// [`WebHandle::robots`]), at its home; returns its name.
+    pub fn choose_robot(&mut self, file: &str) -> Result<String, JsError> {
+        self.not_following_a_bridge()?;
+        let robot = crate::robot_choice::shipped(file).map_err(js_err)?;
+        self.adopt_local_robot(robot)
+    }
+
+    /// Makes the page's simulated arm the robot a description describes (URDF, or D-H JSON),
+    /// at its home; returns its name. A description that is not a robot is refused with the
+    /// reason (naming the element) and the arm, its program and its recordings stay.
+    pub fn load_robot(&mut self, text: &str) -> Result<String, JsError> {
+        self.not_following_a_bridge()?;
+        let robot = crate::robot_choice::from_text(text).map_err(js_err)?;
+        self.adopt_local_robot(robot)
     }
 
     /// What the page's panel offers under the safety configuration in force and for the
@@ -710,6 +736,29 @@ impl WebHandle {
     /// The link while it is up.
     fn connected_link(&mut self) -> Option<&mut BridgeLink> {
         self.link.as_mut().filter(|l| l.is_connected())
+    }
+
+    /// Refuses a robot of the page's own while a bridge's arm is shown.
+    fn not_following_a_bridge(&self) -> Result<(), JsError> {
+        if self.link.is_some() {
+            return Err(JsError::new(
+                "the bridge's robot is shown: disconnect from the bridge to choose another",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The page's simulated arm becomes `robot` (a new controller, IK and envelope from its
+    /// limits) under the parameters and safety configuration in force.
+    fn adopt_local_robot(&mut self, robot: Robot) -> Result<String, JsError> {
+        let name = robot.name().to_owned();
+        let params = self.session.controller().params().clone();
+        let safety = self.session.controller().safety().clone();
+        self.adopt_robot(robot, params, safety)?;
+        self.program_drawing = None;
+        self.preview_s = None;
+        self.self_motion_ghosts.clear();
+        Ok(name)
     }
 
     /// Rebuilds the session for the bridge's robot, parameters and safety configuration

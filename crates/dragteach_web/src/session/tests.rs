@@ -614,3 +614,49 @@ fn dragging_shows_the_self_motion_and_the_limits_that_bind() {
     assert!(a.bound.is_empty(), "at rest nothing binds: {:?}", a.bound);
     eprintln!("bound in a hard pull: {seen_bound:?}");
 }
+
+/// The page's own arm on each shipped robot (the chooser's): it starts at the robot's home,
+/// and a drag right, then up, moves the tool the hand's way with the joints within that
+/// robot's limits at every frame.
+#[test]
+fn every_shipped_arm_starts_home_and_follows_a_drag_within_its_limits() {
+    for choice in crate::robot_choice::choices() {
+        let robot = crate::robot_choice::shipped(&choice.file).expect("shipped");
+        let dof = robot.dof();
+        let mut s = Session::new(robot.clone(), AdmittanceParams::default()).expect("valid");
+        assert_eq!(s.q(), &robot.home(), "{}", choice.file);
+        let start = s.ee_m();
+        let eye = start + Vec3::new(0.0, -2.0, 0.0);
+        for offset in [Vec3::new(0.08, 0.0, 0.0), Vec3::new(0.0, 0.0, 0.06)] {
+            let before = s.ee_m();
+            drag(&mut s, eye, offset);
+            for _ in 0..90 {
+                s.advance(1.0 / 60.0);
+                let q = s.q();
+                for i in 0..dof {
+                    assert!(
+                        q[i] >= robot.min()[i] - 1e-9 && q[i] <= robot.max()[i] + 1e-9,
+                        "{}: joint {} at {} left [{}, {}]",
+                        choice.file,
+                        i + 1,
+                        q[i],
+                        robot.min()[i],
+                        robot.max()[i]
+                    );
+                }
+            }
+            s.grab_end();
+            let moved = s.ee_m() - before;
+            let along = moved.dot(offset.normalize());
+            assert!(
+                along > 0.6 * offset.length()
+                    && (moved - along * offset.normalize()).length() < 0.5 * along,
+                "{}: moved {moved} for a pull of {offset}",
+                choice.file
+            );
+            for _ in 0..30 {
+                s.advance(1.0 / 60.0);
+            }
+        }
+    }
+}
