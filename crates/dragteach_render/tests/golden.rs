@@ -443,3 +443,54 @@ fn a_keep_out_box_tints_what_is_behind_it_and_the_floor_tints_the_ground() {
     );
     assert!(!compare(&a, &b).passes(), "zones change the picture");
 }
+
+/// The Panda (seven joints, from its URDF) at its home, framed by `camera_for_robot`.
+fn panda_home_scene() -> (Scene, Camera) {
+    let (_, text) = dragteach_core::robot::SHIPPED_ROBOTS
+        .iter()
+        .find(|(file, _)| *file == "panda.urdf")
+        .expect("the Panda is shipped");
+    let robot = Robot::from_urdf(text, None, None).expect("the shipped Panda reads");
+    assert_eq!(robot.dof(), 7);
+    (
+        scene_for_robot(&robot, &robot.home(), None),
+        camera_for_robot(&robot),
+    )
+}
+
+#[test]
+fn panda_at_home() {
+    let (scene, camera) = panda_home_scene();
+    assert_eq!(scene.arm.as_ref().map(|a| a.joints.len()), Some(7));
+    check_golden("panda_home", &render(&scene, &camera));
+}
+
+/// The Panda's reference shows its whole chain: the picture without the last joint's wrist
+/// link (the chain cut at joint 6's frame, the flange drawn there) fails against it
+/// (committed and freshly rendered), and so does the paper arm at its home.
+#[test]
+fn a_panda_picture_without_its_wrist_link_fails_against_the_panda_reference() {
+    let (scene, camera) = panda_home_scene();
+    let mut cut = scene.clone();
+    let arm = cut.arm.as_mut().expect("an arm");
+    let last = arm.joints.pop().expect("seven joints");
+    arm.world_from_tool = last.world_from_joint;
+    if let Some(handle) = cut.handle.as_mut() {
+        handle.position_m = last.world_from_joint.w_axis.truncate();
+    }
+    let mut references = vec![("a fresh render", render(&scene, &camera))];
+    if std::env::var_os("UPDATE_GOLDEN").is_none() {
+        let committed = image::open(golden_dir().join("panda_home.png"))
+            .expect("tests/golden/panda_home.png (written by panda_at_home under UPDATE_GOLDEN=1)")
+            .to_rgba8();
+        references.push(("panda_home.png", committed));
+    }
+    let (paper, _) = robot_scene(&[0.0, 0.8, -0.5, -1.2], None);
+    for (what, reference) in &references {
+        for (picture, scene) in [("without the wrist link", &cut), ("the paper arm", &paper)] {
+            let c = compare(&render(scene, &camera), reference);
+            eprintln!("{picture} against {what}: {c}");
+            assert!(!c.passes(), "{picture} passed against {what}: {c}");
+        }
+    }
+}
