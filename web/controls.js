@@ -146,6 +146,10 @@ export function setupControls(handle, WebHandle) {
     });
     if (safetyStatus) safetyStatus.textContent = safetySummary(handle.safety());
     axisBoxes.forEach((b, i) => { b.checked = p.axis_mask[i]; });
+    // The methods the robot shown can use (the paper's geometric IK needs its arm).
+    if (select.options.length !== now.ik_methods.length) {
+      select.replaceChildren(...now.ik_methods.map((m) => new Option(m.label, m.name)));
+    }
     select.value = p.ik_method;
     optimize.checked = p.optimize;
     const sp = handle.spring();

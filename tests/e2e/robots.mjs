@@ -156,7 +156,13 @@ const tests = [
   }],
 
   ['the UR5e: chosen, dragged, its tool point the FK of its joints within its limits', async () => {
+    // Chosen with the paper's geometric IK in force: the UR5e cannot use it, so it gets the
+    // default method, and the panel offers only the methods it can use.
+    await evaluate(page, () => window.dragteach.controls.apply({ ik_method: 'sampling' }));
     const st = await choose('ur5e.urdf', 6);
+    const methods = await page.$$eval('#ik-method option', (os) => os.map((o) => o.value));
+    assert(!methods.includes('sampling') && methods.includes('augmented'), `the UR5e's IK methods: ${methods}`);
+    assert(await page.inputValue('#ik-method') === 'augmented', 'the UR5e runs the augmented Jacobian');
     const home = numbers(attr(readFileSync(join(robotsDir, 'ur5e.urdf'), 'utf8').match(/<dragteach:home\b[^>]*>/)[0], 'q'));
     assert(st.q_rad.every((q, i) => Math.abs(q - home[i]) < 1e-6), `starts at its home: ${st.q_rad}`);
     figures.ur5e_drag_along_m = await dragAndJudge('ur5e.urdf');
@@ -231,14 +237,20 @@ const tests = [
       assert(name === null, `refused: ${JSON.stringify(text)}`);
       assert((await evaluate(page, () => window.dragteach.robots.error())).length > 10, 'a message is shown');
     }
-    // A good file then loads, and clears the message.
-    await page.setInputFiles('#robot-file', { name: 'ur5e.urdf', mimeType: 'application/xml', buffer: Buffer.from(good) });
+    // A good file dropped onto the page then loads, and clears the message.
+    await evaluate(page, (text) => {
+      const dt = new DataTransfer();
+      dt.items.add(new File([text], 'ur5e.urdf', { type: 'application/xml' }));
+      document.getElementById('canvas').dispatchEvent(new DragEvent('drop', { dataTransfer: dt, bubbles: true, cancelable: true }));
+    }, good);
     await until(page, (s) => s.q_rad.length === 6, 'the opened UR5e is shown', 5000);
     assert(await page.isHidden('#robot-error'), 'the message is gone');
   }],
 
   ['back to the paper arm: four joints, and nothing went wrong on the console', async () => {
     await choose('schunk_4dof.json', 4);
+    const methods = await page.$$eval('#ik-method option', (os) => os.map((o) => o.value));
+    assert(methods.includes('sampling'), `the paper arm offers its geometric IK again: ${methods}`);
     assert(consoleErrors.length === 0, `console errors: ${consoleErrors.join(' | ')}`);
   }],
 ];

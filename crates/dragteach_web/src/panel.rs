@@ -207,6 +207,13 @@ fn slider(
     }
 }
 
+/// Whether `robot` can use `method`: the paper's geometric IK needs its structure (a base
+/// yaw, then a planar three-link chain), which the controller checks too.
+/// `method` is the IK method's name (`sampling`, ...).
+pub fn method_fits(robot: &Robot, method: &str) -> bool {
+    method != IkMethod::Sampling.name() || robot.planar_structure().is_some()
+}
+
 /// The panel for `robot` under `safety`.
 pub fn panel(robot: &Robot, safety: &SafetyConfig) -> Panel {
     let ranges = param_ranges(safety);
@@ -230,6 +237,7 @@ pub fn panel(robot: &Robot, safety: &SafetyConfig) -> Panel {
         spring,
         ik_methods: IkMethod::ALL
             .iter()
+            .filter(|m| method_fits(robot, m.name()))
             .map(|&m| Choice {
                 name: m.name(),
                 label: method_label(m),
@@ -328,6 +336,17 @@ mod tests {
         );
         assert_eq!(p.joints, ["q1", "q2", "q3", "q4"]);
         assert_eq!(p.joints.len(), robot.dof());
+    }
+
+    #[test]
+    fn a_robot_without_the_papers_structure_is_not_offered_its_geometric_ik() {
+        let (_, panda) = dragteach_core::robot::SHIPPED_ROBOTS[4];
+        let robot = Robot::from_urdf(panda, None, None).expect("shipped");
+        let p = panel(&robot, &SafetyConfig::default());
+        let names: Vec<_> = p.ik_methods.iter().map(|m| m.name).collect();
+        assert_eq!(names, ["augmented", "projection", "dls"]);
+        assert_eq!(p.joints.len(), 7);
+        assert_eq!(p.joints[6], "panda_joint7");
     }
 
     #[test]

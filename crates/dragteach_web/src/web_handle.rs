@@ -752,7 +752,12 @@ impl WebHandle {
     /// limits) under the parameters and safety configuration in force.
     fn adopt_local_robot(&mut self, robot: Robot) -> Result<String, JsError> {
         let name = robot.name().to_owned();
-        let params = self.session.controller().params().clone();
+        let mut params = self.session.controller().params().clone();
+        // The paper's geometric IK, chosen for its arm, becomes the default on an arm
+        // without its structure (the panel does not offer it there).
+        if !crate::panel::method_fits(&robot, params.ik_method.name()) {
+            params.ik_method = AdmittanceParams::default().ik_method;
+        }
         let safety = self.session.controller().safety().clone();
         self.adopt_robot(robot, params, safety)?;
         self.program_drawing = None;
