@@ -1,8 +1,10 @@
 // End-to-end test of the page as the console of a bridge: starts `dragteach serve` (the
 // simulated sensor and arm) serving the built page, opens the page with ?bridge=…&token=…,
 // drags the bridge's arm, watches it from a second page without the token, e-stops and
-// resets through the bridge, records and replays on the bridge, and checks the deadman when
-// the controlling page vanishes mid-drag.
+// resets through the bridge, records and replays on the bridge, teaches a program on the
+// page and runs it on the bridge (and has one with an unreachable waypoint refused by the
+// bridge, its reason under the waypoint), and checks the deadman when the controlling page
+// vanishes mid-drag.
 // Usage: node bridge.mjs PATH/TO/dragteach WEB_DIR
 import { chromium } from 'playwright-core';
 import { spawn } from 'node:child_process';
@@ -55,6 +57,22 @@ async function openPage(url, viewport) {
   await page.addInitScript(() => {
     const sentMs = [];
     window.keepAlivesSentMs = sentMs;
+    // The bridge's `state` stream as it arrived (while `window.streamStates`): the arm's
+    // joints and tool, and the program's run, at the bridge's full rate.
+    const streamed = [];
+    window.streamedStates = streamed;
+    window.streamStates = false;
+    const listen = WebSocket.prototype.addEventListener;
+    WebSocket.prototype.addEventListener = function (type, listener, options) {
+      if (type === 'message') {
+        listen.call(this, 'message', (e) => {
+          if (!window.streamStates || typeof e.data !== 'string' || !e.data.startsWith('{"type":"state"')) return;
+          const s = JSON.parse(e.data);
+          streamed.push({ t_s: s.t_s, q_rad: s.q_rad, position_m: s.position_m, mode: s.mode, run: s.program?.run ?? null });
+        });
+      }
+      return listen.call(this, type, listener, options);
+    };
     const send = WebSocket.prototype.send;
     WebSocket.prototype.send = function (data) {
       if (typeof data === 'string' && data.includes('"type":"virtual_force"')) sentMs.push(performance.now());
@@ -72,6 +90,18 @@ async function openPage(url, viewport) {
   }, null, 'the page connects to the bridge', 90_000);
   assert(!seen.error, `the page shows an error: ${seen.error}`);
   return page;
+}
+
+// Lets the arm come to rest after a drag: its tool still for a few reads.
+async function settled(page) {
+  let last = (await stateOf(page)).position_m;
+  for (let i = 0; i < 60; i++) {
+    await sleep(150);
+    const p = (await stateOf(page)).position_m;
+    if (norm(sub(p, last)) < 2e-5) return;
+    last = p;
+  }
+  throw new Error('the arm did not come to rest');
 }
 
 let console_; // the page with the token: it controls
@@ -255,6 +285,100 @@ const tests = [
       console.log(`     the page's keep-alives came ${longestGapMs.toFixed(0)} ms apart: the deadman stopped the replay after ${(playedMs / 1000).toFixed(1)} s; again`);
     }
     assert(worst < 0.02, `the replay missed a recorded point by ${(worst * 100).toFixed(1)} cm`);
+  }],
+
+  ['a program taught on the page runs on the bridge: its arm reaches every waypoint as taught', async () => {
+    await evaluate(console_, () => window.dragteach.handle.program_clear());
+    for (const move of [null, [[0.08, 0.04]], [[-0.02, -0.1]]]) {
+      if (move) await drag(console_, move, { holdMs: 1200 });
+      await settled(console_);
+      const count = (await stateOf(console_)).program.waypoints;
+      await console_.click('#add-waypoint');
+      await until(console_, (s) => s.program.waypoints === count + 1, 'a waypoint added');
+    }
+    // A short rest at each waypoint: the arm arrives and stays, for the stream to show it.
+    await evaluate(console_, () => {
+      for (let i = 0; i < 3; i++) window.dragteach.handle.program_set_segment(i, { motion: 'joint', speed: 0.5, blend_radius_m: 0, dwell_s: 0.3 });
+    });
+    const wps = (await evaluate(console_, () => window.dragteach.handle.program())).program.waypoints;
+    const gaps = wps.slice(1).map((w, i) => norm(sub(w.position_m, wps[i].position_m)));
+    assert(gaps.every((g) => g > 0.03), `the drags did not move the arm between waypoints: ${gaps}`);
+    // As the replay above: a run the deadman stopped while the page's keep-alives came late
+    // (a loaded machine) runs again, a few times at most; one stopped while they came in
+    // time fails.
+    const attempts = 3;
+    for (let attempt = 1; ; attempt += 1) {
+      await drag(console_, [[0.05, 0.05]], { holdMs: 800 }); // away from the first waypoint
+      await settled(console_);
+      const sentFrom = await evaluate(console_, () => {
+        window.streamedStates.length = 0;
+        window.streamStates = true;
+        return window.keepAlivesSentMs.length;
+      });
+      await console_.click('#program-run');
+      await until(console_, (s) => ['approaching', 'running'].includes(s.program.run?.phase), 'the bridge runs the program', 10_000);
+      const end = await until(console_, (s) => s.program.run && !s.program.running, 'the run on the bridge ends', 60_000);
+      const stream = await evaluate(console_, () => { window.streamStates = false; return window.streamedStates; });
+      const sent = await evaluate(console_, (from) => window.keepAlivesSentMs.slice(from), sentFrom);
+      const longestGapMs = Math.max(0, ...sent.slice(1).map((t, i) => t - sent[i]));
+      figures.bridge_program_longest_keep_alive_gap_ms = longestGapMs;
+      figures.bridge_program_attempts = attempt;
+      if (end.program.run.phase !== 'done') {
+        const why = stream.at(-1)?.run?.stopped;
+        assert(why === 'deadman' && longestGapMs > DEADMAN_S * 1000 / 2,
+          `the run on the bridge ended ${end.program.run.phase} (${why}) while the page kept it alive (longest gap ${longestGapMs.toFixed(0)} ms)`);
+        assert(attempt < attempts, `the bridge's deadman stopped the program ${attempts} times: the machine is too loaded for this test`);
+        console.log(`     the page's keep-alives came ${longestGapMs.toFixed(0)} ms apart: the deadman stopped the program; again`);
+        continue;
+      }
+      assert(stream.length > 100, `${stream.length} states streamed during the run`);
+      assert(stream.some((s) => s.mode === 'moving'), 'the bridge\'s controller never followed the run');
+      // Each waypoint: the closest the streamed arm came to it, tool and joints at once.
+      const misses = wps.map((w) => {
+        let best = { mm: Infinity, rad: Infinity };
+        for (const s of stream) {
+          const mm = 1e3 * norm(sub(s.position_m, w.position_m));
+          const rad = Math.max(...s.q_rad.map((q, i) => Math.abs(q - w.q_rad[i])));
+          if (Math.max(mm, rad * 100) < Math.max(best.mm, best.rad * 100)) best = { mm, rad };
+        }
+        return best;
+      });
+      figures.bridge_program_misses_mm_rad = misses.map((m) => [+m.mm.toFixed(3), +m.rad.toFixed(5)]);
+      misses.forEach((m, k) => assert(m.mm < 1 && m.rad < 0.01,
+        `waypoint ${k + 1}: the bridge's arm came ${m.mm.toFixed(2)} mm and ${m.rad.toFixed(4)} rad from it at best`));
+      const reached = new Set(stream.map((s) => s.run?.waypoint).filter((k) => k !== undefined));
+      assert([0, 1, 2].every((k) => reached.has(k)), `the run's status named waypoints ${[...reached]}`);
+      break;
+    }
+  }],
+
+  ['a program with an unreachable waypoint is refused by the bridge, its reason under the waypoint', async () => {
+    const good = JSON.parse(await evaluate(console_, () => window.dragteach.handle.program_json()));
+    const far = { ...good.waypoints[1], name: 'far', q_rad: null, position_m: [3.0, 0.0, 0.4] };
+    const bad = { ...good, name: 'unreachable', waypoints: [good.waypoints[0], far, good.waypoints[2]] };
+    await evaluate(console_, (t) => window.dragteach.program.load(t), JSON.stringify(bad));
+    const phaseBefore = (await stateOf(console_)).program.run?.phase;
+    await console_.click('#program-run');
+    // The bridge's own check: its issues come back as words and show as the page's do.
+    const { seen } = await untilInPage(console_, () => {
+      const v = window.dragteach.handle.program();
+      const reported = v.issues.filter((i) => i.problem.kind === 'reported');
+      return { done: reported.length > 0, seen: { outcome: v.outcome, issues: reported.length ? reported : v.issues } };
+    }, null, 'the bridge\'s refusal', 10_000);
+    const issue = seen.issues.find((i) => i.waypoint === 1 && i.part === 'point');
+    assert(seen.outcome === 'refused' && issue && /out of reach/.test(issue.message), `refused: ${JSON.stringify(seen.issues)}`);
+    const row = '#waypoints li[data-index="1"]';
+    assert(await console_.$eval(row, (li) => li.classList.contains('refused')), 'the refused waypoint is not marked');
+    const shown = await console_.textContent(`${row} .wp-issue`);
+    assert(shown && shown.includes(issue.message), `the reason is not shown under the waypoint: ${shown}`);
+    figures.bridge_refusal = issue.message;
+    const st = await stateOf(console_);
+    assert(/the program was refused/.test(st.link.last_error), `the link says ${st.link.last_error}`);
+    await sleep(1000);
+    const after = await stateOf(console_);
+    assert(after.program.run?.phase === phaseBefore && after.mode === 'guiding', `a run started: ${JSON.stringify(after.program.run)} ${after.mode}`);
+    // Loaded back, the good program is as it was.
+    await evaluate(console_, (t) => window.dragteach.program.load(t), JSON.stringify(good));
   }],
 
   ['the deadman stops the arm when the controlling page hangs mid-drag', async () => {

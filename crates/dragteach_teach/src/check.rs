@@ -149,6 +149,13 @@ pub enum Problem {
         /// Why.
         reason: String,
     },
+    /// An issue another check reported in words (a bridge's refusal, read back by
+    /// [`ProgramReport::from_refusal`]).
+    #[error("{reason}")]
+    Reported {
+        /// The reason as reported.
+        reason: String,
+    },
 }
 
 /// One thing wrong with a program.
@@ -200,6 +207,64 @@ impl fmt::Display for ProgramReport {
 }
 
 impl std::error::Error for ProgramReport {}
+
+impl ProgramReport {
+    /// Reads back a report from its words (its [`fmt::Display`], as a bridge's
+    /// `rejected_program` carries it), each issue under its waypoint and part, its problem
+    /// [`Problem::Reported`]. `None` when the text is not such a report.
+    ///
+    /// # Examples
+    /// ```
+    /// use dragteach_teach::{Part, ProgramReport};
+    /// let text = "the program was refused: waypoint 2: out of reach: the nearest the arm gets \
+    ///             is 0.3521 m away; segment to waypoint 3: too fast near joint 1: the arm could \
+    ///             not stop before it; lower the speed;";
+    /// let report = ProgramReport::from_refusal(text).expect("a report");
+    /// assert_eq!(report.issues.len(), 2);
+    /// assert_eq!((report.issues[0].waypoint, report.issues[0].part), (1, Part::Point));
+    /// assert!(report.issues[0].message.starts_with("out of reach"));
+    /// assert_eq!((report.issues[1].waypoint, report.issues[1].part), (2, Part::Segment));
+    /// assert!(report.issues[1].message.ends_with("before it; lower the speed"));
+    /// ```
+    pub fn from_refusal(text: &str) -> Option<Self> {
+        let rest = text.trim().strip_prefix("the program was refused:")?;
+        // Each issue ends in `;`, which a reason may hold too (`…; lower the speed`): a
+        // piece that names no part goes on the one before.
+        let starts_issue = |piece: &str| {
+            ["program: ", "waypoint ", "segment to waypoint "]
+                .iter()
+                .any(|p| piece.starts_with(p))
+        };
+        let mut items: Vec<String> = Vec::new();
+        for piece in rest.split(';').map(str::trim).filter(|i| !i.is_empty()) {
+            match items.last_mut() {
+                Some(last) if !starts_issue(piece) => {
+                    last.push_str("; ");
+                    last.push_str(piece);
+                }
+                _ => items.push(piece.to_string()),
+            }
+        }
+        let mut issues = Vec::new();
+        for item in &items {
+            let (part, waypoint, reason) = if let Some(r) = item.strip_prefix("program: ") {
+                (Part::Program, 1, r)
+            } else {
+                let (part, r) = match item.strip_prefix("segment to waypoint ") {
+                    Some(r) => (Part::Segment, r),
+                    None => (Part::Point, item.strip_prefix("waypoint ")?),
+                };
+                let (number, reason) = r.split_once(": ")?;
+                (part, number.parse::<usize>().ok()?, reason)
+            };
+            let problem = Problem::Reported {
+                reason: reason.to_string(),
+            };
+            issues.push(Issue::new(waypoint.checked_sub(1)?, part, problem));
+        }
+        Some(Self { issues })
+    }
+}
 
 /// A checked program, timed: what a run plays.
 #[derive(Debug, Clone, PartialEq)]

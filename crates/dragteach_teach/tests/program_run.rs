@@ -410,3 +410,39 @@ fn the_joint_trajectory_export_reads_back_and_follows_the_plan() {
         }
     }
 }
+
+/// A refusal's words (as a bridge sends them) read back to the same issues, each under its
+/// waypoint and part, whatever the reasons hold (`:` and `;` included).
+#[test]
+fn a_report_read_back_from_its_words_keeps_every_issue_where_it_was() {
+    use dragteach_teach::{Issue, Part, Problem, ProgramReport};
+    let issue = |waypoint, part, problem: Problem| Issue {
+        waypoint,
+        part,
+        message: problem.to_string(),
+        problem,
+    };
+    let report = ProgramReport {
+        issues: vec![
+            issue(0, Part::Program, Problem::Count { count: 0, max: 100 }),
+            issue(1, Part::Point, Problem::Unreachable { distance_m: 0.35 }),
+            issue(
+                2,
+                Part::Segment,
+                Problem::Braking {
+                    what: "joint 2".into(),
+                },
+            ),
+            issue(10, Part::Segment, Problem::ElbowChange),
+        ],
+    };
+    let read = ProgramReport::from_refusal(&report.to_string()).expect("a report");
+    let at = |r: &ProgramReport| -> Vec<(usize, Part, String)> {
+        r.issues
+            .iter()
+            .map(|i| (i.waypoint, i.part, i.message.clone()))
+            .collect()
+    };
+    assert_eq!(at(&read), at(&report));
+    assert!(ProgramReport::from_refusal("the bridge is busy").is_none());
+}

@@ -4,7 +4,7 @@
 //! once ([`side`]); no command asks again which arm it drives.
 
 use dragteach_core::{AdmittanceParams, SafetyConfig};
-use dragteach_protocol::{ClientMessage, TeachAction};
+use dragteach_protocol::{ClientMessage, ProgramAction, TeachAction};
 
 use crate::bridge_link::{BridgeError, BridgeLink};
 use crate::session::{Session, SessionError};
@@ -28,12 +28,6 @@ pub enum CommandError {
     /// A safety configuration loaded while a bridge's is in force.
     #[error("the bridge's safety configuration is in force: it is set where the bridge starts")]
     BridgeSafety,
-    /// A program run asked of a bridge's arm: the page runs programs on its own arm only,
-    /// until the bridge takes uploaded programs.
-    #[error(
-        "programs run on the page's own arm for now: disconnect from the bridge to run this one"
-    )]
-    ProgramOnBridge,
 }
 
 /// A command to a program's run in progress.
@@ -75,8 +69,8 @@ pub trait ArmCommands {
     /// Stops the replay.
     fn replay_stop(&mut self) -> Result<(), CommandError>;
     /// Checks the session's program and runs it at `speed_override` (0.1 to 1). The one
-    /// place a run starts: a bridge's side uploads the program here once the bridge takes
-    /// programs.
+    /// place a run starts: a bridge's side uploads the program to the bridge, whose own
+    /// check decides, and runs it there once taken.
     fn run_program(&mut self, speed_override: f64) -> Result<(), CommandError>;
     /// Pauses, resumes, steps, changes the override of or stops the run in progress.
     fn control_run(&mut self, control: RunControl) -> Result<(), CommandError>;
@@ -229,12 +223,26 @@ impl ArmCommands for RemoteSide<'_> {
         Ok(self.link.teach(TeachAction::Stop, None, false)?)
     }
 
-    fn run_program(&mut self, _speed_override: f64) -> Result<(), CommandError> {
-        Err(CommandError::ProgramOnBridge)
+    /// Uploads the program and runs it on the bridge once the bridge has taken it; a
+    /// refusal's reasons come back by waypoint ([`Session::program_refused_by_bridge`]).
+    /// The page checks it too, against the bridge's robot, parameters and safety
+    /// configuration, for the plan its panel and timeline show; the bridge's check decides.
+    fn run_program(&mut self, speed_override: f64) -> Result<(), CommandError> {
+        let program = self.session.program().program().clone();
+        self.link.upload_and_run(program.into(), speed_override)?;
+        self.session.check_program();
+        Ok(())
     }
 
-    fn control_run(&mut self, _control: RunControl) -> Result<(), CommandError> {
-        Err(CommandError::ProgramOnBridge)
+    fn control_run(&mut self, control: RunControl) -> Result<(), CommandError> {
+        let (action, speed_override) = match control {
+            RunControl::Pause => (ProgramAction::Pause, None),
+            RunControl::Resume => (ProgramAction::Resume, None),
+            RunControl::Step => (ProgramAction::Step, None),
+            RunControl::Override(v) => (ProgramAction::SetOverride, Some(v)),
+            RunControl::Stop => (ProgramAction::Stop, None),
+        };
+        Ok(self.link.program(action, speed_override)?)
     }
 }
 
@@ -244,8 +252,10 @@ mod tests {
     use wasm_bindgen_test::wasm_bindgen_test as test;
 
     use super::*;
+    use crate::session::Checked;
     use dragteach_core::Robot;
     use dragteach_protocol::{ControlInfo, Hello, Limits, PROTOCOL_VERSION, ServerMessage};
+    use dragteach_teach::{Part, RunPhase, StopReason};
 
     fn session() -> Session {
         Session::new(Robot::paper_arm(), AdmittanceParams::default()).expect("defaults")
@@ -348,6 +358,120 @@ mod tests {
             Err(CommandError::Bridge(BridgeError::NotConnected))
         );
         assert!(!s.is_recording());
+    }
+
+    #[test]
+    fn on_a_bridge_a_program_is_uploaded_run_there_and_its_refusal_shown_by_waypoint() {
+        let mut s = session();
+        let mut link = connected_link();
+        s.follow_remote(serde_json::from_str(&remote_state_json()).expect("state"));
+        s.add_waypoint().expect("taught");
+        side(&mut s, Some(&mut link))
+            .run_program(0.5)
+            .expect("uploaded");
+        let sent: Vec<_> = link
+            .take_outbox()
+            .iter()
+            .map(|m| ClientMessage::parse(m).expect("the bridge reads it"))
+            .collect();
+        match &sent[..] {
+            [
+                ClientMessage::UploadProgram { program },
+                ClientMessage::Ping { .. },
+            ] => {
+                assert_eq!(program.waypoints.len(), 1);
+                assert_eq!(
+                    program.waypoints[0].q_rad.as_deref(),
+                    Some(&[0.0, 0.8, -0.5, -1.2][..]),
+                    "the taught joints go with it"
+                );
+            }
+            other => panic!("sent {other:?}"),
+        }
+        side(&mut s, Some(&mut link))
+            .control_run(RunControl::Override(0.3))
+            .expect("sent");
+        side(&mut s, Some(&mut link))
+            .control_run(RunControl::Stop)
+            .expect("sent");
+        let sent: Vec<_> = link
+            .take_outbox()
+            .iter()
+            .map(|m| ClientMessage::parse(m).expect("the bridge reads it"))
+            .collect();
+        assert_eq!(
+            sent,
+            [
+                ClientMessage::Program {
+                    action: ProgramAction::SetOverride,
+                    speed_override: Some(0.3)
+                },
+                ClientMessage::Program {
+                    action: ProgramAction::Stop,
+                    speed_override: None
+                }
+            ]
+        );
+        assert!(
+            !link.run_pending(),
+            "a stop drops the run waiting on its upload"
+        );
+        // The bridge's refusal: each reason under its waypoint, as the page's own check.
+        s.program_refused_by_bridge(
+            "the program was refused: waypoint 1: out of reach: the nearest the arm gets is \
+             0.5000 m away; segment to waypoint 1: too fast near joint 2: the arm could not \
+             stop before it; lower the speed;",
+        );
+        let Checked::Refused(issues) = s.program().checked() else {
+            panic!("not refused");
+        };
+        let at: Vec<_> = issues.iter().map(|i| (i.waypoint, i.part)).collect();
+        assert_eq!(at, [(0, Part::Point), (0, Part::Segment)]);
+        assert!(issues[0].message.starts_with("out of reach"), "{issues:?}");
+        // Words that are no report still show, as the program's.
+        s.program_refused_by_bridge("something else");
+        let Checked::Refused(issues) = s.program().checked() else {
+            panic!("not refused");
+        };
+        assert_eq!(issues[0].message, "something else");
+    }
+
+    #[test]
+    fn the_bridges_run_shows_as_the_programs_run() {
+        let mut s = session();
+        let mut state: dragteach_protocol::BridgeState =
+            serde_json::from_str(&remote_state_json()).expect("state");
+        state.program = Some(dragteach_protocol::ProgramStatus {
+            name: "two points".into(),
+            waypoints: 2,
+            duration_s: 3.25,
+            run: Some(dragteach_protocol::ProgramRunStatus {
+                phase: dragteach_protocol::ProgramPhase::Paused,
+                stopped: None,
+                time_s: 1.5,
+                duration_s: 3.25,
+                waypoint: 1,
+                speed_override: 0.5,
+            }),
+        });
+        s.follow_remote(state.clone());
+        let run = s.run_status().expect("the bridge's run");
+        assert_eq!(
+            (run.phase, run.time_s, run.waypoint, run.rate),
+            (RunPhase::Paused, 1.5, 1, 0.0)
+        );
+        assert!(s.is_running_program(), "paused is still running");
+        if let Some(r) = state.program.as_mut().and_then(|p| p.run.as_mut()) {
+            r.phase = dragteach_protocol::ProgramPhase::Stopped;
+            r.stopped = Some(dragteach_protocol::ProgramStop::Deadman);
+        }
+        s.follow_remote(state);
+        let run = s.run_status().expect("the bridge's run");
+        assert_eq!(
+            (run.phase, run.stopped),
+            (RunPhase::Stopped, Some(StopReason::Fault))
+        );
+        assert!(!s.is_running_program());
     }
 
     fn remote_state_json() -> String {

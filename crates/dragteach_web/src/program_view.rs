@@ -141,7 +141,7 @@ impl PageProgramStatus {
                 Checked::Planned(_) => CheckOutcome::Planned,
             },
             running: session.is_running_program(),
-            run: session.run_status().copied(),
+            run: session.run_status(),
         }
     }
 }

@@ -430,6 +430,7 @@ impl WebHandle {
                 }
             }
             Received::State(state) => self.session.follow_remote(*state),
+            Received::ProgramRefused(message) => self.session.program_refused_by_bridge(&message),
             Received::Params => {
                 if let Some(params) = link.params() {
                     self.session.set_params(params.into()).map_err(js_err)?;
@@ -589,10 +590,10 @@ impl WebHandle {
         e.load_json(json, dof).map_err(js_err)
     }
 
-    /// Checks the program and runs it on the page's arm at `speed_override` (0.1 to 1): a
+    /// Checks the program and runs it on the arm shown at `speed_override` (0.1 to 1): a
     /// soft approach, then the plan, through the controller's envelope. Refused with every
-    /// issue when the check fails; refused while following a bridge (programs run on the
-    /// page's own arm for now).
+    /// issue when the check fails. On a bridge the program is uploaded and run there once
+    /// the bridge's own check took it; a refusal shows its reasons under their waypoints.
     pub fn program_run(&mut self, speed_override: f64) -> Result<(), JsError> {
         self.view.pointer_up(&mut self.session);
         self.preview_s = None;

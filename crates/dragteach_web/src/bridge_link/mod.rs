@@ -15,7 +15,8 @@ pub mod telemetry;
 mod tests;
 
 use dragteach_protocol::{
-    BridgeState, ClientMessage, ControlInfo, Hello, LoopStats, Params, ServerMessage, TeachAction,
+    BridgeState, ClientMessage, ControlInfo, ErrorCode, Hello, LoopStats, Params, Program,
+    ProgramAction, ServerMessage, TeachAction,
 };
 use serde::Serialize;
 
@@ -52,6 +53,9 @@ pub enum Received {
     Control,
     /// The bridge refused one of this page's messages.
     Error(String),
+    /// The bridge's check refused the program uploaded (`rejected_program`): the words
+    /// list every issue, by waypoint; the run asked with it is not sent.
+    ProgramRefused(String),
     /// The bridge's parameters changed (see [`BridgeLink::params`]).
     Params,
     /// A ping came back.
@@ -89,7 +93,7 @@ impl Received {
             Received::Hello => ReceivedKind::Hello,
             Received::State(_) => ReceivedKind::State,
             Received::Control => ReceivedKind::Control,
-            Received::Error(_) => ReceivedKind::Error,
+            Received::Error(_) | Received::ProgramRefused(_) => ReceivedKind::Error,
             Received::Params => ReceivedKind::Params,
             Received::Pong => ReceivedKind::Pong,
             Received::Ignored => ReceivedKind::Ignored,
@@ -166,7 +170,21 @@ pub struct BridgeLink {
     force: ForceStream,
     telemetry: Telemetry,
     now_ms: f64,
+    pending_run: Option<PendingRun>,
+    upload_pings: u64,
 }
+
+/// A run asked with an upload, sent once the bridge has taken the program: the ping sent
+/// just after the upload comes back after the bridge handled it (one connection's messages
+/// are handled in order), and a refusal would have come before it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PendingRun {
+    ping_id: u64,
+    speed_override: f64,
+}
+
+/// The ids of the pings that follow uploads start here, apart from the telemetry's.
+const UPLOAD_PING_IDS: u64 = 1 << 48;
 
 impl BridgeLink {
     /// A link to `url` whose socket is being opened.
@@ -183,6 +201,8 @@ impl BridgeLink {
             force: ForceStream::default(),
             telemetry: Telemetry::default(),
             now_ms: 0.0,
+            pending_run: None,
+            upload_pings: 0,
         }
     }
 
@@ -243,12 +263,33 @@ impl BridgeLink {
                 self.params = Some(params);
                 Received::Params
             }
-            ServerMessage::Error { message, .. } => {
+            ServerMessage::Error {
+                message,
+                code,
+                request,
+            } => {
                 self.last_error = Some(message.clone());
+                if request.as_deref() == Some("upload_program") {
+                    // Whatever the bridge refused, the run asked with it is not sent.
+                    self.pending_run = None;
+                    if code == ErrorCode::RejectedProgram {
+                        return Ok(Received::ProgramRefused(message));
+                    }
+                }
                 Received::Error(message)
             }
             ServerMessage::Pong { id, .. } => {
                 self.telemetry.pong(id, now_ms);
+                if let Some(run) = self.pending_run
+                    && run.ping_id == id
+                {
+                    self.pending_run = None;
+                    // A refusal here (control lost meanwhile) is kept as the last error.
+                    let _ = self.command(&ClientMessage::Program {
+                        action: ProgramAction::Run,
+                        speed_override: Some(run.speed_override),
+                    });
+                }
                 Received::Pong
             }
             // A variant added after this page was built.
@@ -261,6 +302,7 @@ impl BridgeLink {
         self.phase = LinkPhase::Closed;
         self.close_reason = Some(reason.to_string());
         self.outbox.clear();
+        self.pending_run = None;
     }
 
     /// Once per animation frame: keeps the virtual force alive while this page controls
@@ -320,6 +362,54 @@ impl BridgeLink {
             speed,
             repeat,
         })
+    }
+
+    /// Uploads `program` and, once the bridge has taken it, runs it at `speed_override`
+    /// (0.1 to 1). A program the bridge refuses is never run: its refusal comes back as
+    /// [`Received::ProgramRefused`], and the program the bridge held before stays.
+    pub fn upload_and_run(
+        &mut self,
+        program: Program,
+        speed_override: f64,
+    ) -> Result<(), BridgeError> {
+        // The run's message is checked now, so a bad override refuses the whole.
+        let run = ClientMessage::Program {
+            action: ProgramAction::Run,
+            speed_override: Some(speed_override),
+        };
+        if let Err(e) = run.validate() {
+            return Err(BridgeError::Invalid(e.to_string()));
+        }
+        self.command(&ClientMessage::UploadProgram { program })?;
+        self.upload_pings += 1;
+        let ping_id = UPLOAD_PING_IDS + self.upload_pings;
+        self.push(&ClientMessage::Ping { id: ping_id });
+        self.pending_run = Some(PendingRun {
+            ping_id,
+            speed_override,
+        });
+        Ok(())
+    }
+
+    /// A command to the bridge's program run: pause, resume, step, stop or a new speed
+    /// override (`set_override`). A stop also drops a run still waiting on its upload.
+    pub fn program(
+        &mut self,
+        action: ProgramAction,
+        speed_override: Option<f64>,
+    ) -> Result<(), BridgeError> {
+        if action == ProgramAction::Stop {
+            self.pending_run = None;
+        }
+        self.command(&ClientMessage::Program {
+            action,
+            speed_override,
+        })
+    }
+
+    /// True while a run waits on the bridge taking its upload.
+    pub fn run_pending(&self) -> bool {
+        self.pending_run.is_some()
     }
 
     /// Everything queued for the bridge since the last call, oldest first.

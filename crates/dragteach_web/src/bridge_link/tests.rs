@@ -313,3 +313,106 @@ fn another_protocol_version_only_observes_and_a_closed_link_sends_nothing() {
     assert_eq!(st.phase, LinkPhase::Closed);
     assert_eq!(st.close_reason.as_deref(), Some("the bridge went away"));
 }
+
+fn two_point_program() -> Program {
+    Program::from(dragteach_teach::Program {
+        version: dragteach_teach::PROGRAM_VERSION,
+        name: "two points".into(),
+        waypoints: Vec::new(),
+    })
+}
+
+fn pong(id: u64) -> String {
+    ServerMessage::Pong { id, t_s: 1.0 }.to_json()
+}
+
+fn ping_id(outbox: &[String]) -> u64 {
+    outbox
+        .iter()
+        .find_map(|m| match ClientMessage::parse(m) {
+            Ok(ClientMessage::Ping { id }) => Some(id),
+            _ => None,
+        })
+        .expect("a ping follows the upload")
+}
+
+#[test]
+fn a_program_runs_on_the_bridge_only_once_the_bridge_took_its_upload() {
+    let mut link = connected(ControlInfo {
+        you_control: true,
+        can_control: true,
+        controller: Some(2),
+    });
+    link.upload_and_run(two_point_program(), 0.5).expect("sent");
+    let out = link.take_outbox();
+    assert_eq!(types(&out), ["upload_program", "ping"]);
+    let id = ping_id(&out);
+    assert!(link.run_pending());
+    // Another pong (the telemetry's) does not start it.
+    link.receive(&pong(id + 1), 10.0).expect("pong");
+    assert!(link.take_outbox().is_empty());
+    // The pong after the upload: the bridge took it, the run goes out.
+    assert_eq!(link.receive(&pong(id), 20.0), Ok(Received::Pong));
+    let out = link.take_outbox();
+    assert_eq!(
+        out.iter()
+            .map(|m| ClientMessage::parse(m).expect("readable"))
+            .collect::<Vec<_>>(),
+        [ClientMessage::Program {
+            action: ProgramAction::Run,
+            speed_override: Some(0.5)
+        }]
+    );
+    assert!(!link.run_pending());
+}
+
+#[test]
+fn a_program_the_bridge_refuses_is_never_run_and_its_reasons_come_back() {
+    let mut link = connected(ControlInfo {
+        you_control: true,
+        can_control: true,
+        controller: Some(2),
+    });
+    link.upload_and_run(two_point_program(), 1.0).expect("sent");
+    let id = ping_id(&link.take_outbox());
+    let words = "the program was refused: waypoint 2: out of reach: the nearest the arm gets is 0.3521 m away;";
+    let refusal = ServerMessage::Error {
+        message: words.into(),
+        code: ErrorCode::RejectedProgram,
+        request: Some("upload_program".into()),
+    };
+    assert_eq!(
+        link.receive(&refusal.to_json(), 5.0),
+        Ok(Received::ProgramRefused(words.into()))
+    );
+    assert_eq!(
+        Received::ProgramRefused(String::new()).kind(),
+        ReceivedKind::Error
+    );
+    link.receive(&pong(id), 10.0).expect("pong");
+    assert!(link.take_outbox().is_empty(), "no run after a refusal");
+    assert_eq!(link.status().last_error.as_deref(), Some(words));
+    // A bad override refuses the whole: nothing is uploaded.
+    assert!(matches!(
+        link.upload_and_run(two_point_program(), 3.0),
+        Err(BridgeError::Invalid(_))
+    ));
+    assert!(link.take_outbox().is_empty());
+    // An observer uploads nothing.
+    let mut observer = connected(ControlInfo {
+        you_control: false,
+        can_control: false,
+        controller: Some(1),
+    });
+    assert_eq!(
+        observer.upload_and_run(two_point_program(), 1.0),
+        Err(BridgeError::NoToken)
+    );
+    assert!(!observer.run_pending());
+    assert!(
+        observer
+            .take_outbox()
+            .iter()
+            .all(|m| !m.contains("upload_program"))
+    );
+}

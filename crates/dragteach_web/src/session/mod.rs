@@ -573,13 +573,38 @@ impl Session {
         self.local.stop_program();
     }
 
-    /// The last run's progress: in progress, or how it ended.
-    pub fn run_status(&self) -> Option<&RunStatus> {
-        self.local.run_status()
+    /// The last run's progress: in progress, or how it ended; the bridge's run while the
+    /// page follows a bridge.
+    pub fn run_status(&self) -> Option<RunStatus> {
+        match &self.remote {
+            Some(remote) => remote.run_status(),
+            None => self.local.run_status().copied(),
+        }
     }
 
-    /// True while a program runs on the page's arm.
+    /// True while a program runs on the arm shown (the page's, or the bridge's).
     pub fn is_running_program(&self) -> bool {
-        self.local.is_running_program()
+        match &self.remote {
+            Some(remote) => remote.is_running_program(),
+            None => self.local.is_running_program(),
+        }
+    }
+
+    /// Keeps a bridge's refusal of the uploaded program (its words, `rejected_program`) as
+    /// the program's check outcome, each reason under its waypoint as the page's own check
+    /// shows them. Words that do not read as a report are shown as one issue of the program.
+    pub fn program_refused_by_bridge(&mut self, message: &str) {
+        let issues = match ProgramReport::from_refusal(message) {
+            Some(report) if !report.issues.is_empty() => report.issues,
+            _ => vec![dragteach_teach::Issue {
+                waypoint: 0,
+                part: dragteach_teach::Part::Program,
+                problem: dragteach_teach::Problem::Reported {
+                    reason: message.to_string(),
+                },
+                message: message.to_string(),
+            }],
+        };
+        self.program.refused(issues);
     }
 }

@@ -372,6 +372,12 @@ impl ProgramEditor {
         self.changed();
     }
 
+    /// Keeps `issues`, found by another check (a bridge's), as the outcome.
+    pub fn refused(&mut self, issues: Vec<Issue>) {
+        self.checked = Checked::Refused(issues);
+        self.revision = self.revision.wrapping_add(1);
+    }
+
     /// Checks and times the program; keeps the outcome.
     pub fn check(&mut self, cx: &CheckContext<'_>) -> &Checked {
         self.checked = match dragteach_teach::plan(&self.program, cx) {

@@ -1,13 +1,13 @@
 //! A bridge's arm, followed: its latest `state`, the envelope's activity it reports, the
 //! start of its replay on its clock. No tick runs on the page while it is shown.
 
-use dragteach_protocol::{BridgeState, Mode, TeachState};
+use dragteach_protocol::{BridgeState, Mode, ProgramPhase, ProgramStop, TeachState};
 
 use super::takes::Takes;
 use super::{ArmFigures, ShownArm};
 use crate::activity::{Activity, ActivityNow};
 use crate::state::ReplayState;
-use dragteach_teach::ReplayPhase;
+use dragteach_teach::{ReplayPhase, RunPhase, RunStatus, StopReason};
 
 /// The bridge's arm as it last reported itself.
 #[derive(Debug, Clone)]
@@ -47,6 +47,43 @@ impl RemoteArm {
     /// The latest state.
     pub fn state(&self) -> &BridgeState {
         &self.state
+    }
+
+    /// The bridge's program run, as the page's own run reports itself.
+    pub fn run_status(&self) -> Option<RunStatus> {
+        let run = self.state.program.as_ref()?.run?;
+        let phase = match run.phase {
+            ProgramPhase::Approaching => RunPhase::Approaching,
+            ProgramPhase::Running => RunPhase::Running,
+            ProgramPhase::Pausing => RunPhase::Pausing,
+            ProgramPhase::Paused => RunPhase::Paused,
+            ProgramPhase::Done => RunPhase::Done,
+            _ => RunPhase::Stopped,
+        };
+        // The page's reasons are fewer: the deadman and the sensor are faults to it, and
+        // a client's stop is no fault at all.
+        let stopped = run.stopped.and_then(|why| match why {
+            ProgramStop::Pushed => Some(StopReason::Pushed),
+            ProgramStop::EStop => Some(StopReason::EStop),
+            ProgramStop::Client => None,
+            _ => Some(StopReason::Fault),
+        });
+        let moving = matches!(phase, RunPhase::Approaching | RunPhase::Running);
+        Some(RunStatus {
+            phase,
+            stopped,
+            time_s: run.time_s,
+            duration_s: run.duration_s,
+            waypoint: run.waypoint,
+            speed_override: run.speed_override,
+            rate: if moving { run.speed_override } else { 0.0 },
+        })
+    }
+
+    /// True while the bridge runs a program (paused included).
+    pub fn is_running_program(&self) -> bool {
+        self.run_status()
+            .is_some_and(|r| !matches!(r.phase, RunPhase::Done | RunPhase::Stopped))
     }
 
     /// Seconds since the bridge's replay started, while it runs.
