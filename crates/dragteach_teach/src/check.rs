@@ -398,7 +398,7 @@ pub fn plan(program: &Program, cx: &CheckContext<'_>) -> Result<Plan, ProgramRep
             if let Some(p) = out_of_limits(q, &limits, dof) {
                 point_issue(p);
             }
-            if let Some(p) = zones.entered(&robot.chain(q)) {
+            if let Some(p) = zones.entered_at(robot, q) {
                 point_issue(p);
             }
         }
@@ -422,13 +422,21 @@ pub fn plan(program: &Program, cx: &CheckContext<'_>) -> Result<Plan, ProgramRep
                 }
             },
         };
-        let samples = match w.motion {
-            Motion::Joint => (0..=JOINT_SEGMENT_SAMPLES)
-                .map(|n| path.at(n as f64 / JOINT_SEGMENT_SAMPLES as f64)[0])
-                .collect(),
-            Motion::Line => path.samples(),
+        let entered = if zones.zones.is_empty() {
+            None
+        } else {
+            match w.motion {
+                Motion::Joint => (0..=JOINT_SEGMENT_SAMPLES).find_map(|n| {
+                    let q = path.at(n as f64 / JOINT_SEGMENT_SAMPLES as f64)[0];
+                    zones.entered_at(robot, &q)
+                }),
+                Motion::Line => path
+                    .samples()
+                    .iter()
+                    .find_map(|q| zones.entered_at(robot, q)),
+            }
         };
-        if let Some(p) = samples.iter().find_map(|q| zones.entered(&robot.chain(q))) {
+        if let Some(p) = entered {
             segment_issue(p);
             continue;
         }
@@ -561,6 +569,16 @@ impl Zones {
         self.entered_by(chain, 0.0)
     }
 
+    /// The first zone a moving watched point of the arm at `q` is in; the arm's chain is
+    /// worked out only when there are zones (its trigonometry is most of a check's cost
+    /// in the browser).
+    fn entered_at(&self, robot: &Robot, q: &JointVector) -> Option<Problem> {
+        if self.zones.is_empty() {
+            return None;
+        }
+        self.entered(&robot.chain(q))
+    }
+
     /// The first zone a moving watched point is in, or nearer than `clearance_m` to.
     fn entered_by(&self, chain: &Chain, clearance_m: f64) -> Option<Problem> {
         let points = WatchedPoints::of(chain);
@@ -602,20 +620,14 @@ fn braking_issue(
     let mut cursor = 0;
     for n in 0..=steps {
         let t = n as f64 * BRAKING_CHECK_INTERVAL_S;
-        let s = path.state_at(t, &mut cursor);
+        let (q, dq) = path.position_velocity_at(t, &mut cursor);
         let stop_s = (0..dof)
-            .map(|i| s.dq[i].abs() / limits.acceleration[i])
+            .map(|i| dq[i].abs() / limits.acceleration[i])
             .fold(0.0, f64::max);
         if stop_s <= 0.0 {
             continue;
         }
-        let end = s.q + s.dq * (0.5 * stop_s);
-        let waypoint = path
-            .arrivals_s()
-            .iter()
-            .position(|a| *a >= t)
-            .unwrap_or(path.arrivals_s().len() - 1)
-            .max(1);
+        let end = q + dq * (0.5 * stop_s);
         let what =
             if let Some(Problem::OutOfLimits { joint, .. }) = out_of_limits(&end, limits, dof) {
                 Some(format!("joint {joint}'s limit"))
@@ -628,6 +640,14 @@ fn braking_issue(
                 None
             };
         if let Some(what) = what {
+            // The waypoint is found only for an issue: a scan of the arrivals at every
+            // step was a third of the check's time.
+            let waypoint = path
+                .arrivals_s()
+                .iter()
+                .position(|a| *a >= t)
+                .unwrap_or(path.arrivals_s().len() - 1)
+                .max(1);
             return Some(Issue::new(
                 waypoint,
                 Part::Segment,

@@ -103,6 +103,21 @@ impl JointSpline {
         let dddq = (m1 - m0) / h;
         [q, dq, ddq, dddq]
     }
+
+    /// `q(u)` and `q'(u)` alone: [`JointSpline::at`]'s first two.
+    fn position_velocity_at(&self, u: f64) -> [JointVector; 2] {
+        let n = self.intervals();
+        let x = u.clamp(0.0, 1.0) * n as f64;
+        let k = (x.floor() as usize).min(n - 1);
+        let t = x - k as f64;
+        let h = 1.0 / n as f64;
+        let (y0, y1) = (&self.knots[k], &self.knots[k + 1]);
+        let (m0, m1) = (&self.second[k], &self.second[k + 1]);
+        let s = 1.0 - t;
+        let q = y0 * s + y1 * t + (m0 * (s * s * s - s) + m1 * (t * t * t - t)) * (h * h / 6.0);
+        let dq = (y1 - y0) / h + (m1 * (3.0 * t * t - 1.0) - m0 * (3.0 * s * s - 1.0)) * (h / 6.0);
+        [q, dq]
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -280,6 +295,19 @@ impl SegmentPath {
                 [from + d * u, d, JointVector::zeros(), JointVector::zeros()]
             }
             Shape::Sampled(s) => s.at(u),
+        }
+    }
+
+    /// `q(u)` and `dq/du` alone (what a braking check needs), as [`SegmentPath::at`] gives
+    /// them.
+    pub fn position_velocity_at(&self, u: f64) -> [JointVector; 2] {
+        match &self.shape {
+            Shape::Joint { from, to } => {
+                let u = u.clamp(0.0, 1.0);
+                let d = to - from;
+                [from + d * u, d]
+            }
+            Shape::Sampled(s) => s.position_velocity_at(u),
         }
     }
 

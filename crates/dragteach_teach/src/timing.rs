@@ -228,6 +228,15 @@ impl TimedSegment {
     }
 }
 
+impl TimedSegment {
+    /// [`TimedSegment::displacement`]'s first two.
+    fn displacement_velocity(&self, t_s: f64) -> [JointVector; 2] {
+        let [u, du, ..] = self.profile.at(t_s - self.start_s);
+        let [q, q1] = self.path.position_velocity_at(u);
+        [q - self.start, q1 * du]
+    }
+}
+
 /// A joint state: position and its first three time derivatives.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct JointState {
@@ -286,7 +295,9 @@ impl TimedPath {
             .iter()
             .map(|s| s.blend_radius_m > 0.0 && s.dwell_s <= 0.0)
             .collect();
-        for (index, s) in segments.iter().enumerate() {
+        let radii_m: Vec<f64> = segments.iter().map(|s| s.blend_radius_m).collect();
+        // The paths move into the timed segments (a copy of each was a needless allocation).
+        for (index, s) in segments.into_iter().enumerate() {
             // A segment that blends into its neighbour has its jerk phases at the same time
             // as the neighbour's: each takes half the jerk.
             let blended = blends[index] || index > 0 && blends[index - 1];
@@ -295,7 +306,7 @@ impl TimedPath {
                 .map_err(|e| (index, e))?;
             timed.push(TimedSegment {
                 start: s.path.start(),
-                path: s.path.clone(),
+                path: s.path,
                 profile,
                 start_s: t,
                 speed: s.speed,
@@ -316,7 +327,7 @@ impl TimedPath {
             if !blends[k] {
                 continue;
             }
-            let overlap = path.blend_overlap(robot, k, segments[k].blend_radius_m, limits);
+            let overlap = path.blend_overlap(robot, k, radii_m[k], limits);
             if overlap > 0.0 {
                 for s in &mut path.segments[k + 1..] {
                     s.start_s -= overlap;
@@ -436,6 +447,34 @@ impl TimedPath {
             state.dddq += dddq;
         }
         state
+    }
+
+    /// The joints and their velocity at program time `t_s`, as [`TimedPath::state_at`]
+    /// gives them without the acceleration and jerk (for checks that sample a long program
+    /// often: the braking check).
+    pub fn position_velocity_at(&self, t_s: f64, cursor: &mut usize) -> (JointVector, JointVector) {
+        let n = self.segments.len();
+        *cursor = (*cursor).min(n);
+        while *cursor > 0 && t_s < self.segments[*cursor - 1].end_s() {
+            *cursor -= 1;
+        }
+        while *cursor < n && t_s >= self.segments[*cursor].end_s() {
+            *cursor += 1;
+        }
+        let mut q = match self.segments.get(*cursor) {
+            Some(s) => s.start,
+            None => self.end(),
+        };
+        let mut dq = JointVector::zeros();
+        for s in &self.segments[(*cursor).min(n)..] {
+            if t_s < s.start_s {
+                break;
+            }
+            let [dq_pos, dq_vel] = s.displacement_velocity(t_s);
+            q += dq_pos;
+            dq += dq_vel;
+        }
+        (q, dq)
     }
 
     /// How long segments `k` and `k + 1` may overlap for a blend of `radius_m` at their
@@ -631,6 +670,47 @@ mod tests {
                 + 3.0 * PLAN_ACCELERATION_FRACTION * a * c.rate_per_s
                 + v * c.rate_change_per_s2;
             assert!(jerk <= j * (1.0 + 1e-12));
+        }
+    }
+
+    #[test]
+    fn the_position_and_velocity_alone_are_the_full_states_first_two() {
+        use crate::{CheckContext, Motion, Program, Waypoint};
+        let robot = Robot::paper_arm();
+        let params = AdmittanceParams::default();
+        let safety = dragteach_core::SafetyConfig::default();
+        let mut program = Program::new("mixed".into());
+        for (k, q) in [
+            [0.0, 0.8, -0.5, -1.2],
+            [0.4, 0.7, -0.6, -1.0],
+            [0.6, 0.6, -0.4, -0.8],
+            [0.2, 0.75, -0.7, -1.1],
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let mut w = Waypoint::taught(&robot, &q4(q), format!("P{k}"));
+            w.motion = if k == 2 { Motion::Line } else { Motion::Joint };
+            w.blend_radius_m = if k == 1 { 0.02 } else { 0.0 };
+            program.waypoints.push(w);
+        }
+        let cx = CheckContext {
+            robot: &robot,
+            params: &params,
+            safety: &safety,
+        };
+        let plan = crate::plan(&program, &cx).expect("passes");
+        let path = &plan.path;
+        let (mut full, mut light) = (0, 0);
+        let steps = (path.duration_s() / 1e-3).ceil() as usize + 10;
+        for n in 0..=steps {
+            let t = n as f64 * 1e-3;
+            let s = path.state_at(t, &mut full);
+            let (q, dq) = path.position_velocity_at(t, &mut light);
+            assert!(
+                (s.q - q).amax() < 1e-12 && (s.dq - dq).amax() < 1e-12,
+                "at {t} s"
+            );
         }
     }
 
