@@ -149,6 +149,13 @@ pub enum Problem {
         /// Why.
         reason: String,
     },
+    /// An issue another check reported in words (a bridge's refusal, read back by
+    /// [`ProgramReport::from_refusal`]).
+    #[error("{reason}")]
+    Reported {
+        /// The reason as reported.
+        reason: String,
+    },
 }
 
 /// One thing wrong with a program.
@@ -200,6 +207,64 @@ impl fmt::Display for ProgramReport {
 }
 
 impl std::error::Error for ProgramReport {}
+
+impl ProgramReport {
+    /// Reads back a report from its words (its [`fmt::Display`], as a bridge's
+    /// `rejected_program` carries it), each issue under its waypoint and part, its problem
+    /// [`Problem::Reported`]. `None` when the text is not such a report.
+    ///
+    /// # Examples
+    /// ```
+    /// use dragteach_teach::{Part, ProgramReport};
+    /// let text = "the program was refused: waypoint 2: out of reach: the nearest the arm gets \
+    ///             is 0.3521 m away; segment to waypoint 3: too fast near joint 1: the arm could \
+    ///             not stop before it; lower the speed;";
+    /// let report = ProgramReport::from_refusal(text).expect("a report");
+    /// assert_eq!(report.issues.len(), 2);
+    /// assert_eq!((report.issues[0].waypoint, report.issues[0].part), (1, Part::Point));
+    /// assert!(report.issues[0].message.starts_with("out of reach"));
+    /// assert_eq!((report.issues[1].waypoint, report.issues[1].part), (2, Part::Segment));
+    /// assert!(report.issues[1].message.ends_with("before it; lower the speed"));
+    /// ```
+    pub fn from_refusal(text: &str) -> Option<Self> {
+        let rest = text.trim().strip_prefix("the program was refused:")?;
+        // Each issue ends in `;`, which a reason may hold too (`…; lower the speed`): a
+        // piece that names no part goes on the one before.
+        let starts_issue = |piece: &str| {
+            ["program: ", "waypoint ", "segment to waypoint "]
+                .iter()
+                .any(|p| piece.starts_with(p))
+        };
+        let mut items: Vec<String> = Vec::new();
+        for piece in rest.split(';').map(str::trim).filter(|i| !i.is_empty()) {
+            match items.last_mut() {
+                Some(last) if !starts_issue(piece) => {
+                    last.push_str("; ");
+                    last.push_str(piece);
+                }
+                _ => items.push(piece.to_string()),
+            }
+        }
+        let mut issues = Vec::new();
+        for item in &items {
+            let (part, waypoint, reason) = if let Some(r) = item.strip_prefix("program: ") {
+                (Part::Program, 1, r)
+            } else {
+                let (part, r) = match item.strip_prefix("segment to waypoint ") {
+                    Some(r) => (Part::Segment, r),
+                    None => (Part::Point, item.strip_prefix("waypoint ")?),
+                };
+                let (number, reason) = r.split_once(": ")?;
+                (part, number.parse::<usize>().ok()?, reason)
+            };
+            let problem = Problem::Reported {
+                reason: reason.to_string(),
+            };
+            issues.push(Issue::new(waypoint.checked_sub(1)?, part, problem));
+        }
+        Some(Self { issues })
+    }
+}
 
 /// A checked program, timed: what a run plays.
 #[derive(Debug, Clone, PartialEq)]
@@ -333,7 +398,7 @@ pub fn plan(program: &Program, cx: &CheckContext<'_>) -> Result<Plan, ProgramRep
             if let Some(p) = out_of_limits(q, &limits, dof) {
                 point_issue(p);
             }
-            if let Some(p) = zones.entered(&robot.chain(q)) {
+            if let Some(p) = zones.entered_at(robot, q) {
                 point_issue(p);
             }
         }
@@ -357,13 +422,21 @@ pub fn plan(program: &Program, cx: &CheckContext<'_>) -> Result<Plan, ProgramRep
                 }
             },
         };
-        let samples = match w.motion {
-            Motion::Joint => (0..=JOINT_SEGMENT_SAMPLES)
-                .map(|n| path.at(n as f64 / JOINT_SEGMENT_SAMPLES as f64)[0])
-                .collect(),
-            Motion::Line => path.samples(),
+        let entered = if zones.zones.is_empty() {
+            None
+        } else {
+            match w.motion {
+                Motion::Joint => (0..=JOINT_SEGMENT_SAMPLES).find_map(|n| {
+                    let q = path.at(n as f64 / JOINT_SEGMENT_SAMPLES as f64)[0];
+                    zones.entered_at(robot, &q)
+                }),
+                Motion::Line => path
+                    .samples()
+                    .iter()
+                    .find_map(|q| zones.entered_at(robot, q)),
+            }
         };
-        if let Some(p) = samples.iter().find_map(|q| zones.entered(&robot.chain(q))) {
+        if let Some(p) = entered {
             segment_issue(p);
             continue;
         }
@@ -496,6 +569,16 @@ impl Zones {
         self.entered_by(chain, 0.0)
     }
 
+    /// The first zone a moving watched point of the arm at `q` is in; the arm's chain is
+    /// worked out only when there are zones (its trigonometry is most of a check's cost
+    /// in the browser).
+    fn entered_at(&self, robot: &Robot, q: &JointVector) -> Option<Problem> {
+        if self.zones.is_empty() {
+            return None;
+        }
+        self.entered(&robot.chain(q))
+    }
+
     /// The first zone a moving watched point is in, or nearer than `clearance_m` to.
     fn entered_by(&self, chain: &Chain, clearance_m: f64) -> Option<Problem> {
         let points = WatchedPoints::of(chain);
@@ -537,20 +620,14 @@ fn braking_issue(
     let mut cursor = 0;
     for n in 0..=steps {
         let t = n as f64 * BRAKING_CHECK_INTERVAL_S;
-        let s = path.state_at(t, &mut cursor);
+        let (q, dq) = path.position_velocity_at(t, &mut cursor);
         let stop_s = (0..dof)
-            .map(|i| s.dq[i].abs() / limits.acceleration[i])
+            .map(|i| dq[i].abs() / limits.acceleration[i])
             .fold(0.0, f64::max);
         if stop_s <= 0.0 {
             continue;
         }
-        let end = s.q + s.dq * (0.5 * stop_s);
-        let waypoint = path
-            .arrivals_s()
-            .iter()
-            .position(|a| *a >= t)
-            .unwrap_or(path.arrivals_s().len() - 1)
-            .max(1);
+        let end = q + dq * (0.5 * stop_s);
         let what =
             if let Some(Problem::OutOfLimits { joint, .. }) = out_of_limits(&end, limits, dof) {
                 Some(format!("joint {joint}'s limit"))
@@ -563,6 +640,14 @@ fn braking_issue(
                 None
             };
         if let Some(what) = what {
+            // The waypoint is found only for an issue: a scan of the arrivals at every
+            // step was a third of the check's time.
+            let waypoint = path
+                .arrivals_s()
+                .iter()
+                .position(|a| *a >= t)
+                .unwrap_or(path.arrivals_s().len() - 1)
+                .max(1);
             return Some(Issue::new(
                 waypoint,
                 Part::Segment,
