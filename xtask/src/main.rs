@@ -12,12 +12,12 @@ const USAGE: &str = "usage: cargo xtask <setup | test | run>
 
   setup   install what the tests need and is missing (wasm32 target, wasm-bindgen-cli at
           the version in Cargo.lock, Chromium and ChromeDriver, the software Vulkan driver)
-  test    setup, then every test: native (unit, property, golden images, end-to-end), the
-          wasm tests in headless Chromium, the page's JS checked against the wasm module's
-          TypeScript declarations, and the browser end-to-end tests; prints the time of each
-          step at the end. `test web` only the web page's tests (wasm, types and browser),
-          `test e2e` only the page's types and the browser end-to-end tests (the page alone,
-          and with the bridge)
+  test    setup, then every test: native (unit, property, golden images, end-to-end, with
+          serve's `zenoh` feature), the wasm tests in headless Chromium, the page's JS
+          checked against the wasm module's TypeScript declarations, and the browser
+          end-to-end tests; prints the time of each step at the end. `test web` only the
+          web page's tests (wasm, types and browser), `test e2e` only the page's types and
+          the browser end-to-end tests (the page alone, and with the bridge)
   run     build the web page and serve it on http://127.0.0.1:8080 (simulated arm);
           `run sim [args]` runs the command-line closed-loop simulation instead";
 
@@ -250,14 +250,35 @@ fn install_wasm_bindgen() -> Result<()> {
 fn test(steps: &mut Steps) -> Result<()> {
     steps.run("native tests", || {
         sh("cargo", &NATIVE_TESTS)?;
-        sh("cargo", &["test", "--workspace", "--doc"])
+        // The same features: the libraries are not compiled a second time without them.
+        sh(
+            "cargo",
+            &[
+                "test",
+                "--workspace",
+                "--doc",
+                "--features",
+                NATIVE_FEATURES,
+            ],
+        )
     })?;
     web::test(steps)
 }
 
-/// The native tests: every target of every crate. They also build the `dragteach` binary
-/// (`target/debug/dragteach`, for the bridge's tests), which the browser test reuses.
-pub(crate) const NATIVE_TESTS: [&str; 3] = ["test", "--workspace", "--all-targets"];
+/// The native tests: every target of every crate, with the binary's optional features
+/// (`serve --zenoh`), so that what only a feature builds is built and tested too. They also
+/// build the `dragteach` binary (`target/debug/dragteach`, for the bridge's tests), which the
+/// browser test reuses.
+pub(crate) const NATIVE_TESTS: [&str; 5] = [
+    "test",
+    "--workspace",
+    "--all-targets",
+    "--features",
+    NATIVE_FEATURES,
+];
+
+/// The optional features the native tests build and test.
+pub(crate) const NATIVE_FEATURES: &str = "dragteach_cli/zenoh";
 
 fn run(extra: &[String]) -> Result<()> {
     if extra.first().map(String::as_str) != Some("sim") {

@@ -67,6 +67,23 @@ pub enum Error {
     /// Recording or the live view would not start.
     #[error("recording")]
     Record(#[source] crate::record::RecordError),
+    /// `--zenoh-config`'s file could not be read or is no Zenoh configuration.
+    #[error("the Zenoh configuration {}: {why}", path.display())]
+    ZenohConfig {
+        /// As given.
+        path: PathBuf,
+        /// What was wrong (Zenoh's word, or the OS's).
+        why: String,
+    },
+    /// The Zenoh session or a publisher would not start.
+    #[error("Zenoh: {why}")]
+    Zenoh {
+        /// Zenoh's word.
+        why: String,
+    },
+    /// `--zenoh` given to a `dragteach` built without the `zenoh` feature.
+    #[error("--zenoh: this dragteach was built without Zenoh (cargo build --features zenoh)")]
+    ZenohNotBuilt,
     /// The control thread panicked (the arm's state is unknown).
     #[error("the control thread panicked")]
     LoopPanicked,

@@ -9,7 +9,12 @@
 
 mod error;
 pub mod record;
+#[cfg(feature = "zenoh")]
+pub mod ros;
 pub mod safety;
 pub mod serve;
 
 pub use error::Error;
+/// The Zenoh crate `serve --zenoh` publishes with, for a subscriber of the same version.
+#[cfg(feature = "zenoh")]
+pub use zenoh;

@@ -93,7 +93,8 @@ enum Command {
     /// Measures every IK method and the controller tick; prints JSON.
     Bench(crate::bench::BenchArgs),
     /// Serves the web page and a WebSocket, reads the force sensor and drives the arm at 1 kHz.
-    Serve(crate::serve::ServeArgs),
+    // Boxed: its many options make it far larger than the other commands.
+    Serve(Box<crate::serve::ServeArgs>),
     /// Renders the arm at a configuration into a PNG, off-screen; prints JSON.
     Render(crate::render::RenderArgs),
     /// Writes the robot (`--robot`, or the paper's arm) as URDF with dragteach's elements, or
@@ -212,7 +213,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         }
         Command::Sim(args) => crate::sim::run(&robot, &args),
         Command::Bench(args) => crate::bench::run(&robot, &args),
-        Command::Serve(args) => crate::serve::run(&robot, args),
+        Command::Serve(args) => crate::serve::run(&robot, *args),
         Command::Render(args) => crate::render::run(&robot, &args),
         Command::Urdf(args) => crate::robot_file::run(&robot, &args),
     }

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::Args;
-use dragteach_bridge::serve::ServeOptions;
+use dragteach_bridge::serve::{ServeOptions, ZenohOptions};
 use dragteach_core::Robot;
 
 /// Arguments of `dragteach serve`.
@@ -115,6 +115,21 @@ pub struct ServeArgs {
     /// may watch, elsewhere the token is required).
     #[arg(long, value_name = "ADDR:PORT")]
     foxglove: Option<SocketAddr>,
+    /// Also publish on a Zenoh network, under `dragteach/<robot name>/`: the state, and for
+    /// ROS 2 tools (through zenoh-bridge-ros2dds) `sensor_msgs/JointState` on
+    /// `joint_states`, `geometry_msgs/WrenchStamped` on `wrench` and the URDF on
+    /// `robot_description`, CDR-encoded. Needs a dragteach built with `--features zenoh`.
+    /// See docs/interop.md.
+    #[arg(long)]
+    zenoh: bool,
+    /// The Zenoh configuration (JSON5, Zenoh's format: mode, listen, connect, scouting);
+    /// without it, Zenoh's defaults (a peer that finds others by multicast).
+    #[arg(long, value_name = "FILE", requires = "zenoh")]
+    zenoh_config: Option<PathBuf>,
+    /// The robot's name in the Zenoh keys (lower-case letters, digits, single underscores);
+    /// without it, from the robot's name (`universal_robots_ur5e`).
+    #[arg(long, value_name = "NAME", requires = "zenoh")]
+    zenoh_name: Option<String>,
 }
 
 impl From<ServeArgs> for ServeOptions {
@@ -140,6 +155,10 @@ impl From<ServeArgs> for ServeOptions {
             record_rotate_mb: a.record_rotate_mb,
             record_rotate_min: a.record_rotate_min,
             foxglove: a.foxglove,
+            zenoh: a.zenoh.then_some(ZenohOptions {
+                config: a.zenoh_config,
+                name: a.zenoh_name,
+            }),
         }
     }
 }

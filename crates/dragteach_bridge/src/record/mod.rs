@@ -218,13 +218,16 @@ pub struct RecordOptions {
 }
 
 /// Where the messages go besides the files: the live Foxglove view (see
-/// [`crate::serve::foxglove`]).
+/// [`crate::serve::foxglove`]), a Zenoh network (`crate::serve::zenoh`, the `zenoh` feature).
 pub trait LiveSink: Send {
     /// Whether the state copy at bridge time `t_s` goes to the live view (it may take fewer
     /// than the files).
     fn wants(&mut self, t_s: f64) -> bool;
     /// One message on `topic` at `log_time_ns`.
     fn log(&mut self, topic: Topic, log_time_ns: u64, data: &[u8]);
+    /// The state copy itself, after its messages, when [`LiveSink::wants`] took it (for a
+    /// sink that encodes messages of its own).
+    fn state(&mut self, _snap: &Snapshot, _log_time_ns: u64) {}
     /// Once a second: what a viewer connecting late must still get (the URDF).
     fn refresh(&mut self, log_time_ns: u64, robot_description: &[u8]);
 }
@@ -296,8 +299,8 @@ pub struct RecordStart {
     pub encoder: Encoder,
     /// The files, if recording.
     pub files: Option<McapFiles>,
-    /// The live view, if one.
-    pub live: Option<Box<dyn LiveSink>>,
+    /// The live views, if any.
+    pub live: Vec<Box<dyn LiveSink>>,
     /// State copies; the thread ends when every sender is gone.
     pub ticks: Receiver<Snapshot>,
     /// Their queue's drop counter ([`TickQueue::counter`]).
@@ -346,6 +349,9 @@ struct Writer {
     last_t_s: f64,
     next_flush: Instant,
     next_refresh_s: f64,
+    /// Which live view took the state copy of this tick (one flag a view, kept to allocate
+    /// nothing per tick).
+    live_wants: Vec<bool>,
 }
 
 impl Writer {
@@ -357,6 +363,7 @@ impl Writer {
             last_t_s: 0.0,
             next_flush: Instant::now(),
             next_refresh_s: f64::NEG_INFINITY,
+            live_wants: Vec::new(),
         }
     }
 
@@ -438,11 +445,15 @@ impl Writer {
             self.start.audit_dropped.load(Ordering::Relaxed),
         );
         let ns = self.start.encoder.unix_ns(snap.t_s);
-        let live_wants = self.start.live.as_mut().is_some_and(|l| l.wants(snap.t_s));
-        let (encoder, files, live) = (
+        self.live_wants.clear();
+        for l in &mut self.start.live {
+            self.live_wants.push(l.wants(snap.t_s));
+        }
+        let (encoder, files, live, live_wants) = (
             &mut self.start.encoder,
             &mut self.start.files,
             &mut self.start.live,
+            &self.live_wants,
         );
         let mut failed = None;
         let mut audit = 0;
@@ -456,12 +467,17 @@ impl Writer {
             {
                 failed = Some(e);
             }
-            if (live_wants || topic == Topic::Audit)
-                && let Some(l) = live.as_mut()
-            {
-                l.log(topic, ns, data);
+            for (l, wants) in live.iter_mut().zip(live_wants) {
+                if *wants || topic == Topic::Audit {
+                    l.log(topic, ns, data);
+                }
             }
         });
+        for (l, wants) in self.start.live.iter_mut().zip(&self.live_wants) {
+            if *wants {
+                l.state(snap, ns);
+            }
+        }
         self.summary.ticks += 1;
         self.summary.audit += audit;
         if let Some(e) = failed.or(encoded.err()) {
@@ -469,8 +485,11 @@ impl Writer {
         }
         if snap.t_s >= self.next_refresh_s {
             self.next_refresh_s = snap.t_s + 1.0;
-            if let Some(l) = self.start.live.as_mut() {
-                l.refresh(ns, &self.start.encoder.robot_description());
+            if !self.start.live.is_empty() {
+                let description = self.start.encoder.robot_description();
+                for l in &mut self.start.live {
+                    l.refresh(ns, &description);
+                }
             }
         }
     }
@@ -491,7 +510,7 @@ impl Writer {
         {
             self.fail(&e);
         }
-        if let Some(l) = &mut self.start.live {
+        for l in &mut self.start.live {
             l.log(Topic::Audit, ns, &data);
         }
         self.summary.audit += 1;
@@ -509,7 +528,7 @@ impl Writer {
         self.start.files = None;
         self.faulted.store(true, Ordering::Relaxed);
         self.summary.fault = Some(what.clone());
-        if let Some(l) = &mut self.start.live {
+        if !self.start.live.is_empty() {
             let entry = AuditEntry {
                 t_s: self.last_t_s,
                 kind: AuditKind::Recording,
@@ -519,11 +538,11 @@ impl Writer {
                 why: Some(what),
                 detail: None,
             };
-            l.log(
-                Topic::Audit,
-                self.start.encoder.unix_ns(self.last_t_s),
-                &Encoder::audit(&entry),
-            );
+            let data = Encoder::audit(&entry);
+            let ns = self.start.encoder.unix_ns(self.last_t_s);
+            for l in &mut self.start.live {
+                l.log(Topic::Audit, ns, &data);
+            }
         }
     }
 }

@@ -41,7 +41,7 @@ fn start(files: Option<McapFiles>, capacity: usize) -> (Recorder, TickQueue, Aud
     let recorder = spawn(RecordStart {
         encoder: Encoder::new(&robot, 1_700_000_000_000_000_000).unwrap(),
         files,
-        live: None,
+        live: Vec::new(),
         ticks,
         ticks_dropped: tick_queue.counter(),
         audit,

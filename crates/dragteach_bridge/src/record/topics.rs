@@ -180,6 +180,8 @@ pub struct LinkTree {
     pub base_frame: String,
     /// The tool's link.
     pub tool_frame: String,
+    /// The moving joints' names, base first (in the order of `q_rad`).
+    pub joint_names: Vec<String>,
 }
 
 impl LinkTree {
@@ -188,6 +190,7 @@ impl LinkTree {
         let parsed = urdf_rs::read_from_string(urdf)
             .map_err(|e| RecordError::Urdf { why: e.to_string() })?;
         let mut joints = Vec::new();
+        let mut joint_names = Vec::new();
         let mut moving = 0;
         for j in &parsed.joints {
             let o = &j.origin;
@@ -200,6 +203,7 @@ impl LinkTree {
                 urdf_rs::JointType::Fixed => Motion::Fixed,
                 urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
                     moving += 1;
+                    joint_names.push(j.name.clone());
                     Motion::Turn {
                         index: moving - 1,
                         axis,
@@ -207,6 +211,7 @@ impl LinkTree {
                 }
                 urdf_rs::JointType::Prismatic => {
                     moving += 1;
+                    joint_names.push(j.name.clone());
                     Motion::Slide {
                         index: moving - 1,
                         axis,
@@ -243,6 +248,7 @@ impl LinkTree {
             joints,
             base_frame,
             tool_frame,
+            joint_names,
         })
     }
 

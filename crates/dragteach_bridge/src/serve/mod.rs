@@ -18,6 +18,8 @@ mod programs;
 mod recordings;
 pub mod stats;
 pub mod stops;
+#[cfg(feature = "zenoh")]
+mod zenoh;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -36,7 +38,7 @@ use tokio::sync::watch;
 
 use self::control_loop::{LoopCommand, LoopConfig, LoopIo, LoopSummary, Snapshot};
 use self::options::Checked;
-pub use self::options::ServeOptions;
+pub use self::options::{ServeOptions, ZenohOptions};
 use crate::Error;
 use crate::record::{
     self, AuditEntry, AuditKind, AuditQueue, RecordOptions, RecordStart, RecordSummary, Recorder,
@@ -249,8 +251,19 @@ fn start_recording(
     clock_start: Instant,
     live_period_s: f64,
 ) -> Result<Option<Recording>, Error> {
-    if args.record.is_none() && args.foxglove.is_none() {
+    if args.record.is_none() && args.foxglove.is_none() && args.zenoh.is_none() {
         return Ok(None);
+    }
+    // A bad Zenoh configuration is said before anything starts.
+    #[cfg(feature = "zenoh")]
+    let zenoh_start = args
+        .zenoh
+        .as_ref()
+        .map(|z| zenoh::prepare(z, robot.name()))
+        .transpose()?;
+    #[cfg(not(feature = "zenoh"))]
+    if args.zenoh.is_some() {
+        return Err(Error::ZenohNotBuilt);
     }
     let start_unix_ns =
         record::unix_now_ns().saturating_sub(clock_start.elapsed().as_nanos() as u64);
@@ -269,13 +282,23 @@ fn start_recording(
         None => None,
     };
     let context = args.foxglove.map(|_| ::foxglove::Context::new());
-    let live = match &context {
-        Some(c) => Some(
-            Box::new(foxglove::Live::new(c, live_period_s).map_err(Error::Record)?)
-                as Box<dyn record::LiveSink>,
-        ),
-        None => None,
-    };
+    let mut live: Vec<Box<dyn record::LiveSink>> = Vec::new();
+    if let Some(c) = &context {
+        live.push(Box::new(
+            foxglove::Live::new(c, live_period_s).map_err(Error::Record)?,
+        ));
+    }
+    let encoder = record::topics::Encoder::new(robot, start_unix_ns).map_err(Error::Record)?;
+    #[cfg(feature = "zenoh")]
+    if let Some((config, name)) = zenoh_start {
+        let sink = zenoh::ZenohSink::open(config, &name, &encoder, live_period_s)?;
+        println!(
+            "dragteach serve: Zenoh dragteach/{name}/ (joint_states, wrench, robot_description, \
+             state, audit), session {}",
+            sink.id()
+        );
+        live.push(Box::new(sink));
+    }
     let (ticks, tick_rx) = record::tick_queue(record::TICK_QUEUE);
     let (audit, audit_rx) = record::audit_queue(record::AUDIT_QUEUE);
     let preamble = vec![AuditEntry {
@@ -288,7 +311,7 @@ fn start_recording(
         detail: serde_json::to_value(dragteach_protocol::Params::from(params.clone())).ok(),
     }];
     let recorder = record::spawn(RecordStart {
-        encoder: record::topics::Encoder::new(robot, start_unix_ns).map_err(Error::Record)?,
+        encoder,
         files,
         live,
         ticks_dropped: ticks.counter(),

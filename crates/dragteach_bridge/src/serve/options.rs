@@ -49,6 +49,18 @@ pub struct ServeOptions {
     pub record_rotate_min: f64,
     /// Where the Foxglove WebSocket server listens, if it runs.
     pub foxglove: Option<SocketAddr>,
+    /// Publish on a Zenoh network (`--zenoh`; needs the `zenoh` feature).
+    pub zenoh: Option<ZenohOptions>,
+}
+
+/// What `--zenoh` was given.
+#[derive(Debug, Clone, Default)]
+pub struct ZenohOptions {
+    /// A Zenoh configuration file (JSON5, Zenoh's own format); none: Zenoh's defaults (a
+    /// peer that finds others by multicast scouting).
+    pub config: Option<PathBuf>,
+    /// The robot's name in the keys `dragteach/<name>/…`; none: from the robot's name.
+    pub name: Option<String>,
 }
 
 /// The options as `serve` uses them, checked.
