@@ -18,44 +18,21 @@ use std::time::Instant;
 
 use dragteach_core::ik::pose::PoseOptions;
 use dragteach_core::ik::task::Task;
+use dragteach_core::random::SplitMix;
 use dragteach_core::robot::SHIPPED_ROBOTS;
 use dragteach_core::{JointVector, Robot};
 
-/// SplitMix64.
-struct Rng(u64);
-
-impl Rng {
-    fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn uniform(&mut self, robot: &Robot) -> JointVector {
-        let mut q = JointVector::zeros();
-        for i in 0..robot.dof() {
-            q[i] = robot.min()[i] + (robot.max()[i] - robot.min()[i]) * self.next_f64();
+/// A configuration within the limits with about half its joints within 3 % of a limit.
+fn near_limits(rng: &mut SplitMix, robot: &Robot) -> JointVector {
+    let mut q = rng.configuration(robot);
+    for i in 0..robot.dof() {
+        if rng.next_f64() < 0.5 {
+            let (lo, hi) = (robot.min()[i], robot.max()[i]);
+            let d = 0.03 * (hi - lo) * rng.next_f64();
+            q[i] = if rng.next_f64() < 0.5 { lo + d } else { hi - d };
         }
-        q
     }
-
-    fn near_limits(&mut self, robot: &Robot) -> JointVector {
-        let mut q = self.uniform(robot);
-        for i in 0..robot.dof() {
-            if self.next_f64() < 0.5 {
-                let (lo, hi) = (robot.min()[i], robot.max()[i]);
-                let d = 0.03 * (hi - lo) * self.next_f64();
-                q[i] = if self.next_f64() < 0.5 {
-                    lo + d
-                } else {
-                    hi - d
-                };
-            }
-        }
-        q
-    }
+    q
 }
 
 fn smallest_singular_value(robot: &Robot, task: &Task, q: &JointVector) -> f64 {
@@ -73,7 +50,7 @@ fn w_against_restarts(
     qs: &[JointVector],
     seed: u64,
 ) {
-    let mut rng = Rng(seed ^ 0xBE57);
+    let mut rng = SplitMix(seed ^ 0xBE57);
     let (mut within, mut compared) = (0usize, 0usize);
     for q in qs {
         let task = task_of(q);
@@ -83,7 +60,7 @@ fn w_against_restarts(
         let mut best = f64::INFINITY;
         for _ in 0..200 {
             let single = PoseOptions {
-                from: Some(rng.uniform(robot)),
+                from: Some(rng.configuration(robot)),
                 max_starts: 1,
                 ..PoseOptions::default()
             };
@@ -138,12 +115,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     Task::Position(robot.fk(q))
                 }
             };
-            let mut rng = Rng(seed);
-            let uniform: Vec<JointVector> = (0..n).map(|_| rng.uniform(&robot)).collect();
-            let limits: Vec<JointVector> = (0..n).map(|_| rng.near_limits(&robot)).collect();
+            let mut rng = SplitMix(seed);
+            let uniform: Vec<JointVector> = (0..n).map(|_| rng.configuration(&robot)).collect();
+            let limits: Vec<JointVector> = (0..n).map(|_| near_limits(&mut rng, &robot)).collect();
             let mut many: Vec<(f64, JointVector)> = (0..10 * n)
                 .map(|_| {
-                    let q = rng.uniform(&robot);
+                    let q = rng.configuration(&robot);
                     (smallest_singular_value(&robot, &task_of(&q), &q), q)
                 })
                 .collect();

@@ -63,6 +63,7 @@ use nalgebra::{SMatrix, SVector};
 use crate::error::IkError;
 use crate::ik::task::{Task, TaskError, TaskJacobian};
 use crate::objective;
+use crate::random::SplitMix;
 use crate::robot::{JointVector, MAX_JOINTS, Robot};
 
 /// The largest change of one joint in one step, radians (metres for a slide): Newton's
@@ -428,27 +429,6 @@ fn largest_entry(dq: &JointVector, n: usize) -> f64 {
     dq.iter().take(n).fold(0.0_f64, |a, v| a.max(v.abs()))
 }
 
-/// SplitMix64: the random starts.
-struct Starts(u64);
-
-impl Starts {
-    fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn configuration(&mut self, robot: &Robot) -> JointVector {
-        let mut q = JointVector::zeros();
-        for i in 0..robot.dof() {
-            q[i] = robot.min()[i] + (robot.max()[i] - robot.min()[i]) * self.next_f64();
-        }
-        q
-    }
-}
-
 impl Robot {
     /// Solves a position or full-pose task on any arm with at least as many joints as the
     /// task has equations: multi-start augmented Newton, within the limits, W stationary on
@@ -475,7 +455,7 @@ impl Robot {
         if let Some(from) = &options.from {
             self.check_limits(from)?;
         }
-        let mut starts = Starts(options.seed);
+        let mut starts = SplitMix(options.seed);
         let mut best: Option<PoseSolution> = None;
         let mut iterations = 0;
         for start in 0..options.max_starts.max(1) {
