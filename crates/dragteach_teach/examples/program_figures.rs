@@ -12,6 +12,7 @@ use dragteach_core::safety::{JudgeLimits, StreamJudge};
 use dragteach_core::{
     AdmittanceParams, Controller, JointVector, Robot, SafetyConfig, SimArm, Vec3,
 };
+use dragteach_teach::program::many_waypoints;
 use dragteach_teach::{CheckContext, Motion, Program, ProgramRun, Waypoint, plan};
 
 const DT: f64 = 1e-3;
@@ -20,31 +21,6 @@ fn q4(v: [f64; 4]) -> JointVector {
     let mut q = JointVector::zeros();
     q.as_mut_slice()[..4].copy_from_slice(&v);
     q
-}
-
-/// `n` waypoints on one elbow: every third segment a straight line, every other waypoint
-/// blended.
-fn program(robot: &Robot, n: usize) -> Program {
-    let mut p = Program::new(format!("{n} waypoints"));
-    for k in 0..n {
-        let x = k as f64;
-        let q = q4([
-            0.8 * (0.7 * x).sin(),
-            0.7 + 0.15 * (1.3 * x).sin(),
-            -0.7 + 0.2 * (0.9 * x).cos(),
-            -0.9 + 0.3 * (0.5 * x).sin(),
-        ]);
-        let mut w = Waypoint::taught(robot, &q, format!("P{}", k + 1));
-        w.motion = if k % 3 == 0 {
-            Motion::Line
-        } else {
-            Motion::Joint
-        };
-        w.speed = 1.0;
-        w.blend_radius_m = if k % 2 == 0 { 0.02 } else { 0.0 };
-        p.waypoints.push(w);
-    }
-    p
 }
 
 fn main() {
@@ -57,7 +33,7 @@ fn main() {
         safety: &safety,
     };
 
-    let big = program(&robot, 100);
+    let big = many_waypoints(&robot, 100);
     let mut times = Vec::new();
     let mut duration = 0.0;
     for _ in 0..20 {

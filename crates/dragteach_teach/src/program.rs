@@ -282,6 +282,38 @@ fn split_csv(line: &str) -> Result<Vec<String>, &'static str> {
     Ok(cells)
 }
 
+/// `n` waypoints of the paper's arm on one elbow, every third segment a straight line and
+/// every other waypoint blended, at full speed: the program the figures of planning time
+/// (the `program_figures` example, the page's `benchPlan`) are measured on.
+pub fn many_waypoints(robot: &Robot, n: usize) -> Program {
+    let mut p = Program::new(format!("{n} waypoints"));
+    for k in 0..n {
+        let x = k as f64;
+        let mut q = JointVector::zeros();
+        for (i, v) in [
+            0.8 * (0.7 * x).sin(),
+            0.7 + 0.15 * (1.3 * x).sin(),
+            -0.7 + 0.2 * (0.9 * x).cos(),
+            -0.9 + 0.3 * (0.5 * x).sin(),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            q[i] = v;
+        }
+        let mut w = Waypoint::taught(robot, &q, format!("P{}", k + 1));
+        w.motion = if k % 3 == 0 {
+            Motion::Line
+        } else {
+            Motion::Joint
+        };
+        w.speed = 1.0;
+        w.blend_radius_m = if k % 2 == 0 { 0.02 } else { 0.0 };
+        p.waypoints.push(w);
+    }
+    p
+}
+
 #[cfg(test)]
 mod tests {
     #[cfg(target_family = "wasm")]

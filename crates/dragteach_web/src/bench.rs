@@ -4,8 +4,8 @@
 //! `performance.now()` in the browser). And the time to check and time a program of many
 //! waypoints, the same program as `dragteach_teach`'s example `program_figures`.
 
-use dragteach_core::{AdmittanceParams, JointVector, Robot, SafetyConfig};
-use dragteach_teach::{CheckContext, Motion, Program, ProgramReport, Waypoint};
+use dragteach_core::{AdmittanceParams, Robot, SafetyConfig};
+use dragteach_teach::{CheckContext, ProgramReport};
 use glam::Vec3;
 
 use crate::session::{Session, SessionError};
@@ -40,33 +40,7 @@ pub fn controller_tick_median_us(
     Ok(per_tick_us[per_tick_us.len() / 2])
 }
 
-/// `n` waypoints on the paper arm, all on one elbow: every third segment a straight line,
-/// every other waypoint blended, at full speed (`dragteach_teach`'s `program_figures`).
-pub fn many_waypoints(robot: &Robot, n: usize) -> Program {
-    let mut p = Program::new(format!("{n} waypoints"));
-    for k in 0..n {
-        let x = k as f64;
-        let mut q = JointVector::zeros();
-        q.as_mut_slice()[..4].copy_from_slice(&[
-            0.8 * (0.7 * x).sin(),
-            0.7 + 0.15 * (1.3 * x).sin(),
-            -0.7 + 0.2 * (0.9 * x).cos(),
-            -0.9 + 0.3 * (0.5 * x).sin(),
-        ]);
-        let mut w = Waypoint::taught(robot, &q, format!("P{}", k + 1));
-        w.motion = if k % 3 == 0 {
-            Motion::Line
-        } else {
-            Motion::Joint
-        };
-        w.speed = 1.0;
-        w.blend_radius_m = if k % 2 == 0 { 0.02 } else { 0.0 };
-        p.waypoints.push(w);
-    }
-    p
-}
-
-/// The median of `repeats` checks and timings of [`many_waypoints`]`(n)` on the paper arm
+/// The median of `repeats` checks and timings of [`many_waypoints`](dragteach_teach::program::many_waypoints)`(n)` on the paper arm
 /// under the default parameters and safety configuration, in milliseconds (`now_ms` as for
 /// [`controller_tick_median_us`]); the check's report if it refuses the program.
 pub fn plan_median_ms(
@@ -82,7 +56,7 @@ pub fn plan_median_ms(
         params: &params,
         safety: &safety,
     };
-    let program = many_waypoints(&robot, n);
+    let program = dragteach_teach::program::many_waypoints(&robot, n);
     let mut ms = Vec::new();
     for _ in 0..repeats.max(1) {
         let t0 = now_ms();
