@@ -85,6 +85,9 @@ pub enum RobotError {
     /// (so that a chain of causes, as `anyhow` prints it, says it once).
     #[error("URDF: {0}")]
     Urdf(UrdfError),
+    /// The stored payload is not one a tool can be.
+    #[error("{0}")]
+    Payload(crate::payload::PayloadError),
     /// The home pose has the wrong number of joints.
     #[error("home pose has {got} values for {expected} joints")]
     HomeLength {

@@ -34,6 +34,7 @@ mod error;
 pub mod ik;
 pub mod kinematics;
 pub mod objective;
+pub mod payload;
 mod planar_kinematics;
 pub mod random;
 pub mod robot;

@@ -460,3 +460,47 @@ fn a_push_moves_the_tool_of_every_urdf_arm_its_way() {
         );
     }
 }
+
+#[test]
+fn a_stored_payload_survives_urdf_and_json_and_a_bad_one_is_named() {
+    use dragteach_core::payload::Payload;
+    let payload = Payload {
+        mass_kg: 0.8,
+        com_m: [0.01, -0.02, 0.06],
+        force_bias_n: [1.5, -0.7, 2.2],
+        torque_bias_nm: [0.05, 0.02, -0.03],
+    };
+    for (name, text) in dragteach_core::robot::SHIPPED_ROBOTS {
+        let robot = if name.ends_with(".json") {
+            Robot::from_json(text).expect("valid")
+        } else {
+            Robot::from_urdf(text, None, None).expect("valid")
+        };
+        assert_eq!(robot.payload(), None, "{name}");
+        let robot = robot.with_payload(Some(payload)).expect("valid");
+        let back = Robot::from_urdf(&robot.to_urdf(), None, None).expect("valid");
+        assert_eq!(back.payload(), Some(&payload), "{name} through URDF");
+        if robot.has_dh_form() {
+            let json = serde_json::to_string(robot.description()).expect("valid");
+            let back = Robot::from_json(&json).expect("valid");
+            assert_eq!(back.payload(), Some(&payload), "{name} through JSON");
+        }
+    }
+    let urdf = Robot::paper_arm()
+        .with_payload(Some(payload))
+        .expect("valid")
+        .to_urdf();
+    let bad = urdf.replace("mass=\"0.8\"", "mass=\"-3\"");
+    let e = Robot::from_urdf(&bad, None, None)
+        .expect_err("refused")
+        .to_string();
+    assert!(e.contains("payload") && e.contains("mass"), "{e}");
+    let bad = urdf.replace("mass=\"0.8\"", "mass=\"0.8\" cog=\"0 0 0\"");
+    let e = Robot::from_urdf(&bad, None, None)
+        .expect_err("refused")
+        .to_string();
+    assert!(e.contains("cog"), "{e}");
+    let mut p = payload;
+    p.mass_kg = f64::NAN;
+    assert!(Robot::paper_arm().with_payload(Some(p)).is_err());
+}

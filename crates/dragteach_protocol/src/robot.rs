@@ -80,7 +80,33 @@ pub struct RobotDescription {
     /// The home configuration, radians (the middle of each range when absent).
     #[serde(default)]
     pub home_rad: Option<Vec<f64>>,
+    /// What hangs on the force sensor at the tool, when a calibration is stored.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload: Option<Payload>,
 }
+
+/// What hangs on the force sensor at the tool and the sensor's offsets, tool frame: the
+/// gravity and payload compensation takes its weight off every sample.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
+#[serde(deny_unknown_fields)]
+pub struct Payload {
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// Centre of gravity, metres (zero when a 3-axis sensor measured it).
+    #[serde(default)]
+    pub com_m: [f64; 3],
+    /// The sensor's force offset, newtons.
+    #[serde(default)]
+    pub force_bias_n: [f64; 3],
+    /// The sensor's torque offset, newton-metres.
+    #[serde(default)]
+    pub torque_bias_nm: [f64; 3],
+}
+
+crate::convert_both_ways!(Payload, dragteach_core::payload::Payload, {
+    mass_kg, com_m, force_bias_n, torque_bias_nm,
+});
 
 crate::convert_both_ways!(Joint, JointDescription, {
     name, a_m, alpha_rad, d_m, theta_offset_rad, min_rad, max_rad, max_velocity_rad_per_s,
@@ -98,6 +124,7 @@ impl From<&dragteach_core::RobotDescription> for RobotDescription {
             joints: r.joints.iter().cloned().map(Joint::from).collect(),
             tool: r.tool.clone().into(),
             home_rad: r.home_rad.clone(),
+            payload: r.payload.map(Payload::from),
         }
     }
 }
@@ -111,6 +138,7 @@ impl From<RobotDescription> for dragteach_core::RobotDescription {
             joints: r.joints.into_iter().map(JointDescription::from).collect(),
             tool: r.tool.into(),
             home_rad: r.home_rad,
+            payload: r.payload.map(Into::into),
         }
     }
 }

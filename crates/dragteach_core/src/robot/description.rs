@@ -85,6 +85,9 @@ pub struct RobotDescription {
     /// The home configuration; the middle of each range if omitted.
     #[serde(default)]
     pub home_rad: Option<Vec<f64>>,
+    /// What hangs on the force sensor at the tool ([`crate::payload`]), when calibrated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload: Option<crate::payload::Payload>,
 }
 
 /// The convention of a description that holds only a robot's name and source: its chain
@@ -147,6 +150,9 @@ impl RobotDescription {
                 convention: self.convention.clone(),
             });
         }
+        if let Some(p) = &self.payload {
+            p.validate().map_err(RobotError::Payload)?;
+        }
         let mut joints = Vec::with_capacity(self.joints.len());
         for (i, j) in self.joints.iter().enumerate() {
             for (field, value) in [
@@ -207,6 +213,7 @@ impl RobotDescription {
             body_names,
             tool_name: "tool".to_owned(),
             visuals: Vec::new(),
+            payload: self.payload,
         })
     }
 
@@ -260,6 +267,7 @@ impl RobotDescription {
                 theta_rad: tool_row.theta_offset,
             },
             home_rad: model.home.clone(),
+            payload: model.payload,
         };
         Some((description, rows, tool_row))
     }
@@ -273,6 +281,7 @@ impl RobotDescription {
             joints: Vec::new(),
             tool: ToolDescription::default(),
             home_rad: model.home.clone(),
+            payload: model.payload,
         }
     }
 }

@@ -223,6 +223,26 @@ impl Robot {
         Ok(robot)
     }
 
+    /// What hangs on the force sensor at the tool, when a calibration is stored with the
+    /// robot.
+    pub fn payload(&self) -> Option<&crate::payload::Payload> {
+        self.model.payload.as_ref()
+    }
+
+    /// The same robot with `payload` stored (or none): what [`Robot::to_urdf`] and
+    /// [`Robot::description`] then carry.
+    pub fn with_payload(
+        mut self,
+        payload: Option<crate::payload::Payload>,
+    ) -> Result<Self, crate::payload::PayloadError> {
+        if let Some(p) = &payload {
+            p.validate()?;
+        }
+        self.model.payload = payload;
+        self.description.payload = payload;
+        Ok(self)
+    }
+
     /// The chain this robot walks.
     pub fn model(&self) -> &KinematicModel {
         &self.model
@@ -622,6 +642,7 @@ mod tests {
             body_names: Vec::new(),
             tool_name: String::new(),
             visuals: Vec::new(),
+            payload: None,
         };
         Robot::from_model(model).expect("valid chain")
     }

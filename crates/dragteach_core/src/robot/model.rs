@@ -154,6 +154,9 @@ pub struct KinematicModel {
     pub tool_name: String,
     /// What is drawn, per body. May be empty.
     pub visuals: Vec<Visual>,
+    /// What hangs on the force sensor at the tool, as a calibration estimated it (see
+    /// [`crate::payload`]); `None` when none is stored.
+    pub payload: Option<crate::payload::Payload>,
 }
 
 /// `Rot_x(alpha) · Rot_z(theta)` as a matrix, entry by entry (the rotation of a modified

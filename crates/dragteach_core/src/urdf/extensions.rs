@@ -8,7 +8,15 @@
 //!   <dragteach:limits joint="shoulder" max_acceleration="10" max_jerk="100"/>
 //!   <dragteach:tool link="flange" xyz="0 0 0.05" rpy="0 0 0"/>
 //!   <dragteach:home q="0 0.8 -0.5 -1.2"/>
+//!   <dragteach:payload mass="0.8" com="0 0 0.06" force_bias="0 0 0" torque_bias="0 0 0"/>
 //! </robot>
+//! ```
+//!
+//! `<dragteach:payload>` is what hangs on the force sensor at the tool (kilograms, and
+//! metres, newtons and newton-metres in the tool frame), as `dragteach`'s payload calibration
+//! estimates it ([`crate::payload`]); `com`, `force_bias` and `torque_bias` default to zero.
+//!
+//! ```xml
 //! ```
 //!
 //! Their local names differ from URDF's own (`link`, `joint`, `material`): URDF readers that
@@ -52,6 +60,8 @@ pub(crate) struct Extensions {
     pub tool: Option<ToolElement>,
     /// `<dragteach:home q=..>`.
     pub home: Option<Vec<f64>>,
+    /// `<dragteach:payload mass=.. com=.. force_bias=.. torque_bias=..>`.
+    pub payload: Option<crate::payload::Payload>,
 }
 
 fn error(element: &str, message: impl Into<String>) -> UrdfError {
@@ -181,8 +191,28 @@ impl Extensions {
                     .ok_or_else(|| error(name, "needs a q attribute"))?;
                 self.home = Some(numbers(q, None, name, "q")?);
             }
+            "payload" => {
+                only(&attrs, &["mass", "com", "force_bias", "torque_bias"], name)?;
+                if self.payload.is_some() {
+                    return Err(error(name, "appears twice"));
+                }
+                let mass = attrs
+                    .get("mass")
+                    .ok_or_else(|| error(name, "needs a mass attribute"))?;
+                let payload = crate::payload::Payload {
+                    mass_kg: numbers(mass, Some(1), name, "mass")?[0],
+                    com_m: three(attrs.get("com"), name, "com")?,
+                    force_bias_n: three(attrs.get("force_bias"), name, "force_bias")?,
+                    torque_bias_nm: three(attrs.get("torque_bias"), name, "torque_bias")?,
+                };
+                payload.validate().map_err(|e| error(name, e.to_string()))?;
+                self.payload = Some(payload);
+            }
             other => {
-                return Err(error(other, "unknown element (known: limits, tool, home)"));
+                return Err(error(
+                    other,
+                    "unknown element (known: limits, tool, home, payload)",
+                ));
             }
         }
         Ok(())

@@ -464,6 +464,7 @@ pub(crate) fn model_from_urdf(
         body_names,
         tool_name: tree.link_name(tool_link).to_owned(),
         visuals,
+        payload: ext.payload,
     })
 }
 

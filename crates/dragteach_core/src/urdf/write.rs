@@ -275,6 +275,14 @@ fn document<W: io::Write>(w: &mut Writer<W>, model: &KinematicModel) -> io::Resu
                     .with_attribute(("q", numbers(home).as_str()))
                     .write_empty()?;
             }
+            if let Some(p) = &model.payload {
+                w.create_element("dragteach:payload")
+                    .with_attribute(("mass", number(p.mass_kg).as_str()))
+                    .with_attribute(("com", numbers(&p.com_m).as_str()))
+                    .with_attribute(("force_bias", numbers(&p.force_bias_n).as_str()))
+                    .with_attribute(("torque_bias", numbers(&p.torque_bias_nm).as_str()))
+                    .write_empty()?;
+            }
             Ok(())
         })?;
     Ok(())
