@@ -155,6 +155,12 @@ pub enum Error {
         /// The value given.
         frame: String,
     },
+    /// A torque option on a sensor of three axes.
+    #[error("sensor option {option} needs a 6-axis sensor (axes=6)")]
+    NeedsSixAxes {
+        /// The option.
+        option: &'static str,
+    },
     /// An empty set of field separators.
     #[error("sep must name at least one character")]
     NoSeparators,

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::ProtocolError;
 use crate::params::Params;
 use crate::program::{Program, ProgramAction};
+use crate::robot::Payload;
 use crate::{
     MAX_CLIENT_MESSAGE_BYTES, MAX_PROGRAM_MESSAGE_BYTES, MAX_VIRTUAL_FORCE_N, PROTOCOL_VERSION,
     REPLAY_SPEED_RANGE, SPEED_OVERRIDE_RANGE,
@@ -75,6 +76,18 @@ pub enum ClientMessage {
         /// Echoed back.
         id: u64,
     },
+    /// Starts the guided payload calibration: the bridge moves the arm through a few poses
+    /// near where it is (the wrist tilted several ways, within the joint limits), averages
+    /// the sensor at each, fits the tool's mass, centre of gravity (6-axis sensors) and the
+    /// sensor's bias, and takes the tool's weight off every sample from then on. Progress
+    /// and the fit's residual are in `state.payload`. A push, a fault or the e-stop ends it.
+    CalibratePayload {},
+    /// Sets the payload taken off the sensor's samples (one saved from a calibration), or
+    /// none with `null`.
+    SetPayload {
+        /// The payload, or `null`.
+        payload: Option<Payload>,
+    },
 }
 
 /// Teach commands.
@@ -105,6 +118,8 @@ pub const CLIENT_TYPES: &[&str] = &[
     "request_control",
     "release_control",
     "ping",
+    "calibrate_payload",
+    "set_payload",
 ];
 
 #[derive(Deserialize)]
@@ -128,6 +143,8 @@ impl ClientMessage {
             ClientMessage::RequestControl {} => "request_control",
             ClientMessage::ReleaseControl {} => "release_control",
             ClientMessage::Ping { .. } => "ping",
+            ClientMessage::CalibratePayload {} => "calibrate_payload",
+            ClientMessage::SetPayload { .. } => "set_payload",
         }
     }
 
@@ -225,6 +242,14 @@ impl ClientMessage {
                     _ => Ok(()),
                 }
             }
+            ClientMessage::SetPayload {
+                payload: Some(payload),
+            } => dragteach_core::payload::Payload::from(*payload)
+                .validate()
+                .map_err(|e| ProtocolError::Invalid {
+                    type_name: "set_payload".to_string(),
+                    reason: e.to_string(),
+                }),
             _ => Ok(()),
         }
     }

@@ -64,11 +64,12 @@ pub use program::{
     Program, ProgramAction, ProgramMotion, ProgramPhase, ProgramRunStatus, ProgramStatus,
     ProgramStop, Waypoint,
 };
-pub use robot::{DEFAULT_JOINT_VELOCITY_RAD_PER_S, Joint, RobotDescription, Tool};
+pub use robot::{DEFAULT_JOINT_VELOCITY_RAD_PER_S, Joint, Payload, RobotDescription, Tool};
 pub use safety::{Ceilings, Floors, Safety, Zone, ZoneKind};
 pub use server::{
-    BridgeState, ClientId, ControlInfo, Hello, Limits, LoopStats, Mode, SensorStatus,
-    ServerMessage, StateFaults, TeachState, TeachStatus, bound_names,
+    BridgeState, CalibrationPhase, ClientId, ControlInfo, Hello, Limits, LoopStats, Mode,
+    PayloadCalibration, PayloadStatus, SensorStatus, ServerMessage, StateFaults, TeachState,
+    TeachStatus, bound_names,
 };
 
 /// The version of this protocol. Raised on any change a peer of the old version would

@@ -241,6 +241,16 @@ pub struct SensorStatus {
     pub fault: Option<String>,
     /// The last good sample after calibration, newtons (tool frame = base frame).
     pub force_n: [f64; 3],
+    /// Its torque, newton-metres (zero from a 3-axis sensor).
+    #[serde(default)]
+    pub torque_nm: [f64; 3],
+    /// 3 (force) or 6 (force and torque).
+    #[serde(default = "three_axes")]
+    pub axes: usize,
+}
+
+fn three_axes() -> usize {
+    3
 }
 
 /// Timing of the control loop, over the last second (and since start for the maxima).
@@ -347,6 +357,56 @@ pub struct BridgeState {
     /// The uploaded teach program and its run; left out while none was uploaded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub program: Option<ProgramStatus>,
+    /// The payload taken off the sensor's samples and the latest calibration; left out
+    /// while there is neither.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub payload: Option<PayloadStatus>,
+}
+
+/// The gravity and payload compensation (`state.payload`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
+pub struct PayloadStatus {
+    /// The payload whose weight is taken off every sample, if any.
+    pub active: Option<crate::robot::Payload>,
+    /// The latest guided calibration, if one ran.
+    pub calibration: Option<PayloadCalibration>,
+}
+
+/// Where a guided payload calibration is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
+#[serde(rename_all = "snake_case")]
+pub enum CalibrationPhase {
+    /// Moving to a pose.
+    Moving,
+    /// Still at a pose, averaging the sensor.
+    Measuring,
+    /// Fitted; the payload is active.
+    Done,
+    /// Ended without a fit: `error` says why.
+    Failed,
+}
+
+/// A guided payload calibration's progress and outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
+pub struct PayloadCalibration {
+    /// Where it is.
+    pub phase: CalibrationPhase,
+    /// The pose being moved to or measured, from 1.
+    pub pose: usize,
+    /// Poses in all.
+    pub poses: usize,
+    /// Root-mean-square force residual of the fit, newtons (done only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub force_rms_n: Option<f64>,
+    /// Likewise for torque, newton-metres (done, 6-axis sensors only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque_rms_nm: Option<f64>,
+    /// Why it failed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 /// The names of the limits that bound, for [`BridgeState::bound`].

@@ -122,6 +122,8 @@ pub(crate) fn state_message(app: &App, s: &Snapshot) -> ServerMessage {
             errors: s.sensor_errors,
             fault: s.sensor_fault.map(|f| f.name().to_string()),
             force_n: s.sensor_force_n,
+            torque_nm: s.sensor_torque_nm,
+            axes: app.payloads.axes(),
         },
         loop_stats: s.loop_stats,
         teach: app.recordings.status(),
@@ -130,6 +132,7 @@ pub(crate) fn state_message(app: &App, s: &Snapshot) -> ServerMessage {
         optimizing: s.optimizing,
         sliding: s.sliding,
         program: app.programs.status(s.program),
+        payload: app.payloads.status(),
     }))
 }
 
@@ -293,8 +296,27 @@ fn handle(
             .command(app, action, speed_override)
             .err()
             .map(|why| program_error(&why, request)),
+        ClientMessage::CalibratePayload {} => app
+            .payloads
+            .calibrate(app)
+            .err()
+            .map(|why| payload_error(&why, request)),
+        ClientMessage::SetPayload { payload } => app
+            .payloads
+            .set(app, payload.map(Into::into))
+            .err()
+            .map(|why| payload_error(&why, request)),
         _ => None,
     }
+}
+
+fn payload_error(why: &super::payload::PayloadError, request: &str) -> ServerMessage {
+    use super::payload::PayloadError as E;
+    let code = match why {
+        E::Running | E::Busy => ErrorCode::Unavailable,
+        _ => ErrorCode::Invalid,
+    };
+    error(code, why.to_string(), request)
 }
 
 fn program_error(why: &super::programs::ProgramError, request: &str) -> ServerMessage {

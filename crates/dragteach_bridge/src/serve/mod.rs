@@ -14,6 +14,7 @@ pub mod control_loop;
 mod foxglove;
 mod http;
 mod options;
+mod payload;
 mod programs;
 mod recordings;
 pub mod stats;
@@ -71,6 +72,8 @@ pub(crate) struct App {
     pub arm_name: String,
     pub recordings: recordings::Recordings,
     pub programs: programs::Programs,
+    /// The payload taken off the sensor's samples, and its calibration.
+    pub payloads: payload::Payloads,
     /// The audit trail's queue, while a session is recorded or viewed live.
     pub audit: Option<AuditQueue>,
     /// The live view's channels, until `serve` starts its server.
@@ -350,6 +353,7 @@ fn start(
     let (state_tx, state_rx) = watch::channel(None);
 
     let sensor_frame = sensor.frame;
+    let sensor_axes = sensor.axes;
     let sensor_thread = {
         let stop = stop.clone();
         std::thread::Builder::new()
@@ -439,6 +443,7 @@ fn start(
         arm_name: args.arm.clone(),
         // Every state message is a sample: at most one per half a state period.
         programs: programs::Programs::default(),
+        payloads: payload::Payloads::new(robot.payload().copied(), sensor_frame, sensor_axes),
         recordings: recordings::Recordings::new(
             0.5 * params.period_s * f64::from(config.publish_every),
         ),

@@ -5,8 +5,10 @@
 //! - `sep`: the characters that separate fields (any of them, runs count as one), default
 //!   comma, space, tab and semicolon;
 //! - `prefix`: text each line must start with (it is stripped), default none;
-//! - `fields`: which fields hold x, y, z, default `0,1,2`; `count`: how many fields a line
-//!   has, default the largest of `fields` plus one;
+//! - `axes`: 3 (force, default) or 6 (force then torque);
+//! - `fields`: which fields hold x, y, z (then, for 6 axes, torque x, y, z), default
+//!   `0,1,2` (`0,1,2,3,4,5`); six fields make a 6-axis sensor; `count`: how many fields a
+//!   line has, default the largest of `fields` plus one;
 //! - `newline`: `lf`, `cr` or `any` (default: either ends a line; `\r\n` gives one line).
 //!
 //! Bytes followed by silence longer than `gap_ms` (default: 40 byte times, at least 30 ms)
@@ -16,7 +18,7 @@ use std::collections::VecDeque;
 use std::io::Read;
 use std::time::{Duration, Instant};
 
-use super::{ForceSensor, FrameError};
+use super::{ForceSensor, FrameError, Wrench};
 use crate::Error;
 use crate::spec::DeviceSpec;
 
@@ -41,8 +43,8 @@ pub struct LineFormat {
     pub separators: String,
     /// Required prefix, stripped.
     pub prefix: String,
-    /// Field index of x, y, z.
-    pub fields: [usize; 3],
+    /// Field index of force x, y, z and, for a 6-axis sensor, torque x, y, z.
+    pub fields: Vec<usize>,
     /// Fields per line.
     pub count: usize,
     /// Line terminator.
@@ -54,7 +56,7 @@ impl Default for LineFormat {
         Self {
             separators: ", \t;".to_string(),
             prefix: String::new(),
-            fields: [0, 1, 2],
+            fields: vec![0, 1, 2],
             count: 3,
             newline: Newline::Any,
         }
@@ -65,6 +67,8 @@ impl LineFormat {
     /// Reads the format options of a spec.
     pub fn from_spec(spec: &DeviceSpec) -> Result<Self, Error> {
         let mut f = Self::default();
+        let axes = super::axes_of(spec)?;
+        f.fields = (0..axes).collect();
         if let Some(sep) = spec.get("sep") {
             if sep.is_empty() {
                 return Err(Error::NoSeparators);
@@ -84,10 +88,11 @@ impl LineFormat {
                     })
                 })
                 .collect::<Result<_, _>>()?;
-            let [a, b, c] = v.as_slice() else {
+            let axes_given = spec.get("axes").is_some();
+            if !(v.len() == 3 || v.len() == 6) || (axes_given && v.len() != axes) {
                 return Err(Error::FieldCount);
-            };
-            f.fields = [*a, *b, *c];
+            }
+            f.fields = v;
         }
         let needed = f.fields.iter().max().map_or(3, |m| m + 1);
         f.count = match spec.get_f64("count")? {
@@ -120,7 +125,7 @@ impl LineFormat {
     }
 
     /// Parses one line (without its terminator). `Ok(None)` for an empty line.
-    pub fn parse(&self, line: &[u8]) -> Result<Option<[f64; 3]>, FrameError> {
+    pub fn parse(&self, line: &[u8]) -> Result<Option<Wrench>, FrameError> {
         let text = std::str::from_utf8(line).map_err(|_| FrameError::Garbage {
             reason: "bytes that are not text".to_string(),
         })?;
@@ -152,7 +157,7 @@ impl LineFormat {
                 reason: format!("line {text:?} has {n} of {} fields", self.count),
             });
         }
-        let mut out = [0.0; 3];
+        let mut out = [0.0; 6];
         for (o, &i) in out.iter_mut().zip(&self.fields) {
             let t = tokens[i];
             let v: f64 = t.parse().map_err(|_| FrameError::Garbage {
@@ -247,7 +252,7 @@ impl<R: Read + Send> AsciiSensor<R> {
     }
 
     /// Takes one complete line from the inbox, if there is one.
-    fn next_line(&mut self) -> Option<Result<Option<[f64; 3]>, FrameError>> {
+    fn next_line(&mut self) -> Option<Result<Option<Wrench>, FrameError>> {
         while let Some(b) = self.inbox.pop_front() {
             if self.format.ends_line(b) {
                 let overlong = std::mem::take(&mut self.overlong);
@@ -272,7 +277,11 @@ impl<R: Read + Send> AsciiSensor<R> {
 }
 
 impl<R: Read + Send> ForceSensor for AsciiSensor<R> {
-    fn read_frame(&mut self, timeout: Duration) -> Result<[f64; 3], FrameError> {
+    fn axes(&self) -> usize {
+        self.format.fields.len()
+    }
+
+    fn read_frame(&mut self, timeout: Duration) -> Result<Wrench, FrameError> {
         let deadline = Instant::now() + timeout;
         let mut buf = [0u8; 256];
         loop {
@@ -343,10 +352,35 @@ mod tests {
     fn default_lines() {
         assert_eq!(
             fmt().parse(b"1.5, -2, 3e0").unwrap(),
-            Some([1.5, -2.0, 3.0])
+            Some([1.5, -2.0, 3.0, 0.0, 0.0, 0.0])
         );
-        assert_eq!(fmt().parse(b"1 2\t3\r").unwrap(), Some([1.0, 2.0, 3.0]));
+        assert_eq!(
+            fmt().parse(b"1 2\t3\r").unwrap(),
+            Some([1.0, 2.0, 3.0, 0.0, 0.0, 0.0])
+        );
         assert_eq!(fmt().parse(b"  ").unwrap(), None);
+    }
+
+    #[test]
+    fn six_axis_lines_from_the_spec() {
+        let spec = DeviceSpec::parse("ascii:/dev/null?axes=6").unwrap();
+        let f = LineFormat::from_spec(&spec).unwrap();
+        assert_eq!(
+            f.parse(b"1,2,3,0.1,0.2,0.3").unwrap(),
+            Some([1.0, 2.0, 3.0, 0.1, 0.2, 0.3])
+        );
+        assert!(matches!(f.parse(b"1,2,3"), Err(FrameError::Partial { .. })));
+        // Six fields make a 6-axis sensor without axes=6.
+        let spec = DeviceSpec::parse("ascii:/dev/null?fields=5,4,3,2,1,0").unwrap();
+        let f = LineFormat::from_spec(&spec).unwrap();
+        assert_eq!(
+            f.parse(b"1 2 3 4 5 6").unwrap(),
+            Some([6.0, 5.0, 4.0, 3.0, 2.0, 1.0])
+        );
+        for bad in ["axes=6&fields=0,1,2", "fields=0,1,2,3", "axes=4"] {
+            let spec = DeviceSpec::parse(&format!("ascii:/dev/null?{bad}")).unwrap();
+            assert!(LineFormat::from_spec(&spec).is_err(), "{bad}");
+        }
     }
 
     #[test]
@@ -381,12 +415,15 @@ mod tests {
     fn prefix_order_and_count() {
         let f = LineFormat {
             prefix: "F=".into(),
-            fields: [2, 0, 1],
+            fields: vec![2, 0, 1],
             count: 4,
             separators: ";".into(),
             newline: Newline::Cr,
         };
-        assert_eq!(f.parse(b"F=1;2;3;99").unwrap(), Some([3.0, 1.0, 2.0]));
+        assert_eq!(
+            f.parse(b"F=1;2;3;99").unwrap(),
+            Some([3.0, 1.0, 2.0, 0.0, 0.0, 0.0])
+        );
         assert!(matches!(
             f.parse(b"G=1;2;3;4"),
             Err(FrameError::Garbage { .. })
@@ -419,8 +456,8 @@ mod tests {
         let chunks = vec![b"1,2".to_vec(), b",3\r\n4,5,6\n7,".to_vec(), b"8".to_vec()];
         let mut s = AsciiSensor::new(Script(chunks.into()), fmt(), Duration::from_millis(10));
         let t = Duration::from_millis(100);
-        assert_eq!(s.read_frame(t).unwrap(), [1.0, 2.0, 3.0]);
-        assert_eq!(s.read_frame(t).unwrap(), [4.0, 5.0, 6.0]);
+        assert_eq!(s.read_frame(t).unwrap(), [1.0, 2.0, 3.0, 0.0, 0.0, 0.0]);
+        assert_eq!(s.read_frame(t).unwrap(), [4.0, 5.0, 6.0, 0.0, 0.0, 0.0]);
         assert!(matches!(s.read_frame(t), Err(FrameError::Partial { .. })));
         assert_eq!(
             s.read_frame(Duration::from_millis(5)),
@@ -435,6 +472,6 @@ mod tests {
         let mut s = AsciiSensor::new(Script(vec![long].into()), fmt(), Duration::from_millis(10));
         let t = Duration::from_millis(100);
         assert!(matches!(s.read_frame(t), Err(FrameError::Garbage { .. })));
-        assert_eq!(s.read_frame(t).unwrap(), [1.0, 1.0, 1.0]);
+        assert_eq!(s.read_frame(t).unwrap(), [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]);
     }
 }

@@ -2,6 +2,9 @@
 //! controller (tare, bias and scale per axis, axis remapping) and the thread that reads a
 //! sensor and hands good samples to the control loop.
 //!
+//! A sensor has three axes (force, as in the paper) or six (force and torque, `axes=6` in
+//! its spec): a frame is always a [`Wrench`], a 3-axis sensor's torque staying zero.
+//!
 //! A sensor at 9600 baud gives tens of samples a second while the loop ticks at 1 kHz: the
 //! loop holds the latest sample (the controller filters it and faults it when it is stale).
 //! A sensor that goes silent, sends garbage, partial frames, non-finite or out-of-range values
@@ -98,19 +101,42 @@ impl SensorFault {
     }
 }
 
-/// A force sensor driver: yields raw frames, three values in the sensor's frame and units.
+/// Force x, y, z then torque x, y, z: a frame, in the sensor's frame and units.
+pub type Wrench = [f64; 6];
+
+/// A force sensor driver: yields raw frames in the sensor's frame and units.
 pub trait ForceSensor: Send {
-    /// Waits up to `timeout` for the next frame.
-    fn read_frame(&mut self, timeout: Duration) -> Result<[f64; 3], FrameError>;
+    /// Waits up to `timeout` for the next frame (a 3-axis sensor's torque is zero).
+    fn read_frame(&mut self, timeout: Duration) -> Result<Wrench, FrameError>;
+
+    /// 3 (force) or 6 (force and torque).
+    fn axes(&self) -> usize {
+        3
+    }
+}
+
+/// The axis counts a sensor can have, as `axes=` in a spec gives them.
+pub(crate) fn axes_of(spec: &DeviceSpec) -> Result<usize, Error> {
+    match spec.get("axes") {
+        None | Some("3") => Ok(3),
+        Some("6") => Ok(6),
+        Some(other) => Err(Error::NotOneOf {
+            option: "axes",
+            value: other.to_string(),
+            allowed: "3 or 6",
+        }),
+    }
 }
 
 /// What the sensor thread tells the control loop. Plain data: the loop allocates nothing.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum SensorEvent {
-    /// A good, calibrated sample in the tool frame (newtons) taken at `t_s`.
+    /// A good, calibrated sample in the sensor's frame (`frame=`) taken at `t_s`.
     Sample {
-        /// Force x, y, z.
+        /// Force x, y, z, newtons.
         force_n: [f64; 3],
+        /// Torque x, y, z, newton-metres (zero from a 3-axis sensor).
+        torque_nm: [f64; 3],
         /// When, seconds on the bridge's clock.
         t_s: f64,
     },
@@ -134,59 +160,66 @@ pub enum SensorCommand {
     Tare,
 }
 
-/// From raw sensor values to newtons in the tool frame: `tool[i] = sign[i]·(scale[src]·raw[src]
-/// − bias[src]) − tare[i]` with `src = map[i]`.
+/// From raw sensor values to newtons (and newton-metres) in the sensor's frame:
+/// `out[i] = sign[i]·(scale[src]·raw[src] − bias[src]) − tare[i]` with `src = map[i]` for
+/// the force (i < 3), and likewise with `src = 3 + map[i − 3]` for the torque: one axis
+/// remapping turns both.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Calibration {
-    /// Newtons per raw unit, per sensor axis.
-    pub scale: [f64; 3],
-    /// Subtracted after scaling, newtons, per sensor axis.
-    pub bias_n: [f64; 3],
-    /// Tool axis `i` is sensor axis `map[i]`…
+    /// Newtons (newton-metres) per raw unit, per sensor axis: force x, y, z, torque x, y, z.
+    pub scale: Wrench,
+    /// Subtracted after scaling, per sensor axis.
+    pub bias: Wrench,
+    /// Axis `i` is sensor axis `map[i]`…
     pub map: [usize; 3],
     /// …times `sign[i]`.
     pub sign: [f64; 3],
-    /// A sample with any tool-frame component beyond this is out of range, newtons.
+    /// A sample with any force component beyond this is out of range, newtons.
     pub range_n: f64,
-    /// The zero found by taring, newtons, tool frame.
-    pub tare_n: [f64; 3],
+    /// Likewise for torque, newton-metres.
+    pub range_nm: f64,
+    /// The zero found by taring.
+    pub tare: Wrench,
 }
 
 impl Default for Calibration {
     fn default() -> Self {
         Self {
-            scale: [1.0; 3],
-            bias_n: [0.0; 3],
+            scale: [1.0; 6],
+            bias: [0.0; 6],
             map: [0, 1, 2],
             sign: [1.0; 3],
             range_n: 500.0,
-            tare_n: [0.0; 3],
+            range_nm: 50.0,
+            tare: [0.0; 6],
         }
     }
 }
 
 impl Calibration {
-    /// Calibrated force before taring.
-    pub fn untared(&self, raw: &[f64; 3]) -> [f64; 3] {
-        let mut out = [0.0; 3];
+    /// Calibrated wrench before taring.
+    pub fn untared(&self, raw: &Wrench) -> Wrench {
+        let mut out = [0.0; 6];
         for (i, o) in out.iter_mut().enumerate() {
-            let s = self.map[i];
-            *o = self.sign[i] * (self.scale[s] * raw[s] - self.bias_n[s]);
+            let s = self.map[i % 3] + 3 * (i / 3);
+            *o = self.sign[i % 3] * (self.scale[s] * raw[s] - self.bias[s]);
         }
         out
     }
 
-    /// Calibrated, tared force; `None` when out of range.
-    pub fn apply(&self, raw: &[f64; 3]) -> Option<[f64; 3]> {
+    /// Calibrated, tared wrench; `None` when out of range.
+    pub fn apply(&self, raw: &Wrench) -> Option<Wrench> {
         let f = self.untared(raw);
-        if !f.iter().all(|v| v.abs() <= self.range_n) {
+        let in_range = f[..3].iter().all(|v| v.abs() <= self.range_n)
+            && f[3..].iter().all(|v| v.abs() <= self.range_nm);
+        if !in_range {
             return None;
         }
-        Some([
-            f[0] - self.tare_n[0],
-            f[1] - self.tare_n[1],
-            f[2] - self.tare_n[2],
-        ])
+        let mut out = f;
+        for (o, t) in out.iter_mut().zip(&self.tare) {
+            *o -= t;
+        }
+        Some(out)
     }
 }
 
@@ -224,6 +257,8 @@ pub struct OpenedSensor {
     pub supervision: Supervision,
     /// Which frame the calibrated force is in.
     pub frame: ForceFrame,
+    /// 3 (force) or 6 (force and torque).
+    pub axes: usize,
 }
 
 /// The frame a calibrated force is expressed in (`frame=` in the sensor spec).
@@ -254,12 +289,38 @@ pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<Opene
             });
         }
     };
+    let axes = driver.axes();
     let mut calibration = Calibration::default();
     if let Some(v) = spec.get("scale") {
-        calibration.scale = spec::parse_one_or_three(v).map_err(option("sensor scale"))?;
+        let s = spec::parse_one_or_three(v).map_err(option("sensor scale"))?;
+        calibration.scale[..3].copy_from_slice(&s);
     }
     if let Some(v) = spec.get("bias") {
-        calibration.bias_n = spec::parse_one_or_three(v).map_err(option("sensor bias"))?;
+        let b = spec::parse_one_or_three(v).map_err(option("sensor bias"))?;
+        calibration.bias[..3].copy_from_slice(&b);
+    }
+    for name in ["torque_scale", "torque_bias", "torque_range"] {
+        if axes != 6 && spec.get(name).is_some() {
+            return Err(Error::NeedsSixAxes { option: name });
+        }
+    }
+    if let Some(v) = spec.get("torque_scale") {
+        let s = spec::parse_one_or_three(v).map_err(option("sensor torque_scale"))?;
+        calibration.scale[3..].copy_from_slice(&s);
+    }
+    if let Some(v) = spec.get("torque_bias") {
+        let b = spec::parse_one_or_three(v).map_err(option("sensor torque_bias"))?;
+        calibration.bias[3..].copy_from_slice(&b);
+    }
+    if let Some(v) = spec.get_f64("torque_range")? {
+        if v <= 0.0 {
+            return Err(Error::SensorOutOfRange {
+                option: "torque_range",
+                allowed: "positive",
+                value: v,
+            });
+        }
+        calibration.range_nm = v;
     }
     if let Some(v) = spec.get("map") {
         (calibration.map, calibration.sign) =
@@ -307,6 +368,7 @@ pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<Opene
         calibration,
         supervision,
         frame,
+        axes,
     })
 }
 
@@ -403,7 +465,7 @@ struct Supervisor {
     good_in_row: u32,
     recover_frames: u32,
     tare_frames: u32,
-    tare_sum: [f64; 3],
+    tare_sum: Wrench,
     tare_count: u32,
     taring: bool,
     samples: u64,
@@ -417,7 +479,7 @@ impl Supervisor {
             good_in_row: 0,
             recover_frames: sup.recover_frames,
             tare_frames: sup.tare_frames.max(1),
-            tare_sum: [0.0; 3],
+            tare_sum: [0.0; 6],
             tare_count: 0,
             taring: false,
             samples: 0,
@@ -427,7 +489,7 @@ impl Supervisor {
 
     fn start_tare(&mut self) {
         self.taring = true;
-        self.tare_sum = [0.0; 3];
+        self.tare_sum = [0.0; 6];
         self.tare_count = 0;
         self.fault = Some(SensorFault::Taring);
     }
@@ -439,7 +501,7 @@ impl Supervisor {
             // While taring the page is told "taring", unless the sensor falls silent; a bad
             // frame spoils the average, so the tare starts over.
             if fault != SensorFault::Silent {
-                self.tare_sum = [0.0; 3];
+                self.tare_sum = [0.0; 6];
                 self.tare_count = 0;
                 return false;
             }
@@ -453,11 +515,11 @@ impl Supervisor {
 
     fn good_frame(
         &mut self,
-        raw: &[f64; 3],
+        raw: &Wrench,
         calibration: &mut Calibration,
         t_s: f64,
     ) -> Option<SensorEvent> {
-        let Some(force_n) = calibration.apply(raw) else {
+        let Some(w) = calibration.apply(raw) else {
             self.errors += 1;
             return self
                 .fault(SensorFault::OutOfRange)
@@ -471,13 +533,15 @@ impl Supervisor {
             self.tare_count += 1;
             if self.tare_count >= self.tare_frames {
                 let n = f64::from(self.tare_count);
-                calibration.tare_n = self.tare_sum.map(|s| s / n);
+                calibration.tare = self.tare_sum.map(|s| s / n);
                 self.taring = false;
                 self.fault = None;
                 self.good_in_row = self.recover_frames;
+                let z = &calibration.tare;
                 eprintln!(
-                    "dragteach: sensor tared, zero = [{:.3}, {:.3}, {:.3}] N",
-                    calibration.tare_n[0], calibration.tare_n[1], calibration.tare_n[2]
+                    "dragteach: sensor tared, zero = [{:.3}, {:.3}, {:.3}] N, [{:.4}, {:.4}, \
+                     {:.4}] N·m",
+                    z[0], z[1], z[2], z[3], z[4], z[5]
                 );
             }
             return None;
@@ -491,6 +555,53 @@ impl Supervisor {
             self.fault = None;
         }
         self.samples += 1;
-        Some(SensorEvent::Sample { force_n, t_s })
+        Some(SensorEvent::Sample {
+            force_n: [w[0], w[1], w[2]],
+            torque_nm: [w[3], w[4], w[5]],
+            t_s,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn one_axis_map_turns_force_and_torque_and_each_has_its_range() {
+        let mut c = Calibration {
+            map: [1, 0, 2],
+            sign: [-1.0, 1.0, 1.0],
+            scale: [2.0, 2.0, 2.0, 0.5, 0.5, 0.5],
+            bias: [0.0, 1.0, 0.0, 0.0, 0.1, 0.0],
+            ..Calibration::default()
+        };
+        let raw = [1.0, 3.0, 5.0, 0.2, 0.6, 1.0];
+        // Tool x is −(sensor y), tool y is sensor x; torque likewise.
+        let expected = [-5.0, 2.0, 10.0, -0.2, 0.1, 0.5];
+        for (got, want) in c.untared(&raw).iter().zip(expected) {
+            assert!((got - want).abs() < 1e-12, "{:?}", c.untared(&raw));
+        }
+        c.tare = [1.0, 0.0, 0.0, 0.1, 0.0, 0.0];
+        let w = c.apply(&raw).unwrap();
+        assert!((w[0] + 6.0).abs() < 1e-12 && (w[3] + 0.3).abs() < 1e-12);
+        c.range_nm = 0.4;
+        assert_eq!(c.apply(&raw), None, "torque past its range");
+    }
+
+    #[test]
+    fn torque_options_need_six_axes_and_a_six_axis_sim_says_so() {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .build()
+            .unwrap();
+        let open = |text: &str| open(&DeviceSpec::parse(text).unwrap(), runtime.handle());
+        let e = open("sim?torque_bias=0.1").err().unwrap();
+        assert!(e.to_string().contains("axes=6"), "{e}");
+        let s = open("sim?torque=0.1,0,0&torque_scale=2&torque_range=10").unwrap();
+        assert_eq!(s.axes, 6);
+        assert_eq!(s.calibration.scale[3..], [2.0; 3]);
+        assert_eq!(open("sim").unwrap().axes, 3);
+        assert!(open("sim?axes=5").is_err());
     }
 }

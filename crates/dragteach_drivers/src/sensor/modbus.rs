@@ -1,8 +1,9 @@
 //! A force transmitter that speaks Modbus RTU: function 0x03 reads three consecutive signed
 //! 16-bit holding registers (x, y, z) from `register`, each times `scale` newtons (the
-//! calibration's per-axis scale, default 1).
+//! calibration's per-axis scale, default 1); with `axes=6`, six (force x, y, z, then torque
+//! x, y, z, the torque times `torque_scale` newton-metres).
 //!
-//! Spec: `modbus:PATH?baud=9600&unit=1&register=0&scale=0.01&gap_ms=20`. A response is
+//! Spec: `modbus:PATH?baud=9600&unit=1&register=0&scale=0.01&gap_ms=20&axes=3`. A response is
 //! complete at its expected length; silence of `gap_ms` inside one makes it a partial frame.
 //!
 //! The Modbus master is `tokio-modbus` (RTU client) on a `tokio-serial` port, run as a task
@@ -27,13 +28,15 @@ use tokio_modbus::client::{Context as ModbusContext, Reader};
 use tokio_modbus::{ExceptionCode, Slave};
 use tokio_serial::SerialPortBuilderExt;
 
-use super::{ForceSensor, FrameError};
+use super::{ForceSensor, FrameError, Wrench};
 use crate::Error;
 use crate::spec::DeviceSpec;
 
-/// Bytes in a complete response to the three-register read: unit, function, byte count, six
-/// data bytes, CRC.
-const RESPONSE_LEN: usize = 11;
+/// Bytes in a complete response to a read of `registers` registers: unit, function, byte
+/// count, two data bytes a register, CRC (11 for three).
+const fn response_len(registers: usize) -> usize {
+    5 + 2 * registers
+}
 /// Bytes in an exception response: unit, function | 0x80, code, CRC.
 const EXCEPTION_LEN: usize = 5;
 /// Bytes in the request: unit, function, address, count, CRC.
@@ -48,6 +51,8 @@ struct Received {
     function: Option<u8>,
     /// When the latest byte came.
     last: Option<Instant>,
+    /// Registers asked for.
+    registers: usize,
 }
 
 impl Received {
@@ -55,7 +60,7 @@ impl Received {
     fn expected_len(&self) -> usize {
         match self.function {
             Some(f) if f & 0x80 != 0 => EXCEPTION_LEN,
-            _ => RESPONSE_LEN,
+            _ => response_len(self.registers),
         }
     }
 
@@ -137,7 +142,8 @@ pub struct ModbusSensor {
     /// Asks the task for one request (at most one waits).
     requests: tokio::sync::mpsc::Sender<()>,
     /// The task's answers, one a request.
-    answers: mpsc::Receiver<Result<[f64; 3], FrameError>>,
+    answers: mpsc::Receiver<Result<Wrench, FrameError>>,
+    axes: usize,
     /// A request was asked for and its answer has not come yet.
     pending: bool,
     /// How long the sensor thread waits for an answer: the request's own bound, and slack
@@ -150,6 +156,8 @@ struct Link {
     client: ModbusContext,
     received: Arc<Mutex<Received>>,
     register: u16,
+    /// Registers read: the sensor's axes.
+    axes: usize,
     /// Silence within a response after which it is taken as cut short.
     frame_gap: Duration,
     /// How long to wait for the first byte of a response, from sending the request.
@@ -193,6 +201,7 @@ impl ModbusSensor {
                 allowed: "an integer in [0, 65533]".into(),
             });
         }
+        let axes = super::axes_of(spec)?;
         let char_time_s = 11.0 / baud;
         let frame_gap = match spec.get_f64("gap_ms")? {
             Some(ms) if ms > 0.0 && ms < 10_000.0 => Duration::from_secs_f64(ms / 1000.0),
@@ -206,7 +215,7 @@ impl ModbusSensor {
         // The hard bound: the response's own time on the wire, plus one gap of slack for
         // adapters that deliver in bursts.
         let request_timeout = response_timeout
-            + Duration::from_secs_f64(RESPONSE_LEN as f64 * char_time_s)
+            + Duration::from_secs_f64(response_len(axes) as f64 * char_time_s)
             + frame_gap;
         // The port registers with the reactor of the runtime it is opened in.
         let port = {
@@ -228,6 +237,7 @@ impl ModbusSensor {
             client: tokio_modbus::client::rtu::attach_slave(transport, Slave(unit as u8)),
             received,
             register: register as u16,
+            axes,
             frame_gap,
             response_timeout,
             request_timeout,
@@ -239,6 +249,7 @@ impl ModbusSensor {
             requests,
             answers,
             pending: false,
+            axes,
             answer_timeout: request_timeout + ANSWER_SLACK,
         })
     }
@@ -249,7 +260,7 @@ impl Link {
     async fn serve(
         mut self,
         mut asked: tokio::sync::mpsc::Receiver<()>,
-        answer: mpsc::Sender<Result<[f64; 3], FrameError>>,
+        answer: mpsc::Sender<Result<Wrench, FrameError>>,
     ) {
         while asked.recv().await.is_some() {
             if answer.send(self.request().await).is_err() {
@@ -258,17 +269,22 @@ impl Link {
         }
     }
 
-    /// One read of the three registers.
-    async fn request(&mut self) -> Result<[f64; 3], FrameError> {
+    /// One read of the registers.
+    async fn request(&mut self) -> Result<Wrench, FrameError> {
         if let Ok(mut r) = self.received.lock() {
-            *r = Received::default();
+            *r = Received {
+                registers: self.axes,
+                ..Received::default()
+            };
         }
         let start = Instant::now();
         let deadline = start + self.request_timeout;
         let (frame_gap, response_timeout) = (self.frame_gap, self.response_timeout);
         let received = self.received.clone();
         let seen = move || received.lock().map(|r| *r).unwrap_or_default();
-        let call = self.client.read_holding_registers(self.register, 3);
+        let call = self
+            .client
+            .read_holding_registers(self.register, self.axes as u16);
         tokio::pin!(call);
         // The whole request is bounded; within it, a response that stops short (or that
         // never starts) ends the wait early.
@@ -299,7 +315,7 @@ impl Link {
             .ok()
             .flatten();
         let regs = match outcome {
-            Some(response) => registers(response)?,
+            Some(response) => registers(response, self.axes)?,
             None => return Err(seen().error()),
         };
         // The register counts; `scale` (newtons per count) is applied by the calibration.
@@ -307,16 +323,24 @@ impl Link {
     }
 }
 
-/// The three signed registers of a decoded response, or why there are none.
-fn registers(response: tokio_modbus::Result<Vec<u16>>) -> Result<[i16; 3], FrameError> {
+/// The `count` signed registers of a decoded response (zero past them), or why there are
+/// none.
+fn registers(
+    response: tokio_modbus::Result<Vec<u16>>,
+    count: usize,
+) -> Result<[i16; 6], FrameError> {
     match response {
-        Ok(Ok(words)) => match words[..] {
-            // Registers are two's complement: reinterpret the bits.
-            [x, y, z] => Ok([x, y, z].map(|w| w as i16)),
-            _ => Err(FrameError::Garbage {
-                reason: format!("modbus response of {} registers, not 3", words.len()),
-            }),
-        },
+        Ok(Ok(words)) if words.len() == count && count <= 6 => {
+            let mut out = [0i16; 6];
+            for (o, w) in out.iter_mut().zip(&words) {
+                // Registers are two's complement: reinterpret the bits.
+                *o = *w as i16;
+            }
+            Ok(out)
+        }
+        Ok(Ok(words)) => Err(FrameError::Garbage {
+            reason: format!("modbus response of {} registers, not {count}", words.len()),
+        }),
         Ok(Err(code)) => Err(exception(code)),
         Err(tokio_modbus::Error::Protocol(e)) => Err(FrameError::Garbage {
             reason: format!("modbus: {e}"),
@@ -339,7 +363,11 @@ fn exception(code: ExceptionCode) -> FrameError {
 }
 
 impl ForceSensor for ModbusSensor {
-    fn read_frame(&mut self, timeout: Duration) -> Result<[f64; 3], FrameError> {
+    fn axes(&self) -> usize {
+        self.axes
+    }
+
+    fn read_frame(&mut self, timeout: Duration) -> Result<Wrench, FrameError> {
         if !self.pending {
             // The channel holds one request: a full one is a request already waiting.
             let _ = self.requests.try_send(());
@@ -368,15 +396,23 @@ mod tests {
     #[test]
     fn decoded_responses() {
         assert_eq!(
-            registers(Ok(Ok(vec![100, 0xFF9C, 0]))).unwrap(),
-            [100, -100, 0]
+            registers(Ok(Ok(vec![100, 0xFF9C, 0])), 3).unwrap(),
+            [100, -100, 0, 0, 0, 0]
+        );
+        assert_eq!(
+            registers(Ok(Ok(vec![1, 2, 3, 4, 5, 0xFFFF])), 6).unwrap(),
+            [1, 2, 3, 4, 5, -1]
         );
         assert!(matches!(
-            registers(Ok(Ok(vec![1, 2]))),
+            registers(Ok(Ok(vec![1, 2])), 3),
             Err(FrameError::Garbage { .. })
         ));
         assert!(matches!(
-            registers(Ok(Err(ExceptionCode::IllegalDataAddress))),
+            registers(Ok(Ok(vec![1, 2, 3])), 6),
+            Err(FrameError::Garbage { .. })
+        ));
+        assert!(matches!(
+            registers(Ok(Err(ExceptionCode::IllegalDataAddress)), 3),
             Err(FrameError::Garbage { .. })
         ));
     }
@@ -389,18 +425,21 @@ mod tests {
             count: 11,
             function: Some(3),
             last: None,
+            registers: 3,
         };
         assert!(matches!(full.error(), FrameError::Garbage { .. }));
         let short = Received {
             count: 7,
             function: Some(3),
             last: None,
+            registers: 3,
         };
         assert!(matches!(short.error(), FrameError::Partial { .. }));
         let exception = Received {
             count: 5,
             function: Some(0x83),
             last: None,
+            registers: 3,
         };
         assert!(matches!(exception.error(), FrameError::Garbage { .. }));
     }
@@ -467,7 +506,7 @@ mod tests {
             .map(|_| sensor.read_frame(Duration::from_millis(20)))
             .collect();
         let _master = slave_thread.join().unwrap();
-        assert_eq!(results[0], Ok([100.0, -100.0, 0.0]));
+        assert_eq!(results[0], Ok([100.0, -100.0, 0.0, 0.0, 0.0, 0.0]));
         assert!(
             matches!(results[1], Err(FrameError::Partial { .. })),
             "{results:?}"
@@ -481,6 +520,6 @@ mod tests {
             "{results:?}"
         );
         assert_eq!(results[4], Err(FrameError::Timeout));
-        assert_eq!(results[5], Ok([100.0, -100.0, 0.0]));
+        assert_eq!(results[5], Ok([100.0, -100.0, 0.0, 0.0, 0.0, 0.0]));
     }
 }

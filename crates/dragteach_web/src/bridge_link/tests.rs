@@ -57,6 +57,8 @@ fn state(t_s: f64, virtual_force_n: [f64; 3]) -> String {
             errors: 0,
             fault: None,
             force_n: [0.0; 3],
+            torque_nm: [0.0; 3],
+            axes: 3,
         },
         loop_stats: LoopStats::default(),
         teach: TeachStatus {
@@ -69,6 +71,7 @@ fn state(t_s: f64, virtual_force_n: [f64; 3]) -> String {
         optimizing: false,
         sliding: false,
         program: None,
+        payload: None,
     };
     ServerMessage::State(Box::new(s)).to_json()
 }

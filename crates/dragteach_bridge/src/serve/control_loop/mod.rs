@@ -43,6 +43,7 @@ use dragteach_teach::{ProgramRun, RunStatus};
 use self::clock::Clock;
 use super::stats::LoopTimer;
 use super::stops::{QuickStopWatch, ReplayGuard, ReplayStop};
+use dragteach_core::payload::{Compensator, Payload};
 use dragteach_drivers::arm::ArmDriver;
 use dragteach_drivers::sensor::{ForceFrame, SensorEvent, SensorFault};
 
@@ -74,6 +75,18 @@ pub enum LoopCommand {
     RunProgram(Box<ProgramRun>),
     /// A command to the program's run.
     Program(ProgramCommand),
+    /// Moves to a configuration (a payload calibration's pose) and holds it there, in
+    /// `moving`, pushes and faults stopping it as any move; `None` lets go (guiding).
+    HoldAt(Option<JointVector>),
+    /// The payload to take off a tool-frame sensor's samples, or none. `fitted`: estimated
+    /// from samples taken since the sensor's last tare (its bias is the one to subtract);
+    /// else a stored one, whose weight is taken relative to the pose of the last tare.
+    SetPayload {
+        /// The payload.
+        payload: Option<Payload>,
+        /// Fitted on the sensor's current zero.
+        fitted: bool,
+    },
 }
 
 /// What the async side tells a program's run.
@@ -148,6 +161,8 @@ pub struct Snapshot {
     pub sensor_errors: u64,
     /// Last good sensor sample.
     pub sensor_force_n: [f64; 3],
+    /// Its torque (zero from a 3-axis sensor).
+    pub sensor_torque_nm: [f64; 3],
     /// Loop timing.
     pub loop_stats: LoopStats,
     /// Which limits of the safety envelope bound the command.
@@ -194,6 +209,7 @@ impl Snapshot {
             sensor_samples: 0,
             sensor_errors: 0,
             sensor_force_n: v3(&out.force_raw_n),
+            sensor_torque_nm: [0.0; 3],
             loop_stats: LoopStats::default(),
             bound: out.bound,
             optimizing: out.optimizing,
@@ -307,6 +323,7 @@ pub fn run(
         // The program's clock runs on the controller's time: a tick covers at most a period
         // (see `Controller::tick`), so a late tick must not run the program ahead of the arm.
         control.advance_program(wake.dt_s.min(config.period.as_secs_f64()));
+        control.hold();
         let out = control.tick(t_s, wake.dt_s);
 
         timer.record(wake.jitter_ns, wake.lateness_ns, wake.cost_ns());
@@ -355,7 +372,16 @@ struct Control<'a> {
     measured_now: bool,
     /// The arm was enabled when this tick's command went to it.
     enabled: bool,
-    sample: Option<([f64; 3], f64)>,
+    /// The latest good sample: force, torque, time.
+    sample: Option<([f64; 3], [f64; 3], f64)>,
+    /// The payload taken off a tool-frame sensor's samples.
+    payload: Option<Compensator>,
+    /// The sensor is taring: the next sample is its new zero's first.
+    taring: bool,
+    /// The tool's orientation at the sensor's last tare.
+    tared_at: Option<nalgebra::Matrix3<f64>>,
+    /// A calibration pose being moved to or held.
+    hold_at: Option<JointVector>,
     sensor_fault: Option<SensorFault>,
     sensor_rate_hz: f64,
     sensor_samples: u64,
@@ -392,6 +418,7 @@ impl<'a> Control<'a> {
         let q = arm.actual().unwrap_or(controller.robot().home());
         controller.sync_to(&q);
         let quick_stop = QuickStopWatch::new(controller.robot());
+        let payload = controller.robot().payload().copied().map(Compensator::new);
         Self {
             controller,
             arm,
@@ -401,6 +428,10 @@ impl<'a> Control<'a> {
             measured_now: true,
             enabled: false,
             sample: None,
+            payload,
+            taring: false,
+            tared_at: None,
+            hold_at: None,
             sensor_fault: None,
             sensor_rate_hz: 0.0,
             sensor_samples: 0,
@@ -518,6 +549,7 @@ impl<'a> Control<'a> {
             LoopCommand::Reset { presses } if presses < self.estops => {}
             LoopCommand::Reset { .. } => {
                 self.end_program(ProgramStop::Client);
+                self.hold_at = None;
                 self.controller.reset();
                 self.watchdog = false;
                 self.replay = ReplayGuard::default();
@@ -535,11 +567,46 @@ impl<'a> Control<'a> {
             }
             LoopCommand::RunProgram(run) => {
                 self.end_program(ProgramStop::Client);
+                self.hold_at = None;
                 self.program_status = Some(run_status(&run.status()));
                 self.program = Some(run);
                 self.program_guard.begin(t_s);
             }
             LoopCommand::Program(command) => self.program_command(command),
+            LoopCommand::HoldAt(None) => {
+                if self.hold_at.take().is_some() {
+                    self.controller.stop_move();
+                    self.controller.set_joint_setpoint(None);
+                }
+            }
+            LoopCommand::HoldAt(Some(q)) => {
+                self.end_program(ProgramStop::Client);
+                self.hold_at = self.controller.move_to(&q).is_ok().then_some(q);
+            }
+            LoopCommand::SetPayload { payload, fitted } => {
+                self.payload = payload.map(Compensator::new);
+                if let (Some(c), Some(r), false) = (&mut self.payload, &self.tared_at, fitted) {
+                    c.tared_at(r);
+                }
+            }
+        }
+    }
+
+    /// A calibration pose reached: held there by a joint stream of one setpoint until let
+    /// go. A move that a push, a fault or the e-stop ended lets go.
+    fn hold(&mut self) {
+        let Some(q) = self.hold_at else {
+            return;
+        };
+        if self.controller.is_moving() || self.controller.joint_setpoint().is_some() {
+            return;
+        }
+        let reached = (0..self.controller.robot().dof())
+            .all(|i| (self.controller.output().q_command[i] - q[i]).abs() < 1e-6);
+        if reached {
+            self.controller.set_joint_setpoint(Some(&q));
+        } else {
+            self.hold_at = None;
         }
     }
 
@@ -570,11 +637,27 @@ impl<'a> Control<'a> {
                 break;
             };
             match ev {
-                SensorEvent::Sample { force_n, t_s } => {
-                    self.sample = Some((force_n, t_s));
+                SensorEvent::Sample {
+                    force_n,
+                    torque_nm,
+                    t_s,
+                } => {
+                    self.sample = Some((force_n, torque_nm, t_s));
                     self.sensor_fault = None;
+                    if std::mem::take(&mut self.taring) {
+                        // The arm was held at rest while the sensor tared: its zero holds
+                        // the weight at this orientation.
+                        let r = self.controller.robot().tool_rotation(&self.q);
+                        self.tared_at = Some(r);
+                        if let Some(c) = &mut self.payload {
+                            c.tared_at(&r);
+                        }
+                    }
                 }
-                SensorEvent::Fault(f) => self.sensor_fault = Some(f),
+                SensorEvent::Fault(f) => {
+                    self.taring |= f == SensorFault::Taring;
+                    self.sensor_fault = Some(f);
+                }
                 SensorEvent::Stats {
                     rate_hz,
                     samples,
@@ -646,23 +729,27 @@ impl<'a> Control<'a> {
         self.arm_fault |= self.stop_escalated;
     }
 
-    /// The held sample (rotated into the base frame for a tool-frame sensor) plus the
-    /// virtual force, to the controller. A faulted sensor holds the arm at rest until good
-    /// samples return.
+    /// The held sample (less the payload's weight and rotated into the base frame for a
+    /// tool-frame sensor) plus the virtual force, to the controller. A faulted sensor holds
+    /// the arm at rest until good samples return.
     fn set_force(&mut self, virtual_force: [f64; 3]) {
         self.controller
             .set_external_fault(self.sensor_fault.is_some());
         if self.sensor_fault.is_some() {
             return;
         }
-        let Some((f, t_s)) = self.sample else {
+        let Some((f, t, t_s)) = self.sample else {
             return;
         };
         let f = match self.config.sensor_frame {
             ForceFrame::Base => f,
             ForceFrame::Tool => {
-                let base =
-                    self.controller.robot().tool_rotation(&self.q) * Vec3::new(f[0], f[1], f[2]);
+                let r = self.controller.robot().tool_rotation(&self.q);
+                let mut f = Vec3::from(f);
+                if let Some(c) = &self.payload {
+                    f = c.external(&r, &f, &Vec3::from(t)).0;
+                }
+                let base = r * f;
                 [base.x, base.y, base.z]
             }
         };
@@ -720,6 +807,7 @@ impl<'a> Control<'a> {
             sensor_samples: self.sensor_samples,
             sensor_errors: self.sensor_errors,
             sensor_force_n: self.sample.map_or([0.0; 3], |s| s.0),
+            sensor_torque_nm: self.sample.map_or([0.0; 3], |s| s.1),
             loop_stats,
             replay_stop: self.replay.stopped(),
             program: self.program_status,

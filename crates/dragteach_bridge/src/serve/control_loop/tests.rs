@@ -97,7 +97,11 @@ fn displacement_under(frame: ForceFrame, force_n: [f64; 3], ticks: u64) -> Vec3 
     let give_up = Instant::now() + Duration::from_secs(60);
     while !stop.load(Ordering::Relaxed) && Instant::now() < give_up {
         let t_s = clock.elapsed().as_secs_f64();
-        let _ = sensor_tx.try_send(SensorEvent::Sample { force_n, t_s });
+        let _ = sensor_tx.try_send(SensorEvent::Sample {
+            force_n,
+            torque_nm: [0.0; 3],
+            t_s,
+        });
         std::thread::sleep(Duration::from_millis(10));
     }
     stop.store(true, Ordering::Relaxed);
@@ -210,6 +214,7 @@ fn allocations_recorded(
         let t_s = clock.elapsed().as_secs_f64();
         let _ = sensor_tx.try_send(SensorEvent::Sample {
             force_n: [0.0, 8.0 * (f64::from(i) * 0.05).sin(), 0.0],
+            torque_nm: [0.0; 3],
             t_s,
         });
         let _ = cmd_tx.try_send(LoopCommand::VirtualForce {
@@ -394,6 +399,7 @@ fn estop_on_a_bad_arm(behaviour: StopBehaviour) -> (Option<f64>, Vec<Snapshot>) 
         let t_s = clock.elapsed().as_secs_f64();
         let _ = f.sensor_tx.try_send(SensorEvent::Sample {
             force_n: [0.0, 15.0, 0.0],
+            torque_nm: [0.0; 3],
             t_s,
         });
         while let Ok(snap) = f.snap_rx.try_recv() {

@@ -1,0 +1,141 @@
+//! The guided payload calibration on `dragteach serve` with the simulated arm and a
+//! tool-frame sensor: `calibrate_payload` takes the arm through the poses (judged on the
+//! measured joints the bridge streams back: the tool's orientation changes), reports each
+//! pose and the fit's residual, and leaves the arm guiding with the payload in force. A push
+//! ends it as failed; bad payloads and a base-frame sensor are refused with their reasons.
+
+#![allow(clippy::unwrap_used)] // a test fails loudly on a surprise
+
+mod support;
+
+use dragteach_core::{JointVector, Robot};
+use dragteach_protocol::{
+    BridgeState, CalibrationPhase, ClientMessage, ErrorCode, Mode, Payload, ServerMessage,
+};
+use support::{Client, Server, TOKEN};
+
+const QUIET: &[&str] = &["--no-rt", "--deadman-s", "1.0"];
+
+fn calibration(s: &BridgeState) -> Option<CalibrationPhase> {
+    s.payload
+        .as_ref()
+        .and_then(|p| p.calibration.as_ref())
+        .map(|c| c.phase)
+}
+
+fn gravity_in_tool(robot: &Robot, s: &BridgeState) -> dragteach_core::Vec3 {
+    let mut q = JointVector::zeros();
+    q.as_mut_slice()[..s.q_rad.len()].copy_from_slice(&s.q_rad);
+    robot.tool_rotation(&q).transpose() * dragteach_core::payload::gravity().normalize()
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_guided_calibration_tilts_the_tool_fits_and_leaves_the_arm_guiding() {
+    let robot = Robot::paper_arm();
+    let mut args = QUIET.to_vec();
+    args.extend(["--sensor", "sim?frame=tool&torque=0,0,0"]);
+    let server = Server::start(&args);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let first = c
+        .wait_state("guiding", None, |s| {
+            s.mode == Mode::Guiding && s.sensor.fault.is_none()
+        })
+        .await;
+    assert_eq!(first.sensor.axes, 6);
+    assert!(first.payload.is_none(), "{:?}", first.payload);
+    c.send(&ClientMessage::CalibratePayload {}).await;
+    let g0 = gravity_in_tool(&robot, &first);
+    let mut most_tilt: f64 = 0.0;
+    let mut poses_seen = std::collections::BTreeSet::new();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(90);
+    let mut last_keep = None;
+    let done = loop {
+        c.keep_alive(Some(&zero), &mut last_keep).await;
+        let s = c.state().await;
+        if let Some(cal) = s.payload.as_ref().and_then(|p| p.calibration.clone()) {
+            assert_ne!(cal.phase, CalibrationPhase::Failed, "{cal:?}");
+            if cal.phase == CalibrationPhase::Measuring {
+                poses_seen.insert(cal.pose);
+                assert_eq!(s.mode, Mode::Moving, "held at the pose while measuring");
+            }
+            most_tilt = most_tilt.max(g0.angle(&gravity_in_tool(&robot, &s)));
+            if cal.phase == CalibrationPhase::Done {
+                break s;
+            }
+        }
+        assert!(std::time::Instant::now() < deadline, "no end: {s:?}");
+    };
+    let p = done.payload.clone().unwrap();
+    let cal = p.calibration.unwrap();
+    assert_eq!(poses_seen.len(), cal.poses, "{poses_seen:?}");
+    assert!(most_tilt > 0.3, "the tool tilted only {most_tilt} rad");
+    // The simulated sensor reads a constant zero in the tool frame: nothing hangs on it.
+    let active = p.active.unwrap();
+    assert!(active.mass_kg.abs() < 1e-3, "{active:?}");
+    assert!(cal.force_rms_n.unwrap() < 1e-3 && cal.torque_rms_nm.unwrap() < 1e-3);
+    c.wait_state("guiding again", Some(&zero), |s| s.mode == Mode::Guiding)
+        .await;
+
+    // A payload no tool can be, and none at all.
+    let bad = Payload {
+        mass_kg: -2.0,
+        com_m: [0.0; 3],
+        force_bias_n: [0.0; 3],
+        torque_bias_nm: [0.0; 3],
+    };
+    c.send_text(&serde_json::to_string(&ClientMessage::SetPayload { payload: Some(bad) }).unwrap())
+        .await;
+    match c.next_reply().await {
+        ServerMessage::Error { code, message, .. } => {
+            assert_eq!(code, ErrorCode::Invalid, "{message}");
+            assert!(message.contains("mass_kg"), "{message}");
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+    c.send(&ClientMessage::SetPayload { payload: None }).await;
+    c.wait_state("no payload", Some(&zero), |s| {
+        s.payload.as_ref().is_some_and(|p| p.active.is_none())
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_push_ends_the_calibration_and_a_base_frame_sensor_has_none() {
+    let mut args = QUIET.to_vec();
+    args.extend(["--sensor", "sim?frame=tool"]);
+    let server = Server::start(&args);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    c.wait_state("guiding", None, |s| {
+        s.mode == Mode::Guiding && s.sensor.fault.is_none()
+    })
+    .await;
+    c.send(&ClientMessage::CalibratePayload {}).await;
+    c.wait_state("moving", None, |s| {
+        s.mode == Mode::Moving && calibration(s).is_some()
+    })
+    .await;
+    let push = ClientMessage::VirtualForce {
+        force_n: [40.0, 0.0, 0.0],
+    };
+    let failed = c
+        .wait_state("the calibration failed", Some(&push), |s| {
+            calibration(s) == Some(CalibrationPhase::Failed)
+        })
+        .await;
+    let why = failed.payload.unwrap().calibration.unwrap().error.unwrap();
+    assert!(why.contains("push"), "{why}");
+    drop(c);
+    drop(server);
+
+    let server = Server::start(QUIET);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    c.send(&ClientMessage::CalibratePayload {}).await;
+    match c.next_reply().await {
+        ServerMessage::Error { code, message, .. } => {
+            assert_eq!(code, ErrorCode::Invalid, "{message}");
+            assert!(message.contains("frame=tool"), "{message}");
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+}
