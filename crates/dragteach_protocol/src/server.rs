@@ -241,16 +241,20 @@ pub struct SensorStatus {
     pub fault: Option<String>,
     /// The last good sample after calibration, newtons (tool frame = base frame).
     pub force_n: [f64; 3],
-    /// Its torque, newton-metres (zero from a 3-axis sensor).
-    #[serde(default)]
-    pub torque_nm: [f64; 3],
-    /// 3 (force) or 6 (force and torque).
-    #[serde(default = "three_axes")]
+    /// Its torque, newton-metres; left out for a 3-axis sensor.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque_nm: Option<[f64; 3]>,
+    /// 3 (force) or 6 (force and torque); left out for 3.
+    #[serde(default = "three_axes", skip_serializing_if = "is_three")]
     pub axes: usize,
 }
 
 fn three_axes() -> usize {
     3
+}
+
+fn is_three(axes: &usize) -> bool {
+    *axes == 3
 }
 
 /// Timing of the control loop, over the last second (and since start for the maxima).

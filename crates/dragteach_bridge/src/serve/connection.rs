@@ -122,7 +122,7 @@ pub(crate) fn state_message(app: &App, s: &Snapshot) -> ServerMessage {
             errors: s.sensor_errors,
             fault: s.sensor_fault.map(|f| f.name().to_string()),
             force_n: s.sensor_force_n,
-            torque_nm: s.sensor_torque_nm,
+            torque_nm: (app.payloads.axes() == 6).then_some(s.sensor_torque_nm),
             axes: app.payloads.axes(),
         },
         loop_stats: s.loop_stats,

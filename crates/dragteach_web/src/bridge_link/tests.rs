@@ -57,7 +57,7 @@ fn state(t_s: f64, virtual_force_n: [f64; 3]) -> String {
             errors: 0,
             fault: None,
             force_n: [0.0; 3],
-            torque_nm: [0.0; 3],
+            torque_nm: None,
             axes: 3,
         },
         loop_stats: LoopStats::default(),

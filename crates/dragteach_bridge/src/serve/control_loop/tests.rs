@@ -177,8 +177,17 @@ fn allocations_recorded(
         retired_rx,
         stop,
         estop,
-    } = fixture(ForceFrame::Base);
+    } = fixture(ForceFrame::Tool);
     let run_template = program_run(&controller);
+    // A calibration pose near home, and a payload taken off the tool-frame samples.
+    let mut pose = controller.robot().home();
+    pose[3] += 0.2;
+    let tool = dragteach_core::payload::Payload {
+        mass_kg: 0.8,
+        com_m: [0.0, 0.0, 0.05],
+        force_bias_n: [0.3, 0.0, 0.0],
+        torque_bias_nm: [0.0; 3],
+    };
     io.record = record;
     let clock = Instant::now();
     let looped = std::thread::spawn(move || {
@@ -255,6 +264,22 @@ fn allocations_recorded(
             }
             27 => {
                 let _ = cmd_tx.try_send(LoopCommand::Program(ProgramCommand::SetOverride(0.5)));
+            }
+            // The payload calibration's paths: a tare, a payload, a pose held and let go.
+            0 => {
+                let _ = sensor_tx.try_send(SensorEvent::Fault(SensorFault::Taring));
+            }
+            1 => {
+                let _ = cmd_tx.try_send(LoopCommand::SetPayload {
+                    payload: Some(tool),
+                    fitted: i % 60 == 1,
+                });
+            }
+            16 => {
+                let _ = cmd_tx.try_send(LoopCommand::HoldAt(Some(pose)));
+            }
+            18 => {
+                let _ = cmd_tx.try_send(LoopCommand::HoldAt(None));
             }
             29 => {
                 let _ = cmd_tx.try_send(LoopCommand::Program(ProgramCommand::Stop));
