@@ -95,18 +95,9 @@ impl Payloads {
         (s.active.is_some() || s.calibration.is_some()).then(|| s.clone())
     }
 
-    fn running(&self) -> bool {
-        self.lock().calibration.as_ref().is_some_and(|c| {
-            matches!(
-                c.phase,
-                CalibrationPhase::Moving | CalibrationPhase::Measuring
-            )
-        })
-    }
-
     /// `set_payload`.
     pub fn set(&self, app: &App, payload: Option<Payload>) -> Result<(), PayloadError> {
-        if self.running() {
+        if running(&self.lock()) {
             return Err(PayloadError::Running);
         }
         if self.frame == ForceFrame::Base && payload.is_some() {
@@ -132,12 +123,7 @@ impl Payloads {
         }
         let start = {
             let mut s = self.lock();
-            if s.calibration.as_ref().is_some_and(|c| {
-                matches!(
-                    c.phase,
-                    CalibrationPhase::Moving | CalibrationPhase::Measuring
-                )
-            }) {
+            if running(&s) {
                 return Err(PayloadError::Running);
             }
             let Some(snap) = *app.state.borrow() else {
@@ -195,6 +181,16 @@ impl Payloads {
             c.poses = poses;
         }
     }
+}
+
+/// A calibration moves or measures.
+fn running(status: &PayloadStatus) -> bool {
+    status.calibration.as_ref().is_some_and(|c| {
+        matches!(
+            c.phase,
+            CalibrationPhase::Moving | CalibrationPhase::Measuring
+        )
+    })
 }
 
 /// The next state from the loop.

@@ -312,28 +312,14 @@ pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<Opene
         let b = spec::parse_one_or_three(v).map_err(option("sensor torque_bias"))?;
         calibration.bias[3..].copy_from_slice(&b);
     }
-    if let Some(v) = spec.get_f64("torque_range")? {
-        if v <= 0.0 {
-            return Err(Error::SensorOutOfRange {
-                option: "torque_range",
-                allowed: "positive",
-                value: v,
-            });
-        }
+    if let Some(v) = positive(spec, "torque_range")? {
         calibration.range_nm = v;
     }
     if let Some(v) = spec.get("map") {
         (calibration.map, calibration.sign) =
             spec::parse_axis_map(v).map_err(option("sensor map"))?;
     }
-    if let Some(v) = spec.get_f64("range")? {
-        if v <= 0.0 {
-            return Err(Error::SensorOutOfRange {
-                option: "range",
-                allowed: "positive",
-                value: v,
-            });
-        }
+    if let Some(v) = positive(spec, "range")? {
         calibration.range_n = v;
     }
     let mut supervision = Supervision::default();
@@ -370,6 +356,18 @@ pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<Opene
         frame,
         axes,
     })
+}
+
+/// A positive number option, when given.
+fn positive(spec: &DeviceSpec, option: &'static str) -> Result<Option<f64>, Error> {
+    match spec.get_f64(option)? {
+        Some(value) if value <= 0.0 => Err(Error::SensorOutOfRange {
+            option,
+            allowed: "positive",
+            value,
+        }),
+        v => Ok(v),
+    }
 }
 
 /// Names the option a value that does not parse belongs to.
