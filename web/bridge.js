@@ -152,6 +152,26 @@ export function setupBridge(handle, { onHello, onParams, onConnectionChange, onE
 const fmt = (v, digits = 1, unit = '') => (v === null || v === undefined ? '–' : `${v.toFixed(digits)}${unit}`);
 
 /**
+ * The payload compensation's line: the calibration's progress or outcome, the payload in force.
+ * @param {import('./pkg/dragteach_web.js').PayloadStatus | null} p
+ */
+function payloadText(p) {
+  if (!p) return null;
+  const c = p.calibration;
+  if (c?.phase === 'moving' || c?.phase === 'measuring') {
+    return `calibrating payload: pose ${c.pose} of ${c.poses}, ${c.phase}`;
+  }
+  if (c?.phase === 'failed') return `payload calibration failed: ${c.error ?? '?'}`;
+  const a = p.active;
+  if (!a) return null;
+  const com = (a.com_m ?? [0, 0, 0]).map((v) => (v * 1000).toFixed(0)).join(', ');
+  const fit = c?.phase === 'done'
+    ? ` · calibrated, residual ${fmt(c.force_rms_n, 3, ' N')}${c.torque_rms_nm != null ? `, ${fmt(c.torque_rms_nm, 4, ' N·m')}` : ''}`
+    : '';
+  return `payload ${a.mass_kg.toFixed(3)} kg at (${com}) mm${fit}`;
+}
+
+/**
  * The link's status line and buttons, from `state().link`.
  * @param {import('./pkg/dragteach_web.js').State} st
  * @param {boolean} active
@@ -162,11 +182,13 @@ export function showLink(st, active) {
   $('bridge-panel').classList.toggle('connected', link?.phase === 'connected');
   const take = /** @type {HTMLButtonElement} */ ($('bridge-take'));
   const tare = $('bridge-tare');
+  const payload = /** @type {HTMLButtonElement} */ ($('bridge-payload'));
   const home = /** @type {HTMLButtonElement} */ ($('home'));
   if (!link) {
     $('bridge-status').textContent = 'not connected: the page runs its own simulated arm';
     take.hidden = true;
     tare.hidden = true;
+    payload.hidden = true;
     home.disabled = false;
     return;
   }
@@ -180,6 +202,10 @@ export function showLink(st, active) {
   take.textContent = link.you_control ? 'Release control' : 'Take control';
   take.disabled = !link.you_control && link.controller !== null;
   tare.hidden = link.phase !== 'connected' || !link.you_control;
+  payload.hidden = tare.hidden;
+  const calibration = link.payload?.calibration ?? null;
+  const calibrating = calibration?.phase === 'moving' || calibration?.phase === 'measuring';
+  payload.disabled = calibrating;
   const lines = [];
   if (link.phase === 'connected') {
     lines.push(`connected to ${link.server} — ${who}`);
@@ -188,6 +214,8 @@ export function showLink(st, active) {
     lines.push(`latency: ping ${fmt(link.rtt_ms, 1, ' ms')}, force→state ${fmt(link.force_latency_ms, 1, ' ms')} · state ${fmt(link.state_rate_hz, 0, ' Hz')}`);
     const ls = link.loop_stats;
     if (ls) lines.push(`bridge loop: jitter p99 ${fmt(ls.jitter_p99_us, 0, ' µs')}, tick ${fmt(ls.tick_cost_p50_us, 1, ' µs')}, missed ${ls.missed_cycles}`);
+    const payloadLine = payloadText(link.payload ?? null);
+    if (payloadLine) lines.push(payloadLine);
   } else if (link.phase === 'connecting') {
     lines.push(`connecting to ${link.url}…`);
   } else {

@@ -344,6 +344,7 @@ async function main() {
   $('reset').addEventListener('click', command(() => handle.reset()));
   $('bridge-take').addEventListener('click', command(() => handle.bridge_control(!api.lastState?.link?.you_control)));
   $('bridge-tare').addEventListener('click', command(() => handle.bridge_tare()));
+  $('bridge-payload').addEventListener('click', command(() => handle.bridge_calibrate_payload()));
 
   /** @type {number | null} */
   let lastNow = null;

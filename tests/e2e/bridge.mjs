@@ -27,7 +27,8 @@ const token = randomBytes(12).toString('hex');
 const DEADMAN_S = 0.25;
 const serve = spawn(bin, [
   'serve', '--listen', '127.0.0.1:0', '--web-dir', webDir, '--token', token,
-  '--sensor', 'sim', '--arm', 'sim', '--no-rt', '--deadman-s', String(DEADMAN_S),
+  // The simulated sensor on the tool, as the paper mounts it: the payload calibration needs it.
+  '--sensor', 'sim?frame=tool', '--arm', 'sim', '--no-rt', '--deadman-s', String(DEADMAN_S),
   // No MCAP files left in the tree; the recording has tests of its own (serve_record.rs).
   '--no-record',
 ], { stdio: ['ignore', 'pipe', 'inherit'] });
@@ -379,6 +380,30 @@ const tests = [
     assert(after.program.run?.phase === phaseBefore && after.mode === 'guiding', `a run started: ${JSON.stringify(after.program.run)} ${after.mode}`);
     // Loaded back, the good program is as it was.
     await evaluate(console_, (t) => window.dragteach.program.load(t), JSON.stringify(good));
+  }],
+
+  ['Calibrate payload takes the bridge\'s arm through its poses and shows the fit', async () => {
+    const before = await stateOf(console_);
+    assert(!before.link.payload, `a payload before calibrating: ${JSON.stringify(before.link.payload)}`);
+    await console_.click('#bridge-payload');
+    const poses = new Set();
+    let moved = 0;
+    const done = await until(console_, (s) => {
+      const c = s.link.payload?.calibration;
+      if (c?.phase === 'measuring') poses.add(c.pose);
+      moved = Math.max(moved, ...s.q_rad.map((q, i) => Math.abs(q - before.q_rad[i])));
+      if (c?.phase === 'failed') throw new Error(`the calibration failed: ${c.error}`);
+      return c?.phase === 'done';
+    }, 'the calibration did not finish', 90_000);
+    const c = done.link.payload.calibration;
+    assert(poses.size === c.poses, `measured at poses ${[...poses]} of ${c.poses}`);
+    assert(moved > 0.3, `the arm moved only ${moved} rad`);
+    const back = Math.max(...done.q_rad.map((q, i) => Math.abs(q - before.q_rad[i])));
+    assert(back < 0.11, `the arm ended ${back} rad from where it started`);
+    assert(Math.abs(done.link.payload.active.mass_kg) < 1e-3, `fitted ${JSON.stringify(done.link.payload.active)}`);
+    const text = await console_.textContent('#bridge-status');
+    assert(/payload -?0\.000 kg .* calibrated, residual/.test(text), `status: ${text}`);
+    await until(console_, (s) => s.mode === 'guiding', 'the arm did not go back to guiding', 10_000);
   }],
 
   ['the deadman stops the arm when the controlling page hangs mid-drag', async () => {

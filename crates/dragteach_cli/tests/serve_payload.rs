@@ -70,6 +70,14 @@ async fn a_guided_calibration_tilts_the_tool_fits_and_leaves_the_arm_guiding() {
     let cal = p.calibration.unwrap();
     assert_eq!(poses_seen.len(), cal.poses, "{poses_seen:?}");
     assert!(most_tilt > 0.3, "the tool tilted only {most_tilt} rad");
+    // Back where it started (within 0.1 rad of the limits).
+    let back = (0..first.q_rad.len())
+        .map(|j| (done.q_rad[j] - first.q_rad[j]).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        back < 0.11,
+        "the arm ended {back} rad from where it started"
+    );
     // The simulated sensor reads a constant zero in the tool frame: nothing hangs on it.
     let active = p.active.unwrap();
     assert!(active.mass_kg.abs() < 1e-3, "{active:?}");

@@ -513,6 +513,17 @@ impl WebHandle {
         link.command(&ClientMessage::Tare {}).map_err(js_err)
     }
 
+    /// Starts the bridge's guided payload calibration: the bridge moves its arm through a
+    /// few poses, fits the tool's weight and takes it off the sensor from then on; progress
+    /// and the fit's residual are in `state().link.payload`.
+    pub fn bridge_calibrate_payload(&mut self) -> Result<(), JsError> {
+        let link = self
+            .connected_link()
+            .ok_or_else(|| JsError::new("not connected to a bridge"))?;
+        link.command(&ClientMessage::CalibratePayload {})
+            .map_err(js_err)
+    }
+
     /// Adds the arm's pose as it is shown (the joints as taught) as a waypoint after the
     /// selected one, and selects it; returns its index.
     pub fn add_waypoint(&mut self) -> Result<u32, JsError> {

@@ -4,8 +4,8 @@
 //!
 //! The calibration runs as a task beside the connections: it sends the loop each pose of
 //! [`payload::calibration_poses`] (the loop moves there within the envelope and holds it),
-//! waits for the arm to settle, averages the sensor over the state messages, and at the end
-//! fits the payload ([`payload::fit`], which allocates: never in the loop) and sends it to the
+//! waits for the arm to settle, averages the sensor over the state messages, takes the arm
+//! back to the first pose (where it was, within the limits), and at the end fits the payload ([`payload::fit`], which allocates: never in the loop) and sends it to the
 //! loop. The loop's move stops on a push, a fault or the e-stop as any move does; the task
 //! then ends the calibration as failed and lets go of the arm.
 
@@ -208,35 +208,39 @@ async fn next_state(
 /// was stopped (a push, a fault, the e-stop), not handed over to the hold.
 const OUT_OF_MOVING: u32 = 5;
 
-/// Moves through the poses, measures at each and fits.
-async fn run(app: &App, poses: &[JointVector]) -> Result<payload::PayloadFit, String> {
-    let dof = app.robot.dof();
-    let mut rx = app.state.clone();
-    // The arm moves by itself only while the client that asked for it controls it.
-    let owner = *app.controller_id.borrow();
-    let check_owner = || {
-        if *app.controller_id.borrow() == owner {
-            Ok(())
-        } else {
-            Err("the controlling client left or gave up control".to_string())
+/// Where a calibration task stands with the arm: the states it reads, and who asked.
+struct Watch<'a> {
+    app: &'a App,
+    rx: tokio::sync::watch::Receiver<Option<Snapshot>>,
+    /// The arm moves by itself only while the client that asked for it controls it.
+    owner: Option<dragteach_protocol::ClientId>,
+}
+
+impl Watch<'_> {
+    /// The next state, while the client that asked still controls.
+    async fn next(&mut self) -> Result<Snapshot, String> {
+        let snap = next_state(&mut self.rx).await?;
+        if *self.app.controller_id.borrow() != self.owner {
+            return Err("the controlling client left or gave up control".to_string());
         }
-    };
-    let mut stills = Vec::with_capacity(poses.len());
-    for (i, q) in poses.iter().enumerate() {
-        app.payloads
-            .progress(CalibrationPhase::Moving, i + 1, poses.len());
-        app.commands
+        Ok(snap)
+    }
+
+    /// Sends the loop to `q` (`what` names it) and waits until the command is there, the arm
+    /// within 1 mrad of it, still for [`SETTLE`].
+    async fn reach(&mut self, q: &JointVector, what: &str) -> Result<(), String> {
+        let dof = self.app.robot.dof();
+        self.app
+            .commands
             .try_send(LoopCommand::HoldAt(Some(*q)))
             .map_err(|_| "the control loop did not take the move".to_string())?;
-        // Reached and still for SETTLE: the command at the pose and the arm there.
         let deadline = tokio::time::Instant::now() + MOVE_TIMEOUT;
         let mut still_since: Option<f64> = None;
         let (mut began, mut out_of_moving) = (false, 0u32);
         loop {
-            let snap = tokio::time::timeout_at(deadline, next_state(&mut rx))
+            let snap = tokio::time::timeout_at(deadline, self.next())
                 .await
-                .map_err(|_| format!("pose {} was not reached in time", i + 1))??;
-            check_owner()?;
+                .map_err(|_| format!("{what} was not reached in time"))??;
             if snap.mode == Mode::Moving {
                 began = true;
                 out_of_moving = 0;
@@ -251,7 +255,7 @@ async fn run(app: &App, poses: &[JointVector]) -> Result<payload::PayloadFit, St
                 } else {
                     format!("the arm went to {:?}", snap.mode)
                 };
-                return Err(format!("the move to pose {} ended: {why}", i + 1));
+                return Err(format!("the move to {what} ended: {why}"));
             }
             let at = snap.mode == Mode::Moving
                 && (0..dof).all(|j| {
@@ -264,17 +268,33 @@ async fn run(app: &App, poses: &[JointVector]) -> Result<payload::PayloadFit, St
             }
             let since = *still_since.get_or_insert(snap.t_s);
             if snap.t_s - since >= SETTLE.as_secs_f64() {
-                break;
+                return Ok(());
             }
         }
+    }
+}
+
+/// Moves through the poses, measures at each, goes back to the first (where the arm was,
+/// within the limits) and fits.
+async fn run(app: &App, poses: &[JointVector]) -> Result<payload::PayloadFit, String> {
+    let dof = app.robot.dof();
+    let mut watch = Watch {
+        app,
+        rx: app.state.clone(),
+        owner: *app.controller_id.borrow(),
+    };
+    let mut stills = Vec::with_capacity(poses.len());
+    for (i, q) in poses.iter().enumerate() {
+        app.payloads
+            .progress(CalibrationPhase::Moving, i + 1, poses.len());
+        watch.reach(q, &format!("pose {}", i + 1)).await?;
         app.payloads
             .progress(CalibrationPhase::Measuring, i + 1, poses.len());
         let (mut f, mut t, mut n) = (Vec3::zeros(), Vec3::zeros(), 0u32);
         let mut q_sum = JointVector::zeros();
         let mut from = None;
         loop {
-            let snap = next_state(&mut rx).await?;
-            check_owner()?;
+            let snap = watch.next().await?;
             if snap.mode != Mode::Moving || snap.sensor_fault.is_some() {
                 return Err(format!(
                     "the arm or the sensor stopped while measuring pose {} ({:?}{})",
@@ -302,6 +322,11 @@ async fn run(app: &App, poses: &[JointVector]) -> Result<payload::PayloadFit, St
             force_n: f / k,
             torque_nm: (app.payloads.axes == 6).then_some(t / k),
         });
+    }
+    if let Some(first) = poses.first() {
+        app.payloads
+            .progress(CalibrationPhase::Moving, 1, poses.len());
+        watch.reach(first, "the first pose, back").await?;
     }
     let fit = payload::fit(&stills).map_err(|e| e.to_string())?;
     app.commands

@@ -15,8 +15,8 @@ pub mod telemetry;
 mod tests;
 
 use dragteach_protocol::{
-    BridgeState, ClientMessage, ControlInfo, ErrorCode, Hello, LoopStats, Params, Program,
-    ProgramAction, ServerMessage, TeachAction,
+    BridgeState, ClientMessage, ControlInfo, ErrorCode, Hello, LoopStats, Params, PayloadStatus,
+    Program, ProgramAction, ServerMessage, TeachAction,
 };
 use serde::Serialize;
 
@@ -148,6 +148,10 @@ pub struct LinkStatus {
     pub sensor_rate_hz: Option<f64>,
     /// The sensor's fault, if any (`silent`, `garbage`, …).
     pub sensor_fault: Option<String>,
+    /// The sensor's axes: 3 (force) or 6 (force and torque).
+    pub sensor_axes: Option<usize>,
+    /// The payload taken off the sensor's samples and the latest calibration.
+    pub payload: Option<PayloadStatus>,
     /// The bridge's control-loop figures.
     pub loop_stats: Option<LoopStats>,
     /// The last error the bridge sent, or a refusal on this side.
@@ -449,6 +453,8 @@ impl BridgeLink {
             state_age_ms: self.telemetry.state_age_ms(self.now_ms),
             sensor_rate_hz: sensor.map(|s| s.rate_hz),
             sensor_fault: sensor.and_then(|s| s.fault.clone()),
+            sensor_axes: sensor.map(|s| s.axes),
+            payload: self.telemetry.payload().cloned(),
             loop_stats: self.telemetry.loop_stats(),
             last_error: self.last_error.clone(),
             close_reason: self.close_reason.clone(),

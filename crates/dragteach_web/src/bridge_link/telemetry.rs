@@ -1,7 +1,7 @@
 //! What the link measures and shows of the bridge: the ping's round trip, the rate of
 //! `state` messages, the sensor and the control loop's figures.
 
-use dragteach_protocol::{BridgeState, LoopStats, SensorStatus};
+use dragteach_protocol::{BridgeState, LoopStats, PayloadStatus, SensorStatus};
 
 /// A `ping` goes out this often, milliseconds (the round trip is the link's latency).
 pub const PING_INTERVAL_MS: f64 = 1000.0;
@@ -10,6 +10,7 @@ pub const PING_INTERVAL_MS: f64 = 1000.0;
 #[derive(Debug, Clone)]
 pub struct Telemetry {
     sensor: Option<SensorStatus>,
+    payload: Option<PayloadStatus>,
     loop_stats: Option<LoopStats>,
     next_ping_id: u64,
     ping_in_flight: Option<(u64, f64)>,
@@ -23,6 +24,7 @@ impl Default for Telemetry {
     fn default() -> Self {
         Self {
             sensor: None,
+            payload: None,
             loop_stats: None,
             next_ping_id: 1,
             ping_in_flight: None,
@@ -46,6 +48,7 @@ impl Telemetry {
         }
         self.last_state_ms = Some(now_ms);
         self.sensor = Some(state.sensor.clone());
+        self.payload.clone_from(&state.payload);
         self.loop_stats = Some(state.loop_stats);
     }
 
@@ -89,6 +92,11 @@ impl Telemetry {
     /// Milliseconds since the last `state`, at `now_ms`.
     pub fn state_age_ms(&self, now_ms: f64) -> Option<f64> {
         self.last_state_ms.map(|t| now_ms - t)
+    }
+
+    /// The payload compensation and its calibration, as the last state gave them.
+    pub fn payload(&self) -> Option<&PayloadStatus> {
+        self.payload.as_ref()
     }
 
     /// The sensor's last status.
