@@ -12,7 +12,7 @@ use dragteach_core::{JointVector, Robot};
 use dragteach_protocol::{
     BridgeState, CalibrationPhase, ClientMessage, ErrorCode, Mode, Payload, ServerMessage,
 };
-use support::{Client, Server, TOKEN};
+use support::{Client, Server, TOKEN, interrupt, messages, only_file, scratch};
 
 const QUIET: &[&str] = &["--no-rt", "--deadman-s", "1.0"];
 
@@ -109,10 +109,17 @@ async fn a_guided_calibration_tilts_the_tool_fits_and_leaves_the_arm_guiding() {
 }
 
 #[tokio::test(flavor = "current_thread")]
-async fn a_push_ends_the_calibration_and_a_base_frame_sensor_has_none() {
+async fn a_push_ends_the_calibration_in_the_audit_trail_and_a_base_frame_sensor_has_none() {
+    let dir = scratch("payload");
+    let dir_arg = dir.to_str().unwrap().to_string();
     let mut args = QUIET.to_vec();
-    args.extend(["--sensor", "sim?frame=tool"]);
-    let server = Server::start(&args);
+    args.extend([
+        "--sensor",
+        "sim?frame=tool&torque=0.01,0.02,0.03&tare=0",
+        "--record",
+        &dir_arg,
+    ]);
+    let mut server = Server::start(&args);
     let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
     c.wait_state("guiding", None, |s| {
         s.mode == Mode::Guiding && s.sensor.fault.is_none()
@@ -133,8 +140,28 @@ async fn a_push_ends_the_calibration_and_a_base_frame_sensor_has_none() {
         .await;
     let why = failed.payload.unwrap().calibration.unwrap().error.unwrap();
     assert!(why.contains("push"), "{why}");
+    // The recording: the calibration's end in the audit trail, the sensor's torque in the
+    // state.
+    interrupt(&server.child);
+    assert!(server.child.wait().unwrap().success());
     drop(c);
+    let (all, _) = messages(&std::fs::read(only_file(&dir)).unwrap());
+    let audit = all
+        .iter()
+        .find(|(t, a)| t == "/dragteach/audit" && a["what"] == "payload_calibration")
+        .map(|(_, a)| a)
+        .expect("the calibration's end audited");
+    assert_eq!(audit["accepted"], false);
+    assert!(audit["why"].as_str().unwrap().contains("push"), "{audit}");
+    let torque = all
+        .iter()
+        .rev()
+        .find(|(t, _)| t == "/dragteach/state")
+        .map(|(_, s)| s["sensor_torque_nm"].clone())
+        .unwrap();
+    assert_eq!(torque, serde_json::json!([0.01, 0.02, 0.03]));
     drop(server);
+    let _ = std::fs::remove_dir_all(dir);
 
     let server = Server::start(QUIET);
     let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;

@@ -7,46 +7,10 @@
 mod support;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use dragteach_protocol::{ClientMessage, ErrorCode, Mode, ServerMessage};
-use support::{Client, Server, TOKEN, interrupt};
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("dragteach-serve-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
-/// The one `.mcap` file in `dir`.
-fn only_file(dir: &Path) -> PathBuf {
-    let files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    assert_eq!(files.len(), 1, "{files:?}");
-    files[0].clone()
-}
-
-/// The messages of an MCAP file as (topic, JSON or `null` for protobuf), up to the first
-/// record that does not read (a file cut short), and whether one did not.
-fn messages(bytes: &[u8]) -> (Vec<(String, serde_json::Value)>, bool) {
-    let mut out = Vec::new();
-    for m in mcap::MessageStream::new(bytes).unwrap() {
-        let Ok(m) = m else {
-            return (out, true);
-        };
-        let json = if m.channel.message_encoding == "json" {
-            serde_json::from_slice(&m.data).unwrap()
-        } else {
-            serde_json::Value::Null
-        };
-        out.push((m.channel.topic.clone(), json));
-    }
-    (out, false)
-}
+use support::{Client, Server, TOKEN, interrupt, messages, only_file, scratch};
 
 #[tokio::test(flavor = "current_thread")]
 async fn a_recorded_session_holds_every_tick_and_the_audit_trail() {

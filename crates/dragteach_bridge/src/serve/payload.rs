@@ -19,6 +19,7 @@ use dragteach_protocol::{CalibrationPhase, Mode, PayloadCalibration, PayloadStat
 
 use super::App;
 use super::control_loop::{LoopCommand, Snapshot};
+use crate::record::AuditKind;
 
 /// Poses a guided calibration takes.
 pub const CALIBRATION_POSES: usize = 6;
@@ -147,6 +148,17 @@ impl Payloads {
             let outcome = run(&app, &poses).await;
             // Let go of the arm whatever happened.
             let _ = app.commands.try_send(LoopCommand::HoldAt(None));
+            let (outcome_text, detail) = match &outcome {
+                Ok(fit) => (Ok(()), serde_json::to_value(fit).ok()),
+                Err(why) => (Err(why.clone()), None),
+            };
+            app.audit(
+                AuditKind::Params,
+                None,
+                "payload_calibration",
+                Some(outcome_text),
+                detail,
+            );
             let me = &app.payloads;
             let mut s = me.lock();
             let Some(c) = s.calibration.as_mut() else {

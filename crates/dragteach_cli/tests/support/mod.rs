@@ -4,6 +4,7 @@
 #![allow(dead_code, clippy::unwrap_used)] // each test file uses part of this; tests may panic
 
 use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
@@ -487,4 +488,40 @@ impl Drop for ModbusEmulator {
             let _ = t.join();
         }
     }
+}
+
+/// A scratch directory for one test's files, emptied.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dragteach-serve-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// The one `.mcap` file in `dir`.
+pub fn only_file(dir: &Path) -> PathBuf {
+    let files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+    files[0].clone()
+}
+
+/// The messages of an MCAP file as (topic, JSON or `null` for protobuf), up to the first
+/// record that does not read (a file cut short), and whether one did not.
+pub fn messages(bytes: &[u8]) -> (Vec<(String, serde_json::Value)>, bool) {
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(bytes).unwrap() {
+        let Ok(m) = m else {
+            return (out, true);
+        };
+        let json = if m.channel.message_encoding == "json" {
+            serde_json::from_slice(&m.data).unwrap()
+        } else {
+            serde_json::Value::Null
+        };
+        out.push((m.channel.topic.clone(), json));
+    }
+    (out, false)
 }
