@@ -174,3 +174,127 @@ async fn a_push_ends_the_calibration_in_the_audit_trail_and_a_base_frame_sensor_
         other => panic!("expected a refusal, got {other:?}"),
     }
 }
+
+/// States until the calibration is done (a loaded machine takes the arm's moves slowly);
+/// the first done.
+async fn calibrated(c: &mut Client) -> BridgeState {
+    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    let mut last_keep = None;
+    loop {
+        c.keep_alive(Some(&zero), &mut last_keep).await;
+        let s = c.state().await;
+        let phase = calibration(&s);
+        assert_ne!(phase, Some(CalibrationPhase::Failed), "{:?}", s.payload);
+        if phase == Some(CalibrationPhase::Done) {
+            return s;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no end: {:?}",
+            s.payload
+        );
+    }
+}
+
+/// The joints the bridge commanded in a state.
+fn command(robot: &Robot, s: &BridgeState) -> JointVector {
+    robot.joints_from_slice(&s.q_command_rad).unwrap()
+}
+
+/// Runs a program from the arm's pose through `home` to `home` with the wrist turned, and
+/// waits until it is done.
+async fn turn_the_wrist(c: &mut Client, robot: &Robot) {
+    use dragteach_protocol::{ProgramAction, ProgramPhase};
+    use dragteach_teach::{Program, Waypoint};
+    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let home = robot.home();
+    let mut turned = home;
+    turned[2] -= 0.3;
+    turned[3] += 0.7;
+    let mut program = Program::new("wrist".into());
+    for (q, name) in [(home, "home"), (turned, "turned")] {
+        program
+            .waypoints
+            .push(Waypoint::taught(robot, &q, name.into()));
+    }
+    c.send(&ClientMessage::UploadProgram {
+        program: program.into(),
+    })
+    .await;
+    c.wait_state("the program held", Some(&zero), |s| s.program.is_some())
+        .await;
+    c.send(&ClientMessage::Program {
+        action: ProgramAction::Run,
+        speed_override: None,
+    })
+    .await;
+    c.wait_state("the run done", Some(&zero), |s| {
+        let phase = s.program.as_ref().and_then(|p| p.run).map(|r| r.phase);
+        assert_ne!(phase, Some(ProgramPhase::Stopped), "{:?}", s.program);
+        phase == Some(ProgramPhase::Done) && s.mode == Mode::Guiding
+    })
+    .await;
+}
+
+/// With no hand on the arm for `seconds` of bridge time: how far the commanded tool point
+/// got from where it was (FK of the commands).
+async fn drift_over(c: &mut Client, robot: &Robot, seconds: f64) -> f64 {
+    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let first = c.state().await;
+    let p0 = robot.fk(&command(robot, &first));
+    let mut last_keep = None;
+    let mut most: f64 = 0.0;
+    loop {
+        c.keep_alive(Some(&zero), &mut last_keep).await;
+        let s = c.state().await;
+        most = most.max((robot.fk(&command(robot, &s)) - p0).norm());
+        if s.t_s - first.t_s >= seconds {
+            return most;
+        }
+    }
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_tool_on_the_simulated_sensor_drags_the_arm_until_calibrated() {
+    let robot = Robot::paper_arm();
+    let mut args = QUIET.to_vec();
+    // A 0.8 kg tool, its centre off the axis, on a sensor with offsets: the weight turns
+    // with the tool; the start's tare takes off the offsets and the weight at home.
+    args.extend([
+        "--sensor",
+        "sim?frame=tool&mass=0.8&com=0.02,-0.01,0.08&force=1.2,-0.8,0.5&torque=0.04,-0.02,0.01",
+    ]);
+    let server = Server::start(&args);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    c.wait_state("guiding", None, |s| {
+        s.mode == Mode::Guiding && s.sensor.fault.is_none()
+    })
+    .await;
+
+    turn_the_wrist(&mut c, &robot).await;
+    let before = drift_over(&mut c, &robot, 3.0).await;
+
+    c.send(&ClientMessage::CalibratePayload {}).await;
+    let done = calibrated(&mut c).await;
+    let fit = done.payload.unwrap();
+    let active = fit.active.unwrap();
+    let com = active.com_m;
+
+    turn_the_wrist(&mut c, &robot).await;
+    let after = drift_over(&mut c, &robot, 3.0).await;
+    eprintln!(
+        "with a 0.8 kg tool, after turning the wrist: uncompensated {:.1} mm in 3 s, \
+         calibrated {:.3} mm (fit {:.3} kg at {com:?}, residual {:?} N)",
+        before * 1e3,
+        after * 1e3,
+        active.mass_kg,
+        fit.calibration.unwrap().force_rms_n
+    );
+    assert!(before > 2e-3, "uncompensated it drifted only {before} m");
+    assert!(after <= 1e-3, "calibrated it drifted {after} m");
+    assert!((active.mass_kg - 0.8).abs() < 0.05, "{active:?}");
+    let com_err =
+        ((com[0] - 0.02).powi(2) + (com[1] + 0.01).powi(2) + (com[2] - 0.08).powi(2)).sqrt();
+    assert!(com_err < 0.01, "centre {com:?}");
+}

@@ -385,8 +385,9 @@ const CALIBRATION_MARGIN_RAD: f64 = 0.1;
 /// `count` configurations near `start` (the first is `start`, clamped into the limits) that
 /// tilt the tool as many ways as the arm allows: the last three joints (the wrist) turned by
 /// up to [`CALIBRATION_SWING_RAD`] each way, chosen one after another to leave gravity, in
-/// the tool frame, as far from the directions already taken as it can. The other joints stay
-/// where they are, so the tool point moves little.
+/// the tool frame, as far from the directions already taken as it can, then ordered nearest
+/// first so that each move is short. The other joints stay where they are, so the tool point
+/// moves little.
 pub fn calibration_poses(robot: &Robot, start: &JointVector, count: usize) -> Vec<JointVector> {
     let n = robot.dof();
     let mut first = *start;
@@ -435,6 +436,18 @@ pub fn calibration_poses(robot: &Robot, start: &JointVector, count: usize) -> Ve
         for v in q.iter_mut().skip(n).take(MAX_JOINTS - n) {
             *v = 0.0;
         }
+    }
+    // Visited nearest first (the largest joint travel), from the start: shorter moves.
+    for k in 1..chosen.len() {
+        let from = chosen[k - 1];
+        let nearest = (k..chosen.len())
+            .min_by(|&a, &b| {
+                (chosen[a] - from)
+                    .amax()
+                    .total_cmp(&(chosen[b] - from).amax())
+            })
+            .unwrap_or(k);
+        chosen.swap(k, nearest);
     }
     chosen
 }

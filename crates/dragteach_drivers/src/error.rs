@@ -155,6 +155,20 @@ pub enum Error {
         /// The value given.
         frame: String,
     },
+    /// An option given without the one it goes with.
+    #[error("option {option} needs {needs}")]
+    OptionNeeds {
+        /// The option given.
+        option: &'static str,
+        /// The one it needs.
+        needs: &'static str,
+    },
+    /// A simulated sensor's tool that cannot be.
+    #[error("simulated sensor tool: {message}")]
+    SimTool {
+        /// Why.
+        message: String,
+    },
     /// A torque option on a sensor of three axes.
     #[error("sensor option {option} needs a 6-axis sensor (axes=6)")]
     NeedsSixAxes {

@@ -354,6 +354,7 @@ fn start(
 
     let sensor_frame = sensor.frame;
     let sensor_axes = sensor.axes;
+    let tool_orientation = sensor.tool_orientation.clone();
     let sensor_thread = {
         let stop = stop.clone();
         std::thread::Builder::new()
@@ -370,6 +371,7 @@ fn start(
             .max(1.0) as u32,
         deadman_s: args.deadman_s,
         sensor_frame,
+        tool_orientation,
     };
     let validator = Mutex::new(controller.clone());
     let (recorder, record_ticks, audit, foxglove_context) =

@@ -115,6 +115,26 @@ pub trait ForceSensor: Send {
     }
 }
 
+/// The tool's orientation in the base frame as the control loop last measured it (forward
+/// kinematics of the measured joints): what a simulated sensor that carries a tool reads its
+/// weight at. The loop publishes without waiting (a contended lock skips one tick's copy).
+#[derive(Debug, Clone, Default)]
+pub struct ToolOrientation(Arc<std::sync::Mutex<Option<nalgebra::Matrix3<f64>>>>);
+
+impl ToolOrientation {
+    /// Publishes the orientation (never blocks).
+    pub fn publish(&self, base_from_tool: &nalgebra::Matrix3<f64>) {
+        if let Ok(mut held) = self.0.try_lock() {
+            *held = Some(*base_from_tool);
+        }
+    }
+
+    /// The latest orientation published, if any.
+    pub fn latest(&self) -> Option<nalgebra::Matrix3<f64>> {
+        self.0.lock().map_or(None, |held| *held)
+    }
+}
+
 /// The axis counts a sensor can have, as `axes=` in a spec gives them.
 pub(crate) fn axes_of(spec: &DeviceSpec) -> Result<usize, Error> {
     match spec.get("axes") {
@@ -259,6 +279,9 @@ pub struct OpenedSensor {
     pub frame: ForceFrame,
     /// 3 (force) or 6 (force and torque).
     pub axes: usize,
+    /// Where the loop publishes the tool's orientation, for a simulated sensor that carries a
+    /// tool.
+    pub tool_orientation: Option<ToolOrientation>,
 }
 
 /// The frame a calibrated force is expressed in (`frame=` in the sensor spec).
@@ -279,8 +302,13 @@ pub const KINDS: [&str; 3] = ["sim", "ascii", "modbus"];
 /// Opens the sensor a spec names; a driver that does async I/O (Modbus) runs it on
 /// `runtime`.
 pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<OpenedSensor, Error> {
+    let mut tool_orientation = None;
     let driver: Box<dyn ForceSensor> = match spec.kind.as_str() {
-        "sim" => Box::new(simulated::SimSensor::from_spec(spec)?),
+        "sim" => {
+            let sim = simulated::SimSensor::from_spec(spec)?;
+            tool_orientation = sim.tool_orientation();
+            Box::new(sim)
+        }
         "ascii" => Box::new(ascii::AsciiSensor::open(spec)?),
         "modbus" => Box::new(modbus::ModbusSensor::open(spec, runtime)?),
         other => {
@@ -348,6 +376,11 @@ pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<Opene
             });
         }
     };
+    if tool_orientation.is_some() && frame != ForceFrame::Tool {
+        return Err(Error::SimTool {
+            message: "a tool's weight needs the sensor on the tool (frame=tool)".into(),
+        });
+    }
     spec.check_all_used()?;
     Ok(OpenedSensor {
         driver,
@@ -355,6 +388,7 @@ pub fn open(spec: &DeviceSpec, runtime: &tokio::runtime::Handle) -> Result<Opene
         supervision,
         frame,
         axes,
+        tool_orientation,
     })
 }
 
@@ -601,5 +635,47 @@ mod tests {
         assert_eq!(s.calibration.scale[3..], [2.0; 3]);
         assert_eq!(open("sim").unwrap().axes, 3);
         assert!(open("sim?axes=5").is_err());
+    }
+
+    #[test]
+    fn a_simulated_tool_weighs_at_the_orientation_the_loop_publishes() {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .build()
+            .unwrap();
+        let open = |text: &str| open(&DeviceSpec::parse(text).unwrap(), runtime.handle());
+        let mut s =
+            open("sim?frame=tool&rate=1000&mass=0.5&com=0,0,0.1&force=1,0,0&torque=0,0,0").unwrap();
+        let o = s.tool_orientation.clone().unwrap();
+        let wait = Duration::from_millis(5);
+        assert_eq!(
+            s.driver.read_frame(wait),
+            Err(FrameError::Timeout),
+            "nothing published"
+        );
+        // Tool z down: the weight along +z of the tool, no torque about its own axis.
+        let down = nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
+        o.publish(&down);
+        let w = s.driver.read_frame(wait).unwrap();
+        let g = dragteach_core::payload::STANDARD_GRAVITY * 0.5;
+        assert!(
+            (w[0] - 1.0).abs() < 1e-12 && (w[2] - g).abs() < 1e-12,
+            "{w:?}"
+        );
+        assert!(w[3].abs() < 1e-12 && w[4].abs() < 1e-12);
+        // Tool x down: the weight along +x; its lever arm (0.1 m along z) gives a torque.
+        let x_down = nalgebra::Matrix3::new(0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0);
+        o.publish(&x_down);
+        let w = s.driver.read_frame(wait).unwrap();
+        assert!(
+            (w[0] - 1.0 - g).abs() < 1e-12 && (w[4] - 0.1 * g).abs() < 1e-12,
+            "{w:?}"
+        );
+        for bad in [
+            "sim?mass=0.5",
+            "sim?frame=tool&com=0,0,1",
+            "sim?frame=tool&mass=-1",
+        ] {
+            assert!(open(bad).is_err(), "{bad}");
+        }
     }
 }

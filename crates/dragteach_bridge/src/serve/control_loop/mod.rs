@@ -45,7 +45,7 @@ use super::stats::LoopTimer;
 use super::stops::{QuickStopWatch, ReplayGuard, ReplayStop};
 use dragteach_core::payload::{Compensator, Payload};
 use dragteach_drivers::arm::ArmDriver;
-use dragteach_drivers::sensor::{ForceFrame, SensorEvent, SensorFault};
+use dragteach_drivers::sensor::{ForceFrame, SensorEvent, SensorFault, ToolOrientation};
 
 /// Commands from the async side to the loop. Plain data; the one on the heap (a program's
 /// run) is allocated by the sender, and the loop hands it back to be freed.
@@ -118,6 +118,9 @@ pub struct LoopConfig {
     /// The frame the sensor's samples are in; tool-frame samples are rotated into the base
     /// frame with the measured orientation each tick.
     pub sensor_frame: ForceFrame,
+    /// Where to publish the tool's measured orientation every tick, for a simulated sensor
+    /// that carries a tool.
+    pub tool_orientation: Option<ToolOrientation>,
 }
 
 /// A copy of the loop's state. `Copy`: handing it out allocates nothing.
@@ -717,6 +720,9 @@ impl<'a> Control<'a> {
                 self.arm_fault = true;
                 self.measured_now = false;
             }
+        }
+        if let Some(o) = &self.config.tool_orientation {
+            o.publish(&self.controller.robot().tool_rotation(&self.q));
         }
         let measured = self.measured_now.then_some(&self.q);
         if self

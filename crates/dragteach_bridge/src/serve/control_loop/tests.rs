@@ -47,6 +47,7 @@ fn fixture(sensor_frame: ForceFrame) -> Fixture {
         publish_every: 5,
         deadman_s: 0.25,
         sensor_frame,
+        tool_orientation: None,
     };
     Fixture {
         controller,
