@@ -17,6 +17,7 @@
 //! characteristic polynomial `τs² + (1 + Kd)s + Kp`, stable for all positive gains; the
 //! per-tick reading (Kp = 1 and Kd = 1.5 per millisecond) would be unstable.
 
+use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use crate::Vec3;
@@ -76,7 +77,109 @@ pub struct AdmittanceParams {
     /// A replay or joint move stops, and the arm holds, when the measured force exceeds this
     /// (a hand or an obstacle in the way), N.
     pub replay_stop_force_n: f64,
+    /// What the hand guides: the tool point's position, or the tool frame's full pose (a
+    /// robot of six joints or more; the torque turns the tool).
+    pub task: TaskSpace,
+    /// Which motions the hand may make (translation, rotation, both, or a plane).
+    pub guiding: GuidingMode,
+    /// The plane of [`GuidingMode::Plane`], by its normal in the base frame (any length but
+    /// zero): the tool slides in the plane and turns about the normal only.
+    pub plane_normal: [f64; 3],
+    /// Which rotation axes (about the base frame's x, y, z) the torque may turn, in the full
+    /// pose task; the counterpart of `axis_mask`.
+    pub rotation_mask: [bool; 3],
+    /// Rotational admittance: the tool's reference angular speed per newton-metre past the
+    /// torque deadband, rad/(N·m·s).
+    pub admittance_rad_per_n_m_s: f64,
+    /// Cap on the tool frame's angular speed, rad/s. The envelope holds every command to
+    /// it, whatever the task.
+    pub angular_speed_cap_rad_per_s: f64,
+    /// Cap on the reference angular acceleration, rad/s².
+    pub angular_acceleration_limit_rad_per_s2: f64,
+    /// Soft deadband on the torque's magnitude, N·m.
+    pub torque_deadband_n_m: f64,
+    /// Torques are saturated to this magnitude, N·m.
+    pub torque_saturation_n_m: f64,
 }
+
+/// What the hand guides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskSpace {
+    /// The tool point's position (3 equations); the orientation is left to the null space
+    /// (the paper's arm, and any arm with a 3-axis sensor).
+    #[default]
+    Position,
+    /// The tool frame's position and orientation (6 equations): the force moves it, the
+    /// torque turns it, and with no torque the orientation is held. Needs six joints or
+    /// more; on fewer the position task runs.
+    Pose,
+}
+
+/// Which motions the hand may make, as Franka Desk's and UR's freedrive modes offer them.
+/// The per-axis masks (`axis_mask`, `rotation_mask`) apply on top.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GuidingMode {
+    /// Translation and rotation.
+    #[default]
+    Free,
+    /// Translation only: in the full pose task the orientation is held.
+    Translation,
+    /// Rotation only: the tool point is held and the tool turns about it.
+    Rotation,
+    /// The tool slides in the plane through it normal to `plane_normal` and turns about the
+    /// normal only.
+    Plane,
+}
+
+impl AdmittanceParams {
+    /// True when the full pose task runs on a robot with `dof` joints.
+    pub fn pose_task(&self, dof: usize) -> bool {
+        self.task == TaskSpace::Pose && dof >= 6
+    }
+
+    /// The translation the guiding mode lets the force make, as a projection (base frame;
+    /// the axis mask applies on top).
+    pub fn translation_guide(&self) -> Matrix3<f64> {
+        match self.guiding {
+            GuidingMode::Free | GuidingMode::Translation => Matrix3::identity(),
+            GuidingMode::Rotation => Matrix3::zeros(),
+            GuidingMode::Plane => {
+                let n = self.unit_plane_normal();
+                Matrix3::identity() - n * n.transpose()
+            }
+        }
+    }
+
+    /// The rotation the guiding mode lets the torque make, as a projection (base frame; the
+    /// rotation mask applies on top).
+    pub fn rotation_guide(&self) -> Matrix3<f64> {
+        match self.guiding {
+            GuidingMode::Free | GuidingMode::Rotation => Matrix3::identity(),
+            GuidingMode::Translation => Matrix3::zeros(),
+            GuidingMode::Plane => {
+                let n = self.unit_plane_normal();
+                n * n.transpose()
+            }
+        }
+    }
+
+    /// The plane's unit normal (z where the normal given is unusable: validation refuses
+    /// it).
+    fn unit_plane_normal(&self) -> Vec3 {
+        let n = Vec3::from(self.plane_normal);
+        let len = n.norm();
+        if len.is_finite() && len > MIN_PLANE_NORMAL {
+            n / len
+        } else {
+            Vec3::z()
+        }
+    }
+}
+
+/// The shortest plane normal accepted.
+const MIN_PLANE_NORMAL: f64 = 1e-6;
 
 impl Default for AdmittanceParams {
     fn default() -> Self {
@@ -103,6 +206,15 @@ impl Default for AdmittanceParams {
             tracking_gain_per_s: 8.0,
             blend_time_s: 0.1,
             replay_stop_force_n: 20.0,
+            task: TaskSpace::Position,
+            guiding: GuidingMode::Free,
+            plane_normal: [0.0, 0.0, 1.0],
+            rotation_mask: [true; 3],
+            admittance_rad_per_n_m_s: 0.25,
+            angular_speed_cap_rad_per_s: 1.0,
+            angular_acceleration_limit_rad_per_s2: 5.0,
+            torque_deadband_n_m: 0.3,
+            torque_saturation_n_m: 10.0,
         }
     }
 }
@@ -145,7 +257,7 @@ impl Preset {
 /// The range of every continuous parameter, `(name, min, max)`: what
 /// [`AdmittanceParams::validate`] accepts, and what the page's controls offer (before the
 /// safety ceilings narrow it).
-pub const PARAM_RANGES: [(&str, f64, f64); 19] = [
+pub const PARAM_RANGES: [(&str, f64, f64); 24] = [
     ("period_s", 1e-4, 0.1),
     ("admittance_m_per_n_s", 0.0, 1.0),
     ("kp_per_s", 0.0, 500.0),
@@ -165,6 +277,11 @@ pub const PARAM_RANGES: [(&str, f64, f64); 19] = [
     ("tracking_gain_per_s", 0.0, 100.0),
     ("blend_time_s", 0.0, 10.0),
     ("replay_stop_force_n", 1.0, 1000.0),
+    ("admittance_rad_per_n_m_s", 0.0, 10.0),
+    ("angular_speed_cap_rad_per_s", 0.0, 6.3),
+    ("angular_acceleration_limit_rad_per_s2", 0.01, 1000.0),
+    ("torque_deadband_n_m", 0.0, 50.0),
+    ("torque_saturation_n_m", 0.01, 500.0),
 ];
 
 /// The range `[min, max]` of a continuous parameter, by name.
@@ -177,7 +294,7 @@ pub fn range_of(name: &str) -> Option<(f64, f64)> {
 
 impl AdmittanceParams {
     /// The continuous parameters by name, in the order of [`PARAM_RANGES`].
-    pub fn values(&self) -> [(&'static str, f64); 19] {
+    pub fn values(&self) -> [(&'static str, f64); 24] {
         [
             ("period_s", self.period_s),
             ("admittance_m_per_n_s", self.admittance_m_per_n_s),
@@ -201,6 +318,17 @@ impl AdmittanceParams {
             ("tracking_gain_per_s", self.tracking_gain_per_s),
             ("blend_time_s", self.blend_time_s),
             ("replay_stop_force_n", self.replay_stop_force_n),
+            ("admittance_rad_per_n_m_s", self.admittance_rad_per_n_m_s),
+            (
+                "angular_speed_cap_rad_per_s",
+                self.angular_speed_cap_rad_per_s,
+            ),
+            (
+                "angular_acceleration_limit_rad_per_s2",
+                self.angular_acceleration_limit_rad_per_s2,
+            ),
+            ("torque_deadband_n_m", self.torque_deadband_n_m),
+            ("torque_saturation_n_m", self.torque_saturation_n_m),
         ]
     }
 
@@ -218,6 +346,21 @@ impl AdmittanceParams {
                     max,
                 });
             }
+        }
+        let n = self.plane_normal;
+        if !n.iter().all(|v| v.is_finite()) {
+            return Err(ParamError::NonFinite {
+                name: "plane_normal",
+            });
+        }
+        let len = Vec3::from(n).norm();
+        if len <= MIN_PLANE_NORMAL {
+            return Err(ParamError::OutOfRange {
+                name: "plane_normal",
+                value: len,
+                min: MIN_PLANE_NORMAL,
+                max: f64::INFINITY,
+            });
         }
         Ok(())
     }

@@ -46,7 +46,7 @@ pub mod trajectory;
 mod trig;
 pub mod urdf;
 
-pub use admittance::{AdmittanceParams, Preset};
+pub use admittance::{AdmittanceParams, GuidingMode, Preset, TaskSpace};
 pub use controller::{ControlMode, ControlOutput, Controller, Fault, Faults, MoveError};
 pub use error::{IkError, ParamError, RobotError, UrdfError};
 pub use ik::{IkMethod, IkOptions, IkSolution, IkStatus};

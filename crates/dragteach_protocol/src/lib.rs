@@ -59,7 +59,7 @@ mod server;
 
 pub use client::{CLIENT_TYPES, ClientMessage, TeachAction};
 pub use error::{ErrorCode, ProtocolError};
-pub use params::{IkMethod, Params};
+pub use params::{GuidingMode, IkMethod, Params, TaskSpace};
 pub use program::{
     Program, ProgramAction, ProgramMotion, ProgramPhase, ProgramRunStatus, ProgramStatus,
     ProgramStop, Waypoint,

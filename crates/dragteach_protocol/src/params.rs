@@ -64,6 +64,61 @@ impl From<IkMethod> for dragteach_core::IkMethod {
     }
 }
 
+/// What the hand guides, by its v1 name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
+#[serde(rename_all = "snake_case")]
+pub enum TaskSpace {
+    /// The tool point's position.
+    #[default]
+    Position,
+    /// The tool frame's full pose (six joints or more).
+    Pose,
+}
+
+/// Which motions the hand may make, by their v1 names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
+#[serde(rename_all = "snake_case")]
+pub enum GuidingMode {
+    /// Translation and rotation.
+    #[default]
+    Free,
+    /// Translation only.
+    Translation,
+    /// Rotation only.
+    Rotation,
+    /// Sliding in a plane and turning about its normal.
+    Plane,
+}
+
+impl GuidingMode {
+    /// Every mode, in the order the page lists them.
+    pub const ALL: [GuidingMode; 4] = [
+        GuidingMode::Free,
+        GuidingMode::Translation,
+        GuidingMode::Rotation,
+        GuidingMode::Plane,
+    ];
+}
+
+macro_rules! same_enum {
+    ($wire:ident, $core:path, [$($v:ident),*]) => {
+        impl From<$core> for $wire {
+            fn from(v: $core) -> Self {
+                match v { $(<$core>::$v => $wire::$v,)* }
+            }
+        }
+        impl From<$wire> for $core {
+            fn from(v: $wire) -> Self {
+                match v { $($wire::$v => <$core>::$v,)* }
+            }
+        }
+    };
+}
+same_enum!(TaskSpace, dragteach_core::TaskSpace, [Position, Pose]);
+same_enum!(GuidingMode, dragteach_core::GuidingMode, [Free, Translation, Rotation, Plane]);
+
 /// The full parameter set. Fields left out of a message take the controller's defaults;
 /// unknown fields are refused. The meaning and unit of each field is that of the core's
 /// field it converts to ([`AdmittanceParams`]).
@@ -94,6 +149,15 @@ pub struct Params {
     pub tracking_gain_per_s: f64,
     pub blend_time_s: f64,
     pub replay_stop_force_n: f64,
+    pub task: TaskSpace,
+    pub guiding: GuidingMode,
+    pub plane_normal: [f64; 3],
+    pub rotation_mask: [bool; 3],
+    pub admittance_rad_per_n_m_s: f64,
+    pub angular_speed_cap_rad_per_s: f64,
+    pub angular_acceleration_limit_rad_per_s2: f64,
+    pub torque_deadband_n_m: f64,
+    pub torque_saturation_n_m: f64,
 }
 
 impl Default for Params {
@@ -108,8 +172,10 @@ crate::convert_both_ways!(Params, AdmittanceParams, {
     acceleration_limit_m_per_s2, deadband_n, saturation_n, filter_time_constant_s, axis_mask,
     optimize, null_space_gain_per_s, stale_force_timeout_s, joint_speed_fraction,
     joint_limit_margin_rad, max_reference_lead_m, max_following_error_rad, tracking_gain_per_s,
-    blend_time_s, replay_stop_force_n,
-}; { ik_method });
+    blend_time_s, replay_stop_force_n, plane_normal, rotation_mask, admittance_rad_per_n_m_s,
+    angular_speed_cap_rad_per_s, angular_acceleration_limit_rad_per_s2, torque_deadband_n_m,
+    torque_saturation_n_m,
+}; { ik_method, task, guiding });
 
 impl From<&AdmittanceParams> for Params {
     fn from(p: &AdmittanceParams) -> Self {

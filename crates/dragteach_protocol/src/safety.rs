@@ -21,6 +21,10 @@ pub struct Ceilings {
     pub max_following_error_rad: f64,
     pub admittance_m_per_n_s: f64,
     pub replay_stop_force_n: f64,
+    pub angular_speed_cap_rad_per_s: f64,
+    pub angular_acceleration_limit_rad_per_s2: f64,
+    pub admittance_rad_per_n_m_s: f64,
+    pub torque_saturation_n_m: f64,
 }
 
 /// The lowest value a client may set for each of these parameters. Left-out fields take
@@ -32,6 +36,7 @@ pub struct Ceilings {
 pub struct Floors {
     pub deadband_n: f64,
     pub joint_limit_margin_rad: f64,
+    pub torque_deadband_n_m: f64,
 }
 
 /// What a zone keeps the tool point and the joint origins to.
@@ -125,10 +130,12 @@ crate::convert_both_ways!(Zone, ZoneSpec, { name, min_m, max_m, z_m }; { kind })
 crate::convert_both_ways!(Ceilings, dragteach_core::safety::Ceilings, {
     speed_cap_m_per_s, saturation_n, stale_force_timeout_s, acceleration_limit_m_per_s2,
     joint_speed_fraction, max_following_error_rad, admittance_m_per_n_s, replay_stop_force_n,
+    angular_speed_cap_rad_per_s, angular_acceleration_limit_rad_per_s2, admittance_rad_per_n_m_s,
+    torque_saturation_n_m,
 });
 
 crate::convert_both_ways!(Floors, dragteach_core::safety::Floors, {
-    deadband_n, joint_limit_margin_rad,
+    deadband_n, joint_limit_margin_rad, torque_deadband_n_m,
 });
 
 impl From<&SafetyConfig> for Safety {

@@ -29,7 +29,7 @@ impl Controller {
         params.validate()?;
         self.safety.check(&params)?;
         Self::check_method(&self.robot, params.ik_method)?;
-        self.target = Blended::target(&params);
+        self.target = Blended::target(&params, self.robot.dof());
         self.params = params;
         Ok(())
     }
@@ -37,12 +37,26 @@ impl Controller {
     /// Records the latest force sample (N, in the base frame) taken at `t_s`. A non-finite
     /// sample is dropped, faults the controller until a good one arrives, and is reported.
     pub fn set_force(&mut self, force_n: [f64; 3], t_s: f64) -> Result<(), ForceRejected> {
-        if !force_n.iter().all(|v| v.is_finite()) || !t_s.is_finite() {
+        self.set_wrench(force_n, [0.0; 3], t_s)
+    }
+
+    /// Records the latest force (N) and torque (N·m) sample, both in the base frame, taken at
+    /// `t_s` (a 6-axis sensor). The torque turns the tool in the full pose task
+    /// ([`crate::TaskSpace::Pose`]); the position task ignores it. A sample with any number
+    /// not finite is dropped as a whole, as for [`Controller::set_force`].
+    pub fn set_wrench(
+        &mut self,
+        force_n: [f64; 3],
+        torque_n_m: [f64; 3],
+        t_s: f64,
+    ) -> Result<(), ForceRejected> {
+        if !force_n.iter().chain(torque_n_m.iter()).all(|v| v.is_finite()) || !t_s.is_finite() {
             self.faults.non_finite_force = true;
             return Err(ForceRejected { force_n });
         }
         self.faults.non_finite_force = false;
-        self.force_raw = Vec3::new(force_n[0], force_n[1], force_n[2]);
+        self.force_raw = Vec3::from(force_n);
+        self.torque_raw = Vec3::from(torque_n_m);
         self.force_time_s = Some(t_s);
         Ok(())
     }
@@ -156,6 +170,7 @@ impl Controller {
     pub fn estop(&mut self) {
         self.estopped = true;
         self.v_ref = Vec3::zeros();
+        self.w_ref = Vec3::zeros();
         self.joint_move = None;
         self.joint_setpoint = None;
     }
@@ -174,6 +189,7 @@ impl Controller {
         self.joint_setpoint = None;
         self.force_time_s = None;
         self.force_raw = Vec3::zeros();
+        self.torque_raw = Vec3::zeros();
         self.synced = false;
     }
 
@@ -192,6 +208,7 @@ impl Controller {
         self.t_prev_s = None;
         self.resync_reference();
         self.conditioner.reset();
+        self.torque_conditioner.reset();
         self.active = self.target;
         self.active.optimize_weight = 0.0;
         self.synced = true;
@@ -215,12 +232,21 @@ impl Controller {
         self.v_cmd = Vec3::zeros();
         self.e_prev = Vec3::zeros();
         self.e_int = Vec3::zeros();
+        self.resync_orientation();
+    }
+
+    /// The orientation reference restarts at the command, at rest.
+    pub(super) fn resync_orientation(&mut self) {
+        self.r_ref = self.chain_cmd.tool_rotation;
+        self.w_ref = Vec3::zeros();
+        self.w_cmd = Vec3::zeros();
+        self.er_prev = Vec3::zeros();
     }
 }
 
 /// A force sample that was refused.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
-#[error("force sample [{}, {}, {}] N is not finite; dropped", force_n[0], force_n[1], force_n[2])]
+#[error("force sample [{}, {}, {}] N (or its torque) is not finite; dropped", force_n[0], force_n[1], force_n[2])]
 pub struct ForceRejected {
     /// The sample as given.
     pub force_n: [f64; 3],

@@ -26,8 +26,11 @@
 mod blend;
 mod inputs;
 mod output;
+mod pose;
 mod proposal;
 mod tick;
+
+use nalgebra::Matrix3;
 
 use crate::Vec3;
 use crate::admittance::{AdmittanceParams, ForceConditioner};
@@ -50,6 +53,10 @@ const MAX_INTEGRAL_M_S: f64 = 0.05;
 /// The configuration optimization's self-motion turns no joint faster than this, rad/s: a
 /// person guiding the arm sees the elbow drift, not swing.
 pub const SELF_MOTION_MAX_SPEED_RAD_PER_S: f64 = 0.5;
+
+/// The orientation reference may lead the measured orientation by at most this much, rad
+/// (the full pose task's anti-windup).
+const MAX_ROTATION_LEAD_RAD: f64 = 0.1;
 
 /// A joint move uses at most this fraction of each joint's velocity and acceleration limits.
 pub const MOVE_LIMIT_FRACTION: f64 = 0.5;
@@ -88,6 +95,9 @@ pub struct Controller {
     active: Blended,
     conditioner: ForceConditioner,
     force_raw: Vec3,
+    /// The latest torque sample, base frame (zero from a 3-axis sensor).
+    torque_raw: Vec3,
+    torque_conditioner: ForceConditioner,
     force_time_s: Option<f64>,
     q_cmd: JointVector,
     /// The chain walked at `q_cmd` (the envelope walks it; the next tick's IK reuses it).
@@ -99,6 +109,12 @@ pub struct Controller {
     v_cmd: Vec3,
     e_prev: Vec3,
     e_int: Vec3,
+    /// The orientation reference of the full pose task, and its angular velocity, the
+    /// commanded one and the last orientation error.
+    r_ref: Matrix3<f64>,
+    w_ref: Vec3,
+    w_cmd: Vec3,
+    er_prev: Vec3,
     track_target: Option<Vec3>,
     joint_move: Option<MinimumJerk>,
     /// The latest setpoint of a joint stream (a teach program's player).
@@ -128,7 +144,7 @@ impl Controller {
         let home = robot.home();
         let chain = robot.chain(&home);
         let p = chain.tool_position;
-        let target = Blended::target(&params);
+        let target = Blended::target(&params, robot.dof());
         let out = ControlOutput {
             tick: 0,
             q_command: home,
@@ -137,6 +153,9 @@ impl Controller {
             velocity_m_per_s: Vec3::zeros(),
             force_raw_n: Vec3::zeros(),
             force_n: Vec3::zeros(),
+            torque_raw_n_m: Vec3::zeros(),
+            torque_n_m: Vec3::zeros(),
+            angular_velocity_rad_per_s: Vec3::zeros(),
             w: objective::w(&robot, &home),
             mode: ControlMode::Guiding,
             faults: Faults::default(),
@@ -154,6 +173,8 @@ impl Controller {
             active: target,
             conditioner: ForceConditioner::default(),
             force_raw: Vec3::zeros(),
+            torque_raw: Vec3::zeros(),
+            torque_conditioner: ForceConditioner::default(),
             force_time_s: None,
             q_cmd: home,
             chain_cmd: chain,
@@ -163,6 +184,10 @@ impl Controller {
             v_cmd: Vec3::zeros(),
             e_prev: Vec3::zeros(),
             e_int: Vec3::zeros(),
+            r_ref: chain.tool_rotation,
+            w_ref: Vec3::zeros(),
+            w_cmd: Vec3::zeros(),
+            er_prev: Vec3::zeros(),
             track_target: None,
             joint_move: None,
             joint_setpoint: None,

@@ -95,6 +95,12 @@ pub struct ControlOutput {
     pub force_raw_n: Vec3,
     /// The force the admittance acted on (filtered, deadband, mask).
     pub force_n: Vec3,
+    /// The latest raw torque sample, N·m, base frame (zero when none).
+    pub torque_raw_n_m: Vec3,
+    /// The torque the rotational admittance acted on (the full pose task only).
+    pub torque_n_m: Vec3,
+    /// Commanded angular velocity of the tool frame (before the envelope), rad/s.
+    pub angular_velocity_rad_per_s: Vec3,
     /// W at the commanded configuration.
     pub w: f64,
     /// Mode.

@@ -13,6 +13,7 @@ use crate::robot::JointVector;
 pub(super) struct Proposal {
     pub(super) q: JointVector,
     pub(super) velocity: Vec3,
+    pub(super) angular_velocity: Vec3,
     pub(super) step_kind: StepKind,
     pub(super) joint_speed_limited: bool,
     pub(super) speed_capped: bool,
@@ -22,10 +23,11 @@ pub(super) struct Proposal {
 
 impl Proposal {
     /// The command `q`, exact, at no Cartesian velocity, nothing limited.
-    fn at(q: JointVector) -> Self {
+    pub(super) fn at(q: JointVector) -> Self {
         Self {
             q,
             velocity: Vec3::zeros(),
+            angular_velocity: Vec3::zeros(),
             step_kind: StepKind::Exact,
             joint_speed_limited: false,
             speed_capped: false,
@@ -55,17 +57,18 @@ impl Controller {
         Proposal::at(q)
     }
 
-    /// Guiding, tracking and holding: admittance → reference → PID → IK step → joint
-    /// limits → following-error clamp.
-    pub(super) fn admittance(
+    /// The admittance's Cartesian velocity command: admittance → reference → PID → the
+    /// speed cap and the acceleration limit, walls slid along. At rest (no hand, or a fault,
+    /// once the reference has stopped, and `may_rest`) the reference follows the command
+    /// instead and nothing moves.
+    pub(super) fn linear_command(
         &mut self,
         mode: ControlMode,
         force: &Vec3,
         x_meas: &Vec3,
-        q_measured: &JointVector,
         dt: f64,
-    ) -> Proposal {
-        let robot = &self.robot;
+        may_rest: bool,
+    ) -> Linear {
         let a = self.active;
         // Admittance: the reference velocity.
         let mut v_desired = match (mode, self.track_target) {
@@ -88,7 +91,8 @@ impl Controller {
         }
         let max_dv = a.acceleration * dt;
         self.v_ref += limit_norm(v_desired - self.v_ref, max_dv);
-        if matches!(mode, ControlMode::Guiding | ControlMode::Holding)
+        if may_rest
+            && matches!(mode, ControlMode::Guiding | ControlMode::Holding)
             && v_desired == Vec3::zeros()
             && self.v_ref == Vec3::zeros()
         {
@@ -99,14 +103,11 @@ impl Controller {
             self.e_prev = self.x_ref - x_meas;
             self.e_int = Vec3::zeros();
             self.v_cmd = Vec3::zeros();
-            return Proposal {
-                q: self.q_cmd,
-                velocity: Vec3::zeros(),
-                step_kind: StepKind::Exact,
-                joint_speed_limited: false,
+            return Linear {
+                v: Vec3::zeros(),
                 speed_capped,
-                optimizing: false,
                 sliding: slid_ref,
+                rest: true,
             };
         }
         self.x_ref += self.v_ref * dt;
@@ -142,8 +143,39 @@ impl Controller {
         }
         // The acceleration limit holds on what is commanded, not only on the reference.
         let v = self.v_cmd + limit_norm(v - self.v_cmd, max_dv);
-        let sliding = slid_ref || slid_cmd;
         self.v_cmd = v;
+        Linear {
+            v,
+            speed_capped,
+            sliding: slid_ref || slid_cmd,
+            rest: false,
+        }
+    }
+
+    /// Guiding, tracking and holding: admittance → reference → PID → IK step → joint
+    /// limits → following-error clamp.
+    pub(super) fn admittance(
+        &mut self,
+        mode: ControlMode,
+        force: &Vec3,
+        x_meas: &Vec3,
+        q_measured: &JointVector,
+        dt: f64,
+    ) -> Proposal {
+        let linear = self.linear_command(mode, force, x_meas, dt, true);
+        if linear.rest {
+            return Proposal {
+                speed_capped: linear.speed_capped,
+                sliding: linear.sliding,
+                ..Proposal::at(self.q_cmd)
+            };
+        }
+        let robot = &self.robot;
+        let a = self.active;
+        let cap = a.speed_cap;
+        let mut speed_capped = linear.speed_capped;
+        let sliding = linear.sliding;
+        let v = linear.v;
         let dp = v * dt;
 
         // IK step at the commanded configuration (its chain walked by the envelope).
@@ -200,6 +232,7 @@ impl Controller {
         Proposal {
             q,
             velocity: v,
+            angular_velocity: Vec3::zeros(),
             step_kind: st.kind,
             joint_speed_limited: factor < 1.0,
             speed_capped,
@@ -207,6 +240,14 @@ impl Controller {
             sliding,
         }
     }
+}
+
+/// The admittance's Cartesian velocity command, or rest.
+pub(super) struct Linear {
+    pub(super) v: Vec3,
+    pub(super) speed_capped: bool,
+    pub(super) sliding: bool,
+    pub(super) rest: bool,
 }
 
 /// The proposal keeps every watched point's first-order speed this far under the cap: the

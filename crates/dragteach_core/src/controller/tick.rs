@@ -45,6 +45,7 @@ impl Controller {
             max_speed: r.max_velocity() * self.active.speed_fraction,
             max_acceleration: *r.max_acceleration(),
             cap_m_per_s: self.active.speed_cap,
+            angular_cap_rad_per_s: self.active.angular_cap,
         }
     }
 
@@ -65,10 +66,15 @@ impl Controller {
             1.0
         };
 
-        let x_meas = if measured_ok {
-            self.robot.fk(q_measured)
+        // The full pose task needs the measured orientation too (one chain walk either way).
+        let pose_was = self.active.pose;
+        let (x_meas, r_meas) = if measured_ok && (pose_was || self.target.pose) {
+            let c = self.robot.chain(q_measured);
+            (c.tool_position, c.tool_rotation)
+        } else if measured_ok {
+            (self.robot.fk(q_measured), self.r_ref)
         } else {
-            self.out.position_m
+            (self.out.position_m, self.r_ref)
         };
         self.faults.stale_force = match self.force_time_s {
             Some(t) => t_s - t > self.params.stale_force_timeout_s,
@@ -107,13 +113,15 @@ impl Controller {
             self.end_joint_motion();
         }
 
-        let raw = if fresh_force {
-            self.force_raw
+        let (raw, raw_torque) = if fresh_force {
+            (self.force_raw, self.torque_raw)
         } else {
-            Vec3::zeros()
+            (Vec3::zeros(), Vec3::zeros())
         };
         // The self-motion runs only while a hand guides the arm.
-        let hand_on = mode == ControlMode::Guiding && soft_force_present(&raw, &self.active);
+        let hand_on = mode == ControlMode::Guiding
+            && (soft_force_present(&raw, &self.active)
+                || (self.active.pose && soft_torque_present(&raw_torque, &self.active)));
         let mut target = self.target;
         if !hand_on {
             target.optimize_weight = 0.0;
@@ -123,20 +131,41 @@ impl Controller {
             // The self-motion stops with the hand (the envelope brakes it).
             self.active.optimize_weight = 0.0;
         }
+        if self.active.pose != pose_was {
+            // The task changed: the orientation reference starts where the command is.
+            self.resync_orientation();
+        }
         let a = self.active;
-        let force = self.conditioner.apply(
-            &raw,
-            dt,
-            a.saturation,
-            self.params.filter_time_constant_s,
-            a.deadband,
-            &a.mask,
-        );
+        let force = a.guide_translation
+            * self.conditioner.apply(
+                &raw,
+                dt,
+                a.saturation,
+                self.params.filter_time_constant_s,
+                a.deadband,
+                &a.mask,
+            );
+        let torque = if a.pose {
+            a.guide_rotation
+                * self.torque_conditioner.apply(
+                    &raw_torque,
+                    dt,
+                    a.torque_saturation,
+                    self.params.filter_time_constant_s,
+                    a.torque_deadband,
+                    &a.rotation_mask,
+                )
+        } else {
+            Vec3::zeros()
+        };
 
         let proposal = match mode {
             ControlMode::EStopped => self.hold(),
             _ if !measured_ok => self.hold(),
             ControlMode::Moving => self.follow_move(dt),
+            _ if a.pose => {
+                self.admittance_pose(mode, &force, &torque, &x_meas, &r_meas, q_measured, dt)
+            }
             _ => self.admittance(mode, &force, &x_meas, q_measured, dt),
         };
 
@@ -177,6 +206,9 @@ impl Controller {
             velocity_m_per_s: proposal.velocity,
             force_raw_n: self.force_raw,
             force_n: force,
+            torque_raw_n_m: self.torque_raw,
+            torque_n_m: torque,
+            angular_velocity_rad_per_s: proposal.angular_velocity,
             w: objective::w(&self.robot, &self.q_cmd),
             mode,
             faults: self.faults,
@@ -187,6 +219,11 @@ impl Controller {
         };
         &self.out
     }
+}
+
+/// True when the raw torque is past the torque deadband in force (a hand turning the tool).
+pub(super) fn soft_torque_present(raw: &Vec3, a: &Blended) -> bool {
+    raw.component_mul(&a.rotation_mask).norm() > a.torque_deadband
 }
 
 /// True when the raw force is past the deadband in force (a hand on the arm).

@@ -17,6 +17,7 @@ pub mod geometric;
 pub mod linalg;
 mod planar_step;
 pub mod pose;
+pub mod pose_step;
 pub mod step;
 pub mod task;
 

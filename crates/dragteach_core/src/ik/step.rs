@@ -152,7 +152,7 @@ pub fn augmented_split(
 /// (the same trust region as the augmented step), and never past the minimum of W along the
 /// line, `t* = |v|² / (vᵀ H v)` (exact to second order: W is separable, H its diagonal
 /// Hessian), so a null-space step does not raise W.
-fn descent_step_length(v: &JointVector, hess_diag: &JointVector, lambda: f64) -> f64 {
+pub(crate) fn descent_step_length(v: &JointVector, hess_diag: &JointVector, lambda: f64) -> f64 {
     let vv = v.norm_squared();
     let trust = lambda / vv.sqrt().max(1.0);
     let vhv: f64 = v.iter().zip(hess_diag.iter()).map(|(a, h)| a * a * h).sum();

@@ -8,7 +8,8 @@
 //!   measured arm was, at start-up, or a margin was raised) only moves back in;
 //! - moves each joint no faster than its speed limit and changes its speed by no more than
 //!   its acceleration limit allows in one period;
-//! - moves the tool point and every joint origin no faster than the speed cap;
+//! - moves the tool point and every joint origin no faster than the speed cap, and turns the
+//!   tool frame no faster than the angular speed cap;
 //! - keeps the tool point and every joint origin inside keep-in zones, out of keep-out zones
 //!   and above the floor;
 //! - and can always stop within those limits: after the step, braking every joint in
@@ -29,6 +30,7 @@
 //!
 //! Allocation-free; its time is bounded.
 
+use nalgebra::Matrix3;
 use serde::Serialize;
 
 use super::{Allowance, STARTED_INSIDE_TOLERANCE_M, WatchedPoints, ZoneSet};
@@ -68,6 +70,8 @@ pub struct EnvelopeLimits {
     pub max_acceleration: JointVector,
     /// Cap on the speed of the tool point and every joint origin, m/s.
     pub cap_m_per_s: f64,
+    /// Cap on the angular speed of the tool frame, rad/s.
+    pub angular_cap_rad_per_s: f64,
 }
 
 /// Which limits bound a tick's requested step (all false: it went out unchanged).
@@ -83,6 +87,8 @@ pub struct Bound {
     pub tool_speed: bool,
     /// The speed cap, at a joint origin (the elbow swinging in the self-motion, say).
     pub origin_speed: bool,
+    /// The angular speed cap, at the tool frame.
+    pub tool_rotation: bool,
     /// A keep-in or keep-out zone or the floor.
     pub zone: bool,
     /// Nothing of the requested step could be taken: the command brakes (a limit was
@@ -98,6 +104,7 @@ impl Bound {
             || self.joint_acceleration
             || self.tool_speed
             || self.origin_speed
+            || self.tool_rotation
             || self.zone
             || self.braking
     }
@@ -110,6 +117,7 @@ impl Bound {
             (self.joint_acceleration, "joint_acceleration"),
             (self.tool_speed, "tool_speed"),
             (self.origin_speed, "origin_speed"),
+            (self.tool_rotation, "tool_rotation"),
             (self.zone, "zone"),
             (self.braking, "braking"),
         ]
@@ -136,18 +144,25 @@ struct Verdict {
     position: bool,
     tool: bool,
     origin: bool,
+    rotation: bool,
     zone: bool,
 }
 
 impl Verdict {
     fn ok(&self) -> bool {
-        !(self.acceleration || self.speed || self.position || self.tool || self.origin || self.zone)
+        !(self.acceleration
+            || self.speed
+            || self.position
+            || self.tool
+            || self.origin
+            || self.rotation
+            || self.zone)
     }
     fn hard(&self) -> bool {
         self.position || self.zone
     }
     fn cartesian(&self) -> bool {
-        self.tool || self.origin
+        self.tool || self.origin || self.rotation
     }
 }
 
@@ -165,6 +180,11 @@ struct Tick<'a> {
     zones: &'a ZoneSet,
     q: &'a JointVector,
     now: WatchedPoints,
+    /// The tool frame's orientation at `q`.
+    now_rotation: Matrix3<f64>,
+    /// The least `trace(R_nowᵀ R_next)` the angular cap allows in one tick:
+    /// `1 + 2·cos(angle)`.
+    min_rotation_trace: f64,
     /// What each point may reach in each zone (only read with zones).
     allowed: &'a [Allowance; crate::MAX_JOINTS + 1],
     /// The last step at this tick's period.
@@ -220,6 +240,9 @@ impl Tick<'_> {
                     v.origin = true;
                 }
             }
+        }
+        if rotation_trace(&self.now_rotation, &chain.tool_rotation) < self.min_rotation_trace {
+            v.rotation = true;
         }
         if !self.zones.is_empty() {
             for k in 0..count {
@@ -459,11 +482,14 @@ impl Envelope {
             }
         }
         let dt2 = dt_s * dt_s;
+        let angle = (limits.angular_cap_rad_per_s * dt_s * (1.0 + SLACK)).min(std::f64::consts::PI);
         let tick = Tick {
             robot,
             zones,
             q,
             now: now_points,
+            now_rotation: now.tool_rotation,
+            min_rotation_trace: 1.0 + 2.0 * angle.cos(),
             allowed: &self.allowed,
             d_prev: self.velocity * dt_s,
             delta: limits.max_acceleration * dt2,
@@ -486,6 +512,7 @@ impl Envelope {
             joint_acceleration: v.acceleration,
             tool_speed: v.tool,
             origin_speed: v.origin,
+            tool_rotation: v.rotation,
             zone: v.zone,
             braking: !wanted.verdict.ok() && chosen.d == tick.braking_step(),
         };
@@ -577,4 +604,9 @@ impl Tick<'_> {
             self.d_prev * (1.0 - 1.0 / t)
         }
     }
+}
+
+/// `trace(aᵀ b) = 1 + 2·cos θ`, θ the angle of the rotation from `a` to `b`.
+fn rotation_trace(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
+    a.component_mul(b).sum()
 }

@@ -9,7 +9,10 @@
 //! back under the new one (a braking-ramp monitor, as safety controllers do), and reports the
 //! longest such ramp.
 
+use nalgebra::Matrix3;
+
 use super::{WatchedPoints, ZoneSet};
+use crate::ik::task::rotation_error;
 use crate::robot::{JointVector, Robot};
 
 /// The limits a stream must keep at one command.
@@ -25,6 +28,8 @@ pub struct JudgeLimits {
     pub max_acceleration: JointVector,
     /// Cap on the speed of every watched point, m/s.
     pub cap_m_per_s: f64,
+    /// Cap on the tool frame's angular speed, rad/s (infinite: not judged).
+    pub angular_cap_rad_per_s: f64,
 }
 
 impl JudgeLimits {
@@ -42,7 +47,14 @@ impl JudgeLimits {
             max_speed: robot.max_velocity() * speed_fraction,
             max_acceleration: *robot.max_acceleration(),
             cap_m_per_s,
+            angular_cap_rad_per_s: f64::INFINITY,
         }
+    }
+
+    /// These limits with the tool frame's angular speed judged against `cap_rad_per_s`.
+    pub fn with_angular_cap(mut self, cap_rad_per_s: f64) -> Self {
+        self.angular_cap_rad_per_s = cap_rad_per_s;
+        self
     }
 }
 
@@ -61,6 +73,10 @@ pub struct JudgeReport {
     pub worst_origin_speed_m_per_s: f64,
     /// Fastest watched point over the cap in force.
     pub worst_cap_ratio: f64,
+    /// Fastest turn of the tool frame, rad/s.
+    pub worst_angular_speed_rad_per_s: f64,
+    /// Fastest turn of the tool frame over the angular cap in force.
+    pub worst_angular_cap_ratio: f64,
     /// Commands with a joint outside its limits that was not moving back in.
     pub joint_limit_violations: u64,
     /// Farthest a joint went past its limit, rad.
@@ -80,6 +96,7 @@ impl JudgeReport {
         self.worst_joint_speed_ratio <= 1.0 + tolerance
             && self.worst_joint_acceleration_ratio <= 1.0 + tolerance
             && self.worst_cap_ratio <= 1.0 + tolerance
+            && self.worst_angular_cap_ratio <= 1.0 + tolerance
             && self.joint_limit_violations == 0
             && self.zone_violations == 0
     }
@@ -100,6 +117,12 @@ impl JudgeReport {
             .worst_origin_speed_m_per_s
             .max(other.worst_origin_speed_m_per_s);
         self.worst_cap_ratio = self.worst_cap_ratio.max(other.worst_cap_ratio);
+        self.worst_angular_speed_rad_per_s = self
+            .worst_angular_speed_rad_per_s
+            .max(other.worst_angular_speed_rad_per_s);
+        self.worst_angular_cap_ratio = self
+            .worst_angular_cap_ratio
+            .max(other.worst_angular_cap_ratio);
         self.joint_limit_violations += other.joint_limit_violations;
         self.worst_limit_excess_rad = self
             .worst_limit_excess_rad
@@ -124,6 +147,10 @@ pub struct StreamJudge {
     position_ramp: [bool; crate::MAX_JOINTS],
     /// The stream braking after the cap was lowered under it.
     cap_ramp: bool,
+    /// The stream braking after the angular cap was lowered under it.
+    angular_ramp: bool,
+    /// The tool frame's orientation at the previous command.
+    prev_rotation: Matrix3<f64>,
     ramp_s: f64,
     /// Per point and zone, the shallowest the point has been.
     zone_best: Option<[super::Allowance; crate::MAX_JOINTS + 1]>,
@@ -147,6 +174,8 @@ impl StreamJudge {
             speed_ramp: [false; crate::MAX_JOINTS],
             position_ramp: [false; crate::MAX_JOINTS],
             cap_ramp: false,
+            angular_ramp: false,
+            prev_rotation: Matrix3::identity(),
             ramp_s: 0.0,
             zone_best: None,
             report: JudgeReport::default(),
@@ -166,6 +195,7 @@ impl StreamJudge {
         self.speed_ramp = [false; crate::MAX_JOINTS];
         self.position_ramp = [false; crate::MAX_JOINTS];
         self.cap_ramp = false;
+        self.angular_ramp = false;
         self.ramp_s = 0.0;
         self.zone_best = None;
     }
@@ -173,7 +203,8 @@ impl StreamJudge {
     /// Judges the next command, `dt_s` after the previous one, under `limits`.
     pub fn observe(&mut self, q: &JointVector, dt_s: f64, limits: &JudgeLimits) {
         let n = self.robot.dof();
-        let points = WatchedPoints::of(&self.robot.chain(q));
+        let chain = self.robot.chain(q);
+        let points = WatchedPoints::of(&chain);
         if self.prev.is_none() {
             // A stream starts at rest.
             self.prev_step = Some(JointVector::zeros());
@@ -209,6 +240,11 @@ impl StreamJudge {
             }
             if limits.cap_m_per_s < old.cap_m_per_s && self.report.commands > 0 {
                 self.cap_ramp = true;
+            }
+            if limits.angular_cap_rad_per_s < old.angular_cap_rad_per_s
+                && self.report.commands > 0
+            {
+                self.angular_ramp = true;
             }
         }
         self.prev_limits = Some(*limits);
@@ -319,11 +355,30 @@ impl StreamJudge {
                 }
             };
             r.worst_cap_ratio = r.worst_cap_ratio.max(ratio);
+            let angular =
+                rotation_error(&chain.tool_rotation, &self.prev_rotation).norm() / dt_s;
+            r.worst_angular_speed_rad_per_s = r.worst_angular_speed_rad_per_s.max(angular);
+            let cap = limits.angular_cap_rad_per_s;
+            let ratio = if self.angular_ramp && angular > cap * (1.0 + REL) {
+                exempted = true;
+                if joints_slowing { 0.0 } else { f64::INFINITY }
+            } else {
+                self.angular_ramp = false;
+                if cap > 0.0 {
+                    angular / cap
+                } else if angular > EPS {
+                    f64::INFINITY
+                } else {
+                    0.0
+                }
+            };
+            r.worst_angular_cap_ratio = r.worst_angular_cap_ratio.max(ratio);
             self.prev_step = Some(step);
         }
         // The time a tightened limit was not yet met (the stream braking toward it).
         self.ramp_s = if exempted { self.ramp_s + dt_s } else { 0.0 };
         r.longest_ramp_s = r.longest_ramp_s.max(self.ramp_s);
         self.prev = Some((*q, points));
+        self.prev_rotation = chain.tool_rotation;
     }
 }

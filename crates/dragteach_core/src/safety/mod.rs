@@ -63,6 +63,14 @@ pub struct Ceilings {
     pub admittance_m_per_n_s: f64,
     /// A replay or joint move stops when the measured force exceeds this, N.
     pub replay_stop_force_n: f64,
+    /// Cap on the tool frame's angular speed, rad/s.
+    pub angular_speed_cap_rad_per_s: f64,
+    /// Angular acceleration limit of the tool's commanded rotation, rad/s².
+    pub angular_acceleration_limit_rad_per_s2: f64,
+    /// Rotational admittance, rad/(N·m·s).
+    pub admittance_rad_per_n_m_s: f64,
+    /// Torque saturation, N·m.
+    pub torque_saturation_n_m: f64,
 }
 
 impl Default for Ceilings {
@@ -77,6 +85,10 @@ impl Default for Ceilings {
             max_following_error_rad: p.max_following_error_rad,
             admittance_m_per_n_s: 0.05,
             replay_stop_force_n: p.replay_stop_force_n,
+            angular_speed_cap_rad_per_s: p.angular_speed_cap_rad_per_s,
+            angular_acceleration_limit_rad_per_s2: p.angular_acceleration_limit_rad_per_s2,
+            admittance_rad_per_n_m_s: 1.0,
+            torque_saturation_n_m: p.torque_saturation_n_m,
         }
     }
 }
@@ -90,6 +102,8 @@ pub struct Floors {
     pub deadband_n: f64,
     /// Distance the command keeps from each joint limit, rad.
     pub joint_limit_margin_rad: f64,
+    /// Soft torque deadband, N·m.
+    pub torque_deadband_n_m: f64,
 }
 
 impl Default for Floors {
@@ -98,6 +112,7 @@ impl Default for Floors {
         Self {
             deadband_n: p.deadband_n,
             joint_limit_margin_rad: p.joint_limit_margin_rad,
+            torque_deadband_n_m: p.torque_deadband_n_m,
         }
     }
 }
@@ -206,10 +221,15 @@ impl SafetyConfig {
                 max_following_error_rad: 3.2,
                 admittance_m_per_n_s: 1.0,
                 replay_stop_force_n: 1000.0,
+                angular_speed_cap_rad_per_s: 6.3,
+                angular_acceleration_limit_rad_per_s2: 1000.0,
+                admittance_rad_per_n_m_s: 10.0,
+                torque_saturation_n_m: 500.0,
             },
             floors: Floors {
                 deadband_n: 0.0,
                 joint_limit_margin_rad: 0.0,
+                torque_deadband_n_m: 0.0,
             },
             zone_specs: Vec::new(),
             zones: ZoneSet::default(),
@@ -226,7 +246,7 @@ impl SafetyConfig {
         &self.zones
     }
 
-    fn bounds(&self) -> [ParamBound; 10] {
+    fn bounds(&self) -> [ParamBound; 15] {
         let c = &self.ceilings;
         let f = &self.floors;
         [
@@ -277,6 +297,36 @@ impl SafetyConfig {
                 ceiling: true,
                 limit: c.replay_stop_force_n,
                 value: |p| p.replay_stop_force_n,
+            },
+            ParamBound {
+                name: "angular_speed_cap_rad_per_s",
+                ceiling: true,
+                limit: c.angular_speed_cap_rad_per_s,
+                value: |p| p.angular_speed_cap_rad_per_s,
+            },
+            ParamBound {
+                name: "angular_acceleration_limit_rad_per_s2",
+                ceiling: true,
+                limit: c.angular_acceleration_limit_rad_per_s2,
+                value: |p| p.angular_acceleration_limit_rad_per_s2,
+            },
+            ParamBound {
+                name: "admittance_rad_per_n_m_s",
+                ceiling: true,
+                limit: c.admittance_rad_per_n_m_s,
+                value: |p| p.admittance_rad_per_n_m_s,
+            },
+            ParamBound {
+                name: "torque_saturation_n_m",
+                ceiling: true,
+                limit: c.torque_saturation_n_m,
+                value: |p| p.torque_saturation_n_m,
+            },
+            ParamBound {
+                name: "torque_deadband_n_m",
+                ceiling: false,
+                limit: f.torque_deadband_n_m,
+                value: |p| p.torque_deadband_n_m,
             },
             ParamBound {
                 name: "deadband_n",
@@ -347,6 +397,13 @@ fn set_param(p: &mut AdmittanceParams, name: &str, value: f64) {
         "max_following_error_rad" => p.max_following_error_rad = value,
         "admittance_m_per_n_s" => p.admittance_m_per_n_s = value,
         "replay_stop_force_n" => p.replay_stop_force_n = value,
+        "angular_speed_cap_rad_per_s" => p.angular_speed_cap_rad_per_s = value,
+        "angular_acceleration_limit_rad_per_s2" => {
+            p.angular_acceleration_limit_rad_per_s2 = value
+        }
+        "admittance_rad_per_n_m_s" => p.admittance_rad_per_n_m_s = value,
+        "torque_saturation_n_m" => p.torque_saturation_n_m = value,
+        "torque_deadband_n_m" => p.torque_deadband_n_m = value,
         "deadband_n" => p.deadband_n = value,
         "joint_limit_margin_rad" => p.joint_limit_margin_rad = value,
         _ => {}
