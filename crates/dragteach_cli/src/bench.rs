@@ -16,7 +16,7 @@ use dragteach_core::ik::{IkMethod, IkOptions};
 use dragteach_core::random::{SplitMix, random_zones};
 use dragteach_core::safety::{JudgeLimits, JudgeReport, StreamJudge};
 use dragteach_core::{
-    AdmittanceParams, Controller, JointVector, Robot, SafetyConfig, SimArm, Vec3,
+    AdmittanceParams, Controller, JointVector, Robot, SafetyConfig, SimArm, TaskSpace, Vec3,
 };
 use serde_json::json;
 
@@ -136,7 +136,13 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
     let full_pose = full_pose(robot, args.n, args.seed);
     let dense = versus_dense_sampling(robot, &targets[..targets.len().min(DENSE_TARGETS)]);
     let axis = base_axis(robot, args.seed);
-    let tick = bench_tick(robot, args.ticks)?;
+    let tick = bench_tick(robot, args.ticks, TaskSpace::Position)?;
+    // The full pose task: the force moves the tool and a torque turns it.
+    let pose_tick = if robot.dof() >= 6 {
+        bench_tick(robot, args.ticks, TaskSpace::Pose)?
+    } else {
+        json!(null)
+    };
     if !(args.safety_drag_s.is_finite() && args.safety_drag_s > 0.0) {
         anyhow::bail!("--safety-drag-s must be a positive number");
     }
@@ -150,6 +156,7 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
         "versus_dense_sampling": dense,
         "base_axis": axis,
         "controller_tick": tick,
+        "controller_tick_full_pose": pose_tick,
         "safety": safety,
     });
     writeln!(
@@ -316,9 +323,14 @@ fn base_axis(robot: &Robot, seed: u64) -> serde_json::Value {
     })
 }
 
-/// Times `Controller::tick` in the closed loop with a drag that changes direction.
-fn bench_tick(robot: &Robot, ticks: usize) -> Result<serde_json::Value> {
-    let mut c = Controller::new(robot.clone(), AdmittanceParams::default())?;
+/// Times `Controller::tick` in the closed loop with a drag that changes direction (and in
+/// the full pose task, a torque that turns the tool).
+fn bench_tick(robot: &Robot, ticks: usize, task: TaskSpace) -> Result<serde_json::Value> {
+    let params = AdmittanceParams {
+        task,
+        ..AdmittanceParams::default()
+    };
+    let mut c = Controller::new(robot.clone(), params)?;
     let mut arm = SimArm::new(robot, robot.home());
     let mut times = Vec::with_capacity(ticks);
     for k in 0..ticks {
@@ -330,7 +342,13 @@ fn bench_tick(robot: &Robot, ticks: usize) -> Result<serde_json::Value> {
             2 => [-12.0, 0.0, 0.0],
             _ => [0.0, -12.0, -4.0],
         };
-        c.set_force(f, t)?;
+        let torque = match phase {
+            0 => [0.0, 0.0, 2.0],
+            1 => [1.5, 0.0, 0.0],
+            2 => [0.0, 0.0, -2.0],
+            _ => [0.0, -1.5, 0.0],
+        };
+        c.set_wrench(f, torque, t)?;
         let start = Instant::now();
         let out = c.tick(t, black_box(arm.q()));
         let q_cmd = out.q_command;

@@ -93,3 +93,51 @@ fn tick_allocates_nothing_for_the_seven_joint_arm() {
         assert_eq!(n, 0, "{method}: {n} allocations per tick");
     }
 }
+
+#[test]
+fn tick_allocates_nothing_in_the_full_pose_task() {
+    use dragteach_core::{GuidingMode, TaskSpace};
+    for name in ["panda.urdf", "ur5e.urdf"] {
+        let text = dragteach_core::robot::SHIPPED_ROBOTS
+            .iter()
+            .find(|(file, _)| *file == name)
+            .map(|(_, text)| *text)
+            .expect("shipped");
+        let robot = Robot::from_urdf(text, None, None).expect("valid");
+        for (method, guiding) in [
+            (IkMethod::Augmented, GuidingMode::Free),
+            (IkMethod::Projection, GuidingMode::Plane),
+            (IkMethod::Dls, GuidingMode::Rotation),
+        ] {
+            let params = AdmittanceParams {
+                ik_method: method,
+                task: TaskSpace::Pose,
+                guiding,
+                ..Default::default()
+            };
+            let mut c = Controller::new(robot.clone(), params).expect("valid");
+            let mut arm = SimArm::new(&robot, robot.home());
+            let mut inside = true;
+            let n = allocation_counter::measure(|| {
+                for k in 0..3000 {
+                    let t = k as f64 * 1e-3;
+                    let (f, tq) = if k < 1500 {
+                        ([15.0, 5.0, -5.0], [1.0, -2.0, 3.0])
+                    } else {
+                        ([-5.0, -15.0, 10.0], [-3.0, 1.0, 0.5])
+                    };
+                    let _ = c.set_wrench(f, tq, t);
+                    let q = c.tick(t, arm.q()).q_command;
+                    inside &= robot.within_limits(&q);
+                    arm.step(&q, 1e-3);
+                    if k == 1000 {
+                        let _ = c.set_wrench([0.0; 3], [f64::NAN; 3], t);
+                    }
+                }
+            })
+            .count_total;
+            assert!(inside, "{name} {method}: a command outside the limits");
+            assert_eq!(n, 0, "{name} {method}: {n} allocations");
+        }
+    }
+}

@@ -210,7 +210,8 @@ fn session(seed: u64, start: Start, with_zones: bool, seconds: f64) -> JudgeRepo
                 params.joint_limit_margin_rad,
                 params.joint_speed_fraction,
                 params.speed_cap_m_per_s,
-            ),
+            )
+            .with_angular_cap(params.angular_speed_cap_rad_per_s),
         );
         if out.mode == ControlMode::Holding && out.faults.pushed {
             c.set_tracking_target(None);

@@ -117,7 +117,11 @@ macro_rules! same_enum {
     };
 }
 same_enum!(TaskSpace, dragteach_core::TaskSpace, [Position, Pose]);
-same_enum!(GuidingMode, dragteach_core::GuidingMode, [Free, Translation, Rotation, Plane]);
+same_enum!(
+    GuidingMode,
+    dragteach_core::GuidingMode,
+    [Free, Translation, Rotation, Plane]
+);
 
 /// The full parameter set. Fields left out of a message take the controller's defaults;
 /// unknown fields are refused. The meaning and unit of each field is that of the core's

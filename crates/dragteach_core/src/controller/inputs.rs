@@ -50,7 +50,12 @@ impl Controller {
         torque_n_m: [f64; 3],
         t_s: f64,
     ) -> Result<(), ForceRejected> {
-        if !force_n.iter().chain(torque_n_m.iter()).all(|v| v.is_finite()) || !t_s.is_finite() {
+        if !force_n
+            .iter()
+            .chain(torque_n_m.iter())
+            .all(|v| v.is_finite())
+            || !t_s.is_finite()
+        {
             self.faults.non_finite_force = true;
             return Err(ForceRejected { force_n });
         }

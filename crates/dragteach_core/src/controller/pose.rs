@@ -92,14 +92,7 @@ impl Controller {
         self.w_cmd = w;
 
         let v = linear.v;
-        let dx = Twist::new(
-            v.x * dt,
-            v.y * dt,
-            v.z * dt,
-            w.x * dt,
-            w.y * dt,
-            w.z * dt,
-        );
+        let dx = Twist::new(v.x * dt, v.y * dt, v.z * dt, w.x * dt, w.y * dt, w.z * dt);
         let robot = &self.robot;
         let weight = if mode == ControlMode::Guiding {
             a.optimize_weight

@@ -267,7 +267,10 @@ mod tests {
         let t = nalgebra::Vector3::new(-p.y, p.x, 0.0).normalize() * 3e-3;
         let dx = Twist::new(t.x, t.y, t.z, 0.0, 0.0, 0.0);
         let s = split(&robot, IkMethod::Augmented, &q, &chain, &dx, None).step();
-        assert!(q[0] + s.dq[0] > robot.max()[0] - 0.01, "the free step passes the limit");
+        assert!(
+            q[0] + s.dq[0] > robot.max()[0] - 0.01,
+            "the free step passes the limit"
+        );
         let st = enforce_joint_limits(&robot, &q, &chain, &dx, s, 0.01);
         assert_eq!(st.kind, StepKind::LimitClamped);
         for i in 0..7 {

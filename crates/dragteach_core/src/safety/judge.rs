@@ -241,8 +241,7 @@ impl StreamJudge {
             if limits.cap_m_per_s < old.cap_m_per_s && self.report.commands > 0 {
                 self.cap_ramp = true;
             }
-            if limits.angular_cap_rad_per_s < old.angular_cap_rad_per_s
-                && self.report.commands > 0
+            if limits.angular_cap_rad_per_s < old.angular_cap_rad_per_s && self.report.commands > 0
             {
                 self.angular_ramp = true;
             }
@@ -355,8 +354,7 @@ impl StreamJudge {
                 }
             };
             r.worst_cap_ratio = r.worst_cap_ratio.max(ratio);
-            let angular =
-                rotation_error(&chain.tool_rotation, &self.prev_rotation).norm() / dt_s;
+            let angular = rotation_error(&chain.tool_rotation, &self.prev_rotation).norm() / dt_s;
             r.worst_angular_speed_rad_per_s = r.worst_angular_speed_rad_per_s.max(angular);
             let cap = limits.angular_cap_rad_per_s;
             let ratio = if self.angular_ramp && angular > cap * (1.0 + REL) {

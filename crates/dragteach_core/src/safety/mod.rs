@@ -398,9 +398,7 @@ fn set_param(p: &mut AdmittanceParams, name: &str, value: f64) {
         "admittance_m_per_n_s" => p.admittance_m_per_n_s = value,
         "replay_stop_force_n" => p.replay_stop_force_n = value,
         "angular_speed_cap_rad_per_s" => p.angular_speed_cap_rad_per_s = value,
-        "angular_acceleration_limit_rad_per_s2" => {
-            p.angular_acceleration_limit_rad_per_s2 = value
-        }
+        "angular_acceleration_limit_rad_per_s2" => p.angular_acceleration_limit_rad_per_s2 = value,
         "admittance_rad_per_n_m_s" => p.admittance_rad_per_n_m_s = value,
         "torque_saturation_n_m" => p.torque_saturation_n_m = value,
         "torque_deadband_n_m" => p.torque_deadband_n_m = value,
