@@ -332,6 +332,14 @@ pub struct BridgeState {
     pub force_raw_n: [f64; 3],
     /// The virtual force in effect (zero when none or expired), newtons.
     pub virtual_force_n: [f64; 3],
+    /// In the full pose task (`params.task` `pose` on six joints or more): the torque given
+    /// to the controller (the sensor's, less the payload's, in the base frame), N·m, and the
+    /// tool frame's commanded angular velocity, rad/s. Absent in the position task.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque_n_m: Option<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[allow(missing_docs)] // Documented with `torque_n_m`.
+    pub angular_velocity_rad_per_s: Option<[f64; 3]>,
     /// W(q) at the commanded configuration.
     pub w: f64,
     /// Mode.

@@ -113,6 +113,8 @@ pub(crate) fn state_message(app: &App, s: &Snapshot) -> ServerMessage {
         force_n: s.force_n,
         force_raw_n: s.force_raw_n,
         virtual_force_n: s.virtual_force_n,
+        torque_n_m: s.pose_task.then_some(s.torque_raw_n_m),
+        angular_velocity_rad_per_s: s.pose_task.then_some(s.angular_velocity_rad_per_s),
         w: s.w,
         mode: s.mode,
         faults: s.faults,

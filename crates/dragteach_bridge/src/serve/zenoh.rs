@@ -4,8 +4,9 @@
 //!
 //! - `joint_states`: `sensor_msgs/msg/JointState` (CDR), the measured joints by the URDF's
 //!   names, at the state rate;
-//! - `wrench`: `geometry_msgs/msg/WrenchStamped` (CDR), the force in the base frame, at the
-//!   state rate;
+//! - `wrench`: `geometry_msgs/msg/WrenchStamped` (CDR), at the state rate, in the base
+//!   frame: the force the admittance acts on, and the torque given to the controller (the
+//!   sensor's less the payload's; zero from a 3-axis sensor);
 //! - `robot_description`: `std_msgs/msg/String` (CDR), the URDF, once a second (a subscriber
 //!   that joins late has it within a second);
 //! - `state`: the recording's state message (JSON), at the state rate;
@@ -196,7 +197,10 @@ impl LiveSink for ZenohSink {
             },
             wrench: Wrench {
                 force: Vector3 { x, y, z },
-                torque: Vector3::default(),
+                torque: {
+                    let [x, y, z] = snap.torque_raw_n_m;
+                    Vector3 { x, y, z }
+                },
             },
         };
         if let Ok(bytes) = ros::encode(&joints) {

@@ -48,6 +48,8 @@ fn state(t_s: f64, virtual_force_n: [f64; 3]) -> String {
         force_n: [0.0; 3],
         force_raw_n: virtual_force_n,
         virtual_force_n,
+        torque_n_m: None,
+        angular_velocity_rad_per_s: None,
         w: 1.5,
         mode: Mode::Guiding,
         faults: StateFaults::default(),

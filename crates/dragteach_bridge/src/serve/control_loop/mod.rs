@@ -148,6 +148,12 @@ pub struct Snapshot {
     pub force_raw_n: [f64; 3],
     /// Virtual force in effect.
     pub virtual_force_n: [f64; 3],
+    /// The full pose task runs.
+    pub pose_task: bool,
+    /// Torque given to the controller, base frame.
+    pub torque_raw_n_m: [f64; 3],
+    /// Commanded angular velocity of the tool frame.
+    pub angular_velocity_rad_per_s: [f64; 3],
     /// W(q).
     pub w: f64,
     /// Mode.
@@ -204,6 +210,9 @@ impl Snapshot {
             force_n: v3(&out.force_n),
             force_raw_n: v3(&out.force_raw_n),
             virtual_force_n: [0.0; 3],
+            pose_task: false,
+            torque_raw_n_m: v3(&out.torque_raw_n_m),
+            angular_velocity_rad_per_s: v3(&out.angular_velocity_rad_per_s),
             w: out.w,
             mode: Mode::from(out.mode),
             faults: StateFaults::from(out.faults),
@@ -736,8 +745,10 @@ impl<'a> Control<'a> {
     }
 
     /// The held sample (less the payload's weight and rotated into the base frame for a
-    /// tool-frame sensor) plus the virtual force, to the controller. A faulted sensor holds
-    /// the arm at rest until good samples return.
+    /// tool-frame sensor) plus the virtual force, to the controller: the force, and the
+    /// torque (about the sensor's origin, which is taken as the tool point) that turns the
+    /// tool in the full pose task. A faulted sensor holds the arm at rest until good samples
+    /// return.
     fn set_force(&mut self, virtual_force: [f64; 3]) {
         self.controller
             .set_external_fault(self.sensor_fault.is_some());
@@ -747,22 +758,19 @@ impl<'a> Control<'a> {
         let Some((f, t, t_s)) = self.sample else {
             return;
         };
-        let f = match self.config.sensor_frame {
-            ForceFrame::Base => f,
+        let (f, t) = match self.config.sensor_frame {
+            ForceFrame::Base => (Vec3::from(f), Vec3::from(t)),
             ForceFrame::Tool => {
                 let r = self.controller.robot().tool_rotation(&self.q);
-                let mut f = Vec3::from(f);
+                let (mut f, mut t) = (Vec3::from(f), Vec3::from(t));
                 if let Some(c) = &self.payload {
-                    f = c.external(&r, &f, &Vec3::from(t)).0;
+                    (f, t) = c.external(&r, &f, &t);
                 }
-                let base = r * f;
-                [base.x, base.y, base.z]
+                (r * f, r * t)
             }
         };
-        let vf = virtual_force;
-        let _ = self
-            .controller
-            .set_force([f[0] + vf[0], f[1] + vf[1], f[2] + vf[2]], t_s);
+        let f = f + Vec3::from(virtual_force);
+        let _ = self.controller.set_wrench(f.into(), t.into(), t_s);
     }
 
     /// Ticks the controller on this tick's measurement and sends its command to the arm.
@@ -797,6 +805,10 @@ impl<'a> Control<'a> {
         let base = Snapshot::of_output(t_s, out, &self.q, self.controller.robot().dof());
         Snapshot {
             virtual_force_n: virtual_force,
+            pose_task: self
+                .controller
+                .params()
+                .pose_task(self.controller.robot().dof()),
             mode: if self.enabled || out.mode == ControlMode::EStopped {
                 Mode::from(out.mode)
             } else {
