@@ -132,6 +132,32 @@ export function setupControls(handle, WebHandle) {
   const optimize = /** @type {HTMLInputElement} */ (optRow.querySelector('input'));
   optimize.addEventListener('change', () => apply({ optimize: optimize.checked }));
   box.appendChild(optRow);
+
+  // Guiding: the task (full pose on arms of six joints or more), the mode, the rotation locks.
+  const taskRow = document.createElement('label');
+  taskRow.className = 'row';
+  taskRow.innerHTML = '<span class="muted">task</span><select id="task">' +
+    '<option value="position">tool position</option><option value="pose">full pose (force and torque)</option></select>';
+  const task = /** @type {HTMLSelectElement} */ (taskRow.querySelector('select'));
+  task.addEventListener('change', () => { apply({ task: /** @type {Params['task']} */ (task.value) }); refresh(); });
+  box.appendChild(taskRow);
+  const guidingRow = document.createElement('label');
+  guidingRow.className = 'row';
+  guidingRow.innerHTML = '<span class="muted">guiding</span><select id="guiding"></select>';
+  const guiding = /** @type {HTMLSelectElement} */ (guidingRow.querySelector('select'));
+  panel.guiding_modes.forEach((m) => guiding.add(new Option(m.label, m.name)));
+  guiding.addEventListener('change', () => apply({ guiding: /** @type {Params['guiding']} */ (guiding.value) }));
+  box.appendChild(guidingRow);
+  const rotations = document.createElement('div');
+  rotations.className = 'row';
+  rotations.id = 'rotation-locks';
+  rotations.innerHTML = '<span class="muted">turn about</span>' +
+    ['x', 'y', 'z'].map((a, i) => `<label><input type="checkbox" data-rotation="${i}"> ${a}</label>`).join('');
+  box.appendChild(rotations);
+  const rotationBoxes = [...rotations.querySelectorAll('input')];
+  /** @returns {[boolean, boolean, boolean]} */
+  const rotationMask = () => [rotationBoxes[0].checked, rotationBoxes[1].checked, rotationBoxes[2].checked];
+  rotationBoxes.forEach((cb) => cb.addEventListener('change', () => apply({ rotation_mask: rotationMask() })));
   springs.forEach((s) => box.appendChild(s.label));
 
   const safetyStatus = $('safety-status');
@@ -152,6 +178,13 @@ export function setupControls(handle, WebHandle) {
     }
     select.value = p.ik_method;
     optimize.checked = p.optimize;
+    // The full pose task only where the arm has the joints for it.
+    taskRow.hidden = !now.full_pose;
+    rotations.hidden = !now.full_pose || p.task !== 'pose';
+    task.value = p.task ?? 'position';
+    guiding.value = p.guiding ?? 'free';
+    const locks = p.rotation_mask ?? [true, true, true];
+    rotationBoxes.forEach((b, i) => { b.checked = locks[i]; });
     const sp = handle.spring();
     now.spring.forEach((s, i) => springs[i].set(Number(sp[/** @type {keyof SpringParams} */ (s.name)])));
   }

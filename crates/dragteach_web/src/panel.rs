@@ -5,7 +5,7 @@
 //! names (how many joints the plots and readouts show).
 
 use dragteach_core::{Robot, SafetyConfig};
-use dragteach_protocol::{IkMethod, REPLAY_SPEED_RANGE};
+use dragteach_protocol::{GuidingMode, IkMethod, REPLAY_SPEED_RANGE};
 use serde::Serialize;
 
 use crate::limits::param_ranges;
@@ -24,7 +24,7 @@ struct SliderSpec {
 /// The controller parameters the panel has sliders for, in the order shown. Where the
 /// safety configuration has a ceiling or a floor, the slider stops there instead of at its
 /// own span's end.
-const CONTROLLER_SLIDERS: [SliderSpec; 8] = [
+const CONTROLLER_SLIDERS: [SliderSpec; 10] = [
     SliderSpec {
         name: "admittance_m_per_n_s",
         label: "admittance Ka",
@@ -88,6 +88,22 @@ const CONTROLLER_SLIDERS: [SliderSpec; 8] = [
         step: 0.5,
         digits: 1,
         span: (Some(0.0), Some(20.0)),
+    },
+    SliderSpec {
+        name: "admittance_rad_per_n_m_s",
+        label: "rotational admittance",
+        unit: "rad/(N·m·s)",
+        step: 0.01,
+        digits: 2,
+        span: (Some(0.0), None),
+    },
+    SliderSpec {
+        name: "angular_speed_cap_rad_per_s",
+        label: "angular speed cap",
+        unit: "rad/s",
+        step: 0.05,
+        digits: 2,
+        span: (Some(0.05), None),
     },
 ];
 
@@ -170,6 +186,10 @@ pub struct Panel {
     pub spring: Vec<Slider>,
     /// The IK methods, in the order listed.
     pub ik_methods: Vec<Choice>,
+    /// The guiding modes, in the order listed.
+    pub guiding_modes: Vec<Choice>,
+    /// True when the robot shown can be guided in full pose (six joints or more).
+    pub full_pose: bool,
     /// The replay speeds (a factor of the recorded speed).
     pub replay_speed: Span,
     /// The joints' names, base first (one per joint of the robot shown).
@@ -183,6 +203,16 @@ fn method_label(method: IkMethod) -> &'static str {
         IkMethod::Projection => "gradient projection",
         IkMethod::Dls => "damped least squares",
         IkMethod::Sampling => "geometric, ε sampled (paper)",
+    }
+}
+
+/// How the page names a guiding mode.
+fn guiding_label(mode: GuidingMode) -> (&'static str, &'static str) {
+    match mode {
+        GuidingMode::Free => ("free", "free"),
+        GuidingMode::Translation => ("translation", "translation only"),
+        GuidingMode::Rotation => ("rotation", "rotation only"),
+        GuidingMode::Plane => ("plane", "in a plane"),
     }
 }
 
@@ -243,6 +273,14 @@ pub fn panel(robot: &Robot, safety: &SafetyConfig) -> Panel {
                 label: method_label(m),
             })
             .collect(),
+        guiding_modes: GuidingMode::ALL
+            .iter()
+            .map(|&m| {
+                let (name, label) = guiding_label(m);
+                Choice { name, label }
+            })
+            .collect(),
+        full_pose: robot.dof() >= 6,
         replay_speed: Span {
             min,
             max,
@@ -335,6 +373,13 @@ mod tests {
             dragteach_teach::SPEED_RANGE
         );
         assert_eq!(p.joints, ["q1", "q2", "q3", "q4"]);
+        for m in &p.guiding_modes {
+            let json = format!(r#"{{"guiding":"{}"}}"#, m.name);
+            let parsed: dragteach_protocol::Params = serde_json::from_str(&json).expect("a mode");
+            assert_eq!(guiding_label(parsed.guiding).0, m.name);
+        }
+        assert_eq!(p.guiding_modes.len(), GuidingMode::ALL.len());
+        assert!(!p.full_pose, "four joints hold no full pose");
         assert_eq!(p.joints.len(), robot.dof());
     }
 
@@ -347,6 +392,7 @@ mod tests {
         assert_eq!(names, ["augmented", "projection", "dls"]);
         assert_eq!(p.joints.len(), 7);
         assert_eq!(p.joints[6], "panda_joint7");
+        assert!(p.full_pose);
     }
 
     #[test]
