@@ -7,7 +7,7 @@ import { Plots } from './plots.js';
 import { setupTeach } from './teach.js';
 import { setupProgram } from './program.js';
 import { setupBridge, showLink } from './bridge.js';
-import { setupRobots } from './robots.js';
+import { robotFromAddress, setupRobots } from './robots.js';
 import { $, messageOf } from './page.js';
 
 /** @typedef {import('./pkg/dragteach_web.js').State} State */
@@ -314,6 +314,8 @@ async function main() {
     readouts.reset(joints);
     plots.setJoints(joints);
   });
+  // The robot the page's address names (`?robot=`), before the first frame.
+  await robotFromAddress(api.robots, handle);
   api.controls = controls;
   api.teach = teach;
   api.bridge = bridge;

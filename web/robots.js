@@ -1,6 +1,7 @@
 // The robot chooser: the shipped arms, or a robot description (URDF, or dragteach's D-H JSON)
-// opened with the file button or dropped onto the page. A file that is not a robot is refused
-// with the reason shown, and the arm shown stays as it was.
+// opened with the file button, dropped onto the page, or named by the page's address
+// (`?robot=URL`, or `?robot=panda.urdf` for a shipped arm). A file that is not a robot, or an
+// address that gives none, is refused with the reason shown, and the arm shown stays as it was.
 import { $, messageOf } from './page.js';
 
 /** @typedef {import('./pkg/dragteach_web.js').WebHandle} WebHandle */
@@ -107,4 +108,39 @@ export function setupRobots(handle, onChange) {
 
   render();
   return api;
+}
+
+/**
+ * The robot the page's address names (`?robot=`), when it names one: a shipped arm by its
+ * file's name, else a URL (relative to the page) fetched and loaded as a dropped file would be.
+ * @param {ReturnType<typeof setupRobots>} robots
+ * @param {WebHandle} handle
+ * @returns {Promise<string | null>} the robot's name, or null when none was named or it was refused
+ */
+export async function robotFromAddress(robots, handle) {
+  const wanted = new URLSearchParams(window.location.search).get('robot');
+  if (!wanted) return null;
+  if (handle.robots().shipped.some((r) => r.file === wanted)) return robots.choose(wanted);
+  const error = $('robot-error');
+  /** @param {string} message */
+  const refuse = (message) => {
+    error.textContent = message;
+    error.title = message;
+    error.hidden = false;
+    return null;
+  };
+  let url;
+  try {
+    url = new URL(wanted, window.location.href);
+  } catch (e) {
+    return refuse(`?robot=${wanted} is not an address: ${messageOf(e)}`);
+  }
+  try {
+    const reply = await fetch(url);
+    if (!reply.ok) return refuse(`?robot=${wanted}: the server answered ${reply.status} ${reply.statusText}`);
+    const name = url.pathname.split('/').pop() || url.host;
+    return robots.load(await reply.text(), name);
+  } catch (e) {
+    return refuse(`?robot=${wanted} could not be fetched: ${messageOf(e)}`);
+  }
 }

@@ -110,6 +110,8 @@ const tests = [
     const w3 = (await view()).program.waypoints[2];
     const target = curve.points[curve.optimum];
     assert(curve.optimum !== curve.current, 'the waypoint is already at the least W');
+    // In view, wherever the panel's length puts it.
+    await page.$eval('#self-motion', (c) => c.scrollIntoView({ block: 'center' }));
     const box = await page.$eval('#self-motion', (c) => {
       const r = c.getBoundingClientRect();
       return { left: r.left, top: r.top, width: r.width, height: r.height, cw: c.width };

@@ -2,7 +2,9 @@
 // UR5e and the Panda, each is dragged and its state judged (the tool point is the FK of the
 // joints, computed here from the URDF file itself; the joints stay within the file's limits;
 // the tool moved the drag's way), the panel follows the joint count, a program is taught on
-// the 7-joint arm, and a broken URDF is refused with its message shown and nothing lost.
+// the 7-joint arm, guided there in full pose (translation only, and the rotation ring), a
+// robot is opened from the page's address (`?robot=`), and a broken URDF is refused with its
+// message shown and nothing lost.
 // Usage: node robots.mjs http://127.0.0.1:PORT/
 import { chromium } from 'playwright-core';
 import { readFileSync } from 'node:fs';
@@ -61,8 +63,8 @@ function readUrdf(text) {
   return { joints, tool, moving: joints.filter((j) => j.type !== 'fixed') };
 }
 
-/** The tool link's origin at joints `q`, metres. */
-function fk(urdf, q) {
+/** The tool link's frame at joints `q` (4×4, base frame). */
+function fkFrame(urdf, q) {
   let t = rpyXyz([0, 0, 0], [0, 0, 0]);
   let i = 0;
   for (const j of urdf.joints) {
@@ -70,7 +72,21 @@ function fk(urdf, q) {
     if (j.type !== 'fixed') t = matmul(t, aboutAxis(j.axis, q[i++]));
     if (j.child === urdf.tool) break;
   }
+  return t;
+}
+
+/** The tool link's origin at joints `q`, metres. */
+function fk(urdf, q) {
+  const t = fkFrame(urdf, q);
   return [t[0][3], t[1][3], t[2][3]];
+}
+
+/** The angle of the rotation between the tool frames at `q0` and `q1`, radians. */
+function turned(urdf, q0, q1) {
+  const [a, b] = [fkFrame(urdf, q0), fkFrame(urdf, q1)];
+  let trace = 0;
+  for (let i = 0; i < 3; i++) for (let k = 0; k < 3; k++) trace += a[k][i] * b[k][i];
+  return Math.acos(Math.min(1, Math.max(-1, (trace - 1) / 2)));
 }
 
 // ---- The page ----
@@ -216,6 +232,64 @@ const tests = [
     figures.panda_program_end_off_rad = dq;
   }],
 
+  ['on the Panda in full pose, translation-only guiding moves the tool and holds its orientation', async () => {
+    const urdf = readUrdf(readFileSync(join(robotsDir, 'panda.urdf'), 'utf8'));
+    assert(await page.isVisible('#task'), 'the full pose task is offered on seven joints');
+    await page.selectOption('#task', 'pose');
+    await page.selectOption('#guiding', 'translation');
+    const p = await evaluate(page, () => window.dragteach.handle.params());
+    assert(p.task === 'pose' && p.guiding === 'translation', `the controller has them: ${p.task} ${p.guiding}`);
+    assert(await page.isVisible('#rotation-locks'), 'the rotation locks show in the full pose task');
+    const before = await state();
+    await drag(page, [[0.07, 0.04]], { holdMs: 1200 });
+    await sleep(400);
+    const after = await state();
+    const moved = norm(sub(after.position_m, before.position_m));
+    const turn = turned(urdf, before.q_rad, after.q_rad);
+    assert(moved > 0.03, `the tool moved only ${(moved * 100).toFixed(1)} cm`);
+    assert(turn < 2e-3, `the tool turned ${turn.toExponential(2)} rad (by the URDF's FK)`);
+    judge(urdf, after, 'the Panda after the full pose drag');
+    figures.panda_full_pose_translation = { moved_m: Number(moved.toFixed(4)), turned_rad: Number(turn.toExponential(2)) };
+
+    // Rotation only: the ring around the handle, twisted a quarter turn, turns the tool about
+    // the view and holds its point.
+    await page.selectOption('#guiding', 'rotation');
+    await sleep(300);
+    const st = await state();
+    assert(st.ring_radius_m > 0, 'the ring is shown in the full pose task');
+    const [x0, y0] = st.ee_client_px;
+    const r = st.ring_radius_m * st.px_per_m;
+    await page.mouse.move(x0 + r, y0);
+    await page.mouse.down();
+    const twisting = (await state()).twisting;
+    for (let k = 1; k <= 20; k++) {
+      const a = (k / 20) * (Math.PI / 2);
+      const now = await state();
+      const [cx, cy] = now.ee_client_px;
+      await page.mouse.move(cx + r * Math.cos(a), cy - r * Math.sin(a));
+      await sleep(40);
+    }
+    await sleep(1500);
+    const held = await state();
+    await page.mouse.up();
+    await sleep(400);
+    const end = await state();
+    assert(twisting, 'the press on the ring twists it, not the handle');
+    const turn = turned(urdf, st.q_rad, end.q_rad);
+    const shift = norm(sub(end.position_m, st.position_m));
+    assert(norm(held.torque_n_m) > 0.1 || turn > 0.3, `no torque while held: ${held.torque_n_m}`);
+    assert(turn > 0.3, `the ring turned the tool only ${turn.toFixed(3)} rad`);
+    assert(shift < 2e-3, `the tool point moved ${(shift * 1000).toFixed(2)} mm in rotation only`);
+    assert(norm(end.torque_n_m) === 0, 'released: no torque');
+    judge(urdf, end, 'the Panda after the twist');
+    figures.panda_ring_twist = { turned_rad: Number(turn.toFixed(3)), point_moved_mm: Number((shift * 1000).toFixed(3)) };
+
+    await page.selectOption('#task', 'position');
+    await page.selectOption('#guiding', 'free');
+    assert(await page.isHidden('#rotation-locks'), 'no rotation locks in the position task');
+    assert((await state()).ring_radius_m == null, 'no ring in the position task');
+  }],
+
   ['a broken URDF is refused with its message shown, and the Panda stays', async () => {
     const before = await state();
     const good = readFileSync(join(robotsDir, 'ur5e.urdf'), 'utf8');
@@ -252,6 +326,33 @@ const tests = [
     const methods = await page.$$eval('#ik-method option', (os) => os.map((o) => o.value));
     assert(methods.includes('sampling'), `the paper arm offers its geometric IK again: ${methods}`);
     assert(consoleErrors.length === 0, `console errors: ${consoleErrors.join(' | ')}`);
+    assert(await page.isHidden('#task'), 'no full pose task on four joints');
+  }],
+
+  ['?robot= opens a robot from an address or a shipped arm by name, and refuses a missing one', async () => {
+    const six = readFileSync(join(robotsDir, 'schunk_6dof.urdf'), 'utf8');
+    await page.route('**/lab/arm6.urdf', (r) => r.fulfill({ status: 200, contentType: 'application/xml', body: six }));
+    await page.route('**/lab/missing.urdf', (r) => r.fulfill({ status: 404, body: 'no such file' }));
+    const open = async (query) => {
+      await page.goto(`${url}?robot=${query}`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
+      await untilInPage(page, () => {
+        const d = window.dragteach;
+        return { done: !!d?.ready || !!d?.error, seen: null };
+      }, null, `the page starts with ?robot=${query}`, 90_000);
+      return state();
+    };
+    let st = await open('/lab/arm6.urdf');
+    assert(st.q_rad.length === 6, `the addressed robot has six joints: ${st.q_rad.length}`);
+    const label = await page.$eval('#robot-choice', (s) => s.selectedOptions[0]?.textContent ?? '');
+    assert(/arm6\.urdf/.test(label), `the chooser says where it came from: ${label}`);
+    st = await open('panda.urdf');
+    assert(st.q_rad.length === 7, 'a shipped arm by its name');
+    assert(await page.$eval('#robot-choice', (s) => s.value) === 'panda.urdf', 'chosen in the chooser');
+    st = await open('/lab/missing.urdf');
+    assert(st.q_rad.length === 4, 'a missing robot leaves the paper arm');
+    const shown = await page.textContent('#robot-error');
+    assert(/404/.test(shown), `the refusal says why: ${shown}`);
+    figures.missing_robot_message = shown;
   }],
 ];
 

@@ -242,6 +242,7 @@ async fn enable_drag_and_a_drive_fault_stops_every_module() {
     // Drag: the emulated joints move, and the state reports what the drives report.
     let push = ClientMessage::VirtualForce {
         force_n: [0.0, 15.0, 0.0],
+        torque_n_m: None,
     };
     let moved = c
         .wait_state("3 cm along +y", Some(&push), |s| {
@@ -504,6 +505,7 @@ async fn kill_9_mid_drag_in_ip_mode_and_the_drives_stop_by_themselves() {
     let start_counts = adapter.positions();
     let push = ClientMessage::VirtualForce {
         force_n: [0.0, 15.0, 0.0],
+        torque_n_m: None,
     };
     c.wait_state("2 cm along +y", Some(&push), |s| {
         s.position_m[1] - enabled.position_m[1] > 0.02
@@ -650,6 +652,7 @@ async fn drag_and_stop(server: Server, seconds: u64) -> Vec<String> {
         };
         c.send(&ClientMessage::VirtualForce {
             force_n: [0.0, fy, 0.0],
+            torque_n_m: None,
         })
         .await;
         while let Ok(Some(_)) =

@@ -114,12 +114,16 @@ async fn foxglove_sees_the_channels_the_urdf_and_transforms_that_agree_with_stat
         .await;
     let push = ClientMessage::VirtualForce {
         force_n: [0.0, 15.0, 5.0],
+        torque_n_m: None,
     };
     c.wait_state("3 cm along +y", Some(&push), |s| {
         s.position_m[1] - start.position_m[1] > 0.03
     })
     .await;
-    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let zero = ClientMessage::VirtualForce {
+        force_n: [0.0; 3],
+        torque_n_m: None,
+    };
     let rest = c.wait_still("rest", Some(&zero), |_| true).await;
 
     let mut ws = connect(&fox, None).await.unwrap();

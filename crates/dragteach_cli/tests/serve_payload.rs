@@ -36,7 +36,10 @@ async fn a_guided_calibration_tilts_the_tool_fits_and_leaves_the_arm_guiding() {
     args.extend(["--sensor", "sim?frame=tool&torque=0,0,0"]);
     let server = Server::start(&args);
     let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
-    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let zero = ClientMessage::VirtualForce {
+        force_n: [0.0; 3],
+        torque_n_m: None,
+    };
     let first = c
         .wait_state("guiding", None, |s| {
             s.mode == Mode::Guiding && s.sensor.fault.is_none()
@@ -132,6 +135,7 @@ async fn a_push_ends_the_calibration_in_the_audit_trail_and_a_base_frame_sensor_
     .await;
     let push = ClientMessage::VirtualForce {
         force_n: [40.0, 0.0, 0.0],
+        torque_n_m: None,
     };
     let failed = c
         .wait_state("the calibration failed", Some(&push), |s| {
@@ -178,7 +182,10 @@ async fn a_push_ends_the_calibration_in_the_audit_trail_and_a_base_frame_sensor_
 /// States until the calibration is done (a loaded machine takes the arm's moves slowly);
 /// the first done.
 async fn calibrated(c: &mut Client) -> BridgeState {
-    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let zero = ClientMessage::VirtualForce {
+        force_n: [0.0; 3],
+        torque_n_m: None,
+    };
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
     let mut last_keep = None;
     loop {
@@ -207,7 +214,10 @@ fn command(robot: &Robot, s: &BridgeState) -> JointVector {
 async fn turn_the_wrist(c: &mut Client, robot: &Robot) {
     use dragteach_protocol::{ProgramAction, ProgramPhase};
     use dragteach_teach::{Program, Waypoint};
-    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let zero = ClientMessage::VirtualForce {
+        force_n: [0.0; 3],
+        torque_n_m: None,
+    };
     let home = robot.home();
     let mut turned = home;
     turned[2] -= 0.3;
@@ -240,7 +250,10 @@ async fn turn_the_wrist(c: &mut Client, robot: &Robot) {
 /// With no hand on the arm for `seconds` of bridge time: how far the commanded tool point
 /// got from where it was (FK of the commands).
 async fn drift_over(c: &mut Client, robot: &Robot, seconds: f64) -> f64 {
-    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let zero = ClientMessage::VirtualForce {
+        force_n: [0.0; 3],
+        torque_n_m: None,
+    };
     let first = c.state().await;
     let p0 = robot.fk(&command(robot, &first));
     let mut last_keep = None;

@@ -98,7 +98,10 @@ async fn an_uploaded_program_runs_through_the_envelope_and_reaches_each_waypoint
     let server = Server::start(QUIET);
     let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
     let caps = c.hello.params.clone();
-    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let zero = ClientMessage::VirtualForce {
+        force_n: [0.0; 3],
+        torque_n_m: None,
+    };
     c.wait_state("guiding", None, |s| s.mode == Mode::Guiding)
         .await;
     c.send(&upload(taught.clone())).await;
@@ -242,7 +245,10 @@ async fn a_bad_program_is_refused_with_its_reasons_and_the_one_held_stays() {
     let held = s.program.unwrap();
     assert_eq!((held.name.as_str(), held.waypoints), ("three", 3));
     c.send(&program(ProgramAction::Run)).await;
-    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let zero = ClientMessage::VirtualForce {
+        force_n: [0.0; 3],
+        torque_n_m: None,
+    };
     c.wait_state("the first program running", Some(&zero), |s| {
         s.program
             .as_ref()

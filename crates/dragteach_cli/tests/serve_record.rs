@@ -34,6 +34,7 @@ async fn a_recorded_session_holds_every_tick_and_the_audit_trail() {
     c.send(&ClientMessage::SetParams { params }).await;
     let push = ClientMessage::VirtualForce {
         force_n: [0.0, 10.0, 0.0],
+        torque_n_m: None,
     };
     let start = Instant::now();
     let mut last = None;

@@ -24,7 +24,10 @@ use tokio_tungstenite::tungstenite::Message;
 const QUIET: &[&str] = &["--spin-us", "0", "--rt-priority", "0"];
 
 fn push(f: [f64; 3]) -> ClientMessage {
-    ClientMessage::VirtualForce { force_n: f }
+    ClientMessage::VirtualForce {
+        force_n: f,
+        torque_n_m: None,
+    }
 }
 
 fn teach(action: TeachAction, repeat: bool) -> ClientMessage {

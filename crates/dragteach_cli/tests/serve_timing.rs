@@ -33,6 +33,7 @@ async fn loop_timing_over_a_minute_of_dragging() {
         let fy = if phase == 0 { 10.0 } else { -10.0 };
         c.send(&ClientMessage::VirtualForce {
             force_n: [0.0, fy, 0.0],
+            torque_n_m: None,
         })
         .await;
         // Drain what came in since the last frame.

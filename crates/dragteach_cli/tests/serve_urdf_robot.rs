@@ -31,6 +31,7 @@ async fn a_urdf_arm_is_served_described_and_moved_by_a_push() {
     assert!(norm(sub([p.x, p.y, p.z], start.position_m)) < 1e-9);
     let push = ClientMessage::VirtualForce {
         force_n: [0.0, 0.0, 15.0],
+        torque_n_m: None,
     };
     let moved = c
         .wait_state("2 cm up", Some(&push), |s| {

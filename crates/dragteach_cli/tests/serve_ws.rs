@@ -14,7 +14,10 @@ use support::{Client, Server, TOKEN, norm, sub};
 const QUIET: &[&str] = &["--no-rt"];
 
 fn push(f: [f64; 3]) -> ClientMessage {
-    ClientMessage::VirtualForce { force_n: f }
+    ClientMessage::VirtualForce {
+        force_n: f,
+        torque_n_m: None,
+    }
 }
 
 fn error_code(m: &ServerMessage) -> ErrorCode {

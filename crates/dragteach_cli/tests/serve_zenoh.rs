@@ -76,12 +76,18 @@ async fn push_and_rest(c: &mut Client, force_n: [f64; 3]) -> Vec<f64> {
     let start = c
         .wait_state("guiding", None, |s| s.mode == Mode::Guiding)
         .await;
-    let push = ClientMessage::VirtualForce { force_n };
+    let push = ClientMessage::VirtualForce {
+        force_n,
+        torque_n_m: None,
+    };
     c.wait_state("2 cm off home", Some(&push), |s| {
         support::norm(support::sub(s.position_m, start.position_m)) > 0.02
     })
     .await;
-    let zero = ClientMessage::VirtualForce { force_n: [0.0; 3] };
+    let zero = ClientMessage::VirtualForce {
+        force_n: [0.0; 3],
+        torque_n_m: None,
+    };
     c.wait_still("rest", Some(&zero), |_| true).await;
     // A state a little later: the joints have settled too.
     tokio::time::sleep(Duration::from_millis(200)).await;

@@ -10,8 +10,8 @@ use crate::params::Params;
 use crate::program::{Program, ProgramAction};
 use crate::robot::Payload;
 use crate::{
-    MAX_CLIENT_MESSAGE_BYTES, MAX_PROGRAM_MESSAGE_BYTES, MAX_VIRTUAL_FORCE_N, PROTOCOL_VERSION,
-    REPLAY_SPEED_RANGE, SPEED_OVERRIDE_RANGE,
+    MAX_CLIENT_MESSAGE_BYTES, MAX_PROGRAM_MESSAGE_BYTES, MAX_VIRTUAL_FORCE_N,
+    MAX_VIRTUAL_TORQUE_N_M, PROTOCOL_VERSION, REPLAY_SPEED_RANGE, SPEED_OVERRIDE_RANGE,
 };
 
 /// A message from the web page (or any client) to the bridge.
@@ -21,12 +21,17 @@ use crate::{
 // them too (serde ignores extra fields on unit variants of an internally tagged enum).
 #[non_exhaustive]
 pub enum ClientMessage {
-    /// The mouse's (or any virtual) force on the end effector, newtons, base frame. It is a
-    /// deadman: it must be refreshed (within the `deadman_s` given in `hello`) or it drops
-    /// to zero and the arm comes to rest. Send `[0, 0, 0]` on release.
+    /// The mouse's (or any virtual) force on the end effector, newtons, base frame, and
+    /// optionally a torque about the tool point (the page's rotation ring; it turns the tool
+    /// in the full pose task). It is a deadman: it must be refreshed (within the `deadman_s`
+    /// given in `hello`) or both drop to zero and the arm comes to rest. Send `[0, 0, 0]` on
+    /// release.
     VirtualForce {
         /// Force x, y, z in newtons.
         force_n: [f64; 3],
+        /// Torque x, y, z in newton-metres, base frame; none: zero.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        torque_n_m: Option<[f64; 3]>,
     },
     /// Replaces the controller's parameters as a whole; fields left out take their defaults.
     /// Rejected as a whole when any is invalid; otherwise blended in without a jump.
@@ -185,7 +190,10 @@ impl ClientMessage {
     /// Checks the values (finite, in range). [`ClientMessage::parse`] calls it.
     pub fn validate(&self) -> Result<(), ProtocolError> {
         match self {
-            ClientMessage::VirtualForce { force_n } => {
+            ClientMessage::VirtualForce {
+                force_n,
+                torque_n_m,
+            } => {
                 for &v in force_n {
                     if !(v.is_finite() && v.abs() <= MAX_VIRTUAL_FORCE_N) {
                         return Err(ProtocolError::OutOfRange {
@@ -194,6 +202,17 @@ impl ClientMessage {
                             value: v,
                             min: -MAX_VIRTUAL_FORCE_N,
                             max: MAX_VIRTUAL_FORCE_N,
+                        });
+                    }
+                }
+                for &v in torque_n_m.iter().flatten() {
+                    if !(v.is_finite() && v.abs() <= MAX_VIRTUAL_TORQUE_N_M) {
+                        return Err(ProtocolError::OutOfRange {
+                            type_name: "virtual_force",
+                            field: "torque_n_m",
+                            value: v,
+                            min: -MAX_VIRTUAL_TORQUE_N_M,
+                            max: MAX_VIRTUAL_TORQUE_N_M,
                         });
                     }
                 }

@@ -24,7 +24,7 @@
 //! use dragteach_protocol::{ClientMessage, ProtocolError};
 //!
 //! let m = ClientMessage::parse(r#"{"type":"virtual_force","force_n":[5.0,0.0,0.0]}"#)?;
-//! assert_eq!(m, ClientMessage::VirtualForce { force_n: [5.0, 0.0, 0.0] });
+//! assert_eq!(m, ClientMessage::VirtualForce { force_n: [5.0, 0.0, 0.0], torque_n_m: None });
 //!
 //! let e = ClientMessage::parse(r#"{"type":"fly"}"#).unwrap_err();
 //! assert!(matches!(e, ProtocolError::UnknownType { .. }));
@@ -91,6 +91,8 @@ pub const SPEED_OVERRIDE_RANGE: (f64, f64) = dragteach_teach::OVERRIDE_RANGE;
 /// The largest force magnitude a `virtual_force` may carry, newtons. The controller saturates
 /// forces further (`saturation_n`); this only rejects values that cannot be meant.
 pub const MAX_VIRTUAL_FORCE_N: f64 = 1000.0;
+/// The largest virtual torque a client may send on any axis, N·m.
+pub const MAX_VIRTUAL_TORQUE_N_M: f64 = 100.0;
 
 /// The slowest and fastest replay a `teach` message may ask for (its `speed`).
 pub const REPLAY_SPEED_RANGE: (f64, f64) = (0.25, 2.0);

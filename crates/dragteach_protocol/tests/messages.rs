@@ -13,6 +13,7 @@ fn every_client_message_round_trips() {
     let messages = vec![
         ClientMessage::VirtualForce {
             force_n: [1.5, -2.0, 0.0],
+            torque_n_m: None,
         },
         ClientMessage::SetParams {
             params: Params::default(),
@@ -139,6 +140,7 @@ fn out_of_range_numbers_are_refused() {
     // Constructed directly, validate catches it.
     let m = ClientMessage::VirtualForce {
         force_n: [f64::NAN, 0.0, 0.0],
+        torque_n_m: None,
     };
     assert_eq!(m.validate().unwrap_err().code(), ErrorCode::Invalid);
 }

@@ -7,7 +7,13 @@ use crate::arm_geometry::{ArmPaint, push_arm};
 use crate::instance::{Instance, LineVertex, along, ball};
 use crate::mesh::{SHAPE_COUNT, Shape};
 use crate::palette::{self, Rgba};
-use crate::scene::{FloorPlane, ForceArrow, Grid, HandleState, Scene, ZoneBox, ZoneStyle};
+use crate::scene::{
+    FloorPlane, ForceArrow, Grid, HandleState, RotationRing, Scene, ZoneBox, ZoneStyle,
+};
+
+/// Segments the rotation ring is drawn in, and its tube's radius.
+const RING_SEGMENTS: usize = 40;
+const RING_TUBE_RADIUS_M: f32 = 0.004;
 
 /// Radius of the trail tube.
 const TRAIL_RADIUS_M: f32 = 0.006;
@@ -68,6 +74,28 @@ impl DrawList {
         });
     }
 
+    /// The rotation ring: a circle of short tubes in the plane normal to its axis.
+    fn ring(&mut self, ring: &RotationRing) {
+        let c = match ring.state {
+            HandleState::Idle => palette::HANDLE_IDLE,
+            HandleState::Hover => palette::HANDLE_HOVER,
+            HandleState::Grabbed => palette::HANDLE_GRABBED,
+        };
+        let axis = ring.axis.normalize_or_zero();
+        if axis == Vec3::ZERO {
+            return;
+        }
+        let u = axis.any_orthonormal_vector();
+        let v = axis.cross(u);
+        let at = |k: usize| {
+            let a = k as f32 / RING_SEGMENTS as f32 * std::f32::consts::TAU;
+            ring.centre_m + (u * a.cos() + v * a.sin()) * ring.radius_m
+        };
+        for k in 0..RING_SEGMENTS {
+            self.solid(Shape::Tube, along(at(k), at(k + 1), RING_TUBE_RADIUS_M), c);
+        }
+    }
+
     /// Fills the lists from `scene`.
     pub fn build(&mut self, scene: &Scene) {
         self.clear();
@@ -90,6 +118,9 @@ impl DrawList {
                 Some(ball(handle.position_m, handle.radius_m)),
                 c,
             );
+        }
+        if let Some(ring) = &scene.ring {
+            self.ring(ring);
         }
         if let Some(force) = &scene.force {
             self.force_arrow(force);

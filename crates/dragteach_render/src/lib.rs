@@ -61,7 +61,7 @@ pub use robot_scene::{
 };
 pub use scene::{
     ArmPose, ArmStyle, FloorPlane, ForceArrow, Ghost, GrabHandle, Grid, HandleState, JointPose,
-    Scene, ToolPath, ZoneBox, ZoneStyle,
+    RotationRing, Scene, ToolPath, ZoneBox, ZoneStyle,
 };
 pub use surface::SurfaceRenderer;
 

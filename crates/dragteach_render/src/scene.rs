@@ -98,6 +98,37 @@ pub struct GrabHandle {
     pub state: HandleState,
 }
 
+/// The ring the user drags to turn the tool (a virtual torque), around the tool point in
+/// the plane facing the camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RotationRing {
+    /// Centre, world frame: the tool point.
+    pub centre_m: Vec3,
+    /// The ring's axis (unit): the camera's viewing direction.
+    pub axis: Vec3,
+    /// Radius.
+    pub radius_m: f32,
+    /// Idle, hovered or grabbed.
+    pub state: HandleState,
+}
+
+impl RotationRing {
+    /// Distance along a world ray (origin, unit direction) to where it crosses the ring's
+    /// band (within `band_m` of the circle, in its plane), or `None` when it misses.
+    pub fn hit(&self, origin: Vec3, dir: Vec3, band_m: f32) -> Option<f32> {
+        let denom = dir.dot(self.axis);
+        if denom.abs() < 1e-6 {
+            return None;
+        }
+        let t = (self.centre_m - origin).dot(self.axis) / denom;
+        if !(t.is_finite() && t >= 0.0) {
+            return None;
+        }
+        let off = (origin + t * dir - self.centre_m).length();
+        ((off - self.radius_m).abs() <= band_m).then_some(t)
+    }
+}
+
 /// A force drawn as an arrow from a point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ForceArrow {
@@ -191,6 +222,8 @@ pub struct Scene {
     pub tool_path: Vec<ToolPath>,
     /// The grab handle at the end effector.
     pub handle: Option<GrabHandle>,
+    /// The rotation ring around it (in the full pose task).
+    pub ring: Option<RotationRing>,
     /// The force applied by the hand.
     pub force: Option<ForceArrow>,
     /// The target (commanded) point.
@@ -232,6 +265,7 @@ impl Default for Scene {
             ghosts: Vec::new(),
             tool_path: Vec::new(),
             handle: None,
+            ring: None,
             force: None,
             target_m: None,
             trail_m: Vec::new(),
@@ -262,5 +296,20 @@ mod tests {
         let hit = scene.handle_hit(Vec3::new(0.0, 0.0, 0.5), Vec3::X);
         assert!(hit.is_some_and(|t| (t - 0.95).abs() < 1e-6), "{hit:?}");
         assert_eq!(scene.handle_hit(Vec3::new(0.0, 0.0, 0.6), Vec3::X), None);
+    }
+
+    #[test]
+    fn a_ray_hits_the_ring_on_its_band_and_not_at_its_centre() {
+        let ring = RotationRing {
+            centre_m: Vec3::new(1.0, 0.0, 0.5),
+            axis: Vec3::X,
+            radius_m: 0.1,
+            state: HandleState::Idle,
+        };
+        let on = ring.hit(Vec3::new(0.0, 0.1, 0.5), Vec3::X, 0.01);
+        assert!(on.is_some_and(|t| (t - 1.0).abs() < 1e-6), "{on:?}");
+        assert_eq!(ring.hit(Vec3::new(0.0, 0.0, 0.5), Vec3::X, 0.01), None);
+        assert_eq!(ring.hit(Vec3::new(0.0, 0.2, 0.5), Vec3::X, 0.01), None);
+        assert_eq!(ring.hit(Vec3::new(0.0, 0.1, 0.5), Vec3::Y, 0.01), None);
     }
 }

@@ -5,6 +5,11 @@
 //! end effector with `F = k·d`, `d` from the end effector (plus the offset at which it was
 //! grabbed) to the hand point, capped at a maximum. The wheel (or a modifier key) moves the
 //! plane toward or away from the camera, for depth.
+//!
+//! In the full pose task a ring around the tool, in the plane facing the camera, turns it:
+//! pressing on the ring grabs it, and while dragging, the angle the cursor has swept about
+//! the tool (seen along the view) less the angle the tool has turned about that axis since
+//! the grab is the stretch of a rotational spring, `τ = k_rot·θ` about the view axis, capped.
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -20,15 +25,22 @@ pub struct SpringParams {
     pub max_force_n: f64,
     /// How far one wheel step moves the drag plane along the view direction, metres.
     pub depth_step_m: f64,
+    /// The rotation ring's stiffness, newton-metres per radian of twist.
+    pub rotational_stiffness_n_m_per_rad: f64,
+    /// The ring's torque is capped at this magnitude, newton-metres.
+    pub max_torque_n_m: f64,
 }
 
 impl Default for SpringParams {
-    /// 200 N/m: a 10 cm stretch pulls with 20 N; capped at 40 N; 1 cm per wheel step.
+    /// 200 N/m: a 10 cm stretch pulls with 20 N; capped at 40 N; 1 cm per wheel step. The
+    /// ring: 6 N·m/rad, a 20° twist turns with 2 N·m; capped at 4 N·m.
     fn default() -> Self {
         Self {
             stiffness_n_per_m: 200.0,
             max_force_n: 40.0,
             depth_step_m: 0.01,
+            rotational_stiffness_n_m_per_rad: 6.0,
+            max_torque_n_m: 4.0,
         }
     }
 }
@@ -52,10 +64,12 @@ pub enum SpringError {
 }
 
 /// The range of every spring parameter, `(name, min, max)`.
-const SPRING_RANGES: [(&str, f64, f64); 3] = [
+const SPRING_RANGES: [(&str, f64, f64); 5] = [
     ("stiffness_n_per_m", 0.0, 10_000.0),
     ("max_force_n", 0.0, 500.0),
     ("depth_step_m", 0.0, 1.0),
+    ("rotational_stiffness_n_m_per_rad", 0.0, 1000.0),
+    ("max_torque_n_m", 0.0, 100.0),
 ];
 
 impl SpringParams {
@@ -69,7 +83,13 @@ impl SpringParams {
 
     /// Checks every field.
     pub fn validate(&self) -> Result<(), SpringError> {
-        let values = [self.stiffness_n_per_m, self.max_force_n, self.depth_step_m];
+        let values = [
+            self.stiffness_n_per_m,
+            self.max_force_n,
+            self.depth_step_m,
+            self.rotational_stiffness_n_m_per_rad,
+            self.max_torque_n_m,
+        ];
         for ((name, min, max), value) in SPRING_RANGES.into_iter().zip(values) {
             if !(value.is_finite() && (min..=max).contains(&value)) {
                 return Err(SpringError::OutOfRange {
@@ -103,6 +123,90 @@ pub fn spring_force(stretch_m: glam::DVec3, params: &SpringParams) -> glam::DVec
         f * (params.max_force_n / magnitude)
     } else {
         f
+    }
+}
+
+/// The ring's torque `k_rot·θ` about `axis` (unit), capped at `max_torque_n_m`; zero for a
+/// twist that is not finite.
+pub fn spring_torque(twist_rad: f64, axis: glam::DVec3, params: &SpringParams) -> glam::DVec3 {
+    if !(twist_rad.is_finite() && axis.is_finite()) {
+        return glam::DVec3::ZERO;
+    }
+    let t = (twist_rad * params.rotational_stiffness_n_m_per_rad)
+        .clamp(-params.max_torque_n_m, params.max_torque_n_m);
+    axis * t
+}
+
+/// One twist of the rotation ring in progress.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RingGrab {
+    /// The ring's axis (unit), world frame: the camera's viewing direction at the grab.
+    axis: glam::DVec3,
+    /// Where on the ring it was grabbed, as a unit direction from the tool point.
+    start: glam::DVec3,
+    /// The cursor's direction from the tool point, now.
+    hand: glam::DVec3,
+    /// The tool frame's orientation at the grab.
+    tool_at_grab: glam::DMat3,
+}
+
+impl RingGrab {
+    /// Starts a twist where the cursor's ray (`origin`, unit `dir`) meets the ring's plane
+    /// through the tool point `ee_m`, normal to `view_dir`; the tool at `tool_rotation`.
+    /// `None` when the ray runs along the plane or meets it at the centre.
+    pub fn start(
+        origin: Vec3,
+        dir: Vec3,
+        ee_m: Vec3,
+        view_dir: Vec3,
+        tool_rotation: glam::DMat3,
+    ) -> Option<Self> {
+        let axis = view_dir.normalize_or_zero();
+        let p = ray_plane(origin, dir, ee_m, axis)?;
+        let start = (p - ee_m).as_dvec3().normalize_or_zero();
+        (start != glam::DVec3::ZERO).then(|| Self {
+            axis: axis.as_dvec3(),
+            start,
+            hand: start,
+            tool_at_grab: tool_rotation,
+        })
+    }
+
+    /// Moves the cursor to a new ray; the tool point is now at `ee_m` (the ring moves with
+    /// it). A ray that misses the plane, or meets it at the centre, leaves the hand as it was.
+    pub fn move_to(&mut self, origin: Vec3, dir: Vec3, ee_m: Vec3) {
+        if let Some(p) = ray_plane(origin, dir, ee_m, self.axis.as_vec3()) {
+            let d = (p - ee_m).as_dvec3();
+            let d = d - self.axis * d.dot(self.axis);
+            if d.length() > 1e-6 {
+                self.hand = d.normalize();
+            }
+        }
+    }
+
+    /// The ring's axis.
+    pub fn axis(&self) -> glam::DVec3 {
+        self.axis
+    }
+
+    /// The twist: the angle the cursor swept about the axis since the grab, less the angle
+    /// the tool (now at `tool_rotation`) turned about it, radians.
+    pub fn twist_rad(&self, tool_rotation: glam::DMat3) -> f64 {
+        let swept = self
+            .axis
+            .dot(self.start.cross(self.hand))
+            .atan2(self.start.dot(self.hand));
+        let turn = glam::DQuat::from_mat3(&(tool_rotation * self.tool_at_grab.transpose()));
+        let turned = turn.to_scaled_axis().dot(self.axis);
+        let mut twist = swept - turned;
+        // The shorter way round.
+        while twist > std::f64::consts::PI {
+            twist -= std::f64::consts::TAU;
+        }
+        while twist < -std::f64::consts::PI {
+            twist += std::f64::consts::TAU;
+        }
+        twist
     }
 }
 
@@ -244,6 +348,43 @@ mod tests {
             None,
             "a plane behind the origin"
         );
+    }
+
+    #[test]
+    fn twisting_the_ring_turns_with_the_swept_angle_less_the_tools_turn() {
+        let ee = Vec3::new(0.5, 0.0, 0.4);
+        let eye = Vec3::new(0.5, -2.0, 0.4);
+        let view = (ee - eye).normalize(); // +y
+        let r = 0.1;
+        // Grabbed at the ring's right (+x), then the cursor goes to its top (+z): a quarter
+        // turn, counter-clockwise seen from the camera, which is −90° about +y.
+        let on = |p: Vec3| (p - eye).normalize();
+        let mut ring = RingGrab::start(eye, on(ee + Vec3::X * r), ee, view, glam::DMat3::IDENTITY)
+            .expect("on the plane");
+        assert!(ring.twist_rad(glam::DMat3::IDENTITY).abs() < 1e-9);
+        ring.move_to(eye, on(ee + Vec3::Z * r), ee);
+        let twist = ring.twist_rad(glam::DMat3::IDENTITY);
+        assert!(
+            (twist + std::f64::consts::FRAC_PI_2).abs() < 1e-5,
+            "{twist}"
+        );
+        let p = SpringParams::default();
+        let tau = spring_torque(twist, ring.axis(), &p);
+        assert!(
+            (tau.length() - p.max_torque_n_m).abs() < 1e-9,
+            "capped: {tau}"
+        );
+        assert!(tau.y < 0.0, "{tau}");
+        // Once the tool has turned the same way, the twist is gone.
+        let turned = glam::DMat3::from_axis_angle(glam::DVec3::Y, -std::f64::consts::FRAC_PI_2);
+        assert!(ring.twist_rad(turned).abs() < 1e-5);
+        // The tool moved: the ring moves with it, and the angle is taken about its new centre.
+        let moved = ee + Vec3::new(0.0, 0.0, 0.05);
+        ring.move_to(eye, on(moved + Vec3::Z * r), moved);
+        assert!((ring.twist_rad(glam::DMat3::IDENTITY) + std::f64::consts::FRAC_PI_2).abs() < 1e-5);
+        assert_eq!(spring_torque(f64::NAN, ring.axis(), &p), glam::DVec3::ZERO);
+        // A ray along the plane grabs nothing.
+        assert!(RingGrab::start(eye, Vec3::X, ee, view, glam::DMat3::IDENTITY).is_none());
     }
 
     #[test]

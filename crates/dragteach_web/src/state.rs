@@ -55,6 +55,13 @@ pub struct State {
     pub estopped: bool,
     /// True while the end effector is dragged.
     pub dragging: bool,
+    /// The rotation ring's radius, metres, while it is shown (the full pose task); none
+    /// otherwise.
+    pub ring_radius_m: Option<f32>,
+    /// True while the rotation ring is twisted.
+    pub twisting: bool,
+    /// The ring's torque on the tool, N·m, base frame.
+    pub torque_n_m: [f64; 3],
     /// True while the pointer hovers over the end effector.
     pub hover: bool,
     /// True while the arm is driven home.
@@ -123,6 +130,9 @@ impl State {
             faults: f.faults,
             estopped: f.estopped,
             dragging: session.grab().is_some(),
+            ring_radius_m: session.ring_shown().then(|| session.hand().ring_radius_m()),
+            twisting: session.hand().ring().is_some(),
+            torque_n_m: session.hand_torque_n_m().to_array(),
             hover: view.hover(),
             homing: session.is_homing(),
             bound: activity.bound,

@@ -188,8 +188,9 @@ impl View {
             Gesture::Pan => self.camera.pan(d.x, d.y, self.width_px, self.height_px),
             Gesture::Idle => {
                 let (origin, dir) = self.ray(x_px, y_px);
-                self.hover =
-                    session.picks(origin, dir) || session.picks_waypoint(origin, dir).is_some();
+                self.hover = session.picks(origin, dir)
+                    || session.picks_waypoint(origin, dir).is_some()
+                    || session.picks_ring(origin, dir, self.view_dir());
             }
         }
     }

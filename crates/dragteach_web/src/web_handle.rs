@@ -174,7 +174,11 @@ impl WebHandle {
         if let Some(link) = &mut self.link
             && self.session.remote().is_some()
         {
-            link.frame(now_ms(), self.session.hand_force_n().to_array());
+            link.frame_with_torque(
+                now_ms(),
+                self.session.hand_force_n().to_array(),
+                self.session.hand_torque_n_m().to_array(),
+            );
         }
         if self.trail_m.len() == TRAIL_LEN {
             self.trail_m.pop_front();
@@ -816,6 +820,26 @@ impl WebHandle {
             } else {
                 HandleState::Idle
             };
+        }
+        if s.ring_shown()
+            && let Some(handle) = &scene.handle
+        {
+            let held = s.hand().ring().is_some();
+            scene.ring = Some(dragteach_render::RotationRing {
+                centre_m: handle.position_m,
+                axis: self.view.view_dir(),
+                radius_m: s.hand().ring_radius_m(),
+                state: if held {
+                    HandleState::Grabbed
+                } else if self.view.hover() {
+                    HandleState::Hover
+                } else {
+                    HandleState::Idle
+                },
+            });
+            if held && let Some(h) = &mut scene.handle {
+                h.state = HandleState::Idle;
+            }
         }
         let r = match s.remote() {
             Some(remote) => remote.reference_m,

@@ -253,10 +253,14 @@ fn handle(
         ));
     }
     match message {
-        ClientMessage::VirtualForce { force_n } => send_to_loop(
+        ClientMessage::VirtualForce {
+            force_n,
+            torque_n_m,
+        } => send_to_loop(
             app,
             LoopCommand::VirtualForce {
                 force_n,
+                torque_n_m: torque_n_m.unwrap_or([0.0; 3]),
                 t_s: app.now_s(),
             },
             request,

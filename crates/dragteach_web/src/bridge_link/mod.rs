@@ -312,14 +312,23 @@ impl BridgeLink {
     /// Once per animation frame: keeps the virtual force alive while this page controls
     /// (`force_n`, zero when released), pulling or not, and pings now and then.
     pub fn frame(&mut self, now_ms: f64, force_n: [f64; 3]) {
+        self.frame_with_torque(now_ms, force_n, [0.0; 3]);
+    }
+
+    /// [`BridgeLink::frame`] with the rotation ring's torque (`torque_n_m`, zero when not
+    /// held) sent with the force.
+    pub fn frame_with_torque(&mut self, now_ms: f64, force_n: [f64; 3], torque_n_m: [f64; 3]) {
         self.now_ms = now_ms;
         if !self.is_connected() {
             return;
         }
         if self.may_command().is_ok()
-            && let Some(force_n) = self.force.due(now_ms, force_n)
+            && let Some((force_n, torque_n_m)) = self.force.due(now_ms, force_n, torque_n_m)
         {
-            self.push(&ClientMessage::VirtualForce { force_n });
+            self.push(&ClientMessage::VirtualForce {
+                force_n,
+                torque_n_m,
+            });
         }
         if let Some(id) = self.telemetry.ping_due(now_ms) {
             self.push(&ClientMessage::Ping { id });

@@ -120,7 +120,8 @@ fn a_drag_sends_the_force_every_frame_it_changes_and_keeps_the_deadman_alive() {
     assert_eq!(
         parsed,
         ClientMessage::VirtualForce {
-            force_n: [6.0, 0.0, 0.0]
+            force_n: [6.0, 0.0, 0.0],
+            torque_n_m: None,
         }
     );
     // Unchanged but held: refreshed for the deadman, not every frame.
@@ -139,9 +140,13 @@ fn a_drag_sends_the_force_every_frame_it_changes_and_keeps_the_deadman_alive() {
     assert_eq!(
         out,
         [
-            Ok(ClientMessage::VirtualForce { force_n: [0.0; 3] }),
             Ok(ClientMessage::VirtualForce {
-                force_n: [MAX_VIRTUAL_FORCE_N, 0.0, 0.0]
+                force_n: [0.0; 3],
+                torque_n_m: None
+            }),
+            Ok(ClientMessage::VirtualForce {
+                force_n: [MAX_VIRTUAL_FORCE_N, 0.0, 0.0],
+                torque_n_m: None,
             })
         ]
     );

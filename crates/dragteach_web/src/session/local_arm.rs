@@ -148,16 +148,22 @@ impl LocalArm {
                 self.player = None;
             }
         }
-        let force_n = if self.player.is_some() {
+        let (force_n, torque_n_m) = if self.player.is_some() {
             hand.rest();
-            hand.force_n()
+            (hand.force_n(), hand.torque_n_m())
         } else {
-            hand.pull(glam::DVec3::new(measured.x, measured.y, measured.z))
+            let r = self.controller.robot().tool_rotation(self.arm.q());
+            (
+                hand.pull(glam::DVec3::new(measured.x, measured.y, measured.z)),
+                hand.twist(super::glam_rotation(&r)),
+            )
         };
-        // The spring is the sensor: a sample every tick, zero when released. A force that is
-        // not finite cannot come out of the spring, but the controller would refuse it and
-        // hold the arm.
-        let _ = self.controller.set_force(force_n.to_array(), self.t_s);
+        // The springs are the sensor: a sample every tick, zero when released. A force that
+        // is not finite cannot come out of the springs, but the controller would refuse it
+        // and hold the arm.
+        let _ = self
+            .controller
+            .set_wrench(force_n.to_array(), torque_n_m.to_array(), self.t_s);
         let q_measured = *self.arm.q();
         let out = self.controller.tick(self.t_s, &q_measured);
         let q_command = out.q_command;

@@ -230,6 +230,11 @@ impl Session {
         self.hand.force_n()
     }
 
+    /// The hand's torque from the rotation ring in the last tick (or frame), N·m.
+    pub fn hand_torque_n_m(&self) -> DVec3 {
+        self.hand.torque_n_m()
+    }
+
     /// The drag in progress.
     pub fn grab(&self) -> Option<&Grab> {
         self.hand.grabbed()
@@ -240,6 +245,25 @@ impl Session {
         self.hand.pick(origin, dir, self.ee_m()).is_some()
     }
 
+    /// True when the rotation ring is offered: the full pose task, on six joints or more.
+    pub fn ring_shown(&self) -> bool {
+        self.controller().params().pose_task(self.robot().dof())
+    }
+
+    /// True when a cursor ray meets the rotation ring (facing `view_dir`), where it is shown.
+    pub fn picks_ring(&self, origin: Vec3, dir: Vec3, view_dir: Vec3) -> bool {
+        self.ring_shown()
+            && self
+                .hand
+                .pick_ring(origin, dir, self.ee_m(), view_dir)
+                .is_some()
+    }
+
+    /// The tool frame's orientation where the arm is shown.
+    pub fn tool_rotation(&self) -> glam::DMat3 {
+        glam_rotation(&self.robot().tool_rotation(self.q()))
+    }
+
     /// Runs as many ticks as `elapsed_s` of wall time requires (capped); returns how many.
     /// Following a bridge, no tick runs: only the hand's pull is updated.
     pub fn advance(&mut self, elapsed_s: f64) -> u32 {
@@ -247,6 +271,8 @@ impl Session {
             self.local.idle(elapsed_s);
             let ee = self.ee_m().as_dvec3();
             self.hand.pull(ee);
+            let r = self.tool_rotation();
+            self.hand.twist(r);
             return 0;
         }
         self.local
@@ -306,9 +332,15 @@ impl Session {
     /// Tries to grab the end effector with a cursor ray (unit `dir`); `view_dir` is the
     /// camera's viewing direction. Returns whether the ray hit the handle. Grabbing stops a
     /// replay and a joint move: the hand takes over.
+    /// In the full pose task the rotation ring around the handle is grabbed the same way
+    /// (the handle first, where both are under the cursor).
     pub fn grab_start(&mut self, origin: Vec3, dir: Vec3, view_dir: Vec3) -> bool {
         let ee = self.ee_m();
-        if !self.hand.grab(origin, dir, ee, view_dir) {
+        let r = self.tool_rotation();
+        let shown = self.ring_shown();
+        let held = self.hand.grab(origin, dir, ee, view_dir)
+            || (shown && self.hand.grab_ring(origin, dir, ee, view_dir, r));
+        if !held {
             return false;
         }
         self.local.stop_replay();
@@ -318,7 +350,8 @@ impl Session {
 
     /// Moves the hand along a new cursor ray.
     pub fn grab_move(&mut self, origin: Vec3, dir: Vec3) {
-        self.hand.move_to(origin, dir);
+        let ee = self.ee_m();
+        self.hand.move_to(origin, dir, ee);
     }
 
     /// Moves the drag plane by `steps` wheel steps away from the camera (negative: closer).
@@ -607,4 +640,9 @@ impl Session {
         };
         self.program.refused(issues);
     }
+}
+
+/// A rotation matrix as glam's (both store columns first).
+pub(crate) fn glam_rotation(m: &nalgebra::Matrix3<f64>) -> glam::DMat3 {
+    glam::DMat3::from_cols_slice(m.as_slice())
 }

@@ -660,3 +660,71 @@ fn every_shipped_arm_starts_home_and_follows_a_drag_within_its_limits() {
         }
     }
 }
+
+/// The Panda in the full pose task, guided in rotation only.
+fn panda_pose_session() -> Session {
+    let (_, text) = dragteach_core::robot::SHIPPED_ROBOTS[4];
+    let robot = Robot::from_urdf(text, None, None).expect("shipped");
+    let params = AdmittanceParams {
+        task: dragteach_core::TaskSpace::Pose,
+        guiding: dragteach_core::GuidingMode::Rotation,
+        ..AdmittanceParams::default()
+    };
+    Session::new(robot, params).expect("valid")
+}
+
+#[test]
+fn twisting_the_ring_turns_the_tool_about_the_view_and_holds_its_point() {
+    let mut s = panda_pose_session();
+    assert!(s.ring_shown());
+    let ee = s.ee_m();
+    let eye = ee + Vec3::new(0.0, -2.0, 0.0);
+    let view = (ee - eye).normalize();
+    let r = s.hand().ring_radius_m();
+    let on = |p: Vec3| (p - eye).normalize();
+    // Not the handle: the ring, at its right.
+    assert!(s.picks_ring(eye, on(ee + Vec3::X * r), view));
+    assert!(!s.picks(eye, on(ee + Vec3::X * r)));
+    let r0 = s.tool_rotation();
+    assert!(s.grab_start(eye, on(ee + Vec3::X * r), view));
+    assert!(s.hand().ring().is_some() && s.grab().is_none());
+    // A quarter turn counter-clockwise seen from the camera: −90° about +y.
+    s.grab_move(eye, on(ee + Vec3::Z * r));
+    s.advance(0.05);
+    let tau = s.hand_torque_n_m();
+    assert!(
+        tau.y < -1.0 && tau.x.abs() < 1e-6 && tau.z.abs() < 1e-6,
+        "{tau}"
+    );
+    for _ in 0..150 {
+        s.advance(1.0 / 60.0);
+        // The ring follows the tool point: keep the cursor at the ring's top.
+        let ee = s.ee_m();
+        s.grab_move(eye, on(ee + Vec3::Z * r));
+    }
+    let turn = glam::DQuat::from_mat3(&(s.tool_rotation() * r0.transpose())).to_scaled_axis();
+    assert!(turn.y < -0.5, "turned {turn} (want about −y)");
+    assert!(
+        turn.x.abs() < 0.05 * turn.length() && turn.z.abs() < 0.05 * turn.length(),
+        "{turn}"
+    );
+    assert!((s.ee_m() - ee).length() < 1e-3, "the tool point stayed");
+    s.grab_end();
+    for _ in 0..30 {
+        s.advance(1.0 / 60.0);
+    }
+    assert_eq!(s.hand_torque_n_m(), DVec3::ZERO);
+}
+
+#[test]
+fn the_ring_is_not_offered_in_the_position_task() {
+    let mut s = session(true);
+    let ee = s.ee_m();
+    let eye = ee + Vec3::new(0.0, -2.0, 0.0);
+    let view = (ee - eye).normalize();
+    let r = s.hand().ring_radius_m();
+    let at = (ee + Vec3::X * r - eye).normalize();
+    assert!(!s.ring_shown());
+    assert!(!s.picks_ring(eye, at, view));
+    assert!(!s.grab_start(eye, at, view));
+}

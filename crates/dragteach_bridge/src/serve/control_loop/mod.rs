@@ -55,6 +55,8 @@ pub enum LoopCommand {
     VirtualForce {
         /// Force, N.
         force_n: [f64; 3],
+        /// Torque, N·m.
+        torque_n_m: [f64; 3],
         /// Arrival, seconds on the bridge clock.
         t_s: f64,
     },
@@ -399,6 +401,8 @@ struct Control<'a> {
     sensor_samples: u64,
     sensor_errors: u64,
     virtual_force: [f64; 3],
+    /// The virtual torque with it (zeroed with it when the deadman expires).
+    virtual_torque: [f64; 3],
     virtual_t_s: f64,
     watchdog: bool,
     arm_fault: bool,
@@ -449,6 +453,7 @@ impl<'a> Control<'a> {
             sensor_samples: 0,
             sensor_errors: 0,
             virtual_force: [0.0; 3],
+            virtual_torque: [0.0; 3],
             virtual_t_s: f64::NEG_INFINITY,
             watchdog: false,
             arm_fault: false,
@@ -534,8 +539,13 @@ impl<'a> Control<'a> {
 
     fn command(&mut self, cmd: LoopCommand, t_s: f64) {
         match cmd {
-            LoopCommand::VirtualForce { force_n, t_s } => {
+            LoopCommand::VirtualForce {
+                force_n,
+                torque_n_m,
+                t_s,
+            } => {
                 self.virtual_force = force_n;
+                self.virtual_torque = torque_n_m;
                 self.virtual_t_s = t_s;
                 self.watchdog = false;
             }
@@ -547,6 +557,7 @@ impl<'a> Control<'a> {
                     self.watchdog = true;
                 }
                 self.virtual_force = [0.0; 3];
+                self.virtual_torque = [0.0; 3];
                 self.virtual_t_s = f64::NEG_INFINITY;
                 // Nobody keeps a replay or a run alive any more.
                 self.stop_replay(ReplayStop::Deadman);
@@ -689,9 +700,10 @@ impl<'a> Control<'a> {
     fn deadman(&mut self, t_s: f64) -> [f64; 3] {
         let deadman_s = self.config.deadman_s;
         let fresh = t_s - self.virtual_t_s <= deadman_s;
-        if !fresh && self.virtual_force != [0.0; 3] {
+        if !fresh && (self.virtual_force != [0.0; 3] || self.virtual_torque != [0.0; 3]) {
             self.watchdog = true;
             self.virtual_force = [0.0; 3];
+            self.virtual_torque = [0.0; 3];
         }
         let last = self.controller.output().faults;
         let sensor_ok = self.sensor_fault.is_none() && !last.stale_force && !last.non_finite_force;
@@ -770,6 +782,7 @@ impl<'a> Control<'a> {
             }
         };
         let f = f + Vec3::from(virtual_force);
+        let t = t + Vec3::from(self.virtual_torque);
         let _ = self.controller.set_wrench(f.into(), t.into(), t_s);
     }
 

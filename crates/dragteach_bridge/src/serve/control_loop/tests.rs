@@ -229,6 +229,7 @@ fn allocations_recorded(
         });
         let _ = cmd_tx.try_send(LoopCommand::VirtualForce {
             force_n: [1.0, 0.0, 0.0],
+            torque_n_m: [0.0, 0.2, 0.0],
             t_s,
         });
         if i.is_multiple_of(20) {
