@@ -275,14 +275,14 @@ const tests = [
     await sleep(400);
     const end = await state();
     assert(twisting, 'the press on the ring twists it, not the handle');
-    const turn = turned(urdf, st.q_rad, end.q_rad);
+    const twist = turned(urdf, st.q_rad, end.q_rad);
     const shift = norm(sub(end.position_m, st.position_m));
-    assert(norm(held.torque_n_m) > 0.1 || turn > 0.3, `no torque while held: ${held.torque_n_m}`);
-    assert(turn > 0.3, `the ring turned the tool only ${turn.toFixed(3)} rad`);
+    assert(norm(held.torque_n_m) > 0.1 || twist > 0.3, `no torque while held: ${held.torque_n_m}`);
+    assert(twist > 0.3, `the ring turned the tool only ${twist.toFixed(3)} rad`);
     assert(shift < 2e-3, `the tool point moved ${(shift * 1000).toFixed(2)} mm in rotation only`);
     assert(norm(end.torque_n_m) === 0, 'released: no torque');
     judge(urdf, end, 'the Panda after the twist');
-    figures.panda_ring_twist = { turned_rad: Number(turn.toFixed(3)), point_moved_mm: Number((shift * 1000).toFixed(3)) };
+    figures.panda_ring_twist = { turned_rad: Number(twist.toFixed(3)), point_moved_mm: Number((shift * 1000).toFixed(3)) };
 
     await page.selectOption('#task', 'position');
     await page.selectOption('#guiding', 'free');
@@ -331,13 +331,15 @@ const tests = [
 
   ['?robot= opens a robot from an address or a shipped arm by name, and refuses a missing one', async () => {
     const six = readFileSync(join(robotsDir, 'schunk_6dof.urdf'), 'utf8');
-    await page.route('**/lab/arm6.urdf', (r) => r.fulfill({ status: 200, contentType: 'application/xml', body: six }));
-    await page.route('**/lab/missing.urdf', (r) => r.fulfill({ status: 404, body: 'no such file' }));
+    // By path: the page's own address ends with the same text in its query.
+    await page.route((u) => u.pathname === '/lab/arm6.urdf', (r) => r.fulfill({ status: 200, contentType: 'application/xml', body: six }));
+    await page.route((u) => u.pathname === '/lab/missing.urdf', (r) => r.fulfill({ status: 404, body: 'no such file' }));
     const open = async (query) => {
       await page.goto(`${url}?robot=${query}`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
       await untilInPage(page, () => {
         const d = window.dragteach;
-        return { done: !!d?.ready || !!d?.error, seen: null };
+        const seen = { ready: !!d?.ready, error: d?.error ?? null };
+        return { done: seen.ready || !!seen.error, seen };
       }, null, `the page starts with ?robot=${query}`, 90_000);
       return state();
     };
