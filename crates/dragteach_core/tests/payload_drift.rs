@@ -218,8 +218,9 @@ fn check(robot: Robot, six_axis: bool, seed: u64) {
         on.drift_m * 1e3,
         on.reorientation_rad
     );
+    // The control: without compensation the same run breaks the 1 mm bound, by half again.
     assert!(
-        off.drift_m > 2e-3,
+        off.drift_m > 1.5e-3,
         "{name}: uncompensated, the tool point drifted only {:.2} mm: the test shows nothing",
         off.drift_m * 1e3
     );

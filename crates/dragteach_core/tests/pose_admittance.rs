@@ -387,3 +387,64 @@ fn a_torque_that_is_not_finite_is_refused_and_holds_the_arm() {
     assert!(out.faults.non_finite_force);
     assert_eq!(out.q_command, q);
 }
+
+/// A slow drag in full pose (2.5 N, just past the deadband, for 6 s): the configuration
+/// optimization, the augmented step's self-motion, keeps W at the least the full solver finds
+/// for the tool pose reached, along the way; gradient projection, the comparison, lowers W
+/// too. The tool's pose is the task's: the self-motion does not disturb it.
+#[test]
+fn the_self_motion_keeps_w_at_its_least_on_the_seven_joint_arm() {
+    use dragteach_core::ik::pose::PoseOptions;
+    use dragteach_core::ik::task::Task;
+    let robot = shipped("panda.urdf");
+    let start = robot
+        .joints_from_slice(&[0.3, -0.4, 0.5, -2.0, 0.2, 1.9, -0.6])
+        .expect("7 joints");
+    let w0 = dragteach_core::objective::w(&robot, &start);
+    for method in [IkMethod::Augmented, IkMethod::Projection] {
+        let params = AdmittanceParams {
+            ik_method: method,
+            ..pose_params(GuidingMode::Translation)
+        };
+        let mut c = Controller::new(robot.clone(), params.clone()).expect("valid");
+        let mut arm = SimArm::new(&robot, start);
+        let mut worst_gap: f64 = 0.0;
+        let mut last = start;
+        for k in 0..6000 {
+            let t = k as f64 * DT;
+            c.set_wrench([2.5, 0.0, 0.0], [0.0; 3], t).expect("finite");
+            last = c.tick(t, arm.q()).q_command;
+            arm.step(&last, DT);
+            if k >= 2000 && k % 1000 == 0 {
+                let best = robot
+                    .solve_task_ik(
+                        &Task::Pose(robot.tool_pose(&last)),
+                        &PoseOptions {
+                            from: Some(last),
+                            ..Default::default()
+                        },
+                    )
+                    .expect("solves");
+                let w = dragteach_core::objective::w(&robot, &last);
+                worst_gap = worst_gap.max(w / best.w - 1.0);
+            }
+        }
+        let w_end = dragteach_core::objective::w(&robot, &last);
+        let turned =
+            rotation_error(&robot.tool_rotation(&last), &robot.tool_rotation(&start)).norm();
+        println!(
+            "{method}: W {w0:.4} -> {w_end:.4}, at most {:.3} % above the least for the pose \
+             reached; tool turned {turned:.2e} rad",
+            worst_gap * 100.0
+        );
+        assert!(w_end < w0, "{method}: W did not fall: {w0} -> {w_end}");
+        assert!(turned < 2e-3, "{method}: the tool turned {turned} rad");
+        if method == IkMethod::Augmented {
+            assert!(
+                worst_gap < 0.01,
+                "W {:.2} % above its least",
+                worst_gap * 100.0
+            );
+        }
+    }
+}

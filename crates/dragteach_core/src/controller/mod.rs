@@ -115,6 +115,8 @@ pub struct Controller {
     w_ref: Vec3,
     w_cmd: Vec3,
     er_prev: Vec3,
+    /// The augmented step's split of the joints, kept from tick to tick.
+    joint_split: crate::ik::null_space::JointSplit,
     track_target: Option<Vec3>,
     joint_move: Option<MinimumJerk>,
     /// The latest setpoint of a joint stream (a teach program's player).
@@ -188,6 +190,7 @@ impl Controller {
             w_ref: Vec3::zeros(),
             w_cmd: Vec3::zeros(),
             er_prev: Vec3::zeros(),
+            joint_split: Default::default(),
             track_target: None,
             joint_move: None,
             joint_setpoint: None,

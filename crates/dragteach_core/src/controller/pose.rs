@@ -99,13 +99,14 @@ impl Controller {
         } else {
             0.0
         };
-        let st = pose_step::split(
+        let st = pose_step::split_with(
             robot,
             self.params.ik_method,
             &self.q_cmd,
             &self.chain_cmd,
             &dx,
             (weight > 1e-3).then_some(a.null_gain * dt),
+            &mut self.joint_split,
         );
         let mut motion = st.self_motion * weight;
         let most = motion.amax();

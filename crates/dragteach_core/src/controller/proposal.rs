@@ -191,13 +191,14 @@ impl Controller {
             0.0
         };
         let gain = a.null_gain * dt;
-        let st = step::split(
+        let st = step::split_with(
             robot,
             method,
             &self.q_cmd,
             &lin,
             &dp,
             (weight > 1e-3).then_some(gain),
+            &mut self.joint_split,
         );
         // The self-motion's share, at most SELF_MOTION_MAX_SPEED_RAD_PER_S a joint.
         let mut motion = st.self_motion * weight;

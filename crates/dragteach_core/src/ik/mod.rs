@@ -15,6 +15,7 @@
 
 pub mod geometric;
 pub mod linalg;
+pub mod null_space;
 mod planar_step;
 pub mod pose;
 pub mod pose_step;

@@ -151,7 +151,7 @@ pub struct PoseSolution {
 }
 
 type Square = SMatrix<f64, MAX_JOINTS, MAX_JOINTS>;
-type Rows = SVector<f64, MAX_JOINTS>;
+pub(crate) type Rows = SVector<f64, MAX_JOINTS>;
 
 /// Where one iterate stands: the task's error and Jacobian, the W terms.
 struct Point {
@@ -168,39 +168,45 @@ struct Point {
 /// The split of the joints: the `m` columns of J chosen greedily by their norm after
 /// removing the part the columns already chosen span (Gram-Schmidt with column pivoting),
 /// and the rest. `dependent[i]` is true for the chosen ones.
-fn split(j: &TaskJacobian, m: usize, n: usize) -> [bool; MAX_JOINTS] {
+pub(crate) fn split(j: &TaskJacobian, m: usize, n: usize) -> [bool; MAX_JOINTS] {
     let mut dependent = [false; MAX_JOINTS];
-    let mut basis: [SVector<f64, 6>; 6] = [SVector::zeros(); 6];
-    for k in 0..m {
-        let mut best = (f64::NEG_INFINITY, usize::MAX, SVector::<f64, 6>::zeros());
+    // Each column's part that the columns already chosen do not span (modified
+    // Gram-Schmidt: every pass takes the newest basis vector out of the rest).
+    let mut rest = [SVector::<f64, 6>::zeros(); MAX_JOINTS];
+    for (c, v) in rest.iter_mut().enumerate().take(n) {
+        *v = j.column(c).into();
+    }
+    for _ in 0..m {
+        let mut best = (f64::NEG_INFINITY, usize::MAX);
         for (c, taken) in dependent.iter().enumerate().take(n) {
             if *taken {
                 continue;
             }
-            let mut v: SVector<f64, 6> = j.column(c).into();
-            for b in basis.iter().take(k) {
-                v -= b * b.dot(&v);
-            }
-            let norm = v.norm();
+            let norm = rest[c].norm_squared();
             if norm > best.0 {
-                best = (norm, c, v);
+                best = (norm, c);
             }
         }
-        if best.1 == usize::MAX {
+        let (norm_sq, chosen) = best;
+        if chosen == usize::MAX {
             break;
         }
-        dependent[best.1] = true;
-        basis[k] = if best.0 > 0.0 {
-            best.2 / best.0
-        } else {
-            SVector::zeros()
-        };
+        dependent[chosen] = true;
+        if norm_sq > 0.0 {
+            let b = rest[chosen] / norm_sq.sqrt();
+            for (c, taken) in dependent.iter().enumerate().take(n) {
+                if !*taken {
+                    let along = b.dot(&rest[c]);
+                    rest[c] -= b * along;
+                }
+            }
+        }
     }
     dependent
 }
 
 /// `Nᵀ∇W` for a split, and whether `J_A` could be inverted.
-fn null_gradient(
+pub(crate) fn null_gradient(
     robot: &Robot,
     j: &TaskJacobian,
     q: &JointVector,

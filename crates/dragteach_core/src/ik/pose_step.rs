@@ -11,6 +11,7 @@
 use nalgebra::{Matrix6, SMatrix, Vector6};
 
 use crate::ik::IkMethod;
+use crate::ik::null_space::JointSplit;
 use crate::ik::step::{SplitStep, Step, StepKind};
 use crate::kinematics::Chain;
 use crate::objective;
@@ -67,25 +68,35 @@ struct Solver {
 impl Solver {
     fn new(j: PoseJacobian, adaptive: bool, fixed_mu: f64) -> Self {
         let jjt: Matrix6<f64> = j * j.transpose();
-        let mut mu2 = if adaptive { 0.0 } else { fixed_mu * fixed_mu };
-        let mut damped = false;
+        let floor = Matrix6::identity() * 1e-14;
         if adaptive {
-            let det = jjt.cholesky().map_or(0.0, |c| {
+            // The factor that gives the manipulability is the solver's too, unless damped.
+            let chol = (jjt + floor).cholesky();
+            let det = chol.as_ref().map_or(0.0, |c| {
                 let l = c.l_dirty();
                 (0..6).map(|i| l[(i, i)] * l[(i, i)]).product::<f64>()
             });
             let m = det.max(0.0).sqrt();
-            if m < POSE_MANIPULABILITY_DAMPING_START {
-                let r = m / POSE_MANIPULABILITY_DAMPING_START;
-                mu2 = POSE_MAX_DAMPING * POSE_MAX_DAMPING * (1.0 - r * r);
-                damped = true;
+            if m >= POSE_MANIPULABILITY_DAMPING_START {
+                return Self {
+                    j,
+                    chol,
+                    damped: false,
+                };
             }
+            let r = m / POSE_MANIPULABILITY_DAMPING_START;
+            let mu2 = POSE_MAX_DAMPING * POSE_MAX_DAMPING * (1.0 - r * r);
+            return Self {
+                j,
+                chol: (jjt + floor + Matrix6::identity() * mu2).cholesky(),
+                damped: true,
+            };
         }
-        let reg = jjt + Matrix6::identity() * mu2.max(1e-14);
+        let reg = jjt + floor + Matrix6::identity() * (fixed_mu * fixed_mu);
         Self {
             j,
             chol: reg.cholesky(),
-            damped,
+            damped: false,
         }
     }
 
@@ -108,9 +119,12 @@ impl Solver {
 }
 
 /// A step of the full pose task in its two parts, by the controller's IK method: the
-/// damped minimum-norm step `J⁺[Δp; Δθ]`, and with `null_gain` the self-motion that lowers W
-/// (the gradient of W projected on the null space, at most `null_gain` radians). DLS takes no
-/// null-space term; the paper's sampling has no full pose form and takes the augmented step.
+/// damped minimum-norm step `J⁺[Δp; Δθ]`, and with `null_gain` (λ) the self-motion that
+/// lowers W on an arm of more than six joints: the augmented Jacobian's
+/// ([`crate::ik::null_space`]: Newton on `Nᵀ∇W = 0`, its descent at most λ along each basis
+/// vector), or gradient projection (`−(I − J⁺J)∇W`, at most λ radians), the augmented step's
+/// fallback at a singularity of its split. DLS takes no null-space term; the paper's sampling
+/// has no full pose form and takes the augmented step.
 pub fn split(
     robot: &Robot,
     method: IkMethod,
@@ -119,22 +133,60 @@ pub fn split(
     dx: &Twist,
     null_gain: Option<f64>,
 ) -> SplitStep {
+    split_with(
+        robot,
+        method,
+        q,
+        chain,
+        dx,
+        null_gain,
+        &mut JointSplit::default(),
+    )
+}
+
+/// [`split`] keeping the augmented step's split of the joints from one step to the next
+/// (the controller's ticks: see [`JointSplit`]).
+pub fn split_with(
+    robot: &Robot,
+    method: IkMethod,
+    q: &JointVector,
+    chain: &Chain,
+    dx: &Twist,
+    null_gain: Option<f64>,
+    kept: &mut JointSplit,
+) -> SplitStep {
     let n = robot.dof();
     let dls = method == IkMethod::Dls;
     let solver = Solver::new(weighted_jacobian(chain), !dls, crate::ik::step::DLS_DAMPING);
     let task = solver.solve(&weighted(dx));
     let mut self_motion = JointVector::zeros();
+    let mut damped = solver.damped;
     if let (Some(lambda), false) = (null_gain, dls)
         && n > 6
     {
-        let (_, grad, hess) = objective::w_with_derivatives(robot, q);
-        let null = solver.project_null(&grad, n);
-        self_motion = -(null * crate::ik::step::descent_step_length(&null, &hess, lambda));
+        let augmented = match method {
+            IkMethod::Projection => None,
+            _ => crate::ik::null_space::augmented_self_motion(
+                robot, 6, q, chain, &task, lambda, kept,
+            ),
+        };
+        match augmented {
+            Some((motion, weak)) => {
+                self_motion = motion;
+                damped |= weak;
+            }
+            None => {
+                let (_, grad, hess) = objective::w_with_derivatives(robot, q);
+                let null = solver.project_null(&grad, n);
+                self_motion = -(null * crate::ik::step::descent_step_length(&null, &hess, lambda));
+                damped |= method != IkMethod::Projection;
+            }
+        }
     }
     SplitStep {
         task,
         self_motion,
-        kind: if solver.damped {
+        kind: if damped {
             StepKind::Damped
         } else {
             StepKind::Exact
@@ -154,8 +206,6 @@ pub fn enforce_joint_limits(
     margin_rad: f64,
 ) -> Step {
     let n = robot.dof();
-    let j = weighted_jacobian(chain);
-    let e = weighted(dx);
     let mut dq = step.dq;
     let mut locked = [false; MAX_JOINTS];
     let mut kind = step.kind;
@@ -164,6 +214,16 @@ pub fn enforce_joint_limits(
         let hi = robot.max()[i] - margin_rad;
         (lo.min(hi), hi.max(lo))
     };
+    let inside = (0..n).all(|i| {
+        let (lo, hi) = bounds(i);
+        (lo..=hi).contains(&(q[i] + dq[i]))
+    });
+    if inside {
+        // The usual case: nothing to lock, nothing to re-solve.
+        return step;
+    }
+    let j = weighted_jacobian(chain);
+    let e = weighted(dx);
     for _ in 0..n {
         let mut violated = false;
         for i in 0..n {

@@ -8,6 +8,7 @@ use crate::Vec3;
 use crate::ik::IkMethod;
 use crate::ik::geometric::{planar_parameters, solve_planar};
 use crate::ik::linalg::{NullSpaceProbe, damped_pseudo_inverse, project_null};
+use crate::ik::null_space::JointSplit;
 use crate::kinematics::{Chain, Jacobian, jacobian_of};
 use crate::objective;
 use crate::robot::{JointVector, Robot};
@@ -111,6 +112,19 @@ pub fn augmented_split(
     dp: &Vec3,
     null_gain: Option<f64>,
 ) -> SplitStep {
+    augmented_split_with(robot, q, lin, dp, null_gain, &mut JointSplit::default())
+}
+
+/// [`augmented_split`] keeping the split of the joints of an arm of more than four joints
+/// from one step to the next ([`JointSplit`]).
+pub fn augmented_split_with(
+    robot: &Robot,
+    q: &JointVector,
+    lin: &Linearization,
+    dp: &Vec3,
+    null_gain: Option<f64>,
+    kept: &mut JointSplit,
+) -> SplitStep {
     let (pinv, damped) = damped_pseudo_inverse(&lin.j);
     let dq_task = pinv * dp;
     let Some(lambda) = null_gain else {
@@ -139,12 +153,24 @@ pub fn augmented_split(
             kind: exact_or_damped(damped || weak),
         };
     }
-    // No usable constraint row (3 joints, more than 4, or singular): gradient projection.
+    // More than four joints: the augmented step generalized to any redundancy.
+    if robot.dof() > 4
+        && let Some((motion, weak)) = crate::ik::null_space::augmented_self_motion(
+            robot, 3, q, &lin.chain, &dq_task, lambda, kept,
+        )
+    {
+        return SplitStep {
+            task: dq_task,
+            self_motion: motion,
+            kind: exact_or_damped(damped || weak),
+        };
+    }
+    // No usable constraint row (3 joints, or singular): gradient projection.
     let null = project_null(&lin.j, &pinv, &grad, robot.dof());
     SplitStep {
         task: dq_task,
         self_motion: -(null * descent_step_length(&null, &hess, lambda)),
-        kind: exact_or_damped(damped || robot.dof() == 4),
+        kind: exact_or_damped(damped || robot.dof() >= 4),
     }
 }
 
@@ -294,8 +320,30 @@ pub fn split(
     dp: &Vec3,
     null_gain: Option<f64>,
 ) -> SplitStep {
+    split_with(
+        robot,
+        method,
+        q,
+        lin,
+        dp,
+        null_gain,
+        &mut JointSplit::default(),
+    )
+}
+
+/// [`split`] keeping the augmented step's split of the joints from one step to the next
+/// (the controller's ticks: see [`JointSplit`]).
+pub fn split_with(
+    robot: &Robot,
+    method: IkMethod,
+    q: &JointVector,
+    lin: &Linearization,
+    dp: &Vec3,
+    null_gain: Option<f64>,
+    kept: &mut JointSplit,
+) -> SplitStep {
     match method {
-        IkMethod::Augmented => augmented_split(robot, q, lin, dp, null_gain),
+        IkMethod::Augmented => augmented_split_with(robot, q, lin, dp, null_gain, kept),
         IkMethod::Projection => projection_split(robot, q, lin, dp, null_gain),
         IkMethod::Dls => {
             let st = dls(lin, dp);
