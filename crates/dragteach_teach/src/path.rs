@@ -140,6 +140,13 @@ pub struct SegmentPath {
     /// The fastest any watched point (the joint origins and the tool point) moves, metres
     /// per unit of `u`.
     pub point_speed_m: f64,
+    /// The fastest the tool frame turns, radians per unit of `u`.
+    pub turn_speed_rad: f64,
+}
+
+/// How fast the tool frame turns for a joint velocity `dq`, to first order: `|Σ ω_i dq_i|`.
+pub fn turn_speed(chain: &dragteach_core::kinematics::Chain, dq: &JointVector) -> f64 {
+    dragteach_core::ik::pose_step::rotation_of_step(chain, dq).norm()
 }
 
 impl SegmentPath {
@@ -148,9 +155,12 @@ impl SegmentPath {
         let dof = robot.dof();
         let delta = to - from;
         let mut point_speed_m: f64 = 0.0;
+        let mut turn_speed_rad: f64 = 0.0;
         for k in 0..=JOINT_SPEED_INTERVALS {
             let q = from + delta * (k as f64 / JOINT_SPEED_INTERVALS as f64);
-            point_speed_m = point_speed_m.max(point_speed(&robot.chain(&q), &delta));
+            let chain = robot.chain(&q);
+            point_speed_m = point_speed_m.max(point_speed(&chain, &delta));
+            turn_speed_rad = turn_speed_rad.max(turn_speed(&chain, &delta));
         }
         Self {
             shape: Shape::Joint {
@@ -162,6 +172,7 @@ impl SegmentPath {
             d2: JointVector::zeros(),
             d3: JointVector::zeros(),
             point_speed_m: point_speed_m * POINT_SPEED_MARGIN,
+            turn_speed_rad: turn_speed_rad * POINT_SPEED_MARGIN,
         }
     }
 
@@ -254,6 +265,7 @@ impl SegmentPath {
         let mut d2 = JointVector::zeros();
         let mut d3 = JointVector::zeros();
         let mut point_speed_m: f64 = 0.0;
+        let mut turn_speed_rad: f64 = 0.0;
         for k in 0..n {
             let (m0, m1) = (&spline.second[k], &spline.second[k + 1]);
             let [_, dq0, _, dddq] = spline.at(k as f64 * h);
@@ -270,12 +282,14 @@ impl SegmentPath {
                 d2[i] = d2[i].max(m0[i].abs()).max(m1[i].abs());
                 d3[i] = d3[i].max(dddq[i].abs());
             }
-            let q = spline.knots[k];
-            point_speed_m = point_speed_m.max(point_speed(&robot.chain(&q), &dq0));
+            let chain = robot.chain(&spline.knots[k]);
+            point_speed_m = point_speed_m.max(point_speed(&chain, &dq0));
+            turn_speed_rad = turn_speed_rad.max(turn_speed(&chain, &dq0));
         }
-        let last = spline.knots[n];
+        let last = robot.chain(&spline.knots[n]);
         let [_, dq, _, _] = spline.at(1.0);
-        point_speed_m = point_speed_m.max(point_speed(&robot.chain(&last), &dq));
+        point_speed_m = point_speed_m.max(point_speed(&last, &dq));
+        turn_speed_rad = turn_speed_rad.max(turn_speed(&last, &dq));
         Self {
             shape: Shape::Sampled(spline),
             dof,
@@ -283,6 +297,7 @@ impl SegmentPath {
             d2,
             d3,
             point_speed_m: point_speed_m * POINT_SPEED_MARGIN,
+            turn_speed_rad: turn_speed_rad * POINT_SPEED_MARGIN,
         }
     }
 

@@ -52,6 +52,8 @@ pub struct PlanLimits {
     pub jerk: JointVector,
     /// The cap on the speed of the tool point and every joint origin, m/s.
     pub cap_m_per_s: f64,
+    /// The cap on the tool frame's angular speed, rad/s.
+    pub angular_cap_rad_per_s: f64,
     /// Lowest joint positions (limit plus margin), rad.
     pub lo: JointVector,
     /// Highest joint positions (limit minus margin), rad.
@@ -73,6 +75,7 @@ impl PlanLimits {
             acceleration: *robot.max_acceleration(),
             jerk: *robot.max_jerk(),
             cap_m_per_s: params.speed_cap_m_per_s,
+            angular_cap_rad_per_s: params.angular_speed_cap_rad_per_s,
             lo,
             hi,
         }
@@ -543,8 +546,11 @@ impl TimedPath {
                     return false;
                 }
             }
+            let chain = robot.chain(&q);
             let cap = limits.cap_m_per_s * speed * PLAN_SPEED_FRACTION * BLEND_CHECK_MARGIN;
-            if point_speed(&robot.chain(&q), &v) > cap {
+            let turn_cap =
+                limits.angular_cap_rad_per_s * speed * PLAN_SPEED_FRACTION * BLEND_CHECK_MARGIN;
+            if point_speed(&chain, &v) > cap || crate::path::turn_speed(&chain, &v) > turn_cap {
                 return false;
             }
         }
@@ -583,6 +589,10 @@ fn profile_for(
     let mut vu = f64::INFINITY;
     if path.point_speed_m > 0.0 {
         vu = vu.min(limits.cap_m_per_s * speed * PLAN_SPEED_FRACTION / path.point_speed_m);
+    }
+    if path.turn_speed_rad > 0.0 {
+        vu = vu
+            .min(limits.angular_cap_rad_per_s * speed * PLAN_SPEED_FRACTION / path.turn_speed_rad);
     }
     let v = |i: usize| limits.velocity[i] * speed * PLAN_SPEED_FRACTION;
     let a = |i: usize| limits.acceleration[i] * PLAN_ACCELERATION_FRACTION;
@@ -717,7 +727,6 @@ mod tests {
     #[test]
     fn a_joint_segment_is_timed_within_the_limits_and_ends_at_rest() {
         let robot = Robot::paper_arm();
-        let limits = PlanLimits::of(&robot, &AdmittanceParams::default());
         let (a, b) = (q4([0.0, 0.8, -0.5, -1.2]), q4([0.8, 0.5, -0.2, -0.7]));
         let plan = SegmentPlan {
             path: SegmentPath::joint(&robot, &a, &b),
@@ -725,8 +734,25 @@ mod tests {
             blend_radius_m: 0.0,
             dwell_s: 0.0,
         };
+        let free = PlanLimits::of(&robot, &AdmittanceParams::default());
+        let free_s = TimedPath::new(&robot, a, vec![plan.clone()], &free)
+            .expect("timed")
+            .duration_s();
+        // A low angular cap binds: the tool turns by about 0.5 rad on this segment.
+        let limits = PlanLimits::of(
+            &robot,
+            &AdmittanceParams {
+                angular_speed_cap_rad_per_s: 0.2,
+                ..AdmittanceParams::default()
+            },
+        );
         let timed = TimedPath::new(&robot, a, vec![plan], &limits).expect("timed");
         assert!(timed.duration_s() > 0.1);
+        assert!(
+            timed.duration_s() > 1.2 * free_s,
+            "the angular cap did not bind: {} s against {free_s} s",
+            timed.duration_s()
+        );
         let mut cursor = 0;
         let dt = 1e-3;
         let steps = (timed.duration_s() / dt).ceil() as usize;
@@ -740,8 +766,11 @@ mod tests {
                 );
                 assert!(s.dddq[i].abs() <= limits.jerk[i] * PLAN_JERK_FRACTION * (1.0 + 1e-6));
             }
-            let v = point_speed(&robot.chain(&s.q), &s.dq);
+            let chain = robot.chain(&s.q);
+            let v = point_speed(&chain, &s.dq);
             assert!(v <= limits.cap_m_per_s * (1.0 + 1e-9), "{v}");
+            let w = crate::path::turn_speed(&chain, &s.dq);
+            assert!(w <= limits.angular_cap_rad_per_s * (1.0 + 1e-9), "{w} rad/s");
         }
         let end = timed.state_at(timed.duration_s() + 1.0, &mut cursor);
         assert_eq!(end.q, b);
