@@ -770,7 +770,10 @@ mod tests {
             let v = point_speed(&chain, &s.dq);
             assert!(v <= limits.cap_m_per_s * (1.0 + 1e-9), "{v}");
             let w = crate::path::turn_speed(&chain, &s.dq);
-            assert!(w <= limits.angular_cap_rad_per_s * (1.0 + 1e-9), "{w} rad/s");
+            assert!(
+                w <= limits.angular_cap_rad_per_s * (1.0 + 1e-9),
+                "{w} rad/s"
+            );
         }
         let end = timed.state_at(timed.duration_s() + 1.0, &mut cursor);
         assert_eq!(end.q, b);

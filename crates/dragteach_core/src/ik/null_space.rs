@@ -79,9 +79,9 @@ fn task_jacobian_derivative(
 /// split is taken, `Nᵀ∇W = 0` is the same set and the Newton step the same, so a split is
 /// kept while its `J_A` stays well conditioned (its LU's smallest pivot at least
 /// [`SPLIT_KEPT_PIVOT`] of its largest), and chosen afresh (Gram-Schmidt with column
-/// pivoting) when not.
+/// pivoting) when not, or when the task's dimension changed.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct JointSplit(Option<[bool; MAX_JOINTS]>);
+pub struct JointSplit(Option<(usize, [bool; MAX_JOINTS])>);
 
 /// A kept split's `J_A` is chosen afresh below this ratio of its LU's pivots.
 pub const SPLIT_KEPT_PIVOT: f64 = 0.05;
@@ -117,14 +117,15 @@ impl Split {
     ) -> Option<Self> {
         let n = robot.dof();
         let j = task_jacobian(chain, m);
-        if let Some(dependent) = kept.0
+        if let Some((task_m, dependent)) = kept.0
+            && task_m == m
             && let Some(s) = Self::with(robot, m, q, j, dependent)
                 .filter(|s| s.pivot_ratio() >= SPLIT_KEPT_PIVOT)
         {
             return Some(s);
         }
         let dependent = split(&j, m, n);
-        kept.0 = Some(dependent);
+        kept.0 = Some((m, dependent));
         Self::with(robot, m, q, j, dependent)
     }
 
@@ -383,6 +384,44 @@ mod tests {
             }
         }
         assert!(checked >= 60, "only {checked} configurations were regular");
+    }
+
+    #[test]
+    fn a_split_kept_for_one_task_is_not_used_for_another() {
+        let (_, text) = SHIPPED_ROBOTS[4];
+        let robot = Robot::from_urdf(text, None, None).expect("panda");
+        let q = robot
+            .joints_from_slice(&[0.06, -0.56, 0.03, -2.08, 0.01, 1.28, 0.05])
+            .expect("q");
+        let chain = robot.chain(&q);
+        let mut kept = JointSplit::default();
+        // The position task's split (three dependent joints), then the full pose task's.
+        augmented_self_motion(
+            &robot,
+            3,
+            &q,
+            &chain,
+            &JointVector::zeros(),
+            0.01,
+            &mut kept,
+        )
+        .expect("regular");
+        let (motion, _) = augmented_self_motion(
+            &robot,
+            6,
+            &q,
+            &chain,
+            &JointVector::zeros(),
+            0.01,
+            &mut kept,
+        )
+        .expect("regular");
+        let j = task_jacobian(&chain, 6);
+        let moved = (j * motion).norm();
+        assert!(
+            moved < 1e-12 * (1.0 + motion.norm()),
+            "the tool moves by {moved}"
+        );
     }
 
     #[test]
