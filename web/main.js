@@ -37,6 +37,8 @@ const api = {
   backend: null,
   /** @type {State | null} */
   lastState: null,
+  /** Control ticks run since the page started, by frames and by the timer alike. */
+  ticks: 0,
   /** @type {ReturnType<typeof setupControls> | undefined} */
   controls: undefined,
   /** @type {ReturnType<typeof setupTeach> | undefined} */
@@ -358,6 +360,7 @@ async function main() {
     // The timer may have run after this frame's timestamp: time only goes forward.
     const ticks = handle.frame(Math.max(now, lastFrameMs), draw) + pumpedTicks;
     pumpedTicks = 0;
+    api.ticks += ticks;
     lastFrameMs = Math.max(now, lastFrameMs);
     bridge.flush();
     const st = handle.state();

@@ -325,21 +325,22 @@ const tests = [
   }],
 
   ['the page ticks at the period its parameters set', async () => {
-    // Ticks per wall second over 2 s of frames, counted from each frame's state. A frame
-    // later than the 100 ms a frame may run drops the time past it (the simulation then runs
-    // slower than the wall clock, by design): that time, which the state counts, is not
-    // wall time the ticks owed.
+    // Ticks per wall second over 2 s of frames, counted by the page (the ticks of every
+    // frame, and of the timer that runs them when frames come late). A frame later than the
+    // 100 ms a frame may run drops the time past it (the simulation then runs slower than the
+    // wall clock, by design): that time, which the state counts, is not wall time the ticks
+    // owed.
     const rate = () => page.evaluate(() => new Promise((resolve) => {
-      let ticks = 0;
       let frames = 0;
       const t0 = performance.now();
+      const ticks0 = window.dragteach.ticks;
       const dropped0 = window.dragteach.lastState.dropped_s;
       const step = () => {
-        ticks += window.dragteach.lastState.ticks_last_frame;
         frames += 1;
         const wall = performance.now() - t0;
         if (wall < 2000) requestAnimationFrame(step);
         else {
+          const ticks = window.dragteach.ticks - ticks0;
           const dropped_ms = 1000 * (window.dragteach.lastState.dropped_s - dropped0);
           resolve({ ticks_per_s: (1000 * ticks) / (wall - dropped_ms), frame_ms: wall / frames, dropped_ms });
         }
