@@ -385,8 +385,9 @@ const tests = [
   ['Calibrate payload takes the bridge\'s arm through its poses and shows the fit', async () => {
     // The calibration lives on the page's keep-alives, as a program's run: one the deadman
     // ended while they came late (a loaded machine) runs again, a few times at most; one
-    // that failed while they came in time fails the test.
-    const attempts = 5;
+    // that failed while they came in time fails the test. It lasts about three times as
+    // long as the program's run, so it gets more tries.
+    const attempts = 8;
     for (let attempt = 1; ; attempt += 1) {
       await until(console_, (s) => s.mode === 'guiding', 'the arm guiding before the calibration', 10_000);
       const before = await stateOf(console_);
