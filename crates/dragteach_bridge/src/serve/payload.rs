@@ -226,9 +226,6 @@ struct Watch<'a> {
     rx: tokio::sync::watch::Receiver<Option<Snapshot>>,
     /// The arm moves by itself only while the client that asked for it controls it.
     owner: Option<dragteach_protocol::ClientId>,
-    /// The loop's deadman watchdog was seen clear since the calibration began (a watchdog
-    /// raised after that is the client's keep-alive stopping).
-    watchdog_clear: bool,
 }
 
 impl Watch<'_> {
@@ -238,9 +235,7 @@ impl Watch<'_> {
         if *self.app.controller_id.borrow() != self.owner {
             return Err("the controlling client left or gave up control".to_string());
         }
-        if !snap.faults.watchdog {
-            self.watchdog_clear = true;
-        } else if self.watchdog_clear {
+        if snap.hold_deadman {
             return Err(
                 "the client's keep-alive stopped (deadman): the arm was let go".to_string(),
             );
@@ -304,7 +299,6 @@ async fn run(app: &App, poses: &[JointVector]) -> Result<payload::PayloadFit, St
         app,
         rx: app.state.clone(),
         owner: *app.controller_id.borrow(),
-        watchdog_clear: false,
     };
     let mut stills = Vec::with_capacity(poses.len());
     for (i, q) in poses.iter().enumerate() {

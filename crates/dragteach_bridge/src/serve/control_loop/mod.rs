@@ -186,6 +186,9 @@ pub struct Snapshot {
     pub replay_stop: Option<ReplayStop>,
     /// The program's run in progress, or the last one's end.
     pub program: Option<ProgramRunStatus>,
+    /// The deadman let go of a calibration's hold (latched until the next pose is asked
+    /// for): the client's keep-alives stopped.
+    pub hold_deadman: bool,
 }
 
 impl Snapshot {
@@ -230,6 +233,7 @@ impl Snapshot {
             sliding: out.sliding,
             replay_stop: None,
             program: None,
+            hold_deadman: false,
         }
     }
 }
@@ -416,6 +420,8 @@ struct Control<'a> {
     /// The deadman of a calibration's hold: the client that asked keeps it alive, as a
     /// program's run.
     hold_guard: ReplayGuard,
+    /// The deadman let go of the hold (latched until the next pose).
+    hold_deadman: bool,
     program_status: Option<ProgramRunStatus>,
     quick_stop: QuickStopWatch,
     /// The quick stop failed and the drives were disabled: an arm fault until reset.
@@ -465,6 +471,7 @@ impl<'a> Control<'a> {
             program: None,
             program_guard: ReplayGuard::default(),
             hold_guard: ReplayGuard::default(),
+            hold_deadman: false,
             program_status: None,
             quick_stop,
             stop_escalated: false,
@@ -609,6 +616,7 @@ impl<'a> Control<'a> {
                 self.hold_at = self.controller.move_to(&q).is_ok().then_some(q);
                 if self.hold_at.is_some() && !self.hold_guard.active() {
                     self.hold_guard.begin(t_s);
+                    self.hold_deadman = false;
                 }
             }
             LoopCommand::SetPayload { payload, fitted } => {
@@ -737,6 +745,7 @@ impl<'a> Control<'a> {
             .check(t_s, self.virtual_t_s, deadman_s, sensor_ok)
         {
             self.watchdog |= why == ReplayStop::Deadman;
+            self.hold_deadman |= why == ReplayStop::Deadman;
             self.let_go();
         }
         if let Some(why) = self
@@ -867,6 +876,7 @@ impl<'a> Control<'a> {
             loop_stats,
             replay_stop: self.replay.stopped(),
             program: self.program_status,
+            hold_deadman: self.hold_deadman,
             ..base
         }
     }
