@@ -186,9 +186,6 @@ pub struct Snapshot {
     pub replay_stop: Option<ReplayStop>,
     /// The program's run in progress, or the last one's end.
     pub program: Option<ProgramRunStatus>,
-    /// The deadman let go of a calibration's hold (latched until the next pose is asked
-    /// for): the client's keep-alives stopped.
-    pub hold_deadman: bool,
 }
 
 impl Snapshot {
@@ -233,7 +230,6 @@ impl Snapshot {
             sliding: out.sliding,
             replay_stop: None,
             program: None,
-            hold_deadman: false,
         }
     }
 }
@@ -417,11 +413,6 @@ struct Control<'a> {
     /// ended, with the loop's reason when the loop ended it).
     program: Option<Box<ProgramRun>>,
     program_guard: ReplayGuard,
-    /// The deadman of a calibration's hold: the client that asked keeps it alive, as a
-    /// program's run.
-    hold_guard: ReplayGuard,
-    /// The deadman let go of the hold (latched until the next pose).
-    hold_deadman: bool,
     program_status: Option<ProgramRunStatus>,
     quick_stop: QuickStopWatch,
     /// The quick stop failed and the drives were disabled: an arm fault until reset.
@@ -470,8 +461,6 @@ impl<'a> Control<'a> {
             replay: ReplayGuard::default(),
             program: None,
             program_guard: ReplayGuard::default(),
-            hold_guard: ReplayGuard::default(),
-            hold_deadman: false,
             program_status: None,
             quick_stop,
             stop_escalated: false,
@@ -608,16 +597,14 @@ impl<'a> Control<'a> {
             }
             LoopCommand::Program(command) => self.program_command(command),
             LoopCommand::HoldAt(None) => {
-                self.hold_guard.stop(ReplayStop::Deadman);
-                self.let_go();
+                if self.hold_at.take().is_some() {
+                    self.controller.stop_move();
+                    self.controller.set_joint_setpoint(None);
+                }
             }
             LoopCommand::HoldAt(Some(q)) => {
                 self.end_program(ProgramStop::Client);
                 self.hold_at = self.controller.move_to(&q).is_ok().then_some(q);
-                if self.hold_at.is_some() && !self.hold_guard.active() {
-                    self.hold_guard.begin(t_s);
-                    self.hold_deadman = false;
-                }
             }
             LoopCommand::SetPayload { payload, fitted } => {
                 self.payload = payload.map(Compensator::new);
@@ -625,14 +612,6 @@ impl<'a> Control<'a> {
                     c.tared_at(r);
                 }
             }
-        }
-    }
-
-    /// Lets go of a calibration's hold (the command brakes within the envelope).
-    fn let_go(&mut self) {
-        if self.hold_at.take().is_some() {
-            self.controller.stop_move();
-            self.controller.set_joint_setpoint(None);
         }
     }
 
@@ -734,19 +713,6 @@ impl<'a> Control<'a> {
         {
             self.controller.set_tracking_target(None);
             self.watchdog |= why == ReplayStop::Deadman;
-        }
-        // A calibration moves the arm by itself: it lives on its client's keep-alives and a
-        // good sensor too, and without them the arm is let go.
-        if self.hold_at.is_none() {
-            self.hold_guard.stop(ReplayStop::Deadman);
-        }
-        if let Some(why) = self
-            .hold_guard
-            .check(t_s, self.virtual_t_s, deadman_s, sensor_ok)
-        {
-            self.watchdog |= why == ReplayStop::Deadman;
-            self.hold_deadman |= why == ReplayStop::Deadman;
-            self.let_go();
         }
         if let Some(why) = self
             .program_guard
@@ -876,7 +842,6 @@ impl<'a> Control<'a> {
             loop_stats,
             replay_stop: self.replay.stopped(),
             program: self.program_status,
-            hold_deadman: self.hold_deadman,
             ..base
         }
     }
