@@ -19,8 +19,10 @@
 
 use nalgebra::{Matrix3, Rotation3};
 
-use super::proposal::{PROPOSAL_CAP_FRACTION, Proposal, limit_norm, scale_to_point_speed};
-use super::{ControlMode, Controller, MAX_ROTATION_LEAD_RAD, SELF_MOTION_MAX_SPEED_RAD_PER_S};
+use super::proposal::{
+    PROPOSAL_CAP_FRACTION, Proposal, limit_norm, scale_to_point_speed, with_self_motion,
+};
+use super::{ControlMode, Controller, MAX_ROTATION_LEAD_RAD};
 
 use crate::Vec3;
 use crate::ik::pose_step::{self, Twist, rotation_of_step};
@@ -108,16 +110,7 @@ impl Controller {
             (weight > 1e-3).then_some(a.null_gain * dt),
             &mut self.joint_split,
         );
-        let mut motion = st.self_motion * weight;
-        let most = motion.amax();
-        let allowed = SELF_MOTION_MAX_SPEED_RAD_PER_S * dt;
-        if most > allowed {
-            motion *= allowed / most;
-        }
-        let mut st = step::Step {
-            dq: st.task + motion,
-            kind: st.kind,
-        };
+        let mut st = with_self_motion(&st, weight, dt);
         let max_delta = robot.max_velocity() * (a.speed_fraction * dt);
         let factor = step::scale_to_joint_speed(robot, &mut st.dq, &max_delta);
         let mut st =
@@ -135,11 +128,7 @@ impl Controller {
             st.dq *= max_turn / turn;
             angular_capped = true;
         }
-        let mut q = self.q_cmd + st.dq;
-        let fe = self.params.max_following_error_rad;
-        for i in 0..robot.dof() {
-            q[i] = q[i].clamp(q_measured[i] - fe, q_measured[i] + fe);
-        }
+        let q = self.within_following_error(self.q_cmd + st.dq, q_measured);
         Proposal {
             q,
             velocity: v,

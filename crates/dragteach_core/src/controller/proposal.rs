@@ -200,17 +200,7 @@ impl Controller {
             (weight > 1e-3).then_some(gain),
             &mut self.joint_split,
         );
-        // The self-motion's share, at most SELF_MOTION_MAX_SPEED_RAD_PER_S a joint.
-        let mut motion = st.self_motion * weight;
-        let most = motion.amax();
-        let allowed = SELF_MOTION_MAX_SPEED_RAD_PER_S * dt;
-        if most > allowed {
-            motion *= allowed / most;
-        }
-        let mut st = step::Step {
-            dq: st.task + motion,
-            kind: st.kind,
-        };
+        let mut st = with_self_motion(&st, weight, dt);
         let max_delta = robot.max_velocity() * (a.speed_fraction * dt);
         let factor = step::scale_to_joint_speed(robot, &mut st.dq, &max_delta);
         let mut st = step::enforce_joint_limits(robot, &self.q_cmd, &lin, &dp, st, a.margin);
@@ -224,12 +214,7 @@ impl Controller {
             cap * dt * PROPOSAL_CAP_FRACTION,
         );
         speed_capped |= point_factor < 1.0;
-        let mut q = self.q_cmd + st.dq;
-        // The command may not run away from an arm that does not follow.
-        let fe = self.params.max_following_error_rad;
-        for i in 0..robot.dof() {
-            q[i] = q[i].clamp(q_measured[i] - fe, q_measured[i] + fe);
-        }
+        let q = self.within_following_error(self.q_cmd + st.dq, q_measured);
         Proposal {
             q,
             velocity: v,
@@ -240,6 +225,37 @@ impl Controller {
             optimizing: weight > 1e-3,
             sliding,
         }
+    }
+}
+
+/// A split step made whole: the task's part plus the self-motion's share (`weight`), the
+/// self-motion held to [`SELF_MOTION_MAX_SPEED_RAD_PER_S`] a joint.
+pub(super) fn with_self_motion(st: &step::SplitStep, weight: f64, dt: f64) -> step::Step {
+    let mut motion = st.self_motion * weight;
+    let most = motion.amax();
+    let allowed = SELF_MOTION_MAX_SPEED_RAD_PER_S * dt;
+    if most > allowed {
+        motion *= allowed / most;
+    }
+    step::Step {
+        dq: st.task + motion,
+        kind: st.kind,
+    }
+}
+
+impl Controller {
+    /// `q` held within `max_following_error_rad` of the measured joints: the command may
+    /// not run away from an arm that does not follow.
+    pub(super) fn within_following_error(
+        &self,
+        mut q: JointVector,
+        q_measured: &JointVector,
+    ) -> JointVector {
+        let fe = self.params.max_following_error_rad;
+        for i in 0..self.robot.dof() {
+            q[i] = q[i].clamp(q_measured[i] - fe, q_measured[i] + fe);
+        }
+        q
     }
 }
 
