@@ -152,10 +152,17 @@ impl LocalArm {
             hand.rest();
             (hand.force_n(), hand.torque_n_m())
         } else {
-            let r = self.controller.robot().tool_rotation(self.arm.q());
+            // The tool's orientation only while the ring is held: no chain walk otherwise.
+            let torque = match hand.ring() {
+                Some(_) => {
+                    let r = self.controller.robot().tool_rotation(self.arm.q());
+                    hand.twist(super::glam_rotation(&r))
+                }
+                None => hand.twist(glam::DMat3::IDENTITY),
+            };
             (
                 hand.pull(glam::DVec3::new(measured.x, measured.y, measured.z)),
-                hand.twist(super::glam_rotation(&r)),
+                torque,
             )
         };
         // The springs are the sensor: a sample every tick, zero when released. A force that
