@@ -234,6 +234,11 @@ const tests = [
   }],
 
   ['a recording on the bridge replays near the recorded points', async () => {
+    // The observer is not needed again until the deadman's tests: closed, its software
+    // rendering leaves the machine's cores to the console, whose keep-alives the replay, the
+    // program and the calibration depend on.
+    await within(observer.close(), CALL_MS, 'closing the observer page');
+    observer = null;
     await console_.click('#record');
     await until(console_, (s) => s.recording, 'the bridge did not start recording');
     await drag(console_, [[-0.08, 0], [0, 0.05]], { holdMs: 1500 });
@@ -317,7 +322,11 @@ const tests = [
         return window.keepAlivesSentMs.length;
       });
       await console_.click('#program-run');
-      await until(console_, (s) => ['approaching', 'running'].includes(s.program.run?.phase), 'the bridge runs the program', 10_000);
+      // From the stream: a run the deadman stops at once is over before a poll would see it.
+      await untilInPage(console_, () => {
+        const runs = window.streamedStates.map((s) => s.run).filter(Boolean);
+        return { done: runs.some((r) => ['approaching', 'running'].includes(r.phase)), seen: runs.at(-1) ?? null };
+      }, null, 'the bridge runs the program', 10_000);
       const end = await until(console_, (s) => s.program.run && !s.program.running, 'the run on the bridge ends', 60_000);
       const stream = await evaluate(console_, () => { window.streamStates = false; return window.streamedStates; });
       const sent = await evaluate(console_, (from) => window.keepAlivesSentMs.slice(from), sentFrom);
@@ -407,6 +416,7 @@ const tests = [
   }],
 
   ['the deadman stops the arm when the controlling page hangs mid-drag', async () => {
+    observer ??= await openPage(`http://${addr}/?bridge`, { width: 480, height: 360 });
     await drag(console_, [[0.12, 0]], { moveMs: 300, holdMs: 200, release: false });
     // The page's main thread stops for 2 s: no frame, no virtual force refresh.
     await evaluate(console_, () => setTimeout(() => { const end = Date.now() + 2000; while (Date.now() < end); }, 0));

@@ -29,6 +29,9 @@ const BRAKING_CHECK_INTERVAL_S: f64 = 0.01;
 /// A braking path must stay this far from a wall, metres: the envelope also bounds the
 /// bow of the path between its ends.
 const BRAKING_CLEARANCE_M: f64 = 0.002;
+/// No joint moves faster on a plan than this times its limit: the plan keeps under it,
+/// and this leaves room for what the sampled checks of blends could miss.
+const PLAN_SPEED_BOUND: f64 = 1.25;
 
 /// Which part of a program an issue is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -301,6 +304,17 @@ pub struct CheckContext<'a> {
 
 /// Checks `program` and times it; every issue found when it fails.
 pub fn plan(program: &Program, cx: &CheckContext<'_>) -> Result<Plan, ProgramReport> {
+    let (plan, zones) = timed(program, cx)?;
+    if let Some(issue) = braking_issue(cx.robot, &plan.path, &plan.limits, &zones, Scan::Skip) {
+        return Err(ProgramReport {
+            issues: vec![issue],
+        });
+    }
+    Ok(plan)
+}
+
+/// Checks `program`'s points and segments and times it: all of [`plan`] but the braking.
+fn timed(program: &Program, cx: &CheckContext<'_>) -> Result<(Plan, Zones), ProgramReport> {
     let robot = cx.robot;
     let dof = robot.dof();
     let limits = PlanLimits::of(robot, cx.params);
@@ -467,17 +481,23 @@ pub fn plan(program: &Program, cx: &CheckContext<'_>) -> Result<Plan, ProgramRep
                 },
             )],
         })?;
-    if let Some(issue) = braking_issue(robot, &path, &limits, &zones) {
-        return Err(ProgramReport {
-            issues: vec![issue],
-        });
-    }
-    Ok(Plan {
+    let plan = Plan {
         program: program.clone(),
         joints,
         path,
         limits,
-    })
+    };
+    Ok((plan, zones))
+}
+
+/// How the braking check walks the timed motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Scan {
+    /// Past the moments that cannot brake into a limit.
+    Skip,
+    /// Every moment (what `Skip` must agree with).
+    #[cfg_attr(not(test), allow(dead_code))]
+    Every,
 }
 
 fn out_of_limits(q: &JointVector, limits: &PlanLimits, dof: usize) -> Option<Problem> {
@@ -614,13 +634,47 @@ fn braking_issue(
     path: &TimedPath,
     limits: &PlanLimits,
     zones: &Zones,
+    scan: Scan,
 ) -> Option<Issue> {
+    first_braking(robot, path, limits, zones, scan).map(|(_, issue)| issue)
+}
+
+/// [`braking_issue`] with the moment, s.
+fn first_braking(
+    robot: &Robot,
+    path: &TimedPath,
+    limits: &PlanLimits,
+    zones: &Zones,
+    scan: Scan,
+) -> Option<(f64, Issue)> {
     let dof = robot.dof();
     let steps = (path.duration_s() / BRAKING_CHECK_INTERVAL_S).ceil() as usize;
+    // Without zones, only the joint limits can be braked into: while every joint is
+    // farther from its limits than it could travel and then brake at the fastest the plan
+    // moves it, the moments in between need no look (most of a long program's, far from
+    // its limits).
+    let fastest = limits.velocity * PLAN_SPEED_BOUND;
+    let longest_stop_s = (0..dof)
+        .map(|i| fastest[i] / limits.acceleration[i])
+        .fold(0.0, f64::max);
     let mut cursor = 0;
-    for n in 0..=steps {
+    let mut n = 0;
+    while n <= steps {
         let t = n as f64 * BRAKING_CHECK_INTERVAL_S;
         let (q, dq) = path.position_velocity_at(t, &mut cursor);
+        n += 1;
+        if scan == Scan::Skip && zones.zones.is_empty() {
+            let slack_s = (0..dof)
+                .map(|i| {
+                    let room = (q[i] - limits.lo[i]).min(limits.hi[i] - q[i]);
+                    (room - 0.5 * fastest[i] * longest_stop_s) / fastest[i]
+                })
+                .fold(f64::INFINITY, f64::min);
+            if slack_s > BRAKING_CHECK_INTERVAL_S {
+                n += (slack_s / BRAKING_CHECK_INTERVAL_S) as usize - 1;
+                continue;
+            }
+        }
         let stop_s = (0..dof)
             .map(|i| dq[i].abs() / limits.acceleration[i])
             .fold(0.0, f64::max);
@@ -648,12 +702,91 @@ fn braking_issue(
                 .position(|a| *a >= t)
                 .unwrap_or(path.arrivals_s().len() - 1)
                 .max(1);
-            return Some(Issue::new(
-                waypoint,
-                Part::Segment,
-                Problem::Braking { what },
+            return Some((
+                t,
+                Issue::new(waypoint, Part::Segment, Problem::Braking { what }),
             ));
         }
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    #[cfg(target_family = "wasm")]
+    use wasm_bindgen_test::wasm_bindgen_test as test;
+
+    use super::*;
+    use crate::program::Waypoint;
+
+    /// The braking check that skips the moments far from the limits finds what the one that
+    /// looks at every moment finds, on random blended programs checked against limits drawn
+    /// in close around what they reach (some of which they must brake into, or the
+    /// comparison proves nothing).
+    #[test]
+    fn skipping_far_from_the_limits_finds_every_braking_issue() {
+        let robot = Robot::paper_arm();
+        let params = AdmittanceParams::default();
+        let safety = SafetyConfig::default();
+        let cx = CheckContext {
+            robot: &robot,
+            params: &params,
+            safety: &safety,
+        };
+        let limits = PlanLimits::of(&robot, &params);
+        let mut seed: u64 = 0x5eed_b7a4;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut compared, mut refused) = (0, 0);
+        for _ in 0..200 {
+            let mut program = Program::new("random".into());
+            for _ in 0..5 {
+                let mut q = robot.home();
+                for i in 0..robot.dof() {
+                    q[i] = limits.lo[i] + (limits.hi[i] - limits.lo[i]) * (0.2 + 0.6 * next());
+                }
+                let mut w = Waypoint::taught(&robot, &q, String::new());
+                w.speed = 0.3 + 0.7 * next();
+                w.blend_radius_m = if next() < 0.7 { 0.1 * next() } else { 0.0 };
+                program.waypoints.push(w);
+            }
+            let Ok((plan, zones)) = timed(&program, &cx) else {
+                continue;
+            };
+            // One joint's limit drawn in across the range its waypoints span: where the
+            // path crosses it at speed, the braking reaches it first, sooner the faster.
+            let mut tight = plan.limits;
+            let i = (next() * robot.dof() as f64) as usize % robot.dof();
+            let lowest = plan
+                .joints
+                .iter()
+                .map(|q| q[i])
+                .fold(f64::INFINITY, f64::min);
+            let highest = plan
+                .joints
+                .iter()
+                .map(|q| q[i])
+                .fold(f64::NEG_INFINITY, f64::max);
+            let at = lowest + (highest - lowest) * (0.3 + 0.8 * next());
+            if next() < 0.5 {
+                tight.hi[i] = at;
+            } else {
+                tight.lo[i] = lowest + highest - at;
+            }
+            let skipped = first_braking(&robot, &plan.path, &tight, &zones, Scan::Skip);
+            let every = first_braking(&robot, &plan.path, &tight, &zones, Scan::Every);
+            assert_eq!(skipped, every);
+            compared += 1;
+            refused += usize::from(every.is_some());
+        }
+        assert!(compared >= 100, "only {compared} programs could be timed");
+        assert!(
+            refused >= 10 && refused < compared,
+            "{refused} of {compared} programs braked into a limit: the comparison shows little"
+        );
+    }
 }

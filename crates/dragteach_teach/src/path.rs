@@ -16,7 +16,9 @@ use std::f64::consts::{PI, TAU};
 
 use dragteach_core::ik::geometric::{self, BaseBranch};
 use dragteach_core::ik::linalg::damped_pseudo_inverse;
-use dragteach_core::kinematics::{fastest_point_speed as point_speed, manipulability};
+use dragteach_core::kinematics::{
+    Chain, fastest_point_speed as point_speed, jacobian_of, manipulability,
+};
 use dragteach_core::{JointVector, Robot, Vec3};
 
 /// A straight-line segment is sampled at least this often along the tool's path, metres.
@@ -193,6 +195,10 @@ impl SegmentPath {
         let intervals = ((length / LINE_SAMPLE_SPACING_M).ceil() as usize).max(MIN_LINE_INTERVALS);
         let mut knots = Vec::with_capacity(intervals + 1);
         knots.push(*from);
+        // Each knot's chain, worked out once for its Jacobian here and its speeds in
+        // `sampled` (the trigonometry is most of a line's cost in the browser).
+        let mut chains = Vec::with_capacity(intervals + 1);
+        chains.push(robot.chain(from));
         let planar = robot.planar_structure().copied();
         let ends = planar.map(|s| {
             let a = geometric::planar_parameters(&s, from, &pa);
@@ -224,8 +230,8 @@ impl SegmentPath {
             };
             let step_m = length / intervals as f64;
             let turned = (q - prev).amax();
-            let j = robot.jacobian(&q);
-            let m = manipulability(&j);
+            let chain = robot.chain(&q);
+            let m = manipulability(&jacobian_of(&chain));
             if m < dragteach_core::ik::linalg::MANIPULABILITY_DAMPING_START
                 || turned > MAX_JOINT_RATE_RAD_PER_M * step_m.max(1e-4)
             {
@@ -242,6 +248,7 @@ impl SegmentPath {
                 });
             }
             knots.push(q);
+            chains.push(chain);
         }
         if let Some(last) = knots.last_mut() {
             let diff = *last - to;
@@ -253,10 +260,14 @@ impl SegmentPath {
             }
             *last = *to;
         }
-        Ok(Self::sampled(robot, knots))
+        if let Some(last) = chains.last_mut() {
+            *last = robot.chain(to);
+        }
+        Ok(Self::sampled(robot, knots, &chains))
     }
 
-    fn sampled(robot: &Robot, knots: Vec<JointVector>) -> Self {
+    /// The path through `knots`, whose chains are `chains`.
+    fn sampled(robot: &Robot, knots: Vec<JointVector>, chains: &[Chain]) -> Self {
         let dof = robot.dof();
         let spline = JointSpline::new(knots);
         let n = spline.intervals();
@@ -266,7 +277,7 @@ impl SegmentPath {
         let mut d3 = JointVector::zeros();
         let mut point_speed_m: f64 = 0.0;
         let mut turn_speed_rad: f64 = 0.0;
-        for k in 0..n {
+        for (k, chain) in chains.iter().enumerate().take(n) {
             let (m0, m1) = (&spline.second[k], &spline.second[k + 1]);
             let [_, dq0, _, dddq] = spline.at(k as f64 * h);
             let [_, dq1, _, _] = spline.at_end_of(k);
@@ -282,14 +293,13 @@ impl SegmentPath {
                 d2[i] = d2[i].max(m0[i].abs()).max(m1[i].abs());
                 d3[i] = d3[i].max(dddq[i].abs());
             }
-            let chain = robot.chain(&spline.knots[k]);
-            point_speed_m = point_speed_m.max(point_speed(&chain, &dq0));
-            turn_speed_rad = turn_speed_rad.max(turn_speed(&chain, &dq0));
+            point_speed_m = point_speed_m.max(point_speed(chain, &dq0));
+            turn_speed_rad = turn_speed_rad.max(turn_speed(chain, &dq0));
         }
-        let last = robot.chain(&spline.knots[n]);
+        let last = &chains[n];
         let [_, dq, _, _] = spline.at(1.0);
-        point_speed_m = point_speed_m.max(point_speed(&last, &dq));
-        turn_speed_rad = turn_speed_rad.max(turn_speed(&last, &dq));
+        point_speed_m = point_speed_m.max(point_speed(last, &dq));
+        turn_speed_rad = turn_speed_rad.max(turn_speed(last, &dq));
         Self {
             shape: Shape::Sampled(spline),
             dof,

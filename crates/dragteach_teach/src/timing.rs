@@ -531,35 +531,37 @@ impl TimedPath {
         let from = a.end_s() - overlap_s;
         let steps = (overlap_s / BLEND_CHECK_INTERVAL_S).ceil().max(1.0) as usize;
         let dof = self.dof;
-        for n in 0..=steps {
+        let at = |n: usize| {
             let t = from + overlap_s * n as f64 / steps as f64;
             let [qa, va, aa, ja] = a.displacement(t);
             let [qb, vb, ab, jb] = b.displacement(t + shift);
-            let q = a.start + qa + qb;
-            let (v, acc, jerk) = (va + vb, aa + ab, ja + jb);
-            for i in 0..dof {
-                let m = BLEND_CHECK_MARGIN;
-                if v[i].abs() > limits.velocity[i] * speed * PLAN_SPEED_FRACTION * m
-                    || acc[i].abs() > limits.acceleration[i] * PLAN_ACCELERATION_FRACTION * m
-                    || jerk[i].abs() > limits.jerk[i] * PLAN_JERK_FRACTION * m
-                {
-                    return false;
-                }
-            }
-            let chain = robot.chain(&q);
-            let cap = limits.cap_m_per_s * speed * PLAN_SPEED_FRACTION * BLEND_CHECK_MARGIN;
-            let turn_cap =
-                limits.angular_cap_rad_per_s * speed * PLAN_SPEED_FRACTION * BLEND_CHECK_MARGIN;
-            if point_speed(&chain, &v) > cap || crate::path::turn_speed(&chain, &v) > turn_cap {
-                return false;
-            }
-        }
-        true
+            (a.start + qa + qb, va + vb, aa + ab, ja + jb)
+        };
+        // The joints' limits first, at every step: an overlap too long most often breaks
+        // them, and they need no trigonometry; then the watched points' speeds.
+        let m = BLEND_CHECK_MARGIN;
+        let joints_keep = (0..=steps).all(|n| {
+            let (_, v, acc, jerk) = at(n);
+            (0..dof).all(|i| {
+                v[i].abs() <= limits.velocity[i] * speed * PLAN_SPEED_FRACTION * m
+                    && acc[i].abs() <= limits.acceleration[i] * PLAN_ACCELERATION_FRACTION * m
+                    && jerk[i].abs() <= limits.jerk[i] * PLAN_JERK_FRACTION * m
+            })
+        });
+        let cap = limits.cap_m_per_s * speed * PLAN_SPEED_FRACTION * m;
+        let turn_cap = limits.angular_cap_rad_per_s * speed * PLAN_SPEED_FRACTION * m;
+        joints_keep
+            && (0..=steps).all(|n| {
+                let (q, v, _, _) = at(n);
+                let chain = robot.chain(&q);
+                point_speed(&chain, &v) <= cap && crate::path::turn_speed(&chain, &v) <= turn_cap
+            })
     }
 }
 
 /// The first `t` in `[0, duration]` where `f` holds, for an `f` that holds from some `t`
-/// on (to a microsecond, by bisection); `duration` when it never does.
+/// on (to a tenth of a millisecond, by bisection: a fortieth of the blends' check
+/// interval); `duration` when it never does.
 fn first_true(duration: f64, f: impl Fn(f64) -> bool) -> f64 {
     if !f(duration) {
         return duration;
@@ -568,7 +570,7 @@ fn first_true(duration: f64, f: impl Fn(f64) -> bool) -> f64 {
     if f(lo) {
         return 0.0;
     }
-    while hi - lo > 1e-6 {
+    while hi - lo > 1e-4 {
         let mid = 0.5 * (lo + hi);
         if f(mid) { hi = mid } else { lo = mid }
     }
