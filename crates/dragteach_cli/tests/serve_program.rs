@@ -10,8 +10,8 @@ mod support;
 
 use dragteach_core::{AdmittanceParams, JointVector, Robot, SafetyConfig, Vec3};
 use dragteach_protocol::{
-    BridgeState, ClientMessage, ErrorCode, Mode, ProgramAction, ProgramPhase, ProgramStop,
-    ServerMessage,
+    BridgeState, ClientMessage, ErrorCode, Mode, ProgramAction, ProgramPart, ProgramPhase,
+    ProgramStop, ServerMessage,
 };
 use dragteach_teach::{CheckContext, Motion, Program, Waypoint, plan};
 use support::{Client, Server, TOKEN};
@@ -68,14 +68,34 @@ fn refusal(m: &ServerMessage) -> (ErrorCode, String) {
     }
 }
 
-/// Uploads `program` and expects the check's refusal, its message naming each of `reasons`.
-async fn refused(c: &mut Client, program: Program, reasons: &[&str]) {
+/// Uploads `program` and expects the check's refusal, its message naming each of `reasons`,
+/// and among its issues one at waypoint `at` (from 0) of the part and kind given.
+async fn refused(
+    c: &mut Client,
+    program: Program,
+    reasons: &[&str],
+    at: (usize, ProgramPart, &str),
+) {
     c.send(&upload(program)).await;
-    let (code, message) = refusal(&c.next_reply().await);
+    let reply = c.next_reply().await;
+    let (code, message) = refusal(&reply);
     assert_eq!(code, ErrorCode::RejectedProgram, "{message}");
     for r in reasons {
         assert!(message.contains(r), "{r:?} not in: {message}");
     }
+    let ServerMessage::Error {
+        issues: Some(issues),
+        ..
+    } = &reply
+    else {
+        panic!("no issues with the refusal: {reply:?}");
+    };
+    assert!(
+        issues
+            .iter()
+            .any(|i| (i.waypoint, i.part, i.kind.as_str()) == at && message.contains(&i.message)),
+        "no {at:?} among {issues:?}"
+    );
 }
 
 fn command(robot: &Robot, s: &BridgeState) -> JointVector {
@@ -210,7 +230,13 @@ async fn a_bad_program_is_refused_with_its_reasons_and_the_one_held_stays() {
     far.name = "far".into();
     far.waypoints[1].q_rad = None;
     far.waypoints[1].position_m = [2.0, 0.0, 0.3];
-    refused(&mut c, far, &["waypoint 2", "out of reach"]).await;
+    refused(
+        &mut c,
+        far,
+        &["waypoint 2", "out of reach"],
+        (1, ProgramPart::Point, "unreachable"),
+    )
+    .await;
 
     // Past a joint limit: joint 2 beyond its +π/2, the point where those joints put the tool.
     let mut past = three_waypoints(&robot);
@@ -223,6 +249,7 @@ async fn a_bad_program_is_refused_with_its_reasons_and_the_one_held_stays() {
         &mut c,
         past,
         &["waypoint 3", "joint 1 at 1.900 rad is outside"],
+        (2, ProgramPart::Point, "out_of_limits"),
     )
     .await;
 

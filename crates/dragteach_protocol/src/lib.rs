@@ -61,8 +61,8 @@ pub use client::{CLIENT_TYPES, ClientMessage, TeachAction};
 pub use error::{ErrorCode, ProtocolError};
 pub use params::{GuidingMode, IkMethod, Params, TaskSpace};
 pub use program::{
-    Program, ProgramAction, ProgramMotion, ProgramPhase, ProgramRunStatus, ProgramStatus,
-    ProgramStop, Waypoint,
+    Program, ProgramAction, ProgramIssue, ProgramMotion, ProgramPart, ProgramPhase,
+    ProgramRunStatus, ProgramStatus, ProgramStop, Waypoint,
 };
 pub use robot::{DEFAULT_JOINT_VELOCITY_RAD_PER_S, Joint, Payload, RobotDescription, Tool};
 pub use safety::{Ceilings, Floors, Safety, Zone, ZoneKind};

@@ -35,6 +35,84 @@ impl From<ProgramMotion> for dragteach_teach::Motion {
     }
 }
 
+/// Which part of a refused program an issue is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
+#[serde(rename_all = "snake_case")]
+pub enum ProgramPart {
+    /// The program as a whole.
+    Program,
+    /// The waypoint itself.
+    Point,
+    /// The segment that arrives at the waypoint (for the first: the run's approach).
+    Segment,
+}
+
+impl From<dragteach_teach::Part> for ProgramPart {
+    fn from(p: dragteach_teach::Part) -> Self {
+        match p {
+            dragteach_teach::Part::Program => ProgramPart::Program,
+            dragteach_teach::Part::Point => ProgramPart::Point,
+            dragteach_teach::Part::Segment => ProgramPart::Segment,
+        }
+    }
+}
+
+impl From<ProgramPart> for dragteach_teach::Part {
+    fn from(p: ProgramPart) -> Self {
+        match p {
+            ProgramPart::Program => dragteach_teach::Part::Program,
+            ProgramPart::Point => dragteach_teach::Part::Point,
+            ProgramPart::Segment => dragteach_teach::Part::Segment,
+        }
+    }
+}
+
+/// One issue of a program the bridge refused (`error.issues`, with `rejected_program`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ts", derive(tsify::Tsify))]
+pub struct ProgramIssue {
+    /// The waypoint, from 0.
+    pub waypoint: usize,
+    /// The waypoint itself, the segment arriving at it, or the whole program.
+    pub part: ProgramPart,
+    /// What is wrong, for programs: the check's name of the problem (`unreachable`,
+    /// `out_of_limits`, `in_zone`, `singular`, `braking`, …; a name a client does not know
+    /// is still an issue).
+    pub kind: String,
+    /// The same, in words.
+    pub message: String,
+}
+
+impl From<&dragteach_teach::Issue> for ProgramIssue {
+    fn from(i: &dragteach_teach::Issue) -> Self {
+        // The problem's tag, as its JSON names it.
+        let kind = serde_json::to_value(&i.problem)
+            .ok()
+            .and_then(|v| v.get("kind")?.as_str().map(str::to_string))
+            .unwrap_or_default();
+        Self {
+            waypoint: i.waypoint,
+            part: i.part.into(),
+            kind,
+            message: i.message.clone(),
+        }
+    }
+}
+
+impl From<&ProgramIssue> for dragteach_teach::Issue {
+    fn from(i: &ProgramIssue) -> Self {
+        Self {
+            waypoint: i.waypoint,
+            part: i.part.into(),
+            problem: dragteach_teach::Problem::Reported {
+                reason: i.message.clone(),
+            },
+            message: i.message.clone(),
+        }
+    }
+}
+
 fn default_speed() -> f64 {
     0.5
 }

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ErrorCode, ProtocolError};
 use crate::params::Params;
-use crate::program::ProgramStatus;
+use crate::program::{ProgramIssue, ProgramStatus};
 use crate::robot::RobotDescription;
 use crate::safety::Safety;
 
@@ -34,6 +34,10 @@ pub enum ServerMessage {
         /// The `"type"` of the message that was refused, when it had a known one.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         request: Option<String>,
+        /// With `rejected_program`: every issue of the refused program, by waypoint and part
+        /// (the message says the same in words).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        issues: Option<Vec<ProgramIssue>>,
     },
     /// The controller's parameters changed (an accepted `set_params`, from any client):
     /// every connection gets the full set.
@@ -62,6 +66,7 @@ impl ServerMessage {
             message: error.to_string(),
             code: error.code(),
             request,
+            issues: None,
         }
     }
 

@@ -259,3 +259,56 @@ fn program_commands_check_the_speed_override() {
         dragteach_teach::OVERRIDE_RANGE
     );
 }
+
+#[test]
+fn a_refused_programs_issues_go_by_waypoint_part_and_kind_and_round_trip() {
+    use dragteach_core::{AdmittanceParams, Robot, SafetyConfig};
+    use dragteach_protocol::{ProgramIssue, ProgramPart};
+    use dragteach_teach::program::many_waypoints;
+    use dragteach_teach::{CheckContext, plan};
+    let robot = Robot::paper_arm();
+    let mut program = many_waypoints(&robot, 3);
+    program.waypoints[1].q_rad = None;
+    program.waypoints[1].position_m = [2.0, 0.0, 0.3];
+    let (params, safety) = (AdmittanceParams::default(), SafetyConfig::default());
+    let cx = CheckContext {
+        robot: &robot,
+        params: &params,
+        safety: &safety,
+    };
+    let report = plan(&program, &cx).expect_err("a point 2 m away");
+    let issues: Vec<ProgramIssue> = report.issues.iter().map(Into::into).collect();
+    assert!(
+        issues.iter().any(|i| i.waypoint == 1
+            && i.part == ProgramPart::Point
+            && i.kind == "unreachable"
+            && i.message.starts_with("out of reach")),
+        "{issues:?}"
+    );
+    assert!(issues.iter().all(|i| !i.kind.is_empty()), "{issues:?}");
+    let m = ServerMessage::Error {
+        message: report.to_string(),
+        code: ErrorCode::RejectedProgram,
+        request: Some("upload_program".into()),
+        issues: Some(issues.clone()),
+    };
+    let text = m.to_json();
+    assert!(text.contains(r#""kind":"unreachable""#), "{text}");
+    assert_eq!(ServerMessage::parse(&text).unwrap(), m);
+    // Back on the page, each is an issue of the same waypoint and part, in the same words.
+    let back: Vec<dragteach_teach::Issue> = issues.iter().map(Into::into).collect();
+    for (b, r) in back.iter().zip(&report.issues) {
+        assert_eq!(
+            (b.waypoint, b.part, &b.message),
+            (r.waypoint, r.part, &r.message)
+        );
+    }
+    // Another error carries none, and says nothing of them.
+    let other = ServerMessage::Error {
+        message: "no".into(),
+        code: ErrorCode::Invalid,
+        request: None,
+        issues: None,
+    };
+    assert!(!other.to_json().contains("issues"));
+}

@@ -254,7 +254,9 @@ mod tests {
     use super::*;
     use crate::session::Checked;
     use dragteach_core::Robot;
-    use dragteach_protocol::{ControlInfo, Hello, Limits, PROTOCOL_VERSION, ServerMessage};
+    use dragteach_protocol::{
+        ControlInfo, Hello, Limits, PROTOCOL_VERSION, ProgramPart, ServerMessage,
+    };
     use dragteach_teach::{Part, RunPhase, StopReason};
 
     fn session() -> Session {
@@ -416,20 +418,36 @@ mod tests {
             !link.run_pending(),
             "a stop drops the run waiting on its upload"
         );
-        // The bridge's refusal: each reason under its waypoint, as the page's own check.
-        s.program_refused_by_bridge(
-            "the program was refused: waypoint 1: out of reach: the nearest the arm gets is \
-             0.5000 m away; segment to waypoint 1: too fast near joint 2: the arm could not \
-             stop before it; lower the speed;",
-        );
-        let Checked::Refused(issues) = s.program().checked() else {
-            panic!("not refused");
+        // The bridge's refusal: each reason under its waypoint, as the page's own check;
+        // from its issues, or from its words alone (a bridge that sends no issues).
+        let words = "the program was refused: waypoint 1: out of reach: the nearest the arm \
+                     gets is 0.5000 m away; segment to waypoint 1: too fast near joint 2: the \
+                     arm could not stop before it; lower the speed;";
+        let wire = |waypoint, part, message: &str| dragteach_protocol::ProgramIssue {
+            waypoint,
+            part,
+            kind: "reported".into(),
+            message: message.into(),
         };
-        let at: Vec<_> = issues.iter().map(|i| (i.waypoint, i.part)).collect();
-        assert_eq!(at, [(0, Part::Point), (0, Part::Segment)]);
-        assert!(issues[0].message.starts_with("out of reach"), "{issues:?}");
+        let structured = [
+            wire(0, ProgramPart::Point, "out of reach"),
+            wire(0, ProgramPart::Segment, "too fast"),
+            // A waypoint this program does not have: shown as the program's.
+            wire(7, ProgramPart::Point, "elsewhere"),
+        ];
+        for issues in [&structured[..], &[]] {
+            s.program_refused_by_bridge(words, issues);
+            let Checked::Refused(issues) = s.program().checked() else {
+                panic!("not refused");
+            };
+            let at: Vec<_> = issues.iter().map(|i| (i.waypoint, i.part)).collect();
+            assert_eq!(at[..2], [(0, Part::Point), (0, Part::Segment)]);
+            assert!(issues[0].message.starts_with("out of reach"), "{issues:?}");
+            assert!(issues[1].message.starts_with("too fast"), "{issues:?}");
+            assert!(at.len() == 2 || at[2] == (0, Part::Program), "{issues:?}");
+        }
         // Words that are no report still show, as the program's.
-        s.program_refused_by_bridge("something else");
+        s.program_refused_by_bridge("something else", &[]);
         let Checked::Refused(issues) = s.program().checked() else {
             panic!("not refused");
         };

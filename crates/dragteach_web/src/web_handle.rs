@@ -460,7 +460,9 @@ impl WebHandle {
                 }
             }
             Received::State(state) => self.session.follow_remote(*state),
-            Received::ProgramRefused(message) => self.session.program_refused_by_bridge(&message),
+            Received::ProgramRefused { message, issues } => {
+                self.session.program_refused_by_bridge(&message, &issues);
+            }
             Received::Params => {
                 if let Some(params) = link.params() {
                     self.session.set_params(params.into()).map_err(js_err)?;

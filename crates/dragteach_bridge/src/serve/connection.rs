@@ -21,6 +21,7 @@ fn error(code: ErrorCode, message: impl Into<String>, request: &str) -> ServerMe
         message: message.into(),
         code,
         request: Some(request.to_string()),
+        issues: None,
     }
 }
 
@@ -332,7 +333,11 @@ fn program_error(why: &super::programs::ProgramError, request: &str) -> ServerMe
         E::NoState | E::Busy => ErrorCode::Unavailable,
         _ => ErrorCode::Invalid,
     };
-    error(code, why.to_string(), request)
+    let mut message = error(code, why.to_string(), request);
+    if let (E::Refused(report), ServerMessage::Error { issues, .. }) = (why, &mut message) {
+        *issues = Some(report.issues.iter().map(Into::into).collect());
+    }
+    message
 }
 
 async fn send(socket: &mut WebSocket, message: &ServerMessage) -> bool {

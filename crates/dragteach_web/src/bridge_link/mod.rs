@@ -53,9 +53,15 @@ pub enum Received {
     Control,
     /// The bridge refused one of this page's messages.
     Error(String),
-    /// The bridge's check refused the program uploaded (`rejected_program`): the words
-    /// list every issue, by waypoint; the run asked with it is not sent.
-    ProgramRefused(String),
+    /// The bridge's check refused the program uploaded (`rejected_program`): every issue,
+    /// by waypoint (empty from a bridge that sends them only in words, which list them
+    /// too); the run asked with it is not sent.
+    ProgramRefused {
+        /// The refusal in words.
+        message: String,
+        /// The issues.
+        issues: Vec<dragteach_protocol::ProgramIssue>,
+    },
     /// The bridge's parameters changed (see [`BridgeLink::params`]).
     Params,
     /// A ping came back.
@@ -93,7 +99,7 @@ impl Received {
             Received::Hello => ReceivedKind::Hello,
             Received::State(_) => ReceivedKind::State,
             Received::Control => ReceivedKind::Control,
-            Received::Error(_) | Received::ProgramRefused(_) => ReceivedKind::Error,
+            Received::Error(_) | Received::ProgramRefused { .. } => ReceivedKind::Error,
             Received::Params => ReceivedKind::Params,
             Received::Pong => ReceivedKind::Pong,
             Received::Ignored => ReceivedKind::Ignored,
@@ -271,13 +277,17 @@ impl BridgeLink {
                 message,
                 code,
                 request,
+                issues,
             } => {
                 self.last_error = Some(message.clone());
                 if request.as_deref() == Some("upload_program") {
                     // Whatever the bridge refused, the run asked with it is not sent.
                     self.pending_run = None;
                     if code == ErrorCode::RejectedProgram {
-                        return Ok(Received::ProgramRefused(message));
+                        return Ok(Received::ProgramRefused {
+                            message,
+                            issues: issues.unwrap_or_default(),
+                        });
                     }
                 }
                 Received::Error(message)

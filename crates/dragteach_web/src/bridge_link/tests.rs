@@ -6,8 +6,8 @@ use wasm_bindgen_test::wasm_bindgen_test as test;
 use super::*;
 use dragteach_core::Robot;
 use dragteach_protocol::{
-    Limits, MAX_VIRTUAL_FORCE_N, Mode, PROTOCOL_VERSION, SensorStatus, StateFaults, TeachState,
-    TeachStatus,
+    Limits, MAX_VIRTUAL_FORCE_N, Mode, PROTOCOL_VERSION, ProgramIssue, ProgramPart, SensorStatus,
+    StateFaults, TeachState, TeachStatus,
 };
 
 fn hello(control: ControlInfo) -> String {
@@ -386,19 +386,27 @@ fn a_program_the_bridge_refuses_is_never_run_and_its_reasons_come_back() {
     link.upload_and_run(two_point_program(), 1.0).expect("sent");
     let id = ping_id(&link.take_outbox());
     let words = "the program was refused: waypoint 2: out of reach: the nearest the arm gets is 0.3521 m away;";
+    let issues = vec![ProgramIssue {
+        waypoint: 1,
+        part: ProgramPart::Point,
+        kind: "unreachable".into(),
+        message: "out of reach: the nearest the arm gets is 0.3521 m away".into(),
+    }];
     let refusal = ServerMessage::Error {
         message: words.into(),
         code: ErrorCode::RejectedProgram,
         request: Some("upload_program".into()),
+        issues: Some(issues.clone()),
     };
+    let received = link.receive(&refusal.to_json(), 5.0);
     assert_eq!(
-        link.receive(&refusal.to_json(), 5.0),
-        Ok(Received::ProgramRefused(words.into()))
+        received,
+        Ok(Received::ProgramRefused {
+            message: words.into(),
+            issues
+        })
     );
-    assert_eq!(
-        Received::ProgramRefused(String::new()).kind(),
-        ReceivedKind::Error
-    );
+    assert_eq!(received.unwrap().kind(), ReceivedKind::Error);
     link.receive(&pong(id), 10.0).expect("pong");
     assert!(link.take_outbox().is_empty(), "no run after a refusal");
     assert_eq!(link.status().last_error.as_deref(), Some(words));

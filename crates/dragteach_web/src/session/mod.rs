@@ -623,11 +623,29 @@ impl Session {
         }
     }
 
-    /// Keeps a bridge's refusal of the uploaded program (its words, `rejected_program`) as
-    /// the program's check outcome, each reason under its waypoint as the page's own check
-    /// shows them. Words that do not read as a report are shown as one issue of the program.
-    pub fn program_refused_by_bridge(&mut self, message: &str) {
+    /// Keeps a bridge's refusal of the uploaded program (`rejected_program`: its words and
+    /// its `issues`) as the program's check outcome, each reason under its waypoint as the
+    /// page's own check shows them. A refusal without issues (an older bridge) is read from
+    /// its words; words that do not read as a report are shown as one issue of the program.
+    pub fn program_refused_by_bridge(
+        &mut self,
+        message: &str,
+        issues: &[dragteach_protocol::ProgramIssue],
+    ) {
+        let count = self.program.program().waypoints.len();
         let issues = match ProgramReport::from_refusal(message) {
+            // An issue under a waypoint this program does not have is shown as the program's.
+            _ if !issues.is_empty() => issues
+                .iter()
+                .map(|i| {
+                    let mut issue = dragteach_teach::Issue::from(i);
+                    if issue.waypoint >= count.max(1) {
+                        issue.waypoint = 0;
+                        issue.part = dragteach_teach::Part::Program;
+                    }
+                    issue
+                })
+                .collect(),
             Some(report) if !report.issues.is_empty() => report.issues,
             _ => vec![dragteach_teach::Issue {
                 waypoint: 0,
