@@ -178,25 +178,34 @@ impl Robot {
 }
 
 /// How fast the fastest watched point moves (every joint origin past the first, and the tool
-/// point) for the joint motion `dq`, to first order: `|Σ_{i<k} z_i × (p_k − o_i) dq_i|` for
-/// point k (`z_i dq_i` for a prismatic joint). Per second for a joint velocity, per step for
-/// a joint step.
+/// point) for the joint motion `dq`, to first order: `|Σ_i z_i × (p_k − o_i) dq_i|` over the
+/// joints before point k for a turn, and `z_i dq_i` for a slide, of the joints up to and
+/// including k (an origin moves with its own slide). Per second for a joint velocity, per
+/// step for a joint step. Allocation-free, one cross product a joint.
 pub fn fastest_point_speed(chain: &Chain, dq: &JointVector) -> f64 {
+    // Outward from the base: `v` is origin k's velocity from the joints before it, `omega`
+    // their turn; origin k + 1 moves as origin k plus `omega × (o_{k+1} − o_k)`.
     let n = chain.dof;
     let mut fastest: f64 = 0.0;
-    for k in 1..=n {
-        let p = if k == n {
+    let mut v = Vec3::zeros();
+    let mut omega = Vec3::zeros();
+    for k in 0..n {
+        if chain.prismatic[k] {
+            v += chain.axes[k] * dq[k];
+        } else {
+            omega += chain.axes[k] * dq[k];
+        }
+        if k > 0 {
+            fastest = fastest.max(v.norm());
+        }
+        let next = if k + 1 == n {
             chain.tool_position
         } else {
-            chain.origins[k]
+            chain.origins[k + 1]
         };
-        let mut v = Vec3::zeros();
-        for i in 0..k {
-            v += chain.point_velocity(i, &p) * dq[i];
-        }
-        fastest = fastest.max(v.norm());
+        v += omega.cross(&(next - chain.origins[k]));
     }
-    fastest
+    fastest.max(v.norm())
 }
 
 /// The position Jacobian of a walked chain.

@@ -13,7 +13,7 @@ mod common;
 use common::Rng;
 use dragteach_core::ik::{IkMethod, IkOptions};
 use dragteach_core::kinematics::{
-    jacobian_derivative, jacobian_directional_derivative, jacobian_of,
+    fastest_point_speed, jacobian_derivative, jacobian_directional_derivative, jacobian_of,
 };
 use dragteach_core::robot::SHIPPED_ROBOTS;
 use dragteach_core::{JointVector, Robot, Vec3};
@@ -399,6 +399,40 @@ fn jacobians_match_finite_differences_on_every_arm() {
             }
             let along = jacobian_directional_derivative(&chain, &j, &v);
             assert!((along - directional).amax() < 1e-12, "{name}");
+        }
+    }
+}
+
+#[test]
+fn the_fastest_watched_point_is_the_fastest_of_the_finite_differences_on_every_arm() {
+    // Every joint origin past the first and the tool point, moved along a random joint
+    // velocity: the fastest of their central differences, at random configurations.
+    let h = 1e-6;
+    for (name, robot) in all_arms() {
+        let mut rng = Rng(11);
+        for _ in 0..100 {
+            let q = rng.configuration(&robot);
+            let mut dq = JointVector::zeros();
+            for i in 0..robot.dof() {
+                dq[i] = rng.range(-1.0, 1.0);
+            }
+            let points = |q: &JointVector| {
+                let c = robot.chain(q);
+                let mut p: Vec<Vec3> = c.origins[1..c.dof].to_vec();
+                p.push(c.tool_position);
+                p
+            };
+            let (ahead, behind) = (points(&(q + dq * h)), points(&(q - dq * h)));
+            let fd = ahead
+                .iter()
+                .zip(&behind)
+                .map(|(a, b)| (a - b).norm() / (2.0 * h))
+                .fold(0.0, f64::max);
+            let speed = fastest_point_speed(&robot.chain(&q), &dq);
+            assert!(
+                (speed - fd).abs() < 1e-7 * (1.0 + fd),
+                "{name}: {speed} against {fd} at {q:?}"
+            );
         }
     }
 }

@@ -538,10 +538,13 @@ impl TimedPath {
             (a.start + qa + qb, va + vb, aa + ab, ja + jb)
         };
         // The joints' limits first, at every step: an overlap too long most often breaks
-        // them, and they need no trigonometry; then the watched points' speeds.
+        // them, and they need no trigonometry; then the watched points' speeds, at the
+        // same steps (kept from the first pass, so each is worked out once).
         let m = BLEND_CHECK_MARGIN;
+        let mut kept = Vec::with_capacity(steps + 1);
         let joints_keep = (0..=steps).all(|n| {
-            let (_, v, acc, jerk) = at(n);
+            let (q, v, acc, jerk) = at(n);
+            kept.push((q, v));
             (0..dof).all(|i| {
                 v[i].abs() <= limits.velocity[i] * speed * PLAN_SPEED_FRACTION * m
                     && acc[i].abs() <= limits.acceleration[i] * PLAN_ACCELERATION_FRACTION * m
@@ -551,10 +554,9 @@ impl TimedPath {
         let cap = limits.cap_m_per_s * speed * PLAN_SPEED_FRACTION * m;
         let turn_cap = limits.angular_cap_rad_per_s * speed * PLAN_SPEED_FRACTION * m;
         joints_keep
-            && (0..=steps).all(|n| {
-                let (q, v, _, _) = at(n);
-                let chain = robot.chain(&q);
-                point_speed(&chain, &v) <= cap && crate::path::turn_speed(&chain, &v) <= turn_cap
+            && kept.iter().all(|(q, v)| {
+                let chain = robot.chain(q);
+                point_speed(&chain, v) <= cap && crate::path::turn_speed(&chain, v) <= turn_cap
             })
     }
 }
