@@ -136,8 +136,12 @@ const pacing = {
 const RESOLUTION_STEPS = [1, 0.75, 0.5];
 const DRAW_INTERVAL_STEPS_MS = [0, 33, 66, 100];
 // Between animation frames held back by a slow draw, the link is kept alive from a timer:
-// the bridge drops a virtual force not refreshed within its deadman (0.25 s).
+// the bridge drops a virtual force not refreshed within its deadman (0.25 s). The timer
+// looks more often than it pumps: one of the same period as the pump's would alias with
+// the frames (a frame just before each look) and refresh the force only every other
+// period.
 const PUMP_MS = 50;
+const PUMP_LOOK_MS = 20;
 
 /**
  * Whether this frame draws: the first, and then at most one per `drawIntervalMs`.
@@ -395,7 +399,7 @@ async function main() {
     bridge.flush();
     api.lastState = handle.state();
   });
-  setInterval(pump, PUMP_MS);
+  setInterval(pump, PUMP_LOOK_MS);
   requestAnimationFrame((now) => {
     frame(now);
     // Ready once a frame has been drawn and presented (the second one).

@@ -93,6 +93,16 @@ async function openPage(url, viewport) {
   return page;
 }
 
+// The text of `selector` once it matches `re`: the page writes it on its next animation
+// frame, which a slow renderer holds back.
+async function shownText(page, selector, re, what) {
+  const { seen } = await untilInPage(page, ([sel, source]) => {
+    const text = document.querySelector(sel)?.textContent ?? '';
+    return { done: new RegExp(source).test(text), seen: text };
+  }, [selector, re.source], what, 5000);
+  return seen;
+}
+
 // Lets the arm come to rest after a drag: its tool still for a few reads.
 async function settled(page) {
   let last = (await stateOf(page)).position_m;
@@ -117,8 +127,7 @@ const tests = [
     assert(/^dragteach/.test(st.link.server), `server ${st.link.server}`);
     assert(st.link.sensor_spec.startsWith('sim') && st.link.arm_spec.startsWith('sim'), 'drivers named');
     assert(st.q_rad.length === 4 && withinLimits(st), 'four joints within limits');
-    const text = await console_.textContent('#bridge-status');
-    assert(/you control the arm/.test(text), `status: ${text}`);
+    await shownText(console_, '#bridge-status', /you control the arm/, 'the status says this page controls');
     assert(!(await console_.inputValue('#bridge-url')).includes(token), 'the token is not shown');
   }],
 
@@ -378,9 +387,9 @@ const tests = [
     const issue = seen.issues.find((i) => i.waypoint === 1 && i.part === 'point');
     assert(seen.outcome === 'refused' && issue && /out of reach/.test(issue.message), `refused: ${JSON.stringify(seen.issues)}`);
     const row = '#waypoints li[data-index="1"]';
+    const escaped = issue.message.replace(/[.*+?^${}()|[\]\\]/g, '\\$&');
+    await shownText(console_, `${row} .wp-issue`, new RegExp(escaped), 'the reason under the waypoint');
     assert(await console_.$eval(row, (li) => li.classList.contains('refused')), 'the refused waypoint is not marked');
-    const shown = await console_.textContent(`${row} .wp-issue`);
-    assert(shown && shown.includes(issue.message), `the reason is not shown under the waypoint: ${shown}`);
     figures.bridge_refusal = issue.message;
     const st = await stateOf(console_);
     assert(/the program was refused/.test(st.link.last_error), `the link says ${st.link.last_error}`);
@@ -410,8 +419,7 @@ const tests = [
     const back = Math.max(...done.q_rad.map((q, i) => Math.abs(q - before.q_rad[i])));
     assert(back < 0.11, `the arm ended ${back} rad from where it started`);
     assert(Math.abs(done.link.payload.active.mass_kg) < 1e-3, `fitted ${JSON.stringify(done.link.payload.active)}`);
-    const text = await console_.textContent('#bridge-status');
-    assert(/payload -?0\.000 kg .* calibrated, residual/.test(text), `status: ${text}`);
+    await shownText(console_, '#bridge-status', /payload -?0\.000 kg .* calibrated, residual/, 'the status shows the fit');
     await until(console_, (s) => s.mode === 'guiding', 'the arm did not go back to guiding', 10_000);
   }],
 

@@ -242,9 +242,11 @@ const tests = [
   }],
 
   ['a 100-waypoint program is checked and timed in this browser', async () => {
-    const ms = await evaluate(page, () => window.dragteach.benchPlan(100, 9), undefined, 'the planning benchmark');
+    // The page keeps rendering beside it on two cores: a median of many.
+    const PLAN_REPEATS = 31;
+    const ms = await evaluate(page, (r) => window.dragteach.benchPlan(100, r), PLAN_REPEATS, 'the planning benchmark');
     figures.plan_100_waypoints_ms = +ms.toFixed(2);
-    console.log(`plan 100 waypoints in the browser: median ${ms.toFixed(2)} ms of 9 (target < 5 ms)`);
+    console.log(`plan 100 waypoints in the browser: median ${ms.toFixed(2)} ms of ${PLAN_REPEATS} (target < 5 ms)`);
     assert(Number.isFinite(ms) && ms > 0, `the benchmark gave ${ms}`);
   }],
 

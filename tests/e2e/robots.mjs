@@ -110,7 +110,11 @@ async function home() {
 async function choose(file, dof) {
   await page.selectOption('#robot-choice', file);
   const st = await until(page, (s) => s.q_rad.length === dof, `the page shows ${file}'s ${dof} joints`, 10_000);
-  assert((await page.$$('#joints > *')).length === dof, `the readouts have a row per joint of ${file}`);
+  // The readouts and the plots are rebuilt on the page's next animation frame.
+  await untilInPage(page, (n) => {
+    const rows = document.querySelectorAll('#joints > *').length;
+    return { done: rows === n, seen: rows };
+  }, dof, `the readouts have a row per joint of ${file}`, 5000);
   return st;
 }
 
@@ -188,8 +192,10 @@ const tests = [
     await choose('panda.urdf', 7);
     const names = await evaluate(page, () => window.dragteach.handle.panel().joints);
     assert(names.length === 7 && names[6] === 'panda_joint7', `the panel names the Panda's joints: ${names}`);
-    const legend = await page.$$eval('#plots .u-legend .u-series', (ss) => ss.map((s) => s.textContent));
-    assert(legend.some((t) => t.includes('panda_joint7')), `a plot has a series for joint 7: ${legend}`);
+    await untilInPage(page, () => {
+      const legend = [...document.querySelectorAll('#plots .u-legend .u-series')].map((s) => s.textContent ?? '');
+      return { done: legend.some((t) => t.includes('panda_joint7')), seen: legend };
+    }, null, 'a plot has a series for joint 7', 5000);
     figures.panda_drag_along_m = await dragAndJudge('panda.urdf');
     await page.screenshot({ path: join(artifacts, 'e2e-panda.png') });
   }],

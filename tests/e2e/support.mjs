@@ -9,12 +9,21 @@ const here = dirname(fileURLToPath(import.meta.url));
 export const artifacts = join(here, '..', 'artifacts');
 mkdirSync(artifacts, { recursive: true });
 
-/** Headless Chromium as root, SwiftShader for WebGL2 (and WebGPU when asked). */
+/**
+ * Headless Chromium as root, SwiftShader for WebGL2 (and WebGPU when asked), composited in
+ * the GPU process as a browser with a GPU does (`--ignore-gpu-blocklist` with ANGLE on
+ * SwiftShader). Without it Chromium composites in software: each frame the WebGL canvas
+ * changed, the page's main thread reads its pixels back (waiting for SwiftShader to finish
+ * drawing them), tens of milliseconds on two cores, in which no message of the page's
+ * goes out. No desktop browser with a GPU does that. `DRAGTEACH_E2E_SOFTWARE_COMPOSITING=1`
+ * runs them composited in software all the same.
+ */
 export const chromiumArgs = [
   '--no-sandbox', '--disable-dev-shm-usage', '--disable-background-networking',
   '--disable-component-update', '--disable-sync', '--no-first-run',
-  '--enable-unsafe-swiftshader',
+  '--enable-unsafe-swiftshader', '--ignore-gpu-blocklist', '--use-gl=angle', '--use-angle=swiftshader',
 ];
+if (process.env.DRAGTEACH_E2E_SOFTWARE_COMPOSITING === '1') chromiumArgs.splice(chromiumArgs.indexOf('--ignore-gpu-blocklist'), 3);
 if (process.env.DRAGTEACH_E2E_WEBGPU === '1') {
   chromiumArgs.push('--enable-unsafe-webgpu', '--enable-features=Vulkan', '--use-vulkan=swiftshader', '--use-angle=swiftshader');
 }

@@ -6,8 +6,10 @@
 use dragteach_protocol::{MAX_VIRTUAL_FORCE_N, MAX_VIRTUAL_TORQUE_N_M};
 
 /// The virtual force is resent at least this often even when it has not changed,
-/// milliseconds: well inside the bridge's deadman (0.25 s by default).
-pub const FORCE_REFRESH_MS: f64 = 50.0;
+/// milliseconds: well inside the bridge's deadman (0.25 s by default). Shorter than the
+/// page's pump (50 ms, looked at every 20 ms): a frame that comes between two pumps sends
+/// it too, so that frames late by a slow draw leave gaps of one pump, not two.
+pub const FORCE_REFRESH_MS: f64 = 30.0;
 
 /// The force last sent, when, and the probe of the latency.
 #[derive(Debug, Clone, Default)]

@@ -406,7 +406,7 @@ fn a_program_the_bridge_refuses_is_never_run_and_its_reasons_come_back() {
             issues
         })
     );
-    assert_eq!(received.unwrap().kind(), ReceivedKind::Error);
+    assert_eq!(received.expect("a refusal").kind(), ReceivedKind::Error);
     link.receive(&pong(id), 10.0).expect("pong");
     assert!(link.take_outbox().is_empty(), "no run after a refusal");
     assert_eq!(link.status().last_error.as_deref(), Some(words));
