@@ -94,11 +94,18 @@ const tests = [
       await within(page.mouse.move(at[0] + 5 * i, at[1]), CALL_MS, 'a mouse move');
       await sleep(30);
     }
+    // The ghost follows by the arm's spring, as the arm would: held, it comes to the cursor.
+    const trailing = norm(sub((await view()).program.waypoints[1].position_m, before.position_m));
+    await sleep(1000);
     await within(page.mouse.up(), CALL_MS, 'a mouse release');
     const moved = (await view()).program.waypoints[1];
     const shift = norm(sub(moved.position_m, before.position_m));
     figures.ghost_drag_m = +shift.toFixed(4);
+    figures.ghost_drag_trailing_m = +trailing.toFixed(4);
     assert(shift > 0.01, `the waypoint moved ${shift} m`);
+    await sleep(300);
+    const kept = (await view()).program.waypoints[1];
+    assert(maxAbs(kept.q_rad, moved.q_rad) === 0, 'the waypoint moved on after the release');
     assert(Math.sign(moved.q_rad[2]) === Math.sign(before.q_rad[2]), 'the elbow flipped');
     assert(!(await state()).dragging, 'the press dragged the arm instead');
     // Waypoint 3: its self-motion curve; a press at the least W gives it that elbow.

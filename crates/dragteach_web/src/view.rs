@@ -177,7 +177,7 @@ impl View {
                     let along = dir.dot(normal);
                     if along.abs() > 1e-6 {
                         let t = (on_plane - origin).dot(normal) / along;
-                        // Out of reach with its elbow: the waypoint stays where it last was.
+                        // A waypoint without joints (none taught, none planned) stays.
                         let _ = session.drag_waypoint(k, origin + dir * t);
                     }
                 }
@@ -199,6 +199,9 @@ impl View {
     pub fn pointer_up(&mut self, session: &mut Session) {
         if self.gesture == Gesture::Grab {
             session.grab_end();
+        }
+        if self.gesture == Gesture::Waypoint {
+            session.release_waypoint();
         }
         self.waypoint_drag = None;
         self.gesture = Gesture::Idle;

@@ -6,6 +6,7 @@
 //! shown is the bridge's, no local tick runs, and the hand's pull is what the page sends as
 //! the virtual force. Leaving it, the page's own arm takes over where the bridge's was.
 
+mod ghost;
 mod hand;
 mod local_arm;
 mod program;
@@ -17,8 +18,7 @@ mod takes;
 mod tests;
 
 use dragteach_core::{
-    AdmittanceParams, ControlOutput, Controller, IkMethod, IkOptions, MoveError, ParamError, Robot,
-    SafetyConfig,
+    AdmittanceParams, ControlOutput, Controller, MoveError, ParamError, Robot, SafetyConfig,
 };
 use dragteach_protocol::{BridgeState, Mode, StateFaults};
 use glam::{DVec3, Vec3};
@@ -131,6 +131,8 @@ pub struct Session {
     hand: Hand,
     takes: Takes,
     program: ProgramEditor,
+    /// The waypoint's ghost being dragged, if one is.
+    ghost: Option<ghost::GhostDrag>,
 }
 
 impl Session {
@@ -157,6 +159,7 @@ impl Session {
             hand: Hand::new(handle_radius_m),
             takes: Takes::default(),
             program: ProgramEditor::default(),
+            ghost: None,
         })
     }
 
@@ -267,6 +270,7 @@ impl Session {
     /// Runs as many ticks as `elapsed_s` of wall time requires (capped); returns how many.
     /// Following a bridge, no tick runs: only the hand's pull is updated.
     pub fn advance(&mut self, elapsed_s: f64) -> u32 {
+        self.advance_ghost(elapsed_s);
         if self.remote.is_some() {
             self.local.idle(elapsed_s);
             let ee = self.ee_m().as_dvec3();
@@ -573,26 +577,57 @@ impl Session {
         dragteach_render::ray_sphere_hit(origin, dir, centre, r).map(|_| k)
     }
 
-    /// Moves a waypoint's tool to `target_m`, keeping its elbow: the joints nearest its own
-    /// that reach there (damped least squares from them). A point out of reach leaves the
-    /// waypoint as it was.
+    /// Pulls waypoint `index`'s ghost toward `target_m` with the live arm's spring (see
+    /// [`ghost`]): the first pull starts the ghost at rest at the waypoint's joints, under a
+    /// controller like the arm's; each tick after moves it as that controller would move the
+    /// arm (within every limit, the elbow kept by the same configuration optimization), and
+    /// the waypoint takes its joints. A point out of reach pulls it as far as it goes.
     pub fn drag_waypoint(&mut self, index: usize, target_m: Vec3) -> Result<(), SessionError> {
-        let robot = self.local.controller().robot().clone();
+        let target = target_m.as_dvec3();
+        if let Some(g) = &mut self.ghost
+            && g.index() == index
+        {
+            g.pull_to(target);
+            return Ok(());
+        }
+        let c = self.local.controller();
         let from = self
             .program
-            .joints(&robot, index)
+            .joints(c.robot(), index)
             .ok_or(ProgramEditError::Joints)?;
-        let target = dragteach_core::Vec3::new(
-            f64::from(target_m.x),
-            f64::from(target_m.y),
-            f64::from(target_m.z),
-        );
-        let options = IkOptions::new(IkMethod::Dls).from_configuration(from);
-        match robot.solve_ik(&target, &options) {
-            Ok(solution) if solution.converged => {
-                Ok(self.program.set_joints(&robot, index, &solution.q)?)
+        let controller =
+            Controller::with_safety(c.robot().clone(), c.params().clone(), c.safety().clone())?;
+        self.ghost = Some(ghost::GhostDrag::new(
+            index,
+            controller,
+            *self.local.schedule(),
+            from,
+            target,
+        ));
+        Ok(())
+    }
+
+    /// Lets go of the ghost being dragged: its waypoint keeps the joints it came to.
+    pub fn release_waypoint(&mut self) {
+        self.ghost = None;
+    }
+
+    /// True while a waypoint's ghost is being dragged.
+    pub fn is_dragging_waypoint(&self) -> bool {
+        self.ghost.is_some()
+    }
+
+    /// The dragged ghost's ticks for `elapsed_s`; its waypoint takes the joints it came to
+    /// (a waypoint gone since lets go of it).
+    fn advance_ghost(&mut self, elapsed_s: f64) {
+        let Some(g) = &mut self.ghost else {
+            return;
+        };
+        if g.advance(elapsed_s, self.hand.spring()) > 0 {
+            let robot = self.local.controller().robot();
+            if self.program.set_joints(robot, g.index(), g.q()).is_err() {
+                self.ghost = None;
             }
-            _ => Err(SessionError::Program(ProgramEditError::Unreachable)),
         }
     }
 

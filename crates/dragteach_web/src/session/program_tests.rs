@@ -231,7 +231,7 @@ fn a_push_stops_a_run_and_guiding_resumes() {
 }
 
 #[test]
-fn dragging_a_waypoint_moves_its_tool_and_keeps_its_elbow_and_out_of_reach_changes_nothing() {
+fn dragging_a_waypoints_ghost_pulls_its_tool_by_the_spring_keeps_its_elbow_and_its_limits() {
     let mut s = taught();
     s.program_mut().select(Some(1)).expect("select");
     let robot = s.robot().clone();
@@ -249,21 +249,41 @@ fn dragging_a_waypoint_moves_its_tool_and_keeps_its_elbow_and_out_of_reach_chang
         None
     );
     let target = tool + Vec3::new(0.03, 0.0, -0.02);
-    s.drag_waypoint(1, target).expect("reachable");
+    let to_target = |w: &dragteach_teach::Waypoint| {
+        let t = target.as_dvec3();
+        distance(w.position_m, &dragteach_core::Vec3::new(t.x, t.y, t.z))
+    };
+    // The first frames: the ghost sets off, as the arm would, not there at once.
+    s.drag_waypoint(1, target).expect("a waypoint with joints");
+    assert!(s.is_dragging_waypoint());
+    s.advance(1.0 / 60.0);
+    let early = s.program().program().waypoints[1].clone();
+    assert!(
+        to_target(&early) < to_target(&before) && to_target(&early) > 0.02,
+        "after one frame {:.4} m from the cursor (from {:.4})",
+        to_target(&early),
+        to_target(&before)
+    );
+    // Held for two seconds, it comes to rest short of the cursor by what the force's
+    // deadband leaves of the spring's stretch.
+    for _ in 0..120 {
+        s.drag_waypoint(1, target).expect("a waypoint with joints");
+        s.advance(1.0 / 60.0);
+    }
+    s.release_waypoint();
+    assert!(!s.is_dragging_waypoint());
     let after = s.program().program().waypoints[1].clone();
     let q1 = robot
         .joints_from_slice(after.q_rad.as_ref().expect("joints"))
         .expect("joints");
-    let reached = robot.fk(&q1);
+    let rest = s.controller().params().deadband_n / s.spring().stiffness_n_per_m;
     assert!(
-        ((reached.x - f64::from(target.x)).powi(2)
-            + (reached.y - f64::from(target.y)).powi(2)
-            + (reached.z - f64::from(target.z)).powi(2))
-        .sqrt()
-            < 1e-5
+        to_target(&after) < rest + 1e-3,
+        "rests {:.4} m from the cursor (deadband stretch {rest:.4} m)",
+        to_target(&after)
     );
     assert!(
-        distance(after.position_m, &reached) < 1e-9,
+        distance(after.position_m, &robot.fk(&q1)) < 1e-9,
         "the point follows the joints"
     );
     // The same elbow (the planar chain's middle joint keeps its sign), a small change.
@@ -273,9 +293,26 @@ fn dragging_a_waypoint_moves_its_tool_and_keeps_its_elbow_and_out_of_reach_chang
         "the joints jumped: {}",
         (q1 - q0).norm()
     );
-    let e = s
-        .drag_waypoint(1, Vec3::new(3.0, 0.0, 0.4))
-        .expect_err("out of reach");
-    assert!(e.to_string().contains("cannot reach"), "{e}");
+    // Let go, it stays.
+    s.advance(0.5);
     assert_eq!(s.program().program().waypoints[1], after);
+    // Pulled far out of reach, it goes as far as the arm goes (near full stretch, 4 cm
+    // further out), within the joint limits.
+    for _ in 0..240 {
+        s.drag_waypoint(1, Vec3::new(3.0, 0.0, 0.4))
+            .expect("a waypoint with joints");
+        s.advance(1.0 / 60.0);
+    }
+    s.release_waypoint();
+    let far = s.program().program().waypoints[1].clone();
+    let q2 = robot
+        .joints_from_slice(far.q_rad.as_ref().expect("joints"))
+        .expect("joints");
+    assert!(robot.within_limits(&q2), "out of the joint limits: {q2:?}");
+    assert!(
+        far.position_m[0] > after.position_m[0] + 0.03,
+        "pulled toward x = 3 m, the tool went from {:?} to {:?}",
+        after.position_m,
+        far.position_m
+    );
 }
