@@ -401,26 +401,52 @@ const tests = [
   }],
 
   ['Calibrate payload takes the bridge\'s arm through its poses and shows the fit', async () => {
-    const before = await stateOf(console_);
-    assert(!before.link.payload, `a payload before calibrating: ${JSON.stringify(before.link.payload)}`);
-    await console_.click('#bridge-payload');
-    const poses = new Set();
-    let moved = 0;
-    const done = await until(console_, (s) => {
-      const c = s.link.payload?.calibration;
-      if (c?.phase === 'measuring') poses.add(c.pose);
-      moved = Math.max(moved, ...s.q_rad.map((q, i) => Math.abs(q - before.q_rad[i])));
-      if (c?.phase === 'failed') throw new Error(`the calibration failed: ${c.error}`);
-      return c?.phase === 'done';
-    }, 'the calibration did not finish', 90_000);
-    const c = done.link.payload.calibration;
-    assert(poses.size === c.poses, `measured at poses ${[...poses]} of ${c.poses}`);
-    assert(moved > 0.3, `the arm moved only ${moved} rad`);
-    const back = Math.max(...done.q_rad.map((q, i) => Math.abs(q - before.q_rad[i])));
-    assert(back < 0.11, `the arm ended ${back} rad from where it started`);
-    assert(Math.abs(done.link.payload.active.mass_kg) < 1e-3, `fitted ${JSON.stringify(done.link.payload.active)}`);
-    await shownText(console_, '#bridge-status', /payload -?0\.000 kg .* calibrated, residual/, 'the status shows the fit');
-    await until(console_, (s) => s.mode === 'guiding', 'the arm did not go back to guiding', 10_000);
+    // The calibration lives on the page's keep-alives, as a program's run: one the deadman
+    // ended while they came late (a loaded machine) runs again, a few times at most; one
+    // that failed while they came in time fails the test. It lasts about three times as
+    // long as the program's run, so it gets more tries.
+    const attempts = 8;
+    for (let attempt = 1; ; attempt += 1) {
+      await until(console_, (s) => s.mode === 'guiding', 'the arm guiding before the calibration', 10_000);
+      const before = await stateOf(console_);
+      if (attempt === 1) assert(!before.link.payload, `a payload before calibrating: ${JSON.stringify(before.link.payload)}`);
+      const sentFrom = await evaluate(console_, () => window.keepAlivesSentMs.length);
+      await console_.click('#bridge-payload');
+      const poses = new Set();
+      let moved = 0;
+      let failed = null;
+      const done = await until(console_, (s) => {
+        const c = s.link.payload?.calibration;
+        if (c?.phase === 'measuring') poses.add(c.pose);
+        moved = Math.max(moved, ...s.q_rad.map((q, i) => Math.abs(q - before.q_rad[i])));
+        if (c?.phase === 'failed') {
+          failed = c.error;
+          return true;
+        }
+        return c?.phase === 'done';
+      }, 'the calibration did not finish', 90_000);
+      if (failed !== null) {
+        const sent = await evaluate(console_, (from) => window.keepAlivesSentMs.slice(from), sentFrom);
+        const longestGapMs = Math.max(0, ...sent.slice(1).map((t, i) => t - sent[i]));
+        assert(/deadman/.test(failed) && longestGapMs > DEADMAN_S * 1000 / 2,
+          `the calibration failed: ${failed} (the page's keep-alives came at most ${longestGapMs.toFixed(0)} ms apart)`);
+        assert(attempt < attempts, `the bridge's deadman ended the calibration ${attempts} times: the machine is too loaded for this test`);
+        console.log(`     the page's keep-alives came ${longestGapMs.toFixed(0)} ms apart: the deadman ended the calibration; again`);
+        continue;
+      }
+      figures.bridge_calibration_attempts = attempt;
+      const sent = await evaluate(console_, (from) => window.keepAlivesSentMs.slice(from), sentFrom);
+      figures.bridge_calibration_longest_keep_alive_gap_ms = Math.max(0, ...sent.slice(1).map((t, i) => t - sent[i]));
+      const c = done.link.payload.calibration;
+      assert(poses.size === c.poses, `measured at poses ${[...poses]} of ${c.poses}`);
+      assert(moved > 0.3, `the arm moved only ${moved} rad`);
+      const back = Math.max(...done.q_rad.map((q, i) => Math.abs(q - before.q_rad[i])));
+      assert(back < 0.11, `the arm ended ${back} rad from where it started`);
+      assert(Math.abs(done.link.payload.active.mass_kg) < 1e-3, `fitted ${JSON.stringify(done.link.payload.active)}`);
+      await shownText(console_, '#bridge-status', /payload -?0\.000 kg .* calibrated, residual/, 'the status shows the fit');
+      await until(console_, (s) => s.mode === 'guiding', 'the arm did not go back to guiding', 10_000);
+      return;
+    }
   }],
 
   ['the deadman stops the arm when the controlling page hangs mid-drag', async () => {

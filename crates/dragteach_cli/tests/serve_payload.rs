@@ -311,3 +311,66 @@ async fn a_tool_on_the_simulated_sensor_drags_the_arm_until_calibrated() {
         ((com[0] - 0.02).powi(2) + (com[1] + 0.01).powi(2) + (com[2] - 0.08).powi(2)).sqrt();
     assert!(com_err < 0.01, "centre {com:?}");
 }
+
+/// The calibration moves the arm by itself: it lives on its client's keep-alives, as a
+/// program's run does. When they stop, the arm is let go within the deadman (1 s here), the
+/// calibration ends as failed with the reason, and the command comes to rest.
+#[tokio::test(flavor = "current_thread")]
+async fn a_calibration_whose_client_falls_silent_lets_go_of_the_arm() {
+    let mut args = QUIET.to_vec();
+    args.extend(["--sensor", "sim?frame=tool&torque=0,0,0"]);
+    let server = Server::start(&args);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let zero = ClientMessage::VirtualForce {
+        force_n: [0.0; 3],
+        torque_n_m: None,
+    };
+    c.wait_state("guiding", Some(&zero), |s| {
+        s.mode == Mode::Guiding && s.sensor.fault.is_none()
+    })
+    .await;
+    c.send(&ClientMessage::CalibratePayload {}).await;
+    let moving = c
+        .wait_state("moving", Some(&zero), |s| {
+            s.mode == Mode::Moving && calibration(s).is_some()
+        })
+        .await;
+    // Silence: no more keep-alives.
+    let failed = c
+        .wait_state("the calibration failed", None, |s| {
+            calibration(s) == Some(CalibrationPhase::Failed)
+        })
+        .await;
+    let why = failed
+        .payload
+        .clone()
+        .unwrap()
+        .calibration
+        .unwrap()
+        .error
+        .unwrap();
+    assert!(why.contains("deadman"), "{why}");
+    let silent_s = failed.t_s - moving.t_s;
+    assert!(
+        silent_s < 1.0 + 0.5,
+        "let go {silent_s} s after the last keep-alive"
+    );
+    assert!(failed.faults.watchdog);
+    // At rest: the command stops changing once it has braked.
+    let rest = c
+        .wait_still("the arm at rest", None, |s| s.mode != Mode::Moving)
+        .await;
+    let later = {
+        let start = rest.t_s;
+        loop {
+            let s = c.state().await;
+            if s.t_s - start > 0.5 {
+                break s;
+            }
+        }
+    };
+    let moved = (0..rest.q_command_rad.len())
+        .map(|j| (later.q_command_rad[j] - rest.q_command_rad[j]).abs())
+        .fold(0.0, f64::max);
+    assert!(moved < 1e-9, "the arm kept moving: {moved} rad");
+}

@@ -235,6 +235,11 @@ impl Watch<'_> {
         if *self.app.controller_id.borrow() != self.owner {
             return Err("the controlling client left or gave up control".to_string());
         }
+        if snap.hold_deadman {
+            return Err(
+                "the client's keep-alive stopped (deadman): the arm was let go".to_string(),
+            );
+        }
         Ok(snap)
     }
 

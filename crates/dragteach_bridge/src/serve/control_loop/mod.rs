@@ -186,6 +186,9 @@ pub struct Snapshot {
     pub replay_stop: Option<ReplayStop>,
     /// The program's run in progress, or the last one's end.
     pub program: Option<ProgramRunStatus>,
+    /// The deadman let go of a calibration's hold (latched until the next pose is asked
+    /// for): the client's keep-alives stopped.
+    pub hold_deadman: bool,
 }
 
 impl Snapshot {
@@ -230,6 +233,7 @@ impl Snapshot {
             sliding: out.sliding,
             replay_stop: None,
             program: None,
+            hold_deadman: false,
         }
     }
 }
@@ -413,6 +417,11 @@ struct Control<'a> {
     /// ended, with the loop's reason when the loop ended it).
     program: Option<Box<ProgramRun>>,
     program_guard: ReplayGuard,
+    /// The deadman of a calibration's hold: the client that asked keeps it alive, as a
+    /// program's run.
+    hold_guard: ReplayGuard,
+    /// The deadman let go of the hold (latched until the next pose).
+    hold_deadman: bool,
     program_status: Option<ProgramRunStatus>,
     quick_stop: QuickStopWatch,
     /// The quick stop failed and the drives were disabled: an arm fault until reset.
@@ -461,6 +470,8 @@ impl<'a> Control<'a> {
             replay: ReplayGuard::default(),
             program: None,
             program_guard: ReplayGuard::default(),
+            hold_guard: ReplayGuard::default(),
+            hold_deadman: false,
             program_status: None,
             quick_stop,
             stop_escalated: false,
@@ -597,14 +608,16 @@ impl<'a> Control<'a> {
             }
             LoopCommand::Program(command) => self.program_command(command),
             LoopCommand::HoldAt(None) => {
-                if self.hold_at.take().is_some() {
-                    self.controller.stop_move();
-                    self.controller.set_joint_setpoint(None);
-                }
+                self.hold_guard.stop(ReplayStop::Deadman);
+                self.let_go();
             }
             LoopCommand::HoldAt(Some(q)) => {
                 self.end_program(ProgramStop::Client);
                 self.hold_at = self.controller.move_to(&q).is_ok().then_some(q);
+                if self.hold_at.is_some() && !self.hold_guard.active() {
+                    self.hold_guard.begin(t_s);
+                    self.hold_deadman = false;
+                }
             }
             LoopCommand::SetPayload { payload, fitted } => {
                 self.payload = payload.map(Compensator::new);
@@ -612,6 +625,14 @@ impl<'a> Control<'a> {
                     c.tared_at(r);
                 }
             }
+        }
+    }
+
+    /// Lets go of a calibration's hold (the command brakes within the envelope).
+    fn let_go(&mut self) {
+        if self.hold_at.take().is_some() {
+            self.controller.stop_move();
+            self.controller.set_joint_setpoint(None);
         }
     }
 
@@ -713,6 +734,21 @@ impl<'a> Control<'a> {
         {
             self.controller.set_tracking_target(None);
             self.watchdog |= why == ReplayStop::Deadman;
+        }
+        // A calibration moves the arm by itself: it lives on its client's keep-alives, and
+        // without them the arm is let go. The sensor is the calibration's own to judge: a
+        // sample that comes late (a loaded machine) is not a reason to drop the pose, and one
+        // that goes bad ends the calibration through the controller's fault.
+        if self.hold_at.is_none() {
+            self.hold_guard.stop(ReplayStop::Deadman);
+        }
+        if let Some(why) = self
+            .hold_guard
+            .check(t_s, self.virtual_t_s, deadman_s, true)
+        {
+            self.watchdog |= why == ReplayStop::Deadman;
+            self.hold_deadman |= why == ReplayStop::Deadman;
+            self.let_go();
         }
         if let Some(why) = self
             .program_guard
@@ -842,6 +878,7 @@ impl<'a> Control<'a> {
             loop_stats,
             replay_stop: self.replay.stopped(),
             program: self.program_status,
+            hold_deadman: self.hold_deadman,
             ..base
         }
     }
