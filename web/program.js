@@ -240,6 +240,7 @@ export function setupProgram(handle, flush) {
   /** @type {number | null} */
   let curveFor = null;
   let curveAt = -Infinity;
+  let curveRevision = -1;
   /** @type {number | null} */
   let hoverIndex = null;
   function drawCurve() {
@@ -289,12 +290,17 @@ export function setupProgram(handle, flush) {
   function refreshCurve(force, q) {
     const selected = view?.selected ?? null;
     const now = performance.now();
-    // The arm's curve again at most twice a second, and only once it has moved.
+    // The arm's curve again at most twice a second, and only once it has moved; the
+    // selected waypoint's once the program changed (its ghost dragged, a field edited), at
+    // most ten times a second, so that the W of each choice shows as the ghost is dragged.
     const arm = selected === null ? q.map((v) => v.toFixed(4)).join() : '';
-    if (!force && selected === curveFor && (selected !== null || now - curveAt < 500 || arm === curveArm)) return;
+    const revision = view?.revision ?? -1;
+    const edited = selected !== null && revision !== curveRevision && now - curveAt >= 100;
+    if (!force && !edited && selected === curveFor && (selected !== null || now - curveAt < 500 || arm === curveArm)) return;
     curveFor = selected;
     curveAt = now;
     curveArm = arm;
+    curveRevision = revision;
     try {
       curve = handle.self_motion(selected ?? undefined);
       if (selected === null) handle.self_motion_hide();

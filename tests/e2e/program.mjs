@@ -106,6 +106,13 @@ const tests = [
     await sleep(300);
     const kept = (await view()).program.waypoints[1];
     assert(maxAbs(kept.q_rad, moved.q_rad) === 0, 'the waypoint moved on after the release');
+    // The self-motion view follows the dragged waypoint: its current point is the new joints.
+    await untilInPage(page, (q) => {
+      const c = window.dragteach.program.selfMotion();
+      const at = c?.points[c.current]?.q_rad ?? [];
+      const off = Math.max(...q.map((v, i) => Math.abs(v - (at[i] ?? Infinity))));
+      return { done: off < 1e-6, seen: off };
+    }, moved.q_rad, 'the self-motion curve through the dragged waypoint', 5000);
     assert(Math.sign(moved.q_rad[2]) === Math.sign(before.q_rad[2]), 'the elbow flipped');
     assert(!(await state()).dragging, 'the press dragged the arm instead');
     // Waypoint 3: its self-motion curve; a press at the least W gives it that elbow.
