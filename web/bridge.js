@@ -206,6 +206,8 @@ export function showLink(st, active) {
   const calibration = link.payload?.calibration ?? null;
   const calibrating = calibration?.phase === 'moving' || calibration?.phase === 'measuring';
   payload.disabled = calibrating;
+  // A payload in force (a fit, or the robot's own) can be kept with the robot.
+  $('bridge-save-robot').hidden = link.phase !== 'connected' || !link.payload?.active;
   const lines = [];
   if (link.phase === 'connected') {
     lines.push(`connected to ${link.server} — ${who}`);

@@ -8,7 +8,7 @@ import { setupTeach } from './teach.js';
 import { setupProgram } from './program.js';
 import { setupBridge, showLink } from './bridge.js';
 import { robotFromAddress, setupRobots } from './robots.js';
-import { $, messageOf } from './page.js';
+import { $, download, messageOf } from './page.js';
 
 /** @typedef {import('./pkg/dragteach_web.js').State} State */
 
@@ -353,6 +353,7 @@ async function main() {
   $('bridge-take').addEventListener('click', command(() => handle.bridge_control(!api.lastState?.link?.you_control)));
   $('bridge-tare').addEventListener('click', command(() => handle.bridge_tare()));
   $('bridge-payload').addEventListener('click', command(() => handle.bridge_calibrate_payload()));
+  $('bridge-save-robot').addEventListener('click', command(() => download('robot.urdf', handle.robot_urdf(), 'application/xml')));
 
   /** @type {number | null} */
   let lastNow = null;

@@ -1,4 +1,5 @@
-// What every script of the page shares: its elements by id, and what went wrong, for people.
+// What every script of the page shares: its elements by id, what went wrong, for people, and
+// a file to save.
 
 /**
  * The page's element with this id (index.html has every one the scripts ask for).
@@ -19,4 +20,19 @@ export function $(id) {
 export function messageOf(e) {
   const message = typeof e === 'object' && e !== null && 'message' in e ? e.message : null;
   return String(message ?? e);
+}
+
+/**
+ * Saves `text` as a file named `name` (the browser's download).
+ * @param {string} name
+ * @param {string} text
+ * @param {string} type its MIME type
+ */
+export function download(name, text, type) {
+  const url = URL.createObjectURL(new Blob([text], { type }));
+  const a = document.createElement('a');
+  a.href = url;
+  a.download = name;
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(url), 1000);
 }

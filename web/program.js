@@ -3,25 +3,11 @@
 // run with pause, step, stop and the speed override, the timeline, and JSON, CSV and ROS
 // files. The program itself lives in the wasm module (the teach crate's); this script only
 // shows it and passes edits on, each refused there with the reason when it is bad.
-import { $, messageOf } from './page.js';
+import { $, download, messageOf } from './page.js';
 
 /** @typedef {import('./pkg/dragteach_web.js').State} State */
 /** @typedef {import('./pkg/dragteach_web.js').ProgramView} ProgramView */
 /** @typedef {import('./pkg/dragteach_web.js').Waypoint} Waypoint */
-
-/**
- * @param {string} name
- * @param {string} text
- * @param {string} type
- */
-function download(name, text, type) {
-  const url = URL.createObjectURL(new Blob([text], { type }));
-  const a = document.createElement('a');
-  a.href = url;
-  a.download = name;
-  a.click();
-  setTimeout(() => URL.revokeObjectURL(url), 1000);
-}
 
 /**
  * Sets an element's text only when it changes (a write of the same text still costs the

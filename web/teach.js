@@ -1,5 +1,5 @@
 // Teach: record, replay, trim, and the list of recordings kept in localStorage.
-import { $, messageOf } from './page.js';
+import { $, download, messageOf } from './page.js';
 
 const STORE_KEY = 'dragteach.recordings.v1';
 
@@ -13,20 +13,6 @@ function loadStore() {
   } catch {
     return [];
   }
-}
-
-/**
- * @param {string} name
- * @param {string} text
- * @param {string} type
- */
-function download(name, text, type) {
-  const url = URL.createObjectURL(new Blob([text], { type }));
-  const a = document.createElement('a');
-  a.href = url;
-  a.download = name;
-  a.click();
-  setTimeout(() => URL.revokeObjectURL(url), 1000);
 }
 
 /** @typedef {import('./pkg/dragteach_web.js').State} State */

@@ -444,6 +444,14 @@ const tests = [
       assert(back < 0.11, `the arm ended ${back} rad from where it started`);
       assert(Math.abs(done.link.payload.active.mass_kg) < 1e-3, `fitted ${JSON.stringify(done.link.payload.active)}`);
       await shownText(console_, '#bridge-status', /payload -?0\.000 kg .* calibrated, residual/, 'the status shows the fit');
+      // The fit is kept with the robot: Save robot writes the URDF with it.
+      await untilInPage(console_, () => ({ done: !document.getElementById('bridge-save-robot')?.hidden, seen: 'hidden' }), null, 'the Save robot button', 5000);
+      const urdf = await evaluate(console_, () => window.dragteach.handle.robot_urdf());
+      const saved = urdf.match(/<dragteach:payload mass="([^"]+)"[^>]*force_bias="([^"]+)"/);
+      assert(saved && Math.abs(Number(saved[1]) - done.link.payload.active.mass_kg) < 1e-9, `the saved robot's payload: ${saved?.[0]}`);
+      const bias = saved[2].split(' ').map(Number);
+      const fitted = done.link.payload.active.force_bias_n;
+      assert(bias.every((v, i) => Math.abs(v - fitted[i]) < 1e-9), `saved force bias ${bias}, fitted ${fitted}`);
       await until(console_, (s) => s.mode === 'guiding', 'the arm did not go back to guiding', 10_000);
       return;
     }

@@ -530,6 +530,24 @@ impl WebHandle {
             .map_err(js_err)
     }
 
+    /// The robot shown as URDF with dragteach's elements, as `dragteach urdf` writes it;
+    /// following a bridge, with the payload the bridge takes off its sensor (a fitted one
+    /// included), so that the fit is kept with the robot: `serve --robot FILE` and the page
+    /// read it back.
+    pub fn robot_urdf(&self) -> Result<String, JsError> {
+        let robot = self.session.robot().clone();
+        let active = self
+            .link
+            .as_ref()
+            .and_then(|l| l.status().payload)
+            .and_then(|p| p.active);
+        let robot = match active {
+            Some(p) => robot.with_payload(Some(p.into())).map_err(js_err)?,
+            None => robot,
+        };
+        Ok(robot.to_urdf())
+    }
+
     /// Adds the arm's pose as it is shown (the joints as taught) as a waypoint after the
     /// selected one, and selects it; returns its index.
     pub fn add_waypoint(&mut self) -> Result<u32, JsError> {
