@@ -734,13 +734,8 @@ mod tests {
             safety: &safety,
         };
         let limits = PlanLimits::of(&robot, &params);
-        let mut seed: u64 = 0x5eed_b7a4;
-        let mut next = move || {
-            seed = seed
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = dragteach_core::random::SplitMix(0x5eed_b7a4);
+        let mut next = move || rng.next_f64();
         let (mut compared, mut refused) = (0, 0);
         for _ in 0..200 {
             let mut program = Program::new("random".into());
