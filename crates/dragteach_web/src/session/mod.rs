@@ -668,28 +668,32 @@ impl Session {
         issues: &[dragteach_protocol::ProgramIssue],
     ) {
         let count = self.program.program().waypoints.len();
-        let issues = match ProgramReport::from_refusal(message) {
-            // An issue under a waypoint this program does not have is shown as the program's.
-            _ if !issues.is_empty() => issues
+        // The structured issues when the bridge sends them; its words only when it does not.
+        let issues = if !issues.is_empty() {
+            issues
                 .iter()
                 .map(|i| {
                     let mut issue = dragteach_teach::Issue::from(i);
+                    // An issue under a waypoint this program does not have is the program's.
                     if issue.waypoint >= count.max(1) {
                         issue.waypoint = 0;
                         issue.part = dragteach_teach::Part::Program;
                     }
                     issue
                 })
-                .collect(),
-            Some(report) if !report.issues.is_empty() => report.issues,
-            _ => vec![dragteach_teach::Issue {
-                waypoint: 0,
-                part: dragteach_teach::Part::Program,
-                problem: dragteach_teach::Problem::Reported {
-                    reason: message.to_string(),
-                },
-                message: message.to_string(),
-            }],
+                .collect()
+        } else {
+            match ProgramReport::from_refusal(message) {
+                Some(report) if !report.issues.is_empty() => report.issues,
+                _ => vec![dragteach_teach::Issue {
+                    waypoint: 0,
+                    part: dragteach_teach::Part::Program,
+                    problem: dragteach_teach::Problem::Reported {
+                        reason: message.to_string(),
+                    },
+                    message: message.to_string(),
+                }],
+            }
         };
         self.program.refused(issues);
     }
