@@ -433,6 +433,157 @@ async fn teach_records_a_drag_and_replays_it_through_the_controller() {
 }
 
 #[tokio::test(flavor = "current_thread")]
+async fn a_recording_downloads_uploads_back_and_replays_as_uploaded() {
+    use dragteach_protocol::{TeachAction, TeachState};
+    use dragteach_teach::{Recording, Sample};
+    let teach = |action| ClientMessage::Teach {
+        action,
+        speed: Some(2.0),
+        repeat: false,
+    };
+    let reason = |m: &ServerMessage| match m {
+        ServerMessage::Error { message, .. } => message.clone(),
+        other => panic!("expected an error, got {other:?}"),
+    };
+    let server = Server::start(&["--no-rt", "--deadman-s", "1.0"]);
+    let mut c = Client::connect(&server.ws_url(Some(TOKEN))).await;
+    let mut observer = Client::connect(&server.ws_url(None)).await;
+    let start = c
+        .wait_state("guiding", None, |s| s.mode == Mode::Guiding)
+        .await;
+    c.send(&ClientMessage::GetRecording {}).await;
+    assert_eq!(error_code(&c.next_reply().await), ErrorCode::Unavailable);
+
+    // Record a drag of 4 cm along y.
+    c.send(&teach(TeachAction::Record)).await;
+    let f = push([0.0, 20.0, 0.0]);
+    let end = c
+        .wait_state("dragged 4 cm", Some(&f), |s| {
+            s.teach.state == TeachState::Recording && s.position_m[1] - start.position_m[1] > 0.04
+        })
+        .await;
+    c.send(&push([0.0; 3])).await;
+    c.send(&teach(TeachAction::Stop)).await;
+    let rest = c
+        .wait_state("stopped at rest", None, |s| {
+            s.teach.state == TeachState::Idle && norm(s.velocity_m_per_s) < 1e-3
+        })
+        .await;
+
+    // Anyone may download it, observers too.
+    observer.send(&ClientMessage::GetRecording {}).await;
+    let ServerMessage::Recording { recording } = observer.next_reply().await else {
+        panic!("no recording");
+    };
+    assert_eq!(recording.samples.len(), rest.teach.samples);
+    assert!(recording.validate(4).is_ok());
+    let last = recording.samples.last().unwrap();
+    assert!(
+        last.position_m[1] - start.position_m[1] > 0.04,
+        "the recording ends at {:?}, short of the drag's 4 cm",
+        last.position_m
+    );
+
+    // The same path backwards, uploaded: from where the arm is back to where the drag began.
+    let duration = recording.duration_s();
+    let mut samples: Vec<Sample> = recording
+        .samples
+        .iter()
+        .rev()
+        .map(|s| Sample {
+            t_s: duration - s.t_s,
+            ..s.clone()
+        })
+        .collect();
+    samples.dedup_by(|b, a| b.t_s <= a.t_s);
+    let backwards = Recording {
+        name: "backwards".into(),
+        samples,
+        ..recording.clone()
+    };
+    let upload = |r: &Recording| ClientMessage::UploadRecording {
+        recording: r.clone(),
+    };
+    // Observers may not upload.
+    observer.send(&upload(&backwards)).await;
+    assert_eq!(
+        error_code(&observer.next_reply().await),
+        ErrorCode::Unauthorized
+    );
+    // Not this robot's: the joints put its tool elsewhere; a joint past its limit; four
+    // joints of another count. Each is refused with the sample and the reason.
+    let mut moved = backwards.clone();
+    moved.samples[3].q_rad[1] += 0.2;
+    c.send(&upload(&moved)).await;
+    let why = reason(&c.next_reply().await);
+    assert!(
+        why.contains("sample 3") && why.contains("another robot"),
+        "{why}"
+    );
+    let mut past = backwards.clone();
+    past.samples[5].q_rad[0] = 10.0;
+    c.send(&upload(&past)).await;
+    let why = reason(&c.next_reply().await);
+    assert!(why.contains("sample 5") && why.contains("limits"), "{why}");
+    let mut short = backwards.clone();
+    for s in &mut short.samples {
+        s.q_rad.pop();
+    }
+    c.send(&upload(&short)).await;
+    let why = reason(&c.next_reply().await);
+    assert!(why.contains("wrong number of joints"), "{why}");
+    // The refusals left the bridge's own recording.
+    c.send(&ClientMessage::GetRecording {}).await;
+    let ServerMessage::Recording { recording: held } = c.next_reply().await else {
+        panic!("no recording");
+    };
+    assert_eq!(held, recording);
+
+    c.send(&upload(&backwards)).await;
+    c.send(&ClientMessage::GetRecording {}).await;
+    let ServerMessage::Recording { recording: held } = c.next_reply().await else {
+        panic!("the upload was refused");
+    };
+    assert_eq!(held, backwards);
+    let state = c.state().await;
+    assert_eq!(state.teach.samples, backwards.samples.len());
+
+    // Replayed, the arm goes back along the uploaded path to where the drag began.
+    let zero = push([0.0; 3]);
+    c.send(&zero).await;
+    c.send(&teach(TeachAction::Replay)).await;
+    c.wait_state("replaying", Some(&zero), |s| {
+        s.teach.state == TeachState::Replaying
+    })
+    .await;
+    // Busy while it replays: the upload is refused and the replay goes on.
+    c.send(&upload(&recording)).await;
+    let why = loop {
+        match c.next().await {
+            ServerMessage::State(_) => c.send(&zero).await,
+            other => break reason(&other),
+        }
+    };
+    assert!(why.contains("replaying"), "{why}");
+    let first = backwards.samples.last().unwrap().position_m;
+    c.wait_state("passing the start of the drag", Some(&zero), |s| {
+        s.mode == Mode::Tracking && norm(sub(s.position_m, first)) < 0.005
+    })
+    .await;
+    let done = c
+        .wait_state("replayed to the end", Some(&zero), |s| {
+            s.teach.state == TeachState::Idle && s.mode == Mode::Guiding
+        })
+        .await;
+    assert!(
+        done.position_m[1] < end.position_m[1] - 0.03,
+        "the replay ended at {:?}, not back near {:?}",
+        done.position_m,
+        first
+    );
+}
+
+#[tokio::test(flavor = "current_thread")]
 async fn without_a_token_given_a_random_one_is_printed_and_works() {
     let server = Server::start_with(QUIET);
     let url = loop {

@@ -271,6 +271,14 @@ pub enum UrdfError {
         /// What is wrong.
         message: String,
     },
+    /// A document with another number of moving joints than the robot it should describe.
+    #[error("{found} moving joints for a robot of {expected}")]
+    JointCount {
+        /// Moving joints in the document.
+        found: usize,
+        /// The robot's joints.
+        expected: usize,
+    },
     /// The tool's link is not fixed to the last moving body of the chain.
     #[error(
         "<dragteach:tool link={link:?}>: the link must be on the chain at or after the last moving joint"

@@ -538,3 +538,37 @@ fn a_stored_payload_survives_urdf_and_json_and_a_bad_one_is_named() {
     p.mass_kg = f64::NAN;
     assert!(Robot::paper_arm().with_payload(Some(p)).is_err());
 }
+
+#[test]
+fn the_link_transforms_compose_to_the_tool_frame_of_every_arm() {
+    for (name, robot) in all_arms() {
+        let links = dragteach_core::urdf::LinkTree::of(&robot, &robot.to_urdf())
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(links.joint_names.len(), robot.dof(), "{name}");
+        let mut q = robot.home();
+        for i in 0..robot.dof() {
+            q[i] += 0.1 * (i as f64 + 1.0);
+        }
+        let tool = links.base_from_tool(&q.as_slice()[..robot.dof()]);
+        let fk = robot.fk(&q);
+        assert!(
+            (tool.translation.vector - fk).norm() < 1e-9,
+            "{name}: {tool:?} vs {fk:?}"
+        );
+        let rotation = tool.rotation.to_rotation_matrix().into_inner();
+        let angle = rotation_angle(&rotation, &robot.tool_rotation(&q));
+        assert!(angle < 1e-9, "{name}: the tool frame is off by {angle} rad");
+    }
+}
+
+#[test]
+fn a_link_tree_of_another_robot_is_refused_with_the_joint_counts() {
+    let paper = Robot::paper_arm();
+    let panda = load("panda.urdf");
+    let err = dragteach_core::urdf::LinkTree::of(&paper, &panda.to_urdf())
+        .expect_err("a 7-joint URDF does not describe a 4-joint robot");
+    assert!(
+        err.to_string().contains("7 moving joints for a robot of 4"),
+        "{err}"
+    );
+}

@@ -10,8 +10,9 @@ use crate::params::Params;
 use crate::program::{Program, ProgramAction};
 use crate::robot::Payload;
 use crate::{
-    MAX_CLIENT_MESSAGE_BYTES, MAX_PROGRAM_MESSAGE_BYTES, MAX_VIRTUAL_FORCE_N,
-    MAX_VIRTUAL_TORQUE_N_M, PROTOCOL_VERSION, REPLAY_SPEED_RANGE, SPEED_OVERRIDE_RANGE,
+    MAX_CLIENT_MESSAGE_BYTES, MAX_PROGRAM_MESSAGE_BYTES, MAX_RECORDING_MESSAGE_BYTES,
+    MAX_VIRTUAL_FORCE_N, MAX_VIRTUAL_TORQUE_N_M, PROTOCOL_VERSION, REPLAY_SPEED_RANGE,
+    SPEED_OVERRIDE_RANGE,
 };
 
 /// A message from the web page (or any client) to the bridge.
@@ -63,6 +64,17 @@ pub enum ClientMessage {
         /// The program, in the form of a saved one (`docs/teach.md`).
         program: Program,
     },
+    /// Makes `recording` (a teach recording in the form of a saved one, `docs/teach.md`) the
+    /// bridge's, for `teach` `replay` to play. The bridge checks it against its robot (the
+    /// joint count, the joint limits) and refuses it with the reason while it records or
+    /// replays; the recording it held then stays.
+    UploadRecording {
+        /// The recording.
+        recording: dragteach_teach::Recording,
+    },
+    /// Asks for the bridge's current recording: the answer is a `recording` message to this
+    /// connection (observers may ask too).
+    GetRecording {},
     /// Runs, pauses, resumes, steps or stops the uploaded program, or sets its speed
     /// override.
     Program {
@@ -119,6 +131,8 @@ pub const CLIENT_TYPES: &[&str] = &[
     "tare",
     "teach",
     "upload_program",
+    "upload_recording",
+    "get_recording",
     "program",
     "request_control",
     "release_control",
@@ -144,6 +158,8 @@ impl ClientMessage {
             ClientMessage::Tare {} => "tare",
             ClientMessage::Teach { .. } => "teach",
             ClientMessage::UploadProgram { .. } => "upload_program",
+            ClientMessage::UploadRecording { .. } => "upload_recording",
+            ClientMessage::GetRecording {} => "get_recording",
             ClientMessage::Program { .. } => "program",
             ClientMessage::RequestControl {} => "request_control",
             ClientMessage::ReleaseControl {} => "release_control",
@@ -154,20 +170,27 @@ impl ClientMessage {
     }
 
     /// Parses and checks one text frame. Oversized text is refused before parsing (an
-    /// `upload_program` may be larger than the rest: its type is read first); an unknown
-    /// `"type"` is told apart from malformed JSON; numbers are checked for range.
+    /// `upload_program` or an `upload_recording` may be larger than the rest: its type is
+    /// read first); an unknown `"type"` is told apart from malformed JSON; numbers are
+    /// checked for range.
     pub fn parse(text: &str) -> Result<Self, ProtocolError> {
         let oversized = |max_bytes| ProtocolError::Oversized {
             len_bytes: text.len(),
             max_bytes,
         };
-        if text.len() > MAX_PROGRAM_MESSAGE_BYTES {
-            return Err(oversized(MAX_PROGRAM_MESSAGE_BYTES));
+        if text.len() > MAX_RECORDING_MESSAGE_BYTES {
+            return Err(oversized(MAX_RECORDING_MESSAGE_BYTES));
         }
         let tag: Result<TypeTag<'_>, _> = serde_json::from_str(text);
-        let large = text.len() > MAX_CLIENT_MESSAGE_BYTES;
-        if large && !matches!(&tag, Ok(t) if t.type_name == "upload_program") {
-            return Err(oversized(MAX_CLIENT_MESSAGE_BYTES));
+        if text.len() > MAX_CLIENT_MESSAGE_BYTES {
+            let max = match &tag {
+                Ok(t) if t.type_name == "upload_recording" => MAX_RECORDING_MESSAGE_BYTES,
+                Ok(t) if t.type_name == "upload_program" => MAX_PROGRAM_MESSAGE_BYTES,
+                _ => MAX_CLIENT_MESSAGE_BYTES,
+            };
+            if text.len() > max {
+                return Err(oversized(max));
+            }
         }
         let tag = tag.map_err(|e| ProtocolError::Malformed {
             reason: e.to_string(),
@@ -261,6 +284,13 @@ impl ClientMessage {
                     _ => Ok(()),
                 }
             }
+            // The bridge checks the joint count against its robot; here, the samples agree.
+            ClientMessage::UploadRecording { recording } => recording
+                .validate(recording.samples.first().map_or(0, |s| s.q_rad.len()))
+                .map_err(|e| ProtocolError::Invalid {
+                    type_name: "upload_recording".to_string(),
+                    reason: e.to_string(),
+                }),
             ClientMessage::SetPayload {
                 payload: Some(payload),
             } => dragteach_core::payload::Payload::from(*payload)

@@ -84,6 +84,10 @@ pub const MAX_CLIENT_MESSAGE_BYTES: usize = 16 * 1024;
 /// thousand waypoints with their joints fits).
 pub const MAX_PROGRAM_MESSAGE_BYTES: usize = 512 * 1024;
 
+/// The largest `upload_recording` the server accepts, in bytes of JSON text (about 100 000
+/// samples of a 7-joint arm: eight minutes at 200 Hz).
+pub const MAX_RECORDING_MESSAGE_BYTES: usize = 32 * 1024 * 1024;
+
 /// The lowest and highest speed override of a program's run (the teach crate's, which the
 /// bridge's run takes).
 pub const SPEED_OVERRIDE_RANGE: (f64, f64) = dragteach_teach::OVERRIDE_RANGE;

@@ -45,6 +45,12 @@ pub enum ServerMessage {
         /// The parameters now in force (blended in by the controller).
         params: Params,
     },
+    /// Answer to `get_recording`: the bridge's current recording (recorded there or
+    /// uploaded), in the form of a saved one.
+    Recording {
+        /// The recording.
+        recording: dragteach_teach::Recording,
+    },
     /// Answer to `ping`.
     Pong {
         /// The ping's id.

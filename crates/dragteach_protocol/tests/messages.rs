@@ -312,3 +312,81 @@ fn a_refused_programs_issues_go_by_waypoint_part_and_kind_and_round_trip() {
     };
     assert!(!other.to_json().contains("issues"));
 }
+
+/// A recording of the paper's arm of `n` samples at 200 Hz, as the bridge records one.
+fn recording_of(n: usize) -> dragteach_teach::Recording {
+    let robot = dragteach_core::Robot::paper_arm();
+    let mut q = robot.home();
+    let samples = (0..n)
+        .map(|k| {
+            q[0] = -1.0 + 2.0 * k as f64 / n as f64;
+            let p = robot.fk(&q);
+            dragteach_teach::Sample {
+                t_s: 0.005 * k as f64,
+                q_rad: q.as_slice()[..4].to_vec(),
+                position_m: [p.x, p.y, p.z],
+                force_n: [1.0 / 3.0, 0.0, -2.0],
+            }
+        })
+        .collect();
+    dragteach_teach::Recording {
+        version: dragteach_teach::RECORDING_VERSION,
+        name: "long".into(),
+        samples,
+    }
+}
+
+#[test]
+fn a_recording_upload_may_be_larger_than_a_program_but_not_without_bound() {
+    let recording = recording_of(20_000);
+    let text = ClientMessage::UploadRecording {
+        recording: recording.clone(),
+    }
+    .to_json();
+    assert!(
+        text.len() > dragteach_protocol::MAX_PROGRAM_MESSAGE_BYTES,
+        "{} bytes",
+        text.len()
+    );
+    // Every number comes back exactly.
+    assert_eq!(
+        ClientMessage::parse(&text).unwrap(),
+        ClientMessage::UploadRecording { recording }
+    );
+    let pad = "x".repeat(dragteach_protocol::MAX_RECORDING_MESSAGE_BYTES);
+    let e = ClientMessage::parse(&format!(
+        r#"{{"type":"upload_recording","recording":"{pad}"}}"#
+    ))
+    .unwrap_err();
+    assert_eq!(e.code(), ErrorCode::Oversized, "{e}");
+    // An upload_program is held to its own limit, even when it is no larger than a
+    // recording may be.
+    let pad = "x".repeat(2 * dragteach_protocol::MAX_PROGRAM_MESSAGE_BYTES);
+    let e = ClientMessage::parse(&format!(r#"{{"type":"upload_program","program":"{pad}"}}"#))
+        .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains(&dragteach_protocol::MAX_PROGRAM_MESSAGE_BYTES.to_string()),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_recording_that_is_not_one_is_refused_with_the_sample_and_the_reason() {
+    let mut recording = recording_of(10);
+    recording.samples[4].t_s = recording.samples[3].t_s;
+    let text = ClientMessage::UploadRecording { recording }.to_json();
+    let e = ClientMessage::parse(&text).unwrap_err();
+    assert_eq!(e.code(), ErrorCode::Invalid, "{e}");
+    assert!(e.to_string().contains("sample 4"), "{e}");
+    let mut recording = recording_of(10);
+    recording.samples[7].q_rad.pop();
+    let e =
+        ClientMessage::parse(&ClientMessage::UploadRecording { recording }.to_json()).unwrap_err();
+    assert!(e.to_string().contains("wrong number of joints"), "{e}");
+    // A NaN is written as null, which is no number.
+    let mut recording = recording_of(10);
+    recording.samples[2].force_n[1] = f64::NAN;
+    let text = ClientMessage::UploadRecording { recording }.to_json();
+    assert!(ClientMessage::parse(&text).is_err());
+}

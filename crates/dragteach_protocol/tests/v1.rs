@@ -12,7 +12,15 @@ use dragteach_protocol::{ClientMessage, Params, RobotDescription, Safety, Server
 use serde_json::Value;
 
 /// The server's message types in v1.
-const SERVER_TYPES: [&str; 6] = ["hello", "state", "control", "error", "params", "pong"];
+const SERVER_TYPES: [&str; 7] = [
+    "hello",
+    "state",
+    "control",
+    "error",
+    "params",
+    "recording",
+    "pong",
+];
 
 fn examples() -> Vec<(String, String)> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/v1");

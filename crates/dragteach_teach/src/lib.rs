@@ -2,6 +2,8 @@
 //!
 //! - [`recording`]: the arm sampled while a hand drags it ([`Recorder`]), the idle time
 //!   trimmed, the hand's tremor smoothed out, saved and loaded as JSON, exported as CSV;
+//! - [`recording_mcap`]: a recording saved and loaded as MCAP, with the URDF and the link
+//!   transforms that let Foxglove show the arm moving;
 //! - [`replay`]: a recording played back as a moving target for the controller, after an
 //!   approach to its first point ([`Player`]);
 //! - [`program`]: waypoints taught by guiding, each with the pose and the joints it was
@@ -55,6 +57,7 @@ pub mod export;
 pub mod path;
 pub mod program;
 pub mod recording;
+pub mod recording_mcap;
 pub mod replay;
 pub mod run;
 pub mod timing;

@@ -215,27 +215,3 @@ fn session_names_are_the_utc_start() {
         "dragteach-20000229-123456"
     );
 }
-
-#[test]
-fn the_transforms_compose_to_the_tool_point_of_the_state() {
-    for file in ["schunk_6dof.urdf", "ur5e.urdf", "panda.urdf"] {
-        let text = std::fs::read_to_string(
-            Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("../../assets/robots")
-                .join(file),
-        )
-        .unwrap();
-        let robot = Robot::from_urdf(&text, None, None).unwrap();
-        let links = topics::LinkTree::of(&robot, &robot.to_urdf()).unwrap();
-        let mut q = robot.home();
-        for i in 0..robot.dof() {
-            q[i] += 0.1 * (i as f64 + 1.0);
-        }
-        let tool = links.base_from_tool(&q.as_slice()[..robot.dof()]);
-        let fk = robot.fk(&q);
-        assert!(
-            (tool.translation.vector - fk).norm() < 1e-9,
-            "{file}: {tool:?} vs {fk:?}"
-        );
-    }
-}

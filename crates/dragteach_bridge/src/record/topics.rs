@@ -15,6 +15,7 @@
 use std::borrow::Cow;
 
 use dragteach_core::Robot;
+use dragteach_core::urdf::LinkTree;
 use dragteach_protocol::{LoopStats, Mode, StateFaults};
 use foxglove::Encode;
 use foxglove::schemas::{
@@ -148,144 +149,6 @@ pub fn channel_specs() -> Result<Vec<ChannelSpec>, RecordError> {
     ])
 }
 
-/// How one URDF joint moves its child link.
-#[derive(Debug, Clone)]
-enum Motion {
-    Fixed,
-    /// Turns about its axis by joint `index`.
-    Turn {
-        index: usize,
-        axis: V3<f64>,
-    },
-    /// Slides along its axis by joint `index`.
-    Slide {
-        index: usize,
-        axis: V3<f64>,
-    },
-}
-
-/// A joint of the URDF: its child link in its parent link, at the joint's zero and moved.
-#[derive(Debug, Clone)]
-struct UrdfJoint {
-    parent: String,
-    child: String,
-    parent_from_joint: Isometry3<f64>,
-    motion: Motion,
-}
-
-/// The robot's links as the URDF names them, and what moves each.
-#[derive(Debug, Clone)]
-pub struct LinkTree {
-    joints: Vec<UrdfJoint>,
-    /// The root link (the base frame of `position_m`).
-    pub base_frame: String,
-    /// The tool's link.
-    pub tool_frame: String,
-    /// The moving joints' names, base first (in the order of `q_rad`).
-    pub joint_names: Vec<String>,
-}
-
-impl LinkTree {
-    /// The tree of the URDF the robot writes (what Foxglove is given).
-    pub fn of(robot: &Robot, urdf: &str) -> Result<Self, RecordError> {
-        let parsed = urdf_rs::read_from_string(urdf)
-            .map_err(|e| RecordError::Urdf { why: e.to_string() })?;
-        let mut joints = Vec::new();
-        let mut joint_names = Vec::new();
-        let mut moving = 0;
-        for j in &parsed.joints {
-            let o = &j.origin;
-            let parent_from_joint = Isometry3::from_parts(
-                Translation3::new(o.xyz[0], o.xyz[1], o.xyz[2]),
-                UnitQuaternion::from_euler_angles(o.rpy[0], o.rpy[1], o.rpy[2]),
-            );
-            let axis = V3::new(j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]);
-            let motion = match j.joint_type {
-                urdf_rs::JointType::Fixed => Motion::Fixed,
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                    moving += 1;
-                    joint_names.push(j.name.clone());
-                    Motion::Turn {
-                        index: moving - 1,
-                        axis,
-                    }
-                }
-                urdf_rs::JointType::Prismatic => {
-                    moving += 1;
-                    joint_names.push(j.name.clone());
-                    Motion::Slide {
-                        index: moving - 1,
-                        axis,
-                    }
-                }
-                _ => {
-                    return Err(RecordError::Urdf {
-                        why: format!("joint {} moves in a way the chain does not", j.name),
-                    });
-                }
-            };
-            joints.push(UrdfJoint {
-                parent: j.parent.link.clone(),
-                child: j.child.link.clone(),
-                parent_from_joint,
-                motion,
-            });
-        }
-        if moving != robot.dof() {
-            return Err(RecordError::Urdf {
-                why: format!("{moving} moving joints for a robot of {}", robot.dof()),
-            });
-        }
-        let children: Vec<&str> = joints.iter().map(|j| j.child.as_str()).collect();
-        let base_frame = joints
-            .iter()
-            .map(|j| j.parent.clone())
-            .find(|p| !children.contains(&p.as_str()))
-            .unwrap_or_else(|| "base_link".to_owned());
-        let tool_frame = joints
-            .last()
-            .map_or_else(|| base_frame.clone(), |j| j.child.clone());
-        Ok(Self {
-            joints,
-            base_frame,
-            tool_frame,
-            joint_names,
-        })
-    }
-
-    /// Each joint's child link in its parent link at the joints `q`, as (parent, child,
-    /// transform), base first.
-    pub fn transforms<'a>(
-        &'a self,
-        q: &'a [f64],
-    ) -> impl Iterator<Item = (&'a str, &'a str, Isometry3<f64>)> + 'a {
-        self.joints.iter().map(move |j| {
-            let moved = match j.motion {
-                Motion::Fixed => Isometry3::identity(),
-                Motion::Turn { index, axis } => Isometry3::from_parts(
-                    Translation3::identity(),
-                    UnitQuaternion::from_scaled_axis(axis * q.get(index).copied().unwrap_or(0.0)),
-                ),
-                Motion::Slide { index, axis } => Isometry3::from_parts(
-                    Translation3::from(axis * q.get(index).copied().unwrap_or(0.0)),
-                    UnitQuaternion::identity(),
-                ),
-            };
-            (
-                j.parent.as_str(),
-                j.child.as_str(),
-                j.parent_from_joint * moved,
-            )
-        })
-    }
-
-    /// The tool frame in the base frame at the joints `q`.
-    pub fn base_from_tool(&self, q: &[f64]) -> Isometry3<f64> {
-        self.transforms(q)
-            .fold(Isometry3::identity(), |acc, (_, _, t)| acc * t)
-    }
-}
-
 /// Nanoseconds since the Unix epoch of bridge time `t_s` for a session that started at
 /// `start_unix_ns`.
 pub fn unix_ns(start_unix_ns: u64, t_s: f64) -> u64 {
@@ -405,7 +268,8 @@ impl Encoder {
     /// An encoder for `robot`, stamping bridge time from `start_unix_ns`.
     pub fn new(robot: &Robot, start_unix_ns: u64) -> Result<Self, RecordError> {
         let urdf = robot.to_urdf();
-        let links = LinkTree::of(robot, &urdf)?;
+        let links =
+            LinkTree::of(robot, &urdf).map_err(|e| RecordError::Urdf { why: e.to_string() })?;
         Ok(Self {
             links,
             urdf,

@@ -78,7 +78,17 @@ fn handle_audited(
         return handle(app, id, authorized, message);
     }
     let what = message.type_name();
-    let detail = serde_json::to_value(&message).ok();
+    let detail = match &message {
+        // The samples would fill the trail; what was uploaded is named by its summary.
+        ClientMessage::UploadRecording { recording } => Some(serde_json::json!({
+            "name": recording.name,
+            "samples": recording.samples.len(),
+            "duration_s": recording.duration_s(),
+        })),
+        // An answer, no command: the trail notes the request only.
+        ClientMessage::GetRecording {} => None,
+        _ => serde_json::to_value(&message).ok(),
+    };
     let reply = handle(app, id, authorized, message);
     let outcome = match &reply {
         Some(ServerMessage::Error { message, .. }) => Err(message.clone()),
@@ -212,6 +222,13 @@ fn handle(
         app.estop.fetch_add(1, Ordering::AcqRel);
         return None;
     }
+    // Reading the recording commands nothing: observers may download it too.
+    if let ClientMessage::GetRecording {} = message {
+        return Some(match app.recordings.current() {
+            Ok(recording) => ServerMessage::Recording { recording },
+            Err(why) => error(ErrorCode::Unavailable, why.to_string(), request),
+        });
+    }
     if !authorized {
         return Some(error(
             ErrorCode::Unauthorized,
@@ -288,6 +305,11 @@ fn handle(
         } => app
             .recordings
             .command(app, action, speed.unwrap_or(1.0), repeat)
+            .err()
+            .map(|why| error(ErrorCode::Invalid, why.to_string(), request)),
+        ClientMessage::UploadRecording { recording } => app
+            .recordings
+            .upload(app, recording)
             .err()
             .map(|why| error(ErrorCode::Invalid, why.to_string(), request)),
         ClientMessage::UploadProgram { program } => app

@@ -18,9 +18,9 @@ use tower_http::set_header::SetResponseHeader;
 use super::App;
 use super::connection;
 
-/// The WebSocket frames larger than this close the connection (the protocol's own limit,
-/// answered with an `error`, is far lower).
-const MAX_FRAME_BYTES: usize = 1 << 20;
+/// The WebSocket frames larger than this close the connection (the protocol's own limits,
+/// answered with an `error`, are lower: the largest is an `upload_recording`'s).
+const MAX_FRAME_BYTES: usize = dragteach_protocol::MAX_RECORDING_MESSAGE_BYTES + (1 << 20);
 
 /// `/ws`, and the web page's files (tower-http's `ServeDir`: paths that leave the
 /// directory are refused, MIME types by extension, `index.html` for a directory), sent with

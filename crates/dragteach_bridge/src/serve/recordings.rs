@@ -21,6 +21,15 @@ use super::control_loop::LoopCommand;
 const MAX_SAMPLES: usize = 120_000;
 /// After the last point of a replay the arm settles this long before guiding again, s.
 const SETTLE_S: f64 = 0.5;
+/// An uploaded recording's joints may lie this far past a limit (a measured arm's noise at
+/// its stop), rad or m.
+const LIMIT_TOLERANCE: f64 = 0.01;
+/// An uploaded recording's tool point may lie this far from the forward kinematics of its
+/// joints, m (farther, it is another robot's).
+const FK_TOLERANCE_M: f64 = 0.001;
+/// An uploaded recording's tool point may lie this far inside a zone, m (a measured arm's
+/// lag behind its command at the wall).
+const ZONE_TOLERANCE_M: f64 = 0.001;
 
 #[derive(Debug)]
 struct Inner {
@@ -53,6 +62,54 @@ pub enum TeachCommandError {
     /// The teach crate refused the replay (its speed, say).
     #[error(transparent)]
     Replay(#[from] dragteach_teach::TeachError),
+    /// An upload while recording or replaying.
+    #[error("the bridge is {state}: stop it before uploading a recording")]
+    Busy {
+        /// `recording` or `replaying`.
+        state: &'static str,
+    },
+    /// An uploaded recording whose joints lie past a limit of this robot.
+    #[error(
+        "sample {index}: joint {joint} at {value:.4} is outside this robot's limits [{min:.4}, {max:.4}]"
+    )]
+    Limits {
+        /// The sample.
+        index: usize,
+        /// The joint, from 1.
+        joint: usize,
+        /// Its value.
+        value: f64,
+        /// The lower limit.
+        min: f64,
+        /// The upper limit.
+        max: f64,
+    },
+    /// An uploaded recording whose tool point is not where its joints put this robot's.
+    #[error(
+        "sample {index}: the tool point is {off_m:.4} m from where its joints put this robot's (a recording of another robot?)"
+    )]
+    NotThisRobot {
+        /// The sample.
+        index: usize,
+        /// How far off.
+        off_m: f64,
+    },
+    /// An uploaded recording whose tool point enters a zone of the safety configuration.
+    #[error(
+        "sample {index}: the tool point [{x:.3}, {y:.3}, {z:.3}] m is {depth_m:.4} m inside a zone of the safety configuration"
+    )]
+    Zone {
+        /// The sample.
+        index: usize,
+        /// x, m.
+        x: f64,
+        /// y, m.
+        y: f64,
+        /// z, m.
+        z: f64,
+        /// How far past the zone's wall.
+        depth_m: f64,
+    },
     /// An action of the protocol this bridge does not carry out.
     #[error("teach action {action:?} is not supported")]
     Unsupported {
@@ -113,6 +170,71 @@ impl Recordings {
             inner.recording = Some(r.finish("bridge".into()));
         }
         inner.state = TeachState::Idle;
+    }
+
+    /// The recording held (finished or uploaded), for `get_recording`.
+    pub fn current(&self) -> Result<Recording, TeachCommandError> {
+        self.lock()
+            .recording
+            .clone()
+            .ok_or(TeachCommandError::NothingRecorded)
+    }
+
+    /// Makes an uploaded recording the one `replay` plays, after checking it against the
+    /// robot (joint count, limits, the tool point its joints give) and the safety
+    /// configuration's zones. Refused while recording or replaying; a refused upload leaves
+    /// the recording held before.
+    pub fn upload(&self, app: &App, recording: Recording) -> Result<(), TeachCommandError> {
+        let robot = &app.robot;
+        recording.validate(robot.dof())?;
+        let zones = {
+            let validator = app.validator.lock().unwrap_or_else(|p| p.into_inner());
+            *validator.safety().zones()
+        };
+        let (min, max) = (robot.min(), robot.max());
+        for (index, s) in recording.samples.iter().enumerate() {
+            let q = robot.joints_from_slice(&s.q_rad).map_err(|_| {
+                dragteach_teach::TeachError::BadSample {
+                    index,
+                    reason: "wrong number of joints",
+                }
+            })?;
+            for j in 0..robot.dof() {
+                if q[j] < min[j] - LIMIT_TOLERANCE || q[j] > max[j] + LIMIT_TOLERANCE {
+                    return Err(TeachCommandError::Limits {
+                        index,
+                        joint: j + 1,
+                        value: q[j],
+                        min: min[j],
+                        max: max[j],
+                    });
+                }
+            }
+            let p = dragteach_core::Vec3::from(s.position_m);
+            let off_m = (robot.fk(&q) - p).norm();
+            if off_m > FK_TOLERANCE_M {
+                return Err(TeachCommandError::NotThisRobot { index, off_m });
+            }
+            let depth_m = zones.violation(&p);
+            if depth_m > ZONE_TOLERANCE_M {
+                return Err(TeachCommandError::Zone {
+                    index,
+                    x: p.x,
+                    y: p.y,
+                    z: p.z,
+                    depth_m,
+                });
+            }
+        }
+        let mut inner = self.lock();
+        match inner.state {
+            TeachState::Idle => {
+                inner.recording = Some(recording);
+                Ok(())
+            }
+            TeachState::Recording => Err(TeachCommandError::Busy { state: "recording" }),
+            _ => Err(TeachCommandError::Busy { state: "replaying" }),
+        }
     }
 
     /// Carries out a teach command.

@@ -34,8 +34,11 @@
 //! ```
 
 mod extensions;
+mod links;
 mod read;
 mod write;
+
+pub use links::LinkTree;
 
 use crate::error::{RobotError, UrdfError};
 use crate::robot::{KinematicModel, Robot};
