@@ -35,9 +35,9 @@ function shown(url) {
 /**
  * The WebSocket to a bridge: the wasm module reads and writes its messages.
  * @param {import('./pkg/dragteach_web.js').WebHandle} handle
- * @param {{ onHello: () => void, onParams: () => void, onConnectionChange: () => void, onError: (message: string) => void }} events
+ * @param {{ onHello: () => void, onParams: () => void, onRecording: () => void, onConnectionChange: () => void, onError: (message: string) => void }} events
  */
-export function setupBridge(handle, { onHello, onParams, onConnectionChange, onError }) {
+export function setupBridge(handle, { onHello, onParams, onRecording, onConnectionChange, onError }) {
   /** @type {WebSocket | null} */
   let ws = null;
   /** @type {{ url: string } | null} while the user wants the link up */
@@ -69,6 +69,8 @@ export function setupBridge(handle, { onHello, onParams, onConnectionChange, onE
           onHello();
         } else if (kind === 'params') {
           onParams();
+        } else if (kind === 'recording') {
+          onRecording();
         }
       } catch (err) {
         onError(messageOf(err));

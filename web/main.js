@@ -309,6 +309,7 @@ async function main() {
       api.robots?.refresh();
     },
     onParams: () => controls.refresh(),
+    onRecording: () => teach.received(),
     onConnectionChange: () => controls.refresh(),
     onError: bridgeError,
   });

@@ -23,13 +23,15 @@ export function messageOf(e) {
 }
 
 /**
- * Saves `text` as a file named `name` (the browser's download).
+ * Saves `data` as a file named `name` (the browser's download).
  * @param {string} name
- * @param {string} text
+ * @param {string | Uint8Array} data text, or the bytes of a binary file
  * @param {string} type its MIME type
  */
-export function download(name, text, type) {
-  const url = URL.createObjectURL(new Blob([text], { type }));
+export function download(name, data, type) {
+  // A copy of the bytes: a Blob takes no view of memory that may be shared.
+  const part = typeof data === 'string' ? data : new Uint8Array(data);
+  const url = URL.createObjectURL(new Blob([part], { type }));
   const a = document.createElement('a');
   a.href = url;
   a.download = name;

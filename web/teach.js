@@ -1,7 +1,10 @@
-// Teach: record, replay, trim, and the list of recordings kept in localStorage.
+// Teach: record, replay, trim, the list of recordings kept in localStorage, files (JSON, MCAP,
+// CSV), and a bridge's recording down and up.
 import { $, download, messageOf } from './page.js';
 
 const STORE_KEY = 'dragteach.recordings.v1';
+/** The first bytes of every MCAP file. */
+const MCAP_MAGIC = [0x89, 0x4d, 0x43, 0x41, 0x50, 0x30, 0x0d, 0x0a];
 
 /** @typedef {{ name: string, json: string }} Kept a recording kept in localStorage */
 
@@ -113,6 +116,16 @@ export function setupTeach(handle) {
       handle.load_recording(text);
       add(name, text);
     }),
+    loadMcap: guard((/** @type {Uint8Array} */ bytes, /** @type {string} */ name = 'loaded') => {
+      add(name, handle.load_recording_mcap(bytes));
+    }),
+    /** The bridge's recording came (it is the current one now): it joins the list. */
+    received: guard(() => {
+      const json = handle.recording_json();
+      if (json) add(`bridge ${new Date().toLocaleTimeString()}`, json);
+    }),
+    fromBridge: guard(() => handle.bridge_get_recording()),
+    toBridge: guard(() => handle.bridge_upload_recording()),
     recordings: () => list.map((r) => r.name),
     /** @param {State} st */
     update(st) {
@@ -126,6 +139,7 @@ export function setupTeach(handle) {
       else if (st.recording_samples) text = `current recording: ${st.recording_samples} samples`;
       else text = 'press Record, then drag the arm';
       $('teach-status').textContent = text;
+      $('bridge-recording').hidden = st.link?.phase !== 'connected';
       this.lastState = st;
     },
     /** @type {State | null} */
@@ -151,12 +165,21 @@ export function setupTeach(handle) {
     if (!csv) throw new Error('nothing recorded yet');
     download('dragteach-recording.csv', csv, 'text/csv');
   }));
+  $('save-mcap').addEventListener('click', guard(() => {
+    download('dragteach-recording.mcap', handle.recording_mcap(), 'application/octet-stream');
+  }));
   $('load-json').addEventListener('change', async (e) => {
     const target = /** @type {HTMLInputElement} */ (e.target);
     const file = target.files?.[0];
-    if (file) api.load(await file.text(), file.name.replace(/\.json$/, ''));
     target.value = '';
+    if (!file) return;
+    const bytes = new Uint8Array(await file.arrayBuffer());
+    const name = file.name.replace(/\.(json|mcap)$/, '');
+    if (MCAP_MAGIC.every((b, i) => bytes[i] === b)) api.loadMcap(bytes, name);
+    else api.load(new TextDecoder().decode(bytes), name);
   });
+  $('bridge-recording-get').addEventListener('click', () => api.fromBridge());
+  $('bridge-recording-put').addEventListener('click', () => api.toBridge());
   render();
   return api;
 }

@@ -302,6 +302,33 @@ const tests = [
     assert(worst < 0.02, `the replay missed a recorded point by ${(worst * 100).toFixed(1)} cm`);
   }],
 
+  ['the bridge\'s recording downloads to the page, and the page\'s uploads to the bridge', async () => {
+    const held = (await stateOf(console_)).link.teach;
+    assert(held && held.state === 'idle' && held.samples > 100, `the bridge holds ${JSON.stringify(held)}`);
+    const before = await evaluate(console_, () => window.dragteach.teach.recordings().length);
+    await console_.click('#bridge-recording-get');
+    await untilInPage(console_, (n) => {
+      const names = window.dragteach.teach.recordings();
+      return { done: names.length > n, seen: names };
+    }, before, 'the bridge\'s recording joins the list', 10_000);
+    const got = JSON.parse(await evaluate(console_, () => window.dragteach.handle.recording_json()));
+    assert(got.samples.length === held.samples, `${got.samples.length} samples downloaded of the bridge's ${held.samples}`);
+    figures.bridge_recording_downloaded_samples = got.samples.length;
+    // The page's own take of the same drag (kept every 10 ms, the bridge's at its state
+    // rate) goes up and becomes the bridge's.
+    const own = await evaluate(console_, () => {
+      const kept = JSON.parse(localStorage.getItem('dragteach.recordings.v1'));
+      const take = kept.filter((r) => r.name.startsWith('take ')).pop();
+      window.dragteach.handle.load_recording(take.json);
+      return JSON.parse(take.json).samples.length;
+    });
+    assert(own !== held.samples, `the page's take has as many samples as the bridge's (${own})`);
+    await console_.click('#bridge-recording-put');
+    await until(console_, (s) => s.link.teach.samples === own, `the bridge holds the page's ${own} samples`);
+    const err = await evaluate(console_, () => document.getElementById('teach-error').hidden);
+    assert(err, 'the upload showed an error');
+  }],
+
   ['a program taught on the page runs on the bridge: its arm reaches every waypoint as taught', async () => {
     await evaluate(console_, () => window.dragteach.handle.program_clear());
     for (const move of [null, [[0.08, 0.04]], [[-0.02, -0.1]]]) {

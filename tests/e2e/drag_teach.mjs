@@ -188,6 +188,33 @@ const tests = [
     assert(csv.startsWith('t_s,x_m,y_m,z_m'), 'CSV export has its header');
   }],
 
+  ['a recording saves as MCAP and loads back from the file the same', async () => {
+    const before = await evaluate(page, () => window.dragteach.handle.recording_json());
+    assert(before, 'a recording to save');
+    const [file] = await Promise.all([page.waitForEvent('download'), page.click('#save-mcap')]);
+    assert(file.suggestedFilename() === 'dragteach-recording.mcap', `saved as ${file.suggestedFilename()}`);
+    const chunks = [];
+    for await (const chunk of await file.createReadStream()) chunks.push(chunk);
+    const bytes = Buffer.concat(chunks);
+    assert(bytes.subarray(0, 8).equals(Buffer.from([0x89, 0x4d, 0x43, 0x41, 0x50, 0x30, 0x0d, 0x0a])), 'the file starts with the MCAP magic');
+    figures.recording_mcap_bytes = bytes.length;
+    // Another recording is current meanwhile, so that the file's is seen to come back.
+    await evaluate(page, () => window.dragteach.handle.load_recording(JSON.stringify({
+      version: 1, name: 'other', samples: [
+        { t_s: 0, q_rad: [0, 0.5, -0.5, 0.5], position_m: [0.4, 0, 0.3], force_n: [0, 0, 0] },
+        { t_s: 0.1, q_rad: [0, 0.5, -0.5, 0.5], position_m: [0.4, 0, 0.3], force_n: [0, 0, 0] }],
+    })));
+    await page.setInputFiles('#load-json', { name: 'take.mcap', mimeType: 'application/octet-stream', buffer: bytes });
+    await untilInPage(page, () => {
+      const names = window.dragteach.teach.recordings();
+      return { done: names[names.length - 1] === 'take', seen: names };
+    }, null, 'the loaded file joins the list as "take"', 10_000);
+    const after = await evaluate(page, () => window.dragteach.handle.recording_json());
+    assert(after === before, 'the recording loaded from its MCAP file is not the one saved');
+    const err = await evaluate(page, () => document.getElementById('teach-error').hidden);
+    assert(err, 'the load showed an error');
+  }],
+
   ['Esc stops the arm and Reset resumes', async () => {
     await home();
     await within(page.keyboard.press('Escape'), CALL_MS, 'the Escape key');

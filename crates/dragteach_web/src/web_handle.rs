@@ -404,6 +404,51 @@ impl WebHandle {
         self.session.recording().map(|r| r.to_json())
     }
 
+    /// The current recording as an MCAP file: its samples, the robot's URDF and every link's
+    /// transform at each sample, so that Foxglove shows the arm moving (stamped as if it
+    /// ended now).
+    pub fn recording_mcap(&self) -> Result<Vec<u8>, JsError> {
+        let rec = self
+            .session
+            .recording()
+            .ok_or_else(|| JsError::new("nothing recorded yet"))?;
+        let start_ms = (js_sys::Date::now() - 1e3 * rec.duration_s()).max(0.0);
+        rec.to_mcap(self.session.robot(), (start_ms * 1e6) as u64)
+            .map_err(js_err)
+    }
+
+    /// Makes a saved MCAP recording the current one, after checking it; returns it as JSON
+    /// (what the page keeps in its list).
+    pub fn load_recording_mcap(&mut self, bytes: &[u8]) -> Result<String, JsError> {
+        self.session
+            .load_recording_mcap(bytes)
+            .map(|r| r.to_json())
+            .map_err(js_err)
+    }
+
+    /// Asks the bridge for its recording (any connected page may): it arrives as a
+    /// `recording` from [`WebHandle::bridge_message`] and becomes the current one.
+    pub fn bridge_get_recording(&mut self) -> Result<(), JsError> {
+        let link = self
+            .connected_link()
+            .ok_or_else(|| JsError::new("not connected to a bridge"))?;
+        link.get_recording().map_err(js_err)
+    }
+
+    /// Uploads the current recording to the bridge, whose replay then plays it (the bridge
+    /// checks it against its robot, its limits and its zones, and says why it refuses one).
+    pub fn bridge_upload_recording(&mut self) -> Result<(), JsError> {
+        let rec = self
+            .session
+            .recording()
+            .ok_or_else(|| JsError::new("no recording to upload: record or load one"))?
+            .clone();
+        let link = self
+            .connected_link()
+            .ok_or_else(|| JsError::new("not connected to a bridge"))?;
+        link.upload_recording(&rec).map_err(js_err)
+    }
+
     /// The current recording as CSV.
     pub fn recording_csv(&self) -> Option<String> {
         self.session.recording().map(|r| r.to_csv())
@@ -436,8 +481,8 @@ impl WebHandle {
 
     /// One text frame from the bridge. The first (`hello`) makes the page's arm the
     /// bridge's robot; every `state` moves it; `params` (a change by any client) become the
-    /// page's. Returns what the frame was (`hello`, `state`, `control`, `error`, `params`,
-    /// `pong`, `ignored`). A frame the page cannot read is
+    /// page's; a `recording` becomes the current recording. Returns what the frame was
+    /// (`hello`, `state`, `control`, `error`, `params`, `recording`, `pong`, `ignored`). A frame the page cannot read is
     /// refused with an error and changes nothing.
     pub fn bridge_message(&mut self, text: &str) -> Result<Ts<ReceivedKind>, JsError> {
         let link = self
@@ -460,6 +505,9 @@ impl WebHandle {
                 }
             }
             Received::State(state) => self.session.follow_remote(*state),
+            Received::Recording(rec) => {
+                self.session.adopt_recording(*rec).map_err(js_err)?;
+            }
             Received::ProgramRefused { message, issues } => {
                 self.session.program_refused_by_bridge(&message, &issues);
             }

@@ -15,9 +15,11 @@ pub mod telemetry;
 mod tests;
 
 use dragteach_protocol::{
-    BridgeState, ClientMessage, ControlInfo, ErrorCode, Hello, LoopStats, Params, PayloadStatus,
-    Program, ProgramAction, ServerMessage, TeachAction,
+    BridgeState, ClientMessage, ControlInfo, ErrorCode, Hello, LoopStats,
+    MAX_RECORDING_MESSAGE_BYTES, Params, PayloadStatus, Program, ProgramAction, ServerMessage,
+    TeachAction, TeachStatus,
 };
+use dragteach_teach::Recording;
 use serde::Serialize;
 
 pub use force_stream::{FORCE_REFRESH_MS, ForceStream};
@@ -64,6 +66,8 @@ pub enum Received {
     },
     /// The bridge's parameters changed (see [`BridgeLink::params`]).
     Params,
+    /// The bridge's recording, asked for with `get_recording`.
+    Recording(Box<Recording>),
     /// A ping came back.
     Pong,
     /// A message type this page does not know (a newer bridge's): ignored.
@@ -71,7 +75,8 @@ pub enum Received {
 }
 
 /// What a received frame was, as the page's script is told (by its snake-case name:
-/// `"hello"`, `"state"`, `"control"`, `"error"`, `"params"`, `"pong"` or `"ignored"`).
+/// `"hello"`, `"state"`, `"control"`, `"error"`, `"params"`, `"recording"`, `"pong"` or
+/// `"ignored"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[cfg_attr(target_family = "wasm", derive(tsify::Tsify))]
 #[serde(rename_all = "snake_case")]
@@ -86,6 +91,8 @@ pub enum ReceivedKind {
     Error,
     /// See [`Received::Params`].
     Params,
+    /// See [`Received::Recording`].
+    Recording,
     /// See [`Received::Pong`].
     Pong,
     /// See [`Received::Ignored`].
@@ -101,6 +108,7 @@ impl Received {
             Received::Control => ReceivedKind::Control,
             Received::Error(_) | Received::ProgramRefused { .. } => ReceivedKind::Error,
             Received::Params => ReceivedKind::Params,
+            Received::Recording(_) => ReceivedKind::Recording,
             Received::Pong => ReceivedKind::Pong,
             Received::Ignored => ReceivedKind::Ignored,
         }
@@ -108,7 +116,15 @@ impl Received {
 }
 
 /// The server message types this page reads; others are a newer bridge's and are ignored.
-const KNOWN_TYPES: &[&str] = &["hello", "state", "control", "error", "params", "pong"];
+const KNOWN_TYPES: &[&str] = &[
+    "hello",
+    "state",
+    "control",
+    "error",
+    "params",
+    "recording",
+    "pong",
+];
 
 /// The `type` of a JSON object, if it has one.
 fn type_tag(text: &str) -> Option<String> {
@@ -160,6 +176,8 @@ pub struct LinkStatus {
     pub payload: Option<PayloadStatus>,
     /// The bridge's control-loop figures.
     pub loop_stats: Option<LoopStats>,
+    /// The bridge's recorder: what it does, and its recording's samples and length.
+    pub teach: Option<TeachStatus>,
     /// The last error the bridge sent, or a refusal on this side.
     pub last_error: Option<String>,
     /// Why the socket closed.
@@ -292,6 +310,7 @@ impl BridgeLink {
                 }
                 Received::Error(message)
             }
+            ServerMessage::Recording { recording } => Received::Recording(Box::new(recording)),
             ServerMessage::Pong { id, .. } => {
                 self.telemetry.pong(id, now_ms);
                 if let Some(run) = self.pending_run
@@ -387,6 +406,28 @@ impl BridgeLink {
         })
     }
 
+    /// Asks the bridge for its recording (it comes back as [`Received::Recording`]).
+    pub fn get_recording(&mut self) -> Result<(), BridgeError> {
+        self.command(&ClientMessage::GetRecording {})
+    }
+
+    /// Uploads `recording` for the bridge's replay to play. One larger than the bridge takes
+    /// is refused here, with the sizes.
+    pub fn upload_recording(&mut self, recording: &Recording) -> Result<(), BridgeError> {
+        let message = ClientMessage::UploadRecording {
+            recording: recording.clone(),
+        };
+        let len = message.to_json().len();
+        if len > MAX_RECORDING_MESSAGE_BYTES {
+            return Err(BridgeError::Invalid(format!(
+                "the recording is {:.1} MB as JSON, more than the {} MB the bridge takes: trim it first",
+                len as f64 / 1e6,
+                MAX_RECORDING_MESSAGE_BYTES / 1_000_000
+            )));
+        }
+        self.command(&message)
+    }
+
     /// Uploads `program` and, once the bridge has taken it, runs it at `speed_override`
     /// (0.1 to 1). A program the bridge refuses is never run: its refusal comes back as
     /// [`Received::ProgramRefused`], and the program the bridge held before stays.
@@ -475,6 +516,7 @@ impl BridgeLink {
             sensor_axes: sensor.map(|s| s.axes),
             payload: self.telemetry.payload().cloned(),
             loop_stats: self.telemetry.loop_stats(),
+            teach: self.telemetry.teach(),
             last_error: self.last_error.clone(),
             close_reason: self.close_reason.clone(),
         }

@@ -61,7 +61,8 @@ pub fn may_command(
 
 /// Whether `message` may go out when commanding is `commanding`: like the stop button on any
 /// pendant, every connected page may press the e-stop, and a page with the token may ask for
-/// control while another controls.
+/// control while another controls. Asking for the bridge's recording commands nothing: any
+/// connected page may.
 pub fn may_send(
     message: &ClientMessage,
     commanding: Result<(), BridgeError>,
@@ -72,6 +73,14 @@ pub fn may_send(
             Ok(())
         }
         (ClientMessage::RequestControl {}, Err(BridgeError::OtherController(_))) => Ok(()),
+        (
+            ClientMessage::GetRecording {},
+            Err(
+                BridgeError::OtherController(_)
+                | BridgeError::NoToken
+                | BridgeError::Version { .. },
+            ),
+        ) => Ok(()),
         (_, Err(e)) => Err(e),
     }
 }

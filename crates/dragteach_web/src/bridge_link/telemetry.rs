@@ -1,7 +1,7 @@
 //! What the link measures and shows of the bridge: the ping's round trip, the rate of
 //! `state` messages, the sensor and the control loop's figures.
 
-use dragteach_protocol::{BridgeState, LoopStats, PayloadStatus, SensorStatus};
+use dragteach_protocol::{BridgeState, LoopStats, PayloadStatus, SensorStatus, TeachStatus};
 
 /// A `ping` goes out this often, milliseconds (the round trip is the link's latency).
 pub const PING_INTERVAL_MS: f64 = 1000.0;
@@ -12,6 +12,7 @@ pub struct Telemetry {
     sensor: Option<SensorStatus>,
     payload: Option<PayloadStatus>,
     loop_stats: Option<LoopStats>,
+    teach: Option<TeachStatus>,
     next_ping_id: u64,
     ping_in_flight: Option<(u64, f64)>,
     last_ping_ms: Option<f64>,
@@ -26,6 +27,7 @@ impl Default for Telemetry {
             sensor: None,
             payload: None,
             loop_stats: None,
+            teach: None,
             next_ping_id: 1,
             ping_in_flight: None,
             last_ping_ms: None,
@@ -50,6 +52,12 @@ impl Telemetry {
         self.sensor = Some(state.sensor.clone());
         self.payload.clone_from(&state.payload);
         self.loop_stats = Some(state.loop_stats);
+        self.teach = Some(state.teach);
+    }
+
+    /// The bridge's recorder, as the last state gave it.
+    pub fn teach(&self) -> Option<TeachStatus> {
+        self.teach
     }
 
     /// The id of a ping to send at `now_ms`, when one is due.

@@ -289,6 +289,7 @@ fn the_page_is_told_each_frame_by_the_name_its_script_compares() {
         (Received::Control, "control"),
         (Received::Error("no".into()), "error"),
         (Received::Params, "params"),
+        (Received::Recording(Box::new(take())), "recording"),
         (Received::Pong, "pong"),
         (Received::Ignored, "ignored"),
     ];
@@ -433,4 +434,67 @@ fn a_program_the_bridge_refuses_is_never_run_and_its_reasons_come_back() {
             .iter()
             .all(|m| !m.contains("upload_program"))
     );
+}
+
+/// A recording of the paper's arm, as the bridge sends one.
+fn take() -> Recording {
+    let robot = Robot::paper_arm();
+    let mut q = robot.home();
+    let samples = (0..50)
+        .map(|k| {
+            q[0] = 0.01 * k as f64;
+            let p = robot.fk(&q);
+            dragteach_teach::Sample {
+                t_s: 0.005 * k as f64,
+                q_rad: q.as_slice()[..4].to_vec(),
+                position_m: [p.x, p.y, p.z],
+                force_n: [0.0, 3.0, 0.0],
+            }
+        })
+        .collect();
+    Recording {
+        version: dragteach_teach::RECORDING_VERSION,
+        name: "bridge".into(),
+        samples,
+    }
+}
+
+#[test]
+fn an_observer_may_download_the_bridges_recording_but_not_upload_one() {
+    let mut link = connected(ControlInfo {
+        you_control: false,
+        can_control: false,
+        controller: Some(1),
+    });
+    let _ = link.take_outbox();
+    link.get_recording().expect("reading commands nothing");
+    assert_eq!(types(&link.take_outbox()), ["get_recording"]);
+    assert_eq!(link.upload_recording(&take()), Err(BridgeError::NoToken));
+    assert!(link.take_outbox().is_empty());
+    // The answer, whole.
+    let answer = ServerMessage::Recording { recording: take() }.to_json();
+    assert_eq!(
+        link.receive(&answer, 1.0),
+        Ok(Received::Recording(Box::new(take())))
+    );
+}
+
+#[test]
+fn the_controller_uploads_a_recording_and_a_broken_one_is_refused_here() {
+    let mut link = connected(CONTROLLING);
+    let _ = link.take_outbox();
+    link.upload_recording(&take()).expect("the controller may");
+    let sent = link.take_outbox();
+    assert_eq!(types(&sent), ["upload_recording"]);
+    let Ok(ClientMessage::UploadRecording { recording }) = ClientMessage::parse(&sent[0]) else {
+        panic!("not an upload: {}", sent[0]);
+    };
+    assert_eq!(recording, take(), "sent exactly");
+    let mut broken = take();
+    broken.samples[10].t_s = 0.0;
+    assert!(matches!(
+        link.upload_recording(&broken),
+        Err(BridgeError::Invalid(why)) if why.contains("sample 10")
+    ));
+    assert!(link.take_outbox().is_empty());
 }

@@ -467,6 +467,18 @@ impl Session {
         Ok(self.takes.load(json, dof)?)
     }
 
+    /// Makes a saved MCAP recording the current one, after checking it.
+    pub fn load_recording_mcap(&mut self, bytes: &[u8]) -> Result<&Recording, SessionError> {
+        let dof = self.robot().dof();
+        Ok(self.takes.load_mcap(bytes, dof)?)
+    }
+
+    /// Makes a recording the bridge sent the current one, after checking it.
+    pub fn adopt_recording(&mut self, rec: Recording) -> Result<&Recording, SessionError> {
+        let dof = self.robot().dof();
+        Ok(self.takes.adopt(rec, dof)?)
+    }
+
     /// Trims the idle time off the current recording.
     pub fn trim_recording(&mut self) -> Result<&Recording, SessionError> {
         let dof = self.robot().dof();

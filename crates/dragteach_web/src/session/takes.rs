@@ -74,6 +74,18 @@ impl Takes {
         Ok(self.current.insert(rec))
     }
 
+    /// Makes a saved MCAP recording the current one for `dof` joints, after checking it.
+    pub fn load_mcap(&mut self, bytes: &[u8], dof: usize) -> Result<&Recording, TeachError> {
+        let rec = Recording::from_mcap(bytes, dof)?;
+        Ok(self.current.insert(rec))
+    }
+
+    /// Makes `rec` (a bridge's) the current recording for `dof` joints, after checking it.
+    pub fn adopt(&mut self, rec: Recording, dof: usize) -> Result<&Recording, TeachError> {
+        rec.validate(dof)?;
+        Ok(self.current.insert(rec))
+    }
+
     /// Trims the idle time off the current recording; `None` when there is none.
     pub fn trim(&mut self, dof: usize) -> Option<Result<&Recording, TeachError>> {
         let trimmed = self.current.as_ref()?.trimmed(0.005, 0.25);
