@@ -139,8 +139,20 @@ export function setupProgram(handle, flush) {
   }
 
   // Under the timeline, the planned tool speed (teal) and W (blue) along the program's clock,
-  // each scaled to its own range, and the time the run (or the scrub) is at.
+  // each scaled to its own range, what the last run did (dashed: its tool speed and W on the
+  // same scales; orange: the hand force on the arm, 0 to its largest, at least 1 N), and the
+  // time the run (or the scrub) is at.
   const profileCanvas = /** @type {HTMLCanvasElement} */ ($('program-profile'));
+  /** @type {import('./pkg/dragteach_web.js').TracePoint[]} the last run's trace */
+  let trace = [];
+  let traceReadMs = 0;
+  /** Reads the run's trace again, at most ten times a second unless `now`. */
+  const readTrace = (now = false) => {
+    const t = performance.now();
+    if (!now && t - traceReadMs < 100) return;
+    traceReadMs = t;
+    trace = handle.program_trace().points;
+  };
   /**
    * @param {ProgramView | null} v
    * @param {number | null} atS
@@ -154,25 +166,44 @@ export function setupProgram(handle, flush) {
     if (pts.length < 2) return;
     const end = pts[pts.length - 1].t_s || 1;
     /**
-     * @param {(p: import('./pkg/dragteach_web.js').TimelinePoint) => number} f
+     * @template {{ t_s: number }} P
+     * @param {P[]} list
+     * @param {(p: P) => number} f
+     * @param {[number, number]} range
      * @param {string} colour
+     * @param {number[]} [dash]
      */
-    const series = (f, colour) => {
-      const ys = pts.map(f);
-      const lo = Math.min(...ys);
-      const hi = Math.max(...ys);
+    const series = (list, f, [lo, hi], colour, dash = []) => {
       ctx.strokeStyle = colour;
+      ctx.setLineDash(dash);
       ctx.beginPath();
-      pts.forEach((p, i) => {
+      list.forEach((p, i) => {
         const x = (p.t_s / end) * w;
-        const y = h - 3 - ((ys[i] - lo) / (hi - lo || 1)) * (h - 6);
+        const y = h - 3 - ((f(p) - lo) / (hi - lo || 1)) * (h - 6);
         if (i) ctx.lineTo(x, y);
         else ctx.moveTo(x, y);
       });
       ctx.stroke();
+      ctx.setLineDash([]);
     };
-    series((p) => p.speed_m_per_s, '#46c2a8');
-    series((p) => p.w, '#4a9eff');
+    /**
+     * The range of `f` over the plan and the trace together.
+     * @param {(p: { speed_m_per_s: number, w: number }) => number} f
+     * @returns {[number, number]}
+     */
+    const range = (f) => {
+      const ys = [...pts.map(f), ...trace.map(f)];
+      return [Math.min(...ys), Math.max(...ys)];
+    };
+    const speed = range((p) => p.speed_m_per_s);
+    const wRange = range((p) => p.w);
+    series(pts, (p) => p.speed_m_per_s, speed, '#46c2a8');
+    series(pts, (p) => p.w, wRange, '#4a9eff');
+    if (trace.length > 1) {
+      series(trace, (p) => p.speed_m_per_s, speed, '#46c2a8', [3, 2]);
+      series(trace, (p) => p.w, wRange, '#4a9eff', [3, 2]);
+      series(trace, (p) => p.force_n, [0, Math.max(1, ...trace.map((p) => p.force_n))], '#ff9f43');
+    }
     ctx.strokeStyle = '#8a93a3';
     for (const a of v.arrivals_s) {
       ctx.beginPath();
@@ -357,7 +388,14 @@ export function setupProgram(handle, flush) {
       if (run) {
         status = `run ${run.phase}${run.stopped ? ` (${run.stopped})` : ''}: ${run.time_s.toFixed(2)} / ${run.duration_s.toFixed(2)} s, to waypoint ${run.waypoint + 1}, ${Math.round(run.speed_override * 100)} %`;
         if (p.running) {
+          readTrace();
           timeline.value = String(run.time_s);
+          drawTimeline(view, run.time_s);
+          tracing = true;
+        } else if (tracing) {
+          // The run ended: its whole trace, once.
+          tracing = false;
+          readTrace(true);
           drawTimeline(view, run.time_s);
         }
       }
@@ -367,7 +405,10 @@ export function setupProgram(handle, flush) {
     },
     /** @type {State | null} */
     lastState: null,
+    /** The last run's trace as drawn. */
+    trace: () => trace,
   };
+  let tracing = false;
 
   $('add-waypoint').addEventListener('click', () => api.add());
   // The space bar adds a waypoint too, wherever the focus is but in a field (a focused

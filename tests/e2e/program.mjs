@@ -140,6 +140,42 @@ const tests = [
     assert(norm(sub(slid.position_m, w3.position_m)) < 1e-4, 'the tool moved when the elbow slid');
     assert(maxAbs(slid.q_rad, w3.q_rad) > 0.05, 'the joints did not change');
     figures.elbow_slide_w = [+curve.points[curve.current].w.toFixed(3), +target.w.toFixed(3)];
+    // Waypoint 4: its elbow dragged in the 3-D view, round half a circle from where it was. The
+    // joints change along the self-motion, the tool stays, and the W of each choice shows
+    // on the self-motion view as it slides.
+    await page.click('#waypoints li[data-index="3"] .wp-index');
+    await until(page, (s) => s.program.selected === 3, 'waypoint 4 selected');
+    const w4 = (await view()).program.waypoints[3];
+    const elbowAt = await evaluate(page, () => {
+      const e = window.dragteach.handle.selected_elbow_m();
+      const px = e && window.dragteach.handle.screen_px(e[0], e[1], e[2]);
+      const r = document.getElementById('canvas').getBoundingClientRect();
+      return px ? [r.left + px[0], r.top + px[1]] : null;
+    });
+    assert(elbowAt, 'waypoint 4 has an elbow on screen');
+    const armBefore = (await state()).position_m;
+    await within(page.mouse.move(elbowAt[0], elbowAt[1]), CALL_MS, 'a mouse move');
+    await within(page.mouse.down(), CALL_MS, 'a mouse press');
+    const wsShown = new Set();
+    for (let i = 1; i <= 16; i++) {
+      const a = (i / 16) * Math.PI;
+      await within(page.mouse.move(elbowAt[0] + 70 * Math.sin(a), elbowAt[1] - 70 * (1 - Math.cos(a)) / 2), CALL_MS, 'a mouse move');
+      await sleep(120);
+      const c = await evaluate(page, () => window.dragteach.program.selfMotion());
+      if (c) wsShown.add(c.points[c.current].w.toFixed(4));
+    }
+    const mid = (await view()).program.waypoints[3];
+    await within(page.mouse.up(), CALL_MS, 'a mouse release');
+    const elbowSlid = (await view()).program.waypoints[3];
+    assert(maxAbs(elbowSlid.q_rad, mid.q_rad) === 0, 'the waypoint moved on after the release');
+    const slidBy = maxAbs(elbowSlid.q_rad, w4.q_rad);
+    figures.elbow_drag = { joints_rad: +slidBy.toFixed(3), w_shown: wsShown.size };
+    assert(slidBy > 0.02, `the elbow's drag changed the joints by ${slidBy} rad`);
+    assert(norm(sub(elbowSlid.position_m, w4.position_m)) < 2e-4, 'the tool moved when the elbow was dragged');
+    assert(wsShown.size >= 3, `the self-motion view showed ${wsShown.size} W values during the drag`);
+    const armAfter = (await state()).position_m;
+    assert(norm(sub(armAfter, armBefore)) < 1e-3, 'dragging the elbow moved the arm');
+    assert(!(await state()).dragging, 'the press dragged the arm instead');
   }],
 
   ['a waypoint is edited in the list; bad input is refused and nothing is lost', async () => {
@@ -228,6 +264,16 @@ const tests = [
     figures.run_end_joint_error_rad = dq;
     assert(miss < 1e-3 && dq < 0.01, `the run ended ${miss} m and ${dq} rad from the last waypoint`);
     assert(end.mode === 'guiding', `handed back: ${end.mode}`);
+    // The timeline under the program shows what the run did: its tool speed (within the
+    // cap), W and the hand force (none: nobody touched it), over the program's whole clock.
+    const trace = await evaluate(page, () => window.dragteach.program.trace());
+    assert(trace.length > 20, `${trace.length} points traced`);
+    const tracedTo = trace[trace.length - 1].t_s;
+    assert(tracedTo >= v.duration_s - 0.1, `traced to ${tracedTo} s of ${v.duration_s} s`);
+    const tracedSpeed = Math.max(...trace.map((p) => p.speed_m_per_s));
+    figures.run_trace = { points: trace.length, max_speed_m_per_s: +tracedSpeed.toFixed(4), max_force_n: Math.max(...trace.map((p) => p.force_n)) };
+    assert(tracedSpeed > 0.01 && tracedSpeed <= cap * 1.001, `the traced tool speed ${tracedSpeed} against the cap ${cap}`);
+    assert(trace.every((p) => p.force_n < 0.5 && Number.isFinite(p.w)), 'a hand force on the trace of an untouched run');
     await page.screenshot({ path: join(artifacts, 'e2e-program.png') });
   }],
 

@@ -167,38 +167,149 @@ pub fn run(robot: &Robot, args: &BenchArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Targets of the W comparison against random restarts, and restarts per target.
+const RESTART_TARGETS: usize = 200;
+const RESTARTS: usize = 200;
+
+/// The smallest singular value of the full-pose Jacobian at `q`, against its largest.
+fn conditioning(robot: &Robot, q: &JointVector) -> f64 {
+    let j = Task::Pose(robot.tool_pose(q)).jacobian(&robot.chain(q));
+    let sv = j.columns(0, robot.dof()).into_owned().singular_values();
+    let (lo, hi) = sv.iter().fold((f64::INFINITY, 0.0_f64), |(lo, hi), v| {
+        (lo.min(*v), hi.max(*v))
+    });
+    lo / hi.max(f64::MIN_POSITIVE)
+}
+
+/// Joints for the full-pose targets of one kind: `uniform` within the limits; `near_limits`
+/// with each joint, by a coin's toss, within 1 % of its range from a limit; `near_singular`
+/// with one joint moved to where the Jacobian is worst conditioned along it (of 64 values
+/// over its range).
+fn pose_joints(robot: &Robot, rng: &mut SplitMix, kind: &str) -> JointVector {
+    let mut q = rng.configuration(robot);
+    let (min, max) = (robot.min(), robot.max());
+    match kind {
+        "near_limits" => {
+            for i in 0..robot.dof() {
+                if rng.range(0.0, 1.0) < 0.5 {
+                    let inside = rng.range(0.0, 0.01) * (max[i] - min[i]);
+                    q[i] = if rng.range(0.0, 1.0) < 0.5 {
+                        min[i] + inside
+                    } else {
+                        max[i] - inside
+                    };
+                }
+            }
+        }
+        "near_singular" => {
+            let k = (rng.range(0.0, robot.dof() as f64) as usize).min(robot.dof() - 1);
+            let mut best = (f64::INFINITY, q[k]);
+            for s in 0..64 {
+                let mut p = q;
+                p[k] = min[k] + (max[k] - min[k]) * (s as f64 + 0.5) / 64.0;
+                let c = conditioning(robot, &p);
+                if c < best.0 {
+                    best = (c, p[k]);
+                }
+            }
+            q[k] = best.1;
+        }
+        _ => {}
+    }
+    q
+}
+
+/// Whether a solution reaches `target` (by the FK of its joints: within 1e-6 m and 1e-6 rad)
+/// within the limits.
+fn reaches(robot: &Robot, q: &JointVector, target: &dragteach_core::robot::Transform) -> bool {
+    let reached = robot.tool_pose(q);
+    let dp = (reached.translation.vector - target.translation.vector).norm();
+    let dr = rotation_error(target.rotation.matrix(), reached.rotation.matrix()).norm();
+    dp <= 1e-6 && dr <= 1e-6 && robot.within_limits(q)
+}
+
 /// The full-pose IK (`Robot::solve_task_ik`) on the tool poses of joints drawn uniformly
-/// within the limits: the share solved (by the FK of the answer: within 1e-6 m and 1e-6 rad,
-/// within the limits), the time per solve and the starts it took. Arms of six joints or more.
+/// within the limits (70 %), near the limits (15 %) and near singularities (15 %): the share
+/// solved (by the FK of the answer: within 1e-6 m and 1e-6 rad, within the limits), the
+/// time per solve and the starts it took, for all and by kind; and the W of the answer
+/// against the least W of [`RESTARTS`] random restarts of the same solver, on
+/// [`RESTART_TARGETS`] of the uniform targets. Arms of six joints or more.
 fn full_pose(robot: &Robot, n: usize, seed: u64) -> serde_json::Value {
     if robot.dof() < 6 {
         return json!({"available": false, "reason": "a full pose needs six joints or more"});
     }
     let mut rng = SplitMix(seed ^ 0xF011_905E);
     let options = PoseOptions::default();
+    let kinds = ["uniform", "near_limits", "near_singular"];
+    let mut by_kind: Vec<(Vec<f64>, usize)> = vec![(Vec::new(), 0); kinds.len()];
     let (mut ok, mut starts) = (0usize, 0usize);
     let mut times = Vec::with_capacity(n);
-    for _ in 0..n {
-        let mut q = JointVector::zeros();
-        for i in 0..robot.dof() {
-            q[i] = rng.range(robot.min()[i], robot.max()[i]);
-        }
+    let mut restart_targets = Vec::new();
+    for i in 0..n {
+        let kind = match i % 20 {
+            0..=13 => 0,
+            14..=16 => 1,
+            _ => 2,
+        };
+        let q = pose_joints(robot, &mut rng, kinds[kind]);
         let target = robot.tool_pose(&q);
         let task = Task::Pose(target);
         let start = Instant::now();
         let solution = robot.solve_task_ik(black_box(&task), &options);
-        times.push(start.elapsed().as_secs_f64() * 1e6);
+        let us = start.elapsed().as_secs_f64() * 1e6;
+        times.push(us);
+        by_kind[kind].0.push(us);
         if let Ok(s) = solution {
-            let reached = robot.tool_pose(&s.q);
-            let dp = (reached.translation.vector - target.translation.vector).norm();
-            let dr = rotation_error(target.rotation.matrix(), reached.rotation.matrix()).norm();
-            ok += usize::from(s.converged && dp <= 1e-6 && dr <= 1e-6 && robot.within_limits(&s.q));
+            let solved = s.converged && reaches(robot, &s.q, &target);
+            ok += usize::from(solved);
+            by_kind[kind].1 += usize::from(solved);
             starts += s.starts;
+            if kind == 0 && solved && restart_targets.len() < RESTART_TARGETS {
+                restart_targets.push((task, s.w));
+            }
         }
     }
     let mut entry = summary(times);
+    entry["targets"] = json!(n);
     entry["success_rate"] = json!(ok as f64 / n.max(1) as f64);
     entry["starts_mean"] = json!(starts as f64 / n.max(1) as f64);
+    for (name, (us, solved)) in kinds.iter().zip(by_kind) {
+        let count = us.len();
+        let mut k = summary(us);
+        k["targets"] = json!(count);
+        k["success_rate"] = json!(solved as f64 / count.max(1) as f64);
+        entry[*name] = k;
+    }
+    // W against the best of random restarts: each restart one start of the same solver from
+    // random joints, kept when it reaches the target.
+    let mut ratios = Vec::with_capacity(restart_targets.len());
+    for (task, w) in &restart_targets {
+        let Task::Pose(target) = task else { continue };
+        let mut best = f64::INFINITY;
+        for _ in 0..RESTARTS {
+            let restart = PoseOptions {
+                from: Some(rng.configuration(robot)),
+                max_starts: 1,
+                ..PoseOptions::default()
+            };
+            if let Ok(s) = robot.solve_task_ik(task, &restart)
+                && s.converged
+                && reaches(robot, &s.q, target)
+            {
+                best = best.min(s.w);
+            }
+        }
+        ratios.push(w / best.min(*w));
+    }
+    ratios.sort_by(f64::total_cmp);
+    entry["w_versus_restarts"] = json!({
+        "targets": ratios.len(),
+        "restarts": RESTARTS,
+        "w_ratio_median": percentile(&ratios, 0.5),
+        "w_ratio_p99": percentile(&ratios, 0.99),
+        "share_within_5_percent":
+            ratios.iter().filter(|r| **r <= 1.05).count() as f64 / ratios.len().max(1) as f64,
+    });
     entry
 }
 

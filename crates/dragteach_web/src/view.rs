@@ -28,6 +28,8 @@ pub enum Gesture {
     Pan,
     /// Dragging the selected waypoint's ghost by its tool.
     Waypoint,
+    /// Sliding the selected waypoint's elbow along its self-motion.
+    Elbow,
 }
 
 /// The camera, the canvas size and the gesture in progress.
@@ -138,6 +140,10 @@ impl View {
                 self.gesture = Gesture::Waypoint;
                 return true;
             }
+            if session.start_elbow_slide(origin, dir) {
+                self.gesture = Gesture::Elbow;
+                return true;
+            }
         }
         self.gesture = if button == 0 && !shift {
             Gesture::Orbit
@@ -182,6 +188,12 @@ impl View {
                     }
                 }
             }
+            Gesture::Elbow => {
+                // Out of the session's reach, a stale waypoint only leaves the slide.
+                let camera = &self.camera;
+                let (w, h) = (self.width_px, self.height_px);
+                let _ = session.slide_elbow(|m| camera.world_to_pixel(m, w, h), p);
+            }
             Gesture::Orbit => self
                 .camera
                 .orbit(-d.x * ORBIT_RAD_PER_PX, d.y * ORBIT_RAD_PER_PX),
@@ -190,6 +202,7 @@ impl View {
                 let (origin, dir) = self.ray(x_px, y_px);
                 self.hover = session.picks(origin, dir)
                     || session.picks_waypoint(origin, dir).is_some()
+                    || session.picks_elbow(origin, dir)
                     || session.picks_ring(origin, dir, self.view_dir());
             }
         }
@@ -202,6 +215,9 @@ impl View {
         }
         if self.gesture == Gesture::Waypoint {
             session.release_waypoint();
+        }
+        if self.gesture == Gesture::Elbow {
+            session.end_elbow_slide();
         }
         self.waypoint_drag = None;
         self.gesture = Gesture::Idle;
@@ -275,6 +291,63 @@ mod tests {
         view.pointer_up(&mut s);
         assert!(s.grab().is_none());
         assert_eq!(view.gesture(), Gesture::Idle);
+    }
+
+    #[test]
+    fn dragging_a_waypoints_elbow_slides_it_along_the_self_motion_and_the_tool_stays() {
+        for (name, robot) in [
+            ("paper", Robot::paper_arm()),
+            ("panda", {
+                let (_, text) = dragteach_core::robot::SHIPPED_ROBOTS
+                    .iter()
+                    .find(|(n, _)| *n == "panda.urdf")
+                    .expect("shipped");
+                Robot::from_urdf(text, None, None).expect("valid")
+            }),
+        ] {
+            let camera = dragteach_render::camera_for_robot(&robot);
+            let mut s = Session::new(robot.clone(), AdmittanceParams::default()).expect("defaults");
+            let mut view = View::new(camera, 800.0, 600.0);
+            let k = s.add_waypoint().expect("added");
+            s.program_mut().select(Some(k)).expect("selected");
+            let before = s.program().joints(&robot, k).expect("taught");
+            let tool = robot.fk(&before);
+            let elbow = s.selected_elbow_m().expect("an elbow to slide");
+            let px = view.to_px(elbow.as_vec3()).expect("in view");
+            assert!(view.pointer_down(&mut s, px.x, px.y, 0, false), "{name}");
+            assert_eq!(view.gesture(), Gesture::Elbow, "{name}");
+            let mut w_seen = Vec::new();
+            for step in 1..=6 {
+                view.pointer_move(
+                    &mut s,
+                    px.x + 15.0 * step as f32,
+                    px.y - 10.0 * step as f32,
+                    false,
+                );
+                let q = s.program().joints(&robot, k).expect("joints");
+                w_seen.push(dragteach_core::objective::w(&robot, &q));
+            }
+            view.pointer_up(&mut s);
+            assert_eq!(view.gesture(), Gesture::Idle);
+            assert!(!s.is_sliding_elbow());
+            let after = s.program().joints(&robot, k).expect("joints");
+            let moved = (0..robot.dof())
+                .map(|i| (after[i] - before[i]).abs())
+                .fold(0.0, f64::max);
+            assert!(moved > 0.05, "{name}: the joints moved {moved} rad");
+            let drift = (robot.fk(&after) - tool).norm();
+            assert!(drift < 2e-4, "{name}: the tool moved {drift} m");
+            assert!(robot.within_limits(&after), "{name}");
+            // The elbow followed the pointer: it is drawn closer to where the pointer let go.
+            let new_elbow = s.selected_elbow_m().expect("an elbow");
+            let end = glam::Vec2::new(px.x + 90.0, px.y - 60.0);
+            let drawn = view.to_px(new_elbow.as_vec3()).expect("in view");
+            assert!(
+                drawn.distance(end) < px.distance(end),
+                "{name}: the elbow is drawn at {drawn}, the pointer let go at {end}, it was at {px}"
+            );
+            assert!(w_seen.iter().all(|w| w.is_finite()));
+        }
     }
 
     #[test]

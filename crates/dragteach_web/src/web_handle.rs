@@ -335,6 +335,15 @@ impl WebHandle {
             .map(|p| p.to_array().to_vec())
     }
 
+    /// Where the selected waypoint's elbow is (base frame, metres): press there and drag to
+    /// slide it along the self-motion, the tool staying. `undefined` with no waypoint
+    /// selected, or none whose elbow can move.
+    pub fn selected_elbow_m(&mut self) -> Option<Vec<f64>> {
+        self.session
+            .selected_elbow_m()
+            .map(|p| p.to_array().to_vec())
+    }
+
     /// The drag spring's parameters (every field present).
     #[wasm_bindgen(unchecked_return_type = "Required<SpringParams>")]
     pub fn spring(&self) -> Result<JsValue, JsError> {
@@ -607,6 +616,14 @@ impl WebHandle {
     pub fn program(&self) -> Result<Ts<ProgramView>, JsError> {
         let s = &self.session;
         to_ts(&ProgramView::of(s.robot(), s.program(), self.plan_ms))
+    }
+
+    /// What the program's run did against its clock (the hand force, the tool's speed, W):
+    /// the run in progress, or the last one, for the timeline beside the plan.
+    pub fn program_trace(&self) -> Result<Ts<crate::session::ProgramTrace>, JsError> {
+        to_ts(&crate::session::ProgramTrace {
+            points: self.session.run_trace().to_vec(),
+        })
     }
 
     /// Selects a waypoint (`undefined`: none).

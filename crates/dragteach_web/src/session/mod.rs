@@ -6,6 +6,7 @@
 //! shown is the bridge's, no local tick runs, and the hand's pull is what the page sends as
 //! the virtual force. Leaving it, the page's own arm takes over where the bridge's was.
 
+mod elbow;
 mod ghost;
 mod hand;
 mod local_arm;
@@ -13,6 +14,7 @@ mod program;
 #[cfg(test)]
 mod program_tests;
 mod remote_arm;
+mod run_trace;
 mod takes;
 #[cfg(test)]
 mod tests;
@@ -27,6 +29,7 @@ pub use hand::{Hand, PICK_RADIUS_SCALE};
 pub use local_arm::{LocalArm, MAX_FRAME_TIME_S, MAX_TICKS_PER_FRAME};
 pub use program::{Checked, ProgramEditError, ProgramEditor, SegmentSettings};
 pub use remote_arm::RemoteArm;
+pub use run_trace::{ProgramTrace, RunTrace, TracePoint};
 pub use takes::{RECORD_INTERVAL_S, Takes};
 
 use crate::activity::ActivityNow;
@@ -131,6 +134,13 @@ pub struct Session {
     hand: Hand,
     takes: Takes,
     program: ProgramEditor,
+    /// What the last program run did, against its clock.
+    trace: RunTrace,
+    /// The selected waypoint's elbow choices, worked out once a program revision; held
+    /// while its elbow is slid.
+    elbow: Option<elbow::ElbowChoices>,
+    /// True while the elbow is slid.
+    sliding_elbow: bool,
     /// The waypoint's ghost being dragged, if one is.
     ghost: Option<ghost::GhostDrag>,
 }
@@ -158,6 +168,9 @@ impl Session {
             remote: None,
             hand: Hand::new(handle_radius_m),
             takes: Takes::default(),
+            trace: RunTrace::default(),
+            elbow: None,
+            sliding_elbow: false,
             program: ProgramEditor::default(),
             ghost: None,
         })
@@ -279,8 +292,40 @@ impl Session {
             self.hand.twist(r);
             return 0;
         }
-        self.local
-            .advance(elapsed_s, &mut self.hand, &mut self.takes)
+        let ticks = self
+            .local
+            .advance(elapsed_s, &mut self.hand, &mut self.takes);
+        self.trace_run();
+        ticks
+    }
+
+    /// Adds the arm's figures now to the trace of the program's run, while one runs and
+    /// where it ended; the speed from the tool's motion on the arm's clock.
+    fn trace_run(&mut self) {
+        let run_time_s = self.run_status().map(|r| r.time_s);
+        let running = self.is_running_program();
+        let clock_s = self.shown().clock_s();
+        let f = self.shown().figures();
+        // The hand on the page's arm is the spring's pull; on a bridge's, what its
+        // controller was given (the sensor and a page's pull).
+        let [x, y, z] = match &self.remote {
+            Some(_) => f.force_raw_n,
+            None => self.hand.force_n().to_array(),
+        };
+        self.trace.sample(
+            clock_s,
+            f.position_m,
+            run_time_s,
+            running,
+            (x * x + y * y + z * z).sqrt(),
+            f.w,
+        );
+    }
+
+    /// What the last program run did (the hand force, the tool speed, W) against the
+    /// program's clock: the run in progress, or the last one, until the next starts.
+    pub fn run_trace(&self) -> &[TracePoint] {
+        self.trace.points()
     }
 
     /// Runs exactly `n` ticks, whatever the wall clock (tests and benchmarks).
@@ -312,6 +357,7 @@ impl Session {
             Some(remote) => remote.follow(state),
             None => self.remote = Some(RemoteArm::new(state)),
         }
+        self.trace_run();
     }
 
     /// Seconds since the bridge's replay started, while it runs.
@@ -617,6 +663,68 @@ impl Session {
             target,
         ));
         Ok(())
+    }
+
+    /// Where the selected waypoint's elbow is (see [`elbow`]), when it has one to slide; its
+    /// choices are worked out once a program revision (and kept while it is slid).
+    pub fn selected_elbow_m(&mut self) -> Option<DVec3> {
+        let k = self.program.selected()?;
+        let revision = self.program.revision();
+        let fresh = self
+            .elbow
+            .as_ref()
+            .is_some_and(|e| e.index == k && (e.revision == revision || self.sliding_elbow));
+        if !fresh {
+            let robot = self.local.controller().robot();
+            self.elbow = self
+                .program
+                .joints(robot, k)
+                .and_then(|q| elbow::ElbowChoices::of(robot, &q, k, revision));
+        }
+        self.elbow.as_ref().map(elbow::ElbowChoices::elbow_m)
+    }
+
+    /// Whether the ray from `origin` along `dir` hits the selected waypoint's elbow.
+    pub fn picks_elbow(&mut self, origin: Vec3, dir: Vec3) -> bool {
+        let Some(e) = self.selected_elbow_m() else {
+            return false;
+        };
+        let r = self.hand.handle_radius_m();
+        dragteach_render::ray_sphere_hit(origin, dir, e.as_vec3(), r).is_some()
+    }
+
+    /// Starts sliding the selected waypoint's elbow, when the ray hits it.
+    pub fn start_elbow_slide(&mut self, origin: Vec3, dir: Vec3) -> bool {
+        self.sliding_elbow = self.picks_elbow(origin, dir);
+        self.sliding_elbow
+    }
+
+    /// Slides the elbow to the choice that `to_px` draws nearest `at_px`: the waypoint takes
+    /// that configuration (its tool stays).
+    pub fn slide_elbow(
+        &mut self,
+        to_px: impl Fn(Vec3) -> Option<glam::Vec2>,
+        at_px: glam::Vec2,
+    ) -> Result<(), SessionError> {
+        let Some(e) = self.elbow.as_ref().filter(|_| self.sliding_elbow) else {
+            return Ok(());
+        };
+        let index = e.index;
+        if let Some(q) = e.nearest(to_px, at_px) {
+            let robot = self.local.controller().robot();
+            self.program.set_joints(robot, index, &q)?;
+        }
+        Ok(())
+    }
+
+    /// Lets go of the elbow: the waypoint keeps the configuration it was slid to.
+    pub fn end_elbow_slide(&mut self) {
+        self.sliding_elbow = false;
+    }
+
+    /// True while a waypoint's elbow is slid.
+    pub fn is_sliding_elbow(&self) -> bool {
+        self.sliding_elbow
     }
 
     /// Lets go of the ghost being dragged: its waypoint keeps the joints it came to.

@@ -102,9 +102,35 @@ fn a_program_taught_by_dragging_runs_through_every_waypoint_on_the_simulated_arm
         assert!(*d < 1e-3, "waypoint {}: the tool passed {d} m away", k + 1);
         assert!(*dq < 0.01, "waypoint {}: joints {dq} rad off", k + 1);
     }
-    // Handed back: guiding again.
+    // The timeline's trace of the run: from the start of the program's clock to its end,
+    // the tool's speed within the cap, no hand on the arm.
+    let trace = s.run_trace().to_vec();
+    assert!(trace.len() > 100, "{} points traced", trace.len());
+    assert_eq!(trace[0].t_s, 0.0);
+    let end = trace.last().expect("points").t_s;
+    assert!(
+        end >= status.duration_s - 0.05,
+        "traced to {end} s of {} s",
+        status.duration_s
+    );
+    let cap = s.controller().params().speed_cap_m_per_s;
+    assert!(
+        trace
+            .iter()
+            .all(|p| p.speed_m_per_s <= cap * 1.001 && p.w.is_finite())
+    );
+    assert!(
+        trace.iter().any(|p| p.speed_m_per_s > 0.2 * cap),
+        "the run moved"
+    );
+    assert!(
+        trace.iter().all(|p| p.force_n < 1e-9),
+        "no hand was on the arm"
+    );
+    // Handed back: guiding again; the trace stays until the next run.
     s.advance(1.0 / 60.0);
     assert_eq!(s.output().mode, ControlMode::Guiding);
+    assert_eq!(s.run_trace(), &trace[..]);
 }
 
 #[test]
@@ -226,6 +252,13 @@ fn a_push_stops_a_run_and_guiding_resumes() {
     let status = s.run_status().expect("a run");
     assert_eq!(status.phase, RunPhase::Stopped, "{status:?}");
     assert_eq!(status.stopped, Some(dragteach_teach::StopReason::Pushed));
+    // The push is on the timeline: the force traced grew past the stop force.
+    let stop_n = s.controller().params().replay_stop_force_n;
+    let pushed = s.run_trace().iter().fold(0.0_f64, |m, p| m.max(p.force_n));
+    assert!(
+        pushed >= stop_n,
+        "the trace's force reached {pushed} N, the stop {stop_n} N"
+    );
     s.advance(1.0 / 60.0);
     assert_eq!(s.output().mode, ControlMode::Guiding);
 }
