@@ -2,9 +2,11 @@
 // opened with the file button, dropped onto the page, or named by the page's address
 // (`?robot=URL`, or `?robot=panda.urdf` for a shipped arm). A file that is not a robot, or an
 // address that gives none, is refused with the reason shown, and the arm shown stays as it was.
+// The mesh files a URDF names are fetched from beside its address, or taken from the files
+// dropped (or opened) with it, by name; one not found or not read is named once beside the
+// chooser, and its link is drawn as links.
+import { WebHandle } from './pkg/dragteach_web.js';
 import { $, messageOf } from './page.js';
-
-/** @typedef {import('./pkg/dragteach_web.js').WebHandle} WebHandle */
 
 /**
  * Builds the chooser and wires the file button and dropping onto the page.
@@ -15,8 +17,45 @@ export function setupRobots(handle, onChange) {
   const select = /** @type {HTMLSelectElement} */ ($('robot-choice'));
   const file = /** @type {HTMLInputElement} */ ($('robot-file'));
   const error = $('robot-error');
+  const meshNote = $('robot-meshes');
   /** The file a description was opened from, when the robot shown came from one. */
   let opened = '';
+
+  /**
+   * Reads the mesh files the robot shown names, each from the first place `bytesAt` gives
+   * bytes for (null: none there), and says which could not be had.
+   * @param {(place: string) => Promise<Uint8Array | null>} bytesAt
+   */
+  async function readMeshes(bytesAt) {
+    const problems = [];
+    for (const name of handle.meshes_missing()) {
+      let why = 'not found';
+      for (const place of WebHandle.mesh_places(name)) {
+        let bytes = null;
+        try {
+          bytes = await bytesAt(place);
+        } catch {
+          bytes = null;
+        }
+        if (!bytes) continue;
+        try {
+          handle.add_mesh(name, bytes);
+          why = '';
+        } catch (e) {
+          why = messageOf(e);
+        }
+        break;
+      }
+      if (why) problems.push(why === 'not found' ? `${name}: not found` : why);
+    }
+    const text = problems.length
+      ? `${problems.length > 1 ? `${problems.length} meshes` : '1 mesh'} not drawn (${problems.length > 1 ? 'their links are' : 'its link is'} drawn as links): ${problems.join('; ')}`
+      : '';
+    meshNote.textContent = text;
+    meshNote.title = text;
+    meshNote.hidden = !text;
+    if (text) console.warn(`dragteach: ${text}`);
+  }
 
   /** @param {string} message */
   const showError = (message) => {
@@ -73,6 +112,47 @@ export function setupRobots(handle, onChange) {
      * @param {string} name the file's name, shown beside the robot's
      */
     load: (text, name = 'a file') => change(() => handle.load_robot(text), name),
+    /**
+     * Loads a description fetched from `url`, then its meshes from beside it.
+     * @param {string} text
+     * @param {URL} url
+     */
+    loadFrom: async (text, url) => {
+      const name = api.load(text, url.pathname.split('/').pop() || url.host);
+      if (name === null) return null;
+      await readMeshes(async (place) => {
+        const reply = await fetch(new URL(place, url));
+        return reply.ok ? new Uint8Array(await reply.arrayBuffer()) : null;
+      });
+      return name;
+    },
+    /**
+     * Loads the description among `files` (a .urdf, .xml or .json; else the first), then its
+     * meshes from the others, matched by file name.
+     * @param {File[]} files
+     */
+    loadFiles: async (files) => {
+      const described = files.find((f) => /\.(urdf|xml|json)$/i.test(f.name)) ?? files[0];
+      if (!described) return null;
+      let text;
+      try {
+        text = await described.text();
+      } catch (e) {
+        showError(`${described.name} could not be read: ${messageOf(e)}`);
+        return null;
+      }
+      const name = api.load(text, described.name);
+      if (name === null) return null;
+      const others = files.filter((f) => f !== described);
+      await readMeshes(async (place) => {
+        const base = place.split('/').pop();
+        const f = others.find((o) => o.name === base);
+        return f ? new Uint8Array(await f.arrayBuffer()) : null;
+      });
+      return name;
+    },
+    /** The note on meshes not drawn ('' when none). */
+    meshNote: () => (meshNote.hidden ? '' : meshNote.textContent ?? ''),
     /** Lists the robots again (the arm shown became the bridge's). */
     refresh: render,
     /** The message shown for the last refusal ('' when none). */
@@ -82,17 +162,9 @@ export function setupRobots(handle, onChange) {
   select.addEventListener('change', () => {
     if (select.value) api.choose(select.value);
   });
-  /** @param {File} f */
-  const openFile = async (f) => {
-    try {
-      api.load(await f.text(), f.name);
-    } catch (e) {
-      showError(`${f.name} could not be read: ${messageOf(e)}`);
-    }
-  };
   file.addEventListener('change', () => {
-    const f = file.files?.[0];
-    if (f) openFile(f);
+    const files = Array.from(file.files ?? []);
+    if (files.length) api.loadFiles(files);
     file.value = '';
   });
   // A robot file dropped anywhere on the page.
@@ -100,10 +172,10 @@ export function setupRobots(handle, onChange) {
     if (e.dataTransfer?.types.includes('Files')) e.preventDefault();
   });
   window.addEventListener('drop', (e) => {
-    const f = e.dataTransfer?.files?.[0];
-    if (!f) return;
+    const files = Array.from(e.dataTransfer?.files ?? []);
+    if (!files.length) return;
     e.preventDefault();
-    openFile(f);
+    api.loadFiles(files);
   });
 
   render();
@@ -138,8 +210,7 @@ export async function robotFromAddress(robots, handle) {
   try {
     const reply = await fetch(url);
     if (!reply.ok) return refuse(`?robot=${wanted}: the server answered ${reply.status} ${reply.statusText}`);
-    const name = url.pathname.split('/').pop() || url.host;
-    return robots.load(await reply.text(), name);
+    return await robots.loadFrom(await reply.text(), url);
   } catch (e) {
     return refuse(`?robot=${wanted} could not be fetched: ${messageOf(e)}`);
   }

@@ -362,6 +362,60 @@ const tests = [
     assert(/404/.test(shown), `the refusal says why: ${shown}`);
     figures.missing_robot_message = shown;
   }],
+
+  ['a URDF\'s meshes come from beside its address, or with it when dropped; one not had is named', async () => {
+    const six = readFileSync(join(robotsDir, 'schunk_6dof.urdf'), 'utf8');
+    let k = 0;
+    const meshy = six.replace(/<geometry>\s*<cylinder\b[^>]*\/>\s*<\/geometry>/g, (m) => {
+      k += 1;
+      if (k === 2) return '<geometry><mesh filename="package://lab/meshes/link.stl" scale="0.06 0.06 0.2"/></geometry>';
+      if (k === 3) return '<geometry><mesh filename="package://lab/meshes/gone.stl"/></geometry>';
+      return m;
+    });
+    assert(k >= 3 && meshy.includes('link.stl') && meshy.includes('gone.stl'), `the edit took (${k} cylinders)`);
+    // A unit cube centred on its frame, as ASCII STL.
+    const c = (i) => [(i & 1) - 0.5, ((i >> 1) & 1) - 0.5, ((i >> 2) & 1) - 0.5];
+    const quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+    const facet = (t) => `facet normal 0 0 0\nouter loop\n${t.map((i) => `vertex ${c(i).join(' ')}\n`).join('')}endloop\nendfacet\n`;
+    const cube = `solid cube\n${quads.map((q) => facet([q[0], q[1], q[2]]) + facet([q[0], q[2], q[3]])).join('')}endsolid cube\n`;
+    await page.route((u) => u.pathname === '/lab/urdf/meshy.urdf', (r) => r.fulfill({ status: 200, contentType: 'application/xml', body: meshy }));
+    await page.route((u) => u.pathname === '/lab/meshes/link.stl', (r) => r.fulfill({ status: 200, contentType: 'model/stl', body: cube }));
+    await page.goto(`${url}?robot=/lab/urdf/meshy.urdf`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
+    await untilInPage(page, () => {
+      const d = window.dragteach;
+      const seen = { ready: !!d?.ready, error: d?.error ?? null };
+      return { done: seen.ready || !!seen.error, seen };
+    }, null, 'the page starts with the meshed URDF', 90_000);
+    const st = await state();
+    assert(st.q_rad.length === 6, `the addressed robot has six joints: ${st.q_rad.length}`);
+    const missing = () => evaluate(page, () => window.dragteach.handle.meshes_missing());
+    const note = () => evaluate(page, () => window.dragteach.robots.meshNote());
+    let left = await missing();
+    assert(JSON.stringify(left) === JSON.stringify(['package://lab/meshes/gone.stl']), `fetched from ../meshes beside the URDF: ${left}`);
+    let said = await note();
+    assert(/^1 mesh not drawn/.test(said) && /gone\.stl: not found/.test(said), `the missing mesh is named: ${said}`);
+    figures.mesh_missing_note = said;
+
+    // Dropped with the URDF: a file that is no mesh is refused, naming it; a good one is drawn.
+    const dropFiles = (files) => evaluate(page, (fs) => {
+      const dt = new DataTransfer();
+      for (const [name, text] of fs) dt.items.add(new File([text], name));
+      document.getElementById('canvas').dispatchEvent(new DragEvent('drop', { dataTransfer: dt, bubbles: true, cancelable: true }));
+    }, files);
+    await dropFiles([['meshy.urdf', meshy], ['gone.stl', 'solid broken\nfacet normal']]);
+    await page.waitForFunction(() => /gone\.stl/.test(window.dragteach.robots.meshNote()) && !/not found/.test(window.dragteach.robots.meshNote()), null, { timeout: 5000 });
+    said = await note();
+    assert(/"gone\.stl"/.test(said), `the unreadable mesh is named: ${said}`);
+    figures.mesh_unreadable_note = said;
+    await dropFiles([['meshy.urdf', meshy], ['gone.stl', cube]]);
+    await page.waitForFunction(() => window.dragteach.handle.meshes_missing().length === 0, null, { timeout: 5000 });
+    left = await missing();
+    assert(left.length === 0, `every mesh is drawn: ${left}`);
+    assert(await note() === '', 'the note is gone');
+    // The places looked at first answer 404, which the browser logs; nothing else may.
+    const others = consoleErrors.filter((e) => !/Failed to load resource/.test(e));
+    assert(others.length === 0, `console errors: ${others.join(' | ')}`);
+  }],
 ];
 
 const [passed, failed] = await runTests(tests);

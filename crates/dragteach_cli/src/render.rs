@@ -1,8 +1,9 @@
 //! The `render` subcommand: an off-screen PNG of the arm at a configuration, with the hand
 //! force as an arrow and, with `--safety FILE`, the safety configuration's zones drawn
-//! translucent.
+//! translucent. A URDF's mesh files are read from beside it (`RobotMeshes::places`); a
+//! missing or unreadable one is named once on stderr, and its link drawn as links.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -10,7 +11,9 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use dragteach_core::{Robot, SafetyConfig};
 use dragteach_render::glam::Vec3;
-use dragteach_render::{OffscreenRenderer, add_zones, camera_for_robot, scene_for_robot};
+use dragteach_render::{
+    OffscreenRenderer, RobotMeshes, add_zones, camera_for_robot, scene_for_robot_with,
+};
 use serde_json::json;
 
 /// Arguments of `dragteach render`.
@@ -55,9 +58,47 @@ fn parse_force(text: &str) -> Result<Vec3> {
     Ok(Vec3::from_array(f))
 }
 
+/// The mesh files `robot` names, read from where `RobotMeshes::places` says, relative to the
+/// directory of the description at `path` (the working directory for a shipped arm). Each
+/// one missing or unreadable is said once on stderr; the names of those, as the second value.
+pub fn read_meshes(robot: &Robot, path: Option<&Path>) -> (RobotMeshes, Vec<String>) {
+    let dir = path
+        .and_then(Path::parent)
+        .map_or_else(PathBuf::new, Path::to_path_buf);
+    let mut meshes = RobotMeshes::default();
+    let mut missing = Vec::new();
+    for name in RobotMeshes::needed(robot) {
+        let places = RobotMeshes::places(&name);
+        let found = places
+            .iter()
+            .map(|p| dir.join(p))
+            .find_map(|file| std::fs::read(&file).ok().map(|bytes| (file, bytes)));
+        let outcome = match found {
+            Some((file, bytes)) => meshes
+                .read(&name, &bytes)
+                .map_err(|e| format!("{} ({e})", file.display())),
+            None => Err(format!(
+                "not found (looked for {})",
+                places
+                    .iter()
+                    .map(|p| dir.join(p).display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )),
+        };
+        if let Err(why) = outcome {
+            eprintln!("dragteach: mesh {name:?}: {why}; its link is drawn as links");
+            missing.push(name);
+        }
+    }
+    (meshes, missing)
+}
+
 /// Renders the scene and writes the PNG; prints
-/// `{"out":..,"width":..,"height":..,"adapter":..,"render_ms":..}` on stdout.
-pub fn run(robot: &Robot, args: &RenderArgs) -> Result<ExitCode> {
+/// `{"out":..,"width":..,"height":..,"adapter":..,"render_ms":..,"meshes_missing":[..]}` on
+/// stdout. `robot_path` is where the robot's description was read from, if from a file: its
+/// meshes are looked for beside it.
+pub fn run(robot: &Robot, robot_path: Option<&Path>, args: &RenderArgs) -> Result<ExitCode> {
     let q = match &args.q {
         Some(text) => crate::cli::parse_joints(robot, text).context("--q")?,
         None => robot.home(),
@@ -68,7 +109,8 @@ pub fn run(robot: &Robot, args: &RenderArgs) -> Result<ExitCode> {
         .map(parse_force)
         .transpose()
         .context("--force")?;
-    let mut scene = scene_for_robot(robot, &q, force);
+    let (meshes, meshes_missing) = read_meshes(robot, robot_path);
+    let mut scene = scene_for_robot_with(robot, &q, force, &meshes);
     if let Some(path) = &args.safety {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -90,6 +132,7 @@ pub fn run(robot: &Robot, args: &RenderArgs) -> Result<ExitCode> {
         "height": args.height,
         "adapter": renderer.adapter_info().name,
         "render_ms": render_ms,
+        "meshes_missing": meshes_missing,
     });
     println!("{line}");
     Ok(ExitCode::SUCCESS)
@@ -109,6 +152,71 @@ mod tests {
         assert!(parse_force("1,2,inf").is_err());
     }
 
+    /// A URDF in a package's `urdf/` finds its `package://` mesh in the package's
+    /// `meshes/`; a missing one and an unreadable one are named, the arm still drawn.
+    #[test]
+    fn meshes_are_read_from_beside_the_urdf_and_missing_ones_are_named() {
+        let dir = std::env::temp_dir().join(format!("dragteach-meshes-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("arm/urdf")).expect("temp dir");
+        std::fs::create_dir_all(dir.join("arm/meshes")).expect("temp dir");
+        let stl = "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\n\
+                   vertex 0 0.1 0\nendloop\nendfacet\nendsolid t\n";
+        std::fs::write(dir.join("arm/meshes/link.stl"), stl).expect("mesh");
+        std::fs::write(dir.join("arm/meshes/bad.stl"), "solid t\nfacet nonsense").expect("mesh");
+        let link = |name: &str, mesh: &str| {
+            format!(
+                r#"<link name="{name}"><visual><geometry><mesh filename="{mesh}"/></geometry></visual></link>"#
+            )
+        };
+        let joint = |name: &str, parent: &str, child: &str| {
+            format!(
+                r#"<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>
+                   <origin xyz="0 0 0.2"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" velocity="1" effort="1"/></joint>"#
+            )
+        };
+        let urdf = format!(
+            r#"<robot name="arm">{}{}{}{}<link name="l3"/>{}{}{}</robot>"#,
+            link("base", "package://arm/meshes/link.stl"),
+            link("l1", "package://arm/meshes/link.stl"),
+            link("l2", "package://arm/meshes/gone.stl"),
+            link("l2b", "package://arm/meshes/bad.stl"),
+            joint("j1", "base", "l1"),
+            joint("j2", "l1", "l2"),
+            joint("j3", "l2", "l3"),
+        )
+        .replace(
+            r#"<link name="l3"/>"#,
+            r#"<link name="l3"/><joint name="f" type="fixed"><parent link="l1"/><child link="l2b"/></joint>"#,
+        );
+        let path = dir.join("arm/urdf/arm.urdf");
+        std::fs::write(&path, &urdf).expect("urdf");
+        let robot = Robot::from_urdf(&urdf, None, Some("l3")).expect("the arm reads");
+        let (meshes, missing) = read_meshes(&robot, Some(&path));
+        assert!(meshes.get("package://arm/meshes/link.stl").is_some());
+        assert_eq!(
+            missing,
+            [
+                "package://arm/meshes/gone.stl",
+                "package://arm/meshes/bad.stl"
+            ]
+        );
+        let out = dir.join("arm.png");
+        let args = RenderArgs {
+            q: None,
+            force: None,
+            width: 64,
+            height: 64,
+            out: out.clone(),
+            safety: None,
+        };
+        assert_eq!(
+            run(&robot, Some(&path), &args).expect("render"),
+            ExitCode::SUCCESS
+        );
+        assert!(out.exists());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     /// Needs a graphics adapter (CI: the CPU Vulkan driver); fails without one.
     #[test]
     fn render_writes_a_png_of_the_requested_size() {
@@ -123,7 +231,7 @@ mod tests {
             out: out.clone(),
             safety: None,
         };
-        let code = run(&Robot::paper_arm(), &args).expect("render");
+        let code = run(&Robot::paper_arm(), None, &args).expect("render");
         assert_eq!(code, ExitCode::SUCCESS);
         let image = image::open(&out).expect("a PNG").to_rgba8();
         assert_eq!(image.dimensions(), (128, 64));
@@ -153,8 +261,8 @@ mod tests {
             safety,
         };
         let robot = Robot::paper_arm();
-        run(&robot, &args("plain.png", None)).expect("render");
-        run(&robot, &args("zones.png", Some(safety.clone()))).expect("render");
+        run(&robot, None, &args("plain.png", None)).expect("render");
+        run(&robot, None, &args("zones.png", Some(safety.clone()))).expect("render");
         let plain = image::open(dir.join("plain.png"))
             .expect("a PNG")
             .to_rgba8();
@@ -172,7 +280,7 @@ mod tests {
         );
         assert!(redness(a) > redness(b) + 25, "{a:?} against {b:?}");
         std::fs::write(&safety, r#"{"zones": [{"kind": "keep_out"}]}"#).expect("write");
-        let e = run(&robot, &args("bad.png", Some(safety))).expect_err("a box needs corners");
+        let e = run(&robot, None, &args("bad.png", Some(safety))).expect_err("a box needs corners");
         assert!(format!("{e:#}").contains("safety.json"), "{e:#}");
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -187,6 +295,6 @@ mod tests {
             out: PathBuf::from("unused.png"),
             safety: None,
         };
-        assert!(run(&Robot::paper_arm(), &args).is_err());
+        assert!(run(&Robot::paper_arm(), None, &args).is_err());
     }
 }

@@ -3,7 +3,7 @@
 
 use glam::{Mat4, Vec3};
 
-use crate::arm_geometry::{ArmPaint, push_arm};
+use crate::arm_geometry::{ArmPaint, MeshInstances, Solids, push_arm};
 use crate::instance::{Instance, LineVertex, along, ball};
 use crate::mesh::{SHAPE_COUNT, Shape};
 use crate::palette::{self, Rgba};
@@ -42,6 +42,10 @@ pub(crate) struct DrawList {
     pub opaque: [Vec<Instance>; SHAPE_COUNT],
     /// Translucent solids (the ghost), drawn after the opaque ones without depth writes.
     pub translucent: [Vec<Instance>; SHAPE_COUNT],
+    /// Opaque meshes of robot descriptions, by mesh.
+    pub opaque_meshes: Vec<MeshInstances>,
+    /// Translucent meshes (ghosts), by mesh.
+    pub translucent_meshes: Vec<MeshInstances>,
     /// Zones and floors: translucent cubes seen from both sides, drawn last.
     pub zones: Vec<Instance>,
     /// Line list: pairs of vertices.
@@ -53,6 +57,11 @@ impl DrawList {
     fn clear(&mut self) {
         self.opaque.iter_mut().for_each(Vec::clear);
         self.translucent.iter_mut().for_each(Vec::clear);
+        for meshes in [&mut self.opaque_meshes, &mut self.translucent_meshes] {
+            // A mesh no scene holds any more is let go; the others keep their lists.
+            meshes.retain(|m| std::sync::Arc::strong_count(&m.mesh) > 1);
+            meshes.iter_mut().for_each(|m| m.instances.clear());
+        }
         self.zones.clear();
         self.lines.clear();
     }
@@ -100,12 +109,20 @@ impl DrawList {
     pub fn build(&mut self, scene: &Scene) {
         self.clear();
         if let Some(arm) = &scene.arm {
-            push_arm(arm, ArmPaint::Solid, &mut self.opaque);
+            let mut out = Solids {
+                shapes: &mut self.opaque,
+                meshes: &mut self.opaque_meshes,
+            };
+            push_arm(arm, ArmPaint::Solid, &mut out);
         }
         for ghost in scene.ghost.iter().chain(&scene.ghosts) {
             let mut c = palette::GHOST;
             c[3] = ghost.opacity.clamp(0.0, 1.0);
-            push_arm(&ghost.arm, ArmPaint::Ghost(c), &mut self.translucent);
+            let mut out = Solids {
+                shapes: &mut self.translucent,
+                meshes: &mut self.translucent_meshes,
+            };
+            push_arm(&ghost.arm, ArmPaint::Ghost(c), &mut out);
         }
         if let Some(handle) = &scene.handle {
             let c = match handle.state {
@@ -350,6 +367,7 @@ mod tests {
             }],
             world_from_tool: Mat4::from_translation(Vec3::new(0.3, 0.0, 0.3)),
             style: ArmStyle::default(),
+            look: crate::scene::ArmLook::Links,
         };
         let scene = Scene {
             arm: Some(arm.clone()),

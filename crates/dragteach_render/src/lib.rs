@@ -38,6 +38,7 @@ mod error;
 pub mod image_compare;
 mod instance;
 mod mesh;
+mod mesh_file;
 #[cfg(not(target_family = "wasm"))]
 mod offscreen;
 pub mod palette;
@@ -50,18 +51,21 @@ mod surface;
 
 pub use camera::{Camera, ray_sphere_hit};
 pub use error::RenderError;
+pub use mesh::MeshVertex;
+pub use mesh_file::{MeshError, TriangleMesh, read_mesh};
 #[cfg(not(target_family = "wasm"))]
 pub use offscreen::{
     AdapterChoice, IMAGE_FORMAT, OffscreenRenderer, SUPPORTED_FORMATS, render_to_image,
 };
 pub use renderer::{DEPTH_FORMAT, Renderer, best_sample_count};
 pub use robot_scene::{
-    FORCE_FULL_SCALE_N, FORCE_METRES_PER_NEWTON, add_zones, arm_pose, camera_for_robot,
-    chain_length_m, mat4_from_isometry, scene_for_robot, vec3_from,
+    FORCE_FULL_SCALE_N, FORCE_METRES_PER_NEWTON, RobotMeshes, add_zones, arm_pose, arm_pose_with,
+    camera_for_robot, chain_length_m, mat4_from_isometry, scene_for_robot, scene_for_robot_with,
+    vec3_from,
 };
 pub use scene::{
-    ArmPose, ArmStyle, FloorPlane, ForceArrow, Ghost, GrabHandle, Grid, HandleState, JointPose,
-    RotationRing, Scene, ToolPath, ZoneBox, ZoneStyle,
+    ArmLook, ArmPose, ArmStyle, FloorPlane, ForceArrow, Ghost, GrabHandle, Grid, HandleState,
+    JointPose, PlacedVisual, RotationRing, Scene, ToolPath, VisualShape, ZoneBox, ZoneStyle,
 };
 pub use surface::SurfaceRenderer;
 

@@ -1,12 +1,15 @@
 //! The renderer: pipelines, meshes and buffers, and the draw of a [`Scene`] into any
 //! texture view.
 
+use std::sync::{Arc, Weak};
+
 use wgpu::util::DeviceExt;
 
 use crate::camera::Camera;
 use crate::draw_list::DrawList;
 use crate::instance::{Instance, LineVertex};
-use crate::mesh::{SHAPE_COUNT, Shape};
+use crate::mesh::{MeshVertex, SHAPE_COUNT, Shape};
+use crate::mesh_file::TriangleMesh;
 use crate::palette;
 use crate::pipeline::PipelineFactory;
 use crate::scene::Scene;
@@ -31,6 +34,55 @@ struct GpuMesh {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     index_count: u32,
+    index_format: wgpu::IndexFormat,
+}
+
+impl GpuMesh {
+    fn new(
+        device: &wgpu::Device,
+        vertices: &[MeshVertex],
+        indices: &[u8],
+        index_count: usize,
+        index_format: wgpu::IndexFormat,
+    ) -> Self {
+        Self {
+            vertices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("dragteach mesh vertices"),
+                contents: bytemuck::cast_slice(vertices),
+                usage: wgpu::BufferUsages::VERTEX,
+            }),
+            indices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("dragteach mesh indices"),
+                contents: indices,
+                usage: wgpu::BufferUsages::INDEX,
+            }),
+            index_count: index_count as u32,
+            index_format,
+        }
+    }
+
+    /// Draws `batch` of the bound instance buffer with this mesh.
+    fn draw(&self, pass: &mut wgpu::RenderPass<'_>, instances: &wgpu::Buffer, batch: Batch) {
+        if batch.count == 0 {
+            return;
+        }
+        let stride = std::mem::size_of::<Instance>() as u64;
+        // Offsetting the buffer, not `first_instance`, keeps WebGL2 (no base instance) on
+        // the same path.
+        let start = u64::from(batch.first) * stride;
+        let end = start + u64::from(batch.count) * stride;
+        pass.set_vertex_buffer(0, self.vertices.slice(..));
+        pass.set_vertex_buffer(1, instances.slice(start..end));
+        pass.set_index_buffer(self.indices.slice(..), self.index_format);
+        pass.draw_indexed(0..self.index_count, 0, 0..batch.count);
+    }
+}
+
+/// A description's mesh uploaded, kept while some scene still holds the mesh.
+#[derive(Debug)]
+struct UploadedMesh {
+    mesh: Weak<TriangleMesh>,
+    gpu: GpuMesh,
 }
 
 /// A vertex buffer that grows (to the next power of two) when a frame needs more.
@@ -112,6 +164,9 @@ pub struct Renderer {
     zones: wgpu::RenderPipeline,
     lines: wgpu::RenderPipeline,
     meshes: Vec<GpuMesh>,
+    uploaded: Vec<UploadedMesh>,
+    /// This frame's mesh batches (index into `uploaded`), opaque then translucent.
+    mesh_batches: Vec<(usize, Batch, bool)>,
     instances: GrowingBuffer,
     line_vertices: GrowingBuffer,
     targets: Option<FrameTargets>,
@@ -186,19 +241,13 @@ impl Renderer {
             .iter()
             .map(|shape| {
                 let data = shape.mesh();
-                GpuMesh {
-                    vertices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                        label: Some("dragteach mesh vertices"),
-                        contents: bytemuck::cast_slice(&data.vertices),
-                        usage: wgpu::BufferUsages::VERTEX,
-                    }),
-                    indices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                        label: Some("dragteach mesh indices"),
-                        contents: bytemuck::cast_slice(&data.indices),
-                        usage: wgpu::BufferUsages::INDEX,
-                    }),
-                    index_count: data.indices.len() as u32,
-                }
+                GpuMesh::new(
+                    device,
+                    &data.vertices,
+                    bytemuck::cast_slice(&data.indices),
+                    data.indices.len(),
+                    wgpu::IndexFormat::Uint16,
+                )
             })
             .collect();
         Self {
@@ -211,6 +260,8 @@ impl Renderer {
             zones: pipes.double_sided_translucent(&mesh_module),
             lines: pipes.lines(&line_module),
             meshes,
+            uploaded: Vec::new(),
+            mesh_batches: Vec::new(),
             instances: GrowingBuffer::new(device, "dragteach instances", 64 * 1024),
             line_vertices: GrowingBuffer::new(device, "dragteach lines", 16 * 1024),
             targets: None,
@@ -283,6 +334,7 @@ impl Renderer {
 
             pass.set_pipeline(&self.solid_opaque);
             self.draw_batches(&mut pass, &batches[..SHAPE_COUNT]);
+            self.draw_mesh_batches(&mut pass, false);
 
             let line_count = self.draw_list.lines.len() as u32;
             if line_count > 0 {
@@ -293,6 +345,7 @@ impl Renderer {
 
             pass.set_pipeline(&self.solid_translucent);
             self.draw_batches(&mut pass, &batches[SHAPE_COUNT..]);
+            self.draw_mesh_batches(&mut pass, true);
 
             // Zones last, over everything, seen from both sides.
             if zones.count > 0 {
@@ -306,20 +359,42 @@ impl Renderer {
     }
 
     fn draw_batches(&self, pass: &mut wgpu::RenderPass<'_>, batches: &[Batch]) {
-        let stride = std::mem::size_of::<Instance>() as u64;
         for (mesh, batch) in self.meshes.iter().zip(batches) {
-            if batch.count == 0 {
-                continue;
-            }
-            // Offsetting the buffer, not `first_instance`, keeps WebGL2 (no base instance)
-            // on the same path.
-            let start = u64::from(batch.first) * stride;
-            let end = start + u64::from(batch.count) * stride;
-            pass.set_vertex_buffer(0, mesh.vertices.slice(..));
-            pass.set_vertex_buffer(1, self.instances.buffer.slice(start..end));
-            pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint16);
-            pass.draw_indexed(0..mesh.index_count, 0, 0..batch.count);
+            mesh.draw(pass, &self.instances.buffer, *batch);
         }
+    }
+
+    fn draw_mesh_batches(&self, pass: &mut wgpu::RenderPass<'_>, translucent: bool) {
+        for &(k, batch, t) in &self.mesh_batches {
+            if t == translucent {
+                self.uploaded[k]
+                    .gpu
+                    .draw(pass, &self.instances.buffer, batch);
+            }
+        }
+    }
+
+    /// The index in `uploaded` of `mesh`, uploading it the first time it is drawn.
+    fn uploaded_index(&mut self, device: &wgpu::Device, mesh: &Arc<TriangleMesh>) -> usize {
+        let here = Arc::downgrade(mesh);
+        if let Some(k) = self
+            .uploaded
+            .iter()
+            .position(|u| Weak::ptr_eq(&u.mesh, &here))
+        {
+            return k;
+        }
+        self.uploaded.push(UploadedMesh {
+            mesh: here,
+            gpu: GpuMesh::new(
+                device,
+                &mesh.vertices,
+                bytemuck::cast_slice(&mesh.indices),
+                mesh.indices.len(),
+                wgpu::IndexFormat::Uint32,
+            ),
+        });
+        self.uploaded.len() - 1
     }
 
     fn clear_colour(&self, scene: &Scene) -> wgpu::Color {
@@ -420,6 +495,39 @@ impl Renderer {
             count: self.draw_list.zones.len() as u32,
         };
         self.staging.extend_from_slice(&self.draw_list.zones);
+        // Meshes no scene holds any more are let go.
+        self.uploaded.retain(|u| u.mesh.strong_count() > 0);
+        self.mesh_batches.clear();
+        for translucent in [false, true] {
+            let count = if translucent {
+                self.draw_list.translucent_meshes.len()
+            } else {
+                self.draw_list.opaque_meshes.len()
+            };
+            for m in 0..count {
+                let entry = if translucent {
+                    &self.draw_list.translucent_meshes[m]
+                } else {
+                    &self.draw_list.opaque_meshes[m]
+                };
+                if entry.instances.is_empty() {
+                    continue;
+                }
+                let mesh = Arc::clone(&entry.mesh);
+                let batch = Batch {
+                    first: self.staging.len() as u32,
+                    count: entry.instances.len() as u32,
+                };
+                let list = if translucent {
+                    &self.draw_list.translucent_meshes[m].instances
+                } else {
+                    &self.draw_list.opaque_meshes[m].instances
+                };
+                self.staging.extend_from_slice(list);
+                let k = self.uploaded_index(device, &mesh);
+                self.mesh_batches.push((k, batch, translucent));
+            }
+        }
         self.instances
             .upload(device, queue, bytemuck::cast_slice(&self.staging));
         self.line_vertices.upload(

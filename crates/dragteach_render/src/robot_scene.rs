@@ -1,14 +1,19 @@
 //! Scenes from the core robot model: the arm at a configuration, with its limit tints.
 
+use std::sync::Arc;
+
+use dragteach_core::robot::Shape as ModelShape;
 use dragteach_core::safety::{ZoneKind, ZoneSpec};
 use dragteach_core::{JointVector, Robot, objective};
 use glam::{Mat4, Vec3};
 use nalgebra::Isometry3;
 
 use crate::camera::Camera;
+use crate::mesh_file::{MeshError, TriangleMesh, read_mesh};
+use crate::palette;
 use crate::scene::{
-    ArmPose, ArmStyle, FloorPlane, ForceArrow, GrabHandle, Grid, HandleState, JointPose, Scene,
-    ZoneBox, ZoneStyle,
+    ArmLook, ArmPose, ArmStyle, FloorPlane, ForceArrow, GrabHandle, Grid, HandleState, JointPose,
+    PlacedVisual, Scene, VisualShape, ZoneBox, ZoneStyle,
 };
 
 /// Arrow length per newton of a hand force drawn by [`scene_for_robot`].
@@ -18,7 +23,10 @@ pub const FORCE_FULL_SCALE_N: f32 = 30.0;
 
 /// A rigid transform from the core's `f64` type to a `glam` matrix.
 pub fn mat4_from_isometry(iso: &Isometry3<f64>) -> Mat4 {
-    let m = iso.to_homogeneous();
+    mat4_from_homogeneous(&iso.to_homogeneous())
+}
+
+fn mat4_from_homogeneous(m: &nalgebra::Matrix4<f64>) -> Mat4 {
     // nalgebra stores matrices column-major, as glam does.
     let mut cols = [0f32; 16];
     for (dst, src) in cols.iter_mut().zip(m.as_slice()) {
@@ -32,9 +40,120 @@ pub fn vec3_from(v: &nalgebra::Vector3<f64>) -> Vec3 {
     Vec3::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
+/// The mesh files a robot's visuals name, as far as they have been read: the renderer draws
+/// a mesh visual whose file is here, and the body of one whose file is not as links.
+///
+/// # Examples
+/// ```
+/// use dragteach_render::{RobotMeshes, read_mesh};
+/// let mut meshes = RobotMeshes::default();
+/// let ascii = b"solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n\
+///               vertex 0 1 0\nendloop\nendfacet\nendsolid t\n";
+/// meshes.read("package://arm/meshes/link1.stl", ascii)?;
+/// assert!(meshes.get("package://arm/meshes/link1.stl").is_some());
+/// # Ok::<(), dragteach_render::MeshError>(())
+/// ```
+#[derive(Debug, Clone, Default)]
+pub struct RobotMeshes {
+    read: Vec<(String, Arc<TriangleMesh>)>,
+}
+
+impl RobotMeshes {
+    /// The mesh file names a robot's visuals give, each once, in the description's order.
+    pub fn needed(robot: &Robot) -> Vec<String> {
+        let mut names: Vec<String> = Vec::new();
+        for visual in &robot.model().visuals {
+            if let ModelShape::Mesh { filename, .. } = &visual.shape
+                && !names.contains(filename)
+            {
+                names.push(filename.clone());
+            }
+        }
+        names
+    }
+
+    /// Reads the file `filename` names (as the description spells it) from its bytes.
+    pub fn read(&mut self, filename: &str, bytes: &[u8]) -> Result<(), MeshError> {
+        let mesh = read_mesh(file_part(filename), bytes)?;
+        self.insert(filename, mesh);
+        Ok(())
+    }
+
+    /// Keeps `mesh` as the file `filename` names.
+    pub fn insert(&mut self, filename: &str, mesh: TriangleMesh) {
+        let mesh = Arc::new(mesh);
+        match self.read.iter_mut().find(|(name, _)| name == filename) {
+            Some(entry) => entry.1 = mesh,
+            None => self.read.push((filename.to_owned(), mesh)),
+        }
+    }
+
+    /// The mesh read for `filename`.
+    pub fn get(&self, filename: &str) -> Option<&Arc<TriangleMesh>> {
+        self.read
+            .iter()
+            .find_map(|(name, mesh)| (name == filename).then_some(mesh))
+    }
+
+    /// Where to look for the file `filename` names, relative to the description's own
+    /// location (its directory, or its URL's), nearest first. ROS's
+    /// `package://PACKAGE/PATH` is looked for as `PATH` and `../PATH` (a package's `urdf/`
+    /// beside its `meshes/`), then `PACKAGE/PATH` and `../PACKAGE/PATH`; `file://PATH` is
+    /// `PATH`; anything else is taken as it is.
+    ///
+    /// # Examples
+    /// ```
+    /// use dragteach_render::RobotMeshes;
+    /// assert_eq!(
+    ///     RobotMeshes::places("package://arm/meshes/a.stl"),
+    ///     ["meshes/a.stl", "../meshes/a.stl", "arm/meshes/a.stl", "../arm/meshes/a.stl"]
+    /// );
+    /// assert_eq!(RobotMeshes::places("file:///srv/a.stl"), ["/srv/a.stl"]);
+    /// assert_eq!(RobotMeshes::places("meshes/a.glb"), ["meshes/a.glb"]);
+    /// ```
+    pub fn places(filename: &str) -> Vec<String> {
+        if let Some(rest) = filename.strip_prefix("package://") {
+            let path = rest.split_once('/').map_or("", |(_, path)| path);
+            if path.is_empty() {
+                return vec![rest.to_owned()];
+            }
+            return vec![
+                path.to_owned(),
+                format!("../{path}"),
+                rest.to_owned(),
+                format!("../{rest}"),
+            ];
+        }
+        if let Some(path) = filename.strip_prefix("file://") {
+            return vec![path.to_owned()];
+        }
+        vec![filename.to_owned()]
+    }
+
+    /// The mesh files `robot` names that have not been read.
+    pub fn missing(&self, robot: &Robot) -> Vec<String> {
+        Self::needed(robot)
+            .into_iter()
+            .filter(|name| self.get(name).is_none())
+            .collect()
+    }
+}
+
+/// The last part of a file name or URI (`package://arm/meshes/link1.stl` → `link1.stl`).
+fn file_part(filename: &str) -> &str {
+    filename.rsplit(['/', '\\']).next().unwrap_or(filename)
+}
+
 /// The arm at `q`: every joint frame with its limit proximity, the tool frame, and sizes in
-/// proportion to the robot's [`chain_length_m`]. The base sits at the world origin.
+/// proportion to the robot's [`chain_length_m`]. The base sits at the world origin. An arm
+/// whose description has visuals is drawn with them, its meshes left as links
+/// ([`arm_pose_with`] draws them).
 pub fn arm_pose(robot: &Robot, q: &JointVector) -> ArmPose {
+    arm_pose_with(robot, q, &RobotMeshes::default())
+}
+
+/// [`arm_pose`], with the mesh files read into `meshes` drawn.
+pub fn arm_pose_with(robot: &Robot, q: &JointVector, meshes: &RobotMeshes) -> ArmPose {
     let frames = robot.frames(q);
     let dof = robot.dof();
     let joints = frames
@@ -52,7 +171,71 @@ pub fn arm_pose(robot: &Robot, q: &JointVector) -> ArmPose {
         joints,
         world_from_tool,
         style: ArmStyle::for_chain_length(chain_length_m(robot) as f32),
+        look: look(robot, &frames, meshes),
     }
+}
+
+/// The description's visuals placed by the bodies' frames (`frames[b − 1]` for body b, the
+/// base at the origin), or links where it has none.
+fn look(robot: &Robot, frames: &[Isometry3<f64>], meshes: &RobotMeshes) -> ArmLook {
+    let model = robot.model();
+    if model.visuals.is_empty() {
+        return ArmLook::Links;
+    }
+    let dof = robot.dof();
+    let mut as_links = vec![false; dof + 1];
+    let mut visuals = Vec::with_capacity(model.visuals.len());
+    for visual in &model.visuals {
+        let world_from_body = match visual.body {
+            0 => Mat4::IDENTITY,
+            b if b <= dof => mat4_from_isometry(&frames[b - 1]),
+            _ => continue,
+        };
+        let f = |v: f64| v as f32;
+        let shape = match &visual.shape {
+            ModelShape::Box { size_m } => VisualShape::Box {
+                size_m: Vec3::new(f(size_m[0]), f(size_m[1]), f(size_m[2])),
+            },
+            ModelShape::Cylinder { radius_m, length_m } => VisualShape::Cylinder {
+                radius_m: f(*radius_m),
+                length_m: f(*length_m),
+            },
+            ModelShape::Capsule { radius_m, length_m } => VisualShape::Capsule {
+                radius_m: f(*radius_m),
+                length_m: f(*length_m),
+            },
+            ModelShape::Sphere { radius_m } => VisualShape::Sphere {
+                radius_m: f(*radius_m),
+            },
+            ModelShape::Mesh { filename, scale } => match meshes.get(filename) {
+                Some(mesh) => VisualShape::Mesh {
+                    mesh: Arc::clone(mesh),
+                    scale: Vec3::new(f(scale[0]), f(scale[1]), f(scale[2])),
+                },
+                None => {
+                    as_links[visual.body] = true;
+                    continue;
+                }
+            },
+        };
+        // A description's colours are as displayed (sRGB); the renderer's are linear.
+        let colour = visual.rgba.map(|[r, g, b, a]| {
+            [
+                palette::srgb_to_linear(f(r)),
+                palette::srgb_to_linear(f(g)),
+                palette::srgb_to_linear(f(b)),
+                f(a),
+            ]
+        });
+        visuals.push(PlacedVisual {
+            body: visual.body,
+            world_from_shape: world_from_body
+                * mat4_from_homogeneous(&visual.body_from_shape.to_homogeneous()),
+            shape,
+            colour,
+        });
+    }
+    ArmLook::Visuals { visuals, as_links }
 }
 
 /// The default scene for a robot at `q`: ground grid, world axes, the arm, the grab handle
@@ -67,7 +250,17 @@ pub fn arm_pose(robot: &Robot, q: &JointVector) -> ArmPose {
 /// assert_eq!(scene.arm.as_ref().map(|a| a.joints.len()), Some(4));
 /// ```
 pub fn scene_for_robot(robot: &Robot, q: &JointVector, force_n: Option<Vec3>) -> Scene {
-    let arm = arm_pose(robot, q);
+    scene_for_robot_with(robot, q, force_n, &RobotMeshes::default())
+}
+
+/// [`scene_for_robot`], with the mesh files read into `meshes` drawn.
+pub fn scene_for_robot_with(
+    robot: &Robot,
+    q: &JointVector,
+    force_n: Option<Vec3>,
+    meshes: &RobotMeshes,
+) -> Scene {
+    let arm = arm_pose_with(robot, q, meshes);
     let tool = vec3_from(&robot.fk(q));
     let handle = GrabHandle {
         position_m: tool,

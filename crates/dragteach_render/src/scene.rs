@@ -63,6 +63,8 @@ impl Default for ArmStyle {
 ///
 /// Links are drawn between successive distinct frame origins, starting at the base origin;
 /// frames that coincide (as the first two of a modified D-H chain may) share one point.
+/// An arm whose description has visuals (a URDF's boxes, cylinders, spheres and meshes) is
+/// drawn with them instead ([`ArmLook::Visuals`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmPose {
     /// The base frame in the world.
@@ -73,6 +75,73 @@ pub struct ArmPose {
     pub world_from_tool: Mat4,
     /// Sizes.
     pub style: ArmStyle,
+    /// What the arm is drawn with.
+    pub look: ArmLook,
+}
+
+/// What an arm is drawn with.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum ArmLook {
+    /// Links between the frame origins, joint housings, base plinth and tool flange.
+    #[default]
+    Links,
+    /// The description's own visuals, placed in the world.
+    Visuals {
+        /// Every visual, placed.
+        visuals: Vec<PlacedVisual>,
+        /// By body (0: the base, i + 1: the body after joint i): true where the body is drawn
+        /// as links, as [`ArmLook::Links`] draws it (a body whose mesh is missing).
+        as_links: Vec<bool>,
+    },
+}
+
+/// One visual of an arm's description, placed in the world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacedVisual {
+    /// The body it moves with (0: the base, i + 1: the body after joint i).
+    pub body: usize,
+    /// The shape's own frame in the world.
+    pub world_from_shape: Mat4,
+    /// What is drawn.
+    pub shape: VisualShape,
+    /// Its linear colour; `None` takes the links' colour.
+    pub colour: Option<Rgba>,
+}
+
+/// A visual's shape, in its own frame (URDF's conventions).
+#[derive(Debug, Clone, PartialEq)]
+pub enum VisualShape {
+    /// A box centred on its frame, with these edge lengths.
+    Box {
+        /// Edge lengths along x, y, z.
+        size_m: Vec3,
+    },
+    /// A cylinder along z, centred on its frame.
+    Cylinder {
+        /// Radius.
+        radius_m: f32,
+        /// Length.
+        length_m: f32,
+    },
+    /// A capsule along z, centred on its frame: a cylinder of `length_m` with hemispheres.
+    Capsule {
+        /// Radius.
+        radius_m: f32,
+        /// Length of the cylindrical part.
+        length_m: f32,
+    },
+    /// A sphere centred on its frame.
+    Sphere {
+        /// Radius.
+        radius_m: f32,
+    },
+    /// A triangle mesh, scaled along its frame's axes.
+    Mesh {
+        /// The triangles (shared: the renderer uploads each mesh once).
+        mesh: std::sync::Arc<crate::mesh_file::TriangleMesh>,
+        /// Scale along x, y, z.
+        scale: Vec3,
+    },
 }
 
 /// How the grab handle is drawn.

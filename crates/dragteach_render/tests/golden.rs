@@ -15,8 +15,9 @@ use std::sync::{Mutex, OnceLock};
 use dragteach_core::{JointVector, Robot};
 use dragteach_render::image_compare::{compare, difference_image};
 use dragteach_render::{
-    AdapterChoice, Camera, Ghost, OffscreenRenderer, Scene, ToolPath, ZoneBox, add_zones, arm_pose,
-    camera_for_robot, scene_for_robot, vec3_from,
+    AdapterChoice, ArmLook, Camera, Ghost, OffscreenRenderer, RobotMeshes, Scene, ToolPath,
+    ZoneBox, add_zones, arm_pose, camera_for_robot, scene_for_robot, scene_for_robot_with,
+    vec3_from,
 };
 use glam::Vec3;
 use image::RgbaImage;
@@ -475,6 +476,12 @@ fn a_panda_picture_without_its_wrist_link_fails_against_the_panda_reference() {
     let arm = cut.arm.as_mut().expect("an arm");
     let last = arm.joints.pop().expect("seven joints");
     arm.world_from_tool = last.world_from_joint;
+    // Its visuals go with it.
+    let ArmLook::Visuals { visuals, as_links } = &mut arm.look else {
+        panic!("the shipped Panda is drawn with its visuals");
+    };
+    visuals.retain(|v| v.body < 7);
+    as_links.truncate(7);
     if let Some(handle) = cut.handle.as_mut() {
         handle.position_m = last.world_from_joint.w_axis.truncate();
     }
@@ -493,4 +500,122 @@ fn a_panda_picture_without_its_wrist_link_fails_against_the_panda_reference() {
             assert!(!c.passes(), "{picture} passed against {what}: {c}");
         }
     }
+}
+
+/// A three-joint arm whose second link's visual is `geometry`, and whose base and first link
+/// are boxes.
+fn test_arm_urdf(geometry: &str) -> String {
+    format!(
+        r#"<robot name="two">
+  <link name="base"><visual><origin xyz="0 0 0.05"/><geometry><box size="0.2 0.2 0.1"/></geometry>
+    <material name="dark"><color rgba="0.2 0.2 0.25 1"/></material></visual></link>
+  <link name="upper"><visual><origin xyz="0 0 0.2"/><geometry><cylinder radius="0.04" length="0.4"/></geometry>
+    <material name="white"><color rgba="0.9 0.9 0.9 1"/></material></visual></link>
+  <link name="fore"><visual><origin xyz="0.15 0 0" rpy="0 0 0"/><geometry>{geometry}</geometry>
+    <material name="orange"><color rgba="1 0.5 0.1 1"/></material></visual></link>
+  <link name="hand"><visual><geometry><sphere radius="0.045"/></geometry></visual></link>
+  <link name="tip"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="upper"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="1" effort="10"/></joint>
+  <joint name="j2" type="revolute"><parent link="upper"/><child link="fore"/>
+    <origin xyz="0 0 0.4"/><axis xyz="0 1 0"/><limit lower="-2" upper="2" velocity="1" effort="10"/></joint>
+  <joint name="j3" type="revolute"><parent link="fore"/><child link="hand"/>
+    <origin xyz="0.3 0 0"/><axis xyz="1 0 0"/><limit lower="-3" upper="3" velocity="1" effort="10"/></joint>
+  <joint name="flange" type="fixed"><parent link="hand"/><child link="tip"/><origin xyz="0.05 0 0"/></joint>
+</robot>"#
+    )
+}
+
+/// A unit cube centred on the origin as a binary STL (12 triangles), made here with the
+/// crate that writes STL.
+fn cube_stl() -> Vec<u8> {
+    let c = |i: u32| {
+        [
+            (i & 1) as f32 - 0.5,
+            ((i >> 1) & 1) as f32 - 0.5,
+            ((i >> 2) & 1) as f32 - 0.5,
+        ]
+    };
+    let quads = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let triangles: Vec<stl_io::Triangle> = quads
+        .iter()
+        .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+        .map(|t| stl_io::Triangle {
+            normal: stl_io::Normal::new([0.0; 3]),
+            vertices: t.map(|i| stl_io::Vertex::new(c(i))),
+        })
+        .collect();
+    let mut out = Vec::new();
+    stl_io::write_stl(&mut out, triangles.iter()).expect("writes");
+    out
+}
+
+/// The three-joint arm with its primitive visuals and the shipped Panda with its cylinders are drawn
+/// as their URDFs describe them (a reference each).
+#[test]
+fn a_urdf_arm_is_drawn_with_its_visuals() {
+    let robot = Robot::from_urdf(&test_arm_urdf(r#"<box size="0.3 0.06 0.06"/>"#), None, None)
+        .expect("the test arm reads");
+    let q = robot
+        .joints_from_slice(&[0.5, 0.6, 0.3])
+        .expect("three joints");
+    let scene = scene_for_robot(&robot, &q, None);
+    let ArmLook::Visuals { visuals, as_links } = &scene.arm.as_ref().expect("an arm").look else {
+        panic!("an arm with visuals is drawn with them");
+    };
+    assert_eq!((visuals.len(), as_links.iter().any(|l| *l)), (4, false));
+    check_golden("urdf_visuals", &render(&scene, &camera_for_robot(&robot)));
+}
+
+/// A mesh visual (an STL cube scaled to the box's size) draws as the box does; where its
+/// file is missing, its link is drawn as links, and the picture differs.
+#[test]
+fn a_mesh_visual_draws_like_its_box_and_a_missing_one_as_links() {
+    let boxed = Robot::from_urdf(&test_arm_urdf(r#"<box size="0.3 0.06 0.06"/>"#), None, None)
+        .expect("the box arm reads");
+    let meshed = Robot::from_urdf(
+        &test_arm_urdf(r#"<mesh filename="package://two/meshes/cube.stl" scale="0.3 0.06 0.06"/>"#),
+        None,
+        None,
+    )
+    .expect("the mesh arm reads");
+    assert_eq!(
+        RobotMeshes::needed(&meshed),
+        ["package://two/meshes/cube.stl"]
+    );
+    let mut meshes = RobotMeshes::default();
+    assert_eq!(meshes.missing(&meshed).len(), 1);
+    meshes
+        .read("package://two/meshes/cube.stl", &cube_stl())
+        .expect("the cube reads");
+    assert!(meshes.missing(&meshed).is_empty());
+    let q = boxed
+        .joints_from_slice(&[0.5, 0.6, 0.3])
+        .expect("three joints");
+    let camera = camera_for_robot(&boxed);
+    let reference = render(&scene_for_robot(&boxed, &q, None), &camera);
+    let with_mesh = render(&scene_for_robot_with(&meshed, &q, None, &meshes), &camera);
+    let c = compare(&with_mesh, &reference);
+    eprintln!("the STL cube against the box: {c}");
+    assert!(c.passes(), "the mesh differs from its box: {c}");
+
+    let missing = scene_for_robot(&meshed, &q, None);
+    let ArmLook::Visuals { as_links, .. } = &missing.arm.as_ref().expect("an arm").look else {
+        panic!("drawn with visuals");
+    };
+    assert_eq!(
+        as_links,
+        &[false, false, true, false],
+        "only the forearm is drawn as links"
+    );
+    let c = compare(&render(&missing, &camera), &reference);
+    eprintln!("the missing mesh against the box: {c}");
+    assert!(!c.passes(), "a missing mesh drew its box: {c}");
 }

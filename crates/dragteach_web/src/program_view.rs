@@ -3,7 +3,7 @@
 //! arms at the waypoints and the tool path, [`program_drawing`]).
 
 use dragteach_core::Robot;
-use dragteach_render::{Ghost, ToolPath, arm_pose, vec3_from};
+use dragteach_render::{Ghost, RobotMeshes, ToolPath, arm_pose_with, vec3_from};
 use dragteach_teach::{Issue, Motion, Part, Program, RunStatus};
 use glam::Vec3;
 use serde::Serialize;
@@ -151,7 +151,11 @@ impl PageProgramStatus {
 /// each waypoint after the first). Once planned, the path is the plan's, blends and lines
 /// included; before, a joint motion is drawn through the interpolated joints and a line
 /// straight; a stretch the check refused (its segment or its end point) is red.
-pub fn program_drawing(robot: &Robot, editor: &ProgramEditor) -> (Vec<Ghost>, Vec<ToolPath>) {
+pub fn program_drawing(
+    robot: &Robot,
+    editor: &ProgramEditor,
+    meshes: &RobotMeshes,
+) -> (Vec<Ghost>, Vec<ToolPath>) {
     let program = editor.program();
     let n = program.waypoints.len();
     let joints: Vec<_> = (0..n).map(|k| editor.joints(robot, k)).collect();
@@ -160,7 +164,7 @@ pub fn program_drawing(robot: &Robot, editor: &ProgramEditor) -> (Vec<Ghost>, Ve
         .enumerate()
         .filter_map(|(k, q)| {
             q.as_ref().map(|q| Ghost {
-                arm: arm_pose(robot, q),
+                arm: arm_pose_with(robot, q, meshes),
                 opacity: if editor.selected() == Some(k) {
                     GHOST_OPACITY_SELECTED
                 } else {
@@ -246,7 +250,7 @@ mod tests {
             if planned {
                 assert!(matches!(s.check_program(), Checked::Planned(_)));
             }
-            let (ghosts, path) = program_drawing(&robot, s.program());
+            let (ghosts, path) = program_drawing(&robot, s.program(), &RobotMeshes::default());
             assert_eq!(ghosts.len(), 3);
             assert_eq!(path.len(), 2);
             for k in 0..2 {
@@ -280,7 +284,7 @@ mod tests {
         p.waypoints[2].position_m = [3.0, 0.0, 0.3];
         s.program_mut().load_json(&p.to_json(), 4).expect("loads");
         assert!(matches!(s.check_program(), Checked::Refused(_)));
-        let (ghosts, path) = program_drawing(&robot, s.program());
+        let (ghosts, path) = program_drawing(&robot, s.program(), &RobotMeshes::default());
         assert_eq!(ghosts.len(), 2, "no joints for the unreachable one");
         assert!(!path[0].refused && path[1].refused);
     }

@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 use dragteach_core::{AdmittanceParams, Preset, Robot, SafetyConfig};
 use dragteach_protocol::{ClientMessage, Params, Safety};
 use dragteach_render::{
-    HandleState, RenderError, Scene, SurfaceRenderer, add_zones, scene_for_robot,
+    HandleState, RenderError, RobotMeshes, Scene, SurfaceRenderer, add_zones, scene_for_robot_with,
 };
 use glam::Vec3;
 use tsify::{Ts, Tsify};
@@ -55,6 +55,8 @@ pub struct WebHandle {
     preview_s: Option<f64>,
     /// Faint ghosts along the self-motion shown in the panel.
     self_motion_ghosts: Vec<dragteach_render::Ghost>,
+    /// The mesh files of the robot shown that have been read.
+    meshes: RobotMeshes,
 }
 
 fn js_err(e: impl std::fmt::Display) -> JsError {
@@ -142,6 +144,7 @@ impl WebHandle {
             program_drawing: None,
             preview_s: None,
             self_motion_ghosts: Vec::new(),
+            meshes: RobotMeshes::default(),
         })
     }
 
@@ -301,6 +304,29 @@ impl WebHandle {
         self.not_following_a_bridge()?;
         let robot = crate::robot_choice::from_text(text).map_err(js_err)?;
         self.adopt_local_robot(robot)
+    }
+
+    /// The mesh files the robot shown names that the page has not read (none for a robot
+    /// without meshes). Until one is read, its link is drawn as links.
+    pub fn meshes_missing(&self) -> Vec<String> {
+        self.meshes.missing(self.session.robot())
+    }
+
+    /// Where to look for a mesh file a description names, relative to the description's
+    /// address, nearest first (ROS's `package://` paths included).
+    pub fn mesh_places(filename: &str) -> Vec<String> {
+        RobotMeshes::places(filename)
+    }
+
+    /// Reads a mesh file the robot shown names (binary or ASCII STL, glTF `.glb`, or `.gltf`
+    /// with its buffers embedded) from its bytes, and draws it from the next frame. A file
+    /// that does not read is refused with the reason, naming it; the link stays as it was.
+    pub fn add_mesh(&mut self, filename: &str, bytes: &[u8]) -> Result<(), JsError> {
+        self.meshes.read(filename, bytes).map_err(js_err)?;
+        // The ghosts were made without it.
+        self.program_drawing = None;
+        self.self_motion_ghosts.clear();
+        Ok(())
     }
 
     /// What the page's panel offers under the safety configuration in force and for the
@@ -794,7 +820,7 @@ impl WebHandle {
             .step_by(every)
             .filter_map(|p| robot.joints_from_slice(&p.q_rad).ok())
             .map(|q| dragteach_render::Ghost {
-                arm: dragteach_render::arm_pose(robot, &q),
+                arm: dragteach_render::arm_pose_with(robot, &q, &self.meshes),
                 opacity: 0.08,
             })
             .collect();
@@ -877,6 +903,9 @@ impl WebHandle {
     ) -> Result<(), JsError> {
         let same_robot = crate::view::same_arm(self.session.robot(), &robot);
         let spring = *self.session.spring();
+        if RobotMeshes::needed(self.session.robot()) != RobotMeshes::needed(&robot) {
+            self.meshes = RobotMeshes::default();
+        }
         if !same_robot {
             let (w, h) = self.view.size_px();
             self.view = View::new(dragteach_render::camera_for_robot(&robot), w, h);
@@ -895,7 +924,7 @@ impl WebHandle {
         let s = &self.session;
         let f = s.hand_force_n();
         let force = (f.length() > 1e-3).then(|| f.as_vec3());
-        let mut scene = scene_for_robot(s.robot(), s.q(), force);
+        let mut scene = scene_for_robot_with(s.robot(), s.q(), force, &self.meshes);
         add_zones(&mut scene, s.controller().safety().zone_specs());
         if let Some(handle) = &mut scene.handle {
             handle.state = if s.grab().is_some() {
@@ -941,7 +970,7 @@ impl WebHandle {
             .as_ref()
             .is_none_or(|d| d.0 != revision)
         {
-            let (ghosts, path) = program_drawing(s.robot(), s.program());
+            let (ghosts, path) = program_drawing(s.robot(), s.program(), &self.meshes);
             self.program_drawing = Some((revision, ghosts, path));
         }
         if let Some((_, ghosts, path)) = &self.program_drawing {
@@ -953,7 +982,7 @@ impl WebHandle {
             let t_s = t_s.clamp(0.0, plan.path.duration_s());
             let q = plan.path.state_at(t_s, &mut 0).q;
             scene.ghost = Some(dragteach_render::Ghost {
-                arm: dragteach_render::arm_pose(s.robot(), &q),
+                arm: dragteach_render::arm_pose_with(s.robot(), &q, &self.meshes),
                 opacity: 0.6,
             });
         }
