@@ -24,7 +24,7 @@
 //! [ ∂(Nᵀ∇W)/∂q  ]      [ −Nᵀ∇W  ]
 //! ```
 //!
-//! (the rows `∂(Nᵀ∇W)/∂q` by forward differences of `Nᵀ∇W`, one chain walk per joint),
+//! (the rows `∂(Nᵀ∇W)/∂q` worked out analytically from the chain: see [`null_gradient_rows`]),
 //! which converges to the target and to a W-stationary point of its self-motion at once.
 //!
 //! Each start first reaches the target by Levenberg-Marquardt on the task alone (damped
@@ -62,6 +62,7 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::error::IkError;
 use crate::ik::task::{Task, TaskError, TaskJacobian};
+use crate::kinematics::Chain;
 use crate::objective;
 use crate::random::SplitMix;
 use crate::robot::{JointVector, MAX_JOINTS, Robot};
@@ -69,9 +70,6 @@ use crate::robot::{JointVector, MAX_JOINTS, Robot};
 /// The largest change of one joint in one step, radians (metres for a slide): Newton's
 /// step is trusted this far.
 pub const MAX_STEP_RAD: f64 = 0.4;
-
-/// The step of the forward differences of `Nᵀ∇W`, radians.
-const DIFFERENCE_STEP_RAD: f64 = 1e-7;
 
 /// Below this reciprocal condition estimate the augmented system is taken as singular
 /// and the damped step is used.
@@ -155,6 +153,7 @@ pub(crate) type Rows = SVector<f64, MAX_JOINTS>;
 
 /// Where one iterate stands: the task's error and Jacobian, the W terms.
 struct Point {
+    chain: Chain,
     error: TaskError,
     jacobian: TaskJacobian,
     /// `Nᵀ∇W`, one entry per free joint.
@@ -250,6 +249,87 @@ pub(crate) fn null_gradient(
     (h, true)
 }
 
+/// The rows `∂(Nᵀ∇W)/∂q` of the augmented system for a split (row b: the b-th free joint,
+/// column k: joint k), or `None` where `J_A` cannot be inverted. With `y = J_A⁻ᵀ g_A`,
+/// `h_b = g_b − y·J_b`, so
+///
+/// ```text
+/// ∂h_b/∂q_k = H_b δ_bk − y·∂J_b/∂q_k − J_b·∂y/∂q_k
+/// ∂y/∂q_k   = J_A⁻ᵀ (H_k e_k|A − (∂J_A/∂q_k)ᵀ y)
+/// ```
+///
+/// with `H` the (diagonal) Hessian of W and `∂J/∂q_k` from the chain: the point rows
+/// `w_k × J_i` for `k ≤ i` and `w_i × J_k` for `k > i`, the turning rows `w_k × w_i` for
+/// `k < i` and zero otherwise (`w` the turning axes; see
+/// [`crate::kinematics::jacobian_derivative`]). One LU of `J_Aᵀ` and a cross product or two
+/// a joint pair, where forward differences took a chain walk and a solve per joint.
+pub(crate) fn null_gradient_rows(
+    robot: &Robot,
+    chain: &Chain,
+    j: &TaskJacobian,
+    q: &JointVector,
+    m: usize,
+    dependent: &[bool; MAX_JOINTS],
+) -> Option<Square> {
+    let n = robot.dof();
+    let (_, grad, hess) = objective::w_with_derivatives(robot, q);
+    let mut ja = SMatrix::<f64, 6, 6>::identity();
+    let mut ga = SVector::<f64, 6>::zeros();
+    let mut a_joints = [0usize; 6];
+    let mut b_joints = [0usize; MAX_JOINTS];
+    let (mut na, mut nb) = (0, 0);
+    for c in 0..n {
+        if dependent[c] {
+            for row in 0..m {
+                ja[(row, na)] = j[(row, c)];
+            }
+            ga[na] = grad[c];
+            a_joints[na] = c;
+            na += 1;
+        } else {
+            b_joints[nb] = c;
+            nb += 1;
+        }
+    }
+    let lu = ja.transpose().lu();
+    let y = lu.solve(&ga)?;
+    if !y.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    // Column i of ∂J/∂q_k (its m rows used).
+    let column_derivative = |i: usize, k: usize| -> SVector<f64, 6> {
+        let mut d = SVector::<f64, 6>::zeros();
+        let point = |c: usize| -> crate::Vec3 { j.fixed_view::<3, 1>(0, c).into_owned() };
+        let linear = if k <= i {
+            chain.turning_axis(k).cross(&point(i))
+        } else {
+            chain.turning_axis(i).cross(&point(k))
+        };
+        d.fixed_rows_mut::<3>(0).copy_from(&linear);
+        if m == 6 && k < i {
+            let turning = chain.turning_axis(k).cross(&chain.turning_axis(i));
+            d.fixed_rows_mut::<3>(3).copy_from(&turning);
+        }
+        d
+    };
+    let dot = |a: &SVector<f64, 6>, c: usize| -> f64 { (0..m).map(|r| a[r] * j[(r, c)]).sum() };
+    let dot_y = |a: &SVector<f64, 6>| -> f64 { (0..m).map(|r| a[r] * y[r]).sum() };
+    let mut rows = Square::zeros();
+    for k in 0..n {
+        let mut rhs = SVector::<f64, 6>::zeros();
+        for (slot, &a) in a_joints.iter().enumerate().take(na) {
+            let own = if a == k { hess[k] } else { 0.0 };
+            rhs[slot] = own - dot_y(&column_derivative(a, k));
+        }
+        let dy = lu.solve(&rhs)?;
+        for (b, &free) in b_joints.iter().enumerate().take(nb) {
+            let own = if free == k { hess[k] } else { 0.0 };
+            rows[(b, k)] = own - dot_y(&column_derivative(free, k)) - dot(&dy, free);
+        }
+    }
+    rows.iter().all(|v| v.is_finite()).then_some(rows)
+}
+
 impl Point {
     fn at(
         robot: &Robot,
@@ -262,6 +342,7 @@ impl Point {
         let jacobian = task.jacobian(&chain);
         let (m, n) = (task.dimension(), robot.dof());
         let mut point = Self {
+            chain,
             error,
             jacobian,
             h: Rows::zeros(),
@@ -332,17 +413,10 @@ fn augmented_step(
             return None;
         }
         let dependent = dependent_of(point, n, r);
-        for k in 0..n {
-            let mut qk = *q;
-            qk[k] += DIFFERENCE_STEP_RAD;
-            // Only Nᵀ∇W is needed there: the chain and the Jacobian, not the task's error.
-            let jacobian = task.jacobian(&robot.chain(&qk));
-            let (moved, ok) = null_gradient(robot, &jacobian, &qk, m, &dependent);
-            if !ok {
-                return None;
-            }
-            for b in 0..r {
-                a[(m + b, k)] = (moved[b] - point.h[b]) / DIFFERENCE_STEP_RAD;
+        let rows = null_gradient_rows(robot, &point.chain, &point.jacobian, q, m, &dependent)?;
+        for b in 0..r {
+            for k in 0..n {
+                a[(m + b, k)] = rows[(b, k)];
             }
         }
         for b in 0..r {
@@ -617,5 +691,83 @@ impl Robot {
         let mut next = q + *dq;
         self.clamp_to_limits(&mut next, 0.0);
         next
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::SHIPPED_ROBOTS;
+
+    /// The analytic rows against central differences of `Nᵀ∇W` (the split held), on every
+    /// shipped arm with redundancy, in the position task and (with seven joints) the pose
+    /// task, at random configurations (prismatic joints included: a test arm).
+    #[test]
+    fn the_analytic_rows_match_differences_of_the_null_gradient() {
+        let slide = r#"<robot name="slide">
+  <link name="a"/><link name="b"/><link name="c"/><link name="d"/><link name="e"/><link name="f"/>
+  <joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+  <joint name="j2" type="prismatic"><parent link="b"/><child link="c"/><origin xyz="0.1 0 0.3"/>
+    <axis xyz="0 1 0.2"/><limit lower="-0.2" upper="0.4" velocity="1" effort="1"/></joint>
+  <joint name="j3" type="revolute"><parent link="c"/><child link="d"/><origin xyz="0.3 0 0" rpy="0.3 0 0"/>
+    <axis xyz="0 1 0"/><limit lower="-2" upper="2" velocity="1" effort="1"/></joint>
+  <joint name="j4" type="prismatic"><parent link="d"/><child link="e"/><origin xyz="0.2 0 0"/>
+    <axis xyz="1 0 0"/><limit lower="0" upper="0.3" velocity="1" effort="1"/></joint>
+  <joint name="j5" type="revolute"><parent link="e"/><child link="f"/><origin xyz="0.1 0 0"/>
+    <axis xyz="0 0.6 0.8"/><limit lower="-2" upper="2" velocity="1" effort="1"/></joint>
+</robot>"#;
+        let mut robots: Vec<Robot> = SHIPPED_ROBOTS
+            .iter()
+            .filter(|(file, _)| file.ends_with(".urdf"))
+            .map(|(_, text)| Robot::from_urdf(text, None, None).expect("shipped"))
+            .collect();
+        robots.push(Robot::from_urdf(slide, None, None).expect("the slide arm"));
+        let mut rng = crate::random::SplitMix(0xD1FF);
+        let mut compared = 0;
+        for robot in &robots {
+            let n = robot.dof();
+            for m in [3, 6] {
+                if n <= m {
+                    continue;
+                }
+                for _ in 0..40 {
+                    let q = rng.configuration(robot);
+                    let task = if m == 3 {
+                        Task::Position(robot.fk(&q))
+                    } else {
+                        Task::Pose(robot.tool_pose(&q))
+                    };
+                    let chain = robot.chain(&q);
+                    let j = task.jacobian(&chain);
+                    let d = split(&j, m, n);
+                    let Some(rows) = null_gradient_rows(robot, &chain, &j, &q, m, &d) else {
+                        continue;
+                    };
+                    let step = 1e-6;
+                    for k in 0..n {
+                        let at = |delta: f64| {
+                            let mut qk = q;
+                            qk[k] += delta;
+                            let jk = task.jacobian(&robot.chain(&qk));
+                            null_gradient(robot, &jk, &qk, m, &d).0
+                        };
+                        let (hi, lo) = (at(step), at(-step));
+                        for b in 0..n - m {
+                            let numeric = (hi[b] - lo[b]) / (2.0 * step);
+                            let analytic = rows[(b, k)];
+                            let scale = 1.0 + numeric.abs().max(analytic.abs());
+                            assert!(
+                                (numeric - analytic).abs() <= 1e-5 * scale,
+                                "{} m={m} q={q:?}: ∂h{b}/∂q{k} analytic {analytic}, numeric {numeric}",
+                                robot.name()
+                            );
+                        }
+                    }
+                    compared += 1;
+                }
+            }
+        }
+        assert!(compared > 150, "{compared} configurations compared");
     }
 }
