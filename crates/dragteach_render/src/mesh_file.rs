@@ -83,8 +83,9 @@ pub enum MeshError {
     },
 }
 
-/// Reads a mesh file's bytes; `name` (the file name) picks the format where its contents do
-/// not: a GLB by its magic, a glTF by its `.gltf` ending or a leading `{`, STL otherwise.
+/// Reads a mesh file's bytes. The name's ending picks the format (`.stl`, `.glb`, `.gltf`;
+/// any other ending, `.dae` or `.obj` say, is refused as unknown); a name without one is
+/// sniffed: a GLB by its magic, a glTF by a leading `{`, STL otherwise.
 ///
 /// # Examples
 /// ```
@@ -97,13 +98,19 @@ pub enum MeshError {
 /// ```
 pub fn read_mesh(name: &str, bytes: &[u8]) -> Result<TriangleMesh, MeshError> {
     let lower = name.to_ascii_lowercase();
+    let file = lower.rsplit(['/', '\\']).next().unwrap_or(&lower);
+    let ending = file.rsplit_once('.').map(|(_, e)| e);
     let first = bytes.iter().find(|b| !b.is_ascii_whitespace()).copied();
-    let mesh = if bytes.starts_with(b"glTF") || lower.ends_with(".gltf") || first == Some(b'{') {
+    let gltf = match ending {
+        Some("glb" | "gltf") => true,
+        Some("stl") => false,
+        None => bytes.starts_with(b"glTF") || first == Some(b'{'),
+        Some(_) => return Err(MeshError::UnknownFormat { name: name.into() }),
+    };
+    let mesh = if gltf {
         read_gltf(name, bytes)?
-    } else if lower.ends_with(".stl") || !lower.contains('.') || bytes.len() >= 84 {
-        read_stl(name, bytes)?
     } else {
-        return Err(MeshError::UnknownFormat { name: name.into() });
+        read_stl(name, bytes)?
     };
     if mesh.indices.is_empty() {
         return Err(MeshError::Empty { name: name.into() });
@@ -430,10 +437,21 @@ mod tests {
             ("junk.gltf", b"{ not json".as_slice()),
             ("empty.stl", b"solid e\nendsolid e\n".as_slice()),
             ("mesh.dae", b"<COLLADA/>".as_slice()),
+            ("big.obj", &[b'v'; 200][..]),
         ] {
             let e = read_mesh(name, bytes).expect_err(name);
             assert!(e.to_string().contains(name), "{e}");
         }
+        for name in ["mesh.dae", "big.obj"] {
+            let bytes = [b'v'; 200];
+            let e = read_mesh(name, &bytes).expect_err(name);
+            assert!(matches!(e, MeshError::UnknownFormat { .. }), "{e}");
+        }
+        // Without an ending the contents decide.
+        let cube = binary_stl(&cube_triangles());
+        assert_eq!(read_mesh("cube", &cube).expect("STL").triangle_count(), 12);
+        let glb = glb(&cube_triangles(), Vec3::ZERO);
+        assert_eq!(read_mesh("cube", &glb).expect("GLB").triangle_count(), 12);
         let nan = ascii_stl(&[
             [Vec3::NAN, Vec3::X, Vec3::Y],
             [Vec3::ZERO, Vec3::X, Vec3::Y],
