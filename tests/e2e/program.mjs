@@ -274,6 +274,15 @@ const tests = [
     figures.run_trace = { points: trace.length, max_speed_m_per_s: +tracedSpeed.toFixed(4), max_force_n: Math.max(...trace.map((p) => p.force_n)) };
     assert(tracedSpeed > 0.01 && tracedSpeed <= cap * 1.001, `the traced tool speed ${tracedSpeed} against the cap ${cap}`);
     assert(trace.every((p) => p.force_n < 0.5 && Number.isFinite(p.w)), 'a hand force on the trace of an untouched run');
+    // The command stream itself, judged tick by tick in the page as it left the controller.
+    const stream = await evaluate(page, () => window.dragteach.handle.program_stream());
+    const period = (await evaluate(page, () => window.dragteach.handle.params())).period_s;
+    assert(stream && stream.commands > 0.9 * v.duration_s / period, `the stream was judged: ${JSON.stringify(stream)}`);
+    for (const k of ['worst_joint_speed_ratio', 'worst_joint_acceleration_ratio', 'worst_joint_jerk_ratio', 'worst_cap_ratio']) {
+      assert(stream[k] <= 1 + 1e-9, `${k} ${stream[k]} over its limit`);
+    }
+    assert(stream.joint_limit_violations === 0 && stream.zone_violations === 0, `limits or zones: ${JSON.stringify(stream)}`);
+    figures.run_stream = Object.fromEntries(Object.entries(stream).map(([k, x]) => [k, Number.isInteger(x) ? x : +x.toFixed(4)]));
     await page.screenshot({ path: join(artifacts, 'e2e-program.png') });
   }],
 

@@ -652,6 +652,14 @@ impl WebHandle {
         })
     }
 
+    /// How the command stream of the last program run on the page's arm kept the limits,
+    /// judged tick by tick as it left the controller (joint speed, acceleration and jerk
+    /// against their limits, every watched point against the speed cap, the limits and the
+    /// zones); `undefined` before a run, and while the page follows a bridge.
+    pub fn program_stream(&self) -> Result<Option<Ts<crate::session::StreamFigures>>, JsError> {
+        self.session.run_stream().map(|f| to_ts(&f)).transpose()
+    }
+
     /// Selects a waypoint (`undefined`: none).
     pub fn program_select(&mut self, index: Option<u32>) -> Result<(), JsError> {
         let e = self.session.program_mut();

@@ -11,6 +11,7 @@ use dragteach_core::{
 use dragteach_protocol::StateFaults;
 
 use super::hand::Hand;
+use super::run_judge::{RunJudge, StreamFigures};
 use super::takes::Takes;
 use super::{ArmFigures, SessionError, ShownArm};
 use crate::activity::{Activity, ActivityNow};
@@ -46,6 +47,8 @@ pub struct LocalArm {
     player: Option<Player>,
     run: Option<ProgramRun>,
     run_status: Option<RunStatus>,
+    /// The last run's command stream, judged.
+    run_judge: Option<RunJudge>,
     ticks_last_frame: u32,
     activity: Activity,
 }
@@ -71,6 +74,7 @@ impl LocalArm {
             player: None,
             run: None,
             run_status: None,
+            run_judge: None,
             ticks_last_frame: 0,
             activity: Activity::default(),
         })
@@ -177,6 +181,11 @@ impl LocalArm {
         self.activity
             .note(out.bound.names(), out.optimizing, out.sliding, self.t_s);
         self.arm.step(&q_command, dt);
+        if self.run.is_some()
+            && let Some(judge) = &mut self.run_judge
+        {
+            judge.observe(&q_command, dt);
+        }
         if takes.is_recording() {
             let out = self.controller.output();
             let dof = self.controller.robot().dof();
@@ -292,7 +301,19 @@ impl LocalArm {
         self.controller.stop_move();
         self.run_status = Some(run.status());
         self.run = Some(run);
+        let c = &self.controller;
+        self.run_judge = Some(RunJudge::new(
+            c.robot(),
+            c.params(),
+            c.safety(),
+            &c.output().q_command,
+        ));
         Ok(())
+    }
+
+    /// How the last run's command stream kept the limits (the run in progress, or the last).
+    pub fn run_stream(&self) -> Option<StreamFigures> {
+        self.run_judge.as_ref().map(RunJudge::figures)
     }
 
     /// The program's run in progress.

@@ -14,6 +14,7 @@ mod program;
 #[cfg(test)]
 mod program_tests;
 mod remote_arm;
+mod run_judge;
 mod run_trace;
 mod takes;
 #[cfg(test)]
@@ -29,6 +30,7 @@ pub use hand::{Hand, PICK_RADIUS_SCALE};
 pub use local_arm::{LocalArm, MAX_FRAME_TIME_S, MAX_TICKS_PER_FRAME};
 pub use program::{Checked, ProgramEditError, ProgramEditor, SegmentSettings};
 pub use remote_arm::RemoteArm;
+pub use run_judge::{RunJudge, StreamFigures};
 pub use run_trace::{ProgramTrace, RunTrace, TracePoint};
 pub use takes::{RECORD_INTERVAL_S, Takes};
 
@@ -320,6 +322,15 @@ impl Session {
             (x * x + y * y + z * z).sqrt(),
             f.w,
         );
+    }
+
+    /// How the command stream of the last program run on the page's arm kept the limits
+    /// (the run in progress, or the last one); `None` before one ran, and for a bridge's.
+    pub fn run_stream(&self) -> Option<StreamFigures> {
+        if self.remote.is_some() {
+            return None;
+        }
+        self.local.run_stream()
     }
 
     /// What the last program run did (the hand force, the tool speed, W) against the

@@ -127,10 +127,40 @@ fn a_program_taught_by_dragging_runs_through_every_waypoint_on_the_simulated_arm
         trace.iter().all(|p| p.force_n < 1e-9),
         "no hand was on the arm"
     );
+    // The command stream itself, judged tick by tick as it left the controller: every
+    // tick of the run, within the joint speed, acceleration and jerk limits, the cap, the
+    // limits and the zones.
+    let stream = s.run_stream().expect("the run's stream was judged");
+    eprintln!("{stream:?}");
+    let ticks = status.duration_s / s.schedule().period_s();
+    assert!(
+        stream.commands as f64 > 0.9 * ticks,
+        "{stream:?} over {ticks} ticks"
+    );
+    assert!(stream.worst_joint_speed_ratio <= 1.0 + 1e-9, "{stream:?}");
+    assert!(
+        stream.worst_joint_acceleration_ratio <= 1.0 + 1e-9,
+        "{stream:?}"
+    );
+    assert!(stream.worst_joint_jerk_ratio <= 1.0 + 1e-9, "{stream:?}");
+    assert!(stream.worst_cap_ratio <= 1.0 + 1e-9, "{stream:?}");
+    assert_eq!(
+        (stream.joint_limit_violations, stream.zone_violations),
+        (0, 0)
+    );
+    assert!(
+        stream.worst_joint_jerk_ratio > 0.01,
+        "the run moved: {stream:?}"
+    );
     // Handed back: guiding again; the trace stays until the next run.
     s.advance(1.0 / 60.0);
     assert_eq!(s.output().mode, ControlMode::Guiding);
     assert_eq!(s.run_trace(), &trace[..]);
+    assert_eq!(
+        s.run_stream(),
+        Some(stream),
+        "the figures stay until the next run"
+    );
 }
 
 #[test]
