@@ -35,7 +35,8 @@ function shown(url) {
 /**
  * The WebSocket to a bridge: the wasm module reads and writes its messages.
  * @param {import('./pkg/dragteach_web.js').WebHandle} handle
- * @param {{ onHello: () => void, onParams: () => void, onRecording: () => void, onConnectionChange: () => void, onError: (message: string) => void }} events
+ * @param {{ onHello: (base: URL) => void, onParams: () => void, onRecording: () => void, onConnectionChange: () => void, onError: (message: string) => void }} events
+ *   (`onHello` gets the bridge's HTTP address, where it serves the robot's mesh files)
  */
 export function setupBridge(handle, { onHello, onParams, onRecording, onConnectionChange, onError }) {
   /** @type {WebSocket | null} */
@@ -66,7 +67,9 @@ export function setupBridge(handle, { onHello, onParams, onRecording, onConnecti
         const kind = handle.bridge_message(e.data);
         if (kind === 'hello') {
           retryMs = RETRY_FIRST_MS;
-          onHello();
+          const base = new URL('/', url);
+          base.protocol = base.protocol === 'wss:' ? 'https:' : 'http:';
+          onHello(base);
         } else if (kind === 'params') {
           onParams();
         } else if (kind === 'recording') {

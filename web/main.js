@@ -299,7 +299,7 @@ async function main() {
   };
   const bridgeError = notice($('bridge-error'));
   const bridge = setupBridge(handle, {
-    onHello: () => {
+    onHello: (base) => {
       bridgeError('');
       controls.refresh();
       // The arm shown is the bridge's robot now: its joints' rows and plot series.
@@ -307,6 +307,8 @@ async function main() {
       readouts.reset(joints);
       plots.setJoints(joints);
       api.robots?.refresh();
+      // Its meshes, from the bridge (it serves those found beside its URDF).
+      api.robots?.fromBridge(base);
     },
     onParams: () => controls.refresh(),
     onRecording: () => teach.received(),

@@ -22,15 +22,16 @@ export function setupRobots(handle, onChange) {
   let opened = '';
 
   /**
-   * Reads the mesh files the robot shown names, each from the first place `bytesAt` gives
-   * bytes for (null: none there), and says which could not be had.
+   * Reads the mesh files the robot shown names, each from the first of its `places` that
+   * `bytesAt` gives bytes for (null: none there), and says which could not be had.
    * @param {(place: string) => Promise<Uint8Array | null>} bytesAt
+   * @param {(name: string) => string[]} places where to look for a file the robot names
    */
-  async function readMeshes(bytesAt) {
+  async function readMeshes(bytesAt, places = (name) => WebHandle.mesh_places(name)) {
     const problems = [];
     for (const name of handle.meshes_missing()) {
       let why = 'not found';
-      for (const place of WebHandle.mesh_places(name)) {
+      for (const place of places(name)) {
         let bytes = null;
         try {
           bytes = await bytesAt(place);
@@ -151,6 +152,14 @@ export function setupRobots(handle, onChange) {
       });
       return name;
     },
+    /**
+     * Reads the meshes of the bridge's robot from the bridge at `base`, by their names.
+     * @param {URL} base
+     */
+    fromBridge: (base) => readMeshes(async (name) => {
+      const reply = await fetch(new URL(`robot/mesh?file=${encodeURIComponent(name)}`, base));
+      return reply.ok ? new Uint8Array(await reply.arrayBuffer()) : null;
+    }, (name) => [name]),
     /** The note on meshes not drawn ('' when none). */
     meshNote: () => (meshNote.hidden ? '' : meshNote.textContent ?? ''),
     /** Lists the robots again (the arm shown became the bridge's). */

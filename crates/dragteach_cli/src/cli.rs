@@ -213,7 +213,7 @@ fn dispatch(cli: Cli) -> Result<ExitCode> {
         }
         Command::Sim(args) => crate::sim::run(&robot, &args),
         Command::Bench(args) => crate::bench::run(&robot, &args),
-        Command::Serve(args) => crate::serve::run(&robot, *args),
+        Command::Serve(args) => crate::serve::run(&robot, cli.robot.as_deref(), *args),
         Command::Render(args) => crate::render::run(&robot, cli.robot.as_deref(), &args),
         Command::Urdf(args) => crate::robot_file::run(&robot, &args),
     }

@@ -58,39 +58,66 @@ fn parse_force(text: &str) -> Result<Vec3> {
     Ok(Vec3::from_array(f))
 }
 
-/// The mesh files `robot` names, read from where `RobotMeshes::places` says, relative to the
+/// A mesh file a description names, found beside it.
+pub struct MeshFile {
+    /// The name the description gives it.
+    pub name: String,
+    /// Where it was found.
+    pub path: PathBuf,
+    /// Its bytes.
+    pub bytes: Vec<u8>,
+}
+
+/// The mesh files `robot` names, found where `RobotMeshes::places` says, relative to the
 /// directory of the description at `path` (the working directory for a shipped arm). Each
-/// one missing or unreadable is said once on stderr; the names of those, as the second value.
-pub fn read_meshes(robot: &Robot, path: Option<&Path>) -> (RobotMeshes, Vec<String>) {
+/// one not found is said once on stderr; the names of those, as the second value.
+pub fn find_mesh_files(robot: &Robot, path: Option<&Path>) -> (Vec<MeshFile>, Vec<String>) {
     let dir = path
         .and_then(Path::parent)
         .map_or_else(PathBuf::new, Path::to_path_buf);
-    let mut meshes = RobotMeshes::default();
+    let mut found = Vec::new();
     let mut missing = Vec::new();
     for name in RobotMeshes::needed(robot) {
         let places = RobotMeshes::places(&name);
-        let found = places
+        match places
             .iter()
             .map(|p| dir.join(p))
-            .find_map(|file| std::fs::read(&file).ok().map(|bytes| (file, bytes)));
-        let outcome = match found {
-            Some((file, bytes)) => meshes
-                .read(&name, &bytes)
-                .map_err(|e| format!("{} ({e})", file.display())),
-            None => Err(format!(
-                "not found (looked for {})",
-                places
+            .find_map(|file| std::fs::read(&file).ok().map(|bytes| (file, bytes)))
+        {
+            Some((path, bytes)) => found.push(MeshFile { name, path, bytes }),
+            None => {
+                let looked = places
                     .iter()
                     .map(|p| dir.join(p).display().to_string())
                     .collect::<Vec<_>>()
-                    .join(", ")
-            )),
-        };
-        if let Err(why) = outcome {
-            eprintln!("dragteach: mesh {name:?}: {why}; its link is drawn as links");
-            missing.push(name);
+                    .join(", ");
+                eprintln!(
+                    "dragteach: mesh {name:?}: not found (looked for {looked}); its link is drawn as links"
+                );
+                missing.push(name);
+            }
         }
     }
+    (found, missing)
+}
+
+/// [`find_mesh_files`], read: each one that does not read is said once on stderr too.
+pub fn read_meshes(robot: &Robot, path: Option<&Path>) -> (RobotMeshes, Vec<String>) {
+    let (found, mut missing) = find_mesh_files(robot, path);
+    let mut meshes = RobotMeshes::default();
+    for file in found {
+        if let Err(e) = meshes.read(&file.name, &file.bytes) {
+            eprintln!(
+                "dragteach: mesh {:?}: {} ({e}); its link is drawn as links",
+                file.name,
+                file.path.display()
+            );
+            missing.push(file.name);
+        }
+    }
+    // In the description's order.
+    let order = RobotMeshes::needed(robot);
+    missing.sort_by_key(|name| order.iter().position(|n| n == name));
     (meshes, missing)
 }
 

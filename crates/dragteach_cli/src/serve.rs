@@ -1,7 +1,7 @@
 //! `dragteach serve`: its options, handed to the bridge's [`dragteach_bridge::serve::run`].
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Result;
@@ -142,6 +142,7 @@ impl From<ServeArgs> for ServeOptions {
             probe: a.probe,
             token: a.token,
             web_dir: a.web_dir,
+            mesh_files: Vec::new(),
             stats: a.stats,
             allow_origin: a.allow_origin,
             preset: a.preset,
@@ -163,9 +164,13 @@ impl From<ServeArgs> for ServeOptions {
     }
 }
 
-/// Serves until Ctrl-C (or SIGTERM), or probes the arm with `--probe`.
-pub fn run(robot: &Robot, args: ServeArgs) -> Result<ExitCode> {
-    dragteach_bridge::serve::run(robot, &args.into())?;
+/// Serves until Ctrl-C (or SIGTERM), or probes the arm with `--probe`. The mesh files the
+/// robot's description names are read from beside it (`robot_path`) and served to the page.
+pub fn run(robot: &Robot, robot_path: Option<&Path>, args: ServeArgs) -> Result<ExitCode> {
+    let (found, _) = crate::render::find_mesh_files(robot, robot_path);
+    let mut options: ServeOptions = args.into();
+    options.mesh_files = found.into_iter().map(|f| (f.name, f.bytes)).collect();
+    dragteach_bridge::serve::run(robot, &options)?;
     Ok(ExitCode::SUCCESS)
 }
 

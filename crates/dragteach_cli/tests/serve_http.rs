@@ -129,3 +129,52 @@ fn no_rt_is_announced_and_excludes_the_real_time_options() {
         assert!(why.contains("cannot be used with"), "{clash:?}: {why}");
     }
 }
+
+/// The robot's mesh files, found beside its URDF at start, are served by the names the URDF
+/// gives them; any other name, one that tries the file system included, is not found.
+#[test]
+fn serves_the_robots_mesh_files_by_their_names_and_nothing_else() {
+    let root = std::env::temp_dir().join(format!("dragteach-mesh-{}", std::process::id()));
+    std::fs::create_dir_all(root.join("arm/urdf")).unwrap();
+    std::fs::create_dir_all(root.join("arm/meshes")).unwrap();
+    let stl = "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\n\
+               vertex 0 0.1 0\nendloop\nendfacet\nendsolid t\n";
+    std::fs::write(root.join("arm/meshes/link.stl"), stl).unwrap();
+    std::fs::write(root.join("secret.txt"), "do not serve").unwrap();
+    let text = include_str!("../../../assets/robots/schunk_6dof.urdf");
+    let urdf = text.replacen(
+        "<sphere radius=\"0.02\"/>",
+        "<mesh filename=\"package://arm/meshes/link.stl\"/>",
+        1,
+    );
+    assert_ne!(urdf, text, "the edit took");
+    let path = root.join("arm/urdf/arm.urdf");
+    std::fs::write(&path, &urdf).unwrap();
+    let robot = path.to_str().unwrap().to_string();
+    let server = Server::start(&["--robot", &robot, "--no-rt"]);
+
+    let (code, reply) = get(
+        &server.addr,
+        "/robot/mesh?file=package://arm/meshes/link.stl",
+    );
+    assert_eq!(code, 200, "{reply}");
+    assert!(
+        reply
+            .to_ascii_lowercase()
+            .contains("content-type: model/stl"),
+        "{reply}"
+    );
+    assert!(reply.ends_with(stl), "{reply}");
+    for path in [
+        "/robot/mesh?file=package://arm/meshes/gone.stl",
+        "/robot/mesh?file=../../secret.txt",
+        "/robot/mesh?file=/etc/passwd",
+    ] {
+        let (code, text) = get(&server.addr, path);
+        assert_eq!(code, 404, "{path}: {text}");
+        assert!(!text.contains("do not serve"));
+    }
+    let (code, _) = get(&server.addr, "/robot/mesh");
+    assert_eq!(code, 400);
+    let _ = std::fs::remove_dir_all(&root);
+}

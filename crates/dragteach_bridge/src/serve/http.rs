@@ -22,11 +22,14 @@ use super::connection;
 /// answered with an `error`, are lower: the largest is an `upload_recording`'s).
 const MAX_FRAME_BYTES: usize = dragteach_protocol::MAX_RECORDING_MESSAGE_BYTES + (1 << 20);
 
-/// `/ws`, and the web page's files (tower-http's `ServeDir`: paths that leave the
-/// directory are refused, MIME types by extension, `index.html` for a directory), sent with
-/// `Cache-Control: no-cache` so a rebuilt page is fetched afresh.
+/// `/ws`, the robot's mesh files (`/robot/mesh?file=NAME`), and the web page's files
+/// (tower-http's `ServeDir`: paths that leave the directory are refused, MIME types by
+/// extension, `index.html` for a directory), sent with `Cache-Control: no-cache` so a
+/// rebuilt page is fetched afresh.
 pub(crate) fn router(app: Arc<App>) -> Router {
-    let router = Router::new().route("/ws", get(ws_upgrade));
+    let router = Router::new()
+        .route("/ws", get(ws_upgrade))
+        .route("/robot/mesh", get(robot_mesh));
     let router = match &app.web_dir {
         Some(dir) => router.fallback_service(SetResponseHeader::overriding(
             ServeDir::new(dir),
@@ -38,6 +41,46 @@ pub(crate) fn router(app: Arc<App>) -> Router {
             .route("/index.html", get(Html(STATUS_PAGE))),
     };
     router.with_state(app)
+}
+
+/// One of the robot's mesh files, by the name its description gives it (`?file=`). Only
+/// those read at start are served (from memory): no name reaches the file system.
+async fn robot_mesh(
+    State(app): State<Arc<App>>,
+    Query(query): Query<HashMap<String, String>>,
+) -> Response {
+    let Some(name) = query.get("file") else {
+        return (
+            StatusCode::BAD_REQUEST,
+            "name the mesh: /robot/mesh?file=NAME",
+        )
+            .into_response();
+    };
+    let Some((_, bytes)) = app.mesh_files.iter().find(|(n, _)| n == name) else {
+        return (
+            StatusCode::NOT_FOUND,
+            format!("the robot has no mesh file {name:?} here"),
+        )
+            .into_response();
+    };
+    let lower = name.to_ascii_lowercase();
+    let kind = if lower.ends_with(".stl") {
+        "model/stl"
+    } else if lower.ends_with(".glb") {
+        "model/gltf-binary"
+    } else if lower.ends_with(".gltf") {
+        "model/gltf+json"
+    } else {
+        "application/octet-stream"
+    };
+    (
+        [
+            (header::CONTENT_TYPE, HeaderValue::from_static(kind)),
+            (header::CACHE_CONTROL, HeaderValue::from_static("no-cache")),
+        ],
+        bytes.clone(),
+    )
+        .into_response()
 }
 
 /// Compares in time independent of where the strings differ.

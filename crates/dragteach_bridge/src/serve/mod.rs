@@ -52,6 +52,8 @@ pub(crate) struct App {
     pub loopback: bool,
     pub allow_origins: Vec<String>,
     pub web_dir: Option<PathBuf>,
+    /// The robot's mesh files by the names its description gives (see `ServeOptions`).
+    pub mesh_files: Vec<(String, Vec<u8>)>,
     pub commands: mpsc::SyncSender<LoopCommand>,
     /// E-stops pressed (see [`LoopIo::estop`]).
     pub estop: Arc<AtomicU64>,
@@ -423,6 +425,7 @@ fn start(
         loopback: args.listen.ip().is_loopback(),
         allow_origins: args.allow_origin.clone(),
         web_dir: checked.web_dir.clone(),
+        mesh_files: args.mesh_files.clone(),
         commands: cmd_tx,
         estop,
         sensor_commands: sensor_cmd_tx,

@@ -23,6 +23,9 @@ pub struct ServeOptions {
     pub token: Option<String>,
     /// Directory of the built web page; `web/dist` when it exists, else a status page.
     pub web_dir: Option<PathBuf>,
+    /// The mesh files the robot's description names, as the description names them, with
+    /// their bytes: served at `GET /robot/mesh?file=NAME` for the page to draw the arm.
+    pub mesh_files: Vec<(String, Vec<u8>)>,
     /// Print loop timing every second, and a summary at the end.
     pub stats: bool,
     /// Other origins allowed to open the WebSocket.
