@@ -9,7 +9,10 @@
 import { chromium } from 'playwright-core';
 import { spawn } from 'node:child_process';
 import { randomBytes } from 'node:crypto';
-import { join } from 'node:path';
+import { mkdirSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { dirname, join } from 'node:path';
+import { fileURLToPath } from 'node:url';
 import {
   artifacts, assert, brief, CALL_MS, chromiumArgs, dot, drag, evaluate, norm, runTests, sleep,
   stateOf, sub, until, untilInPage, within, withinLimits, worstMiss,
@@ -513,6 +516,55 @@ const tests = [
     const b = await stateOf(observer);
     assert(norm(sub(b.position_m, a.position_m)) < 0.002, `still moving ${norm(sub(b.position_m, a.position_m))} m in 0.4 s`);
     await until(observer, (s) => s.link.controller === null, 'control stayed with the vanished page', 3000);
+  }],
+
+  ['a page following a bridge on a URDF with a mesh draws the mesh the bridge serves', async () => {
+    // A package laid out as ROS has it: urdf/ beside meshes/, one link's visual an STL cube.
+    const dir = mkdtempSync(join(tmpdir(), 'dragteach-e2e-mesh-'));
+    mkdirSync(join(dir, 'arm', 'urdf'), { recursive: true });
+    mkdirSync(join(dir, 'arm', 'meshes'), { recursive: true });
+    const robots = join(dirname(fileURLToPath(import.meta.url)), '..', '..', 'assets', 'robots');
+    const six = readFileSync(join(robots, 'schunk_6dof.urdf'), 'utf8');
+    const meshed = six.replace('<sphere radius="0.02"/>', '<mesh filename="package://arm/meshes/link.stl" scale="0.04 0.04 0.04"/>');
+    assert(meshed !== six, 'the edit took');
+    const c = (i) => [(i & 1) - 0.5, ((i >> 1) & 1) - 0.5, ((i >> 2) & 1) - 0.5];
+    const quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+    const facet = (t) => `facet normal 0 0 0\nouter loop\n${t.map((i) => `vertex ${c(i).join(' ')}\n`).join('')}endloop\nendfacet\n`;
+    writeFileSync(join(dir, 'arm', 'meshes', 'link.stl'), `solid c\n${quads.map((q) => facet([q[0], q[1], q[2]]) + facet([q[0], q[2], q[3]])).join('')}endsolid c\n`);
+    const urdf = join(dir, 'arm', 'urdf', 'arm.urdf');
+    writeFileSync(urdf, meshed);
+    const second = spawn(bin, [
+      'serve', '--robot', urdf, '--listen', '127.0.0.1:0', '--web-dir', webDir, '--no-rt', '--no-record',
+    ], { stdio: ['ignore', 'pipe', 'inherit'] });
+    const exited = new Promise((resolve) => second.on('exit', (code) => resolve(code)));
+    try {
+      const at = await new Promise((resolve, reject) => {
+        let out = '';
+        const timer = setTimeout(() => reject(new Error(`the second bridge did not start: ${out}`)), 30_000);
+        second.stdout.on('data', (chunk) => {
+          out += chunk;
+          const m = out.match(/listening on http:\/\/([^/\s]+)\//);
+          if (m) {
+            clearTimeout(timer);
+            resolve(m[1]);
+          }
+        });
+      });
+      second.stdout.resume();
+      const page = await openPage(`http://${at}/?bridge`, { width: 480, height: 360 });
+      try {
+        await until(page, (s) => s.q_rad.length === 6 && s.link?.phase === 'connected', "the bridge's 6-joint arm is shown", 30_000);
+        await page.waitForFunction(() => window.dragteach.handle.meshes_missing().length === 0, null, { timeout: 10_000 });
+        const note = await evaluate(page, () => window.dragteach.robots.meshNote());
+        assert(note === '', `no mesh is said missing: ${note}`);
+      } finally {
+        await page.close();
+      }
+    } finally {
+      second.kill('SIGINT');
+      await Promise.race([exited, sleep(10_000)]);
+      rmSync(dir, { recursive: true, force: true });
+    }
   }],
 
   ['no errors in the console', async () => {
