@@ -57,13 +57,7 @@ fn drag(
     let mut c = Controller::new(robot.clone(), params.clone()).expect("valid");
     let mut arm = SimArm::new(robot, *start);
     let mut judge = StreamJudge::new(robot, &Default::default());
-    let limits = JudgeLimits::of(
-        robot,
-        params.joint_limit_margin_rad,
-        params.joint_speed_fraction,
-        params.speed_cap_m_per_s,
-    )
-    .with_angular_cap(params.angular_speed_cap_rad_per_s);
+    let limits = JudgeLimits::in_force(robot, &params);
     let first = robot.chain(start);
     let normal = Vec3::from(params.plane_normal).normalize();
     let mut max_off = 0.0f64;
@@ -338,17 +332,7 @@ fn random_wrenches_and_parameter_changes_keep_every_cap_in_six_dimensions() {
                 }
                 c.set_wrench(force, torque, t).expect("finite");
                 let out = *c.tick(t, arm.q());
-                judge.observe(
-                    &out.q_command,
-                    DT,
-                    &JudgeLimits::of(
-                        &robot,
-                        params.joint_limit_margin_rad,
-                        params.joint_speed_fraction,
-                        params.speed_cap_m_per_s,
-                    )
-                    .with_angular_cap(params.angular_speed_cap_rad_per_s),
-                );
+                judge.observe(&out.q_command, DT, &JudgeLimits::in_force(&robot, &params));
                 arm.step(&out.q_command, DT);
             }
             let r = judge.report();

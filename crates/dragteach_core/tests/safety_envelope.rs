@@ -202,17 +202,7 @@ fn session(seed: u64, start: Start, with_zones: bool, seconds: f64) -> JudgeRepo
             }
         }
         let out = *c.tick(t, &q_meas);
-        judge.observe(
-            &out.q_command,
-            DT,
-            &JudgeLimits::of(
-                &robot,
-                params.joint_limit_margin_rad,
-                params.joint_speed_fraction,
-                params.speed_cap_m_per_s,
-            )
-            .with_angular_cap(params.angular_speed_cap_rad_per_s),
-        );
+        judge.observe(&out.q_command, DT, &JudgeLimits::in_force(&robot, &params));
         if out.mode == ControlMode::Holding && out.faults.pushed {
             c.set_tracking_target(None);
         }

@@ -68,8 +68,8 @@ pub use robot::{DEFAULT_JOINT_VELOCITY_RAD_PER_S, Joint, Payload, RobotDescripti
 pub use safety::{Ceilings, Floors, Safety, Zone, ZoneKind};
 pub use server::{
     BridgeState, CalibrationPhase, ClientId, ControlInfo, Hello, Limits, LoopStats, Mode,
-    PayloadCalibration, PayloadStatus, SensorStatus, ServerMessage, StateFaults, TeachState,
-    TeachStatus, bound_names,
+    PayloadCalibration, PayloadStatus, SERVER_TYPES, SensorStatus, ServerMessage, StateFaults,
+    TeachState, TeachStatus, bound_names,
 };
 
 /// The version of this protocol. Raised on any change a peer of the old version would

@@ -14,6 +14,18 @@ use crate::safety::Safety;
 #[cfg_attr(feature = "ts", tsify::declare)]
 pub type ClientId = u64;
 
+/// The server message types of this version (a client ignores the others: a newer
+/// server's).
+pub const SERVER_TYPES: &[&str] = &[
+    "hello",
+    "state",
+    "control",
+    "error",
+    "params",
+    "recording",
+    "pong",
+];
+
 /// A message from the bridge to a client.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]

@@ -11,17 +11,6 @@ use dragteach_core::{AdmittanceParams, Robot, SafetyConfig};
 use dragteach_protocol::{ClientMessage, Params, RobotDescription, Safety, ServerMessage};
 use serde_json::Value;
 
-/// The server's message types in v1.
-const SERVER_TYPES: [&str; 7] = [
-    "hello",
-    "state",
-    "control",
-    "error",
-    "params",
-    "recording",
-    "pong",
-];
-
 fn examples() -> Vec<(String, String)> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/v1");
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
@@ -86,7 +75,19 @@ fn every_message_type_has_an_example() {
             "no example of {t}"
         );
     }
-    for t in SERVER_TYPES {
+    // v1's server types are all still there (a client of v1 reads every one).
+    for t in [
+        "hello",
+        "state",
+        "control",
+        "error",
+        "params",
+        "recording",
+        "pong",
+    ] {
+        assert!(dragteach_protocol::SERVER_TYPES.contains(&t), "{t}");
+    }
+    for &t in dragteach_protocol::SERVER_TYPES {
         assert!(
             names.iter().any(|n| n.starts_with(&format!("server_{t}"))),
             "no example of {t}"

@@ -85,6 +85,29 @@ struct UploadedMesh {
     gpu: GpuMesh,
 }
 
+/// The index in `uploaded` of `mesh`, uploading it the first time it is drawn.
+fn uploaded_index(
+    uploaded: &mut Vec<UploadedMesh>,
+    device: &wgpu::Device,
+    mesh: &Arc<TriangleMesh>,
+) -> usize {
+    let here = Arc::downgrade(mesh);
+    if let Some(k) = uploaded.iter().position(|u| Weak::ptr_eq(&u.mesh, &here)) {
+        return k;
+    }
+    uploaded.push(UploadedMesh {
+        mesh: here,
+        gpu: GpuMesh::new(
+            device,
+            &mesh.vertices,
+            bytemuck::cast_slice(&mesh.indices),
+            mesh.indices.len(),
+            wgpu::IndexFormat::Uint32,
+        ),
+    });
+    uploaded.len() - 1
+}
+
 /// A vertex buffer that grows (to the next power of two) when a frame needs more.
 #[derive(Debug)]
 struct GrowingBuffer {
@@ -374,29 +397,6 @@ impl Renderer {
         }
     }
 
-    /// The index in `uploaded` of `mesh`, uploading it the first time it is drawn.
-    fn uploaded_index(&mut self, device: &wgpu::Device, mesh: &Arc<TriangleMesh>) -> usize {
-        let here = Arc::downgrade(mesh);
-        if let Some(k) = self
-            .uploaded
-            .iter()
-            .position(|u| Weak::ptr_eq(&u.mesh, &here))
-        {
-            return k;
-        }
-        self.uploaded.push(UploadedMesh {
-            mesh: here,
-            gpu: GpuMesh::new(
-                device,
-                &mesh.vertices,
-                bytemuck::cast_slice(&mesh.indices),
-                mesh.indices.len(),
-                wgpu::IndexFormat::Uint32,
-            ),
-        });
-        self.uploaded.len() - 1
-    }
-
     fn clear_colour(&self, scene: &Scene) -> wgpu::Color {
         let [r, g, b, a] = scene.background;
         let channel = |c: f32| {
@@ -498,33 +498,18 @@ impl Renderer {
         // Meshes no scene holds any more are let go.
         self.uploaded.retain(|u| u.mesh.strong_count() > 0);
         self.mesh_batches.clear();
-        for translucent in [false, true] {
-            let count = if translucent {
-                self.draw_list.translucent_meshes.len()
-            } else {
-                self.draw_list.opaque_meshes.len()
-            };
-            for m in 0..count {
-                let entry = if translucent {
-                    &self.draw_list.translucent_meshes[m]
-                } else {
-                    &self.draw_list.opaque_meshes[m]
-                };
-                if entry.instances.is_empty() {
-                    continue;
-                }
-                let mesh = Arc::clone(&entry.mesh);
+        let lists = [
+            (false, &self.draw_list.opaque_meshes),
+            (true, &self.draw_list.translucent_meshes),
+        ];
+        for (translucent, list) in lists {
+            for entry in list.iter().filter(|e| !e.instances.is_empty()) {
                 let batch = Batch {
                     first: self.staging.len() as u32,
                     count: entry.instances.len() as u32,
                 };
-                let list = if translucent {
-                    &self.draw_list.translucent_meshes[m].instances
-                } else {
-                    &self.draw_list.opaque_meshes[m].instances
-                };
-                self.staging.extend_from_slice(list);
-                let k = self.uploaded_index(device, &mesh);
+                self.staging.extend_from_slice(&entry.instances);
+                let k = uploaded_index(&mut self.uploaded, device, &entry.mesh);
                 self.mesh_batches.push((k, batch, translucent));
             }
         }

@@ -51,6 +51,18 @@ impl JudgeLimits {
         }
     }
 
+    /// The limits the controller holds under `params`: the joint limit margin, the joint
+    /// speed fraction, the speed cap and the angular speed cap.
+    pub fn in_force(robot: &Robot, params: &crate::AdmittanceParams) -> Self {
+        Self::of(
+            robot,
+            params.joint_limit_margin_rad,
+            params.joint_speed_fraction,
+            params.speed_cap_m_per_s,
+        )
+        .with_angular_cap(params.angular_speed_cap_rad_per_s)
+    }
+
     /// These limits with the tool frame's angular speed judged against `cap_rad_per_s`.
     pub fn with_angular_cap(mut self, cap_rad_per_s: f64) -> Self {
         self.angular_cap_rad_per_s = cap_rad_per_s;

@@ -115,17 +115,6 @@ impl Received {
     }
 }
 
-/// The server message types this page reads; others are a newer bridge's and are ignored.
-const KNOWN_TYPES: &[&str] = &[
-    "hello",
-    "state",
-    "control",
-    "error",
-    "params",
-    "recording",
-    "pong",
-];
-
 /// The `type` of a JSON object, if it has one.
 fn type_tag(text: &str) -> Option<String> {
     #[derive(serde::Deserialize)]
@@ -257,7 +246,10 @@ impl BridgeLink {
             Ok(message) => message,
             Err(e) => {
                 return match type_tag(text) {
-                    Some(t) if !KNOWN_TYPES.contains(&t.as_str()) => Ok(Received::Ignored),
+                    // A type this version does not know is a newer bridge's: ignored.
+                    Some(t) if !dragteach_protocol::SERVER_TYPES.contains(&t.as_str()) => {
+                        Ok(Received::Ignored)
+                    }
                     _ => {
                         let e = BridgeError::Unreadable(e.to_string());
                         self.last_error = Some(e.to_string());

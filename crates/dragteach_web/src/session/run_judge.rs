@@ -52,13 +52,7 @@ impl RunJudge {
         safety: &SafetyConfig,
         q: &JointVector,
     ) -> Self {
-        let limits = JudgeLimits::of(
-            robot,
-            params.joint_limit_margin_rad,
-            params.joint_speed_fraction,
-            params.speed_cap_m_per_s,
-        )
-        .with_angular_cap(params.angular_speed_cap_rad_per_s);
+        let limits = JudgeLimits::in_force(robot, params);
         let mut judge = StreamJudge::new(robot, safety.zones());
         judge.observe(q, params.period_s, &limits);
         // At rest before the run: its history is the first command, held.
