@@ -1,12 +1,17 @@
 //! Joint-space moves: a minimum-jerk profile from one configuration to another, every joint
 //! starting and ending at rest and all arriving together (as a robot's "move to home" does).
 
+use crate::Vec3;
 use crate::robot::{JointVector, Robot};
+use crate::safety::WatchedPoints;
 
 /// Peak speed of the minimum-jerk profile over its mean speed.
 const PEAK_SPEED_FACTOR: f64 = 1.875;
 /// Peak acceleration of the minimum-jerk profile, in units of distance / duration².
 const PEAK_ACCELERATION_FACTOR: f64 = 5.773_502_691_896_258;
+
+/// Points along a move's path at which [`MinimumJerk::within_caps`] takes its speeds, less one.
+pub const CAP_SAMPLES: usize = 32;
 
 /// A minimum-jerk joint move: `q(τ) = from + (to − from)·(10τ³ − 15τ⁴ + 6τ⁵)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -15,6 +20,9 @@ pub struct MinimumJerk {
     to: JointVector,
     duration_s: f64,
     elapsed_s: f64,
+    /// How long the command following the move has been at rest, s (see
+    /// [`MinimumJerk::note_rest`]).
+    rest_s: f64,
 }
 
 impl MinimumJerk {
@@ -42,7 +50,67 @@ impl MinimumJerk {
             to: *to,
             duration_s,
             elapsed_s: 0.0,
+            rest_s: 0.0,
         }
+    }
+
+    /// Lengthens the move so that, at the profile's peak speed anywhere along its path, the
+    /// tool point and every joint origin move within `fraction` of `cap_m_per_s`, the tool
+    /// frame turns within `fraction` of `angular_cap_rad_per_s`, and each joint stays within
+    /// `fraction` of its velocity limit scaled by `joint_speed_fraction`: the caps the safety
+    /// envelope holds every command to. A move timed within them is followed as planned and
+    /// ends where it was sent; one the envelope has to slow lags its profile and overshoots
+    /// when the profile stops. The path's speeds are taken from the chain's Jacobian at
+    /// [`CAP_SAMPLES`] + 1 points; allocation-free.
+    pub fn within_caps(
+        mut self,
+        robot: &Robot,
+        joint_speed_fraction: f64,
+        cap_m_per_s: f64,
+        angular_cap_rad_per_s: f64,
+        fraction: f64,
+    ) -> Self {
+        let n = robot.dof();
+        let d = self.to - self.from;
+        if (0..n).all(|i| d[i] == 0.0) {
+            return self;
+        }
+        let fraction = fraction.clamp(1e-3, 1.0);
+        // The largest speed of any watched point and of the tool frame's turn per unit of
+        // the path parameter s ∈ [0, 1].
+        let (mut linear, mut angular) = (0.0_f64, 0.0_f64);
+        for k in 0..=CAP_SAMPLES {
+            let s = k as f64 / CAP_SAMPLES as f64;
+            let chain = robot.chain(&(self.from + d * s));
+            let points = WatchedPoints::of(&chain);
+            // Origin k moves with the joints before it; the tool point (last) with all.
+            for (k, p) in points.as_slice().iter().enumerate() {
+                let mut v = Vec3::zeros();
+                for i in 0..k.min(n) {
+                    v += chain.point_velocity(i, p) * d[i];
+                }
+                linear = linear.max(v.norm());
+            }
+            let mut w = Vec3::zeros();
+            for i in (0..n).filter(|&i| !chain.prismatic[i]) {
+                w += chain.axes[i] * d[i];
+            }
+            angular = angular.max(w.norm());
+        }
+        let mut peak = |rate: f64, cap: f64| {
+            if rate > 0.0 && cap > 0.0 && cap.is_finite() {
+                self.duration_s = self
+                    .duration_s
+                    .max(PEAK_SPEED_FACTOR * rate / (fraction * cap));
+            }
+        };
+        peak(linear, cap_m_per_s);
+        peak(angular, angular_cap_rad_per_s);
+        let joint_speed_fraction = joint_speed_fraction.clamp(0.0, 1.0);
+        for i in 0..n {
+            peak(d[i].abs(), joint_speed_fraction * robot.max_velocity()[i]);
+        }
+        self
     }
 
     /// Advances by `dt_s`; the configuration then.
@@ -75,6 +143,20 @@ impl MinimumJerk {
     /// Time into the move, s.
     pub fn elapsed_s(&self) -> f64 {
         self.elapsed_s
+    }
+
+    /// Notes whether the command following the move was at rest over the last `dt_s`.
+    pub fn note_rest(&mut self, at_rest: bool, dt_s: f64) {
+        self.rest_s = if at_rest {
+            self.rest_s + dt_s.max(0.0)
+        } else {
+            0.0
+        };
+    }
+
+    /// How long the command following the move has been at rest without a break, s.
+    pub fn rest_s(&self) -> f64 {
+        self.rest_s
     }
 
     /// True once the profile has ended.

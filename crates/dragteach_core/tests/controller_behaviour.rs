@@ -458,3 +458,119 @@ fn a_tracking_target_takes_over_from_a_joint_stream() {
     rig.c.set_tracking_target(Some([f64::NAN, 0.0, 0.0]));
     assert!(rig.c.joint_setpoint().is_some());
 }
+
+#[test]
+fn joint_moves_are_timed_within_the_caps_and_end_where_they_were_sent() {
+    use dragteach_core::controller::MOVE_CAP_FRACTION;
+    use dragteach_core::payload;
+    use dragteach_core::random::SplitMix;
+    use dragteach_core::robot::SHIPPED_ROBOTS;
+    use dragteach_core::safety::{JudgeLimits, StreamJudge};
+    use dragteach_core::{JointVector, trajectory::MinimumJerk};
+    // A swing of the shoulder and wrist (the payload calibration's poses) moves the tool far
+    // and turns it fast for joint moves timed by the joints' limits alone: the envelope then
+    // slowed the command, which lagged its profile, swung past the target when the profile
+    // stopped, and a move could end on a turn of that swing, short of its target. Judged on
+    // the command stream: every point within the cap (by FK of consecutive commands), no
+    // joint past its target on the way, and the move's end at the target.
+    let mut rng = SplitMix(0x6d6f_7665);
+    for (file, text) in SHIPPED_ROBOTS {
+        let robot = if file.ends_with(".json") {
+            Robot::from_json(text).expect("shipped")
+        } else {
+            Robot::from_urdf(text, None, None).expect("shipped")
+        };
+        let n = robot.dof();
+        let mut report = dragteach_core::safety::JudgeReport::default();
+        let (mut moves, mut longest_s) = (0, 0.0_f64);
+        for trial in 0..6 {
+            // Other caps on some trials: lower, and a slower joint speed fraction.
+            let params = AdmittanceParams {
+                speed_cap_m_per_s: [0.25, 0.1, 0.2][trial % 3],
+                angular_speed_cap_rad_per_s: [1.0, 0.5, 0.8][trial % 3],
+                joint_speed_fraction: [1.0, 0.4, 0.7][trial % 3],
+                ..Default::default()
+            };
+            let mut start = JointVector::zeros();
+            for j in 0..n {
+                let span = robot.max()[j] - robot.min()[j];
+                start[j] = robot.min()[j] + 0.05 + rng.next_f64() * (span - 0.1);
+            }
+            let mut c = Controller::new(robot.clone(), params.clone()).expect("valid");
+            let mut arm = SimArm::new(&robot, start);
+            let mut t = 0.0;
+            let mut judge = StreamJudge::new(&robot, &Default::default());
+            let limits = JudgeLimits::in_force(&robot, &params);
+            let mut tick = |c: &mut Controller, arm: &mut SimArm, judge: &mut StreamJudge| {
+                c.set_force([0.0; 3], t).expect("finite");
+                let q = c.tick(t, arm.q()).q_command;
+                arm.step(&q, DT);
+                judge.observe(&q, DT, &limits);
+                t += DT;
+                q
+            };
+            for _ in 0..5 {
+                tick(&mut c, &mut arm, &mut judge);
+            }
+            let from = c.output().q_command;
+            let mut targets = payload::calibration_poses(&robot, &from, 6);
+            // And a move of every joint at once, the base axis too.
+            let mut far = from;
+            for j in 0..n {
+                far[j] += 1.2 * (rng.next_f64() - 0.5);
+            }
+            robot.clamp_to_limits(&mut far, 0.05);
+            targets.push(far);
+            for target in &targets {
+                let before = c.output().q_command;
+                let planned = MinimumJerk::new(&robot, &before, target, 0.5, 0.5);
+                c.move_to(target).expect("within the limits");
+                let (mut ticks, mut past) = (0usize, 0.0_f64);
+                while c.is_moving() {
+                    let q = tick(&mut c, &mut arm, &mut judge);
+                    for j in 0..n {
+                        // How far the command went past the target, the way it was going.
+                        let way = (target[j] - before[j]).signum();
+                        past = past.max((q[j] - target[j]) * way);
+                    }
+                    ticks += 1;
+                    assert!(ticks < 60_000, "{file}: a move of {ticks} ms");
+                }
+                let q = c.output().q_command;
+                let miss = (0..n).map(|j| (q[j] - target[j]).abs()).fold(0.0, f64::max);
+                assert!(
+                    miss < 1e-6,
+                    "{file}, trial {trial}: the move ended {miss} rad from its target"
+                );
+                assert!(
+                    past < 1e-9,
+                    "{file}, trial {trial}: a joint went {past} rad past its target"
+                );
+                // Never quicker than the joints' limits allow.
+                assert!(ticks as f64 * DT >= planned.duration_s() - 2.0 * DT);
+                longest_s = longest_s.max(ticks as f64 * DT);
+                moves += 1;
+            }
+            report.merge(judge.report());
+        }
+        assert!(
+            report.clean(1e-9),
+            "{file}: the moves' command stream broke the envelope's limits: {report:?}"
+        );
+        // The moves keep a little inside the caps (the path's speeds are taken at samples
+        // along it: between them a point may go a little faster), and the caps bound them.
+        let worst = report.worst_cap_ratio.max(report.worst_angular_cap_ratio);
+        assert!(
+            worst <= MOVE_CAP_FRACTION * 1.01 && worst > 0.8 * MOVE_CAP_FRACTION,
+            "{file}: {report:?}"
+        );
+        println!(
+            "{file}: {moves} moves, the longest {longest_s:.1} s; worst cap ratio {:.3}, \
+             angular {:.3}, joint speed {:.3}, acceleration {:.3}",
+            report.worst_cap_ratio,
+            report.worst_angular_cap_ratio,
+            report.worst_joint_speed_ratio,
+            report.worst_joint_acceleration_ratio
+        );
+    }
+}

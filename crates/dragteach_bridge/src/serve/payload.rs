@@ -269,6 +269,10 @@ impl Watch<'_> {
             {
                 let why = if snap.faults.pushed {
                     "a push stopped it".to_string()
+                } else if snap.mode == Mode::Guiding {
+                    // The loop lets go of a move that ended short of its pose.
+                    "the envelope held the arm short of it (a zone or a limit in the way)"
+                        .to_string()
                 } else {
                     format!("the arm went to {:?}", snap.mode)
                 };

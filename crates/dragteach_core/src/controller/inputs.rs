@@ -1,7 +1,9 @@
 //! What the caller sets between ticks: the force, the parameters, a tracking target, a joint
 //! move or a stream of joint setpoints, the e-stop and its reset, a sync to the arm.
 
-use super::{Blended, Controller, Faults, MOVE_LIMIT_FRACTION, MOVE_MIN_DURATION_S};
+use super::{
+    Blended, Controller, Faults, MOVE_CAP_FRACTION, MOVE_LIMIT_FRACTION, MOVE_MIN_DURATION_S,
+};
 
 use crate::Vec3;
 use crate::admittance::AdmittanceParams;
@@ -97,8 +99,8 @@ impl Controller {
     }
 
     /// Starts a joint-space move to `target` (home, say): a minimum-jerk profile within
-    /// [`MOVE_LIMIT_FRACTION`] of the joint limits, through the same envelope as everything
-    /// else. A push past `replay_stop_force_n`, a fault or the e-stop stops it.
+    /// [`MOVE_LIMIT_FRACTION`] of the joint limits and [`MOVE_CAP_FRACTION`] of the speed
+    /// caps in force, through the same envelope as everything else. A push past `replay_stop_force_n`, a fault or the e-stop stops it.
     pub fn move_to(&mut self, target: &JointVector) -> Result<(), MoveError> {
         if self.estopped {
             return Err(MoveError::EStopped);
@@ -112,13 +114,22 @@ impl Controller {
         self.track_target = None;
         self.joint_setpoint = None;
         self.faults.pushed = false;
-        self.joint_move = Some(MinimumJerk::new(
-            &self.robot,
-            &self.q_cmd,
-            &target,
-            MOVE_LIMIT_FRACTION,
-            MOVE_MIN_DURATION_S,
-        ));
+        self.joint_move = Some(
+            MinimumJerk::new(
+                &self.robot,
+                &self.q_cmd,
+                &target,
+                MOVE_LIMIT_FRACTION,
+                MOVE_MIN_DURATION_S,
+            )
+            .within_caps(
+                &self.robot,
+                self.active.speed_fraction,
+                self.active.speed_cap,
+                self.active.angular_cap,
+                MOVE_CAP_FRACTION,
+            ),
+        );
         Ok(())
     }
 

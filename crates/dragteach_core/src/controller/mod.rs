@@ -60,6 +60,10 @@ const MAX_ROTATION_LEAD_RAD: f64 = 0.1;
 
 /// A joint move uses at most this fraction of each joint's velocity and acceleration limits.
 pub const MOVE_LIMIT_FRACTION: f64 = 0.5;
+/// A joint move keeps the tool point, the joint origins and the tool's turn within this
+/// fraction of the speed caps in force, and each joint within it of its speed limit scaled
+/// by `joint_speed_fraction`, so that the envelope need not slow it.
+pub const MOVE_CAP_FRACTION: f64 = 0.9;
 /// A joint move lasts at least this long, s.
 pub const MOVE_MIN_DURATION_S: f64 = 0.5;
 /// A joint move has arrived when the command is this close to its target, rad (and at rest,
@@ -67,6 +71,8 @@ pub const MOVE_MIN_DURATION_S: f64 = 0.5;
 const MOVE_ARRIVED_RAD: f64 = 1e-6;
 /// A joint move held short of its target ends this long after its profile, once at rest, s.
 const MOVE_SETTLE_S: f64 = 0.5;
+/// ... and once the command has been at rest short of it this long, s.
+const MOVE_HELD_S: f64 = 0.1;
 
 /// The admittance controller. See the module docs for the law it applies.
 ///

@@ -1,7 +1,9 @@
 //! One control period: the force conditioned, the mode chosen, its proposal through the
 //! safety envelope, the output.
 
-use super::{Blended, ControlMode, ControlOutput, Controller, MOVE_ARRIVED_RAD, MOVE_SETTLE_S};
+use super::{
+    Blended, ControlMode, ControlOutput, Controller, MOVE_ARRIVED_RAD, MOVE_HELD_S, MOVE_SETTLE_S,
+};
 
 use crate::Vec3;
 use crate::objective;
@@ -187,15 +189,20 @@ impl Controller {
         bound.tool_speed |= proposal.speed_capped;
         bound.joint_speed |= proposal.joint_speed_limited;
         // A move ends once its profile has and the command has come to rest: at the target,
-        // or short of it where the envelope holds it (a zone in the way).
-        if let Some(m) = &self.joint_move
+        // or short of it where the envelope holds it (a zone in the way) and has held it
+        // still for a while (not the turn of a swing about the target).
+        if let Some(m) = &mut self.joint_move
             && m.done()
-            && ((self.q_cmd - m.target()).amax() < MOVE_ARRIVED_RAD
-                || m.elapsed_s() > m.duration_s() + MOVE_SETTLE_S)
-            && self.envelope.velocity().amax() < MOVE_ARRIVED_RAD
         {
-            self.joint_move = None;
-            self.resync_reference();
+            let at_rest = self.envelope.velocity().amax() < MOVE_ARRIVED_RAD;
+            m.note_rest(at_rest, dt);
+            let arrived = (self.q_cmd - m.target()).amax() < MOVE_ARRIVED_RAD;
+            let held_short =
+                m.elapsed_s() > m.duration_s() + MOVE_SETTLE_S && m.rest_s() >= MOVE_HELD_S;
+            if at_rest && (arrived || held_short) {
+                self.joint_move = None;
+                self.resync_reference();
+            }
         }
 
         self.out = ControlOutput {
