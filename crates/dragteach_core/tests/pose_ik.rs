@@ -273,3 +273,83 @@ fn a_target_at_full_stretch_and_at_the_limits_is_reached() {
         assert!(robot.within_limits(&s.q));
     }
 }
+
+/// `q` taken back onto the task's target by Gauss-Newton steps (the SVD's pseudo-inverse).
+fn onto_target(robot: &Robot, task: &Task, mut q: JointVector) -> JointVector {
+    let (m, n) = (task.dimension(), robot.dof());
+    for _ in 0..30 {
+        let chain = robot.chain(&q);
+        let e = task.error(&chain);
+        if e.rows(0, m).norm() < 1e-13 {
+            break;
+        }
+        let j = task.jacobian(&chain);
+        let jm = DMatrix::from_fn(m, n, |r, c| j[(r, c)]);
+        let pinv = jm.pseudo_inverse(1e-12).expect("an SVD");
+        let dq = pinv * DMatrix::from_fn(m, 1, |r, _| e[r]);
+        for c in 0..n {
+            q[c] += dq[(c, 0)];
+        }
+    }
+    q
+}
+
+#[test]
+fn the_answer_is_a_minimum_of_w_along_the_self_motion_not_a_maximum() {
+    // Newton on `Nᵀ∇W = 0` heads for any stationary point of W: a maximum along the
+    // self-motion too. Judged on the answer's neighbours on the self-motion (a step along
+    // the null space, taken back onto the target by an independent Gauss-Newton): W is no
+    // lower there.
+    let robot = load("panda.urdf");
+    let mut rng = Rng(48);
+    let (mut interior, mut minima) = (0, 0);
+    let mut worst: f64 = 0.0;
+    for pose in [true, false] {
+        for _ in 0..80 {
+            let q = rng.configuration(&robot);
+            let task = if pose {
+                Task::Pose(robot.tool_pose(&q))
+            } else {
+                Task::Position(robot.fk(&q))
+            };
+            let s = robot
+                .solve_task_ik(&task, &PoseOptions::default())
+                .expect("valid");
+            let away = (0..robot.dof()).all(|i| {
+                let margin = 0.05 * (robot.max()[i] - robot.min()[i]);
+                s.q[i] > robot.min()[i] + margin && s.q[i] < robot.max()[i] - margin
+            });
+            if !s.converged || !away {
+                continue;
+            }
+            interior += 1;
+            let basis = null_space(&robot, &task, &s.q);
+            let mut lowest = f64::INFINITY;
+            for k in 0..basis.ncols() {
+                for sign in [-1.0, 1.0] {
+                    let mut next = s.q;
+                    for c in 0..robot.dof() {
+                        next[c] += sign * 0.03 * basis[(c, k)];
+                    }
+                    let next = onto_target(&robot, &task, next);
+                    let (dp, dr) = miss(&robot, &task, &next);
+                    assert!(dp < 1e-9 && dr < 1e-9, "the neighbour is off the target");
+                    lowest = lowest.min(objective::w(&robot, &next));
+                }
+            }
+            let drop = (s.w - lowest) / s.w;
+            worst = worst.max(drop);
+            minima += usize::from(drop <= 1e-9);
+        }
+    }
+    eprintln!(
+        "a minimum along the self-motion at {minima} of {interior} answers; worst drop {worst:.2e}"
+    );
+    assert!(interior >= 60, "{interior} answers away from the limits");
+    assert!(
+        minima * 100 >= interior * 97,
+        "W falls beside {} of {interior} answers (by up to {:.1} %)",
+        interior - minima,
+        100.0 * worst
+    );
+}

@@ -31,11 +31,13 @@
 //! least squares whose damping falls after a step that brought the tool closer and rises
 //! after one that did not; a joint at a limit that a step would push past is locked there
 //! and the step solved again without it), which converges from far and through kinematic
-//! singularities. From there the augmented Newton steps make W stationary along the
-//! self-motion, a step that would leave the target by more than [`OPTIMIZE_DRIFT`] halved;
-//! they stop where the system is singular (an algorithmic singularity) and keep the last
-//! iterate on the target. A 6-joint arm in full pose (`r = 0`) has no self-motion: the first
-//! phase is its whole solve. Each step is held to [`MAX_STEP_RAD`] a joint and to the limits.
+//! singularities; each step is held to [`REACH_MAX_STEP_RAD`] a joint, and a start whose
+//! error has not halved in [`STALL_ITERATIONS`] steps is given up for the next. From there
+//! the augmented Newton steps make W stationary along the self-motion, a step that would
+//! leave the target by more than [`OPTIMIZE_DRIFT`] halved; they stop where the system is
+//! singular (an algorithmic singularity) and keep the last iterate on the target. A 6-joint
+//! arm in full pose (`r = 0`) has no self-motion: the first phase is its whole solve. Each
+//! augmented step is held to [`MAX_STEP_RAD`] a joint; every iterate to the limits.
 //!
 //! The solve starts from `from` when given, the home pose, then random configurations
 //! within the limits (a fixed stream: the same target gives the same answer), and keeps the
@@ -67,9 +69,18 @@ use crate::objective;
 use crate::random::SplitMix;
 use crate::robot::{JointVector, MAX_JOINTS, Robot};
 
-/// The largest change of one joint in one step, radians (metres for a slide): Newton's
-/// step is trusted this far.
+/// The largest change of one joint in one step along the self-motion, radians (metres for a
+/// slide): Newton's step is trusted this far.
 pub const MAX_STEP_RAD: f64 = 0.4;
+
+/// The largest change of one joint in one step towards the target, radians (metres for a
+/// slide): Levenberg-Marquardt's damping shortens the steps it does not trust.
+pub const REACH_MAX_STEP_RAD: f64 = 0.8;
+
+/// A start whose error has not halved over this many reaching steps is given up for the
+/// next (it is caught in a local minimum of the error, or crawling along a limit).
+const STALL_ITERATIONS: usize = 6;
+const STALL_FACTOR: f64 = 0.5;
 
 /// Below this reciprocal condition estimate the augmented system is taken as singular
 /// and the damped step is used.
@@ -78,8 +89,21 @@ const SINGULAR_PIVOT: f64 = 1e-9;
 /// How far (metres plus radians) a W step may leave the target (the next takes it back).
 pub const OPTIMIZE_DRIFT: f64 = 0.01;
 
-/// How often a W step that leaves the target further than that is halved.
+/// How often a W step that leaves the target further than that, or does not lower W, is
+/// halved.
 const MAX_HALVINGS: usize = 8;
+
+/// Gauss-Newton steps that take the last iterate along the self-motion back onto the
+/// target.
+const RETURN_STEPS: usize = 4;
+
+/// How often the steepest descent's step is halved: from [`MAX_STEP_RAD`] to a
+/// millionth of it.
+const DESCENT_HALVINGS: usize = 20;
+
+/// W's worth of a metre (or radian) from the target, in the measure every step along the
+/// self-motion must lower.
+const DRIFT_WEIGHT: f64 = 10.0;
 
 /// Levenberg-Marquardt's damping, squared, at each start, and its bounds (units of J Jᵀ:
 /// m² and rad²).
@@ -88,7 +112,7 @@ const LM_MIN_DAMPING_SQ: f64 = 1e-12;
 const LM_MAX_DAMPING_SQ: f64 = 1e3;
 /// The damping's change after a step that brought the tool closer, and after one that did
 /// not.
-const LM_DECREASE: f64 = 0.1;
+const LM_DECREASE: f64 = 0.5;
 const LM_INCREASE: f64 = 10.0;
 
 /// Options of [`Robot::solve_task_ik`].
@@ -151,17 +175,13 @@ pub struct PoseSolution {
 type Square = SMatrix<f64, MAX_JOINTS, MAX_JOINTS>;
 pub(crate) type Rows = SVector<f64, MAX_JOINTS>;
 
-/// Where one iterate stands: the task's error and Jacobian, the W terms.
+/// Where one iterate stands: its chain, the task's error and Jacobian. The W terms are
+/// worked out only where a step needs them (the augmented step, and the answer's
+/// stationarity).
 struct Point {
     chain: Chain,
     error: TaskError,
     jacobian: TaskJacobian,
-    /// `Nᵀ∇W`, one entry per free joint.
-    h: Rows,
-    /// The joints of B (the free ones), in order; the rest are A.
-    free: [usize; MAX_JOINTS],
-    /// Whether the split's `J_A` is invertible.
-    split_ok: bool,
 }
 
 /// The split of the joints: the `m` columns of J chosen greedily by their norm after
@@ -250,7 +270,8 @@ pub(crate) fn null_gradient(
 }
 
 /// The rows `∂(Nᵀ∇W)/∂q` of the augmented system for a split (row b: the b-th free joint,
-/// column k: joint k), or `None` where `J_A` cannot be inverted. With `y = J_A⁻ᵀ g_A`,
+/// column k: joint k) and `Nᵀ∇W` itself (as [`null_gradient`] gives it), or `None` where
+/// `J_A` cannot be inverted. With `y = J_A⁻ᵀ g_A`,
 /// `h_b = g_b − y·J_b`, so
 ///
 /// ```text
@@ -270,7 +291,7 @@ pub(crate) fn null_gradient_rows(
     q: &JointVector,
     m: usize,
     dependent: &[bool; MAX_JOINTS],
-) -> Option<Square> {
+) -> Option<(Square, Rows)> {
     let n = robot.dof();
     let (_, grad, hess) = objective::w_with_derivatives(robot, q);
     let mut ja = SMatrix::<f64, 6, 6>::identity();
@@ -314,6 +335,11 @@ pub(crate) fn null_gradient_rows(
     };
     let dot = |a: &SVector<f64, 6>, c: usize| -> f64 { (0..m).map(|r| a[r] * j[(r, c)]).sum() };
     let dot_y = |a: &SVector<f64, 6>| -> f64 { (0..m).map(|r| a[r] * y[r]).sum() };
+    let dot_y_column = |y: &SVector<f64, 6>, c: usize| dot(y, c);
+    let mut h = Rows::zeros();
+    for (b, &free) in b_joints.iter().enumerate().take(nb) {
+        h[b] = grad[free] - dot_y_column(&y, free);
+    }
     let mut rows = Square::zeros();
     for k in 0..n {
         let mut rhs = SVector::<f64, 6>::zeros();
@@ -327,45 +353,34 @@ pub(crate) fn null_gradient_rows(
             rows[(b, k)] = own - dot_y(&column_derivative(free, k)) - dot(&dy, free);
         }
     }
-    rows.iter().all(|v| v.is_finite()).then_some(rows)
+    (rows.iter().all(|v| v.is_finite()) && h.iter().all(|v| v.is_finite())).then_some((rows, h))
 }
 
 impl Point {
-    fn at(
-        robot: &Robot,
-        task: &Task,
-        q: &JointVector,
-        dependent: Option<&[bool; MAX_JOINTS]>,
-    ) -> Self {
+    fn at(robot: &Robot, task: &Task, q: &JointVector) -> Self {
         let chain = robot.chain(q);
         let error = task.error(&chain);
         let jacobian = task.jacobian(&chain);
-        let (m, n) = (task.dimension(), robot.dof());
-        let mut point = Self {
+        Self {
             chain,
             error,
             jacobian,
-            h: Rows::zeros(),
-            free: [0; MAX_JOINTS],
-            split_ok: true,
-        };
-        if n > m {
-            let chosen = match dependent {
-                Some(d) => *d,
-                None => split(&jacobian, m, n),
-            };
-            let (h, ok) = null_gradient(robot, &jacobian, q, m, &chosen);
-            point.h = h;
-            point.split_ok = ok;
-            let mut b = 0;
-            for (c, dep) in chosen.iter().enumerate().take(n) {
-                if !dep {
-                    point.free[b] = c;
-                    b += 1;
-                }
-            }
         }
-        point
+    }
+
+    /// `|Nᵀ∇W|` at this point, `q` its joints, the split chosen afresh (0 with no redundancy,
+    /// infinite where `J_A` cannot be inverted).
+    fn stationarity(&self, robot: &Robot, task: &Task, q: &JointVector) -> f64 {
+        let (m, n) = (task.dimension(), robot.dof());
+        if n <= m {
+            return 0.0;
+        }
+        let dependent = split(&self.jacobian, m, n);
+        let (h, ok) = null_gradient(robot, &self.jacobian, q, m, &dependent);
+        if !ok {
+            return f64::INFINITY;
+        }
+        h.iter().take(n - m).map(|v| v * v).sum::<f64>().sqrt()
     }
 
     fn errors(&self, task: &Task) -> (f64, f64) {
@@ -378,50 +393,46 @@ impl Point {
     }
 }
 
-/// The dependent joints of a point's split.
-fn dependent_of(point: &Point, n: usize, r: usize) -> [bool; MAX_JOINTS] {
-    let mut d = [false; MAX_JOINTS];
-    for v in d.iter_mut().take(n) {
-        *v = true;
-    }
-    for &c in point.free.iter().take(r) {
-        d[c] = false;
-    }
-    d
+/// The augmented Newton step from an iterate, in its two parts: `toward` the target
+/// (solving `[J; ∂(Nᵀ∇W)/∂q] Δq = [e; 0]`) and `along` the self-motion to where W is
+/// stationary (`[0; −Nᵀ∇W]`, which keeps `J Δq = 0`); and `slope`, the change of W along
+/// `along` to first order (`∇W·along`). Newton's step is their sum.
+struct AugmentedStep {
+    toward: JointVector,
+    along: JointVector,
+    slope: f64,
 }
 
-/// One augmented Newton step from `q` (None where the system is singular).
+/// The augmented Newton step from `q` (None where the system is singular).
 fn augmented_step(
     robot: &Robot,
     task: &Task,
     q: &JointVector,
     point: &Point,
-    optimize: bool,
-) -> Option<JointVector> {
+) -> Option<AugmentedStep> {
     let (m, n) = (task.dimension(), robot.dof());
     let r = n - m;
     let mut a = Square::identity();
-    let mut rhs = Rows::zeros();
+    let mut toward_rhs = Rows::zeros();
+    let mut along_rhs = Rows::zeros();
     for row in 0..m {
         for c in 0..n {
             a[(row, c)] = point.jacobian[(row, c)];
         }
-        rhs[row] = point.error[row];
+        toward_rhs[row] = point.error[row];
     }
+    let dependent = split(&point.jacobian, m, n);
+    let mut h = Rows::zeros();
     if r > 0 {
-        if !point.split_ok {
-            return None;
-        }
-        let dependent = dependent_of(point, n, r);
-        let rows = null_gradient_rows(robot, &point.chain, &point.jacobian, q, m, &dependent)?;
+        let (rows, null_gradient) =
+            null_gradient_rows(robot, &point.chain, &point.jacobian, q, m, &dependent)?;
         for b in 0..r {
             for k in 0..n {
                 a[(m + b, k)] = rows[(b, k)];
             }
+            along_rhs[m + b] = -null_gradient[b];
         }
-        for b in 0..r {
-            rhs[m + b] = if optimize { -point.h[b] } else { 0.0 };
-        }
+        h = null_gradient;
     }
     let lu = a.lu();
     // A cheap conditioning test: the smallest pivot of U against the largest.
@@ -436,8 +447,28 @@ fn augmented_step(
     if lo.is_nan() || lo <= SINGULAR_PIVOT * hi {
         return None;
     }
-    let dq = lu.solve(&rhs)?;
-    dq.iter().all(|v| v.is_finite()).then_some(dq)
+    let toward = lu.solve(&toward_rhs)?;
+    let along = if r > 0 {
+        lu.solve(&along_rhs)?
+    } else {
+        JointVector::zeros()
+    };
+    // J·along = 0, so along = N z with z its free joints' entries (N's rows of B are the
+    // identity), and ∇W·N z = (Nᵀ∇W)·z.
+    let mut slope = 0.0;
+    let mut b = 0;
+    for c in 0..n {
+        if !dependent[c] {
+            slope += h[b] * along[c];
+            b += 1;
+        }
+    }
+    let finite = toward.iter().chain(along.iter()).all(|v| v.is_finite()) && slope.is_finite();
+    finite.then_some(AugmentedStep {
+        toward,
+        along,
+        slope,
+    })
 }
 
 /// A damped least-squares step on the task, the locked joints' columns left out.
@@ -457,21 +488,48 @@ fn damped_step(
             }
         }
     }
+    // dq = Jᵀ (J Jᵀ + λ²I)⁻¹ e: one Cholesky factorization of the (positive definite) damped
+    // J Jᵀ and two triangular solves.
     let mut jjt = j * j.transpose();
     for i in 0..6 {
         jjt[(i, i)] += if i < m { damping_sq } else { 1.0 };
     }
-    let Some(inv) = jjt.try_inverse() else {
+    let Some(cholesky) = jjt.cholesky() else {
         return JointVector::zeros();
     };
-    let pinv = j.transpose() * inv;
-    let mut dq = pinv * point.error;
+    let y = cholesky.solve(&point.error);
+    let mut dq = j.transpose() * y;
     for (c, v) in dq.iter_mut().enumerate() {
         if c >= n || locked[c] {
             *v = 0.0;
         }
     }
     dq
+}
+
+/// W's steepest descent within the task's null space, `−(I − J⁺J)∇W`: the motion that
+/// lowers W fastest and, to first order, keeps the target (gradient projection).
+fn null_descent(robot: &Robot, task: &Task, q: &JointVector, point: &Point) -> JointVector {
+    let (m, n) = (task.dimension(), robot.dof());
+    let (_, grad, _) = objective::w_with_derivatives(robot, q);
+    let mut j = SMatrix::<f64, 6, MAX_JOINTS>::zeros();
+    for row in 0..m {
+        for c in 0..n {
+            j[(row, c)] = point.jacobian[(row, c)];
+        }
+    }
+    let mut jjt = j * j.transpose();
+    for i in 0..6 {
+        jjt[(i, i)] += if i < m { 1e-12 } else { 1.0 };
+    }
+    let Some(cholesky) = jjt.cholesky() else {
+        return JointVector::zeros();
+    };
+    let mut d = j.transpose() * cholesky.solve(&(j * grad)) - grad;
+    for v in d.iter_mut().skip(n) {
+        *v = 0.0;
+    }
+    d
 }
 
 /// A damped step with the joints that it would push past a limit they are at locked
@@ -596,19 +654,30 @@ impl Robot {
             |(ep, eo): (f64, f64)| ep <= options.tolerance_m && eo <= options.tolerance_rad;
         // Position and orientation weighed as one: a metre against a radian.
         let merit = |(ep, eo): (f64, f64)| ep + eo;
-        let norm_h = |p: &Point| p.h.iter().take(r).map(|v| v * v).sum::<f64>().sqrt();
-        let mut point = Point::at(self, task, &q, None);
+        let mut point = Point::at(self, task, &q);
         let mut damping_sq = LM_INITIAL_DAMPING_SQ;
         let mut left = options.max_iterations;
         // Reach.
+        let (mut reaching, mut checkpoint) = (0usize, merit(point.errors(task)));
         while left > 0 && !reached(point.errors(task)) {
             left -= 1;
             *iterations += 1;
+            reaching += 1;
+            if reaching % STALL_ITERATIONS == 0 {
+                let now = merit(point.errors(task));
+                if now > STALL_FACTOR * checkpoint {
+                    break; // stalled: the next start
+                }
+                checkpoint = now;
+            }
             let errors = point.errors(task);
             let mut dq = damped_step_within_limits(self, task, &q, &point, damping_sq);
             let largest = largest_entry(&dq, n);
-            let next = self.stepped(&q, &mut dq, largest);
-            let next_point = Point::at(self, task, &next, None);
+            if largest > REACH_MAX_STEP_RAD {
+                dq *= REACH_MAX_STEP_RAD / largest;
+            }
+            let next = self.stepped(&q, &mut dq, 0.0);
+            let next_point = Point::at(self, task, &next);
             if merit(next_point.errors(task)) < merit(errors) {
                 q = next;
                 point = next_point;
@@ -627,7 +696,7 @@ impl Robot {
                 position_error_m: errors.0,
                 orientation_error_rad: errors.1,
                 w: objective::w(self, &q),
-                stationarity: norm_h(&point),
+                stationarity: point.stationarity(self, task, &q),
                 iterations: 0,
                 starts: 1,
                 converged: false,
@@ -636,47 +705,108 @@ impl Robot {
         // Optimize W along the self-motion, keeping the target: Newton on the target and
         // `Nᵀ∇W = 0` together. A step along the self-motion leaves the target by its
         // square, which the next step takes back; the answer is the last iterate on it.
-        let mut best = (q, errors, norm_h(&point));
+        // Newton's step heads for any stationary point of W; where its part along the
+        // self-motion would climb W (towards a maximum) that part is taken the other way,
+        // and every step must lower W plus the weighed distance from the target (halved
+        // until it does): W falls to a minimum along the self-motion, never cycles.
+        let mut best = (q, errors);
         if options.optimize && r > 0 {
+            let descent = |p: &Point, q: &JointVector| {
+                objective::w(self, q) + DRIFT_WEIGHT * merit(p.errors(task))
+            };
             while left > 0 {
                 left -= 1;
-                let Some(mut dq) = augmented_step(self, task, &q, &point, true) else {
+                let Some(step) = augmented_step(self, task, &q, &point) else {
                     break; // singular: the target is held, W as it is
                 };
+                let along = if step.slope <= 0.0 {
+                    step.along
+                } else {
+                    -step.along
+                };
+                let mut dq = step.toward + along;
                 let largest = largest_entry(&dq, n);
                 *iterations += 1;
-                // A long step along the curved self-motion leaves the target by its square:
-                // halved until it stays near it.
+                let now = descent(&point, &q);
+                // A long step along the curved self-motion leaves the target by its square,
+                // and one past the minimum raises W: halved until it does neither.
                 let mut tried = self.stepped(&q, &mut dq, largest);
-                let mut tried_point = Point::at(self, task, &tried, None);
+                let mut tried_point = Point::at(self, task, &tried);
+                let worse = |p: &Point, t: &JointVector| {
+                    merit(p.errors(task)) > OPTIMIZE_DRIFT || descent(p, t) >= now
+                };
                 let mut halvings = 0;
-                while merit(tried_point.errors(task)) > OPTIMIZE_DRIFT && halvings < MAX_HALVINGS {
+                while worse(&tried_point, &tried) && halvings < MAX_HALVINGS {
                     halvings += 1;
                     dq *= 0.5;
                     tried = self.stepped(&q, &mut dq, 0.0);
-                    tried_point = Point::at(self, task, &tried, None);
+                    tried_point = Point::at(self, task, &tried);
                 }
-                if merit(tried_point.errors(task)) > OPTIMIZE_DRIFT {
-                    break; // keep the last iterate on the target
+                if worse(&tried_point, &tried) {
+                    // Newton's step does not descend (W curves the wrong way along some
+                    // of the self-motion's directions): the steepest descent within it.
+                    let mut d = null_descent(self, task, &q, &point);
+                    let longest = largest_entry(&d, n);
+                    if longest > 0.0 {
+                        d *= MAX_STEP_RAD / longest;
+                    }
+                    halvings = 0;
+                    loop {
+                        dq = step.toward + d;
+                        tried = self.stepped(&q, &mut dq, 0.0);
+                        tried_point = Point::at(self, task, &tried);
+                        if !worse(&tried_point, &tried) || halvings == DESCENT_HALVINGS {
+                            break;
+                        }
+                        halvings += 1;
+                        d *= 0.5;
+                    }
+                }
+                if worse(&tried_point, &tried) {
+                    break; // a minimum (to rounding): keep the last iterate on the target
                 }
                 q = tried;
                 point = tried_point;
                 let errors = point.errors(task);
                 if reached(errors) && self.within_limits(&q) {
-                    best = (q, errors, norm_h(&point));
+                    best = (q, errors);
                     if largest < 1e-9 {
                         break;
                     }
                 }
             }
+            // The last iterate may have stopped a little off the target (the steps along
+            // the self-motion leave it by their square): taken back by Gauss-Newton steps,
+            // it is the answer where W is lower there than at the last iterate on it.
+            let mut back = 0;
+            while back < RETURN_STEPS && !reached(point.errors(task)) {
+                back += 1;
+                *iterations += 1;
+                let mut dq = damped_step_within_limits(self, task, &q, &point, LM_MIN_DAMPING_SQ);
+                let largest = largest_entry(&dq, n);
+                q = self.stepped(&q, &mut dq, largest);
+                point = Point::at(self, task, &q);
+            }
+            let errors = point.errors(task);
+            if reached(errors)
+                && self.within_limits(&q)
+                && objective::w(self, &q) < objective::w(self, &best.0)
+            {
+                best = (q, errors);
+            }
         }
-        let (q, (ep, eo), h) = best;
+        let (best_q, (ep, eo)) = best;
+        let stationarity = if best_q == q {
+            point.stationarity(self, task, &q)
+        } else {
+            Point::at(self, task, &best_q).stationarity(self, task, &best_q)
+        };
         PoseSolution {
-            q,
+            q: best_q,
             position_error_m: ep,
             orientation_error_rad: eo,
-            w: objective::w(self, &q),
-            stationarity: h,
+            w: objective::w(self, &best_q),
+            stationarity,
             iterations: 0,
             starts: 1,
             converged: true,
@@ -741,9 +871,13 @@ mod tests {
                     let chain = robot.chain(&q);
                     let j = task.jacobian(&chain);
                     let d = split(&j, m, n);
-                    let Some(rows) = null_gradient_rows(robot, &chain, &j, &q, m, &d) else {
+                    let Some((rows, h)) = null_gradient_rows(robot, &chain, &j, &q, m, &d) else {
                         continue;
                     };
+                    let (h_alone, _) = null_gradient(robot, &j, &q, m, &d);
+                    for b in 0..n - m {
+                        assert!((h[b] - h_alone[b]).abs() <= 1e-12 * (1.0 + h_alone[b].abs()));
+                    }
                     let step = 1e-6;
                     for k in 0..n {
                         let at = |delta: f64| {
