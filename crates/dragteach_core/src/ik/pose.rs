@@ -71,7 +71,7 @@ use crate::robot::{JointVector, MAX_JOINTS, Robot};
 
 /// The largest change of one joint in one step along the self-motion, radians (metres for a
 /// slide): Newton's step is trusted this far.
-pub const MAX_STEP_RAD: f64 = 0.4;
+pub const MAX_STEP_RAD: f64 = 0.8;
 
 /// The largest change of one joint in one step towards the target, radians (metres for a
 /// slide): Levenberg-Marquardt's damping shortens the steps it does not trust.
@@ -87,7 +87,7 @@ const STALL_FACTOR: f64 = 0.5;
 const SINGULAR_PIVOT: f64 = 1e-9;
 
 /// How far (metres plus radians) a W step may leave the target (the next takes it back).
-pub const OPTIMIZE_DRIFT: f64 = 0.01;
+pub const OPTIMIZE_DRIFT: f64 = 0.1;
 
 /// How often a W step that leaves the target further than that, or does not lower W, is
 /// halved.
