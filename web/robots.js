@@ -2,8 +2,9 @@
 // opened with the file button, dropped onto the page, or named by the page's address
 // (`?robot=URL`, or `?robot=panda.urdf` for a shipped arm). A file that is not a robot, or an
 // address that gives none, is refused with the reason shown, and the arm shown stays as it was.
-// The mesh files a URDF names are fetched from beside its address, or taken from the files
-// dropped (or opened) with it, by name; one not found or not read is named once beside the
+// The mesh files a URDF names are fetched from beside its address (a `package://` one from the
+// folder `?package=NAME=URL` gives first), or taken from the files dropped (or opened) with it,
+// by name; one not found or not read is named once beside the
 // chooser, and its link is drawn as links.
 import { WebHandle } from './pkg/dragteach_web.js';
 import { $, messageOf } from './page.js';
@@ -114,16 +115,23 @@ export function setupRobots(handle, onChange) {
      */
     load: (text, name = 'a file') => change(() => handle.load_robot(text), name),
     /**
-     * Loads a description fetched from `url`, then its meshes from beside it.
+     * Loads a description fetched from `url`, then its meshes: a `package://PKG/PATH` one
+     * from `PATH` in the folder `packages` gives for PKG first, then from beside `url`.
      * @param {string} text
      * @param {URL} url
+     * @param {Map<string, URL>} [packages] package name → the folder it is in
      */
-    loadFrom: async (text, url) => {
+    loadFrom: async (text, url, packages = new Map()) => {
       const name = api.load(text, url.pathname.split('/').pop() || url.host);
       if (name === null) return null;
       await readMeshes(async (place) => {
         const reply = await fetch(new URL(place, url));
         return reply.ok ? new Uint8Array(await reply.arrayBuffer()) : null;
+      }, (file) => {
+        const beside = WebHandle.mesh_places(file);
+        const m = /^package:\/\/([^/]+)\/(.+)$/.exec(file);
+        const folder = m ? packages.get(m[1]) : undefined;
+        return m && folder ? [new URL(m[2], folder).href, ...beside] : beside;
       });
       return name;
     },
@@ -194,6 +202,8 @@ export function setupRobots(handle, onChange) {
 /**
  * The robot the page's address names (`?robot=`), when it names one: a shipped arm by its
  * file's name, else a URL (relative to the page) fetched and loaded as a dropped file would be.
+ * Each `?package=NAME=URL` says where the package `package://NAME/…` meshes are in (a folder,
+ * relative to the page), as a ROS package path does; those are looked for there first.
  * @param {ReturnType<typeof setupRobots>} robots
  * @param {WebHandle} handle
  * @returns {Promise<string | null>} the robot's name, or null when none was named or it was refused
@@ -216,10 +226,26 @@ export async function robotFromAddress(robots, handle) {
   } catch (e) {
     return refuse(`?robot=${wanted} is not an address: ${messageOf(e)}`);
   }
+  /** @type {Map<string, URL>} */
+  const packages = new Map();
+  for (const spec of new URLSearchParams(window.location.search).getAll('package')) {
+    const at = spec.indexOf('=');
+    const [name, where] = [spec.slice(0, at), spec.slice(at + 1)];
+    if (at <= 0 || !where) {
+      return refuse(`?package=${spec}: want NAME=URL, the folder a package's meshes are in (?package=my_arm=/packages/my_arm/)`);
+    }
+    try {
+      const folder = new URL(where, window.location.href);
+      if (!folder.pathname.endsWith('/')) folder.pathname += '/';
+      packages.set(name, folder);
+    } catch (e) {
+      return refuse(`?package=${spec}: ${where} is not an address: ${messageOf(e)}`);
+    }
+  }
   try {
     const reply = await fetch(url);
     if (!reply.ok) return refuse(`?robot=${wanted}: the server answered ${reply.status} ${reply.statusText}`);
-    return await robots.loadFrom(await reply.text(), url);
+    return await robots.loadFrom(await reply.text(), url, packages);
   } catch (e) {
     return refuse(`?robot=${wanted} could not be fetched: ${messageOf(e)}`);
   }

@@ -159,6 +159,39 @@ async function dragAndJudge(file) {
   return moved;
 }
 
+/** Opens the page at `?robot=QUERY` (more parameters may follow) and waits for it to start. */
+async function open(query) {
+  await page.goto(`${url}?robot=${query}`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
+  await untilInPage(page, () => {
+    const d = window.dragteach;
+    const seen = { ready: !!d?.ready, error: d?.error ?? null };
+    return { done: seen.ready || !!seen.error, seen };
+  }, null, `the page starts with ?robot=${query}`, 90_000);
+  return state();
+}
+
+/**
+ * The 6-joint arm with its second link's visual a mesh in a ROS package `lab`
+ * (`package://lab/meshes/link.stl`) and its third one a mesh nobody has (`gone.stl`), and a
+ * unit cube centred on its frame as ASCII STL.
+ */
+function meshyLab() {
+  const six = readFileSync(join(robotsDir, 'schunk_6dof.urdf'), 'utf8');
+  let k = 0;
+  const meshy = six.replace(/<geometry>\s*<cylinder\b[^>]*\/>\s*<\/geometry>/g, (m) => {
+    k += 1;
+    if (k === 2) return '<geometry><mesh filename="package://lab/meshes/link.stl" scale="0.06 0.06 0.2"/></geometry>';
+    if (k === 3) return '<geometry><mesh filename="package://lab/meshes/gone.stl"/></geometry>';
+    return m;
+  });
+  assert(k >= 3 && meshy.includes('link.stl') && meshy.includes('gone.stl'), `the edit took (${k} cylinders)`);
+  const c = (i) => [(i & 1) - 0.5, ((i >> 1) & 1) - 0.5, ((i >> 2) & 1) - 0.5];
+  const quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+  const facet = (t) => `facet normal 0 0 0\nouter loop\n${t.map((i) => `vertex ${c(i).join(' ')}\n`).join('')}endloop\nendfacet\n`;
+  const cube = `solid cube\n${quads.map((q) => facet([q[0], q[1], q[2]]) + facet([q[0], q[2], q[3]])).join('')}endsolid cube\n`;
+  return { meshy, cube };
+}
+
 const tests = [
   ['the page starts on the paper arm and lists the shipped arms', async () => {
     await page.goto(url, { waitUntil: 'domcontentloaded', timeout: 60_000 });
@@ -340,15 +373,6 @@ const tests = [
     // By path: the page's own address ends with the same text in its query.
     await page.route((u) => u.pathname === '/lab/arm6.urdf', (r) => r.fulfill({ status: 200, contentType: 'application/xml', body: six }));
     await page.route((u) => u.pathname === '/lab/missing.urdf', (r) => r.fulfill({ status: 404, body: 'no such file' }));
-    const open = async (query) => {
-      await page.goto(`${url}?robot=${query}`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
-      await untilInPage(page, () => {
-        const d = window.dragteach;
-        const seen = { ready: !!d?.ready, error: d?.error ?? null };
-        return { done: seen.ready || !!seen.error, seen };
-      }, null, `the page starts with ?robot=${query}`, 90_000);
-      return state();
-    };
     let st = await open('/lab/arm6.urdf');
     assert(st.q_rad.length === 6, `the addressed robot has six joints: ${st.q_rad.length}`);
     const label = await page.$eval('#robot-choice', (s) => s.selectedOptions[0]?.textContent ?? '');
@@ -364,29 +388,10 @@ const tests = [
   }],
 
   ['a URDF\'s meshes come from beside its address, or with it when dropped; one not had is named', async () => {
-    const six = readFileSync(join(robotsDir, 'schunk_6dof.urdf'), 'utf8');
-    let k = 0;
-    const meshy = six.replace(/<geometry>\s*<cylinder\b[^>]*\/>\s*<\/geometry>/g, (m) => {
-      k += 1;
-      if (k === 2) return '<geometry><mesh filename="package://lab/meshes/link.stl" scale="0.06 0.06 0.2"/></geometry>';
-      if (k === 3) return '<geometry><mesh filename="package://lab/meshes/gone.stl"/></geometry>';
-      return m;
-    });
-    assert(k >= 3 && meshy.includes('link.stl') && meshy.includes('gone.stl'), `the edit took (${k} cylinders)`);
-    // A unit cube centred on its frame, as ASCII STL.
-    const c = (i) => [(i & 1) - 0.5, ((i >> 1) & 1) - 0.5, ((i >> 2) & 1) - 0.5];
-    const quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
-    const facet = (t) => `facet normal 0 0 0\nouter loop\n${t.map((i) => `vertex ${c(i).join(' ')}\n`).join('')}endloop\nendfacet\n`;
-    const cube = `solid cube\n${quads.map((q) => facet([q[0], q[1], q[2]]) + facet([q[0], q[2], q[3]])).join('')}endsolid cube\n`;
+    const { meshy, cube } = meshyLab();
     await page.route((u) => u.pathname === '/lab/urdf/meshy.urdf', (r) => r.fulfill({ status: 200, contentType: 'application/xml', body: meshy }));
     await page.route((u) => u.pathname === '/lab/meshes/link.stl', (r) => r.fulfill({ status: 200, contentType: 'model/stl', body: cube }));
-    await page.goto(`${url}?robot=/lab/urdf/meshy.urdf`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
-    await untilInPage(page, () => {
-      const d = window.dragteach;
-      const seen = { ready: !!d?.ready, error: d?.error ?? null };
-      return { done: seen.ready || !!seen.error, seen };
-    }, null, 'the page starts with the meshed URDF', 90_000);
-    const st = await state();
+    const st = await open('/lab/urdf/meshy.urdf');
     assert(st.q_rad.length === 6, `the addressed robot has six joints: ${st.q_rad.length}`);
     const missing = () => evaluate(page, () => window.dragteach.handle.meshes_missing());
     const note = () => evaluate(page, () => window.dragteach.robots.meshNote());
@@ -415,6 +420,23 @@ const tests = [
     // The places looked at first answer 404, which the browser logs; nothing else may.
     const others = consoleErrors.filter((e) => !/Failed to load resource/.test(e));
     assert(others.length === 0, `console errors: ${others.join(' | ')}`);
+  }],
+
+  ['?package=NAME=URL says where a package\'s meshes are; a malformed one is refused, naming it', async () => {
+    // The routes of the test before stay: the URDF and link.stl beside it. gone.stl is only
+    // in the package's folder elsewhere; link.stl is not there, and comes from beside.
+    const { cube } = meshyLab();
+    await page.route((u) => u.pathname === '/packages/lab/meshes/gone.stl', (r) => r.fulfill({ status: 200, contentType: 'model/stl', body: cube }));
+    let st = await open('/lab/urdf/meshy.urdf&package=lab=/packages/lab');
+    assert(st.q_rad.length === 6, `the addressed robot: ${st.q_rad.length} joints`);
+    const left = await evaluate(page, () => window.dragteach.handle.meshes_missing());
+    assert(left.length === 0, `every mesh is drawn, gone.stl from the package's folder: ${left}`);
+    assert(await evaluate(page, () => window.dragteach.robots.meshNote()) === '', 'no note');
+    st = await open('/lab/urdf/meshy.urdf&package=lab');
+    assert(st.q_rad.length === 4, `a malformed package leaves the paper arm: ${st.q_rad.length} joints`);
+    const shown = await page.textContent('#robot-error');
+    assert(/\?package=lab: want NAME=URL/.test(shown), `the refusal names it: ${shown}`);
+    figures.bad_package_message = shown;
   }],
 ];
 
