@@ -35,6 +35,15 @@ fn miss(robot: &Robot, task: &Task, q: &JointVector) -> (f64, f64) {
     (dp, dr)
 }
 
+/// The task of reaching the tool pose (or only the tool point) at `q`.
+fn fk_task(robot: &Robot, q: &JointVector, pose: bool) -> Task {
+    if pose {
+        Task::Pose(robot.tool_pose(q))
+    } else {
+        Task::Position(robot.fk(q))
+    }
+}
+
 /// The Jacobian's null space (task rows), from its SVD: one column a free joint.
 fn null_space(robot: &Robot, task: &Task, q: &JointVector) -> DMatrix<f64> {
     let (m, n) = (task.dimension(), robot.dof());
@@ -83,12 +92,7 @@ fn round_trips(file: &str, pose: bool, targets: usize, seed: u64) -> f64 {
     let mut rng = Rng(seed);
     let (mut solved, mut at_a_limit, mut stationary, mut interior) = (0, 0, 0, 0);
     for _ in 0..targets {
-        let q = rng.configuration(&robot);
-        let task = if pose {
-            Task::Pose(robot.tool_pose(&q))
-        } else {
-            Task::Position(robot.fk(&q))
-        };
+        let task = fk_task(&robot, &rng.configuration(&robot), pose);
         let s = robot
             .solve_task_ik(&task, &PoseOptions::default())
             .expect("a valid task");
@@ -306,12 +310,7 @@ fn the_answer_is_a_minimum_of_w_along_the_self_motion_not_a_maximum() {
     let mut worst: f64 = 0.0;
     for pose in [true, false] {
         for _ in 0..80 {
-            let q = rng.configuration(&robot);
-            let task = if pose {
-                Task::Pose(robot.tool_pose(&q))
-            } else {
-                Task::Position(robot.fk(&q))
-            };
+            let task = fk_task(&robot, &rng.configuration(&robot), pose);
             let s = robot
                 .solve_task_ik(&task, &PoseOptions::default())
                 .expect("valid");
