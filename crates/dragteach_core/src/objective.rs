@@ -34,7 +34,7 @@ fn term(q: f64, min: f64, max: f64) -> (f64, f64, f64) {
 
 /// One joint's term of W with its constants worked out once, for loops that evaluate it
 /// many times; the same value as [`w_joint`], bit for bit.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct JointTerm {
     min: f64,
     max: f64,

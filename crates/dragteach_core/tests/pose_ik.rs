@@ -163,13 +163,21 @@ fn position_round_trips_leave_several_joints_to_w() {
 
 #[test]
 fn making_w_stationary_lowers_it_against_the_first_pose_reached() {
+    // The multi-start Newton solve (the closed form left out: it does not start where the
+    // plain solve does).
     let robot = load("panda.urdf");
     let mut rng = Rng(47);
     let (mut lower, mut compared) = (0, 0);
     for _ in 0..60 {
         let task = Task::Pose(robot.tool_pose(&rng.configuration(&robot)));
         let optimized = robot
-            .solve_task_ik(&task, &PoseOptions::default())
+            .solve_task_ik(
+                &task,
+                &PoseOptions {
+                    closed_form: false,
+                    ..PoseOptions::default()
+                },
+            )
             .expect("valid");
         let plain = robot
             .solve_task_ik(
@@ -350,5 +358,110 @@ fn the_answer_is_a_minimum_of_w_along_the_self_motion_not_a_maximum() {
         "W falls beside {} of {interior} answers (by up to {:.1} %)",
         interior - minima,
         100.0 * worst
+    );
+}
+
+/// Joints drawn within the limits, each by a coin's toss within 2 % of its range from one
+/// of its limits.
+fn near_limits(robot: &Robot, rng: &mut Rng) -> JointVector {
+    let mut q = rng.configuration(robot);
+    for i in 0..robot.dof() {
+        if rng.range(0.0, 1.0) < 0.5 {
+            let inside = rng.range(0.0, 0.02) * (robot.max()[i] - robot.min()[i]);
+            q[i] = if rng.range(0.0, 1.0) < 0.5 {
+                robot.min()[i] + inside
+            } else {
+                robot.max()[i] - inside
+            };
+        }
+    }
+    q
+}
+
+#[test]
+fn the_seven_joint_arm_gets_the_least_w_over_every_branch_of_its_self_motion() {
+    // The Panda's closed form sweeps q7 over every branch; judged against an independent
+    // reference: the least W that the Newton solve reaches from each of 60 random starts,
+    // on targets of uniform joints and of joints near their limits.
+    let robot = load("panda.urdf");
+    let mut rng = Rng(49);
+    let (mut within, mut compared, mut lower) = (0, 0, 0);
+    let mut worst: f64 = 1.0;
+    for k in 0..60 {
+        let q = if k % 3 == 2 {
+            near_limits(&robot, &mut rng)
+        } else {
+            rng.configuration(&robot)
+        };
+        let task = Task::Pose(robot.tool_pose(&q));
+        let s = robot
+            .solve_task_ik(&task, &PoseOptions::default())
+            .expect("valid");
+        assert!(s.converged, "{q:?} not solved");
+        assert!(robot.within_limits(&s.q), "{:?}", s.q);
+        let (dp, dr) = miss(&robot, &task, &s.q);
+        assert!(dp <= 1e-6 && dr <= 1e-6, "{dp} m, {dr} rad");
+        assert!((s.w - objective::w(&robot, &s.q)).abs() < 1e-9);
+        let mut best = f64::INFINITY;
+        for _ in 0..60 {
+            let restart = PoseOptions {
+                from: Some(rng.configuration(&robot)),
+                max_starts: 1,
+                closed_form: false,
+                ..PoseOptions::default()
+            };
+            let r = robot.solve_task_ik(&task, &restart).expect("valid");
+            let (dp, dr) = miss(&robot, &task, &r.q);
+            if r.converged && dp <= 1e-6 && dr <= 1e-6 {
+                best = best.min(r.w);
+            }
+        }
+        if best.is_finite() {
+            compared += 1;
+            within += usize::from(s.w <= 1.05 * best);
+            lower += usize::from(s.w < best - 1e-9);
+            worst = worst.max(s.w / best);
+        }
+    }
+    eprintln!(
+        "within 5 % of the best of 60 restarts on {within} of {compared}, lower on {lower}; worst ratio {worst:.3}"
+    );
+    assert!(compared >= 55, "{compared} compared");
+    assert!(
+        within * 100 >= compared * 97,
+        "{within} of {compared} within 5 % (worst ratio {worst:.3})"
+    );
+}
+
+#[test]
+fn the_closed_form_is_left_for_a_seed_or_the_plain_solve() {
+    // A seed asks for the answer reached from it, and `optimize: false` for the first
+    // pose reached: neither is the closed form's sweep.
+    let robot = load("panda.urdf");
+    let mut rng = Rng(50);
+    let mut differs = 0;
+    for _ in 0..20 {
+        let q = rng.configuration(&robot);
+        let task = Task::Pose(robot.tool_pose(&q));
+        let swept = robot
+            .solve_task_ik(&task, &PoseOptions::default())
+            .expect("valid");
+        let seeded = robot
+            .solve_task_ik(
+                &task,
+                &PoseOptions {
+                    from: Some(q),
+                    optimize: false,
+                    ..PoseOptions::default()
+                },
+            )
+            .expect("valid");
+        // From the answer itself, with nothing to optimize, the seed is the answer.
+        assert!((seeded.q - q).amax() < 1e-9, "{:?} from {q:?}", seeded.q);
+        differs += usize::from((swept.q - q).amax() > 1e-3);
+    }
+    assert!(
+        differs >= 15,
+        "the sweep moved off the drawn joints on {differs} of 20"
     );
 }

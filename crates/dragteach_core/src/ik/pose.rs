@@ -105,6 +105,9 @@ const DESCENT_HALVINGS: usize = 20;
 /// self-motion must lower.
 const DRIFT_WEIGHT: f64 = 10.0;
 
+/// A closed-form answer with `|Nᵀ∇W|` above this is taken on down by the augmented steps.
+const CLOSED_FORM_STATIONARITY: f64 = 1e-3;
+
 /// Levenberg-Marquardt's damping, squared, at each start, and its bounds (units of J Jᵀ:
 /// m² and rad²).
 const LM_INITIAL_DAMPING_SQ: f64 = 1e-3;
@@ -133,6 +136,10 @@ pub struct PoseOptions {
     pub optimize: bool,
     /// The random starts' stream.
     pub seed: u64,
+    /// Where the arm has a closed form for the full pose ([`crate::ik::swept`]) and no
+    /// `from` is given, solve by it: the least W over every branch of the self-motion.
+    /// False takes the multi-start Newton solve for every arm.
+    pub closed_form: bool,
 }
 
 impl Default for PoseOptions {
@@ -145,6 +152,7 @@ impl Default for PoseOptions {
             max_starts: 256,
             optimize: true,
             seed: 0x5EED,
+            closed_form: true,
         }
     }
 }
@@ -593,6 +601,17 @@ impl Robot {
         if let Some(from) = &options.from {
             self.check_limits(from)?;
         }
+        if let (Task::Pose(target), true, true, None, Some(arm)) = (
+            task,
+            options.optimize,
+            options.closed_form,
+            &options.from,
+            self.swept(),
+        ) && let Some(q) = arm.solve(self, target)
+            && let Some(s) = self.polished(task, q, options)
+        {
+            return Ok(s);
+        }
         let mut starts = SplitMix(options.seed);
         let mut best: Option<PoseSolution> = None;
         let mut iterations = 0;
@@ -811,6 +830,62 @@ impl Robot {
             starts: 1,
             converged: true,
         }
+    }
+
+    /// The closed form's answer as a solution: taken onto the target by Gauss-Newton steps
+    /// where rounding left it off by more than the tolerances (near a branch's end the
+    /// formulas lose digits); None where that does not reach it within the limits.
+    fn polished(
+        &self,
+        task: &Task,
+        mut q: JointVector,
+        options: &PoseOptions,
+    ) -> Option<PoseSolution> {
+        let reached =
+            |(ep, eo): (f64, f64)| ep <= options.tolerance_m && eo <= options.tolerance_rad;
+        let mut point = Point::at(self, task, &q);
+        let mut iterations = 0;
+        while !reached(point.errors(task)) {
+            if iterations == RETURN_STEPS {
+                return None;
+            }
+            iterations += 1;
+            let mut dq = damped_step_within_limits(self, task, &q, &point, LM_MIN_DAMPING_SQ);
+            let largest = largest_entry(&dq, self.dof());
+            q = self.stepped(&q, &mut dq, largest);
+            point = Point::at(self, task, &q);
+        }
+        let (ep, eo) = point.errors(task);
+        if !self.within_limits(&q) {
+            return None;
+        }
+        let stationarity = point.stationarity(self, task, &q);
+        let solution = PoseSolution {
+            q,
+            position_error_m: ep,
+            orientation_error_rad: eo,
+            w: objective::w(self, &q),
+            stationarity,
+            iterations,
+            starts: 1,
+            converged: true,
+        };
+        if stationarity <= CLOSED_FORM_STATIONARITY {
+            return Some(solution);
+        }
+        // W still falls along the self-motion: its least on the branch is where q7 turns
+        // back, past which the self-motion goes on in the partner branch. The augmented
+        // steps take it on down from there.
+        let mut more = 0;
+        let descended = self.refine_task(task, q, options, &mut more);
+        Some(if descended.converged && descended.w < solution.w {
+            PoseSolution {
+                iterations: iterations + more,
+                ..descended
+            }
+        } else {
+            solution
+        })
     }
 
     /// `q + dq`, the step held to [`MAX_STEP_RAD`] a joint and the result to the limits.

@@ -106,6 +106,9 @@ pub struct Robot {
     /// The planar structure holds to rounding (not only to [`planar::ANGLE_TOL`]): the
     /// closed-form kinematics of [`crate::planar_kinematics`] then equal the chain walk.
     planar_exact: bool,
+    /// The spherical shoulder and the meeting fifth and sixth axes of a 7-joint arm, where
+    /// it has them (enables the closed-form full-pose IK of [`crate::ik::swept`]).
+    swept: Option<crate::ik::swept::SweptArm>,
 }
 
 impl Robot {
@@ -197,6 +200,7 @@ impl Robot {
             home: JointVector::zeros(),
             planar: None,
             planar_exact: false,
+            swept: None,
             description,
             model,
         };
@@ -214,6 +218,7 @@ impl Robot {
             }
             None => (min + max) * 0.5,
         };
+        robot.swept = crate::ik::swept::SweptArm::detect(&robot);
         if let Some((rows, tool)) = dh {
             let ranges: Vec<f64> = (0..n).map(|i| max[i] - min[i]).collect();
             robot.planar = planar::detect(&rows, &tool, &ranges, planar::ANGLE_TOL);
@@ -305,6 +310,11 @@ impl Robot {
     /// The paper's planar structure, when the robot has it (enables the geometric IK).
     pub fn planar_structure(&self) -> Option<&PlanarStructure> {
         self.planar.as_ref()
+    }
+
+    /// The closed-form structure of a 7-joint arm for the full pose, where it has it.
+    pub(crate) fn swept(&self) -> Option<&crate::ik::swept::SweptArm> {
+        self.swept.as_ref()
     }
 
     /// The planar structure when it holds to rounding, so that the closed-form kinematics
