@@ -232,14 +232,33 @@ fn reaches(robot: &Robot, q: &JointVector, target: &dragteach_core::robot::Trans
 /// within the limits (70 %), near the limits (15 %) and near singularities (15 %): the share
 /// solved (by the FK of the answer: within 1e-6 m and 1e-6 rad, within the limits), the
 /// time per solve and the starts it took, for all and by kind; and the W of the answer
-/// against the least W of [`RESTARTS`] random restarts of the same solver, on
-/// [`RESTART_TARGETS`] of the uniform targets. Arms of six joints or more.
+/// against the least W of [`RESTARTS`] random restarts of the Newton solve (one start each,
+/// from random joints), on [`RESTART_TARGETS`] of the uniform targets. Arms of six joints or
+/// more. Where the arm has the closed form, the Newton solve alone (`closed_form: false`) is
+/// measured beside it, as `newton`, on the same targets and against the same restarts.
 fn full_pose(robot: &Robot, n: usize, seed: u64) -> serde_json::Value {
     if robot.dof() < 6 {
         return json!({"available": false, "reason": "a full pose needs six joints or more"});
     }
+    let mut entry = full_pose_with(robot, n, seed, &PoseOptions::default());
+    entry["solver"] = json!(if robot.has_closed_form_pose() {
+        "closed form (q7 swept)"
+    } else {
+        "multi-start Newton"
+    });
+    if robot.has_closed_form_pose() {
+        let newton = PoseOptions {
+            closed_form: false,
+            ..PoseOptions::default()
+        };
+        entry["newton"] = full_pose_with(robot, n, seed, &newton);
+    }
+    entry
+}
+
+/// [`full_pose`] for one set of options.
+fn full_pose_with(robot: &Robot, n: usize, seed: u64, options: &PoseOptions) -> serde_json::Value {
     let mut rng = SplitMix(seed ^ 0xF011_905E);
-    let options = PoseOptions::default();
     let kinds = ["uniform", "near_limits", "near_singular"];
     let mut by_kind: Vec<(Vec<f64>, usize)> = vec![(Vec::new(), 0); kinds.len()];
     let (mut ok, mut starts) = (0usize, 0usize);
@@ -255,7 +274,7 @@ fn full_pose(robot: &Robot, n: usize, seed: u64) -> serde_json::Value {
         let target = robot.tool_pose(&q);
         let task = Task::Pose(target);
         let start = Instant::now();
-        let solution = robot.solve_task_ik(black_box(&task), &options);
+        let solution = robot.solve_task_ik(black_box(&task), options);
         let us = start.elapsed().as_secs_f64() * 1e6;
         times.push(us);
         by_kind[kind].0.push(us);
@@ -290,6 +309,7 @@ fn full_pose(robot: &Robot, n: usize, seed: u64) -> serde_json::Value {
             let restart = PoseOptions {
                 from: Some(rng.configuration(robot)),
                 max_starts: 1,
+                closed_form: false,
                 ..PoseOptions::default()
             };
             if let Ok(s) = robot.solve_task_ik(task, &restart)

@@ -257,6 +257,19 @@ fn sim_and_bench_take_a_urdf_robot() {
     let pose = &v["full_pose"];
     assert!(pose["success_rate"].as_f64().unwrap() >= 0.96, "{pose}");
     assert!(pose["median_us"].as_f64().unwrap() > 0.0, "{pose}");
+    // The Panda has the closed form; the Newton solve is measured beside it, and the
+    // closed form's W is no worse against the same restarts.
+    assert_eq!(pose["solver"], "closed form (q7 swept)", "{pose}");
+    let share = |p: &serde_json::Value| {
+        p["w_versus_restarts"]["share_within_5_percent"]
+            .as_f64()
+            .unwrap()
+    };
+    assert!(
+        pose["newton"]["success_rate"].as_f64().unwrap() >= 0.96,
+        "{pose}"
+    );
+    assert!(share(pose) >= share(&pose["newton"]), "{pose}");
 }
 
 #[test]

@@ -20,7 +20,7 @@ mod planar_step;
 pub mod pose;
 pub mod pose_step;
 pub mod step;
-pub(crate) mod swept;
+pub mod swept;
 pub mod task;
 
 use serde::Serialize;

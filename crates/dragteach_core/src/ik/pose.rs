@@ -44,6 +44,13 @@
 //! first that converges; a target none reaches gets the closest pose found, `converged:
 //! false`.
 //!
+//! A 7-joint arm whose first three axes meet in a point and whose fifth and sixth meet in
+//! another (the Franka Panda) has a closed form in full pose ([`crate::ik::swept`]): q7 is
+//! swept and every branch of the self-motion compared, so the answer is the least W over all
+//! of them, where one start of the Newton solve finds the least of the stretch it lands on.
+//! It is taken where no `from` is given and W is to be optimized
+//! ([`PoseOptions::closed_form`]); a target it does not reach goes to the Newton solve.
+//!
 //! # Examples
 //! ```
 //! use dragteach_core::Robot;

@@ -16,9 +16,24 @@
 //! So each q7 gives up to eight configurations (two q4, two wrists, two shoulders). The
 //! solver takes q7 at [`SAMPLES`] points over its range, keeps each configuration within the
 //! limits, and then takes the one of least W down to the minimum of W along its branch (a
-//! one-dimensional search on q7 with the branch's choices held): the minimum of W over the
-//! whole self-motion, to the sampling's resolution, every branch compared. It is detected
-//! on the chain (the axes meet to rounding), not on the arm's name.
+//! one-dimensional search on q7 with the branch's choices held: successive parabolas, Brent's
+//! method where they do not bound a minimum): the minimum of W over the whole self-motion,
+//! every branch compared, to the sampling's resolution. It is detected on the chain (the
+//! axes meet to rounding), not on the arm's name.
+//!
+//! What keeps it fast: the samples are taken coarse to fine, and a configuration whose W
+//! would be above the best so far, whatever its joints not yet worked out (each of W's terms
+//! is at least 1), is dropped there; the sweep ranks with an `atan2` good to about 1e-7 rad
+//! and only the refinement uses the exact one; an angle's cosine and sine are carried from
+//! the sides that give it, not from the angle.
+//!
+//! What it can miss: a stretch of the self-motion within the limits over which q7 changes
+//! by less than the samples' spacing (where q7 turns back along the self-motion, or where
+//! the limits cut it short) is not seen unless a sample falls in it. The caller takes an
+//! answer whose W still falls along the self-motion (a branch's least where q7 turns back)
+//! on down with the augmented Newton steps.
+
+use std::cell::Cell;
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -30,7 +45,7 @@ type V3 = Vector3<f64>;
 type M3 = Matrix3<f64>;
 
 /// q7 is taken at this many points, evenly over its range, before the best is refined.
-pub const SAMPLES: usize = 32;
+pub const SAMPLES: usize = 48;
 
 /// The samples' order: every eighth first, then those halfway between, and so on.
 const SAMPLE_ORDER: [usize; SAMPLES] = {
@@ -254,10 +269,50 @@ impl Angle {
         }
     }
 
+    /// The angle: exact, or to about 1e-7 rad where the sweep only ranks configurations.
     #[inline]
-    fn value(&self) -> f64 {
-        self.sin.atan2(self.cos)
+    fn value(&self, exact: bool) -> f64 {
+        if exact {
+            self.sin.atan2(self.cos)
+        } else {
+            rough_atan2(self.sin, self.cos)
+        }
     }
+}
+
+/// `atan2(y, x)` to about 1e-7 rad, for ranking the sweep's samples (the answer is worked
+/// out again with the exact one): the octant reduced to `|z| ≤ tan(π/8)` and the series of
+/// `atan z` to `z¹³` (what it leaves out is below `z¹⁵/15 < 1.3e-7`).
+#[inline]
+fn rough_atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den) = if ay > ax { (ax, ay) } else { (ay, ax) };
+    if den == 0.0 {
+        return y.atan2(x);
+    }
+    let t = num / den;
+    // atan t = π/4 + atan((t − 1)/(t + 1)) above tan(π/8).
+    let (z, base) = if t > 0.414_213_562_373_095_1 {
+        ((t - 1.0) / (t + 1.0), FRAC_PI_4)
+    } else {
+        (t, 0.0)
+    };
+    let z2 = z * z;
+    let series = z
+        * (1.0
+            - z2 * (1.0 / 3.0
+                - z2 * (1.0 / 5.0
+                    - z2 * (1.0 / 7.0
+                        - z2 * (1.0 / 9.0 - z2 * (1.0 / 11.0 - z2 * (1.0 / 13.0)))))));
+    let mut a = base + series;
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y.is_sign_negative() { -a } else { a }
 }
 
 /// A joint's range as a test on an angle's cosine and sine: θ is within `[lo, hi]` (up to
@@ -407,6 +462,7 @@ impl SweptArm {
         flange: &Flange,
         q7: f64,
         only: Option<Branch>,
+        exact: bool,
         mut bound: f64,
         mut visit: impl FnMut(Branch, &JointVector, f64) -> f64,
     ) {
@@ -418,7 +474,11 @@ impl SweptArm {
                 Some(true) => &[true],
             }
         };
+        // Each joint's term is at least 1 (its value at the middle of the range).
         let w7 = ranges[6].term.value(q7);
+        if w7 + 6.0 >= bound {
+            return;
+        }
         // The frame after joint 6, and W in the base frame.
         let r6 = times_rot_z(&flange.rotation, -q7) * r[6].transpose();
         let p6 = flange.position - r6 * t[6];
@@ -444,7 +504,6 @@ impl SweptArm {
                 continue;
             };
             q[3] = q4;
-            // Each joint's term is at least 1 (its value at the middle of the range).
             let w4 = w7 + ranges[3].term.value(q4);
             if w4 + 5.0 >= bound {
                 continue;
@@ -468,8 +527,8 @@ impl SweptArm {
                     continue;
                 }
                 let (Some(q5), Some(q6)) = (
-                    into_range(t5.value(), ranges[4].lo, ranges[4].hi),
-                    into_range(t6.value(), ranges[5].lo, ranges[5].hi),
+                    into_range(t5.value(exact), ranges[4].lo, ranges[4].hi),
+                    into_range(t6.value(exact), ranges[5].lo, ranges[5].hi),
                 ) else {
                     continue;
                 };
@@ -497,9 +556,17 @@ impl SweptArm {
                     // Rz(q3) = r2ᵀ r3: its first column.
                     let x = r2.transpose() * r3.column(0);
                     let (Some(q1), Some(q2), Some(q3)) = (
-                        into_range(t1.value(), ranges[0].lo, ranges[0].hi),
-                        into_range(t2.value(), ranges[1].lo, ranges[1].hi),
-                        into_range(x.y.atan2(x.x), ranges[2].lo, ranges[2].hi),
+                        into_range(t1.value(exact), ranges[0].lo, ranges[0].hi),
+                        into_range(t2.value(exact), ranges[1].lo, ranges[1].hi),
+                        into_range(
+                            if exact {
+                                x.y.atan2(x.x)
+                            } else {
+                                rough_atan2(x.y, x.x)
+                            },
+                            ranges[2].lo,
+                            ranges[2].hi,
+                        ),
                     ) else {
                         continue;
                     };
@@ -526,7 +593,7 @@ impl SweptArm {
     /// One branch's configuration at q7 within the limits, and its W.
     fn within(&self, flange: &Flange, q7: f64, branch: Branch) -> Option<(JointVector, f64)> {
         let mut found = None;
-        self.each(flange, q7, Some(branch), f64::INFINITY, |_, q, w| {
+        self.each(flange, q7, Some(branch), true, f64::INFINITY, |_, q, w| {
             found = Some((*q, w));
             f64::INFINITY
         });
@@ -545,34 +612,40 @@ impl SweptArm {
         for k in SAMPLE_ORDER {
             let q7 = lo + (k as f64 + 0.5) * step;
             let bound = best.map_or(f64::INFINITY, |b| b.0);
-            self.each(&flange, q7, None, bound, |branch, _, w| {
+            self.each(&flange, q7, None, false, bound, |branch, _, w| {
                 best = Some((w, q7, branch));
                 w
             });
         }
-        let (w0, q7, branch) = best?;
-        // Taken down to the minimum of W along its branch.
-        let f = |x: f64| {
-            self.within(&flange, x, branch)
-                .map_or(f64::INFINITY, |(_, w)| w)
+        let (_, q7, branch) = best?;
+        // Taken down to the minimum of W along its branch (with the exact angles now); the
+        // lowest configuration seen on the way is the answer.
+        let lowest = Cell::new((f64::INFINITY, None));
+        let f = |x: f64| match self.within(&flange, x, branch) {
+            Some((q, w)) => {
+                if w < lowest.get().0 {
+                    lowest.set((w, Some(q)));
+                }
+                w
+            }
+            None => f64::INFINITY,
         };
-        let refined = parabolic(&f, q7, w0, 0.5 * step, lo, hi)
-            .unwrap_or_else(|| minimize(&f, (q7 - step).max(lo), q7, (q7 + step).min(hi)));
-        self.within(&flange, refined, branch)
-            .filter(|(_, w)| *w <= w0)
-            .or_else(|| self.within(&flange, q7, branch))
-            .map(|(q, _)| q)
+        let w0 = f(q7);
+        if parabolic(&f, q7, w0, 0.5 * step, lo, hi).is_none() {
+            minimize(&f, (q7 - step).max(lo), q7, (q7 + step).min(hi));
+        }
+        lowest.get().1
     }
 }
 
 /// The minimum of `f` near `x` (`f(x) = fx`) by successive parabolas, from `x ± h`: each
 /// step the vertex of the parabola through three points, which replaces the highest of
-/// them, to 1e-7 of q7. W is smooth along a branch, so from a sample within half a sample's
+/// them, to 1e-6 of q7. W is smooth along a branch, so from a sample within half a sample's
 /// spacing of the minimum this takes about four evaluations past the first two. None where
 /// the three points do not bound a minimum (a neighbour off the branch, or W not convex
 /// there): then [`minimize`] takes over.
 fn parabolic(f: &impl Fn(f64) -> f64, x: f64, fx: f64, h: f64, lo: f64, hi: f64) -> Option<f64> {
-    const TOL: f64 = 1e-7;
+    const TOL: f64 = 1e-6;
     let (a, c) = ((x - h).max(lo), (x + h).min(hi));
     let mut p = [(a, f(a)), (x, fx), (c, f(c))];
     // The minimum is within a sample's spacing of the best sample: where a neighbour is
@@ -716,6 +789,28 @@ mod tests {
             .copied()
             .expect("a shipped arm");
         Robot::from_urdf(text, None, None).expect("it loads")
+    }
+
+    #[test]
+    fn the_rough_atan2_is_within_its_bound_all_round() {
+        let mut worst: f64 = 0.0;
+        for k in 0..100_000 {
+            let angle = -std::f64::consts::PI + std::f64::consts::TAU * (k as f64 + 0.5) / 1e5;
+            for r in [1e-3, 1.0, 7.0] {
+                let (y, x) = (r * angle.sin(), r * angle.cos());
+                worst = worst.max((rough_atan2(y, x) - y.atan2(x)).abs());
+            }
+        }
+        assert!(worst < 1.3e-7, "{worst}");
+        for (y, x) in [
+            (0.0, 1.0),
+            (1.0, 0.0),
+            (0.0, -1.0),
+            (-1.0, 0.0),
+            (-0.0, -1.0),
+        ] {
+            assert!((rough_atan2(y, x) - y.atan2(x)).abs() < 1e-12, "{y} {x}");
+        }
     }
 
     #[test]

@@ -317,6 +317,12 @@ impl Robot {
         self.swept.as_ref()
     }
 
+    /// Whether the full-pose IK has a closed form for this arm ([`crate::ik::swept`]: seven
+    /// joints, the first three axes meeting in a point and the fifth and sixth in another).
+    pub fn has_closed_form_pose(&self) -> bool {
+        self.swept.is_some()
+    }
+
     /// The planar structure when it holds to rounding, so that the closed-form kinematics
     /// of [`crate::planar_kinematics`] may stand in for the chain walk.
     pub(crate) fn planar_exact(&self) -> Option<&PlanarStructure> {
