@@ -828,6 +828,73 @@ mod tests {
         }
     }
 
+    /// The shipped Panda's URDF with some of its text replaced.
+    fn edited_panda(edits: &[(&str, &str)]) -> Robot {
+        let (_, text) = SHIPPED_ROBOTS
+            .iter()
+            .find(|(n, _)| *n == "panda.urdf")
+            .copied()
+            .expect("the Panda");
+        let mut text = text.to_string();
+        for (from, to) in edits {
+            assert_eq!(text.matches(from).count(), 1, "{from}");
+            text = text.replace(from, to);
+        }
+        Robot::from_urdf(&text, None, None).expect("it loads")
+    }
+
+    #[test]
+    fn the_structure_is_found_on_the_chain_not_on_the_arm_s_numbers() {
+        // Other link lengths and elbow offsets, and another tool: the axes still meet.
+        let longer = edited_panda(&[
+            (r#"<origin xyz="0 -0.316 0""#, r#"<origin xyz="0 -0.41 0""#),
+            (r#"<origin xyz="0.0825 0 0""#, r#"<origin xyz="0.06 0 0""#),
+            (
+                r#"<origin xyz="-0.0825 0.384 0""#,
+                r#"<origin xyz="-0.05 0.45 0""#,
+            ),
+            (
+                r#"<origin xyz="0 0 0.107" rpy="0 0 0"/>"#,
+                r#"<origin xyz="0.02 -0.01 0.2" rpy="0.3 -0.2 0.5"/>"#,
+            ),
+        ]);
+        assert!(longer.has_closed_form_pose());
+        let mut rng = SplitMix(8);
+        for _ in 0..200 {
+            let q = rng.configuration(&longer);
+            let target = longer.tool_pose(&q);
+            let s = longer
+                .solve_task_ik(
+                    &crate::ik::task::Task::Pose(target),
+                    &crate::ik::pose::PoseOptions::default(),
+                )
+                .expect("valid");
+            assert!(s.converged && longer.within_limits(&s.q), "{q:?}");
+            let pose = longer.tool_pose(&s.q);
+            let dp = (pose.translation.vector - target.translation.vector).norm();
+            assert!(dp <= 1e-6, "{dp} m");
+        }
+        // The sixth axis moved a millimetre off the fifth: no closed form, and the Newton
+        // solve still reaches the poses.
+        let off = edited_panda(&[(
+            r#"<joint name="panda_joint6" type="revolute">
+    <origin xyz="0 0 0""#,
+            r#"<joint name="panda_joint6" type="revolute">
+    <origin xyz="0.001 0 0""#,
+        )]);
+        assert!(!off.has_closed_form_pose());
+        for _ in 0..20 {
+            let q = rng.configuration(&off);
+            let s = off
+                .solve_task_ik(
+                    &crate::ik::task::Task::Pose(off.tool_pose(&q)),
+                    &crate::ik::pose::PoseOptions::default(),
+                )
+                .expect("valid");
+            assert!(s.converged, "{q:?}");
+        }
+    }
+
     #[test]
     fn one_branch_gives_back_the_configuration_whose_pose_it_solves() {
         let robot = robot("panda.urdf");
