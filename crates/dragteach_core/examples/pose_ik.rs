@@ -8,8 +8,9 @@
 //! the tenth of ten times as many uniform draws whose task Jacobian has the smallest
 //! singular value (`near singular`).
 //!
-//! Then W against the best of 200 single starts from random joints (the same solver, one
-//! start each) on the first 200 uniform targets: the share within 5 % of it.
+//! Then W against the best of 200 single starts from random joints (the Newton solve, one
+//! start each) on the first 200 uniform targets: the share within 5 % of it. An arm with
+//! the closed form (`Robot::has_closed_form_pose`, the Panda) is solved by it.
 //!
 //! `cargo run --release -p dragteach_core --example pose_ik [targets] [seed]`
 
@@ -62,6 +63,7 @@ fn w_against_restarts(
             let single = PoseOptions {
                 from: Some(rng.configuration(robot)),
                 max_starts: 1,
+                closed_form: false,
                 ..PoseOptions::default()
             };
             if let Ok(r) = robot.solve_task_ik(&task, &single)

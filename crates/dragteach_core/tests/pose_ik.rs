@@ -256,7 +256,7 @@ fn a_malformed_task_is_refused() {
 #[test]
 fn a_target_at_full_stretch_and_at_the_limits_is_reached() {
     // The UR5e stretched straight up (a singular pose: shoulder, elbow and wrist in line),
-    // and the Panda with every joint at a limit.
+    // and the Panda with every joint at a limit, and at its singularities.
     let ur5e = load("ur5e.urdf");
     let up = ur5e
         .joints_from_slice(&[0.0, -std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 0.0])
@@ -270,7 +270,22 @@ fn a_target_at_full_stretch_and_at_the_limits_is_reached() {
             panda.max()[i]
         };
     }
-    for (robot, q) in [(&ur5e, up), (&panda, corner)] {
+    // The Panda's own singular poses: the shoulder's first and third axes in line (q2 = 0),
+    // the wrist's fifth and seventh in line (q6 = 0), the elbow nearly straight (q4 at its
+    // upper limit), and all three at once.
+    let panda_at = |q: [f64; 7]| panda.joints_from_slice(&q).expect("seven");
+    let shoulder = panda_at([0.4, 0.0, -0.7, -1.6, 0.3, 1.8, 0.2]);
+    let wrist = panda_at([0.4, -0.5, -0.7, -1.6, 0.3, 0.0, 0.2]);
+    let stretched = panda_at([0.4, -0.5, -0.7, panda.max()[3], 0.3, 1.8, 0.2]);
+    let all = panda_at([0.0, 0.0, 0.0, panda.max()[3], 0.0, 0.0, 0.0]);
+    for (robot, q) in [
+        (&ur5e, up),
+        (&panda, corner),
+        (&panda, shoulder),
+        (&panda, wrist),
+        (&panda, stretched),
+        (&panda, all),
+    ] {
         let task = Task::Pose(robot.tool_pose(&q));
         let s = robot
             .solve_task_ik(&task, &PoseOptions::default())
