@@ -79,6 +79,7 @@ fn solution_json(robot: &Robot, s: &PoseSolution) -> serde_json::Value {
         "w": s.w,
         "iterations": s.iterations,
         "converged": s.converged,
+        "solver": if s.closed_form { "closed_form" } else { "newton" },
     });
     if !s.converged {
         let (xyz, rpy) = xyz_rpy_of(&robot.tool_pose(&s.q));

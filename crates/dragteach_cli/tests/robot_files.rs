@@ -290,6 +290,24 @@ fn ik_solves_a_full_pose_given_as_rpy_or_quaternion_and_in_batch() {
     ]);
     let v = stdout_json(&out);
     assert_eq!(v["converged"], true, "{v}");
+    // The Panda has the closed form; `--method dls` asks for the Newton solve.
+    assert_eq!(v["solver"], "closed_form", "{v}");
+    let dls = stdout_json(&dragteach(&[
+        "ik",
+        "--robot",
+        &panda,
+        "0.45",
+        "0.1",
+        "0.4",
+        "--rpy",
+        "3.141592653589793",
+        "0",
+        "0",
+        "--method",
+        "dls",
+    ]));
+    assert_eq!(dls["converged"], true, "{dls}");
+    assert_eq!(dls["solver"], "newton", "{dls}");
     let q: Vec<String> = v["q_rad"]
         .as_array()
         .unwrap()

@@ -185,6 +185,8 @@ pub struct PoseSolution {
     pub starts: usize,
     /// Reached within both tolerances and within limits.
     pub converged: bool,
+    /// Found by the arm's closed form ([`crate::ik::swept`]), else by the Newton solve.
+    pub closed_form: bool,
 }
 
 type Square = SMatrix<f64, MAX_JOINTS, MAX_JOINTS>;
@@ -657,6 +659,7 @@ impl Robot {
             iterations: 0,
             starts: 0,
             converged: false,
+            closed_form: false,
         });
         best.iterations = iterations;
         Ok(best)
@@ -726,6 +729,7 @@ impl Robot {
                 iterations: 0,
                 starts: 1,
                 converged: false,
+                closed_form: false,
             };
         }
         // Optimize W along the self-motion, keeping the target: Newton on the target and
@@ -836,6 +840,7 @@ impl Robot {
             iterations: 0,
             starts: 1,
             converged: true,
+            closed_form: false,
         }
     }
 
@@ -876,6 +881,7 @@ impl Robot {
             iterations,
             starts: 1,
             converged: true,
+            closed_form: true,
         };
         if stationarity <= CLOSED_FORM_STATIONARITY {
             return Some(solution);
@@ -886,8 +892,10 @@ impl Robot {
         let mut more = 0;
         let descended = self.refine_task(task, q, options, &mut more);
         Some(if descended.converged && descended.w < solution.w {
+            // The closed form's answer, taken on down by the Newton steps.
             PoseSolution {
                 iterations: iterations + more,
+                closed_form: true,
                 ..descended
             }
         } else {
