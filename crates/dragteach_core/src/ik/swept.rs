@@ -14,18 +14,22 @@
 //!   gives q1 and q2 the same way; q3 is what is left.
 //!
 //! So each q7 gives up to eight configurations (two q4, two wrists, two shoulders). The
-//! solver takes q7 at [`SAMPLES`] points over its range, keeps each configuration within the
-//! limits, and then takes the one of least W down to the minimum of W along its branch (a
-//! one-dimensional search on q7 with the branch's choices held: successive parabolas, Brent's
-//! method where they do not bound a minimum): the minimum of W over the whole self-motion,
-//! every branch compared, to the sampling's resolution. It is detected on the chain (the
-//! axes meet to rounding), not on the arm's name.
+//! solver takes q7 at [`SAMPLES`] points over its range and keeps each branch's best sample
+//! within the limits. Each branch whose best is within [`CANDIDATE_MARGIN`] of the best of
+//! all is looked at again with the exact angles: the parabola through its sample and the
+//! two half a spacing away predicts the least of its valley, which the samples alone miss
+//! where the valley is narrow (near the shoulder's singularity, q1 and q3 turn fast while q7
+//! hardly moves). The most promising is taken down to the minimum of W along its branch (a
+//! one-dimensional search on q7 with the branch's choices held: successive parabolas,
+//! Brent's method where they do not bound a minimum). The answer is the minimum of W over
+//! the whole self-motion, every branch compared, to the sampling's resolution. It is
+//! detected on the chain (the axes meet to rounding), not on the arm's name.
 //!
 //! What keeps it fast: the samples are taken coarse to fine, and a configuration whose W
-//! would be above the best so far, whatever its joints not yet worked out (each of W's terms
-//! is at least 1), is dropped there; the sweep ranks with an `atan2` good to about 1e-7 rad
-//! and only the refinement uses the exact one; an angle's cosine and sine are carried from
-//! the sides that give it, not from the angle.
+//! would be above the margin over the best so far, whatever its joints not yet worked out
+//! (each of W's terms is at least 1), is dropped there; the sweep ranks with an `atan2`
+//! good to about 1e-7 rad and only the refinement uses the exact one; an angle's cosine
+//! and sine are carried from the sides that give it, not from the angle.
 //!
 //! What it can miss: a stretch of the self-motion within the limits over which q7 changes
 //! by less than the samples' spacing (where q7 turns back along the self-motion, or where
@@ -46,6 +50,10 @@ type M3 = Matrix3<f64>;
 
 /// q7 is taken at this many points, evenly over its range, before the best is refined.
 pub const SAMPLES: usize = 48;
+
+/// A branch whose best sample is within this factor of the best of all is looked at again
+/// (its valley may be narrower than the samples' spacing).
+pub const CANDIDATE_MARGIN: f64 = 1.1;
 
 /// The samples' order: every eighth first, then those halfway between, and so on.
 const SAMPLE_ORDER: [usize; SAMPLES] = {
@@ -92,6 +100,19 @@ struct Branch {
 }
 
 impl Branch {
+    /// Its place among the eight, 0..8.
+    fn index(self) -> usize {
+        usize::from(self.elbow) | usize::from(self.wrist) << 1 | usize::from(self.shoulder) << 2
+    }
+
+    fn of_index(k: usize) -> Self {
+        Branch {
+            elbow: k & 1 != 0,
+            wrist: k & 2 != 0,
+            shoulder: k & 4 != 0,
+        }
+    }
+
     #[cfg(test)]
     fn all() -> [Branch; 8] {
         let mut out = [Branch {
@@ -606,48 +627,96 @@ impl SweptArm {
         let flange = self.flange(target);
         let (lo, hi) = (robot.min()[6], robot.max()[6]);
         let step = (hi - lo) / SAMPLES as f64;
-        // The best sample of all. The samples are taken coarse to fine (every eighth, then
-        // the fourths between, ...), so that a low W is found early and bounds the rest.
-        let mut best: Option<(f64, f64, Branch)> = None;
+        // Each branch's best sample, kept where it is within [`CANDIDATE_MARGIN`] of the
+        // best of all. The samples are taken coarse to fine (every eighth, then the fourths
+        // between, ...), so that a low W is found early and bounds the rest.
+        let mut candidates = [(f64::INFINITY, 0.0); 8];
+        let mut least = f64::INFINITY;
         for k in SAMPLE_ORDER {
             let q7 = lo + (k as f64 + 0.5) * step;
-            let bound = best.map_or(f64::INFINITY, |b| b.0);
+            let bound = CANDIDATE_MARGIN * least;
             self.each(&flange, q7, None, false, bound, |branch, _, w| {
-                best = Some((w, q7, branch));
-                w
+                let slot = &mut candidates[branch.index()];
+                if w < slot.0 {
+                    *slot = (w, q7);
+                }
+                least = least.min(w);
+                CANDIDATE_MARGIN * least
             });
         }
-        let (_, q7, branch) = best?;
-        // Taken down to the minimum of W along its branch (with the exact angles now); the
-        // lowest configuration seen on the way is the answer.
+        // With the exact angles now: each candidate's sample and its neighbours half a
+        // spacing away, the parabola through them predicting the least of its valley (a
+        // narrow valley, as near the shoulder's singularity, is not seen by the samples
+        // alone); the most promising then taken down to its minimum. The lowest
+        // configuration seen on the way is the answer.
         let lowest = Cell::new((f64::INFINITY, None));
-        let f = |x: f64| match self.within(&flange, x, branch) {
-            Some((q, w)) => {
-                if w < lowest.get().0 {
-                    lowest.set((w, Some(q)));
+        let on = |branch: Branch| {
+            let lowest = &lowest;
+            move |x: f64| match self.within(&flange, x, branch) {
+                Some((q, w)) => {
+                    if w < lowest.get().0 {
+                        lowest.set((w, Some(q)));
+                    }
+                    w
                 }
-                w
+                None => f64::INFINITY,
             }
-            None => f64::INFINITY,
         };
-        let w0 = f(q7);
-        if parabolic(&f, q7, w0, 0.5 * step, lo, hi).is_none() {
-            minimize(&f, (q7 - step).max(lo), q7, (q7 + step).min(hi));
+        let h = 0.5 * step;
+        let mut chosen: Option<(f64, Branch, Triple)> = None;
+        for (index, (w, q7)) in candidates.iter().enumerate() {
+            if *w > CANDIDATE_MARGIN * least {
+                continue;
+            }
+            let branch = Branch::of_index(index);
+            let f = on(branch);
+            let (a, c) = ((q7 - h).max(lo), (q7 + h).min(hi));
+            let p = [(a, f(a)), (*q7, f(*q7)), (c, f(c))];
+            let predicted = vertex_value(&p);
+            if chosen.is_none_or(|(best, _, _)| predicted < best) {
+                chosen = Some((predicted, branch, p));
+            }
+        }
+        let (_, branch, p) = chosen?;
+        let f = on(branch);
+        if parabolic(&f, p, h, lo, hi).is_none() {
+            minimize(&f, (p[1].0 - step).max(lo), p[1].0, (p[1].0 + step).min(hi));
         }
         lowest.get().1
     }
 }
 
-/// The minimum of `f` near `x` (`f(x) = fx`) by successive parabolas, from `x ± h`: each
+/// Three points `(x, f(x))`, `x` rising.
+type Triple = [(f64, f64); 3];
+
+/// The least value the parabola through three points `(x, f)`, `x` rising, predicts
+/// between the outer two: its vertex's where the middle is the lowest and the parabola
+/// opens upwards, else the least of the three (infinite ones left out).
+fn vertex_value(p: &Triple) -> f64 {
+    let [(x0, f0), (x1, f1), (x2, f2)] = *p;
+    let least = [f0, f1, f2].into_iter().fold(f64::INFINITY, f64::min);
+    if !(f0.is_finite() && f1.is_finite() && f2.is_finite()) || f1 > f0 || f1 > f2 {
+        return least;
+    }
+    // Divided differences: f = f1 + s (x − x1) + c (x − x1)², c > 0.
+    let (d0, d2) = ((f1 - f0) / (x1 - x0), (f2 - f1) / (x2 - x1));
+    let c = (d2 - d0) / (x2 - x0);
+    if c <= 0.0 {
+        return least;
+    }
+    let s = d0 + c * (x1 - x0);
+    (f1 - s * s / (4.0 * c)).min(least)
+}
+
+/// The minimum of `f` near `x` by successive parabolas, from `p = [x − h, x, x + h]` with
+/// their values: each
 /// step the vertex of the parabola through three points, which replaces the highest of
 /// them, to 1e-6 of q7. W is smooth along a branch, so from a sample within half a sample's
 /// spacing of the minimum this takes about four evaluations past the first two. None where
 /// the three points do not bound a minimum (a neighbour off the branch, or W not convex
 /// there): then [`minimize`] takes over.
-fn parabolic(f: &impl Fn(f64) -> f64, x: f64, fx: f64, h: f64, lo: f64, hi: f64) -> Option<f64> {
+fn parabolic(f: &impl Fn(f64) -> f64, mut p: Triple, h: f64, lo: f64, hi: f64) -> Option<f64> {
     const TOL: f64 = 1e-6;
-    let (a, c) = ((x - h).max(lo), (x + h).min(hi));
-    let mut p = [(a, f(a)), (x, fx), (c, f(c))];
     // The minimum is within a sample's spacing of the best sample: where a neighbour is
     // lower, a step further that way.
     for _ in 0..2 {
