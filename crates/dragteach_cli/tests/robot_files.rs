@@ -276,7 +276,7 @@ fn sim_and_bench_take_a_urdf_robot() {
 fn ik_solves_a_full_pose_given_as_rpy_or_quaternion_and_in_batch() {
     let panda = asset("panda.urdf");
     // The tool pointing straight down (a half turn about x) in front of the Panda.
-    let out = dragteach(&[
+    let down = [
         "ik",
         "--robot",
         &panda,
@@ -287,25 +287,13 @@ fn ik_solves_a_full_pose_given_as_rpy_or_quaternion_and_in_batch() {
         "3.141592653589793",
         "0",
         "0",
-    ]);
+    ];
+    let out = dragteach(&down);
     let v = stdout_json(&out);
     assert_eq!(v["converged"], true, "{v}");
     // The Panda has the closed form; `--method dls` asks for the Newton solve.
     assert_eq!(v["solver"], "closed_form", "{v}");
-    let dls = stdout_json(&dragteach(&[
-        "ik",
-        "--robot",
-        &panda,
-        "0.45",
-        "0.1",
-        "0.4",
-        "--rpy",
-        "3.141592653589793",
-        "0",
-        "0",
-        "--method",
-        "dls",
-    ]));
+    let dls = stdout_json(&dragteach(&[&down[..], &["--method", "dls"]].concat()));
     assert_eq!(dls["converged"], true, "{dls}");
     assert_eq!(dls["solver"], "newton", "{dls}");
     let q: Vec<String> = v["q_rad"]

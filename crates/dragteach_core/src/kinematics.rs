@@ -52,6 +52,16 @@ impl Chain {
     }
 }
 
+/// `m · Rot_z(q)` from q's cosine and sine: m's x and y columns turn, z stays.
+#[inline]
+pub(crate) fn times_rot_z(m: &Matrix3<f64>, c: f64, s: f64) -> Matrix3<f64> {
+    let (x, y): (Vec3, Vec3) = (m.column(0).into_owned(), m.column(1).into_owned());
+    let mut out = *m;
+    out.set_column(0, &(x * c + y * s));
+    out.set_column(1, &(y * c - x * s));
+    out
+}
+
 impl Robot {
     /// Walks the chain, calling `visit(i, rotation, origin)` for each joint frame (moved by
     /// its joint) and once more (with `i == dof`) for the tool frame.
@@ -70,12 +80,8 @@ impl Robot {
             if prismatic[i] {
                 p += r.column(2) * q[i];
             } else {
-                // r · Rot_z(q): the x and y columns turn, z stays.
                 let (s, c) = q[i].sin_cos();
-                let x: Vec3 = r.column(0).into_owned();
-                let y: Vec3 = r.column(1).into_owned();
-                r.set_column(0, &(x * c + y * s));
-                r.set_column(1, &(y * c - x * s));
+                r = times_rot_z(&r, c, s);
             }
             visit(i, &r, &p);
         }

@@ -808,15 +808,7 @@ impl Robot {
             // The last iterate may have stopped a little off the target (the steps along
             // the self-motion leave it by their square): taken back by Gauss-Newton steps,
             // it is the answer where W is lower there than at the last iterate on it.
-            let mut back = 0;
-            while back < RETURN_STEPS && !reached(point.errors(task)) {
-                back += 1;
-                *iterations += 1;
-                let mut dq = damped_step_within_limits(self, task, &q, &point, LM_MIN_DAMPING_SQ);
-                let largest = largest_entry(&dq, n);
-                q = self.stepped(&q, &mut dq, largest);
-                point = Point::at(self, task, &q);
-            }
+            *iterations += self.back_onto_target(task, &mut q, &mut point, &reached);
             let errors = point.errors(task);
             if reached(errors)
                 && self.within_limits(&q)
@@ -856,19 +848,9 @@ impl Robot {
         let reached =
             |(ep, eo): (f64, f64)| ep <= options.tolerance_m && eo <= options.tolerance_rad;
         let mut point = Point::at(self, task, &q);
-        let mut iterations = 0;
-        while !reached(point.errors(task)) {
-            if iterations == RETURN_STEPS {
-                return None;
-            }
-            iterations += 1;
-            let mut dq = damped_step_within_limits(self, task, &q, &point, LM_MIN_DAMPING_SQ);
-            let largest = largest_entry(&dq, self.dof());
-            q = self.stepped(&q, &mut dq, largest);
-            point = Point::at(self, task, &q);
-        }
+        let iterations = self.back_onto_target(task, &mut q, &mut point, &reached);
         let (ep, eo) = point.errors(task);
-        if !self.within_limits(&q) {
+        if !reached((ep, eo)) || !self.within_limits(&q) {
             return None;
         }
         let stationarity = point.stationarity(self, task, &q);
@@ -901,6 +883,26 @@ impl Robot {
         } else {
             solution
         })
+    }
+
+    /// Up to [`RETURN_STEPS`] Gauss-Newton steps (the least damping) from `q` onto the
+    /// target, until `reached`; the steps taken.
+    fn back_onto_target(
+        &self,
+        task: &Task,
+        q: &mut JointVector,
+        point: &mut Point,
+        reached: &impl Fn((f64, f64)) -> bool,
+    ) -> usize {
+        let mut steps = 0;
+        while steps < RETURN_STEPS && !reached(point.errors(task)) {
+            steps += 1;
+            let mut dq = damped_step_within_limits(self, task, q, point, LM_MIN_DAMPING_SQ);
+            let largest = largest_entry(&dq, self.dof());
+            *q = self.stepped(q, &mut dq, largest);
+            *point = Point::at(self, task, q);
+        }
+        steps
     }
 
     /// `q + dq`, the step held to [`MAX_STEP_RAD`] a joint and the result to the limits.

@@ -27,9 +27,10 @@
 //!
 //! What keeps it fast: the samples are taken coarse to fine, and a configuration whose W
 //! would be above the margin over the best so far, whatever its joints not yet worked out
-//! (each of W's terms is at least 1), is dropped there; the sweep ranks with an `atan2`
-//! good to about 1e-7 rad and only the refinement uses the exact one; an angle's cosine
-//! and sine are carried from the sides that give it, not from the angle.
+//! (each of W's terms is at least 1), is dropped there; the sweep ranks with the seeds'
+//! `atan2` ([`crate::trig::fast_atan2`], good to 2e-5 rad) and only the refinement uses
+//! the exact one; an angle's cosine and sine are carried from the sides that give it, not
+//! from the angle.
 //!
 //! What it can miss: a stretch of the self-motion within the limits over which q7 changes
 //! by less than the samples' spacing (where q7 turns back along the self-motion, or where
@@ -41,8 +42,10 @@ use std::cell::Cell;
 
 use nalgebra::{Matrix3, Vector3};
 
+use crate::kinematics::times_rot_z;
 use crate::objective::JointTerm;
 use crate::robot::{JointVector, Robot, Transform};
+use crate::trig::{fast_atan2, sin_cos, wrap_into};
 
 type V3 = Vector3<f64>;
 
@@ -115,17 +118,7 @@ impl Branch {
 
     #[cfg(test)]
     fn all() -> [Branch; 8] {
-        let mut out = [Branch {
-            elbow: false,
-            wrist: false,
-            shoulder: false,
-        }; 8];
-        for (k, b) in out.iter_mut().enumerate() {
-            b.elbow = k & 1 != 0;
-            b.wrist = k & 2 != 0;
-            b.shoulder = k & 4 != 0;
-        }
-        out
+        std::array::from_fn(Branch::of_index)
     }
 }
 
@@ -290,50 +283,16 @@ impl Angle {
         }
     }
 
-    /// The angle: exact, or to about 1e-7 rad where the sweep only ranks configurations.
+    /// The angle: exact, or to 2e-5 rad ([`fast_atan2`]) where the sweep only ranks
+    /// configurations.
     #[inline]
     fn value(&self, exact: bool) -> f64 {
         if exact {
             self.sin.atan2(self.cos)
         } else {
-            rough_atan2(self.sin, self.cos)
+            fast_atan2(self.sin, self.cos)
         }
     }
-}
-
-/// `atan2(y, x)` to about 1e-7 rad, for ranking the sweep's samples (the answer is worked
-/// out again with the exact one): the octant reduced to `|z| ≤ tan(π/8)` and the series of
-/// `atan z` to `z¹³` (what it leaves out is below `z¹⁵/15 < 1.3e-7`).
-#[inline]
-fn rough_atan2(y: f64, x: f64) -> f64 {
-    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
-    let (ax, ay) = (x.abs(), y.abs());
-    let (num, den) = if ay > ax { (ax, ay) } else { (ay, ax) };
-    if den == 0.0 {
-        return y.atan2(x);
-    }
-    let t = num / den;
-    // atan t = π/4 + atan((t − 1)/(t + 1)) above tan(π/8).
-    let (z, base) = if t > 0.414_213_562_373_095_1 {
-        ((t - 1.0) / (t + 1.0), FRAC_PI_4)
-    } else {
-        (t, 0.0)
-    };
-    let z2 = z * z;
-    let series = z
-        * (1.0
-            - z2 * (1.0 / 3.0
-                - z2 * (1.0 / 5.0
-                    - z2 * (1.0 / 7.0
-                        - z2 * (1.0 / 9.0 - z2 * (1.0 / 11.0 - z2 * (1.0 / 13.0)))))));
-    let mut a = base + series;
-    if ay > ax {
-        a = FRAC_PI_2 - a;
-    }
-    if x < 0.0 {
-        a = PI - a;
-    }
-    if y.is_sign_negative() { -a } else { a }
 }
 
 /// A joint's range as a test on an angle's cosine and sine: θ is within `[lo, hi]` (up to
@@ -380,31 +339,8 @@ impl Range {
 /// `x` moved by whole turns into `[lo, hi]`, where that puts it there.
 #[inline]
 fn into_range(x: f64, lo: f64, hi: f64) -> Option<f64> {
-    let tau = std::f64::consts::TAU;
-    let mut v = x;
-    if v < lo {
-        v += tau * ((lo - v) / tau).ceil();
-    } else if v > hi {
-        v -= tau * ((v - hi) / tau).ceil();
-    }
-    (lo..=hi).contains(&v).then_some(v)
-}
-
-/// `m · Rz(q)`: m's first two columns turned.
-#[inline]
-fn times_rot_z(m: &M3, q: f64) -> M3 {
-    let (s, c) = q.sin_cos();
-    times_turn(m, c, s)
-}
-
-/// `m · Rz(q)` from q's cosine and sine.
-#[inline]
-fn times_turn(m: &M3, c: f64, s: f64) -> M3 {
-    let (x, y) = (m.column(0).into_owned(), m.column(1).into_owned());
-    let mut out = *m;
-    out.set_column(0, &(x * c + y * s));
-    out.set_column(1, &(y * c - x * s));
-    out
+    let v = wrap_into(x, lo);
+    (v <= hi).then_some(v)
 }
 
 /// The frame after joint 7 for a target tool pose.
@@ -501,7 +437,10 @@ impl SweptArm {
             return;
         }
         // The frame after joint 6, and W in the base frame.
-        let r6 = times_rot_z(&flange.rotation, -q7) * r[6].transpose();
+        let r6 = {
+            let (s7, c7) = sin_cos(-q7);
+            times_rot_z(&flange.rotation, c7, s7)
+        } * r[6].transpose();
         let p6 = flange.position - r6 * t[6];
         let u = p6 + r6 * self.wrist_in_6 - self.shoulder;
         // q4 = middle ± spread.
@@ -530,7 +469,7 @@ impl SweptArm {
                 continue;
             }
             // cos and sin of middle ± spread.
-            let r4 = times_turn(
+            let r4 = times_rot_z(
                 &r[3],
                 cm * cosine - sign * sm * ss,
                 sm * cosine + sign * cm * ss,
@@ -560,7 +499,8 @@ impl SweptArm {
                 q[4] = q5;
                 q[5] = q6;
                 // The shoulder's rotation; q1, q2 from its third axis, q3 from the rest.
-                let below = times_turn(&(times_turn(&r45, t5.cos, t5.sin) * r[5]), t6.cos, t6.sin);
+                let below =
+                    times_rot_z(&(times_rot_z(&r45, t5.cos, t5.sin) * r[5]), t6.cos, t6.sin);
                 let r3 = r6 * below.transpose();
                 let a1 = r[0].transpose() * r3.column(2);
                 let Some(shoulder) = TwoAxes::new(&a1, &b2, &r[1]) else {
@@ -572,7 +512,7 @@ impl SweptArm {
                         continue;
                     }
                     let r2 =
-                        times_turn(&(times_turn(&r[0], t1.cos, t1.sin) * r[1]), t2.cos, t2.sin)
+                        times_rot_z(&(times_rot_z(&r[0], t1.cos, t1.sin) * r[1]), t2.cos, t2.sin)
                             * r[2];
                     // Rz(q3) = r2ᵀ r3: its first column.
                     let x = r2.transpose() * r3.column(0);
@@ -583,7 +523,7 @@ impl SweptArm {
                             if exact {
                                 x.y.atan2(x.x)
                             } else {
-                                rough_atan2(x.y, x.x)
+                                fast_atan2(x.y, x.x)
                             },
                             ranges[2].lo,
                             ranges[2].hi,
@@ -858,28 +798,6 @@ mod tests {
             .copied()
             .expect("a shipped arm");
         Robot::from_urdf(text, None, None).expect("it loads")
-    }
-
-    #[test]
-    fn the_rough_atan2_is_within_its_bound_all_round() {
-        let mut worst: f64 = 0.0;
-        for k in 0..100_000 {
-            let angle = -std::f64::consts::PI + std::f64::consts::TAU * (k as f64 + 0.5) / 1e5;
-            for r in [1e-3, 1.0, 7.0] {
-                let (y, x) = (r * angle.sin(), r * angle.cos());
-                worst = worst.max((rough_atan2(y, x) - y.atan2(x)).abs());
-            }
-        }
-        assert!(worst < 1.3e-7, "{worst}");
-        for (y, x) in [
-            (0.0, 1.0),
-            (1.0, 0.0),
-            (0.0, -1.0),
-            (-1.0, 0.0),
-            (-0.0, -1.0),
-        ] {
-            assert!((rough_atan2(y, x) - y.atan2(x)).abs() < 1e-12, "{y} {x}");
-        }
     }
 
     #[test]
