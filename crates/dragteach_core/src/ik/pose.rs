@@ -616,7 +616,7 @@ impl Robot {
             options.closed_form,
             &options.from,
             self.swept(),
-        ) && let Some(q) = arm.solve(self, target)
+        ) && let Some(q) = arm.solve(target)
             && let Some(s) = self.polished(task, q, options)
         {
             return Ok(s);

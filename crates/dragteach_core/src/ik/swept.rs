@@ -45,7 +45,7 @@ use nalgebra::{Matrix3, Vector3};
 use crate::kinematics::times_rot_z;
 use crate::objective::JointTerm;
 use crate::robot::{JointVector, Robot, Transform};
-use crate::trig::{fast_atan2, sin_cos, wrap_into};
+use crate::trig::{fast_atan2, sin_cos};
 
 type V3 = Vector3<f64>;
 
@@ -125,7 +125,7 @@ impl Branch {
 /// The arm's fixed geometry, as the closed form needs it. Each link `(R, t)` maps the
 /// frame after the joint before it to the frame of its joint (before the joint turns): a
 /// point x of the joint's frame is `R x + t` in the one before.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub(crate) struct SweptArm {
     rotations: [M3; 7],
     translations: [V3; 7],
@@ -143,6 +143,23 @@ pub(crate) struct SweptArm {
     ranges: [Range; 7],
     /// q4 from `|W − S|²` (see [`Elbow`]).
     elbow: Elbow,
+    /// The wrist's turn (axes 5 and 6) and the shoulder's (axes 1 and 2).
+    wrist_axes: AxisPair,
+    shoulder_axes: AxisPair,
+    /// S from joint 4's frame before it turns: `R4ᵀ(s3 − t4)` (Elbow's `c`).
+    shoulder_in_4: V3,
+    /// The samples of q7, each with what depends on q7 alone.
+    samples: Box<[Seventh]>,
+}
+
+/// What depends on q7 alone: W's term, and the frame after joint 6 in the flange's,
+/// `m = Rz(q7)ᵀ R7ᵀ`, with W in the flange's frame taken from the flange: `d = m (w6 − t7)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Seventh {
+    q7: f64,
+    term: f64,
+    m: M3,
+    d: V3,
 }
 
 /// `|W − S|² = |t4 + R4 Rz(q4) w4 − s3|²`, so `c·Rz(q4) w4 = k` with `c = R4ᵀ(s3 − t4)`:
@@ -151,7 +168,6 @@ pub(crate) struct SweptArm {
 struct Elbow {
     k0: f64,
     rho: f64,
-    middle: f64,
     middle_cos: f64,
     middle_sin: f64,
 }
@@ -163,7 +179,6 @@ impl Elbow {
         Self {
             k0: 0.5 * (w.norm_squared() + c.norm_squared()) - c.z * w.z,
             rho,
-            middle: b.atan2(a),
             middle_cos: a / rho,
             middle_sin: b / rho,
         }
@@ -209,20 +224,37 @@ struct TwoAxes {
     gamma: f64,
 }
 
-impl TwoAxes {
-    fn new(a: &V3, b: &V3, r: &M3) -> Option<Self> {
+/// The fixed part of a [`TwoAxes`] turn: `R`, its second axis `n = R e_z`, and
+/// `1 / sin²` of the angle between the axes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct AxisPair {
+    r: M3,
+    n: V3,
+    inverse_sin_sq: f64,
+}
+
+impl AxisPair {
+    /// None where the axes are parallel.
+    fn of(r: &M3) -> Option<Self> {
         let n: V3 = r.column(2).into_owned();
+        let sin_sq = 1.0 - n.z * n.z;
+        (sin_sq >= PARALLEL_SIN * PARALLEL_SIN).then(|| Self {
+            r: *r,
+            n,
+            inverse_sin_sq: sin_sq.recip(),
+        })
+    }
+}
+
+impl TwoAxes {
+    fn new(a: &V3, b: &V3, axes: &AxisPair) -> Option<Self> {
+        let (n, k) = (axes.n, axes.inverse_sin_sq);
         let c = n.z;
-        let sin_sq = 1.0 - c * c;
-        if sin_sq < PARALLEL_SIN * PARALLEL_SIN {
-            return None;
-        }
         // x·e_z = a_z, x·n = b_z (n = R e_z), |x| = |a| = |b|.
-        let alpha = (a.z - c * b.z) / sin_sq;
-        let beta = (b.z - c * a.z) / sin_sq;
+        let alpha = (a.z - c * b.z) * k;
+        let beta = (b.z - c * a.z) * k;
         let length_sq = 0.5 * (a.norm_squared() + b.norm_squared());
-        let mut gamma_sq =
-            (length_sq - alpha * alpha - beta * beta - 2.0 * alpha * beta * c) / sin_sq;
+        let mut gamma_sq = (length_sq - alpha * alpha - beta * beta - 2.0 * alpha * beta * c) * k;
         if gamma_sq < 0.0 {
             // Rounding at the edge of the cones' meeting; past it, no answer.
             if gamma_sq < -1e-12 * length_sq.max(1e-30) {
@@ -232,7 +264,7 @@ impl TwoAxes {
         }
         Some(Self {
             a: *a,
-            rb: r * b,
+            rb: axes.r * b,
             n,
             alpha,
             beta,
@@ -260,37 +292,31 @@ impl TwoAxes {
     }
 }
 
-/// An angle by its cosine and sine, taken from the sides that give it: the angle itself
-/// (an `atan2`) is worked out only for a configuration within the limits.
+/// An angle by a point on its ray, `(x, y) = h (cos, sin)` for some `h > 0`, as the sides
+/// that give it come: the angle itself (an `atan2`) and the cosine and sine (a square root)
+/// are worked out only for a configuration within the limits and the bound.
 #[derive(Debug, Clone, Copy)]
 struct Angle {
-    cos: f64,
-    sin: f64,
+    x: f64,
+    y: f64,
 }
 
 impl Angle {
     /// The angle `atan2(y, x)`.
     #[inline]
     fn of(y: f64, x: f64) -> Self {
-        let h = (x * x + y * y).sqrt();
-        if h > 0.0 {
-            Self {
-                cos: x / h,
-                sin: y / h,
-            }
-        } else {
-            Self { cos: 1.0, sin: 0.0 }
-        }
+        Self { x, y }
     }
 
-    /// The angle: exact, or to 2e-5 rad ([`fast_atan2`]) where the sweep only ranks
-    /// configurations.
+    /// The cosine and the sine.
     #[inline]
-    fn value(&self, exact: bool) -> f64 {
-        if exact {
-            self.sin.atan2(self.cos)
+    fn unit(&self) -> (f64, f64) {
+        let h_sq = self.x * self.x + self.y * self.y;
+        if h_sq > 0.0 {
+            let inverse = h_sq.sqrt().recip();
+            (self.x * inverse, self.y * inverse)
         } else {
-            fast_atan2(self.sin, self.cos)
+            (1.0, 0.0)
         }
     }
 }
@@ -303,7 +329,10 @@ struct Range {
     hi: f64,
     middle_cos: f64,
     middle_sin: f64,
-    half_cos: f64,
+    middle: f64,
+    half: f64,
+    /// The cosine of half the range, less a rounding margin (below −1 for a whole turn).
+    half_cos_tol: f64,
     /// W's term of the joint.
     term: JointTerm,
 }
@@ -318,36 +347,65 @@ impl Range {
             hi,
             middle_cos,
             middle_sin,
+            middle: 0.5 * (lo + hi),
+            half,
             // A range of a whole turn or more holds every angle.
-            half_cos: if half >= std::f64::consts::PI {
+            half_cos_tol: if half >= std::f64::consts::PI {
                 -2.0
             } else {
-                half.cos()
+                half.cos() - 1e-12
             },
             term: JointTerm::new(robot, joint),
         }
     }
 
-    /// Whether the angle is within the range, up to whole turns (to rounding at the ends;
-    /// [`into_range`] decides there).
+    /// Whether the angle is within the range, up to whole turns (a quick test, to rounding
+    /// at the ends: [`Range::angle`] decides there).
     #[inline]
     fn holds(&self, a: &Angle) -> bool {
-        a.cos * self.middle_cos + a.sin * self.middle_sin >= self.half_cos - 1e-12
+        // h cos(θ − middle) ≥ h cos(half), squared where the signs allow.
+        let along = a.x * self.middle_cos + a.y * self.middle_sin;
+        let bound_sq = self.half_cos_tol * self.half_cos_tol * (a.x * a.x + a.y * a.y);
+        if self.half_cos_tol >= 0.0 {
+            along >= 0.0 && along * along >= bound_sq
+        } else {
+            along >= 0.0 || along * along <= bound_sq
+        }
+    }
+
+    /// The angle `atan2(y, x)` moved by whole turns into the range, where that puts it
+    /// there: the middle plus the angle from the middle, exact or to 2e-5 rad
+    /// ([`fast_atan2`]) where the sweep only ranks configurations.
+    #[inline]
+    fn angle(&self, y: f64, x: f64, exact: bool) -> Option<f64> {
+        let (c, s) = (
+            x * self.middle_cos + y * self.middle_sin,
+            y * self.middle_cos - x * self.middle_sin,
+        );
+        let from_middle = if exact { s.atan2(c) } else { fast_atan2(s, c) };
+        (from_middle.abs() <= self.half + 1e-12)
+            .then(|| (self.middle + from_middle).clamp(self.lo, self.hi))
+    }
+
+    /// [`Range::angle`] of an angle by its cosine and sine.
+    #[inline]
+    fn of_angle(&self, a: &Angle, exact: bool) -> Option<f64> {
+        self.angle(a.y, a.x, exact)
     }
 }
 
-/// `x` moved by whole turns into `[lo, hi]`, where that puts it there.
-#[inline]
-fn into_range(x: f64, lo: f64, hi: f64) -> Option<f64> {
-    let v = wrap_into(x, lo);
-    (v <= hi).then_some(v)
-}
-
-/// The frame after joint 7 for a target tool pose.
+/// The frame after joint 7 for a target tool pose, and what the closed form takes from it:
+/// `S` seen from the flange in its frame, `e = Rᵀ(p − S)`, and `f = R1ᵀ R`.
 #[derive(Debug, Clone, Copy)]
 struct Flange {
-    rotation: M3,
-    position: V3,
+    e: V3,
+    f: M3,
+}
+
+/// `Rz(θ)ᵀ v`, θ by its cosine and sine; as rows, `vᵀ Rz(θ)`.
+#[inline]
+fn rot_z_transpose_times(v: &V3, c: f64, s: f64) -> V3 {
+    V3::new(v.x * c + v.y * s, v.y * c - v.x * s, v.z)
 }
 
 impl SweptArm {
@@ -382,6 +440,16 @@ impl SweptArm {
             return None;
         }
         let wrist_in_4 = translations[4] + rotations[4] * V3::new(0.0, 0.0, w5);
+        let wrist_in_6 = V3::new(0.0, 0.0, w_in_6.z);
+        let shoulder_in_4 = rotations[3].transpose() * (shoulder_in_3 - translations[3]);
+        let ranges: [Range; 7] = std::array::from_fn(|i| Range::of(robot, i));
+        let step = (ranges[6].hi - ranges[6].lo) / SAMPLES as f64;
+        let samples = (0..SAMPLES)
+            .map(|k| {
+                let q7 = ranges[6].lo + (k as f64 + 0.5) * step;
+                Self::seventh_of(&rotations[6], &translations[6], &wrist_in_6, &ranges[6], q7)
+            })
+            .collect();
         let arm = Self {
             rotations,
             translations,
@@ -390,12 +458,13 @@ impl SweptArm {
             shoulder,
             shoulder_in_3,
             wrist_in_4,
-            wrist_in_6: V3::new(0.0, 0.0, w_in_6.z),
-            ranges: std::array::from_fn(|i| Range::of(robot, i)),
-            elbow: Elbow::of(
-                &(rotations[3].transpose() * (shoulder_in_3 - translations[3])),
-                &wrist_in_4,
-            ),
+            wrist_in_6,
+            ranges,
+            elbow: Elbow::of(&shoulder_in_4, &wrist_in_4),
+            wrist_axes: AxisPair::of(&rotations[5])?,
+            shoulder_axes: AxisPair::of(&rotations[1])?,
+            shoulder_in_4,
+            samples,
         };
         // Joint 4 must change |W − S|.
         (arm.elbow.rho > 1e-6).then_some(arm)
@@ -403,10 +472,33 @@ impl SweptArm {
 
     fn flange(&self, target: &Transform) -> Flange {
         let rotation = target.rotation.matrix() * self.tool_rotation.transpose();
+        let position = target.translation.vector - rotation * self.tool_translation;
         Flange {
-            rotation,
-            position: target.translation.vector - rotation * self.tool_translation,
+            e: rotation.transpose() * (position - self.shoulder),
+            f: self.rotations[0].transpose() * rotation,
         }
+    }
+
+    fn seventh_of(r7: &M3, t7: &V3, wrist_in_6: &V3, range: &Range, q7: f64) -> Seventh {
+        let (s, c) = sin_cos(q7);
+        // Rz(q7)ᵀ R7ᵀ = (R7 Rz(q7))ᵀ.
+        let m = times_rot_z(r7, c, s).transpose();
+        Seventh {
+            q7,
+            term: range.term.value(q7),
+            m,
+            d: m * (wrist_in_6 - t7),
+        }
+    }
+
+    fn seventh(&self, q7: f64) -> Seventh {
+        Self::seventh_of(
+            &self.rotations[6],
+            &self.translations[6],
+            &self.wrist_in_6,
+            &self.ranges[6],
+            q7,
+        )
     }
 
     /// Every configuration at one q7 within the limits (each angle moved by whole turns
@@ -417,13 +509,13 @@ impl SweptArm {
     fn each(
         &self,
         flange: &Flange,
-        q7: f64,
+        seventh: &Seventh,
         only: Option<Branch>,
         exact: bool,
         mut bound: f64,
         mut visit: impl FnMut(Branch, &JointVector, f64) -> f64,
     ) {
-        let (r, t, ranges) = (&self.rotations, &self.translations, &self.ranges);
+        let (r, ranges) = (&self.rotations, &self.ranges);
         let picks = |chosen: Option<bool>| -> &'static [bool] {
             match chosen {
                 None => &[false, true],
@@ -432,35 +524,36 @@ impl SweptArm {
             }
         };
         // Each joint's term is at least 1 (its value at the middle of the range).
-        let w7 = ranges[6].term.value(q7);
+        let w7 = seventh.term;
         if w7 + 6.0 >= bound {
             return;
         }
-        // The frame after joint 6, and W in the base frame.
-        let r6 = {
-            let (s7, c7) = sin_cos(-q7);
-            times_rot_z(&flange.rotation, c7, s7)
-        } * r[6].transpose();
-        let p6 = flange.position - r6 * t[6];
-        let u = p6 + r6 * self.wrist_in_6 - self.shoulder;
-        // q4 = middle ± spread.
+        // W − S in the flange's frame; q4 = middle ± spread.
+        let g = flange.e + seventh.d;
         let e = &self.elbow;
-        let cosine = (e.k0 - 0.5 * u.norm_squared()) / e.rho;
+        let cosine = (e.k0 - 0.5 * g.norm_squared()) / e.rho;
         // (A NaN fails too.)
         if cosine.is_nan() || cosine.abs() > 1.0 {
             return;
         }
-        let spread = cosine.acos();
         let (cm, sm) = (e.middle_cos, e.middle_sin);
         let ss = (1.0 - cosine * cosine).max(0.0).sqrt();
-        let w = &self.wrist_in_4;
-        let b6 = r6.transpose() * u;
+        // S → W in the frame after joint 6.
+        let b6 = seventh.m.transpose() * g;
         let b2: V3 = r[2].column(2).into_owned();
+        // R1ᵀ times the frame after joint 6, once a shoulder is reached.
+        let mut after_6: Option<M3> = None;
         let mut q = JointVector::zeros();
-        q[6] = q7;
+        q[6] = seventh.q7;
         for &elbow in picks(only.map(|b| b.elbow)) {
             let sign = if elbow { 1.0 } else { -1.0 };
-            let Some(q4) = into_range(e.middle + sign * spread, ranges[3].lo, ranges[3].hi) else {
+            // cos and sin of middle ± spread.
+            // (A unit vector: x and y are the cosine and sine.)
+            let t4 = Angle {
+                x: cm * cosine - sign * sm * ss,
+                y: sm * cosine + sign * cm * ss,
+            };
+            let Some(q4) = ranges[3].of_angle(&t4, exact) else {
                 continue;
             };
             q[3] = q4;
@@ -468,27 +561,23 @@ impl SweptArm {
             if w4 + 5.0 >= bound {
                 continue;
             }
-            // cos and sin of middle ± spread.
-            let r4 = times_rot_z(
-                &r[3],
-                cm * cosine - sign * sm * ss,
-                sm * cosine + sign * cm * ss,
-            );
-            // The direction S → W in the frame of joint 5 and in the frame after joint 6.
-            let v = t[3] + r4 * w - self.shoulder_in_3;
-            let a5 = r[4].transpose() * (r4.transpose() * v);
-            let Some(wrist) = TwoAxes::new(&a5, &b6, &r[5]) else {
+            // The direction S → W in the frame of joint 5: Rz(q4)ᵀ R4ᵀ (W − S) in joint 4's
+            // frame is w4 − Rz(q4)ᵀ c.
+            let a5 = r[4].transpose()
+                * (self.wrist_in_4 - rot_z_transpose_times(&self.shoulder_in_4, t4.x, t4.y));
+            let Some(wrist) = TwoAxes::new(&a5, &b6, &self.wrist_axes) else {
                 continue;
             };
-            let r45 = r4 * r[4];
+            // Rows 0 and 2 of R4 Rz(q4) R5, the frame of joint 5 in the frame after joint 3.
+            let mut rows_45: Option<[V3; 2]> = None;
             for &wrist_sign in picks(only.map(|b| b.wrist)) {
                 let (t5, t6) = wrist.angles(wrist_sign);
                 if !(ranges[4].holds(&t5) && ranges[5].holds(&t6)) {
                     continue;
                 }
                 let (Some(q5), Some(q6)) = (
-                    into_range(t5.value(exact), ranges[4].lo, ranges[4].hi),
-                    into_range(t6.value(exact), ranges[5].lo, ranges[5].hi),
+                    ranges[4].of_angle(&t5, exact),
+                    ranges[5].of_angle(&t6, exact),
                 ) else {
                     continue;
                 };
@@ -498,12 +587,26 @@ impl SweptArm {
                 }
                 q[4] = q5;
                 q[5] = q6;
-                // The shoulder's rotation; q1, q2 from its third axis, q3 from the rest.
-                let below =
-                    times_rot_z(&(times_rot_z(&r45, t5.cos, t5.sin) * r[5]), t6.cos, t6.sin);
-                let r3 = r6 * below.transpose();
-                let a1 = r[0].transpose() * r3.column(2);
-                let Some(shoulder) = TwoAxes::new(&a1, &b2, &r[1]) else {
+                // The shoulder's rotation R3 (the frame after joint 3) = R6 Bᵀ, with B the
+                // frame after joint 6 in the frame after joint 3: R1ᵀ R3's columns 0 and 2
+                // are R1ᵀ R6 times B's rows 0 and 2.
+                let rows = *rows_45.get_or_insert_with(|| {
+                    [0, 2].map(|j| {
+                        r[4].transpose()
+                            * rot_z_transpose_times(&r[3].row(j).transpose(), t4.x, t4.y)
+                    })
+                });
+                let g6 = *after_6.get_or_insert_with(|| flange.f * seventh.m);
+                let ((c5, s5), (c6, s6)) = (t5.unit(), t6.unit());
+                let [x_axis, z_axis] = rows.map(|row| {
+                    g6 * rot_z_transpose_times(
+                        &(r[5].transpose() * rot_z_transpose_times(&row, c5, s5)),
+                        c6,
+                        s6,
+                    )
+                });
+                // q1, q2 from the third axis, q3 from the first.
+                let Some(shoulder) = TwoAxes::new(&z_axis, &b2, &self.shoulder_axes) else {
                     continue;
                 };
                 for &shoulder_sign in picks(only.map(|b| b.shoulder)) {
@@ -511,33 +614,31 @@ impl SweptArm {
                     if !(ranges[0].holds(&t1) && ranges[1].holds(&t2)) {
                         continue;
                     }
-                    let r2 =
-                        times_rot_z(&(times_rot_z(&r[0], t1.cos, t1.sin) * r[1]), t2.cos, t2.sin)
-                            * r[2];
-                    // Rz(q3) = r2ᵀ r3: its first column.
-                    let x = r2.transpose() * r3.column(0);
-                    let (Some(q1), Some(q2), Some(q3)) = (
-                        into_range(t1.value(exact), ranges[0].lo, ranges[0].hi),
-                        into_range(t2.value(exact), ranges[1].lo, ranges[1].hi),
-                        into_range(
-                            if exact {
-                                x.y.atan2(x.x)
-                            } else {
-                                fast_atan2(x.y, x.x)
-                            },
-                            ranges[2].lo,
-                            ranges[2].hi,
-                        ),
+                    let (Some(q1), Some(q2)) = (
+                        ranges[0].of_angle(&t1, exact),
+                        ranges[1].of_angle(&t2, exact),
                     ) else {
+                        continue;
+                    };
+                    let w2 = w6 + ranges[0].term.value(q1) + ranges[1].term.value(q2);
+                    if w2 + 1.0 >= bound {
+                        continue;
+                    }
+                    // Rz(q3)'s first column: R3ᵀ Rz(q2)ᵀ R2ᵀ Rz(q1)ᵀ (R1ᵀ R3 e_x).
+                    let ((c1, s1), (c2, s2)) = (t1.unit(), t2.unit());
+                    let x = r[2].transpose()
+                        * rot_z_transpose_times(
+                            &(r[1].transpose() * rot_z_transpose_times(&x_axis, c1, s1)),
+                            c2,
+                            s2,
+                        );
+                    let Some(q3) = ranges[2].angle(x.y, x.x, exact) else {
                         continue;
                     };
                     q[0] = q1;
                     q[1] = q2;
                     q[2] = q3;
-                    let total = w6
-                        + ranges[0].term.value(q1)
-                        + ranges[1].term.value(q2)
-                        + ranges[2].term.value(q3);
+                    let total = w2 + ranges[2].term.value(q3);
                     if total < bound && q.iter().all(|v| v.is_finite()) {
                         let branch = Branch {
                             elbow,
@@ -554,18 +655,25 @@ impl SweptArm {
     /// One branch's configuration at q7 within the limits, and its W.
     fn within(&self, flange: &Flange, q7: f64, branch: Branch) -> Option<(JointVector, f64)> {
         let mut found = None;
-        self.each(flange, q7, Some(branch), true, f64::INFINITY, |_, q, w| {
-            found = Some((*q, w));
-            f64::INFINITY
-        });
+        self.each(
+            flange,
+            &self.seventh(q7),
+            Some(branch),
+            true,
+            f64::INFINITY,
+            |_, q, w| {
+                found = Some((*q, w));
+                f64::INFINITY
+            },
+        );
         found
     }
 
     /// The configuration of least W over the self-motion of `target` within the limits;
     /// None where no sample of q7 reaches it.
-    pub(crate) fn solve(&self, robot: &Robot, target: &Transform) -> Option<JointVector> {
+    pub(crate) fn solve(&self, target: &Transform) -> Option<JointVector> {
         let flange = self.flange(target);
-        let (lo, hi) = (robot.min()[6], robot.max()[6]);
+        let (lo, hi) = (self.ranges[6].lo, self.ranges[6].hi);
         let step = (hi - lo) / SAMPLES as f64;
         // Each branch's best sample, kept where it is within [`CANDIDATE_MARGIN`] of the
         // best of all. The samples are taken coarse to fine (every eighth, then the fourths
@@ -573,9 +681,10 @@ impl SweptArm {
         let mut candidates = [(f64::INFINITY, 0.0); 8];
         let mut least = f64::INFINITY;
         for k in SAMPLE_ORDER {
-            let q7 = lo + (k as f64 + 0.5) * step;
+            let seventh = &self.samples[k];
+            let q7 = seventh.q7;
             let bound = CANDIDATE_MARGIN * least;
-            self.each(&flange, q7, None, false, bound, |branch, _, w| {
+            self.each(&flange, seventh, None, false, bound, |branch, _, w| {
                 let slot = &mut candidates[branch.index()];
                 if w < slot.0 {
                     *slot = (w, q7);
@@ -619,7 +728,7 @@ impl SweptArm {
         }
         let (_, branch, p) = chosen?;
         let f = on(branch);
-        if parabolic(&f, p, h, lo, hi).is_none() {
+        if parabolic(&f, p, lo, hi).is_none() {
             minimize(&f, (p[1].0 - step).max(lo), p[1].0, (p[1].0 + step).min(hi));
         }
         lowest.get().1
@@ -649,50 +758,76 @@ fn vertex_value(p: &Triple) -> f64 {
 }
 
 /// The minimum of `f` near `x` by successive parabolas, from `p = [x − h, x, x + h]` with
-/// their values: each
-/// step the vertex of the parabola through three points, which replaces the highest of
-/// them, to 1e-6 of q7. W is smooth along a branch, so from a sample within half a sample's
-/// spacing of the minimum this takes about four evaluations past the first two. None where
-/// the three points do not bound a minimum (a neighbour off the branch, or W not convex
-/// there): then [`minimize`] takes over.
-fn parabolic(f: &impl Fn(f64) -> f64, mut p: Triple, h: f64, lo: f64, hi: f64) -> Option<f64> {
+/// their values, to 1e-6 of q7. First a bracket: a point off the branch (past a limit, or
+/// past where q7 turns back) is replaced by the one halfway to the middle, and where an
+/// outer point is the lowest the bracket moves that way. Then each step takes the vertex of
+/// the parabola through the three lowest points so far. W is smooth along a branch, so from
+/// a sample within half a sample's spacing of the minimum this takes three or four
+/// evaluations past the first three. None where no bracket is found within 16 evaluations
+/// (the minimum at a branch's end): then [`minimize`] takes over.
+fn parabolic(f: &impl Fn(f64) -> f64, mut p: Triple, lo: f64, hi: f64) -> Option<f64> {
     const TOL: f64 = 1e-6;
-    // The minimum is within a sample's spacing of the best sample: where a neighbour is
-    // lower, a step further that way.
-    for _ in 0..2 {
+    // Where a point is off the branch (past a limit, or past where q7 turns back), the
+    // point halfway to the middle instead; where an outer point is the lowest, the bracket
+    // moved that way by its width.
+    let mut evaluations = 0;
+    loop {
+        for side in [0, 2] {
+            while !p[side].1.is_finite() {
+                if evaluations >= 16 {
+                    return None;
+                }
+                let x = 0.5 * (p[side].0 + p[1].0);
+                p[side] = (x, f(x));
+                evaluations += 1;
+            }
+        }
         let [left, middle, right] = p;
-        if left.1 < middle.1 && left.1 <= right.1 && left.0 - h >= lo {
-            let l = left.0 - h;
-            p = [(l, f(l)), left, middle];
-        } else if right.1 < middle.1 && right.0 + h <= hi {
-            let r = right.0 + h;
-            p = [middle, right, (r, f(r))];
-        } else {
+        if middle.1 <= left.1 && middle.1 <= right.1 {
             break;
         }
-    }
-    if !(p[0].1.is_finite() && p[2].1.is_finite()) || p[1].1 > p[0].1 || p[1].1 > p[2].1 {
-        return None;
-    }
-    for _ in 0..12 {
-        let [(x0, f0), (x1, f1), (x2, f2)] = p;
-        // The vertex of the parabola through the three.
-        let (d10, d12) = (x1 - x0, x1 - x2);
-        let (g10, g12) = (f1 - f0, f1 - f2);
-        let den = d10 * g12 - d12 * g10;
-        if den == 0.0 || den.is_nan() {
-            break;
-        }
-        let u = x1 - 0.5 * (d10 * d10 * g12 - d12 * d12 * g10) / den;
-        if !(u > x0 && u < x2) {
+        if evaluations >= 16 {
             return None;
         }
+        evaluations += 1;
+        p = if left.1 < right.1 {
+            if left.0 <= lo {
+                return None;
+            }
+            let x = (2.0 * left.0 - middle.0).max(lo);
+            [(x, f(x)), left, middle]
+        } else {
+            if right.0 >= hi {
+                return None;
+            }
+            let x = (2.0 * right.0 - middle.0).min(hi);
+            [middle, right, (x, f(x))]
+        };
+    }
+    // Each step the vertex of the parabola through the three lowest points so far (the
+    // nearest to the minimum, so that a far end of the bracket does not hold the parabola
+    // back), where it falls inside the bracket and the parabola opens upwards; else the
+    // larger half of the bracket is halved.
+    let mut lowest: [(f64, f64); 3] = p;
+    for _ in 0..16 {
+        let [(x0, f0), (x1, f1), (x2, f2)] = p;
+        let u = match vertex(&lowest) {
+            Some(u) if u > x0 && u < x2 => u,
+            _ if x1 - x0 > x2 - x1 => 0.5 * (x0 + x1),
+            _ => 0.5 * (x1 + x2),
+        };
         if (u - x1).abs() < TOL {
-            return Some(u);
+            return Some(x1);
         }
         let fu = f(u);
         if !fu.is_finite() {
-            return None;
+            // A gap in the branch within the bracket: the lowest found stands.
+            return Some(x1);
+        }
+        // The highest of the three lowest replaced, where the new point is below it.
+        let highest = (0..3).fold(0, |k, i| if lowest[i].1 > lowest[k].1 { i } else { k });
+        if fu < lowest[highest].1 {
+            lowest[highest] = (u, fu);
         }
         // Keep the lowest in the middle, bracketed by its neighbours.
         p = if fu < f1 {
@@ -708,6 +843,23 @@ fn parabolic(f: &impl Fn(f64) -> f64, mut p: Triple, h: f64, lo: f64, hi: f64) -
         };
     }
     Some(p[1].0)
+}
+
+/// The vertex of the parabola through three points `(x, f)` (in any order), where it opens
+/// upwards.
+fn vertex(p: &[(f64, f64); 3]) -> Option<f64> {
+    let [(x0, f0), (x1, f1), (x2, f2)] = *p;
+    let (d10, d12) = (x1 - x0, x1 - x2);
+    let (g10, g12) = (f1 - f0, f1 - f2);
+    // The second divided difference (any order of the points).
+    let den = d10 * g12 - d12 * g10;
+    let curvature = (g12 / d12 - g10 / d10) / (x2 - x0);
+    // (A NaN curvature fails too.)
+    if curvature.is_nan() || curvature <= 0.0 || den == 0.0 {
+        return None;
+    }
+    let u = x1 - 0.5 * (d10 * d10 * g12 - d12 * d12 * g10) / den;
+    u.is_finite().then_some(u)
 }
 
 /// Brent's minimization of `f` on `[a, c]` from `b` inside it (`f(b)` finite): golden
