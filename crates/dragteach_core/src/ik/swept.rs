@@ -20,17 +20,23 @@
 //! two half a spacing away predicts the least of its valley, which the samples alone miss
 //! where the valley is narrow (near the shoulder's singularity, q1 and q3 turn fast while q7
 //! hardly moves). The most promising is taken down to the minimum of W along its branch (a
-//! one-dimensional search on q7 with the branch's choices held: successive parabolas,
-//! Brent's method where they do not bound a minimum). The answer is the minimum of W over
-//! the whole self-motion, every branch compared, to the sampling's resolution. It is
-//! detected on the chain (the axes meet to rounding), not on the arm's name.
+//! one-dimensional search on q7 with the branch's choices held: successive parabolas
+//! through the lowest points so far, until W's slope along q7 is below 2.5e-4). The answer
+//! is the minimum of W over the whole self-motion, every branch compared, to the
+//! sampling's resolution. It is detected on the chain (the axes meet to rounding), not on
+//! the arm's name.
 //!
-//! What keeps it fast: the samples are taken coarse to fine, and a configuration whose W
-//! would be above the margin over the best so far, whatever its joints not yet worked out
-//! (each of W's terms is at least 1), is dropped there; the sweep ranks with the seeds'
-//! `atan2` ([`crate::trig::fast_atan2`], good to 2e-5 rad) and only the refinement uses
-//! the exact one; an angle's cosine and sine are carried from the sides that give it, not
-//! from the angle.
+//! What keeps it fast:
+//! - what depends on q7 alone is worked out once per sample when the robot is built, and
+//!   what depends on the target alone once per target;
+//! - the samples are taken coarse to fine, and a configuration whose W would be above the
+//!   margin over the best so far, whatever its joints not yet worked out (each of W's terms
+//!   is at least 1), is dropped there;
+//! - the sweep ranks with the seeds' `atan2` ([`crate::trig::fast_atan2`], good to 2e-5
+//!   rad) and only the refinement uses the exact one;
+//! - an angle is carried as a point on its ray, as the sides that give it come: its range
+//!   is tested without a square root, and its cosine and sine are worked out only where
+//!   the configuration is still below the bound.
 //!
 //! What it can miss: a stretch of the self-motion within the limits over which q7 changes
 //! by less than the samples' spacing (where q7 turns back along the self-motion, or where
@@ -56,7 +62,7 @@ pub const SAMPLES: usize = 48;
 
 /// A branch whose best sample is within this factor of the best of all is looked at again
 /// (its valley may be narrower than the samples' spacing).
-pub const CANDIDATE_MARGIN: f64 = 1.1;
+pub const CANDIDATE_MARGIN: f64 = 1.05;
 
 /// The samples' order: every eighth first, then those halfway between, and so on.
 const SAMPLE_ORDER: [usize; SAMPLES] = {
@@ -146,6 +152,8 @@ pub(crate) struct SweptArm {
     /// The wrist's turn (axes 5 and 6) and the shoulder's (axes 1 and 2).
     wrist_axes: AxisPair,
     shoulder_axes: AxisPair,
+    /// Rows 0 and 2 of joint 4's link rotation.
+    rows_of_4: [V3; 2],
     /// S from joint 4's frame before it turns: `R4ᵀ(s3 − t4)` (Elbow's `c`).
     shoulder_in_4: V3,
     /// The samples of q7, each with what depends on q7 alone.
@@ -464,6 +472,7 @@ impl SweptArm {
             wrist_axes: AxisPair::of(&rotations[5])?,
             shoulder_axes: AxisPair::of(&rotations[1])?,
             shoulder_in_4,
+            rows_of_4: [0, 2].map(|j| rotations[3].row(j).transpose()),
             samples,
         };
         // Joint 4 must change |W − S|.
@@ -539,7 +548,7 @@ impl SweptArm {
         let (cm, sm) = (e.middle_cos, e.middle_sin);
         let ss = (1.0 - cosine * cosine).max(0.0).sqrt();
         // S → W in the frame after joint 6.
-        let b6 = seventh.m.transpose() * g;
+        let b6 = seventh.m.tr_mul(&g);
         let b2: V3 = r[2].column(2).into_owned();
         // R1ᵀ times the frame after joint 6, once a shoulder is reached.
         let mut after_6: Option<M3> = None;
@@ -563,8 +572,9 @@ impl SweptArm {
             }
             // The direction S → W in the frame of joint 5: Rz(q4)ᵀ R4ᵀ (W − S) in joint 4's
             // frame is w4 − Rz(q4)ᵀ c.
-            let a5 = r[4].transpose()
-                * (self.wrist_in_4 - rot_z_transpose_times(&self.shoulder_in_4, t4.x, t4.y));
+            let a5 = r[4].tr_mul(
+                &(self.wrist_in_4 - rot_z_transpose_times(&self.shoulder_in_4, t4.x, t4.y)),
+            );
             let Some(wrist) = TwoAxes::new(&a5, &b6, &self.wrist_axes) else {
                 continue;
             };
@@ -590,21 +600,20 @@ impl SweptArm {
                 // The shoulder's rotation R3 (the frame after joint 3) = R6 Bᵀ, with B the
                 // frame after joint 6 in the frame after joint 3: R1ᵀ R3's columns 0 and 2
                 // are R1ᵀ R6 times B's rows 0 and 2.
-                let rows = *rows_45.get_or_insert_with(|| {
-                    [0, 2].map(|j| {
-                        r[4].transpose()
-                            * rot_z_transpose_times(&r[3].row(j).transpose(), t4.x, t4.y)
-                    })
+                let [row_x, row_z] = *rows_45.get_or_insert_with(|| {
+                    let row = |v: &V3| r[4].tr_mul(&rot_z_transpose_times(v, t4.x, t4.y));
+                    [row(&self.rows_of_4[0]), row(&self.rows_of_4[1])]
                 });
                 let g6 = *after_6.get_or_insert_with(|| flange.f * seventh.m);
                 let ((c5, s5), (c6, s6)) = (t5.unit(), t6.unit());
-                let [x_axis, z_axis] = rows.map(|row| {
+                let column = |row: &V3| {
                     g6 * rot_z_transpose_times(
-                        &(r[5].transpose() * rot_z_transpose_times(&row, c5, s5)),
+                        &r[5].tr_mul(&rot_z_transpose_times(row, c5, s5)),
                         c6,
                         s6,
                     )
-                });
+                };
+                let (x_axis, z_axis) = (column(&row_x), column(&row_z));
                 // q1, q2 from the third axis, q3 from the first.
                 let Some(shoulder) = TwoAxes::new(&z_axis, &b2, &self.shoulder_axes) else {
                     continue;
@@ -626,12 +635,11 @@ impl SweptArm {
                     }
                     // Rz(q3)'s first column: R3ᵀ Rz(q2)ᵀ R2ᵀ Rz(q1)ᵀ (R1ᵀ R3 e_x).
                     let ((c1, s1), (c2, s2)) = (t1.unit(), t2.unit());
-                    let x = r[2].transpose()
-                        * rot_z_transpose_times(
-                            &(r[1].transpose() * rot_z_transpose_times(&x_axis, c1, s1)),
-                            c2,
-                            s2,
-                        );
+                    let x = r[2].tr_mul(&rot_z_transpose_times(
+                        &r[1].tr_mul(&rot_z_transpose_times(&x_axis, c1, s1)),
+                        c2,
+                        s2,
+                    ));
                     let Some(q3) = ranges[2].angle(x.y, x.x, exact) else {
                         continue;
                     };
@@ -728,9 +736,7 @@ impl SweptArm {
         }
         let (_, branch, p) = chosen?;
         let f = on(branch);
-        if parabolic(&f, p, lo, hi).is_none() {
-            minimize(&f, (p[1].0 - step).max(lo), p[1].0, (p[1].0 + step).min(hi));
-        }
+        descend(&f, p, h, lo, hi);
         lowest.get().1
     }
 }
@@ -758,96 +764,86 @@ fn vertex_value(p: &Triple) -> f64 {
 }
 
 /// The minimum of `f` near `x` by successive parabolas, from `p = [x − h, x, x + h]` with
-/// their values, to 1e-6 of q7. First a bracket: a point off the branch (past a limit, or
-/// past where q7 turns back) is replaced by the one halfway to the middle, and where an
-/// outer point is the lowest the bracket moves that way. Then each step takes the vertex of
-/// the parabola through the three lowest points so far. W is smooth along a branch, so from
-/// a sample within half a sample's spacing of the minimum this takes three or four
-/// evaluations past the first three. None where no bracket is found within 16 evaluations
-/// (the minimum at a branch's end): then [`minimize`] takes over.
-fn parabolic(f: &impl Fn(f64) -> f64, mut p: Triple, lo: f64, hi: f64) -> Option<f64> {
-    const TOL: f64 = 1e-6;
-    // Where a point is off the branch (past a limit, or past where q7 turns back), the
-    // point halfway to the middle instead; where an outer point is the lowest, the bracket
-    // moved that way by its width.
-    let mut evaluations = 0;
-    loop {
-        for side in [0, 2] {
-            while !p[side].1.is_finite() {
-                if evaluations >= 16 {
-                    return None;
+/// their values (`f(x)` finite), to 1e-6 of q7; the lowest point evaluated. A point off the
+/// branch (past a limit, or past where q7 turns back) has an infinite value, which bounds
+/// the search on its side. Each step takes the vertex of the parabola through the three
+/// lowest points so far, where it opens upwards and falls between the nearest points on
+/// either side of the lowest; else the wider of those two gaps is halved; where the lowest
+/// has no point beyond it, the next is a gap's width further. W is smooth along a branch,
+/// so from a sample within half a sample's spacing of the minimum this takes three or four
+/// evaluations past the first three.
+fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> f64 {
+    const TOL: f64 = 1e-8;
+    const SLOPE: f64 = 2.5e-4;
+    const EVALUATIONS: usize = 20;
+    let mut points = [(0.0, f64::INFINITY); EVALUATIONS + 3];
+    points[..3].copy_from_slice(&p);
+    let mut count = 3;
+    // The three lowest finite points, lowest first.
+    let mut model = [(0.0, f64::INFINITY); 3];
+    let insert = |model: &mut [(f64, f64); 3], point: (f64, f64)| {
+        if point.1 < model[2].1 {
+            model[2] = point;
+            if model[2].1 < model[1].1 {
+                model.swap(1, 2);
+                if model[1].1 < model[0].1 {
+                    model.swap(0, 1);
                 }
-                let x = 0.5 * (p[side].0 + p[1].0);
-                p[side] = (x, f(x));
-                evaluations += 1;
             }
         }
-        let [left, middle, right] = p;
-        if middle.1 <= left.1 && middle.1 <= right.1 {
-            break;
-        }
-        if evaluations >= 16 {
-            return None;
-        }
-        evaluations += 1;
-        p = if left.1 < right.1 {
-            if left.0 <= lo {
-                return None;
-            }
-            let x = (2.0 * left.0 - middle.0).max(lo);
-            [(x, f(x)), left, middle]
-        } else {
-            if right.0 >= hi {
-                return None;
-            }
-            let x = (2.0 * right.0 - middle.0).min(hi);
-            [middle, right, (x, f(x))]
-        };
+    };
+    for point in p {
+        insert(&mut model, point);
     }
-    // Each step the vertex of the parabola through the three lowest points so far (the
-    // nearest to the minimum, so that a far end of the bracket does not hold the parabola
-    // back), where it falls inside the bracket and the parabola opens upwards; else the
-    // larger half of the bracket is halved.
-    let mut lowest: [(f64, f64); 3] = p;
-    for _ in 0..16 {
-        let [(x0, f0), (x1, f1), (x2, f2)] = p;
-        let u = match vertex(&lowest) {
-            Some(u) if u > x0 && u < x2 => u,
-            _ if x1 - x0 > x2 - x1 => 0.5 * (x0 + x1),
-            _ => 0.5 * (x1 + x2),
+    while count < points.len() {
+        let b = model[0].0;
+        // The nearest points on either side of the lowest.
+        let (mut a, mut c) = (None::<f64>, None::<f64>);
+        for &(x, _) in &points[..count] {
+            if x < b && a.is_none_or(|a| x > a) {
+                a = Some(x);
+            }
+            if x > b && c.is_none_or(|c| x < c) {
+                c = Some(x);
+            }
+        }
+        let u = match (a, c) {
+            // Nothing beyond the lowest on one side: a step further that way.
+            (None, _) if b > lo => (b - c.map_or(h, |c| c - b)).max(lo),
+            (_, None) if b < hi => (b + a.map_or(h, |a| b - a)).min(hi),
+            (Some(a), Some(c)) => match vertex(&model) {
+                // The vertex past the nearest point on one side: halfway to that point.
+                Some((u, _)) if model[2].1.is_finite() && u <= a => 0.5 * (a + b),
+                Some((u, _)) if model[2].1.is_finite() && u >= c => 0.5 * (b + c),
+                Some((u, curvature)) if model[2].1.is_finite() => {
+                    // W's slope at the lowest, as the parabola has it, small enough.
+                    if 2.0 * curvature * (u - b).abs() < SLOPE {
+                        return b;
+                    }
+                    u
+                }
+                _ if b - a > c - b => 0.5 * (a + b),
+                _ => 0.5 * (b + c),
+            },
+            // The lowest at an end of q7's range.
+            _ => return b,
         };
-        if (u - x1).abs() < TOL {
-            return Some(x1);
+        if (u - b).abs() < TOL {
+            return b;
         }
         let fu = f(u);
-        if !fu.is_finite() {
-            // A gap in the branch within the bracket: the lowest found stands.
-            return Some(x1);
+        points[count] = (u, fu);
+        count += 1;
+        if fu.is_finite() {
+            insert(&mut model, (u, fu));
         }
-        // The highest of the three lowest replaced, where the new point is below it.
-        let highest = (0..3).fold(0, |k, i| if lowest[i].1 > lowest[k].1 { i } else { k });
-        if fu < lowest[highest].1 {
-            lowest[highest] = (u, fu);
-        }
-        // Keep the lowest in the middle, bracketed by its neighbours.
-        p = if fu < f1 {
-            if u < x1 {
-                [(x0, f0), (u, fu), (x1, f1)]
-            } else {
-                [(x1, f1), (u, fu), (x2, f2)]
-            }
-        } else if u < x1 {
-            [(u, fu), (x1, f1), (x2, f2)]
-        } else {
-            [(x0, f0), (x1, f1), (u, fu)]
-        };
     }
-    Some(p[1].0)
+    model[0].0
 }
 
 /// The vertex of the parabola through three points `(x, f)` (in any order), where it opens
 /// upwards.
-fn vertex(p: &[(f64, f64); 3]) -> Option<f64> {
+fn vertex(p: &[(f64, f64); 3]) -> Option<(f64, f64)> {
     let [(x0, f0), (x1, f1), (x2, f2)] = *p;
     let (d10, d12) = (x1 - x0, x1 - x2);
     let (g10, g12) = (f1 - f0, f1 - f2);
@@ -859,82 +855,7 @@ fn vertex(p: &[(f64, f64); 3]) -> Option<f64> {
         return None;
     }
     let u = x1 - 0.5 * (d10 * d10 * g12 - d12 * d12 * g10) / den;
-    u.is_finite().then_some(u)
-}
-
-/// Brent's minimization of `f` on `[a, c]` from `b` inside it (`f(b)` finite): golden
-/// sections and parabolic steps, to 1e-6 of q7 (W is then within its square times W'' of
-/// the minimum).
-fn minimize(f: &impl Fn(f64) -> f64, a: f64, b: f64, c: f64) -> f64 {
-    const GOLDEN: f64 = 0.381_966_011_250_105;
-    const TOL: f64 = 1e-6;
-    let (mut a, mut c) = (a, c);
-    let (mut x, mut w, mut v) = (b, b, b);
-    let mut fx = f(x);
-    let (mut fw, mut fv) = (fx, fx);
-    let (mut d, mut e) = (0.0_f64, 0.0_f64);
-    for _ in 0..60 {
-        let m = 0.5 * (a + c);
-        let tol = TOL + 1e-12 * x.abs();
-        if (x - m).abs() <= 2.0 * tol - 0.5 * (c - a) {
-            break;
-        }
-        let mut golden = true;
-        if e.abs() > tol {
-            // A parabola through x, w, v.
-            let r = (x - w) * (fx - fv);
-            let mut q = (x - v) * (fx - fw);
-            let mut p = (x - v) * q - (x - w) * r;
-            q = 2.0 * (q - r);
-            if q > 0.0 {
-                p = -p;
-            }
-            q = q.abs();
-            if p.is_finite() && p.abs() < (0.5 * q * e).abs() && p > q * (a - x) && p < q * (c - x)
-            {
-                e = d;
-                d = p / q;
-                let u = x + d;
-                if u - a < 2.0 * tol || c - u < 2.0 * tol {
-                    d = if x < m { tol } else { -tol };
-                }
-                golden = false;
-            }
-        }
-        if golden {
-            e = if x < m { c - x } else { a - x };
-            d = GOLDEN * e;
-        }
-        let u = if d.abs() >= tol {
-            x + d
-        } else {
-            x + tol.copysign(d)
-        };
-        let fu = f(u);
-        if fu <= fx {
-            if u < x {
-                c = x;
-            } else {
-                a = x;
-            }
-            (v, fv) = (w, fw);
-            (w, fw) = (x, fx);
-            (x, fx) = (u, fu);
-        } else {
-            if u < x {
-                a = u;
-            } else {
-                c = u;
-            }
-            if fu <= fw || w == x {
-                (v, fv) = (w, fw);
-                (w, fw) = (u, fu);
-            } else if fu <= fv || v == x || v == w {
-                (v, fv) = (u, fu);
-            }
-        }
-    }
-    x
+    u.is_finite().then_some((u, curvature))
 }
 
 #[cfg(test)]
