@@ -3,7 +3,7 @@
 //! library's reduction of huge arguments nor its last half ulp; the seeds' approximations
 //! are cheaper still.
 
-use std::f64::consts::{FRAC_2_PI, FRAC_PI_2, PI, TAU};
+use std::f64::consts::{FRAC_2_PI, FRAC_PI_2, FRAC_PI_4, PI, TAU};
 
 /// π/2 to 32 bits, so that `n · PIO2_HI` is exact for `|n| < 2^21`.
 const PIO2_HI: f64 = 1.570_796_326_734_125_6;
@@ -111,6 +111,57 @@ pub(crate) fn wrap_into(angle: f64, min: f64) -> f64 {
     a
 }
 
+/// tan(π/8): past it, [`atan2`] takes `atan a = π/4 + atan((a − 1)/(a + 1))`.
+const TAN_PI_8: f64 = 0.414_213_562_373_095_03;
+
+/// `(atan t − t)/t³` as a polynomial in `u = t²` on `|t| ≤ tan(π/8)`: interpolated at 10
+/// Chebyshev nodes of `u` (worked out to 50 digits), within 1.2e-16 of atan.
+const ATAN_COEFFICIENTS: [f64; 10] = [
+    -0.333_333_333_333_332_5,
+    0.199_999_999_998_984_07,
+    -0.142_857_142_660_966_2,
+    0.111_111_096_365_343_61,
+    -0.090_908_525_571_760_49,
+    0.076_910_551_583_931_5,
+    -0.066_496_136_952_916_69,
+    0.057_363_321_659_076_42,
+    -0.044_833_346_222_728_85,
+    0.022_750_526_993_361_664,
+];
+
+/// `atan2(y, x)` to within 5e-16 rad of the library's (the library's own for zeros,
+/// infinities and NaN): the octant reduced to `a = min/max ∈ [0, 1]`, and past tan(π/8)
+/// once more, then the polynomial by Estrin's scheme. It runs where the closed-form IK
+/// works out its angles exactly, several to a configuration.
+#[inline]
+pub(crate) fn atan2(y: f64, x: f64) -> f64 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = (ax.min(ay), ax.max(ay));
+    if hi == 0.0 || !(x.is_finite() && y.is_finite()) {
+        return y.atan2(x);
+    }
+    let a = lo / hi;
+    let reduced = a > TAN_PI_8;
+    let t = if reduced { (a - 1.0) / (a + 1.0) } else { a };
+    let c = &ATAN_COEFFICIENTS;
+    let u = t * t;
+    let (u2, u4) = (u * u, u * u * u * u);
+    let low = (c[0] + u * c[1]) + u2 * (c[2] + u * c[3]);
+    let high = (c[4] + u * c[5]) + u2 * (c[6] + u * c[7]);
+    let p = low + u4 * high + u4 * u4 * (c[8] + u * c[9]);
+    let mut r = t + t * u * p;
+    if reduced {
+        r += FRAC_PI_4;
+    }
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    r.copysign(y)
+}
+
 /// atan2 to within 2e-5 rad: a polynomial for atan on [0, 1] (Abramowitz & Stegun 4.4.49,
 /// error below 1e-5) and octant reduction.
 /// Seeds need a good guess rather than the last digit, and this is several times cheaper than
@@ -181,6 +232,50 @@ mod tests {
             worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
         }
         assert!(worst < 2e-9, "worst error {worst}");
+    }
+
+    #[test]
+    fn atan2_matches_the_library() {
+        let mut worst: f64 = 0.0;
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1_u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..200_000 {
+            let (y, x) = (next(), next());
+            for scale in [1e-8, 1.0, 3e5] {
+                worst =
+                    worst.max((atan2(scale * y, scale * x) - (scale * y).atan2(scale * x)).abs());
+            }
+        }
+        // Along the octants' edges and the reduction's.
+        for i in 0..=20_000 {
+            let a = -PI + TAU * i as f64 / 20_000.0;
+            let (y, x) = (a.sin(), a.cos());
+            worst = worst.max((atan2(y, x) - y.atan2(x)).abs());
+        }
+        assert!(worst < 5e-16, "worst difference {worst}");
+        let specials = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for y in specials {
+            for x in specials {
+                let (ours, library) = (atan2(y, x), y.atan2(x));
+                assert!(
+                    ours.to_bits() == library.to_bits() || (ours - library).abs() < 5e-16,
+                    "atan2({y}, {x}) = {ours}, the library's {library}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -15,13 +15,16 @@
 //!
 //! So each q7 gives up to eight configurations (two q4, two wrists, two shoulders). The
 //! solver takes q7 at [`SAMPLES`] points over its range and keeps each branch's best sample
-//! within the limits. Each branch whose best is within [`CANDIDATE_MARGIN`] of the best of
-//! all is looked at again with the exact angles: the parabola through its sample and the
-//! two half a spacing away predicts the least of its valley, which the samples alone miss
-//! where the valley is narrow (near the shoulder's singularity, q1 and q3 turn fast while q7
-//! hardly moves). The most promising is taken down to the minimum of W along its branch (a
+//! within the limits. For each branch whose best is within [`CANDIDATE_MARGIN`] of the best
+//! of all, the parabola through its best sample and the samples either side predicts the
+//! least of its valley. Where a neighbour is off the branch or above the bound, the valley
+//! may be narrower than the samples' spacing (near the shoulder's singularity, q1 and q3
+//! turn fast while q7 hardly moves): the exact values half a spacing away predict it
+//! instead. The most promising is taken down to the minimum of W along its branch (a
 //! one-dimensional search on q7 with the branch's choices held: successive parabolas
-//! through the lowest points so far, until W's slope along q7 is below 2.5e-4). The answer
+//! through the lowest points so far, until W's slope along q7 is below 2.5e-4). Where W
+//! still falls at the branch's end (q7 turns back there), the search goes on in the partner
+//! branch, which meets it there. The answer
 //! is the minimum of W over the whole self-motion, every branch compared, to the
 //! sampling's resolution. It is detected on the chain (the axes meet to rounding), not on
 //! the arm's name.
@@ -51,7 +54,7 @@ use nalgebra::{Matrix3, Vector3};
 use crate::kinematics::times_rot_z;
 use crate::objective::JointTerm;
 use crate::robot::{JointVector, Robot, Transform};
-use crate::trig::{fast_atan2, sin_cos};
+use crate::trig::{atan2, fast_atan2, sin_cos};
 
 type V3 = Vector3<f64>;
 
@@ -390,7 +393,7 @@ impl Range {
             x * self.middle_cos + y * self.middle_sin,
             y * self.middle_cos - x * self.middle_sin,
         );
-        let from_middle = if exact { s.atan2(c) } else { fast_atan2(s, c) };
+        let from_middle = if exact { atan2(s, c) } else { fast_atan2(s, c) };
         (from_middle.abs() <= self.half + 1e-12)
             .then(|| (self.middle + from_middle).clamp(self.lo, self.hi))
     }
@@ -686,26 +689,28 @@ impl SweptArm {
         // Each branch's best sample, kept where it is within [`CANDIDATE_MARGIN`] of the
         // best of all. The samples are taken coarse to fine (every eighth, then the fourths
         // between, ...), so that a low W is found early and bounds the rest.
-        let mut candidates = [(f64::INFINITY, 0.0); 8];
+        let mut candidates = [(f64::INFINITY, 0_usize); 8];
+        // W of each branch at each sample as the sweep found it (infinite: off the branch,
+        // or dropped above the bound).
+        let mut table = [[f64::INFINITY; 8]; SAMPLES];
         let mut least = f64::INFINITY;
         for k in SAMPLE_ORDER {
             let seventh = &self.samples[k];
-            let q7 = seventh.q7;
             let bound = CANDIDATE_MARGIN * least;
             self.each(&flange, seventh, None, false, bound, |branch, _, w| {
                 let slot = &mut candidates[branch.index()];
                 if w < slot.0 {
-                    *slot = (w, q7);
+                    *slot = (w, k);
                 }
+                table[k][branch.index()] = w;
                 least = least.min(w);
                 CANDIDATE_MARGIN * least
             });
         }
-        // With the exact angles now: each candidate's sample and its neighbours half a
-        // spacing away, the parabola through them predicting the least of its valley (a
-        // narrow valley, as near the shoulder's singularity, is not seen by the samples
-        // alone); the most promising then taken down to its minimum. The lowest
-        // configuration seen on the way is the answer.
+        // Each candidate's valley predicted (by its samples, or where they do not show it,
+        // by the exact values half a spacing away); the most promising then taken down to
+        // its minimum with the exact angles. The lowest configuration seen on the way is
+        // the answer.
         let lowest = Cell::new((f64::INFINITY, None));
         let on = |branch: Branch| {
             let lowest = &lowest;
@@ -720,26 +725,89 @@ impl SweptArm {
             }
         };
         let h = 0.5 * step;
-        let mut chosen: Option<(f64, Branch, Triple)> = None;
-        for (index, (w, q7)) in candidates.iter().enumerate() {
-            if *w > CANDIDATE_MARGIN * least {
+        let mut chosen: Option<(f64, Branch, Start)> = None;
+        for (index, &(w, k)) in candidates.iter().enumerate() {
+            if w > CANDIDATE_MARGIN * least {
                 continue;
             }
             let branch = Branch::of_index(index);
-            let f = on(branch);
-            let (a, c) = ((q7 - h).max(lo), (q7 + h).min(hi));
-            let p = [(a, f(a)), (*q7, f(*q7)), (c, f(c))];
-            let predicted = vertex_value(&p);
+            let q7 = self.samples[k].q7;
+            let near = |j: Option<usize>| {
+                j.filter(|j| *j < SAMPLES)
+                    .map(|j| (self.samples[j].q7, table[j][index]))
+            };
+            let (start, predicted) = match (near(k.checked_sub(1)), near(Some(k + 1))) {
+                (Some(left), Some(right)) if left.1.is_finite() && right.1.is_finite() => {
+                    // The sweep's own neighbours predict the valley.
+                    let p = [left, (q7, w), right];
+                    let at = vertex(&p).map_or(q7, |(u, _)| u.clamp(left.0, right.0));
+                    (Start::At(at), vertex_value(&p))
+                }
+                _ => {
+                    // A neighbour off the branch or above the bound: the exact values half
+                    // a spacing away.
+                    let f = on(branch);
+                    let (a, c) = ((q7 - h).max(lo), (q7 + h).min(hi));
+                    let p = [(a, f(a)), (q7, f(q7)), (c, f(c))];
+                    (Start::Triple(p), vertex_value(&p))
+                }
+            };
             if chosen.is_none_or(|(best, _, _)| predicted < best) {
-                chosen = Some((predicted, branch, p));
+                chosen = Some((predicted, branch, start));
             }
         }
-        let (_, branch, p) = chosen?;
+        let (_, branch, start) = chosen?;
         let f = on(branch);
-        descend(&f, p, h, lo, hi);
+        let p = match start {
+            Start::Triple(p) => p,
+            Start::At(x) => {
+                let d = START_HALF_WIDTH * step;
+                let (a, c) = ((x - d).max(lo), (x + d).min(hi));
+                [(a, f(a)), (x, f(x)), (c, f(c))]
+            }
+        };
+        let descent = descend(&f, p, h, lo, hi);
+        // W still falling at the branch's end, where q7 turns back: the self-motion goes on
+        // in the partner branch (one choice flipped), whose configuration meets this one
+        // there. Down that one from the same q7.
+        if descent.end.is_some()
+            && let Some((here, _)) = self.within(&flange, descent.x, branch)
+        {
+            let x = descent.x;
+            let mut partner: Option<(f64, Branch)> = None;
+            for flip in [1, 2, 4] {
+                let other = Branch::of_index(branch.index() ^ flip);
+                if let Some((q, _)) = self.within(&flange, x, other) {
+                    let gap = (q - here).amax();
+                    if gap < PARTNER_GAP && partner.is_none_or(|(g, _)| gap < g) {
+                        partner = Some((gap, other));
+                    }
+                }
+            }
+            if let Some((_, other)) = partner {
+                let f = on(other);
+                let (a, c) = ((x - h).max(lo), (x + h).min(hi));
+                descend(&f, [(a, f(a)), (x, f(x)), (c, f(c))], h, lo, hi);
+            }
+        }
         lowest.get().1
     }
 }
+
+/// How near (rad, each joint) the partner branch's configuration must be to this one's at
+/// a branch's end to be the one the self-motion goes on in.
+const PARTNER_GAP: f64 = 0.05;
+
+/// Where a candidate's search starts: three exact points, or the vertex the sweep's
+/// samples predict.
+#[derive(Debug, Clone, Copy)]
+enum Start {
+    Triple(Triple),
+    At(f64),
+}
+
+/// The half width, in samples' spacings, of the first bracket about a predicted vertex.
+const START_HALF_WIDTH: f64 = 0.25;
 
 /// Three points `(x, f(x))`, `x` rising.
 type Triple = [(f64, f64); 3];
@@ -772,7 +840,7 @@ fn vertex_value(p: &Triple) -> f64 {
 /// has no point beyond it, the next is a gap's width further. W is smooth along a branch,
 /// so from a sample within half a sample's spacing of the minimum this takes three or four
 /// evaluations past the first three.
-fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> f64 {
+fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> Descent {
     const TOL: f64 = 1e-8;
     const SLOPE: f64 = 2.5e-4;
     const EVALUATIONS: usize = 20;
@@ -818,7 +886,7 @@ fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> f64 
                 Some((u, curvature)) if model[2].1.is_finite() => {
                     // W's slope at the lowest, as the parabola has it, small enough.
                     if 2.0 * curvature * (u - b).abs() < SLOPE {
-                        return b;
+                        return Descent { x: b, end: None };
                     }
                     u
                 }
@@ -826,10 +894,10 @@ fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> f64 
                 _ => 0.5 * (b + c),
             },
             // The lowest at an end of q7's range.
-            _ => return b,
+            _ => return Descent { x: b, end: None },
         };
         if (u - b).abs() < TOL {
-            return b;
+            break;
         }
         let fu = f(u);
         points[count] = (u, fu);
@@ -838,7 +906,28 @@ fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> f64 
             insert(&mut model, (u, fu));
         }
     }
-    model[0].0
+    // Where W still falls toward a point off the branch next to the lowest: the branch's
+    // end, on that side.
+    let b = model[0].0;
+    let mut end = None;
+    for &(x, fx) in &points[..count] {
+        if !fx.is_finite() && (x - b).abs() <= END_GAP {
+            end = Some(x);
+        }
+    }
+    Descent { x: b, end }
+}
+
+/// How close (in q7) a point off the branch must be to the lowest for [`descend`] to call
+/// it the branch's end.
+const END_GAP: f64 = 1e-4;
+
+/// Where [`descend`] ended: the lowest point, and the branch's end next to it where W
+/// still falls toward it.
+#[derive(Debug, Clone, Copy)]
+struct Descent {
+    x: f64,
+    end: Option<f64>,
 }
 
 /// The vertex of the parabola through three points `(x, f)` (in any order), where it opens
