@@ -400,6 +400,24 @@ impl Point {
         h.iter().take(n - m).map(|v| v * v).sum::<f64>().sqrt()
     }
 
+    /// `|Nᵀ∇W|` at this point with the last joint free (one joint of redundancy): W's slope
+    /// along the self-motion per radian of the last joint, which bounds its slope along a
+    /// unit null vector. Where the other joints' columns cannot be inverted (the last joint
+    /// turns back along the self-motion there), or with more redundancy, the split chosen
+    /// afresh ([`Point::stationarity`]).
+    fn stationarity_last_free(&self, robot: &Robot, task: &Task, q: &JointVector) -> f64 {
+        let (m, n) = (task.dimension(), robot.dof());
+        if n != m + 1 {
+            return self.stationarity(robot, task, q);
+        }
+        let mut dependent = [false; MAX_JOINTS];
+        dependent[..m].fill(true);
+        match null_gradient(robot, &self.jacobian, q, m, &dependent) {
+            (h, true) => h[0].abs(),
+            (_, false) => self.stationarity(robot, task, q),
+        }
+    }
+
     fn errors(&self, task: &Task) -> (f64, f64) {
         let position = self.error.fixed_rows::<3>(0).norm();
         let orientation = match task {
@@ -853,7 +871,13 @@ impl Robot {
         if !reached((ep, eo)) || !self.within_limits(&q) {
             return None;
         }
-        let stationarity = point.stationarity(self, task, &q);
+        // The closed form sweeps the last joint: W's slope along the self-motion per radian of
+        // it is what its search takes to zero. Where that is not small (near where the last
+        // joint turns back), the split chosen afresh.
+        let stationarity = match point.stationarity_last_free(self, task, &q) {
+            small if small <= CLOSED_FORM_STATIONARITY => small,
+            large => large.min(point.stationarity(self, task, &q)),
+        };
         let solution = PoseSolution {
             q,
             position_error_m: ep,

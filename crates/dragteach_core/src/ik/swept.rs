@@ -387,21 +387,21 @@ impl Range {
     /// The angle `atan2(y, x)` moved by whole turns into the range, where that puts it
     /// there: the middle plus the angle from the middle, exact or to 2e-5 rad
     /// ([`fast_atan2`]) where the sweep only ranks configurations.
-    #[inline]
-    fn angle(&self, y: f64, x: f64, exact: bool) -> Option<f64> {
+    #[inline(always)]
+    fn angle<const EXACT: bool>(&self, y: f64, x: f64) -> Option<f64> {
         let (c, s) = (
             x * self.middle_cos + y * self.middle_sin,
             y * self.middle_cos - x * self.middle_sin,
         );
-        let from_middle = if exact { atan2(s, c) } else { fast_atan2(s, c) };
+        let from_middle = if EXACT { atan2(s, c) } else { fast_atan2(s, c) };
         (from_middle.abs() <= self.half + 1e-12)
             .then(|| (self.middle + from_middle).clamp(self.lo, self.hi))
     }
 
     /// [`Range::angle`] of an angle by its cosine and sine.
-    #[inline]
-    fn of_angle(&self, a: &Angle, exact: bool) -> Option<f64> {
-        self.angle(a.y, a.x, exact)
+    #[inline(always)]
+    fn of_angle<const EXACT: bool>(&self, a: &Angle) -> Option<f64> {
+        self.angle::<EXACT>(a.y, a.x)
     }
 }
 
@@ -518,12 +518,11 @@ impl SweptArm {
     /// branch's: `visit(branch, q, W)`, which gives the bound from then on. A branch whose q4
     /// or wrist is already past a limit, or whose W would be above the bound whatever its
     /// shoulder, is not worked out further.
-    fn each(
+    fn each<const EXACT: bool>(
         &self,
         flange: &Flange,
         seventh: &Seventh,
         only: Option<Branch>,
-        exact: bool,
         mut bound: f64,
         mut visit: impl FnMut(Branch, &JointVector, f64) -> f64,
     ) {
@@ -565,7 +564,7 @@ impl SweptArm {
                 x: cm * cosine - sign * sm * ss,
                 y: sm * cosine + sign * cm * ss,
             };
-            let Some(q4) = ranges[3].of_angle(&t4, exact) else {
+            let Some(q4) = ranges[3].of_angle::<EXACT>(&t4) else {
                 continue;
             };
             q[3] = q4;
@@ -589,8 +588,8 @@ impl SweptArm {
                     continue;
                 }
                 let (Some(q5), Some(q6)) = (
-                    ranges[4].of_angle(&t5, exact),
-                    ranges[5].of_angle(&t6, exact),
+                    ranges[4].of_angle::<EXACT>(&t5),
+                    ranges[5].of_angle::<EXACT>(&t6),
                 ) else {
                     continue;
                 };
@@ -627,8 +626,8 @@ impl SweptArm {
                         continue;
                     }
                     let (Some(q1), Some(q2)) = (
-                        ranges[0].of_angle(&t1, exact),
-                        ranges[1].of_angle(&t2, exact),
+                        ranges[0].of_angle::<EXACT>(&t1),
+                        ranges[1].of_angle::<EXACT>(&t2),
                     ) else {
                         continue;
                     };
@@ -643,7 +642,7 @@ impl SweptArm {
                         c2,
                         s2,
                     ));
-                    let Some(q3) = ranges[2].angle(x.y, x.x, exact) else {
+                    let Some(q3) = ranges[2].angle::<EXACT>(x.y, x.x) else {
                         continue;
                     };
                     q[0] = q1;
@@ -666,11 +665,10 @@ impl SweptArm {
     /// One branch's configuration at q7 within the limits, and its W.
     fn within(&self, flange: &Flange, q7: f64, branch: Branch) -> Option<(JointVector, f64)> {
         let mut found = None;
-        self.each(
+        self.each::<true>(
             flange,
             &self.seventh(q7),
             Some(branch),
-            true,
             f64::INFINITY,
             |_, q, w| {
                 found = Some((*q, w));
@@ -697,7 +695,7 @@ impl SweptArm {
         for k in SAMPLE_ORDER {
             let seventh = &self.samples[k];
             let bound = CANDIDATE_MARGIN * least;
-            self.each(&flange, seventh, None, false, bound, |branch, _, w| {
+            self.each::<false>(&flange, seventh, None, bound, |branch, _, w| {
                 let slot = &mut candidates[branch.index()];
                 if w < slot.0 {
                     *slot = (w, k);
