@@ -21,8 +21,8 @@
 //! may be narrower than the samples' spacing (near the shoulder's singularity, q1 and q3
 //! turn fast while q7 hardly moves): the exact values half a spacing away predict it
 //! instead. The most promising is taken down to the minimum of W along its branch (a
-//! one-dimensional search on q7 with the branch's choices held: successive parabolas
-//! through the lowest points so far, until W's slope along q7 is below 2.5e-4). Where W
+//! one-dimensional search on q7 with the branch's choices held: the least of the cubic
+//! through the four lowest points so far, until W's slope along q7 is below 2.5e-4). Where W
 //! still falls at the branch's end (q7 turns back there), the search goes on in the partner
 //! branch, which meets it there. The answer
 //! is the minimum of W over the whole self-motion, every branch compared, to the
@@ -829,15 +829,16 @@ fn vertex_value(p: &Triple) -> f64 {
     (f1 - s * s / (4.0 * c)).min(least)
 }
 
-/// The minimum of `f` near `x` by successive parabolas, from `p = [x − h, x, x + h]` with
-/// their values (`f(x)` finite), to 1e-6 of q7; the lowest point evaluated. A point off the
-/// branch (past a limit, or past where q7 turns back) has an infinite value, which bounds
-/// the search on its side. Each step takes the vertex of the parabola through the three
-/// lowest points so far, where it opens upwards and falls between the nearest points on
-/// either side of the lowest; else the wider of those two gaps is halved; where the lowest
-/// has no point beyond it, the next is a gap's width further. W is smooth along a branch,
-/// so from a sample within half a sample's spacing of the minimum this takes three or four
-/// evaluations past the first three.
+/// The minimum of `f` near `x`, from three points about it with their values (`f(x)`
+/// finite), until the model's slope of W at the lowest point is below 2.5e-4 per radian of
+/// q7; the lowest point evaluated. A point off the branch (past a limit, or past where q7
+/// turns back) has an infinite value, which bounds the search on its side. Each step takes
+/// the least of the cubic through the four lowest points so far (with three, the vertex of
+/// their parabola: [`least_of_model`]) where it falls between the nearest points on either
+/// side of the lowest; past one of them, halfway to it; without a model, the wider of
+/// those two gaps halved; where the lowest has no point beyond it, the next is a gap's
+/// width further. W is smooth along a branch, so from a sample within half a sample's
+/// spacing of the minimum this takes four or five evaluations past the first three.
 fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> Descent {
     const TOL: f64 = 1e-8;
     const SLOPE: f64 = 2.5e-4;
@@ -845,15 +846,14 @@ fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> Desc
     let mut points = [(0.0, f64::INFINITY); EVALUATIONS + 3];
     points[..3].copy_from_slice(&p);
     let mut count = 3;
-    // The three lowest finite points, lowest first.
-    let mut model = [(0.0, f64::INFINITY); 3];
-    let insert = |model: &mut [(f64, f64); 3], point: (f64, f64)| {
-        if point.1 < model[2].1 {
-            model[2] = point;
-            if model[2].1 < model[1].1 {
-                model.swap(1, 2);
-                if model[1].1 < model[0].1 {
-                    model.swap(0, 1);
+    // The four lowest finite points, lowest first.
+    let mut model = [(0.0, f64::INFINITY); 4];
+    let insert = |model: &mut [(f64, f64); 4], point: (f64, f64)| {
+        if point.1 < model[3].1 {
+            model[3] = point;
+            for k in (0..3).rev() {
+                if model[k + 1].1 < model[k].1 {
+                    model.swap(k, k + 1);
                 }
             }
         }
@@ -877,13 +877,13 @@ fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> Desc
             // Nothing beyond the lowest on one side: a step further that way.
             (None, _) if b > lo => (b - c.map_or(h, |c| c - b)).max(lo),
             (_, None) if b < hi => (b + a.map_or(h, |a| b - a)).min(hi),
-            (Some(a), Some(c)) => match vertex(&model) {
-                // The vertex past the nearest point on one side: halfway to that point.
-                Some((u, _)) if model[2].1.is_finite() && u <= a => 0.5 * (a + b),
-                Some((u, _)) if model[2].1.is_finite() && u >= c => 0.5 * (b + c),
-                Some((u, curvature)) if model[2].1.is_finite() => {
-                    // W's slope at the lowest, as the parabola has it, small enough.
-                    if 2.0 * curvature * (u - b).abs() < SLOPE {
+            (Some(a), Some(c)) => match least_of_model(&model) {
+                // The least past the nearest point on one side: halfway to that point.
+                Some((u, _)) if u <= a => 0.5 * (a + b),
+                Some((u, _)) if u >= c => 0.5 * (b + c),
+                Some((u, slope)) => {
+                    // W's slope at the lowest, as the model has it, small enough.
+                    if slope.abs() < SLOPE {
                         return Descent { x: b, end: None };
                     }
                     u
@@ -926,6 +926,47 @@ const END_GAP: f64 = 1e-4;
 struct Descent {
     x: f64,
     end: Option<f64>,
+}
+
+/// The least of the cubic through the four lowest points (lowest first), where it has one,
+/// else the vertex of the parabola through the three lowest, where it opens upwards; with
+/// the model's slope at the lowest point.
+fn least_of_model(model: &[(f64, f64); 4]) -> Option<(f64, f64)> {
+    if !model[2].1.is_finite() {
+        return None;
+    }
+    let b = model[0].0;
+    if model[3].1.is_finite() {
+        // Divided differences about the lowest (x measured from it).
+        let x: [f64; 4] = std::array::from_fn(|k| model[k].0 - b);
+        let f: [f64; 4] = std::array::from_fn(|k| model[k].1);
+        let d01 = (f[1] - f[0]) / (x[1] - x[0]);
+        let d12 = (f[2] - f[1]) / (x[2] - x[1]);
+        let d23 = (f[3] - f[2]) / (x[3] - x[2]);
+        let d012 = (d12 - d01) / (x[2] - x[0]);
+        let d123 = (d23 - d12) / (x[3] - x[1]);
+        let d0123 = (d123 - d012) / (x[3] - x[0]);
+        // p'(t) = A t² + B t + C, with x0 = 0.
+        let a = 3.0 * d0123;
+        let bb = 2.0 * d012 - 2.0 * d0123 * (x[1] + x[2]);
+        let c = d01 - d012 * x[1] + d0123 * x[1] * x[2];
+        let root = if a.abs() * (x[3].abs() + x[1].abs()) < 1e-12 * bb.abs() {
+            (bb > 0.0).then(|| -c / bb)
+        } else {
+            let disc = bb * bb - 4.0 * a * c;
+            (disc >= 0.0).then(|| {
+                // The root where p'' = 2 A t + B > 0, in the stable form.
+                let q = -0.5 * (bb + disc.sqrt().copysign(bb));
+                let (r1, r2) = (q / a, c / q);
+                if 2.0 * a * r1 + bb > 0.0 { r1 } else { r2 }
+            })
+        };
+        if let Some(t) = root.filter(|t| t.is_finite()) {
+            return Some((b + t, c));
+        }
+    }
+    let three = [model[0], model[1], model[2]];
+    vertex(&three).map(|(u, curvature)| (u, 2.0 * curvature * (b - u)))
 }
 
 /// The vertex of the parabola through three points `(x, f)` (in any order), where it opens
