@@ -1002,6 +1002,64 @@ mod tests {
     }
 
     #[test]
+    fn the_search_finds_a_minimum_from_a_bracket_or_off_it() {
+        // W-like: steeper on one side, minimum at 0.3137.
+        let w = |x: f64| 8.0 + 3.0 * (x - 0.3137).powi(2) + 9.0 * (x - 0.3137).powi(3).max(0.0);
+        for start in [0.25, 0.3137, 0.36, 0.45] {
+            let h = 0.06;
+            let p = [
+                (start - h, w(start - h)),
+                (start, w(start)),
+                (start + h, w(start + h)),
+            ];
+            let found = descend(&w, p, h, -2.9, 2.9);
+            assert!((found.x - 0.3137).abs() < 1e-4, "from {start}: {}", found.x);
+            assert!(found.end.is_none());
+        }
+        // The branch ends at 0.2 (off it: infinite), the minimum just inside it.
+        let cut = |x: f64| {
+            if x < 0.2 {
+                f64::INFINITY
+            } else {
+                w(x) + 2.0 * (x - 0.2).recip().min(1e3) * 1e-4
+            }
+        };
+        let p = [(0.16, cut(0.16)), (0.22, cut(0.22)), (0.28, cut(0.28))];
+        let found = descend(&cut, p, 0.06, -2.9, 2.9);
+        let slope = (cut(found.x + 1e-6) - cut(found.x - 1e-6)) / 2e-6;
+        assert!(found.x > 0.2 && slope.abs() < 1e-3, "{} {slope}", found.x);
+        // W still falling where the branch ends at 0.5: the end is reported.
+        let falling = |x: f64| if x > 0.5 { f64::INFINITY } else { 9.0 - x };
+        let p = [
+            (0.38, falling(0.38)),
+            (0.44, falling(0.44)),
+            (0.5 - 1e-9, falling(0.5 - 1e-9)),
+        ];
+        let found = descend(&falling, p, 0.06, -2.9, 2.9);
+        assert!(
+            (found.x - 0.5).abs() < END_GAP && found.end.is_some(),
+            "{found:?}"
+        );
+    }
+
+    #[test]
+    fn the_model_s_least_is_a_cubic_s() {
+        // p(x) = (x − 0.1)² (x + 2) + 5: least at 0.1, slope 0 there.
+        let p = |x: f64| (x - 0.1) * (x - 0.1) * (x + 2.0) + 5.0;
+        let xs = [0.12, 0.05, 0.2, -0.1];
+        let model: [(f64, f64); 4] = std::array::from_fn(|k| (xs[k], p(xs[k])));
+        let (u, slope) = least_of_model(&model).expect("a least");
+        assert!((u - 0.1).abs() < 1e-12, "{u}");
+        // The slope the model gives at its lowest point, x = 0.12: p'(0.12).
+        let exact = 2.0 * 0.02 * 2.12 + 0.02 * 0.02;
+        assert!((slope - exact).abs() < 1e-12, "{slope} {exact}");
+        // Without a fourth point, the parabola's vertex.
+        let three = [(0.0, 1.0), (1.0, 0.0), (2.0, 1.0), (0.0, f64::INFINITY)];
+        let (u, _) = least_of_model(&three).expect("a vertex");
+        assert!((u - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
     fn the_samples_are_each_taken_once() {
         let mut seen = SAMPLE_ORDER;
         seen.sort_unstable();
