@@ -24,10 +24,9 @@
 //! one-dimensional search on q7 with the branch's choices held: the least of the cubic
 //! through the four lowest points so far, until W's slope along q7 is below 2.5e-4). Where W
 //! still falls at the branch's end (q7 turns back there), the search goes on in the partner
-//! branch, which meets it there. The answer
-//! is the minimum of W over the whole self-motion, every branch compared, to the
-//! sampling's resolution. It is detected on the chain (the axes meet to rounding), not on
-//! the arm's name.
+//! branch, which meets it there. The answer is the minimum of W over the whole self-motion,
+//! every branch compared, to the sampling's resolution. It is detected on the chain (the
+//! axes meet to rounding), not on the arm's name.
 //!
 //! What keeps it fast:
 //! - what depends on q7 alone is worked out once per sample when the robot is built, and
