@@ -384,7 +384,7 @@ const CALIBRATION_MARGIN_RAD: f64 = 0.1;
 
 /// `count` configurations near `start` (the first is `start`, clamped into the limits) that
 /// tilt the tool as many ways as the arm allows: the last three joints (the wrist) turned by
-/// up to [`CALIBRATION_SWING_RAD`] each way, chosen one after another to leave gravity, in
+/// up to 0.7 rad (`CALIBRATION_SWING_RAD`) each way, chosen one after another to leave gravity, in
 /// the tool frame, as far from the directions already taken as it can, then ordered nearest
 /// first so that each move is short. The other joints stay where they are, so the tool point
 /// moves little.

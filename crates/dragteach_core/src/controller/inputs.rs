@@ -134,8 +134,9 @@ impl Controller {
     }
 
     /// Follows a stream of joint setpoints (a teach program's player gives one each tick),
-    /// in [`ControlMode::Moving`] and through the same envelope as everything else; `None`
-    /// ends the stream, returns to guiding and clears a push stop. A push past
+    /// in [`ControlMode::Moving`](crate::ControlMode::Moving) and through the same
+    /// envelope as everything else; `None` ends the stream, returns to guiding and clears
+    /// a push stop. A push past
     /// `replay_stop_force_n`, a fault or the e-stop ends the stream (the command brakes
     /// within the envelope); while a push stop is latched, or the e-stop, new setpoints are
     /// ignored, as are setpoints that are not finite. A joint move or tracking in progress

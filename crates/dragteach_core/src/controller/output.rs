@@ -20,7 +20,7 @@ pub enum ControlMode {
     Moving,
     /// At rest because of a fault; resumes when the fault clears.
     Holding,
-    /// Emergency stop: no motion until [`Controller::reset`].
+    /// Emergency stop: no motion until [`Controller::reset`](crate::Controller::reset).
     EStopped,
 }
 
@@ -52,7 +52,7 @@ pub struct Faults {
     /// See [`Fault::External`].
     pub external: bool,
     /// See [`Fault::Pushed`]: latched until the tracking target or the joint setpoint is
-    /// cleared (the player stops) or [`Controller::reset`].
+    /// cleared (the player stops) or [`Controller::reset`](crate::Controller::reset).
     pub pushed: bool,
 }
 

@@ -24,7 +24,7 @@
 //! [ ∂(Nᵀ∇W)/∂q  ]      [ −Nᵀ∇W  ]
 //! ```
 //!
-//! (the rows `∂(Nᵀ∇W)/∂q` worked out analytically from the chain: see [`null_gradient_rows`]),
+//! (the rows `∂(Nᵀ∇W)/∂q` worked out analytically from the chain: `null_gradient_rows`),
 //! which converges to the target and to a W-stationary point of its self-motion at once.
 //!
 //! Each start first reaches the target by Levenberg-Marquardt on the task alone (damped
@@ -32,7 +32,7 @@
 //! after one that did not; a joint at a limit that a step would push past is locked there
 //! and the step solved again without it), which converges from far and through kinematic
 //! singularities; each step is held to [`REACH_MAX_STEP_RAD`] a joint, and a start whose
-//! error has not halved in [`STALL_ITERATIONS`] steps is given up for the next. From there
+//! error has not halved in six steps (`STALL_ITERATIONS`) is given up for the next. From there
 //! the augmented Newton steps make W stationary along the self-motion, a step that would
 //! leave the target by more than [`OPTIMIZE_DRIFT`] halved; they stop where the system is
 //! singular (an algorithmic singularity) and keep the last iterate on the target. A 6-joint

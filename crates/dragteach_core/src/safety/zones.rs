@@ -334,7 +334,7 @@ impl ZoneSet {
     }
 
     /// Slides a velocity along the walls a point approaches: the component into each wall
-    /// is limited to what can still stop [`SLIDE_STANDOFF_M`] before it at `acceleration`
+    /// is limited to what can still stop 0.5 mm (`SLIDE_STANDOFF_M`) before it at `acceleration`
     /// (`√(2·a·distance)`, and the distance per `dt`), the rest of the motion is kept.
     pub fn slide(&self, p: &Vec3, v: &Vec3, acceleration: f64, dt: f64) -> (Vec3, bool) {
         let mut v = *v;
