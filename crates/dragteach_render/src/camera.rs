@@ -66,7 +66,7 @@ impl Camera {
     }
 
     /// The vertical field of view for an image `width`×`height`: `fov_y_rad` down to an
-    /// aspect of [`NARROWEST_FULL_ASPECT`]; wider for narrower images, so that their
+    /// aspect of 5:4 (`NARROWEST_FULL_ASPECT`); wider for narrower images, so that their
     /// horizontal field stays that of a 5:4 image and what fits a landscape view still fits
     /// a phone held upright.
     pub fn fov_y_for(&self, width: f32, height: f32) -> f32 {

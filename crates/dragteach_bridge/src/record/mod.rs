@@ -218,7 +218,7 @@ pub struct RecordOptions {
 }
 
 /// Where the messages go besides the files: the live Foxglove view (see
-/// [`crate::serve::foxglove`]), a Zenoh network (`crate::serve::zenoh`, the `zenoh` feature).
+/// `crate::serve::foxglove`), a Zenoh network (`crate::serve::zenoh`, the `zenoh` feature).
 pub trait LiveSink: Send {
     /// Whether the state copy at bridge time `t_s` goes to the live view (it may take fewer
     /// than the files).
