@@ -402,19 +402,18 @@ impl Point {
 
     /// `|Nᵀ∇W|` at this point with the last joint free (one joint of redundancy): W's slope
     /// along the self-motion per radian of the last joint, which bounds its slope along a
-    /// unit null vector. Where the other joints' columns cannot be inverted (the last joint
-    /// turns back along the self-motion there), or with more redundancy, the split chosen
-    /// afresh ([`Point::stationarity`]).
-    fn stationarity_last_free(&self, robot: &Robot, task: &Task, q: &JointVector) -> f64 {
-        let (m, n) = (task.dimension(), robot.dof());
-        if n != m + 1 {
-            return self.stationarity(robot, task, q);
+    /// unit null vector. None with more redundancy, or where the other joints' columns
+    /// cannot be inverted (the last joint turns back along the self-motion there).
+    fn stationarity_last_free(&self, robot: &Robot, task: &Task, q: &JointVector) -> Option<f64> {
+        let m = task.dimension();
+        if robot.dof() != m + 1 {
+            return None;
         }
         let mut dependent = [false; MAX_JOINTS];
         dependent[..m].fill(true);
         match null_gradient(robot, &self.jacobian, q, m, &dependent) {
-            (h, true) => h[0].abs(),
-            (_, false) => self.stationarity(robot, task, q),
+            (h, true) => Some(h[0].abs()),
+            (_, false) => None,
         }
     }
 
@@ -875,8 +874,10 @@ impl Robot {
         // it is what its search takes to zero. Where that is not small (near where the last
         // joint turns back), the split chosen afresh.
         let stationarity = match point.stationarity_last_free(self, task, &q) {
-            small if small <= CLOSED_FORM_STATIONARITY => small,
-            large => large.min(point.stationarity(self, task, &q)),
+            Some(small) if small <= CLOSED_FORM_STATIONARITY => small,
+            large => large
+                .unwrap_or(f64::INFINITY)
+                .min(point.stationarity(self, task, &q)),
         };
         let solution = PoseSolution {
             q,

@@ -141,8 +141,6 @@ pub(crate) struct SweptArm {
     tool_translation: V3,
     /// S in the base frame.
     shoulder: V3,
-    /// S in the frame after joint 3: on its axis, `(0, 0, s3)`.
-    shoulder_in_3: V3,
     /// W in the frame after joint 4 (W is on axis 5, so joint 5 does not move it).
     wrist_in_4: V3,
     /// W in the frame after joint 6: on its axis, `(0, 0, w6)`.
@@ -466,7 +464,6 @@ impl SweptArm {
             tool_rotation: robot.tool_link().rotation,
             tool_translation: robot.tool_link().translation,
             shoulder,
-            shoulder_in_3,
             wrist_in_4,
             wrist_in_6,
             ranges,
@@ -743,9 +740,7 @@ impl SweptArm {
                 _ => {
                     // A neighbour off the branch or above the bound: the exact values half
                     // a spacing away.
-                    let f = on(branch);
-                    let (a, c) = ((q7 - h).max(lo), (q7 + h).min(hi));
-                    let p = [(a, f(a)), (q7, f(q7)), (c, f(c))];
+                    let p = about(&on(branch), q7, h, lo, hi);
                     (Start::Triple(p), vertex_value(&p))
                 }
             };
@@ -757,17 +752,13 @@ impl SweptArm {
         let f = on(branch);
         let p = match start {
             Start::Triple(p) => p,
-            Start::At(x) => {
-                let d = START_HALF_WIDTH * step;
-                let (a, c) = ((x - d).max(lo), (x + d).min(hi));
-                [(a, f(a)), (x, f(x)), (c, f(c))]
-            }
+            Start::At(x) => about(&f, x, START_HALF_WIDTH * step, lo, hi),
         };
         let descent = descend(&f, p, h, lo, hi);
         // W still falling at the branch's end, where q7 turns back: the self-motion goes on
         // in the partner branch (one choice flipped), whose configuration meets this one
         // there. Down that one from the same q7.
-        if descent.end.is_some()
+        if descent.at_end
             && let Some((here, _)) = self.within(&flange, descent.x, branch)
         {
             let x = descent.x;
@@ -783,8 +774,7 @@ impl SweptArm {
             }
             if let Some((_, other)) = partner {
                 let f = on(other);
-                let (a, c) = ((x - h).max(lo), (x + h).min(hi));
-                descend(&f, [(a, f(a)), (x, f(x)), (c, f(c))], h, lo, hi);
+                descend(&f, about(&f, x, h, lo, hi), h, lo, hi);
             }
         }
         lowest.get().1
@@ -809,23 +799,23 @@ const START_HALF_WIDTH: f64 = 0.25;
 /// Three points `(x, f(x))`, `x` rising.
 type Triple = [(f64, f64); 3];
 
+/// `x` and the points `d` either side of it (within `[lo, hi]`), with their values.
+fn about(f: &impl Fn(f64) -> f64, x: f64, d: f64, lo: f64, hi: f64) -> Triple {
+    let (a, c) = ((x - d).max(lo), (x + d).min(hi));
+    [(a, f(a)), (x, f(x)), (c, f(c))]
+}
+
 /// The least value the parabola through three points `(x, f)`, `x` rising, predicts
 /// between the outer two: its vertex's where the middle is the lowest and the parabola
 /// opens upwards, else the least of the three (infinite ones left out).
 fn vertex_value(p: &Triple) -> f64 {
-    let [(x0, f0), (x1, f1), (x2, f2)] = *p;
+    let [(_, f0), (x1, f1), (_, f2)] = *p;
     let least = [f0, f1, f2].into_iter().fold(f64::INFINITY, f64::min);
     if !(f0.is_finite() && f1.is_finite() && f2.is_finite()) || f1 > f0 || f1 > f2 {
         return least;
     }
-    // Divided differences: f = f1 + s (x − x1) + c (x − x1)², c > 0.
-    let (d0, d2) = ((f1 - f0) / (x1 - x0), (f2 - f1) / (x2 - x1));
-    let c = (d2 - d0) / (x2 - x0);
-    if c <= 0.0 {
-        return least;
-    }
-    let s = d0 + c * (x1 - x0);
-    (f1 - s * s / (4.0 * c)).min(least)
+    // f = least + c (x − u)² through the three: its least is f1 − c (x1 − u)².
+    vertex(p).map_or(least, |(u, c)| (f1 - c * (x1 - u) * (x1 - u)).min(least))
 }
 
 /// The minimum of `f` near `x`, from three points about it with their values (`f(x)`
@@ -883,7 +873,10 @@ fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> Desc
                 Some((u, slope)) => {
                     // W's slope at the lowest, as the model has it, small enough.
                     if slope.abs() < SLOPE {
-                        return Descent { x: b, end: None };
+                        return Descent {
+                            x: b,
+                            at_end: false,
+                        };
                     }
                     u
                 }
@@ -891,7 +884,12 @@ fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> Desc
                 _ => 0.5 * (b + c),
             },
             // The lowest at an end of q7's range.
-            _ => return Descent { x: b, end: None },
+            _ => {
+                return Descent {
+                    x: b,
+                    at_end: false,
+                };
+            }
         };
         if (u - b).abs() < TOL {
             break;
@@ -906,25 +904,22 @@ fn descend(f: &impl Fn(f64) -> f64, p: Triple, h: f64, lo: f64, hi: f64) -> Desc
     // Where W still falls toward a point off the branch next to the lowest: the branch's
     // end, on that side.
     let b = model[0].0;
-    let mut end = None;
-    for &(x, fx) in &points[..count] {
-        if !fx.is_finite() && (x - b).abs() <= END_GAP {
-            end = Some(x);
-        }
-    }
-    Descent { x: b, end }
+    let at_end = points[..count]
+        .iter()
+        .any(|&(x, fx)| !fx.is_finite() && (x - b).abs() <= END_GAP);
+    Descent { x: b, at_end }
 }
 
 /// How close (in q7) a point off the branch must be to the lowest for [`descend`] to call
 /// it the branch's end.
 const END_GAP: f64 = 1e-4;
 
-/// Where [`descend`] ended: the lowest point, and the branch's end next to it where W
-/// still falls toward it.
+/// Where [`descend`] ended: the lowest point, and whether it is at the branch's end (W
+/// still falling toward it).
 #[derive(Debug, Clone, Copy)]
 struct Descent {
     x: f64,
-    end: Option<f64>,
+    at_end: bool,
 }
 
 /// The least of the cubic through the four lowest points (lowest first), where it has one,
@@ -1013,7 +1008,7 @@ mod tests {
             ];
             let found = descend(&w, p, h, -2.9, 2.9);
             assert!((found.x - 0.3137).abs() < 1e-4, "from {start}: {}", found.x);
-            assert!(found.end.is_none());
+            assert!(!found.at_end);
         }
         // The branch ends at 0.2 (off it: infinite), the minimum just inside it.
         let cut = |x: f64| {
@@ -1035,10 +1030,7 @@ mod tests {
             (0.5 - 1e-9, falling(0.5 - 1e-9)),
         ];
         let found = descend(&falling, p, 0.06, -2.9, 2.9);
-        assert!(
-            (found.x - 0.5).abs() < END_GAP && found.end.is_some(),
-            "{found:?}"
-        );
+        assert!((found.x - 0.5).abs() < END_GAP && found.at_end, "{found:?}");
     }
 
     #[test]
